@@ -1,0 +1,1 @@
+"""Layer 1: the types every package shares and the world (highway-env bridge, NAVSIM tracker, traffic)."""

@@ -1,0 +1,199 @@
+"""The scene: everything NAVSIM's metrics and the agents need about one moment of one log.
+
+All positions are in the evalkit **world** frame (metres, z-up, see :mod:`evalkit.core.frames`), headings in
+radians, speeds in m/s. Time axes are fixed:
+
+* agent tracks: 10 Hz from -1.5 s to +4.0 s, 56 samples, t = 0 at index :data:`AGENT_T0_INDEX`;
+* ego history: 10 Hz from -1.5 s to 0 s, 16 samples (the last one is the current state);
+* traffic lights: 2 Hz from -1.5 s to +4.0 s, 12 samples, t = 0 at index :data:`LIGHT_T0_INDEX`;
+* the logged expert future: 8 rear-axle poses at 0.5 s in the ego frame of the current pose.
+
+The on-disk format (JSON + NPZ) lives in :mod:`scenarios.schema`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from evalkit.core.constants import HISTORY_NUM_STEPS, NUM_SIM_STEPS, SIM_DT_S, TRAFFIC_LIGHT_DT_S
+from evalkit.core.types import AgentType, DrivingCommand, TrafficLightState
+
+AGENT_T0_INDEX = HISTORY_NUM_STEPS
+AGENT_NUM_SAMPLES = HISTORY_NUM_STEPS + 1 + NUM_SIM_STEPS
+EGO_HISTORY_NUM_SAMPLES = HISTORY_NUM_STEPS + 1
+LIGHT_T0_INDEX = 3
+LIGHT_NUM_SAMPLES = 12
+
+
+def agent_times_s() -> np.ndarray:
+    """Sample times [s] of agent tracks relative to the scene's t = 0."""
+    return (np.arange(AGENT_NUM_SAMPLES) - AGENT_T0_INDEX) * SIM_DT_S
+
+
+def light_times_s() -> np.ndarray:
+    """Sample times [s] of traffic-light states relative to the scene's t = 0."""
+    return (np.arange(LIGHT_NUM_SAMPLES) - LIGHT_T0_INDEX) * TRAFFIC_LIGHT_DT_S
+
+
+class PolygonKind(str, Enum):
+    ROADBLOCK = "roadblock"
+    INTERSECTION = "intersection"
+    CARPARK = "carpark"
+    CROSSWALK = "crosswalk"
+
+
+class LaneDirection(str, Enum):
+    FORWARD = "forward"
+    """Traffic flows from the first centreline point to the last."""
+    BIDIRECTIONAL = "bidirectional"
+
+
+class SceneRole(str, Enum):
+    """Where a scene sits in its split (``shared/specs/epdms.md`` §4.1)."""
+
+    SINGLE = "single"
+    """A navtest / navtrain frame; EC pairs it with ``previous_token`` when set."""
+    PREVIOUS = "previous"
+    """The real frame 0.5 s before a scored frame, used for EC."""
+    ORIGINAL = "original"
+    """Stage 1 of a two-stage group (human filter applies)."""
+    SYNTHETIC_NOW = "synthetic_now"
+    """Stage 2: the world 4.0 s into one follow-up rollout of the original scene."""
+    SYNTHETIC_PREV = "synthetic_prev"
+    """Stage 2: the same rollout 0.5 s earlier (3.5 s)."""
+
+
+@dataclass(frozen=True)
+class Lane:
+    """A lane or a lane connector (a lane through an intersection or roundabout)."""
+
+    id: str
+    centerline: np.ndarray
+    """(P, 2) world [m], P >= 2, in the direction of travel."""
+    width_m: float
+    speed_limit_mps: float
+    is_connector: bool
+    roadblock_id: str
+    """Lanes side by side with the same travel direction share a roadblock (NAVSIM's ROADBLOCK / connector)."""
+    successors: tuple[str, ...] = ()
+    predecessors: tuple[str, ...] = ()
+    left_neighbor: str | None = None
+    right_neighbor: str | None = None
+    direction: LaneDirection = LaneDirection.FORWARD
+
+
+@dataclass(frozen=True)
+class MapPolygon:
+    id: str
+    kind: PolygonKind
+    ring: np.ndarray
+    """(P, 2) world [m], P >= 3, a simple polygon; not closed (the last point is not the first repeated)."""
+
+
+@dataclass(frozen=True)
+class SceneMap:
+    lanes: tuple[Lane, ...]
+    polygons: tuple[MapPolygon, ...]
+    route_lane_ids: tuple[str, ...]
+    """Lanes and connectors on the ego's route: every lane of the route's roadblocks."""
+
+    def lane(self, lane_id: str) -> Lane:
+        for lane in self.lanes:
+            if lane.id == lane_id:
+                return lane
+        raise KeyError(lane_id)
+
+
+@dataclass(frozen=True)
+class TrafficLight:
+    id: str
+    lane_ids: tuple[str, ...]
+    """The lane connectors this light governs."""
+    states: np.ndarray
+    """(12,) int8 :class:`~evalkit.core.types.TrafficLightState` at 2 Hz, see :func:`light_times_s`."""
+
+    def state_at(self, index: int) -> TrafficLightState:
+        return TrafficLightState(int(self.states[index]))
+
+
+@dataclass(frozen=True)
+class AgentTracks:
+    """Background objects. Arrays are (N, 56) over :func:`agent_times_s`; ``valid`` marks observed samples.
+
+    Positions are box centres in the world frame [m]; heading [rad]; speed [m/s] along the heading.
+    """
+
+    ids: tuple[str, ...]
+    types: tuple[AgentType, ...]
+    length_m: np.ndarray
+    width_m: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    valid: np.ndarray
+
+    @property
+    def num_agents(self) -> int:
+        return len(self.ids)
+
+    @staticmethod
+    def empty() -> AgentTracks:
+        z = np.zeros((0, AGENT_NUM_SAMPLES))
+        return AgentTracks((), (), np.zeros(0), np.zeros(0), z, z.copy(), z.copy(), z.copy(), z.astype(bool))
+
+
+@dataclass(frozen=True)
+class EgoLog:
+    """The ego's log at the rear axle: history up to t = 0 and the expert ("human") future."""
+
+    history_pose: np.ndarray
+    """(16, 3) world (x [m], y [m], heading [rad]) at -1.5 ... 0 s; the last row is the current pose."""
+    history_velocity: np.ndarray
+    """(16, 2) [m/s] in the ego body frame of each sample (longitudinal, lateral)."""
+    history_acceleration: np.ndarray
+    """(16, 2) [m/s^2] in the ego body frame of each sample."""
+    future_poses: np.ndarray
+    """(8, 3) logged expert poses at 0.5 ... 4.0 s in the ego rear-axle frame of the current pose."""
+    driving_command: DrivingCommand
+
+    @property
+    def current_pose(self) -> np.ndarray:
+        return self.history_pose[-1]
+
+
+@dataclass(frozen=True)
+class SceneIdentity:
+    token: str
+    log_id: str
+    timestamp_us: int
+    """Microseconds since the start of the log."""
+    family: str
+    difficulty: str
+    split: str
+    role: SceneRole
+    original_token: str | None = None
+    """Two-stage: the stage-1 original scene this scene belongs to (None for the original itself)."""
+    previous_token: str | None = None
+    """The scene 0.5 s earlier on the same log or rollout (EC pairs), if any."""
+    followup_tokens: tuple[tuple[str, str], ...] = ()
+    """Original scenes only: the (synthetic_now, synthetic_prev) token pairs of stage 2."""
+    tags: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Scene:
+    identity: SceneIdentity
+    map: SceneMap
+    traffic_lights: tuple[TrafficLight, ...]
+    agents: AgentTracks
+    ego: EgoLog
+    extras: dict = field(default_factory=dict, compare=False)
+    """Free-form JSON metadata (generator parameters, seeds); never read by the metrics."""
+
+    @property
+    def token(self) -> str:
+        return self.identity.token

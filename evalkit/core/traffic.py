@@ -1,0 +1,302 @@
+"""Background traffic during a 4 s rollout: log replay (non-reactive) or reactive IDM (``shared/specs/epdms.md`` §1.5).
+
+Both policies return :class:`TrafficFrames`, the object boxes at every simulation step t = 0, 0.1, ... [s], in the
+world frame. Reactive IDM moves only vehicles; pedestrians, bicycles, static objects and parked vehicles are replayed
+from the log. Each IDM vehicle keeps to its logged path (or, if it did not move in the log, its lane and the lane's
+successors) and chooses its speed with IDM against the nearest object ahead on that path - the simulated ego
+included - and against red lights on connectors its path enters.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from evalkit.core import constants as C
+from evalkit.core.frames import normalize_angle
+from evalkit.core.geometry import (
+    box_corners,
+    boxes_intersect,
+    interpolate_polyline,
+    lane_polygon,
+    point_polyline_distance,
+    points_in_polygon,
+    polyline_arclength,
+)
+from evalkit.core.scene import AGENT_T0_INDEX, LIGHT_T0_INDEX, Scene, SceneMap
+from evalkit.core.types import AgentType, StateIndex as S, TrafficLightState
+
+STEPS_PER_LIGHT_SAMPLE = int(round(C.TRAFFIC_LIGHT_DT_S / C.SIM_DT_S))
+PARKED_SPEED_MPS = 0.05
+PATH_EXTENSION_M = 300.0
+LANE_PATH_LENGTH_M = 200.0
+STOP_LINE_MARGIN_M = 0.5
+
+
+@dataclass(frozen=True)
+class TrafficFrames:
+    """Object boxes over a rollout: (N, T) arrays of box centres [m], heading [rad], speed [m/s], validity."""
+
+    ids: tuple[str, ...]
+    types: tuple[AgentType, ...]
+    length_m: np.ndarray
+    width_m: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    valid: np.ndarray
+    reactive: np.ndarray
+    """(N,) True where the object was simulated by IDM rather than replayed."""
+
+    def corners(self) -> np.ndarray:
+        """(N, T, 4, 2) box corners in the world frame."""
+        return box_corners(self.x, self.y, self.heading, self.length_m[:, None], self.width_m[:, None])
+
+
+@dataclass(frozen=True)
+class TrafficInput:
+    """What the traffic policies need: tracks (N, T_log) with the rollout start at ``t0_index``, the map, and the
+    red-light polygons per governed connector with the light state at each rollout step."""
+
+    ids: tuple[str, ...]
+    types: tuple[AgentType, ...]
+    length_m: np.ndarray
+    width_m: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    valid: np.ndarray
+    t0_index: int
+    scene_map: SceneMap
+    light_polygons: tuple[np.ndarray, ...]
+    light_states: np.ndarray
+    """(num light polygons, num steps) TrafficLightState at each rollout step."""
+
+    @staticmethod
+    def from_scene(scene: Scene) -> TrafficInput:
+        polygons, states = [], []
+        per_step = np.minimum(LIGHT_T0_INDEX + np.arange(C.NUM_SIM_STATES) // STEPS_PER_LIGHT_SAMPLE, 11)
+        for light in scene.traffic_lights:
+            for lane_id in light.lane_ids:
+                lane = scene.map.lane(lane_id)
+                polygons.append(lane_polygon(lane.centerline, lane.width_m))
+                states.append(light.states[per_step])
+        ag = scene.agents
+        return TrafficInput(
+            ag.ids, ag.types, ag.length_m, ag.width_m, ag.x, ag.y, ag.heading, ag.speed, ag.valid,
+            AGENT_T0_INDEX, scene.map, tuple(polygons),
+            np.array(states, dtype=np.int8).reshape(len(polygons), C.NUM_SIM_STATES),
+        )
+
+
+def ego_corners(ego_states: np.ndarray) -> np.ndarray:
+    """Ego box corners (T, 4, 2) from rear-axle states (T, 11) with the Pacifica footprint."""
+    heading = ego_states[:, S.HEADING]
+    cx = ego_states[:, S.X] + C.EGO_REAR_AXLE_TO_CENTER_M * np.cos(heading)
+    cy = ego_states[:, S.Y] + C.EGO_REAR_AXLE_TO_CENTER_M * np.sin(heading)
+    return box_corners(cx, cy, heading, C.EGO_LENGTH_M, C.EGO_WIDTH_M)
+
+
+def _replay(inp: TrafficInput, num_states: int, keep: np.ndarray) -> TrafficFrames:
+    sl = slice(inp.t0_index, inp.t0_index + num_states)
+    n = len(inp.ids)
+    if inp.x.shape[1] < inp.t0_index + num_states:
+        raise ValueError(f"tracks hold {inp.x.shape[1] - inp.t0_index} states after t0, {num_states} needed")
+    return TrafficFrames(
+        ids=tuple(inp.ids[i] for i in range(n) if keep[i]),
+        types=tuple(inp.types[i] for i in range(n) if keep[i]),
+        length_m=inp.length_m[keep], width_m=inp.width_m[keep],
+        x=inp.x[keep, sl].copy(), y=inp.y[keep, sl].copy(), heading=inp.heading[keep, sl].copy(),
+        speed=inp.speed[keep, sl].copy(), valid=inp.valid[keep, sl].copy(), reactive=np.zeros(int(keep.sum()), bool),
+    )
+
+
+def overlapping_ego_at_start(inp: TrafficInput, ego_state0: np.ndarray) -> np.ndarray:
+    """(N,) objects whose box intersects (touching counts) the ego box at t = 0."""
+    t0 = inp.t0_index
+    obj = box_corners(inp.x[:, t0], inp.y[:, t0], inp.heading[:, t0], inp.length_m, inp.width_m)
+    ego = ego_corners(ego_state0[None])[0]
+    return boxes_intersect(obj, ego[None]) & inp.valid[:, t0]
+
+
+def log_replay(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
+    """Non-reactive traffic: the log as recorded, without the objects that overlap the ego at t = 0."""
+    return _replay(inp, len(ego_states), ~overlapping_ego_at_start(inp, ego_states[0]))
+
+
+def _subset(inp: TrafficInput, keep: np.ndarray) -> TrafficInput:
+    idx = np.where(keep)[0]
+    return TrafficInput(
+        tuple(inp.ids[i] for i in idx), tuple(inp.types[i] for i in idx), inp.length_m[idx], inp.width_m[idx],
+        inp.x[idx], inp.y[idx], inp.heading[idx], inp.speed[idx], inp.valid[idx], inp.t0_index, inp.scene_map,
+        inp.light_polygons, inp.light_states,
+    )
+
+
+# --- reactive IDM -------------------------------------------------------------------------------
+def _lane_path(scene_map: SceneMap, xy: np.ndarray, heading: float) -> np.ndarray | None:
+    """Centreline from the lane under ``xy`` (heading within 60 degrees) on through first successors."""
+    best, best_d = None, np.inf
+    for lane in scene_map.lanes:
+        d = point_polyline_distance(xy[None], lane.centerline)[0]
+        if d < best_d and d <= lane.width_m / 2 + 0.5:
+            seg = np.diff(lane.centerline, axis=0)
+            k = int(np.argmin(np.linalg.norm(lane.centerline[:-1] - xy, axis=1)))
+            if abs(normalize_angle(np.arctan2(seg[k, 1], seg[k, 0]) - heading)) < np.pi / 3:
+                best, best_d = lane, d
+    if best is None:
+        return None
+    parts, length, lane = [best.centerline], 0.0, best
+    length += polyline_arclength(best.centerline)[-1]
+    while lane.successors and length < LANE_PATH_LENGTH_M:
+        lane = scene_map.lane(lane.successors[0])
+        parts.append(lane.centerline[1:])
+        length += polyline_arclength(lane.centerline)[-1]
+    return np.vstack(parts)
+
+
+def _extend(path: np.ndarray, heading: float) -> np.ndarray:
+    d = path[-1] - path[-2] if len(path) >= 2 else np.array([np.cos(heading), np.sin(heading)])
+    d = d / max(np.linalg.norm(d), 1e-9)
+    return np.vstack([path, path[-1] + PATH_EXTENSION_M * d])
+
+
+def _vehicle_path(inp: TrafficInput, i: int) -> np.ndarray:
+    pts = np.column_stack([inp.x[i], inp.y[i]])[inp.valid[i]]
+    keep = [0]
+    for k in range(1, len(pts)):
+        if np.linalg.norm(pts[k] - pts[keep[-1]]) >= 0.2:
+            keep.append(k)
+    pts = pts[keep]
+    t0 = inp.t0_index
+    heading = float(inp.heading[i, t0])
+    xy0 = np.array([inp.x[i, t0], inp.y[i, t0]])
+    if len(pts) < 2 or polyline_arclength(pts)[-1] < 2.0:
+        lane_path = _lane_path(inp.scene_map, xy0, heading)
+        if lane_path is not None:
+            return _extend(lane_path, heading)
+        pts = np.vstack([xy0, xy0 + np.array([np.cos(heading), np.sin(heading)])])
+    return _extend(pts, heading)
+
+
+def _desired_speed(inp: TrafficInput, xy: np.ndarray) -> float:
+    best, best_d = C.IDM_TARGET_VELOCITY_MPS, np.inf
+    for lane in inp.scene_map.lanes:
+        d = point_polyline_distance(xy[None], lane.centerline)[0]
+        if d < best_d:
+            best, best_d = lane.speed_limit_mps, d
+    return float(best) if best_d < 5.0 else C.IDM_TARGET_VELOCITY_MPS
+
+
+def _project(points: np.ndarray, path: np.ndarray, cum: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    a, b = path[:-1], path[1:]
+    ab = b - a
+    seg = np.maximum(np.linalg.norm(ab, axis=1), 1e-12)
+    t = np.clip(np.einsum("mpk,pk->mp", points[:, None] - a[None], ab) / seg**2, 0.0, 1.0)
+    closest = a[None] + t[..., None] * ab[None]
+    dist = np.linalg.norm(points[:, None] - closest, axis=-1)
+    best = np.argmin(dist, axis=1)
+    rows = np.arange(len(points))
+    return cum[best] + t[rows, best] * seg[best], dist[rows, best]
+
+
+def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
+    """IDM traffic reacting to the simulated ego ``ego_states`` (T, 11); returns T frames from t = 0.
+
+    Objects overlapping the ego at t = 0 are dropped here too, as in log replay (NAVSIM's IDM path is not traced
+    that far, ``shared/specs/epdms.md`` §1.5; dropping keeps both policies comparable).
+    """
+    num_states = len(ego_states)
+    t0 = inp.t0_index
+    kept = ~overlapping_ego_at_start(inp, ego_states[0])
+    inp = _subset(inp, kept)
+    n = len(inp.ids)
+    moving = np.array([np.any(inp.speed[i][inp.valid[i]] > PARKED_SPEED_MPS) for i in range(n)], dtype=bool)
+    is_idm = np.array([t == AgentType.VEHICLE for t in inp.types], bool) & inp.valid[:, t0] & moving
+    frames = _replay(inp, num_states, np.ones(n, bool))
+    x, y, heading, speed, valid = frames.x, frames.y, frames.heading, frames.speed, frames.valid
+    idm = np.where(is_idm)[0]
+    if len(idm) == 0:
+        return frames
+
+    paths = [_vehicle_path(inp, i) for i in idm]
+    cums = [polyline_arclength(p) for p in paths]
+    s = np.array([_project(np.array([[inp.x[i, t0], inp.y[i, t0]]]), p, c)[0][0] for i, p, c in zip(idm, paths, cums)])
+    v = inp.speed[idm, t0].astype(np.float64).copy()
+    v0 = np.array([_desired_speed(inp, np.array([inp.x[i, t0], inp.y[i, t0]])) for i in idm])
+    lengths, widths = inp.length_m[idm], inp.width_m[idm]
+
+    # where each path enters each red-light polygon (arc length [m], inf if never)
+    entry = np.full((len(idm), len(inp.light_polygons)), np.inf)
+    for a, (path, cum) in enumerate(zip(paths, cums)):
+        dense_s = np.arange(0.0, min(cum[-1], s[a] + 150.0), 0.5)
+        dense, _ = interpolate_polyline(path, dense_s)
+        for j, ring in enumerate(inp.light_polygons):
+            inside = points_in_polygon(dense, ring)
+            if inside.any():
+                first = int(np.argmax(inside))
+                if first > 0:  # already inside at the path start: it has passed the stop line
+                    entry[a, j] = dense_s[first]
+
+    ego_len = C.EGO_LENGTH_M
+    ego_w = C.EGO_WIDTH_M
+    sqrt_ab = 2.0 * np.sqrt(C.IDM_ACCEL_MAX_MPS2 * C.IDM_DECEL_MAX_MPS2)
+    valid[idm, :] = True
+    for k in range(num_states):
+        pos = np.array([interpolate_polyline(p, np.array([sk]))[0][0] for p, sk in zip(paths, s)])
+        hdg = np.array([interpolate_polyline(p, np.array([sk]))[1][0] for p, sk in zip(paths, s)])
+        x[idm, k], y[idm, k], heading[idm, k], speed[idm, k] = pos[:, 0], pos[:, 1], hdg, v
+        if k == num_states - 1:
+            break
+        ego = ego_states[k]
+        ego_c = np.array([ego[S.X], ego[S.Y]]) + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego[S.HEADING]), np.sin(ego[S.HEADING])])
+        others = valid[:, k]
+        obj_xy = np.vstack([np.column_stack([x[others, k], y[others, k]]), ego_c[None]])
+        obj_len = np.concatenate([inp.length_m[others], [ego_len]])
+        obj_w = np.concatenate([inp.width_m[others], [ego_w]])
+        obj_v = np.concatenate([speed[others, k], [np.hypot(ego[S.VELOCITY_X], ego[S.VELOCITY_Y])]])
+        obj_h = np.concatenate([heading[others, k], [ego[S.HEADING]]])
+        obj_index = np.concatenate([np.where(others)[0], [-1]])
+        accel = np.empty(len(idm))
+        for a, i in enumerate(idm):
+            near = (np.hypot(obj_xy[:, 0] - pos[a, 0], obj_xy[:, 1] - pos[a, 1]) < C.IDM_RADIUS_M) & (obj_index != i)
+            gap, v_lead = np.inf, 0.0
+            if near.any():
+                s_obj, lat = _project(obj_xy[near], paths[a], cums[a])
+                ahead = (s_obj > s[a]) & (lat < (widths[a] + obj_w[near]) / 2.0 + 0.2)
+                if ahead.any():
+                    gaps = s_obj[ahead] - s[a] - (lengths[a] + obj_len[near][ahead]) / 2.0
+                    j = int(np.argmin(gaps))
+                    gap = gaps[j]
+                    v_lead = obj_v[near][ahead][j] * np.cos(obj_h[near][ahead][j] - hdg[a])
+            red = inp.light_states[:, k] == TrafficLightState.RED if len(inp.light_polygons) else np.zeros(0, bool)
+            front = s[a] + lengths[a] / 2.0
+            for j in np.where(red)[0]:
+                if front <= entry[a, j] + 0.5 and entry[a, j] - front - STOP_LINE_MARGIN_M < gap:
+                    gap, v_lead = entry[a, j] - front - STOP_LINE_MARGIN_M, 0.0
+            free = 1.0 - (v[a] / max(v0[a], 0.1)) ** C.IDM_EXPONENT
+            if np.isfinite(gap):
+                s_star = C.IDM_MIN_GAP_M + v[a] * C.IDM_HEADWAY_S + v[a] * (v[a] - v_lead) / sqrt_ab
+                interaction = (max(s_star, 0.0) / max(gap, 1e-3)) ** 2
+            else:
+                interaction = 0.0
+            accel[a] = C.IDM_ACCEL_MAX_MPS2 * (free - interaction)
+        accel = np.clip(accel, -C.IDM_DECEL_MAX_MPS2, C.IDM_ACCEL_MAX_MPS2)
+        ds = np.maximum(v * C.SIM_DT_S + 0.5 * accel * C.SIM_DT_S**2, 0.0)
+        s = s + ds
+        v = np.maximum(v + accel * C.SIM_DT_S, 0.0)
+    reactive = np.zeros(n, bool)
+    reactive[idm] = True
+    return TrafficFrames(frames.ids, frames.types, frames.length_m, frames.width_m, x, y, heading, speed, valid, reactive)
+
+
+def simulate_traffic(inp: TrafficInput, ego_states: np.ndarray, policy: str) -> TrafficFrames:
+    """``policy`` is ``"log"`` (replay) or ``"reactive"`` (IDM)."""
+    if policy == "log":
+        return log_replay(inp, ego_states)
+    if policy == "reactive":
+        return reactive_idm(inp, ego_states)
+    raise ValueError(f"traffic policy: expected 'log' or 'reactive', got {policy!r}")

@@ -1,0 +1,112 @@
+"""Stage-2 follow-up scenes of a two-stage group, made as ``shared/specs/epdms.md`` §4.2 suggests.
+
+From the original frame, K diverse 4 s plans around the expert's (lateral offsets x speed factors) are tracked with
+the NAVSIM tracker while reactive IDM traffic responds; the ego then continues with the expert's own relative motion
+for 4 s more so the traffic has a future. The world at +4.0 s is the "now" scene and at +3.5 s the "prev" scene,
+each with the ego's simulated past as its history and the expert's relative continuation as its human future.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evalkit.core import constants as C
+from evalkit.core.frames import absolute_to_relative_poses, normalize_angle, relative_to_absolute_poses
+from evalkit.core.geometry import lane_polygon
+from evalkit.core.highway.export import WorldTracks
+from evalkit.core.scene import AgentTracks, EgoLog
+from evalkit.core.tracker import initial_ego_state, simulate_plan
+from evalkit.core.traffic import TrafficFrames, TrafficInput, reactive_idm
+from evalkit.core.types import StateIndex as S
+
+LATERAL_OFFSETS_M = (-1.2, -0.6, 0.0, 0.6, 1.2)
+SPEED_FACTORS = (0.7, 0.85, 1.0, 1.12)
+NOW_STEP = 40
+PREV_STEP = 35
+ROLLOUT_STATES = 2 * C.NUM_SIM_STEPS + 1
+
+
+def plan_grid(rng: np.random.Generator, count: int) -> list[tuple[float, float]]:
+    grid = [(d, f) for d in LATERAL_OFFSETS_M for f in SPEED_FACTORS]
+    order = rng.permutation(len(grid))[:count]
+    return [grid[i] for i in sorted(order)]
+
+
+def perturb_plan(expert_future: np.ndarray, lateral_m: float, speed_factor: float) -> np.ndarray:
+    """The expert's 8 future poses (ego frame) re-timed by ``speed_factor`` and shifted ``lateral_m`` to the left
+    with a smooth ramp; headings follow the new path's tangent."""
+    knots = np.vstack([[0.0, 0.0, 0.0], expert_future])
+    t_knots = np.arange(len(knots)) * C.TRAJECTORY_INTERVAL_S
+    t_new = t_knots[1:] * speed_factor
+    last_v = (knots[-1, :2] - knots[-2, :2]) / C.TRAJECTORY_INTERVAL_S
+    xy = np.column_stack([np.interp(t_new, t_knots, knots[:, 0]), np.interp(t_new, t_knots, knots[:, 1])])
+    beyond = t_new > t_knots[-1]
+    xy[beyond] = knots[-1, :2] + np.outer(t_new[beyond] - t_knots[-1], last_v)
+    heading = np.interp(t_new, t_knots, np.unwrap(knots[:, 2]))
+    ramp = 3 * (t_knots[1:] / t_knots[-1]) ** 2 - 2 * (t_knots[1:] / t_knots[-1]) ** 3
+    xy = xy + lateral_m * ramp[:, None] * np.column_stack([-np.sin(heading), np.cos(heading)])
+    pts = np.vstack([[0.0, 0.0], xy])
+    d = np.gradient(pts, axis=0)[1:]
+    return np.column_stack([xy, normalize_angle(np.arctan2(d[:, 1], d[:, 0]))])
+
+
+def _continue_like_expert(states: np.ndarray, expert_pose: np.ndarray, k_end: int) -> np.ndarray:
+    """81 ego states: the 41 simulated ones, then the expert's relative motion after its pose at log index k_end,
+    replayed from the simulated state at 4 s (only pose and speed are filled; enough for the traffic)."""
+    rel = absolute_to_relative_poses(expert_pose[k_end], expert_pose[k_end : k_end + C.NUM_SIM_STEPS + 1])
+    cont = relative_to_absolute_poses(states[-1, [S.X, S.Y, S.HEADING]], rel)
+    out = np.zeros((ROLLOUT_STATES, states.shape[1]))
+    out[: C.NUM_SIM_STATES] = states
+    out[C.NUM_SIM_STATES :, [S.X, S.Y, S.HEADING]] = cont[1:]
+    step = np.linalg.norm(np.diff(cont[:, :2], axis=0), axis=1) / C.SIM_DT_S
+    out[C.NUM_SIM_STATES :, S.VELOCITY_X] = step
+    return out
+
+
+def traffic_input_from_log(tracks: WorldTracks, full_map, k0: int) -> TrafficInput:
+    lanes = {ln.id: ln for ln in full_map.lanes}
+    polygons, states = [], []
+    steps = np.minimum(k0 + np.arange(ROLLOUT_STATES), tracks.light_states.shape[1] - 1)
+    for j, lane_ids in enumerate(tracks.light_lane_ids):
+        for lid in lane_ids:
+            polygons.append(lane_polygon(lanes[lid].centerline, lanes[lid].width_m))
+            states.append(tracks.light_states[j, steps])
+    return TrafficInput(
+        tracks.ids, tracks.types, tracks.length_m, tracks.width_m, tracks.x, tracks.y, tracks.heading, tracks.speed,
+        tracks.present, k0, full_map, tuple(polygons), np.array(states, dtype=np.int8).reshape(len(polygons), ROLLOUT_STATES),
+    )
+
+
+def rollout_followup(tracks: WorldTracks, full_map, k0: int, plan_local: np.ndarray) -> tuple[np.ndarray, TrafficFrames]:
+    """Ego states (81, 11) and reactive traffic over t0 ... t0 + 8 s for one perturbed plan."""
+    state0 = initial_ego_state(tracks.ego_pose[k0], tracks.ego_velocity[k0], tracks.ego_acceleration[k0])
+    states = simulate_plan(state0, plan_local)
+    ego81 = _continue_like_expert(states, tracks.ego_pose, k0 + NOW_STEP)
+    frames = reactive_idm(traffic_input_from_log(tracks, full_map, k0), ego81)
+    return ego81, frames
+
+
+def synthetic_parts(tracks: WorldTracks, k0: int, ego81: np.ndarray, frames: TrafficFrames, step: int) -> tuple[EgoLog, AgentTracks, np.ndarray]:
+    """The ego log and agent tracks of the synthetic frame ``step`` steps after t0 (40: now, 35: prev)."""
+    hist = slice(step - C.HISTORY_NUM_STEPS, step + 1)
+    win = slice(step - C.HISTORY_NUM_STEPS, step + C.NUM_SIM_STEPS + 1)
+    expert = tracks.ego_pose
+    future_idx = k0 + step + 5 * (np.arange(C.TRAJECTORY_NUM_POSES) + 1)
+    ego = EgoLog(
+        history_pose=np.ascontiguousarray(ego81[hist][:, [S.X, S.Y, S.HEADING]]),
+        history_velocity=np.ascontiguousarray(ego81[hist][:, [S.VELOCITY_X, S.VELOCITY_Y]]),
+        history_acceleration=np.ascontiguousarray(ego81[hist][:, [S.ACCELERATION_X, S.ACCELERATION_Y]]),
+        future_poses=absolute_to_relative_poses(expert[k0 + step], expert[future_idx]),
+        driving_command=None,  # filled by the caller from the route
+    )
+    xy = ego81[step, :2]
+    dist = np.hypot(frames.x[:, win] - xy[0], frames.y[:, win] - xy[1])
+    keep = np.where(np.any(frames.valid[:, win] & (dist <= C.SCENE_RADIUS_M), axis=1))[0]
+    agents = AgentTracks(
+        ids=tuple(frames.ids[i] for i in keep), types=tuple(frames.types[i] for i in keep),
+        length_m=frames.length_m[keep].astype(np.float64), width_m=frames.width_m[keep].astype(np.float64),
+        x=np.ascontiguousarray(frames.x[keep][:, win]), y=np.ascontiguousarray(frames.y[keep][:, win]),
+        heading=np.ascontiguousarray(frames.heading[keep][:, win]), speed=np.ascontiguousarray(frames.speed[keep][:, win]),
+        valid=np.ascontiguousarray(frames.valid[keep][:, win]),
+    )
+    return ego, agents, xy

@@ -1,0 +1,1 @@
+"""Scene generators: highway-env worlds per scenario family, driven into logs and cut into scenes."""

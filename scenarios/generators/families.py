@@ -1,0 +1,353 @@
+"""The scenario families. Each builder lays out a highway-env world (in its y-down frame) and returns a
+:class:`WorldSpec`; ``t0_s`` is the log time of the frame that will be scored, so events (a cut-in, a pedestrian,
+a light change) are placed around it. Builders draw every random choice from ``rng``.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+from highway_env.road.road import RoadNetwork
+
+from evalkit.core.highway.spec import EdgeInfo, ExpertSpec, LightSpec, PedestrianSpec, StaticSpec, VehicleSpec, WorldSpec
+from evalkit.core.types import AgentType
+from scenarios.generators.geometry import C, N, S, annulus_ring, arc, rectangle, right_of, straight, unit
+
+DIFFICULTIES = ("easy", "medium", "hard")
+_DENSITY = {"easy": 0.6, "medium": 1.0, "hard": 1.5}
+LANE_W = 4.0
+
+
+def _multilane(net: RoadNetwork, a: str, b: str, x0: float, x1: float, n: int, limit: float, y0: float = 0.0) -> None:
+    for k in range(n):
+        lines = (C if k == 0 else S, C if k == n - 1 else N)
+        net.add_lane(a, b, straight([x0, y0 + LANE_W * k], [x1, y0 + LANE_W * k], LANE_W, limit, lines))
+
+
+def _stream(rng, lanes, s_range, gap_range, speed_range, density, destination=None, lane_change=True, avoid=None, net=None):
+    """IDM vehicles along each lane with random gaps [m]; ``avoid`` = (lane, s) keeps 15 m clear around the ego;
+    with ``net`` given, positions stay within each lane's length."""
+    out = []
+    for lane in lanes:
+        s = s_range[0] + rng.uniform(0, gap_range[1])
+        s_max = s_range[1] if net is None else min(s_range[1], net.get_lane(lane).length - 2.0)
+        while s < s_max:
+            if avoid is None or lane != avoid[0] or abs(s - avoid[1]) > 15.0:
+                speed = rng.uniform(*speed_range)
+                out.append(VehicleSpec(lane, float(s), float(speed), float(speed * rng.uniform(1.0, 1.15)), destination, lane_change,
+                                       length_m=float(rng.uniform(4.2, 5.2)), width_m=float(rng.uniform(1.8, 2.1))))
+            s += rng.uniform(*gap_range) / density
+    return out
+
+
+def highway_cruise(rng, difficulty, t0_s):
+    n = int(rng.integers(3, 5))
+    net = RoadNetwork()
+    _multilane(net, "a", "b", 0.0, 1500.0, n, 30.0)
+    ego_lane = ("a", "b", int(rng.integers(0, n)))
+    ego_s = 250.0
+    speed = float(rng.uniform(22, 28))
+    traffic = _stream(rng, [("a", "b", k) for k in range(n)], (60.0, 620.0), (30.0, 60.0), (20.0, 29.0), _DENSITY[difficulty], "b", True, (ego_lane, ego_s))
+    expert = ExpertSpec(ego_lane, ego_s, speed, float(rng.uniform(25, 30)), "b", lane_change=True)
+    return WorldSpec("highway_cruise", difficulty, net, {}, expert, traffic, route_edges=[("a", "b")])
+
+
+def stop_and_go(rng, difficulty, t0_s):
+    net = RoadNetwork()
+    _multilane(net, "a", "b", 0.0, 1000.0, 3, 20.0)
+    ego_lane = ("a", "b", int(rng.integers(0, 3)))
+    ego_s = 200.0
+    traffic = _stream(rng, [("a", "b", k) for k in range(3)], (150.0, 330.0), (11.0, 18.0), (4.0, 9.0), _DENSITY[difficulty], "b", False, (ego_lane, ego_s))
+    period = float(rng.uniform(3.0, 5.0))
+    low, high = float(rng.uniform(0.0, 2.0)), float(rng.uniform(8.0, 12.0))
+    waved = []
+    for v in traffic:
+        if v.s_m > ego_s:
+            phase = float(rng.uniform(0, period))
+            sched = tuple((phase + i * period, low if i % 2 == 0 else high) for i in range(12))
+            waved.append(VehicleSpec(v.lane, v.s_m, v.speed_mps, high, v.destination, False, speed_schedule=sched,
+                                     length_m=v.length_m, width_m=v.width_m))
+        else:
+            waved.append(v)
+    expert = ExpertSpec(ego_lane, ego_s, float(rng.uniform(4, 8)), 12.0, "b", lane_change=False)
+    return WorldSpec("stop_and_go", difficulty, net, {}, expert, waved, route_edges=[("a", "b")])
+
+
+def cut_in(rng, difficulty, t0_s):
+    net = RoadNetwork()
+    _multilane(net, "a", "b", 0.0, 1200.0, 3, 25.0)
+    ego_lane = ("a", "b", 1)
+    ego_speed = float(rng.uniform(15, 22))
+    ego_s = 200.0
+    side = int(rng.choice([0, 2]))
+    # The cutter starts beside/ahead and changes into the ego lane around the scored frame.
+    ahead = float(rng.uniform(4.0, 14.0)) if difficulty != "easy" else float(rng.uniform(14.0, 25.0))
+    cutter_s = ego_s + ego_speed * t0_s + ahead - ego_speed * t0_s * 0.98
+    cut_time = float(t0_s + rng.uniform(-0.5, 1.5))
+    cutter = VehicleSpec(("a", "b", side), cutter_s, ego_speed * 0.98, ego_speed * 0.98, "b", False,
+                         forced_lane_change=(cut_time, ego_lane), length_m=4.8, width_m=1.9)
+    traffic = _stream(rng, [("a", "b", k) for k in range(3)], (80.0, 520.0), (35.0, 70.0), (15.0, 22.0), _DENSITY[difficulty], "b", True, (ego_lane, ego_s))
+    traffic = [v for v in traffic if not (v.lane[2] == side and abs(v.s_m - cutter_s) < 20.0)]
+    expert = ExpertSpec(ego_lane, ego_s, ego_speed, ego_speed * 1.05, "b", lane_change=False)
+    return WorldSpec("cut_in", difficulty, net, {}, expert, [cutter] + traffic, route_edges=[("a", "b")], tags=(f"cut_from_lane_{side}",))
+
+
+def blocked_lane(rng, difficulty, t0_s):
+    net = RoadNetwork()
+    _multilane(net, "a", "b", 0.0, 800.0, 2, 15.0)
+    ego_lane = ("a", "b", int(rng.integers(0, 2)))
+    ego_s = 150.0
+    speed = float(rng.uniform(9, 13))
+    block_s = ego_s + speed * t0_s + float(rng.uniform(25.0, 55.0))
+    lane = net.get_lane(ego_lane)
+    kind = str(rng.choice(["stopped_vehicle", "cones", "barrier"]))
+    statics, vehicles = [], []
+    if kind == "stopped_vehicle":
+        vehicles.append(VehicleSpec(ego_lane, block_s, 0.0, 0.0, None, False, stopped=True, length_m=4.8, width_m=2.0))
+    elif kind == "cones":
+        for i in range(4):
+            p = lane.position(block_s + 3.0 * i, -1.2 + 0.8 * i)
+            statics.append(StaticSpec(AgentType.TRAFFIC_CONE, (float(p[0]), float(p[1])), 0.0, 0.5, 0.5))
+    else:
+        p = lane.position(block_s, 0.0)
+        statics.append(StaticSpec(AgentType.BARRIER, (float(p[0]), float(p[1])), float(np.pi / 2), 3.0, 0.6))
+    other = ("a", "b", 1 - ego_lane[2])
+    vehicles += _stream(rng, [other], (40.0, 600.0), (30.0, 60.0), (9.0, 14.0), _DENSITY[difficulty], "b", False)
+    vehicles += [v for v in _stream(rng, [ego_lane], (40.0, block_s - 20.0), (30.0, 60.0), (9.0, 13.0), _DENSITY[difficulty], "b", True, (ego_lane, ego_s))]
+    expert = ExpertSpec(ego_lane, ego_s, speed, speed, "b", lane_change=True)
+    return WorldSpec("blocked_lane", difficulty, net, {}, expert, vehicles, statics=statics, route_edges=[("a", "b")], tags=(kind,))
+
+
+def on_ramp_merge(rng, difficulty, t0_s):
+    net = RoadNetwork()
+    limit = 22.0
+    _multilane(net, "a", "b", 0.0, 300.0, 2, limit)
+    net.add_lane("b", "c", straight([300, 0], [420, 0], LANE_W, limit, (C, S)))
+    net.add_lane("b", "c", straight([300, 4], [420, 4], LANE_W, limit, (N, S)))
+    net.add_lane("b", "c", straight([300, 8], [420, 8], LANE_W, limit, (N, C)))
+    _multilane(net, "c", "d", 420.0, 1200.0, 2, limit)
+    net.add_lane("j", "b", straight([100, 8 + 20], [300, 8], LANE_W, 18.0, (C, C)))
+    on_ramp = bool(rng.random() < 0.5)
+    if on_ramp:
+        lane, route = ("j", "b", 0), [("j", "b"), ("b", "c"), ("c", "d")]
+        s = float(rng.uniform(40, 90))
+    else:
+        lane, route = ("a", "b", 1), [("a", "b"), ("b", "c"), ("c", "d")]
+        s = float(rng.uniform(120, 220))
+    speed = float(rng.uniform(14, 19))
+    d = _DENSITY[difficulty]
+    traffic = _stream(rng, [("a", "b", 0), ("a", "b", 1)], (20.0, 290.0), (30.0, 55.0), (16.0, 21.0), d, "d", True, (lane, s) if not on_ramp else None)
+    traffic += _stream(rng, [("j", "b", 0)], (0.0, 190.0), (35.0, 70.0), (13.0, 17.0), d, "d", True, (lane, s) if on_ramp else None)
+    traffic += _stream(rng, [("c", "d", 0), ("c", "d", 1)], (0.0, 400.0), (30.0, 55.0), (16.0, 21.0), d, "d", True)
+    expert = ExpertSpec(lane, s, speed, 20.0, "d", lane_change=True)
+    return WorldSpec("on_ramp_merge", difficulty, net, {}, expert, traffic, route_edges=route, tags=("on_ramp" if on_ramp else "mainline",))
+
+
+def curved_road(rng, difficulty, t0_s):
+    net = RoadNetwork()
+    radius = float(rng.uniform(45, 110))
+    sweep = float(rng.uniform(np.pi / 3, np.pi / 2))
+    right = bool(rng.random() < 0.5)
+    limit = float(np.clip(np.sqrt(2.5 * radius), 10.0, 16.0))
+    x_b = 120.0
+    for k in range(2):
+        y = LANE_W * k
+        lines = (C if k == 0 else S, C if k == 1 else N)
+        net.add_lane("a", "b", straight([0, y], [x_b, y], LANE_W, limit, lines))
+        if right:  # centre below the road on screen; lane k is nearer the centre
+            center, r, phi0 = np.array([x_b, radius]), radius - y, -np.pi / 2
+            lane = arc(center, r, center + r * np.array([np.cos(phi0), np.sin(phi0)]), center + r * np.array([np.cos(phi0 + sweep), np.sin(phi0 + sweep)]), True, LANE_W, limit, lines)
+        else:
+            center, r, phi0 = np.array([x_b, -radius]), radius + y, np.pi / 2
+            lane = arc(center, r, center + r * np.array([np.cos(phi0), np.sin(phi0)]), center + r * np.array([np.cos(phi0 - sweep), np.sin(phi0 - sweep)]), False, LANE_W, limit, lines)
+        net.add_lane("b", "c", lane)
+        end, heading = lane.position(lane.length, 0.0), lane.heading_at(lane.length)
+        net.add_lane("c", "d", straight(end, end + 300.0 * unit(heading), LANE_W, limit, lines))
+    ego_lane = ("a", "b", int(rng.integers(0, 2)))
+    speed = float(limit * rng.uniform(0.8, 0.95))
+    s = max(5.0, x_b - speed * (t0_s + rng.uniform(-1.0, 2.5)))
+    traffic = _stream(rng, [("a", "b", k) for k in range(2)] + [("b", "c", k) for k in range(2)], (0.0, 110.0), (30.0, 60.0), (speed * 0.8, speed), _DENSITY[difficulty], "d", False, (ego_lane, s), net)
+    cut = float(rng.uniform(0.8, 1.6)) if (difficulty == "hard" or rng.random() < 0.2) else 0.0
+    expert = ExpertSpec(ego_lane, s, speed, limit, "d", lane_change=False, corner_cut_m=cut)
+    tags = ("right_curve" if right else "left_curve",) + (("corner_cut",) if cut else ())
+    return WorldSpec("curved_road", difficulty, net, {}, expert, traffic, route_edges=[("a", "b"), ("b", "c"), ("c", "d")], tags=tags)
+
+
+def _two_way(net: RoadNetwork, length: float, limit: float) -> None:
+    net.add_lane("a", "b", straight([0, LANE_W / 2], [length, LANE_W / 2], LANE_W, limit, (S, C)))
+    net.add_lane("b", "a", straight([length, -LANE_W / 2], [0, -LANE_W / 2], LANE_W, limit, (S, C)))
+
+
+def two_way_road(rng, difficulty, t0_s):
+    net = RoadNetwork()
+    limit = float(rng.uniform(11, 15))
+    _two_way(net, 900.0, limit)
+    s = 150.0
+    speed = float(limit * rng.uniform(0.8, 1.0))
+    d = _DENSITY[difficulty]
+    traffic = _stream(rng, [("a", "b", 0)], (20.0, 700.0), (35.0, 70.0), (speed * 0.9, limit), d, "b", False, (("a", "b", 0), s))
+    traffic += _stream(rng, [("b", "a", 0)], (100.0, 880.0), (25.0, 50.0), (limit * 0.8, limit), d * 1.3, "a", False)
+    expert = ExpertSpec(("a", "b", 0), s, speed, limit, "b")
+    return WorldSpec("two_way_road", difficulty, net, {}, expert, traffic, route_edges=[("a", "b")])
+
+
+def pedestrian_crossing(rng, difficulty, t0_s):
+    net = RoadNetwork()
+    limit = 12.0
+    _two_way(net, 600.0, limit)
+    x_cw = 250.0
+    speed = float(rng.uniform(8.0, 11.5))
+    s = x_cw - speed * t0_s - float(rng.uniform(18.0, 40.0))
+    walkers = []
+    for i in range(int(rng.integers(1, 4))):
+        v = float(rng.uniform(1.1, 1.6))
+        sign = 1.0 if rng.random() < 0.5 else -1.0
+        start = (x_cw + float(rng.uniform(-1.5, 1.5)), -sign * 7.0)
+        t_start = float(t0_s + rng.uniform(-3.0, 1.0) + 0.8 * i)
+        walkers.append(PedestrianSpec(start, (0.0, sign * v), t_start, t_start + 14.0 / v))
+    if rng.random() < 0.3:
+        walkers.append(PedestrianSpec((x_cw - 3.0, -7.5), (0.0, 0.0), 0.0, 0.0, AgentType.BICYCLE, (1.8, 0.6)))
+    d = _DENSITY[difficulty]
+    traffic = _stream(rng, [("a", "b", 0)], (20.0, 500.0), (40.0, 80.0), (8.0, 11.0), d, "b", False, (("a", "b", 0), s))
+    traffic += _stream(rng, [("b", "a", 0)], (50.0, 580.0), (35.0, 70.0), (8.0, 11.0), d, "a", False)
+    expert = ExpertSpec(("a", "b", 0), s, speed, limit, "b")
+    crosswalk = rectangle(x_cw, 0.0, 2.0, LANE_W + 1.0)
+    return WorldSpec("pedestrian_crossing", difficulty, net, {}, expert, traffic, pedestrians=walkers, crosswalks=[crosswalk], route_edges=[("a", "b")])
+
+
+def signalized_intersection(rng, difficulty, t0_s):
+    """Four arms, one lane each way, split phasing (each approach gets its own green), 90-degree turns."""
+    net = RoadNetwork()
+    h, arm, limit, w = 10.0, 150.0, 13.0, LANE_W
+    edges: dict = {}
+    lights = []
+    slot, green, yellow = 9.0, 5.5, 2.5
+    base = float(rng.uniform(0.0, 4 * slot))
+    for i in range(4):
+        u = unit(i * np.pi / 2)
+        lat_in = right_of(-u)  # the incoming lane lies to the right of its travel direction (-u)
+        p_far, p_in = arm * u + (w / 2) * lat_in, h * u + (w / 2) * lat_in
+        net.add_lane(f"o{i}", f"i{i}", straight(p_far, p_in, w, limit, (S, C)))
+        lat_out = right_of(u)
+        net.add_lane(f"x{i}", f"e{i}", straight(h * u + (w / 2) * lat_out, arm * u + (w / 2) * lat_out, w, limit, (S, C)))
+    for i in range(4):
+        u_i = unit(i * np.pi / 2)
+        start = h * u_i + (w / 2) * right_of(-u_i)
+        light_edges = []
+        for j in range(4):
+            if j == i:
+                continue
+            u_j = unit(j * np.pi / 2)
+            end = h * u_j + (w / 2) * right_of(u_j)
+            if (j - i) % 4 == 2:  # straight across
+                lane = straight(start, end, w, limit, (N, N))
+            else:
+                d_in = -u_i
+                right_turn = d_in[0] * u_j[1] - d_in[1] * u_j[0] > 0  # y-down: heading angle grows = clockwise on screen = right
+                side = right_of(d_in) if right_turn else -right_of(d_in)
+                radius = float(abs(np.dot(end - start, d_in)))
+                lane = arc(start + radius * side, radius, start, end, right_turn, w, 8.0 if right_turn else 9.0, (N, N))
+            net.add_lane(f"i{i}", f"x{j}", lane)
+            edges[(f"i{i}", f"x{j}")] = EdgeInfo(connector=True, drivable=False)
+            light_edges.append((f"i{i}", f"x{j}"))
+        lights.append(LightSpec(f"light{i}", tuple(light_edges), 4 * slot, base + i * slot, green, yellow))
+    ego_arm = int(rng.integers(0, 4))
+    movement = str(rng.choice(["left", "straight", "right"]))
+    exits = {}
+    for j in range(4):
+        if j == ego_arm:
+            continue
+        lane = net.get_lane((f"i{ego_arm}", f"x{j}", 0))
+        if (j - ego_arm) % 4 == 2:
+            exits["straight"] = j
+        else:
+            turning_right = getattr(lane, "direction", 1) > 0
+            exits["right" if turning_right else "left"] = j
+    dest = exits[movement]
+    speed = float(rng.uniform(7.0, 12.0))
+    approach = net.get_lane((f"o{ego_arm}", f"i{ego_arm}", 0))
+    s = float(np.clip(approach.length - speed * (t0_s + rng.uniform(-1.5, 2.0)), 5.0, approach.length - 3.0))
+    d = _DENSITY[difficulty]
+    traffic = []
+    for i in range(4):
+        lanes = [(f"o{i}", f"i{i}", 0)]
+        for v in _stream(rng, lanes, (5.0, arm - h - 8.0), (14.0, 30.0), (3.0, 10.0), d, None, False, ((f"o{ego_arm}", f"i{ego_arm}", 0), s)):
+            dest_j = int(rng.choice([j for j in range(4) if j != i]))
+            traffic.append(VehicleSpec(v.lane, v.s_m, v.speed_mps, limit, f"e{dest_j}", False, length_m=v.length_m, width_m=v.width_m))
+        for k in range(6):
+            dest_j = int(rng.choice([j for j in range(4) if j != i]))
+            traffic.append(VehicleSpec(lanes[0], 2.0, 9.0, limit, f"e{dest_j}", False, spawn_time_s=float(3.0 + k * rng.uniform(3.0, 6.0) / d)))
+    expert = ExpertSpec((f"o{ego_arm}", f"i{ego_arm}", 0), s, speed, limit, f"e{dest}", runs_late_amber=bool(rng.random() < 0.35))
+    route = [(f"o{ego_arm}", f"i{ego_arm}"), (f"i{ego_arm}", f"x{dest}"), (f"x{dest}", f"e{dest}")]
+    tags = (movement,) + (("late_amber_driver",) if expert.runs_late_amber else ())
+    return WorldSpec("signalized_intersection", difficulty, net, edges, expert, traffic, lights=lights,
+                     intersections=[rectangle(0.0, 0.0, h, h)], route_edges=route, tags=tags)
+
+
+def roundabout(rng, difficulty, t0_s):
+    """A single-lane roundabout (radius 20 m), circulating counter-clockwise as seen from above."""
+    net = RoadNetwork()
+    radius, r_e, w, arm, limit = 20.0, 8.0, LANE_W, 140.0, 12.0
+    t_c = float(np.sqrt((radius + r_e) ** 2 - (w / 2 + r_e) ** 2))
+    edges: dict = {}
+    ring_phase_in, ring_phase_out = {}, {}
+    for k in range(4):
+        u = unit(k * np.pi / 2)
+        side_in = right_of(-u)
+        c_e = t_c * u + (w / 2 + r_e) * side_in
+        c_x = t_c * u - (w / 2 + r_e) * side_in
+        tan_in, tan_out = t_c * u + (w / 2) * side_in, t_c * u - (w / 2) * side_in
+        ring_in, ring_out = radius * c_e / np.linalg.norm(c_e), radius * c_x / np.linalg.norm(c_x)
+        ring_phase_in[k], ring_phase_out[k] = ring_in, ring_out
+        net.add_lane(f"o{k}", f"a{k}", straight(arm * u + (w / 2) * side_in, tan_in, w, limit, (S, C)))
+        net.add_lane(f"a{k}", f"in{k}", arc(c_e, r_e, tan_in, ring_in, True, w, 9.0))
+        net.add_lane(f"out{k}", f"b{k}", arc(c_x, r_e, ring_out, tan_out, True, w, 9.0))
+        net.add_lane(f"b{k}", f"e{k}", straight(tan_out, arm * u - (w / 2) * side_in, w, limit, (S, C)))
+        edges[(f"a{k}", f"in{k}")] = EdgeInfo(connector=True, drivable=False)
+        edges[(f"out{k}", f"b{k}")] = EdgeInfo(connector=True, drivable=False)
+    for k in range(4):
+        prev = (k - 1) % 4  # counter-clockwise on screen = decreasing phase: next arm is k - 1
+        net.add_lane(f"in{k}", f"out{prev}", arc([0, 0], radius, ring_phase_in[k], ring_phase_out[prev], False, w, 9.0))
+        net.add_lane(f"out{prev}", f"in{prev}", arc([0, 0], radius, ring_phase_out[prev], ring_phase_in[prev], False, w, 9.0))
+        edges[(f"in{k}", f"out{prev}")] = EdgeInfo(connector=True, drivable=False)
+        edges[(f"out{prev}", f"in{prev}")] = EdgeInfo(connector=True, drivable=False)
+    ego_arm = int(rng.integers(0, 4))
+    exit_rank = int(rng.integers(1, 4))  # 1: first exit (right), 2: straight on, 3: left
+    dest = (ego_arm - exit_rank) % 4
+    route, node = [(f"o{ego_arm}", f"a{ego_arm}"), (f"a{ego_arm}", f"in{ego_arm}")], ego_arm
+    while True:
+        nxt = (node - 1) % 4
+        route.append((f"in{node}", f"out{nxt}"))
+        if nxt == dest:
+            break
+        route.append((f"out{nxt}", f"in{nxt}"))
+        node = nxt
+    route += [(f"out{dest}", f"b{dest}"), (f"b{dest}", f"e{dest}")]
+    speed = float(rng.uniform(7.0, 10.0))
+    approach = net.get_lane((f"o{ego_arm}", f"a{ego_arm}", 0))
+    s = float(np.clip(approach.length - speed * (t0_s + rng.uniform(-1.0, 2.0)), 5.0, approach.length - 2.0))
+    d = _DENSITY[difficulty]
+    traffic = []
+    for k in range(4):
+        for v in _stream(rng, [(f"o{k}", f"a{k}", 0)], (5.0, approach.length - 5.0), (25.0, 50.0), (6.0, 9.0), d * 0.8, None, False, ((f"o{ego_arm}", f"a{ego_arm}", 0), s)):
+            traffic.append(VehicleSpec(v.lane, v.s_m, v.speed_mps, 9.0, f"e{(k - int(rng.integers(1, 4))) % 4}", False,
+                                       length_m=v.length_m, width_m=v.width_m))
+    names = {1: "first_exit", 2: "second_exit", 3: "third_exit"}
+    expert = ExpertSpec((f"o{ego_arm}", f"a{ego_arm}", 0), s, speed, limit, f"e{dest}")
+    return WorldSpec("roundabout", difficulty, net, edges, expert, traffic,
+                     intersections=[annulus_ring(radius - w / 2 - 0.5, t_c + 1.0)], route_edges=route, tags=(names[exit_rank],))
+
+
+FAMILIES: dict[str, Callable] = {
+    "highway_cruise": highway_cruise,
+    "stop_and_go": stop_and_go,
+    "cut_in": cut_in,
+    "blocked_lane": blocked_lane,
+    "on_ramp_merge": on_ramp_merge,
+    "curved_road": curved_road,
+    "two_way_road": two_way_road,
+    "signalized_intersection": signalized_intersection,
+    "pedestrian_crossing": pedestrian_crossing,
+    "roundabout": roundabout,
+}

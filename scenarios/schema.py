@@ -1,0 +1,466 @@
+"""The on-disk scene format, version 1: ``TOKEN.json`` (structure, identity, metadata) + ``TOKEN.npz`` (arrays).
+
+Never pickle: the NPZ is read with ``allow_pickle=False``. Writing is deterministic (sorted-free, fixed key order,
+fixed zip timestamps), so regenerating a scene gives byte-identical files, and reading what was written gives back
+exactly the same arrays (float64, bit for bit).
+
+JSON layout (every key required unless marked optional)::
+
+    {"format": "evalkit.scene", "format_version": 1, "arrays": "TOKEN.npz",
+     "identity": {"token", "log_id", "timestamp_us", "family", "difficulty", "split", "role",
+                  "original_token"?, "previous_token"?, "followup_tokens"?: [[now, prev], ...], "tags"?: [...]},
+     "map": {"lanes": [{"id", "num_points", "width_m", "speed_limit_mps", "is_connector", "roadblock_id",
+                        "successors", "predecessors", "left_neighbor", "right_neighbor", "direction"}],
+             "polygons": [{"id", "kind", "num_points"}],
+             "route_lane_ids": [...]},
+     "traffic_lights": [{"id", "lane_ids"}],
+     "agents": {"ids": [...], "types": [...]},
+     "ego": {"driving_command"},
+     "extras"?: {...}}
+
+NPZ arrays (float64 unless noted; world frame, metres, radians, seconds):
+
+    map.lane_points (sum P, 2)      lane centrelines, concatenated in lane order
+    map.polygon_points (sum P, 2)   polygon rings, concatenated in polygon order
+    traffic_lights.states (L, 12)   int8 TrafficLightState at 2 Hz, -1.5 ... 4.0 s
+    agents.length_m, agents.width_m (N,)
+    agents.x, agents.y, agents.heading, agents.speed (N, 56)   box centres, 10 Hz, -1.5 ... 4.0 s
+    agents.valid (N, 56) bool
+    ego.history_pose (16, 3), ego.history_velocity (16, 2), ego.history_acceleration (16, 2)   rear axle
+    ego.future_poses (8, 3)          expert poses at 0.5 ... 4.0 s, ego rear-axle frame
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evalkit.core.constants import TRAJECTORY_NUM_POSES
+from evalkit.core.scene import (
+    AGENT_NUM_SAMPLES,
+    EGO_HISTORY_NUM_SAMPLES,
+    LIGHT_NUM_SAMPLES,
+    AgentTracks,
+    EgoLog,
+    Lane,
+    LaneDirection,
+    MapPolygon,
+    PolygonKind,
+    Scene,
+    SceneIdentity,
+    SceneMap,
+    SceneRole,
+    TrafficLight,
+)
+from evalkit.core.types import AgentType, DrivingCommand, TrafficLightState
+
+FORMAT_NAME = "evalkit.scene"
+FORMAT_VERSION = 1
+
+
+class SceneFormatError(ValueError):
+    """A scene file does not follow the format; the message names the file, the field, what was found and expected."""
+
+    def __init__(self, path: Path | str, field: str, found: Any, expected: str):
+        self.path, self.field, self.found, self.expected = str(path), field, found, expected
+        shown = repr(found)
+        if len(shown) > 120:
+            shown = shown[:117] + "..."
+        super().__init__(f"{path}: field '{field}': expected {expected}, found {shown}")
+
+
+# --- writing --------------------------------------------------------------------------------------
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+    """An NPZ with fixed member timestamps, so identical arrays give identical bytes (np.savez stamps 'now')."""
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+        for name, arr in arrays.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.ascontiguousarray(arr), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, member.getvalue())
+    return buf.getvalue()
+
+
+def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The JSON document and the arrays of a scene (what :func:`save_scene` writes)."""
+    ident = scene.identity
+    doc: dict[str, Any] = {
+        "format": FORMAT_NAME,
+        "format_version": FORMAT_VERSION,
+        "arrays": f"{ident.token}.npz",
+        "identity": {
+            "token": ident.token,
+            "log_id": ident.log_id,
+            "timestamp_us": int(ident.timestamp_us),
+            "family": ident.family,
+            "difficulty": ident.difficulty,
+            "split": ident.split,
+            "role": ident.role.value,
+            "original_token": ident.original_token,
+            "previous_token": ident.previous_token,
+            "followup_tokens": [list(p) for p in ident.followup_tokens],
+            "tags": list(ident.tags),
+        },
+        "map": {
+            "lanes": [
+                {
+                    "id": ln.id,
+                    "num_points": int(len(ln.centerline)),
+                    "width_m": float(ln.width_m),
+                    "speed_limit_mps": float(ln.speed_limit_mps),
+                    "is_connector": bool(ln.is_connector),
+                    "roadblock_id": ln.roadblock_id,
+                    "successors": list(ln.successors),
+                    "predecessors": list(ln.predecessors),
+                    "left_neighbor": ln.left_neighbor,
+                    "right_neighbor": ln.right_neighbor,
+                    "direction": ln.direction.value,
+                }
+                for ln in scene.map.lanes
+            ],
+            "polygons": [
+                {"id": pg.id, "kind": pg.kind.value, "num_points": int(len(pg.ring))} for pg in scene.map.polygons
+            ],
+            "route_lane_ids": list(scene.map.route_lane_ids),
+        },
+        "traffic_lights": [{"id": tl.id, "lane_ids": list(tl.lane_ids)} for tl in scene.traffic_lights],
+        "agents": {"ids": list(scene.agents.ids), "types": [t.value for t in scene.agents.types]},
+        "ego": {"driving_command": scene.ego.driving_command.value},
+        "extras": scene.extras,
+    }
+    ag = scene.agents
+    arrays = {
+        "map.lane_points": _concat([ln.centerline for ln in scene.map.lanes]),
+        "map.polygon_points": _concat([pg.ring for pg in scene.map.polygons]),
+        "traffic_lights.states": np.array(
+            [tl.states for tl in scene.traffic_lights], dtype=np.int8
+        ).reshape(len(scene.traffic_lights), LIGHT_NUM_SAMPLES),
+        "agents.length_m": np.asarray(ag.length_m, dtype=np.float64),
+        "agents.width_m": np.asarray(ag.width_m, dtype=np.float64),
+        "agents.x": np.asarray(ag.x, dtype=np.float64),
+        "agents.y": np.asarray(ag.y, dtype=np.float64),
+        "agents.heading": np.asarray(ag.heading, dtype=np.float64),
+        "agents.speed": np.asarray(ag.speed, dtype=np.float64),
+        "agents.valid": np.asarray(ag.valid, dtype=bool),
+        "ego.history_pose": np.asarray(scene.ego.history_pose, dtype=np.float64),
+        "ego.history_velocity": np.asarray(scene.ego.history_velocity, dtype=np.float64),
+        "ego.history_acceleration": np.asarray(scene.ego.history_acceleration, dtype=np.float64),
+        "ego.future_poses": np.asarray(scene.ego.future_poses, dtype=np.float64),
+    }
+    return doc, arrays
+
+
+def _concat(parts: list[np.ndarray]) -> np.ndarray:
+    if not parts:
+        return np.zeros((0, 2), dtype=np.float64)
+    return np.concatenate([np.asarray(p, dtype=np.float64).reshape(-1, 2) for p in parts], axis=0)
+
+
+def save_scene(scene: Scene, directory: Path | str) -> Path:
+    """Write ``TOKEN.json`` and ``TOKEN.npz`` into ``directory`` atomically; returns the JSON path."""
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    doc, arrays = scene_to_records(scene)
+    json_path = directory / f"{scene.token}.json"
+    _atomic_write(directory / doc["arrays"], _npz_bytes(arrays))
+    _atomic_write(json_path, (json.dumps(doc, indent=1, allow_nan=False) + "\n").encode())
+    return json_path
+
+
+# --- reading and validation -----------------------------------------------------------------------
+class _Validator:
+    """Reads typed fields out of the JSON document and the NPZ, naming the file and the field on every error."""
+
+    def __init__(self, path: Path, arrays: dict[str, np.ndarray] | None = None):
+        self.path = path
+        self.arrays = arrays or {}
+
+    def fail(self, field: str, found: Any, expected: str) -> SceneFormatError:
+        return SceneFormatError(self.path, field, found, expected)
+
+    def get(self, obj: Any, key: str, where: str, optional: bool = False, default: Any = None) -> Any:
+        if not isinstance(obj, dict):
+            raise self.fail(where, obj, "a JSON object")
+        if key not in obj:
+            if optional:
+                return default
+            raise self.fail(f"{where}.{key}" if where else key, "<missing>", "a value (the field is required)")
+        return obj[key]
+
+    def string(self, obj: Any, key: str, where: str, optional: bool = False) -> str | None:
+        value = self.get(obj, key, where, optional=optional)
+        name = f"{where}.{key}" if where else key
+        if value is None and optional:
+            return None
+        if not isinstance(value, str) or not value:
+            raise self.fail(name, value, "a non-empty string" + (" or null" if optional else ""))
+        return value
+
+    def number(self, obj: Any, key: str, where: str, unit: str, minimum: float | None = None, strict: bool = False) -> float:
+        value = self.get(obj, key, where)
+        name = f"{where}.{key}"
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+            raise self.fail(name, value, f"a finite number [{unit}]")
+        if minimum is not None and (value <= minimum if strict else value < minimum):
+            raise self.fail(name, value, f"a number {'>' if strict else '>='} {minimum} [{unit}]")
+        return float(value)
+
+    def integer(self, obj: Any, key: str, where: str, minimum: int = 0) -> int:
+        value = self.get(obj, key, where)
+        if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+            raise self.fail(f"{where}.{key}", value, f"an integer >= {minimum}")
+        return value
+
+    def boolean(self, obj: Any, key: str, where: str) -> bool:
+        value = self.get(obj, key, where)
+        if not isinstance(value, bool):
+            raise self.fail(f"{where}.{key}", value, "true or false")
+        return value
+
+    def string_list(self, obj: Any, key: str, where: str, optional: bool = False) -> tuple[str, ...]:
+        value = self.get(obj, key, where, optional=optional, default=[])
+        if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
+            raise self.fail(f"{where}.{key}", value, "a list of non-empty strings")
+        return tuple(value)
+
+    def enum(self, obj: Any, key: str, where: str, enum_cls: type) -> Any:
+        value = self.get(obj, key, where)
+        try:
+            return enum_cls(value)
+        except ValueError:
+            allowed = ", ".join(repr(m.value) for m in enum_cls)
+            raise self.fail(f"{where}.{key}", value, f"one of {allowed}") from None
+
+    def array(self, name: str, shape: tuple, dtype_kind: str, unit: str, finite: bool = True) -> np.ndarray:
+        """``shape`` uses None for a free dimension; ``dtype_kind`` is a numpy kind ('f', 'b', 'i')."""
+        field = f"arrays[{name}]"
+        if name not in self.arrays:
+            raise self.fail(field, "<missing>", f"an array of shape {_shape_text(shape)} [{unit}]")
+        arr = self.arrays[name]
+        if arr.dtype.kind != dtype_kind:
+            expected = {"f": "float", "b": "bool", "i": "signed integer"}[dtype_kind]
+            raise self.fail(field, f"dtype {arr.dtype}", f"{expected} values [{unit}]")
+        if arr.ndim != len(shape) or any(s is not None and a != s for a, s in zip(arr.shape, shape)):
+            raise self.fail(field, f"shape {arr.shape}", f"shape {_shape_text(shape)} [{unit}]")
+        if finite and dtype_kind == "f" and not np.all(np.isfinite(arr)):
+            where = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
+            raise self.fail(field, f"non-finite value at index {where}", f"finite values [{unit}]")
+        return arr
+
+
+def _shape_text(shape: tuple) -> str:
+    return "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+
+
+def _read_npz(v: _Validator, npz_path: Path) -> dict[str, np.ndarray]:
+    if not npz_path.is_file():
+        raise SceneFormatError(v.path, "arrays", str(npz_path.name), "an existing NPZ file next to the JSON")
+    try:
+        with np.load(npz_path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except (ValueError, OSError, zipfile.BadZipFile) as exc:
+        raise SceneFormatError(npz_path, "arrays", str(exc), "an NPZ archive of plain (non-object) arrays") from None
+
+
+def load_scene(path: Path | str) -> Scene:
+    """Read and validate a scene from its JSON path (the NPZ named in ``arrays`` must sit beside it)."""
+    path = Path(path)
+    v = _Validator(path)
+    try:
+        doc = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise SceneFormatError(path, "<file>", "<missing>", "an existing scene JSON file") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise SceneFormatError(path, "<file>", str(exc), "valid UTF-8 JSON") from None
+    if not isinstance(doc, dict):
+        raise v.fail("<root>", type(doc).__name__, "a JSON object")
+    if doc.get("format") != FORMAT_NAME:
+        raise v.fail("format", doc.get("format", "<missing>"), repr(FORMAT_NAME))
+    if doc.get("format_version") != FORMAT_VERSION:
+        raise v.fail("format_version", doc.get("format_version", "<missing>"), f"{FORMAT_VERSION} (this evalkit)")
+    arrays_name = v.string(doc, "arrays", "")
+    v.arrays = _read_npz(v, path.parent / arrays_name)
+    return _scene_from_records(v, doc)
+
+
+def _scene_from_records(v: _Validator, doc: dict[str, Any]) -> Scene:
+    ident_doc = v.get(doc, "identity", "")
+    w = "identity"
+    pairs = v.get(ident_doc, "followup_tokens", w, optional=True, default=[])
+    if not isinstance(pairs, list) or not all(
+        isinstance(p, list) and len(p) == 2 and all(isinstance(t, str) and t for t in p) for p in pairs
+    ):
+        raise v.fail("identity.followup_tokens", pairs, "a list of [now_token, prev_token] string pairs")
+    identity = SceneIdentity(
+        token=v.string(ident_doc, "token", w),
+        log_id=v.string(ident_doc, "log_id", w),
+        timestamp_us=v.integer(ident_doc, "timestamp_us", w),
+        family=v.string(ident_doc, "family", w),
+        difficulty=v.string(ident_doc, "difficulty", w),
+        split=v.string(ident_doc, "split", w),
+        role=v.enum(ident_doc, "role", w, SceneRole),
+        original_token=v.string(ident_doc, "original_token", w, optional=True),
+        previous_token=v.string(ident_doc, "previous_token", w, optional=True),
+        followup_tokens=tuple((a, b) for a, b in pairs),
+        tags=v.string_list(ident_doc, "tags", w, optional=True),
+    )
+    expected_npz = f"{identity.token}.npz"
+    if doc["arrays"] != expected_npz:
+        raise v.fail("arrays", doc["arrays"], repr(expected_npz) + " (named after identity.token)")
+
+    scene_map = _read_map(v, v.get(doc, "map", ""))
+    lights = _read_lights(v, v.get(doc, "traffic_lights", ""), scene_map)
+    agents = _read_agents(v, v.get(doc, "agents", ""))
+    ego_doc = v.get(doc, "ego", "")
+    ego = EgoLog(
+        history_pose=v.array("ego.history_pose", (EGO_HISTORY_NUM_SAMPLES, 3), "f", "m, m, rad; world; rear axle"),
+        history_velocity=v.array("ego.history_velocity", (EGO_HISTORY_NUM_SAMPLES, 2), "f", "m/s; ego body frame"),
+        history_acceleration=v.array(
+            "ego.history_acceleration", (EGO_HISTORY_NUM_SAMPLES, 2), "f", "m/s^2; ego body frame"
+        ),
+        future_poses=v.array("ego.future_poses", (TRAJECTORY_NUM_POSES, 3), "f", "m, m, rad; ego rear-axle frame"),
+        driving_command=v.enum(ego_doc, "driving_command", "ego", DrivingCommand),
+    )
+    extras = v.get(doc, "extras", "", optional=True, default={})
+    if not isinstance(extras, dict):
+        raise v.fail("extras", extras, "a JSON object")
+    return Scene(identity=identity, map=scene_map, traffic_lights=lights, agents=agents, ego=ego, extras=extras)
+
+
+def _split_points(v: _Validator, name: str, counts: list[int], minimum: int, what: str) -> list[np.ndarray]:
+    points = v.array(name, (None, 2), "f", "m; world")
+    if sum(counts) != len(points):
+        raise v.fail(f"arrays[{name}]", f"{len(points)} points", f"{sum(counts)} points (the sum of {what}.num_points)")
+    out, start = [], 0
+    for c in counts:
+        out.append(points[start : start + c])
+        start += c
+    return out
+
+
+def _read_map(v: _Validator, map_doc: Any) -> SceneMap:
+    lanes_doc = v.get(map_doc, "lanes", "map")
+    polys_doc = v.get(map_doc, "polygons", "map")
+    if not isinstance(lanes_doc, list):
+        raise v.fail("map.lanes", lanes_doc, "a list of lane objects")
+    if not isinstance(polys_doc, list):
+        raise v.fail("map.polygons", polys_doc, "a list of polygon objects")
+    counts = [v.integer(ld, "num_points", f"map.lanes[{i}]", minimum=2) for i, ld in enumerate(lanes_doc)]
+    centerlines = _split_points(v, "map.lane_points", counts, 2, "map.lanes[*]")
+    lanes = []
+    for i, (ld, line) in enumerate(zip(lanes_doc, centerlines)):
+        w = f"map.lanes[{i}]"
+        lanes.append(
+            Lane(
+                id=v.string(ld, "id", w),
+                centerline=line,
+                width_m=v.number(ld, "width_m", w, "m", minimum=0.0, strict=True),
+                speed_limit_mps=v.number(ld, "speed_limit_mps", w, "m/s", minimum=0.0, strict=True),
+                is_connector=v.boolean(ld, "is_connector", w),
+                roadblock_id=v.string(ld, "roadblock_id", w),
+                successors=v.string_list(ld, "successors", w),
+                predecessors=v.string_list(ld, "predecessors", w),
+                left_neighbor=v.string(ld, "left_neighbor", w, optional=True),
+                right_neighbor=v.string(ld, "right_neighbor", w, optional=True),
+                direction=v.enum(ld, "direction", w, LaneDirection),
+            )
+        )
+    ids = [ln.id for ln in lanes]
+    if len(set(ids)) != len(ids):
+        dup = next(i for i in ids if ids.count(i) > 1)
+        raise v.fail("map.lanes[*].id", dup, "unique lane ids")
+    known = set(ids)
+    for i, ln in enumerate(lanes):
+        for key in ("successors", "predecessors"):
+            for ref in getattr(ln, key):
+                if ref not in known:
+                    raise v.fail(f"map.lanes[{i}].{key}", ref, "ids of lanes in map.lanes")
+        for key in ("left_neighbor", "right_neighbor"):
+            ref = getattr(ln, key)
+            if ref is not None and ref not in known:
+                raise v.fail(f"map.lanes[{i}].{key}", ref, "the id of a lane in map.lanes, or null")
+
+    pcounts = [v.integer(pd, "num_points", f"map.polygons[{i}]", minimum=3) for i, pd in enumerate(polys_doc)]
+    rings = _split_points(v, "map.polygon_points", pcounts, 3, "map.polygons[*]")
+    polygons = tuple(
+        MapPolygon(
+            id=v.string(pd, "id", f"map.polygons[{i}]"),
+            kind=v.enum(pd, "kind", f"map.polygons[{i}]", PolygonKind),
+            ring=ring,
+        )
+        for i, (pd, ring) in enumerate(zip(polys_doc, rings))
+    )
+    route = v.string_list(map_doc, "route_lane_ids", "map")
+    for ref in route:
+        if ref not in known:
+            raise v.fail("map.route_lane_ids", ref, "ids of lanes in map.lanes")
+    return SceneMap(lanes=tuple(lanes), polygons=polygons, route_lane_ids=route)
+
+
+def _read_lights(v: _Validator, lights_doc: Any, scene_map: SceneMap) -> tuple[TrafficLight, ...]:
+    if not isinstance(lights_doc, list):
+        raise v.fail("traffic_lights", lights_doc, "a list of traffic-light objects")
+    states = v.array("traffic_lights.states", (len(lights_doc), LIGHT_NUM_SAMPLES), "i", "TrafficLightState code")
+    allowed = {int(s) for s in TrafficLightState}
+    bad = ~np.isin(states, list(allowed))
+    if np.any(bad):
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise v.fail("arrays[traffic_lights.states]", f"{int(states[idx])} at index {idx}", f"codes in {sorted(allowed)}")
+    connectors = {ln.id for ln in scene_map.lanes if ln.is_connector}
+    out = []
+    for i, ld in enumerate(lights_doc):
+        lane_ids = v.string_list(ld, "lane_ids", f"traffic_lights[{i}]")
+        for ref in lane_ids:
+            if ref not in connectors:
+                raise v.fail(f"traffic_lights[{i}].lane_ids", ref, "ids of lane connectors in map.lanes")
+        out.append(TrafficLight(id=v.string(ld, "id", f"traffic_lights[{i}]"), lane_ids=lane_ids, states=states[i]))
+    return tuple(out)
+
+
+def _read_agents(v: _Validator, agents_doc: Any) -> AgentTracks:
+    ids = v.string_list(agents_doc, "ids", "agents")
+    if len(set(ids)) != len(ids):
+        raise v.fail("agents.ids", next(i for i in ids if ids.count(i) > 1), "unique agent ids")
+    types_raw = v.get(agents_doc, "types", "agents")
+    if not isinstance(types_raw, list) or len(types_raw) != len(ids):
+        raise v.fail("agents.types", types_raw, f"a list of {len(ids)} agent types (one per id)")
+    types = []
+    for i, t in enumerate(types_raw):
+        try:
+            types.append(AgentType(t))
+        except ValueError:
+            allowed = ", ".join(repr(m.value) for m in AgentType)
+            raise v.fail(f"agents.types[{i}]", t, f"one of {allowed}") from None
+    n = len(ids)
+    track = (n, AGENT_NUM_SAMPLES)
+    length = v.array("agents.length_m", (n,), "f", "m")
+    width = v.array("agents.width_m", (n,), "f", "m")
+    for name, arr in (("agents.length_m", length), ("agents.width_m", width)):
+        if np.any(arr <= 0):
+            raise v.fail(f"arrays[{name}]", float(arr[arr <= 0][0]), "positive sizes [m]")
+    return AgentTracks(
+        ids=ids,
+        types=tuple(types),
+        length_m=length,
+        width_m=width,
+        x=v.array("agents.x", track, "f", "m; world; box centre"),
+        y=v.array("agents.y", track, "f", "m; world; box centre"),
+        heading=v.array("agents.heading", track, "f", "rad; world"),
+        speed=v.array("agents.speed", track, "f", "m/s"),
+        valid=v.array("agents.valid", track, "b", "observed flag"),
+    )
