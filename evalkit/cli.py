@@ -1,2 +1,189 @@
-def main(argv=None):
+"""The ``evalkit`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+from collections import Counter
+from pathlib import Path
+
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from evalkit import __version__
+
+console = Console()
+
+
+def _progress_bar(label: str):
+    progress = Progress(TextColumn(label), BarColumn(), TextColumn("{task.completed}/{task.total} logs"),
+                        TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console, transient=True)
+    return progress
+
+
+def _ensure(name: str, num_logs: int | None = None, workers: int | None = None) -> Path:
+    from scenarios.splits import ensure_split, split_config, split_dir
+
+    cfg = split_config(name, num_logs)
+    if (split_dir(cfg) / "manifest.json").is_file():
+        return split_dir(cfg)
+    with _progress_bar(f"generating {name}") as progress:
+        task = progress.add_task(name, total=cfg.num_logs)
+        return ensure_split(name, num_logs, workers, progress=lambda done, total: progress.update(task, completed=done))
+
+
+def _manifest(name: str) -> dict:
+    return json.loads((_ensure(name) / "manifest.json").read_text())
+
+
+SCORED_ROLES = {"single", "original"}
+
+
+def cmd_list(args) -> int:
+    from scenarios.splits import FAMILY_ORDER, SPLITS
+
+    names = [args.split] if args.split else list(SPLITS)
+    for name in names:
+        doc = _manifest(name)
+        rows = doc["scenes"]
+        scored = [r for r in rows if r["role"] in SCORED_ROLES]
+        roles = Counter(r["role"] for r in rows)
+        kind = doc["config"]["kind"]
+        title = f"{name}  ({kind}; {len(rows)} scene files: " + ", ".join(f"{roles[k]} {k}" for k in sorted(roles)) + ")"
+        console.print(title, soft_wrap=True)
+        table = Table()
+        table.add_column("family", no_wrap=True, min_width=max(len(f) for f in FAMILY_ORDER))
+        table.add_column("scored" if kind != "two_stage" else "groups", justify="right")
+        for d in ("easy", "medium", "hard"):
+            table.add_column(d, justify="right")
+        if kind == "two_stage":
+            table.add_column("follow-up pairs", justify="right")
+        table.add_column("commands (L/S/R)", justify="right")
+        for fam in FAMILY_ORDER:
+            fam_rows = [r for r in scored if r["family"] == fam]
+            diff = Counter(r["difficulty"] for r in fam_rows)
+            cmds = Counter(r["command"] for r in fam_rows)
+            cells = [fam, str(len(fam_rows))] + [str(diff[d]) for d in ("easy", "medium", "hard")]
+            if kind == "two_stage":
+                cells.append(str(sum(len(r["followups"]) for r in fam_rows)))
+            cells.append(f"{cmds['left']}/{cmds['straight']}/{cmds['right']}")
+            table.add_row(*cells)
+        console.print(table)
+        console.print(f"  cached in {_ensure(name)}\n")
     return 0
+
+
+def _find_token(token: str):
+    from scenarios.splits import SPLITS, cache_root
+
+    root = cache_root() / "scenarios"
+    for path in sorted(root.glob(f"*/{token}.json")) if root.is_dir() else []:
+        return path
+    return None
+
+
+def cmd_show(args) -> int:
+    import numpy as np
+
+    from evalkit.core.scene import AGENT_T0_INDEX, light_times_s
+    from evalkit.core.types import TrafficLightState
+    from scenarios.schema import load_scene
+
+    path = Path(args.token) if args.token.endswith(".json") else _find_token(args.token)
+    if path is None:
+        console.print(f"[red]no cached scene with token {args.token!r}[/red]; generate its split first "
+                      "(evalkit scenarios generate SPLIT) or pass the path of a scene JSON file")
+        return 2
+    scene = load_scene(path)
+    ident = scene.identity
+    console.print(f"[bold]{ident.token}[/bold]  {path}")
+    console.print(f"  split {ident.split}, family {ident.family}, difficulty {ident.difficulty}, role {ident.role.value}")
+    console.print(f"  log {ident.log_id} at t = {ident.timestamp_us / 1e6:.1f} s; tags: {', '.join(ident.tags) or '-'}")
+    for label, value in (("original", ident.original_token), ("previous", ident.previous_token)):
+        if value:
+            console.print(f"  {label} scene: {value}")
+    if ident.followup_tokens:
+        console.print(f"  stage-2 follow-ups: {len(ident.followup_tokens)} pairs, e.g. {ident.followup_tokens[0][0]} / {ident.followup_tokens[0][1]}")
+    ego = scene.ego
+    pose = ego.current_pose
+    console.print(f"  ego (rear axle, world): x {pose[0]:.1f} m, y {pose[1]:.1f} m, heading {np.degrees(pose[2]):.0f} deg, "
+                  f"speed {ego.history_velocity[-1, 0]:.1f} m/s, accel {ego.history_acceleration[-1, 0]:+.2f} m/s^2, command {ego.driving_command.value}")
+    end = ego.future_poses[-1]
+    console.print(f"  expert endpoint at 4 s (ego frame): {end[0]:.1f} m ahead, {end[1]:+.1f} m left, heading {np.degrees(end[2]):+.0f} deg")
+    m = scene.map
+    kinds = Counter(p.kind.value for p in m.polygons)
+    console.print(f"  map: {sum(not l.is_connector for l in m.lanes)} lanes, {sum(l.is_connector for l in m.lanes)} connectors, "
+                  f"{len(m.route_lane_ids)} on route; polygons: " + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())))
+    names = {s.value: s.name.lower() for s in TrafficLightState}
+    for light in scene.traffic_lights:
+        timeline = " ".join(f"{t:+.1f}:{names[int(s)][0].upper()}" for t, s in zip(light_times_s(), light.states))
+        console.print(f"  light {light.id} ({len(light.lane_ids)} connectors): {timeline}")
+    ag = scene.agents
+    counts = Counter(t.value for t in ag.types)
+    console.print(f"  agents: {ag.num_agents} (" + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())) + ")")
+    if ag.num_agents:
+        valid0 = ag.valid[:, AGENT_T0_INDEX]
+        d = np.hypot(ag.x[:, AGENT_T0_INDEX] - pose[0], ag.y[:, AGENT_T0_INDEX] - pose[1])
+        d[~valid0] = np.inf
+        for i in np.argsort(d)[:5]:
+            if np.isfinite(d[i]):
+                console.print(f"    {ag.ids[i]:>8} {ag.types[i].value:<14} {d[i]:6.1f} m away, {ag.speed[i, AGENT_T0_INDEX]:4.1f} m/s")
+    return 0
+
+
+def cmd_export(args) -> int:
+    src = _ensure(args.split)
+    dest = Path(args.dir)
+    dest.mkdir(parents=True, exist_ok=True)
+    count = 0
+    for path in sorted(src.iterdir()):
+        if path.suffix in (".json", ".npz"):
+            shutil.copy2(path, dest / path.name)
+            count += 1
+    console.print(f"exported {count} files of {args.split} to {dest}")
+    return 0
+
+
+def cmd_generate(args) -> int:
+    path = _ensure(args.split, args.num_logs, args.workers)
+    console.print(f"{args.split}: {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="evalkit", description="NAVSIM-style pseudo-closed-loop evaluation on highway-env worlds")
+    parser.add_argument("--version", action="version", version=f"evalkit {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+    scen = sub.add_parser("scenarios", help="built-in scenario splits").add_subparsers(dest="action", required=True)
+    p = scen.add_parser("list", help="splits, families and counts (generates missing splits)")
+    p.add_argument("--split", help="only this split")
+    p.set_defaults(func=cmd_list)
+    p = scen.add_parser("show", help="a readable summary of one scene")
+    p.add_argument("token", help="scene token (searched in cached splits) or path to a scene JSON")
+    p.set_defaults(func=cmd_show)
+    p = scen.add_parser("export", help="copy a split's scene files to a directory")
+    p.add_argument("split")
+    p.add_argument("dir")
+    p.set_defaults(func=cmd_export)
+    p = scen.add_parser("generate", help="generate (or find cached) a split")
+    p.add_argument("split")
+    p.add_argument("--num-logs", type=int, help="override the split's number of logs (e.g. a bigger navtrain)")
+    p.add_argument("--workers", type=int, help="worker processes (default: up to 2)")
+    p.set_defaults(func=cmd_generate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyError as exc:
+        console.print(f"[red]error:[/red] {exc.args[0]}")
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

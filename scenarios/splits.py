@@ -1,7 +1,7 @@
 """Built-in splits, generated deterministically from pinned seeds and cached on disk.
 
 Each split is a list of logs; log i gets the family ``FAMILY_ORDER[i % 10]``, difficulty
-``DIFFICULTIES[(i // 10) % 3]`` and a seed derived from the split's base seed, so regenerating gives byte-identical
+``DIFFICULTIES[(i + i // 10) % 3]`` and a seed derived from the split's base seed, so regenerating gives byte-identical
 files whatever the number of worker processes. The cache lives in ``$EVALKIT_CACHE`` (default
 ``~/.cache/evalkit``) under ``scenarios/<split>-<config hash>/``; ``manifest.json`` is written last, so a split whose
 manifest exists is complete and a second call is instant.
@@ -91,7 +91,7 @@ def _scene_times(cfg: SplitConfig) -> list[float]:
 def generate_log(cfg: SplitConfig, index: int, out_dir: Path) -> list[dict]:
     """Generate the scenes of log ``index`` into ``out_dir``; returns their manifest rows."""
     family = FAMILY_ORDER[index % len(FAMILY_ORDER)]
-    difficulty = DIFFICULTIES[(index // len(FAMILY_ORDER)) % len(DIFFICULTIES)]
+    difficulty = DIFFICULTIES[(index + index // len(FAMILY_ORDER)) % len(DIFFICULTIES)]
     seed = _log_seed(cfg, index)
     rng = np.random.default_rng(seed)
     spec = FAMILIES[family](rng, difficulty, FIRST_T0_S)

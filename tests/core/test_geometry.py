@@ -1,0 +1,65 @@
+import numpy as np
+from hypothesis import given, settings, strategies as st
+
+from evalkit.core.geometry import (
+    box_corners,
+    boxes_intersect,
+    lane_polygon,
+    point_polyline_distance,
+    points_in_polygon,
+    project_to_polyline,
+)
+
+coord = st.floats(-6, 6)
+size = st.floats(0.2, 5)
+angle = st.floats(-np.pi, np.pi)
+
+
+def _dense_inside(corners, pts):
+    return points_in_polygon(pts, corners)
+
+
+@settings(max_examples=150, deadline=None)
+@given(coord, coord, angle, size, size, coord, coord, angle, size, size)
+def test_sat_agrees_with_dense_sampling(x1, y1, h1, l1, w1, x2, y2, h2, l2, w2):
+    a = box_corners(x1, y1, h1, l1, w1)
+    b = box_corners(x2, y2, h2, l2, w2)
+    hit = bool(boxes_intersect(a, b))
+    u = np.linspace(-0.5, 0.5, 41)
+    grid = np.stack(np.meshgrid(u, u), -1).reshape(-1, 2)
+    pts_a = np.column_stack([x1 + np.cos(h1) * grid[:, 0] * l1 - np.sin(h1) * grid[:, 1] * w1,
+                             y1 + np.sin(h1) * grid[:, 0] * l1 + np.cos(h1) * grid[:, 1] * w1])
+    sampled = bool(points_in_polygon(pts_a, b).any())
+    if sampled:
+        assert hit  # sampling can only miss contacts, never invent them
+    if not hit:
+        assert not sampled
+
+
+def test_sat_touching_counts_and_separated_does_not():
+    a = box_corners(0.0, 0.0, 0.0, 2.0, 2.0)
+    assert boxes_intersect(a, box_corners(2.0, 0.0, 0.0, 2.0, 2.0))  # edges touch
+    assert not boxes_intersect(a, box_corners(2.01, 0.0, 0.0, 2.0, 2.0))
+    assert boxes_intersect(a, box_corners(0.0, 0.0, 0.3, 0.5, 0.5))  # containment
+
+
+def test_points_in_polygon_handles_a_keyhole_annulus():
+    from scenarios.generators.geometry import annulus_ring
+
+    ring = annulus_ring(10.0, 20.0)
+    pts = np.array([[0.0, 0.0], [15.0, 0.3], [0.0, -15.0], [25.0, 0.0]])
+    assert points_in_polygon(pts, ring).tolist() == [False, True, True, False]
+
+
+def test_polyline_distance_and_projection():
+    line = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    pts = np.array([[5.0, 2.0], [12.0, 5.0], [-3.0, -4.0]])
+    assert np.allclose(point_polyline_distance(pts, line), [2.0, 2.0, 5.0])
+    s, lat = project_to_polyline(pts, line)
+    assert np.allclose(s, [5.0, 15.0, 0.0])
+    assert lat[0] > 0 and lat[1] < 0  # left of travel is positive
+
+
+def test_lane_polygon_of_straight_lane():
+    ring = lane_polygon(np.array([[0.0, 0.0], [10.0, 0.0]]), 4.0)
+    assert points_in_polygon(np.array([[5.0, 1.9], [5.0, -2.1]]), ring).tolist() == [True, False]

@@ -1,0 +1,123 @@
+import numpy as np
+import pytest
+
+from evalkit.core import constants as C
+from evalkit.core.tracker import (
+    _bicycle_step,
+    _lqr_commands,
+    fit_velocity_and_curvature_profiles,
+    initial_ego_state,
+    interpolate_plan,
+    simulate_plan,
+    simulate_reference,
+)
+from evalkit.core.types import StateIndex as S, Trajectory
+
+
+def straight_plan(speed, heading=0.0):
+    return Trajectory(np.array([[speed * 0.5 * (k + 1), 0.0, 0.0] for k in range(8)]))
+
+
+def test_straight_constant_speed_is_tracked_within_centimetres():
+    for speed in (3.0, 10.0, 25.0):
+        for heading in (0.0, 1.0, -2.5):
+            state0 = initial_ego_state([5.0, -3.0, heading], [speed, 0.0], [0.0, 0.0])
+            sim = simulate_plan(state0, straight_plan(speed))
+            ref = interpolate_plan(state0[:3], straight_plan(speed).poses, 0.5)
+            err = np.hypot(sim[:, S.X] - ref[:, 0], sim[:, S.Y] - ref[:, 1])
+            assert sim.shape == (41, 11)
+            assert err.max() < 0.02, (speed, heading, err.max())
+            assert np.allclose(sim[:, S.VELOCITY_X], speed, atol=0.02)
+
+
+def test_stop_plan_comes_to_rest_after_a_first_order_lag():
+    state0 = initial_ego_state([0.0, 0.0, 0.0], [5.0, 0.0], [0.0, 0.0])
+    sim = simulate_plan(state0, Trajectory(np.zeros((8, 3))))
+    assert sim[-1, S.VELOCITY_X] < 0.2
+    assert np.all(np.diff(sim[:, S.X]) >= -1e-9)  # never reverses
+    # spec §10.13: stopping distance is about 1.1 * v (tau ~ 1.1 s)
+    assert 4.5 < sim[-1, S.X] < 6.5
+
+
+def test_longitudinal_gain_is_ten_elevenths_and_stopping_controller_is_half():
+    batch = np.zeros((1, 11))
+    batch[0, S.VELOCITY_X] = 5.0
+    reference = np.zeros((1, 41, 3))
+    velocity = np.full((1, 40), 7.0)
+    curvature = np.zeros((1, 40))
+    accel, steer = _lqr_commands(batch, reference, velocity, curvature, 0)
+    assert accel[0] == pytest.approx(10.0 / 11.0 * 2.0)
+    assert steer[0] == pytest.approx(0.0)
+    batch[0, S.VELOCITY_X] = 0.15
+    velocity[:] = 0.1
+    accel, steer = _lqr_commands(batch, reference, velocity, curvature, 0)
+    assert accel[0] == pytest.approx(-0.5 * (0.15 - 0.1))
+
+
+def test_bicycle_lags_are_the_specs():
+    state = np.zeros((1, 11))
+    state[0, S.VELOCITY_X] = 10.0
+    out = _bicycle_step(state, np.array([3.0]), np.array([1.0]))
+    assert out[0, S.ACCELERATION_X] == pytest.approx(0.1 / (0.1 + 0.2) * 3.0)
+    ideal_steer = 0.1 * 1.0
+    assert out[0, S.STEERING_RATE] == pytest.approx(0.1 / (0.1 + 0.05) * ideal_steer / 0.1)
+    assert out[0, S.STEERING_ANGLE] == pytest.approx(0.1 / 0.15 * ideal_steer)
+    # position and heading integrate with the old speed and old steering angle
+    assert out[0, S.X] == pytest.approx(1.0)
+    assert out[0, S.HEADING] == pytest.approx(0.0)
+    assert out[0, S.VELOCITY_X] == pytest.approx(10.0 + 0.1 * 1.0)
+    assert out[0, S.ACCELERATION_Y] == 0.0 and out[0, S.VELOCITY_Y] == 0.0
+    assert out[0, S.ANGULAR_VELOCITY] == pytest.approx(out[0, S.VELOCITY_X] * np.tan(out[0, S.STEERING_ANGLE]) / C.EGO_WHEELBASE_M)
+
+
+def test_steering_is_clipped_to_sixty_degrees():
+    state = np.zeros((1, 11))
+    state[0, S.STEERING_ANGLE] = 1.04
+    out = _bicycle_step(state, np.array([0.0]), np.array([50.0]))
+    assert out[0, S.STEERING_ANGLE] == pytest.approx(np.pi / 3)
+
+
+def test_initial_state_keeps_logged_lateral_values_and_zero_steering():
+    state0 = initial_ego_state([1.0, 2.0, 0.3], [8.0, 0.2], [0.5, 1.5])
+    sim = simulate_plan(state0, straight_plan(8.0))
+    assert np.array_equal(sim[0], state0)
+    assert sim[0, S.ACCELERATION_Y] == 1.5 and np.all(sim[1:, S.ACCELERATION_Y] == 0.0)
+    assert state0[S.STEERING_ANGLE] == state0[S.ANGULAR_VELOCITY] == 0.0
+
+
+def test_left_plan_turns_left_and_right_plan_turns_right():
+    arc = lambda sign: Trajectory(np.array([[8 * np.sin(0.1 * k) * 5, sign * 40 * (1 - np.cos(0.1 * k)), sign * 0.1 * k] for k in range(1, 9)]))
+    state0 = initial_ego_state([0.0, 0.0, 0.0], [8.0, 0.0], [0.0, 0.0])
+    left, right = simulate_plan(state0, arc(1.0)), simulate_plan(state0, arc(-1.0))
+    assert left[-1, S.HEADING] > 0.3 and left[-1, S.Y] > 1.0
+    assert right[-1, S.HEADING] < -0.3 and right[-1, S.Y] < -1.0
+
+
+def test_batch_equals_single_runs():
+    state0 = initial_ego_state([0.0, 0.0, 0.0], [6.0, 0.0], [0.0, 0.0])
+    plans = np.stack([straight_plan(v).poses for v in (2.0, 6.0, 9.0)])
+    plans[1, :, 1] = np.linspace(0.2, 3.0, 8)
+    batch = simulate_plan(state0, plans)
+    for b in range(3):
+        assert np.allclose(batch[b], simulate_plan(state0, Trajectory(plans[b])))
+
+
+def test_velocity_fit_recovers_constant_speed():
+    ref = interpolate_plan(np.zeros(3), straight_plan(12.0).poses, 0.5)[None]
+    velocity, curvature = fit_velocity_and_curvature_profiles(ref)
+    assert velocity.shape == (1, 40) and curvature.shape == (1, 40)
+    assert np.allclose(velocity, 12.0, atol=1e-6) and np.allclose(curvature, 0.0, atol=1e-9)
+
+
+def test_interpolation_holds_last_pose_for_short_plans_and_takes_shortest_arc():
+    plan = np.array([[1.0, 0.0, 3.0], [2.0, 0.0, -3.0]])  # heading crosses +-pi
+    ref = interpolate_plan(np.zeros(3), plan, 0.5)
+    assert ref.shape == (41, 3)
+    assert np.allclose(ref[10:], [2.0, 0.0, -3.0])
+    mid = ref[7, 2]  # t = 0.7 s, between 3.0 and -3.0 through pi
+    assert abs(abs(mid) - np.pi) < 0.2
+
+
+def test_reference_shape_is_checked():
+    with pytest.raises(ValueError, match="expected shape"):
+        simulate_reference(np.zeros(11), np.zeros((40, 3)))

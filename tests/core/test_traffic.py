@@ -1,0 +1,113 @@
+import numpy as np
+import pytest
+
+from evalkit.core import constants as C
+from evalkit.core.tracker import initial_ego_state, simulate_plan
+from evalkit.core.traffic import TrafficInput, log_replay, reactive_idm, simulate_traffic
+from evalkit.core.types import AgentType, StateIndex as S, Trajectory
+from tests.helpers import T0, agents_from, constant_speed_track, corridor_map, ego_log, make_scene, red_light
+
+
+def ego_states(speed: float, x0: float = 0.0) -> np.ndarray:
+    state0 = initial_ego_state([x0, 0.0, 0.0], [speed, 0.0], [0.0, 0.0])
+    plan = np.array([[speed * 0.5 * (k + 1), 0.0, 0.0] for k in range(8)])
+    return simulate_plan(state0, Trajectory(plan))
+
+
+def front_gap(frames, i, ego):
+    """Bumper gap [m] from agent i (behind) to the ego box (ahead) at every step."""
+    ego_rear = ego[:, S.X] - C.EGO_REAR_AXLE_TO_REAR_M
+    return ego_rear - (frames.x[i] + frames.length_m[i] / 2)
+
+
+def test_log_replay_reproduces_the_log_exactly_from_t0():
+    agents = agents_from([
+        ("v1", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(30.0, 8.0)),
+        ("p1", AgentType.PEDESTRIAN, 0.7, 0.7, constant_speed_track(50.0, 1.2, y=-6.0, heading=np.pi / 2)),
+    ])
+    scene = make_scene(agents=agents)
+    frames = log_replay(TrafficInput.from_scene(scene), ego_states(10.0))
+    assert frames.ids == ("v1", "p1")
+    assert np.array_equal(frames.x, agents.x[:, T0:])
+    assert np.array_equal(frames.y, agents.y[:, T0:])
+    assert np.array_equal(frames.heading, agents.heading[:, T0:])
+    assert frames.x.shape == (2, 41) and not frames.reactive.any()
+
+
+@pytest.mark.parametrize("policy", ["log", "reactive"])
+def test_objects_overlapping_the_ego_at_t0_are_dropped(policy):
+    agents = agents_from([
+        ("overlap", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(3.0, 10.0, y=0.5)),
+        ("touching", AgentType.GENERIC_OBJECT, 1.0, 1.0, constant_speed_track(C.EGO_REAR_AXLE_TO_FRONT_M + 0.5, 0.0)),
+        ("clear", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(40.0, 10.0)),
+    ])
+    frames = simulate_traffic(TrafficInput.from_scene(make_scene(agents=agents)), ego_states(10.0), policy)
+    assert frames.ids == ("clear",)
+
+
+def test_idm_follows_a_slower_ego_without_collision():
+    ego = ego_states(6.0, x0=40.0)
+    agents = agents_from([("f", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(15.0, 12.0))])
+    scene = make_scene(agents=agents)
+    reactive = reactive_idm(TrafficInput.from_scene(scene), ego)
+    replay = log_replay(TrafficInput.from_scene(scene), ego)
+    assert reactive.reactive.tolist() == [True]
+    gap = front_gap(reactive, 0, ego)
+    assert gap.min() > C.IDM_MIN_GAP_M * 0.5
+    assert reactive.speed[0, -1] < 9.0  # slowed down towards the leader's 6 m/s
+    assert front_gap(replay, 0, ego).min() < 0  # the log alone would have driven through the ego
+
+
+def long_input(scene, steps: int) -> TrafficInput:
+    """The scene's traffic input with every agent's constant-speed log extended to ``steps`` states after t0."""
+    base = TrafficInput.from_scene(scene)
+    t = (np.arange(T0 + steps) - T0) * C.SIM_DT_S
+    x = base.x[:, T0:T0 + 1] + base.speed[:, T0:T0 + 1] * np.cos(base.heading[:, T0:T0 + 1]) * t
+    y = base.y[:, T0:T0 + 1] + base.speed[:, T0:T0 + 1] * np.sin(base.heading[:, T0:T0 + 1]) * t
+    n = len(base.ids)
+    full = lambda a: np.repeat(a[:, T0:T0 + 1], T0 + steps, axis=1)
+    lights = np.repeat(base.light_states[:, :1], steps, axis=1)
+    return TrafficInput(base.ids, base.types, base.length_m, base.width_m, x, y, full(base.heading), full(base.speed),
+                        np.ones((n, T0 + steps), bool), T0, base.scene_map, base.light_polygons, lights)
+
+
+def test_idm_brakes_for_a_stopped_ego_and_comes_to_rest_behind_it():
+    agents = agents_from([("f", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(28.0, 8.0))])
+    scene = make_scene(agents=agents)
+    ego = np.repeat(ego_states(0.0, x0=60.0)[:1], 151, axis=0)
+    frames = reactive_idm(long_input(scene, 151), ego)
+    dv = np.diff(frames.speed[0])
+    assert np.all(dv >= -C.IDM_DECEL_MAX_MPS2 * C.SIM_DT_S - 1e-9)  # within the 2 m/s^2 limit
+    assert frames.speed[0, 40] < 3.5  # clearly braking within the 4 s horizon
+    assert frames.speed[0, -1] < 0.1  # at rest after 15 s
+    gap = front_gap(frames, 0, ego)
+    assert gap.min() > 0.5 and gap[-1] < 3.0  # stopped behind, at about the minimum gap
+    assert front_gap(log_replay(TrafficInput.from_scene(scene), ego[:41]), 0, ego[:41]).min() < 0
+
+
+def test_idm_stops_at_red_and_goes_on_green():
+    scene_map = corridor_map(connector_at=(60.0, 80.0))
+    agents = agents_from([("v", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(32.0, 8.0))])
+    ego = np.repeat(ego_states(0.0, x0=-60.0)[:1], 151, axis=0)  # behind, out of the way
+    red_scene = make_scene(scene_map=scene_map, agents=agents, lights=[red_light()])
+    red = reactive_idm(long_input(red_scene, 151), ego)
+    front = red.x[0] + 4.5 / 2
+    assert front.max() <= 60.0
+    assert red.speed[0, -1] < 0.1 and front[-1] > 57.0
+    green = reactive_idm(TrafficInput.from_scene(make_scene(scene_map=scene_map, agents=agents, lights=[red_light(state=0)])), ego[:41])
+    assert (green.x[0] + 4.5 / 2).max() > 60.0
+
+
+def test_replayed_kinds_stay_on_their_log_in_reactive_mode():
+    agents = agents_from([
+        ("ped", AgentType.PEDESTRIAN, 0.7, 0.7, constant_speed_track(30.0, 1.3, y=-5.0, heading=np.pi / 2)),
+        ("cone", AgentType.TRAFFIC_CONE, 0.5, 0.5, constant_speed_track(70.0, 0.0, y=1.0)),
+    ])
+    frames = reactive_idm(TrafficInput.from_scene(make_scene(agents=agents)), ego_states(8.0))
+    assert not frames.reactive.any()
+    assert np.array_equal(frames.y, agents.y[:, T0:])
+
+
+def test_unknown_policy_is_named():
+    with pytest.raises(ValueError, match="expected 'log' or 'reactive'"):
+        simulate_traffic(TrafficInput.from_scene(make_scene()), ego_states(5.0), "idm")

@@ -1,0 +1,184 @@
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+from evalkit.core.types import AgentType
+from scenarios.schema import SceneFormatError, _npz_bytes, load_scene, save_scene
+from tests.helpers import agents_from, constant_speed_track, corridor_map, make_scene, red_light
+
+
+def rich_scene():
+    agents = agents_from([
+        ("v1", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(30.0, 8.0)),
+        ("p1", AgentType.PEDESTRIAN, 0.7, 0.7, constant_speed_track(50.0, 1.2, y=-6.0, heading=np.pi / 2)),
+        ("c1", AgentType.TRAFFIC_CONE, 0.5, 0.5, constant_speed_track(80.0, 0.0, y=1.0)),
+    ])
+    agents.valid[1, :5] = False
+    return make_scene(scene_map=corridor_map(connector_at=(60.0, 80.0)), agents=agents, lights=[red_light()])
+
+
+def assert_scenes_equal(a, b):
+    assert a.identity == b.identity
+    assert a.extras == b.extras
+    assert a.ego.driving_command == b.ego.driving_command
+    for name in ("history_pose", "history_velocity", "history_acceleration", "future_poses"):
+        assert np.array_equal(getattr(a.ego, name), getattr(b.ego, name))
+    for name in ("length_m", "width_m", "x", "y", "heading", "speed", "valid"):
+        assert np.array_equal(getattr(a.agents, name), getattr(b.agents, name))
+    assert a.agents.ids == b.agents.ids and a.agents.types == b.agents.types
+    assert a.map.route_lane_ids == b.map.route_lane_ids
+    for la, lb in zip(a.map.lanes, b.map.lanes, strict=True):
+        assert np.array_equal(la.centerline, lb.centerline)
+        assert (la.id, la.width_m, la.successors, la.is_connector, la.direction) == (lb.id, lb.width_m, lb.successors, lb.is_connector, lb.direction)
+    for pa, pb in zip(a.map.polygons, b.map.polygons, strict=True):
+        assert pa.id == pb.id and pa.kind == pb.kind and np.array_equal(pa.ring, pb.ring)
+    for ta, tb in zip(a.traffic_lights, b.traffic_lights, strict=True):
+        assert ta.id == tb.id and ta.lane_ids == tb.lane_ids and np.array_equal(ta.states, tb.states)
+
+
+def test_round_trip_is_exact_and_byte_stable(tmp_path):
+    scene = rich_scene()
+    path = save_scene(scene, tmp_path / "a")
+    loaded = load_scene(path)
+    assert_scenes_equal(scene, loaded)
+    again = save_scene(loaded, tmp_path / "b")
+    assert again.read_bytes() == path.read_bytes()
+    assert again.with_suffix(".npz").read_bytes() == path.with_suffix(".npz").read_bytes()
+
+
+def test_generated_scenes_round_trip(generated_dir):
+    for path in sorted(generated_dir.glob("*.json"))[:30]:
+        scene = load_scene(path)
+        out = save_scene(scene, generated_dir.parent / "copy")
+        assert out.read_bytes() == path.read_bytes()
+
+
+# --- one test per kind of validation error -----------------------------------------------------
+@pytest.fixture()
+def saved(tmp_path):
+    path = save_scene(rich_scene(), tmp_path)
+    return path
+
+
+def edit_json(path, fn):
+    doc = json.loads(path.read_text())
+    fn(doc)
+    path.write_text(json.dumps(doc))
+
+
+def edit_npz(path, fn):
+    npz = path.with_suffix(".npz")
+    with np.load(npz) as data:
+        arrays = {k: data[k] for k in data.files}
+    fn(arrays)
+    npz.write_bytes(_npz_bytes(arrays))
+
+
+def expect_error(path, field, expected_fragment):
+    with pytest.raises(SceneFormatError) as info:
+        load_scene(path)
+    msg = str(info.value)
+    assert str(path.name) in msg or path.with_suffix(".npz").name in msg
+    assert info.value.field == field, msg
+    assert expected_fragment in msg, msg
+
+
+def test_missing_field(saved):
+    edit_json(saved, lambda d: d["identity"].pop("token"))
+    expect_error(saved, "identity.token", "required")
+
+
+def test_wrong_type(saved):
+    edit_json(saved, lambda d: d["map"]["lanes"][0].__setitem__("width_m", "wide"))
+    expect_error(saved, "map.lanes[0].width_m", "finite number [m]")
+
+
+def test_out_of_range_unit(saved):
+    edit_json(saved, lambda d: d["map"]["lanes"][1].__setitem__("speed_limit_mps", -3.0))
+    expect_error(saved, "map.lanes[1].speed_limit_mps", "> 0.0 [m/s]")
+
+
+def test_bad_enum(saved):
+    edit_json(saved, lambda d: d["identity"].__setitem__("role", "stage3"))
+    expect_error(saved, "identity.role", "one of 'single'")
+
+
+def test_unknown_reference(saved):
+    edit_json(saved, lambda d: d["map"]["lanes"][0].__setitem__("successors", ["nowhere"]))
+    expect_error(saved, "map.lanes[0].successors", "ids of lanes")
+
+
+def test_light_on_a_plain_lane_is_rejected(saved):
+    edit_json(saved, lambda d: d["traffic_lights"][0].__setitem__("lane_ids", ["a"]))
+    expect_error(saved, "traffic_lights[0].lane_ids", "lane connectors")
+
+
+def test_duplicate_ids(saved):
+    edit_json(saved, lambda d: d["agents"].__setitem__("ids", ["v1", "v1", "c1"]))
+    expect_error(saved, "agents.ids", "unique")
+
+
+def test_wrong_shape(saved):
+    edit_npz(saved, lambda a: a.__setitem__("ego.history_pose", a["ego.history_pose"][1:]))
+    expect_error(saved, "arrays[ego.history_pose]", "shape (16, 3)")
+
+
+def test_wrong_dtype(saved):
+    edit_npz(saved, lambda a: a.__setitem__("agents.valid", a["agents.valid"].astype(float)))
+    expect_error(saved, "arrays[agents.valid]", "bool")
+
+
+def test_non_finite_value(saved):
+    def poison(a):
+        a["agents.x"][1, 7] = np.nan
+    edit_npz(saved, poison)
+    expect_error(saved, "arrays[agents.x]", "index (1, 7)")
+
+
+def test_bad_light_code(saved):
+    def poison(a):
+        a["traffic_lights.states"][0, 2] = 9
+    edit_npz(saved, poison)
+    expect_error(saved, "arrays[traffic_lights.states]", "codes in")
+
+
+def test_point_counts_must_match(saved):
+    edit_json(saved, lambda d: d["map"]["lanes"][0].__setitem__("num_points", 5))
+    expect_error(saved, "arrays[map.lane_points]", "sum of")
+
+
+def test_missing_array(saved):
+    edit_npz(saved, lambda a: a.pop("ego.future_poses"))
+    expect_error(saved, "arrays[ego.future_poses]", "(8, 3)")
+
+
+def test_version_mismatch(saved):
+    edit_json(saved, lambda d: d.__setitem__("format_version", 99))
+    expect_error(saved, "format_version", "1 (this evalkit)")
+
+
+def test_invalid_json(saved):
+    saved.write_text("{not json")
+    expect_error(saved, "<file>", "valid UTF-8 JSON")
+
+
+def test_missing_npz(saved):
+    saved.with_suffix(".npz").unlink()
+    expect_error(saved, "arrays", "existing NPZ")
+
+
+def test_pickled_arrays_are_refused(saved):
+    npz = saved.with_suffix(".npz")
+    with zipfile.ZipFile(npz, "a") as zf:
+        import io
+        buf = io.BytesIO()
+        np.lib.format.write_array(buf, np.array([{"evil": 1}], dtype=object), allow_pickle=True)
+        zf.writestr("extra.npy", buf.getvalue())
+    expect_error(saved, "arrays", "non-object")
+
+
+def test_missing_file(tmp_path):
+    with pytest.raises(SceneFormatError, match="existing scene JSON"):
+        load_scene(tmp_path / "nope.json")

@@ -1,0 +1,58 @@
+import filecmp
+import json
+
+import pytest
+
+import scenarios.splits as splits
+from scenarios.splits import SPLITS, ensure_split, generate_log, split_config
+
+
+def _files(path):
+    return sorted(p.name for p in path.iterdir() if p.suffix in (".json", ".npz"))
+
+
+@pytest.mark.parametrize("split, index", [("navtrain", 3), ("navtest", 17), ("navhard-mini", 8)])
+def test_regenerating_a_log_gives_byte_identical_files(tmp_path, split, index):
+    cfg = split_config(split)
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir(), b.mkdir()
+    rows_a = generate_log(cfg, index, a)
+    rows_b = generate_log(cfg, index, b)
+    assert rows_a == rows_b
+    names = _files(a)
+    assert names == _files(b) and names
+    match, mismatch, errors = filecmp.cmpfiles(a, b, names, shallow=False)
+    assert not mismatch and not errors
+
+
+def test_split_is_identical_whatever_the_worker_count_and_cached(tmp_path, monkeypatch):
+    small = {"navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=3, base_seed=4000)}
+    monkeypatch.setattr(splits, "SPLITS", small)
+    monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path / "one"))
+    one = ensure_split("navtest-mini", workers=1)
+    monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path / "two"))
+    two = ensure_split("navtest-mini", workers=2)
+    names = _files(one)
+    assert names == _files(two)
+    assert not filecmp.cmpfiles(one, two, names, shallow=False)[1]
+
+    def boom(*args, **kwargs):
+        raise AssertionError("a cached split must not be regenerated")
+
+    monkeypatch.setattr(splits, "generate_log", boom)
+    assert ensure_split("navtest-mini") == two
+    manifest = json.loads((two / "manifest.json").read_text())
+    assert len(manifest["scenes"]) == 6 and manifest["generator_version"] == splits.GENERATOR_VERSION
+
+
+def test_built_in_split_sizes_meet_the_issue():
+    assert SPLITS["navtest"].kind == "one_stage" and SPLITS["navtest"].num_logs * SPLITS["navtest"].scenes_per_log >= 500
+    assert SPLITS["navhard"].kind == "two_stage" and SPLITS["navhard"].num_logs >= 100
+    assert SPLITS["navhard"].followups == (5, 20)
+    for name in ("navtest", "navhard", "navtest-mini", "navhard-mini"):
+        assert SPLITS[name].num_logs >= len(splits.FAMILY_ORDER)  # every family is present
+
+
+def test_unknown_split_is_named():
+    with pytest.raises(KeyError, match="navtest-mini"):
+        split_config("navtset")

@@ -1,0 +1,47 @@
+import pytest
+
+import scenarios.splits as splits
+from evalkit.cli import main
+
+
+@pytest.fixture()
+def tiny_splits(tmp_path, monkeypatch):
+    monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(splits, "SPLITS", {
+        "navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=10, base_seed=4000),
+        "navhard-mini": splits.SplitConfig("navhard-mini", "two_stage", num_logs=10, base_seed=5000, followups=(1, 1)),
+    })
+    return tmp_path
+
+
+def test_list_shows_every_family_with_counts(tiny_splits, capsys):
+    assert main(["scenarios", "list"]) == 0
+    out = capsys.readouterr().out
+    for family in splits.FAMILY_ORDER:
+        assert out.count(family) == 2  # once per split
+    assert "navhard-mini  (two_stage; 40 scene files" in out
+    assert "navtest-mini  (one_stage; 20 scene files: 10 previous, 10 single)" in out
+
+
+def test_show_and_export(tiny_splits, capsys):
+    assert main(["scenarios", "list", "--split", "navtest-mini"]) == 0
+    manifest = splits.load_manifest("navtest-mini")
+    token = manifest["scenes"][0]["token"]
+    capsys.readouterr()
+    assert main(["scenarios", "show", token]) == 0
+    out = capsys.readouterr().out
+    assert token in out and "family highway_cruise" in out and "expert endpoint" in out
+    assert main(["scenarios", "export", "navtest-mini", str(tiny_splits / "exported")]) == 0
+    exported = tiny_splits / "exported"
+    assert (exported / "manifest.json").is_file()
+    assert len([p for p in exported.glob("*.json") if p.name != "manifest.json"]) == 20
+
+
+def test_show_unknown_token_says_how_to_get_it(tiny_splits, capsys):
+    assert main(["scenarios", "show", "ffffffffffffffff"]) == 2
+    assert "generate its split first" in capsys.readouterr().out
+
+
+def test_unknown_split_is_an_error_not_a_traceback(tiny_splits, capsys):
+    assert main(["scenarios", "list", "--split", "navtset"]) == 2
+    assert "unknown split" in capsys.readouterr().out
