@@ -18,7 +18,6 @@ from evalkit.core.frames import normalize_angle
 from evalkit.core.geometry import (
     box_corners,
     boxes_intersect,
-    interpolate_polyline,
     lane_polygon,
     point_polyline_distance,
     points_in_polygon,
@@ -191,16 +190,40 @@ def _desired_speed(inp: TrafficInput, xy: np.ndarray) -> float:
     return float(best) if best_d < 5.0 else C.IDM_TARGET_VELOCITY_MPS
 
 
-def _project(points: np.ndarray, path: np.ndarray, cum: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    a, b = path[:-1], path[1:]
-    ab = b - a
-    seg = np.maximum(np.linalg.norm(ab, axis=1), 1e-12)
-    t = np.clip(np.einsum("mpk,pk->mp", points[:, None] - a[None], ab) / seg**2, 0.0, 1.0)
-    closest = a[None] + t[..., None] * ab[None]
-    dist = np.linalg.norm(points[:, None] - closest, axis=-1)
-    best = np.argmin(dist, axis=1)
-    rows = np.arange(len(points))
-    return cum[best] + t[rows, best] * seg[best], dist[rows, best]
+def _pad_paths(paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Paths stacked to (A, P, 2) by repeating each last point, with cumulative arc lengths (A, P)."""
+    size = max(len(p) for p in paths)
+    stacked = np.stack([np.vstack([p, np.repeat(p[-1:], size - len(p), axis=0)]) for p in paths])
+    seg = np.linalg.norm(np.diff(stacked, axis=1), axis=-1)
+    return stacked, np.concatenate([np.zeros((len(paths), 1)), np.cumsum(seg, axis=1)], axis=1)
+
+
+def _project_many(points: np.ndarray, paths: np.ndarray, cums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length and distance (A, M) of points (M, 2) projected onto each of the paths (A, P, 2)."""
+    a, ab = paths[:, :-1], np.diff(paths, axis=1)  # (A, P-1, 2)
+    seg = np.linalg.norm(ab, axis=-1)
+    rel = points[None, :, None, :] - a[:, None]  # (A, M, P-1, 2)
+    t = np.clip(np.einsum("amps,aps->amp", rel, ab) / np.maximum(seg, 1e-12)[:, None] ** 2, 0.0, 1.0)
+    t = np.where(seg[:, None] > 1e-9, t, 0.0)
+    closest = a[:, None] + t[..., None] * ab[:, None]
+    dist = np.linalg.norm(points[None, :, None, :] - closest, axis=-1)
+    best = np.argmin(dist, axis=-1)  # (A, M)
+    take = lambda arr: np.take_along_axis(arr, best[..., None], axis=-1)[..., 0]
+    s_best = take(np.broadcast_to(cums[:, None, :-1], t.shape)) + take(t) * take(np.broadcast_to(seg[:, None], t.shape))
+    return s_best, take(dist)
+
+
+def _pose_on_paths(paths: np.ndarray, cums: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (A, 2) and headings (A,) at arc lengths s (A,) on padded paths; past the end it extrapolates."""
+    last = np.argmax(cums, axis=1)  # first index of the final (maximal) arc length: padding has zero length
+    idx = np.minimum(np.sum(cums <= s[:, None], axis=1) - 1, last - 1)
+    idx = np.clip(idx, 0, None)
+    rows = np.arange(len(s))
+    p0, p1 = paths[rows, idx], paths[rows, idx + 1]
+    seg = p1 - p0
+    length = np.maximum(np.linalg.norm(seg, axis=-1), 1e-12)
+    pos = p0 + ((s - cums[rows, idx]) / length)[:, None] * seg
+    return pos, np.arctan2(seg[:, 1], seg[:, 0])
 
 
 def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
@@ -222,71 +245,62 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
     if len(idm) == 0:
         return frames
 
-    paths = [_vehicle_path(inp, i) for i in idm]
-    cums = [polyline_arclength(p) for p in paths]
-    s = np.array([_project(np.array([[inp.x[i, t0], inp.y[i, t0]]]), p, c)[0][0] for i, p, c in zip(idm, paths, cums)])
+    paths, cums = _pad_paths([_vehicle_path(inp, i) for i in idm])
+    xy0 = np.column_stack([inp.x[idm, t0], inp.y[idm, t0]])
+    s = np.diagonal(_project_many(xy0, paths, cums)[0]).copy()
     v = inp.speed[idm, t0].astype(np.float64).copy()
-    v0 = np.array([_desired_speed(inp, np.array([inp.x[i, t0], inp.y[i, t0]])) for i in idm])
+    v0 = np.maximum(np.array([_desired_speed(inp, p) for p in xy0]), 0.1)
     lengths, widths = inp.length_m[idm], inp.width_m[idm]
 
-    # where each path enters each red-light polygon (arc length [m], inf if never)
+    # where each path enters each light's connector polygon (arc length [m], inf if never or if it starts inside)
     entry = np.full((len(idm), len(inp.light_polygons)), np.inf)
-    for a, (path, cum) in enumerate(zip(paths, cums)):
-        dense_s = np.arange(0.0, min(cum[-1], s[a] + 150.0), 0.5)
-        dense, _ = interpolate_polyline(path, dense_s)
+    for a in range(len(idm)):
+        dense_s = np.arange(0.0, min(cums[a, -1], s[a] + 150.0), 0.5)
+        dense, _ = _pose_on_paths(np.repeat(paths[a : a + 1], len(dense_s), 0), np.repeat(cums[a : a + 1], len(dense_s), 0), dense_s)
         for j, ring in enumerate(inp.light_polygons):
             inside = points_in_polygon(dense, ring)
-            if inside.any():
-                first = int(np.argmax(inside))
-                if first > 0:  # already inside at the path start: it has passed the stop line
-                    entry[a, j] = dense_s[first]
+            first = int(np.argmax(inside)) if inside.any() else 0
+            if first > 0:
+                entry[a, j] = dense_s[first]
 
-    ego_len = C.EGO_LENGTH_M
-    ego_w = C.EGO_WIDTH_M
     sqrt_ab = 2.0 * np.sqrt(C.IDM_ACCEL_MAX_MPS2 * C.IDM_DECEL_MAX_MPS2)
     valid[idm, :] = True
+    self_mask = np.zeros((len(idm), n + 1), bool)
+    self_mask[np.arange(len(idm)), idm] = True
     for k in range(num_states):
-        pos = np.array([interpolate_polyline(p, np.array([sk]))[0][0] for p, sk in zip(paths, s)])
-        hdg = np.array([interpolate_polyline(p, np.array([sk]))[1][0] for p, sk in zip(paths, s)])
+        pos, hdg = _pose_on_paths(paths, cums, s)
         x[idm, k], y[idm, k], heading[idm, k], speed[idm, k] = pos[:, 0], pos[:, 1], hdg, v
         if k == num_states - 1:
             break
         ego = ego_states[k]
-        ego_c = np.array([ego[S.X], ego[S.Y]]) + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego[S.HEADING]), np.sin(ego[S.HEADING])])
-        others = valid[:, k]
-        obj_xy = np.vstack([np.column_stack([x[others, k], y[others, k]]), ego_c[None]])
-        obj_len = np.concatenate([inp.length_m[others], [ego_len]])
-        obj_w = np.concatenate([inp.width_m[others], [ego_w]])
-        obj_v = np.concatenate([speed[others, k], [np.hypot(ego[S.VELOCITY_X], ego[S.VELOCITY_Y])]])
-        obj_h = np.concatenate([heading[others, k], [ego[S.HEADING]]])
-        obj_index = np.concatenate([np.where(others)[0], [-1]])
-        accel = np.empty(len(idm))
-        for a, i in enumerate(idm):
-            near = (np.hypot(obj_xy[:, 0] - pos[a, 0], obj_xy[:, 1] - pos[a, 1]) < C.IDM_RADIUS_M) & (obj_index != i)
-            gap, v_lead = np.inf, 0.0
-            if near.any():
-                s_obj, lat = _project(obj_xy[near], paths[a], cums[a])
-                ahead = (s_obj > s[a]) & (lat < (widths[a] + obj_w[near]) / 2.0 + 0.2)
-                if ahead.any():
-                    gaps = s_obj[ahead] - s[a] - (lengths[a] + obj_len[near][ahead]) / 2.0
-                    j = int(np.argmin(gaps))
-                    gap = gaps[j]
-                    v_lead = obj_v[near][ahead][j] * np.cos(obj_h[near][ahead][j] - hdg[a])
-            red = inp.light_states[:, k] == TrafficLightState.RED if len(inp.light_polygons) else np.zeros(0, bool)
-            front = s[a] + lengths[a] / 2.0
-            for j in np.where(red)[0]:
-                if front <= entry[a, j] + 0.5 and entry[a, j] - front - STOP_LINE_MARGIN_M < gap:
-                    gap, v_lead = entry[a, j] - front - STOP_LINE_MARGIN_M, 0.0
-            free = 1.0 - (v[a] / max(v0[a], 0.1)) ** C.IDM_EXPONENT
-            if np.isfinite(gap):
-                s_star = C.IDM_MIN_GAP_M + v[a] * C.IDM_HEADWAY_S + v[a] * (v[a] - v_lead) / sqrt_ab
-                interaction = (max(s_star, 0.0) / max(gap, 1e-3)) ** 2
-            else:
-                interaction = 0.0
-            accel[a] = C.IDM_ACCEL_MAX_MPS2 * (free - interaction)
-        accel = np.clip(accel, -C.IDM_DECEL_MAX_MPS2, C.IDM_ACCEL_MAX_MPS2)
-        ds = np.maximum(v * C.SIM_DT_S + 0.5 * accel * C.SIM_DT_S**2, 0.0)
-        s = s + ds
+        ego_c = ego[[S.X, S.Y]] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego[S.HEADING]), np.sin(ego[S.HEADING])])
+        # candidates: every object (index n is the ego); invalid ones are masked out
+        obj_xy = np.vstack([np.column_stack([x[:, k], y[:, k]]), ego_c[None]])
+        obj_len = np.append(inp.length_m, C.EGO_LENGTH_M)
+        obj_w = np.append(inp.width_m, C.EGO_WIDTH_M)
+        obj_v = np.append(speed[:, k], np.hypot(ego[S.VELOCITY_X], ego[S.VELOCITY_Y]))
+        obj_h = np.append(heading[:, k], ego[S.HEADING])
+        obj_ok = np.append(valid[:, k], True)
+        s_obj, lat = _project_many(obj_xy, paths, cums)
+        near = np.hypot(obj_xy[None, :, 0] - pos[:, None, 0], obj_xy[None, :, 1] - pos[:, None, 1]) < C.IDM_RADIUS_M
+        ahead = obj_ok[None] & ~self_mask & near & (s_obj > s[:, None]) & (lat < (widths[:, None] + obj_w[None]) / 2.0 + 0.2)
+        gaps = np.where(ahead, s_obj - s[:, None] - (lengths[:, None] + obj_len[None]) / 2.0, np.inf)
+        lead = np.argmin(gaps, axis=1)
+        rows = np.arange(len(idm))
+        gap = gaps[rows, lead]
+        v_lead = np.where(np.isfinite(gap), obj_v[lead] * np.cos(obj_h[lead] - hdg), 0.0)
+        if len(inp.light_polygons):
+            red = (inp.light_states[:, k] == TrafficLightState.RED)[None]
+            front = (s + lengths / 2.0)[:, None]
+            stop_gap = np.where(red & (front <= entry + 0.5), entry - front - STOP_LINE_MARGIN_M, np.inf).min(axis=1)
+            use_stop = stop_gap < gap
+            gap = np.where(use_stop, stop_gap, gap)
+            v_lead = np.where(use_stop, 0.0, v_lead)
+        free = 1.0 - (v / v0) ** C.IDM_EXPONENT
+        s_star = np.maximum(C.IDM_MIN_GAP_M + v * C.IDM_HEADWAY_S + v * (v - v_lead) / sqrt_ab, 0.0)
+        interaction = np.where(np.isfinite(gap), (s_star / np.maximum(gap, 1e-3)) ** 2, 0.0)
+        accel = np.clip(C.IDM_ACCEL_MAX_MPS2 * (free - interaction), -C.IDM_DECEL_MAX_MPS2, C.IDM_ACCEL_MAX_MPS2)
+        s = s + np.maximum(v * C.SIM_DT_S + 0.5 * accel * C.SIM_DT_S**2, 0.0)
         v = np.maximum(v + accel * C.SIM_DT_S, 0.0)
     reactive = np.zeros(n, bool)
     reactive[idm] = True
