@@ -28,7 +28,7 @@ from scenarios.followups import NOW_STEP, PREV_STEP, perturb_plan, plan_grid, ro
 from scenarios.generators.families import DIFFICULTIES, FAMILIES
 from scenarios.schema import FORMAT_VERSION, _atomic_write, save_scene
 
-GENERATOR_VERSION = "gen-1"
+GENERATOR_VERSION = "gen-2"
 FAMILY_ORDER = tuple(FAMILIES)
 FIRST_T0_S = 4.0
 
@@ -160,13 +160,30 @@ def _two_stage_group(cfg, spec, tracks, full_map, seed, index, t_s, log_id, fami
     return [original, previous] + synthetic
 
 
+class GenerationError(RuntimeError):
+    """A log of a built-in split could not be generated; names the split, log, family and seed."""
+
+
 def _generate_one(args):
     cfg, index, out_dir = args
-    return index, generate_log(cfg, index, Path(out_dir))
+    out = Path(out_dir)
+    done = out / ".logs" / f"{index:05d}.json"
+    if done.is_file():  # finished by an earlier, interrupted call
+        return index, json.loads(done.read_text())
+    try:
+        rows = generate_log(cfg, index, out)
+    except Exception as exc:
+        family = FAMILY_ORDER[index % len(FAMILY_ORDER)]
+        raise GenerationError(f"split {cfg.name}: log {index} ({family}, seed {_log_seed(cfg, index)}) failed: {exc!r}") from exc
+    done.parent.mkdir(exist_ok=True)
+    _atomic_write(done, json.dumps(rows).encode())
+    return index, rows
 
 
 def ensure_split(name: str, num_logs: int | None = None, workers: int | None = None, progress=None) -> Path:
-    """The directory of a built-in split, generating it first if it is not cached; returns its path."""
+    """The directory of a built-in split, generating it first if it is not cached; returns its path.
+
+    Each finished log leaves a marker in ``.logs/``, so an interrupted generation resumes where it stopped."""
     cfg = split_config(name, num_logs)
     out = split_dir(cfg)
     manifest = out / "manifest.json"

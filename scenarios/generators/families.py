@@ -101,7 +101,7 @@ def blocked_lane(rng, difficulty, t0_s):
     speed = float(rng.uniform(9, 13))
     block_s = ego_s + speed * t0_s + float(rng.uniform(25.0, 55.0))
     lane = net.get_lane(ego_lane)
-    kind = str(rng.choice(["stopped_vehicle", "cones", "barrier"]))
+    kind = str(rng.choice(["stopped_vehicle", "cones", "barrier", "debris"]))
     statics, vehicles = [], []
     if kind == "stopped_vehicle":
         vehicles.append(VehicleSpec(ego_lane, block_s, 0.0, 0.0, None, False, stopped=True, length_m=4.8, width_m=2.0))
@@ -109,9 +109,12 @@ def blocked_lane(rng, difficulty, t0_s):
         for i in range(4):
             p = lane.position(block_s + 3.0 * i, -1.2 + 0.8 * i)
             statics.append(StaticSpec(AgentType.TRAFFIC_CONE, (float(p[0]), float(p[1])), 0.0, 0.5, 0.5))
-    else:
+    elif kind == "barrier":
         p = lane.position(block_s, 0.0)
         statics.append(StaticSpec(AgentType.BARRIER, (float(p[0]), float(p[1])), float(np.pi / 2), 3.0, 0.6))
+    else:
+        p = lane.position(block_s, float(rng.uniform(-0.8, 0.8)))
+        statics.append(StaticSpec(AgentType.GENERIC_OBJECT, (float(p[0]), float(p[1])), float(rng.uniform(0, np.pi)), 1.2, 0.8))
     other = ("a", "b", 1 - ego_lane[2])
     vehicles += _stream(rng, [other], (40.0, 600.0), (30.0, 60.0), (9.0, 14.0), _DENSITY[difficulty], "b", False)
     vehicles += [v for v in _stream(rng, [ego_lane], (40.0, block_s - 20.0), (30.0, 60.0), (9.0, 13.0), _DENSITY[difficulty], "b", True, (ego_lane, ego_s))]
@@ -189,7 +192,16 @@ def two_way_road(rng, difficulty, t0_s):
     traffic = _stream(rng, [("a", "b", 0)], (20.0, 700.0), (35.0, 70.0), (speed * 0.9, limit), d, "b", False, (("a", "b", 0), s))
     traffic += _stream(rng, [("b", "a", 0)], (100.0, 880.0), (25.0, 50.0), (limit * 0.8, limit), d * 1.3, "a", False)
     expert = ExpertSpec(("a", "b", 0), s, speed, limit, "b")
-    return WorldSpec("two_way_road", difficulty, net, {}, expert, traffic, route_edges=[("a", "b")])
+    carparks, statics, tags = [], [], ()
+    if rng.random() < 0.5:  # a car park beside the road: drivable (DAC 1) but off the route (DDC counts)
+        x0 = s + speed * t0_s + float(rng.uniform(5.0, 30.0))
+        carparks.append(rectangle(x0 + 25.0, LANE_W + 9.0, 25.0, 9.0))
+        for j in range(int(rng.integers(2, 6))):
+            px = x0 + 4.0 + 9.0 * j
+            statics.append(StaticSpec(AgentType.VEHICLE, (px, LANE_W + 12.0), float(np.pi / 2), 4.6, 1.9))
+        tags = ("car_park",)
+    return WorldSpec("two_way_road", difficulty, net, {}, expert, traffic, statics=statics, carparks=carparks,
+                     route_edges=[("a", "b")], tags=tags)
 
 
 def pedestrian_crossing(rng, difficulty, t0_s):

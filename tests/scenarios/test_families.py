@@ -133,3 +133,23 @@ def test_corner_cutting_expert_leaves_its_lane_centre():
     centers = rear_axle_to_center(tracks.ego_pose)[:, :2]
     on_arc = point_polyline_distance(centers, arc.centerline) < 3.0
     assert point_polyline_distance(centers[on_arc], arc.centerline).max() > 0.5  # LK's deviation limit
+
+
+def test_two_way_road_sometimes_has_a_drivable_car_park_with_parked_cars():
+    from evalkit.core.geometry import points_in_polygon
+    from evalkit.core.highway.export import export_map, export_tracks
+    from evalkit.core.highway.world import run_world
+
+    for seed in range(20):
+        spec = FAMILIES["two_way_road"](np.random.default_rng(seed), "easy", 4.0)
+        if spec.carparks:
+            break
+    assert spec.carparks, "no car park in 20 two-way-road seeds"
+    full = export_map(spec)
+    carpark = [p for p in full.polygons if p.kind.value == "carpark"]
+    assert len(carpark) == 1
+    tracks = export_tracks(run_world(spec, 2.0, seed))
+    parked = [i for i, name in enumerate(tracks.ids) if name.startswith("static")]
+    assert parked and all(tracks.types[i] == AgentType.VEHICLE for i in parked)
+    pts = np.column_stack([tracks.x[parked, 0], tracks.y[parked, 0]])
+    assert points_in_polygon(pts, carpark[0].ring).all()

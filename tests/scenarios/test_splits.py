@@ -56,3 +56,39 @@ def test_built_in_split_sizes_meet_the_issue():
 def test_unknown_split_is_named():
     with pytest.raises(KeyError, match="navtest-mini"):
         split_config("navtset")
+
+
+class Killed(BaseException):
+    """Stands for a kill or Ctrl-C: not an Exception, so nothing turns it into a GenerationError."""
+
+
+def test_an_interrupted_generation_resumes_without_redoing_finished_logs(tmp_path, monkeypatch):
+    small = {"navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=3, base_seed=4000)}
+    monkeypatch.setattr(splits, "SPLITS", small)
+    monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
+    real = splits.generate_log
+    calls, died = [], []
+
+    def flaky(cfg, index, out):
+        calls.append(index)
+        if index == 2 and not died:
+            died.append(index)
+            raise Killed  # the process died during the last log
+        return real(cfg, index, out)
+
+    monkeypatch.setattr(splits, "generate_log", flaky)
+    with pytest.raises(Killed):
+        ensure_split("navtest-mini", workers=1)
+    assert not (splits.split_dir(small["navtest-mini"]) / "manifest.json").exists()
+    calls.clear()
+    out = ensure_split("navtest-mini", workers=1)
+    assert calls == [2]  # logs 0 and 1 were kept
+    assert len(json.loads((out / "manifest.json").read_text())["scenes"]) == 6
+
+
+def test_a_failing_log_is_reported_with_split_log_family_and_seed(tmp_path, monkeypatch):
+    monkeypatch.setattr(splits, "SPLITS", {"navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=1, base_seed=4000)})
+    monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
+    monkeypatch.setattr(splits, "generate_log", lambda *a: (_ for _ in ()).throw(ValueError("degenerate lane")))
+    with pytest.raises(splits.GenerationError, match=r"split navtest-mini: log 0 \(highway_cruise, seed \d+\) failed: ValueError\('degenerate lane'\)"):
+        ensure_split("navtest-mini", workers=1)
