@@ -63,8 +63,16 @@ def _continue_like_expert(states: np.ndarray, expert_pose: np.ndarray, k_end: in
     return out
 
 
+RELEVANT_RADIUS_M = 150.0
+"""Only objects that come this close to the expert during the 8 s rollout window take part in it."""
+
+
 def traffic_input_from_log(tracks: WorldTracks, full_map, k0: int) -> TrafficInput:
     lanes = {ln.id: ln for ln in full_map.lanes}
+    win = slice(k0, k0 + ROLLOUT_STATES)
+    ego_xy = tracks.ego_pose[win, :2]
+    near = np.hypot(tracks.x[:, win] - ego_xy[None, :, 0], tracks.y[:, win] - ego_xy[None, :, 1]) < RELEVANT_RADIUS_M
+    idx = np.where(np.any(near & tracks.present[:, win], axis=1))[0]
     polygons, states = [], []
     steps = np.minimum(k0 + np.arange(ROLLOUT_STATES), tracks.light_states.shape[1] - 1)
     for j, lane_ids in enumerate(tracks.light_lane_ids):
@@ -72,8 +80,8 @@ def traffic_input_from_log(tracks: WorldTracks, full_map, k0: int) -> TrafficInp
             polygons.append(lane_polygon(lanes[lid].centerline, lanes[lid].width_m))
             states.append(tracks.light_states[j, steps])
     return TrafficInput(
-        tracks.ids, tracks.types, tracks.length_m, tracks.width_m, tracks.x, tracks.y, tracks.heading, tracks.speed,
-        tracks.present, k0, full_map, tuple(polygons), np.array(states, dtype=np.int8).reshape(len(polygons), ROLLOUT_STATES),
+        tuple(tracks.ids[i] for i in idx), tuple(tracks.types[i] for i in idx), tracks.length_m[idx], tracks.width_m[idx],
+        tracks.x[idx], tracks.y[idx], tracks.heading[idx], tracks.speed[idx], tracks.present[idx], k0, full_map, tuple(polygons), np.array(states, dtype=np.int8).reshape(len(polygons), ROLLOUT_STATES),
     )
 
 

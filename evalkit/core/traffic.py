@@ -31,6 +31,8 @@ PARKED_SPEED_MPS = 0.05
 PATH_EXTENSION_M = 300.0
 LANE_PATH_LENGTH_M = 200.0
 STOP_LINE_MARGIN_M = 0.5
+PATH_POINT_SPACING_M = 1.0
+"""Logged positions closer than this to the previous path point are skipped (fewer segments to project onto)."""
 
 
 @dataclass(frozen=True)
@@ -167,7 +169,7 @@ def _vehicle_path(inp: TrafficInput, i: int) -> np.ndarray:
     pts = np.column_stack([inp.x[i], inp.y[i]])[inp.valid[i]]
     keep = [0]
     for k in range(1, len(pts)):
-        if np.linalg.norm(pts[k] - pts[keep[-1]]) >= 0.2:
+        if np.linalg.norm(pts[k] - pts[keep[-1]]) >= PATH_POINT_SPACING_M:
             keep.append(k)
     pts = pts[keep]
     t0 = inp.t0_index
@@ -205,12 +207,12 @@ def _project_many(points: np.ndarray, paths: np.ndarray, cums: np.ndarray) -> tu
     rel = points[None, :, None, :] - a[:, None]  # (A, M, P-1, 2)
     t = np.clip(np.einsum("amps,aps->amp", rel, ab) / np.maximum(seg, 1e-12)[:, None] ** 2, 0.0, 1.0)
     t = np.where(seg[:, None] > 1e-9, t, 0.0)
-    closest = a[:, None] + t[..., None] * ab[:, None]
-    dist = np.linalg.norm(points[None, :, None, :] - closest, axis=-1)
-    best = np.argmin(dist, axis=-1)  # (A, M)
+    off = rel - t[..., None] * ab[:, None]
+    dist_sq = off[..., 0] ** 2 + off[..., 1] ** 2
+    best = np.argmin(dist_sq, axis=-1)  # (A, M)
     take = lambda arr: np.take_along_axis(arr, best[..., None], axis=-1)[..., 0]
     s_best = take(np.broadcast_to(cums[:, None, :-1], t.shape)) + take(t) * take(np.broadcast_to(seg[:, None], t.shape))
-    return s_best, take(dist)
+    return s_best, np.sqrt(take(dist_sq))
 
 
 def _pose_on_paths(paths: np.ndarray, cums: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
