@@ -28,7 +28,7 @@ from scenarios.followups import NOW_STEP, PREV_STEP, perturb_plan, plan_grid, ro
 from scenarios.generators.families import DIFFICULTIES, FAMILIES
 from scenarios.schema import FORMAT_VERSION, _atomic_write, save_scene
 
-GENERATOR_VERSION = "gen-2"
+GENERATOR_VERSION = "gen-3"
 FAMILY_ORDER = tuple(FAMILIES)
 FIRST_T0_S = 4.0
 

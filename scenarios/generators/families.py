@@ -300,7 +300,7 @@ def signalized_intersection(rng, difficulty, t0_s):
 def roundabout(rng, difficulty, t0_s):
     """A single-lane roundabout (radius 20 m), circulating counter-clockwise as seen from above."""
     net = RoadNetwork()
-    radius, r_e, w, arm, limit = 20.0, 8.0, LANE_W, 140.0, 12.0
+    radius, r_e, w, arm, limit = 20.0, 12.0, LANE_W, 140.0, 12.0
     t_c = float(np.sqrt((radius + r_e) ** 2 - (w / 2 + r_e) ** 2))
     edges: dict = {}
     ring_phase_in, ring_phase_out = {}, {}

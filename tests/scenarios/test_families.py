@@ -153,3 +153,16 @@ def test_two_way_road_sometimes_has_a_drivable_car_park_with_parked_cars():
     assert parked and all(tracks.types[i] == AgentType.VEHICLE for i in parked)
     pts = np.column_stack([tracks.x[parked, 0], tracks.y[parked, 0]])
     assert points_in_polygon(pts, carpark[0].ring).all()
+
+
+def test_the_expert_yields_to_pedestrians_on_the_crosswalk():
+    from evalkit.core.highway.world import run_world
+
+    for seed in range(8):
+        spec = FAMILIES["pedestrian_crossing"](np.random.default_rng(seed), "medium", 4.0)
+        log = run_world(spec, 12.0, seed)
+        assert not log.ego_crashed.any(), f"seed {seed}: the expert hit someone"
+        walkers = [i for i, t in enumerate(log.types) if t == AgentType.PEDESTRIAN]
+        ego_xy = np.column_stack([log.ego_x, log.ego_y])
+        gaps = [np.min(np.hypot(log.x[i] - ego_xy[:, 0], log.y[i] - ego_xy[:, 1])[log.present[i]]) for i in walkers]
+        assert min(gaps) > 1.5

@@ -23,6 +23,9 @@ STOP_LINE_MARGIN_M = 1.0
 COMFORTABLE_STOP_DECEL_MPS2 = 3.5
 """A yellow light is obeyed when stopping needs no more than this deceleration [m/s^2]."""
 LIGHT_LOOKAHEAD_M = 80.0
+CROSSWALK_LOOKAHEAD_M = 50.0
+CROSSWALK_MARGIN_M = 2.0
+"""A walker this close to a crosswalk's bounding box [m] counts as crossing."""
 
 
 class SignalAwareIDM(IDMVehicle):
@@ -47,6 +50,9 @@ class SignalAwareIDM(IDMVehicle):
             self.enable_lane_change = False
         super().act()
         stop_accel = self._signal_acceleration(now)
+        crosswalk_accel = self._crosswalk_acceleration()
+        if crosswalk_accel is not None:
+            stop_accel = crosswalk_accel if stop_accel is None else min(stop_accel, crosswalk_accel)
         if stop_accel is not None:
             self.action["acceleration"] = float(np.clip(min(self.action["acceleration"], stop_accel), -self.ACC_MAX, self.ACC_MAX))
 
@@ -89,6 +95,30 @@ class SignalAwareIDM(IDMVehicle):
             return self._idm_to_stopped_point(max(gap, 0.05))
         return None
 
+    def _crosswalk_acceleration(self) -> float | None:
+        """Yield to pedestrians on (or stepping onto) a crosswalk that the current lane crosses ahead."""
+        if self.world is None or not self.world.crosswalks:
+            return None
+        lane = self.lane
+        s_now = lane.local_coordinates(self.position)[0]
+        walkers = [v for v in self.road.vehicles if isinstance(v, Pedestrian) and v.speed > 0.0]
+        if not walkers:
+            return None
+        best = None
+        for ring in self.world.crosswalks:
+            coords = np.array([lane.local_coordinates(p) for p in ring])
+            if np.all(np.abs(coords[:, 1]) > lane.width_at(0) / 2 + 4.0):
+                continue  # this lane does not cross it
+            s_start = float(coords[:, 0].min())
+            gap = s_start - s_now - self.LENGTH / 2.0 - STOP_LINE_MARGIN_M
+            if gap < -0.5 or gap > CROSSWALK_LOOKAHEAD_M:
+                continue
+            lo, hi = ring.min(axis=0) - CROSSWALK_MARGIN_M, ring.max(axis=0) + CROSSWALK_MARGIN_M
+            if any(np.all((w.position >= lo) & (w.position <= hi)) for w in walkers):
+                accel = self._idm_to_stopped_point(max(gap, 0.05))
+                best = accel if best is None else min(best, accel)
+        return best
+
     def _idm_to_stopped_point(self, gap_m: float) -> float:
         target = utils.not_zero(self.target_speed)
         v = max(self.speed, 0.0)
@@ -96,10 +126,32 @@ class SignalAwareIDM(IDMVehicle):
         return self.COMFORT_ACC_MAX * (1.0 - (v / abs(target)) ** self.DELTA - (desired / gap_m) ** 2)
 
 
+EXPERT_ACC_MAX_MPS2 = 5.0
+EXPERT_COMFORT_ACC_MPS2 = 2.5
+EXPERT_JERK_MAX_MPS3 = 10.0
+
+
 class ExpertVehicle(SignalAwareIDM):
-    """The logged ego ("human"): signal-aware IDM/MOBIL with optional corner cutting."""
+    """The logged ego ("human"): signal-aware IDM/MOBIL with optional corner cutting.
+
+    It drives more smoothly than highway-env's default IDM (acceleration within +-5 m/s^2, changing by at most
+    10 m/s^3), as people do; highway-env's own 6 m/s^2 steps would make its 0.5 s log poses hard for NAVSIM's
+    tracker to follow, and the human reference would crash in simulation where it did not in the log.
+    """
 
     corner_cut_m = 0.0
+    ACC_MAX = EXPERT_ACC_MAX_MPS2
+    COMFORT_ACC_MAX = EXPERT_COMFORT_ACC_MPS2
+    _last_accel = 0.0
+
+    def act(self, action=None):
+        super().act(action)
+        if self.crashed or not self.action:
+            return
+        step = EXPERT_JERK_MAX_MPS3 * 0.1
+        accel = float(np.clip(self.action["acceleration"], self._last_accel - step, self._last_accel + step))
+        self.action["acceleration"] = accel
+        self._last_accel = accel
 
     def steering_control(self, target_lane_index):
         lane = self.road.network.get_lane(target_lane_index)
