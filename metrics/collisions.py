@@ -1,0 +1,107 @@
+"""NC (no at-fault collisions, §2.1) and TTC (time to collision within bound, §2.6)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evalkit.core import constants as C
+from evalkit.core.frames import normalize_angle
+from evalkit.core.types import StateIndex as S
+from metrics.context import Observation
+from metrics.flags import EgoAreaFlags
+from metrics.geometry import box_corners, boxes_intersect, segments_intersect_boxes
+from metrics.result import MetricResult
+
+STOPPED_SPEED_NC_MPS = 0.05
+"""nuPlan's 'stopped' threshold for the ego and for tracks in the collision classification."""
+STOPPED_SPEED_TTC_MPS = 5e-3
+BEHIND_ANGLE_RAD = np.deg2rad(150.0)
+AHEAD_ANGLE_RAD = np.deg2rad(30.0)
+TTC_OFFSETS = tuple(range(0, int(1.0 / C.SIM_DT_S), 3))  # (0, 3, 6, 9) steps = 0, 0.3, 0.6, 0.9 s
+TTC_LAST_STEP = C.NUM_SIM_STEPS - TTC_OFFSETS[-1]  # 31
+
+
+def object_corners(obs: Observation) -> np.ndarray:
+    """(N, T, 4, 2) object boxes."""
+    return box_corners(obs.x, obs.y, obs.heading, obs.length_m[:, None], obs.width_m[:, None])
+
+
+def _angle_to(states_t: np.ndarray, target_xy: np.ndarray) -> float:
+    """|angle| [rad] between the ego heading and the vector from its rear axle to ``target_xy``."""
+    d = target_xy - states_t[[S.X, S.Y]]
+    return float(abs(normalize_angle(np.arctan2(d[1], d[0]) - states_t[S.HEADING])))
+
+
+def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlags, obs: Observation) -> list[MetricResult]:
+    """NC per proposal: 0 for an at-fault contact with a vehicle, pedestrian or bicycle, 0.5 with a static object."""
+    num_p = states.shape[0]
+    if len(obs.ids) == 0:
+        return [MetricResult("nc", 1.0) for _ in range(num_p)]
+    obj = object_corners(obs)  # (N, T, 4, 2)
+    ego = coords[..., :4, :]  # (P, T, 4, 2)
+    hits = boxes_intersect(ego[:, :, None], obj.transpose(1, 0, 2, 3)[None]) & obs.valid.T[None]  # (P, T, N)
+    stopped_track = ~obs.is_agent | (obs.first_seen_speed() <= STOPPED_SPEED_NC_MPS)
+    ego_speed = np.hypot(states[..., S.VELOCITY_X], states[..., S.VELOCITY_Y])
+    out = []
+    for p in range(num_p):
+        ignore: set[int] = set()
+        value, step, who, kind = 1.0, None, None, ""
+        for t, n in np.argwhere(hits[p]):
+            if n in ignore:
+                continue
+            if ego_speed[p, t] <= STOPPED_SPEED_NC_MPS:
+                collision, at_fault = "stopped_ego", False
+            elif stopped_track[n]:
+                collision, at_fault = "stopped_track", True
+            elif _angle_to(states[p, t], np.array([obs.x[n, t], obs.y[n, t]])) > BEHIND_ANGLE_RAD:
+                collision, at_fault = "active_rear", False
+            elif segments_intersect_boxes(coords[p, t, 0], coords[p, t, 3], obj[n, t]):
+                collision, at_fault = "active_front", True
+            else:
+                collision = "active_lateral"
+                at_fault = bool(flags.multiple_lanes[p, t] or flags.non_drivable_area[p, t])
+            if not at_fault:
+                ignore.add(int(n))
+                continue
+            score = 0.0 if obs.is_agent[n] else 0.5
+            if score < value:
+                value, step, who, kind = score, int(t), obs.ids[n], collision
+        out.append(MetricResult("nc", value, True, step, who, kind))
+    return out
+
+
+def time_to_collision(states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlags, obs: Observation) -> list[MetricResult]:
+    """TTC per proposal: 0 if the ego box, projected 0 / 0.3 / 0.6 / 0.9 s ahead at constant velocity from any
+    step 0 ... 31, overlaps an object that is ahead (or not behind while the ego straddles lanes, is off-road or has
+    its rear axle in an intersection)."""
+    num_p = states.shape[0]
+    if len(obs.ids) == 0:
+        return [MetricResult("ttc", 1.0) for _ in range(num_p)]
+    obj = object_corners(obs)
+    steps = np.arange(TTC_LAST_STEP + 1)
+    speed = np.hypot(states[:, steps, S.VELOCITY_X], states[:, steps, S.VELOCITY_Y])  # (P, 32)
+    heading = states[:, steps, S.HEADING]
+    direction = np.stack([np.cos(heading), np.sin(heading)], -1)  # (P, 32, 2)
+    offsets = np.array(TTC_OFFSETS)
+    shift = speed[..., None, None] * direction[:, :, None, :] * (offsets[None, None, :, None] * C.SIM_DT_S)  # (P, 32, K, 2)
+    projected = coords[:, steps, None, :4, :] + shift[:, :, :, None, :]  # (P, 32, K, 4, 2)
+    future = steps[:, None] + offsets[None, :]  # (32, K)
+    obj_future = obj[:, future]  # (N, 32, K, 4, 2)
+    hits = boxes_intersect(projected[:, :, :, None], obj_future.transpose(1, 2, 0, 3, 4)[None])  # (P, 32, K, N)
+    hits &= obs.valid[:, future].transpose(1, 2, 0)[None]
+    risky = flags.multiple_lanes | flags.non_drivable_area | flags.rear_axle_in_intersection
+    out = []
+    for p in range(num_p):
+        ignore: set[int] = set()
+        result = MetricResult("ttc", 1.0)
+        for t, k, n in np.argwhere(hits[p]):
+            if n in ignore or speed[p, t] < STOPPED_SPEED_TTC_MPS:
+                continue
+            tk = int(future[t, k])
+            angle = _angle_to(states[p, t], np.array([obs.x[n, tk], obs.y[n, tk]]))
+            if angle < AHEAD_ANGLE_RAD or (risky[p, t] and angle <= BEHIND_ANGLE_RAD):
+                result = MetricResult("ttc", 0.0, True, int(t), obs.ids[n], f"projected {offsets[k] * C.SIM_DT_S:.1f} s ahead")
+                break
+            ignore.add(int(n))
+        out.append(result)
+    return out

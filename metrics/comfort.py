@@ -1,0 +1,115 @@
+"""HC: history comfort (§2.8) and EC: two-frame extended comfort (§2.9), with scipy's Savitzky-Golay filters."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from evalkit.core import constants as C
+from evalkit.core.types import STATE_SIZE, StateIndex as S
+from metrics.result import MetricResult, invalid
+
+DT = C.SIM_DT_S
+DECIMALS = 8
+MAX_ABS_MAG_JERK = 8.37
+MAX_ABS_LAT_ACCEL = 4.89
+MAX_LON_ACCEL = 2.40
+MIN_LON_ACCEL = -4.05
+MAX_ABS_YAW_ACCEL = 1.93
+MAX_ABS_LON_JERK = 4.13
+MAX_ABS_YAW_RATE = 0.95
+EC_MAX_ACCEL = 0.7
+EC_MAX_JERK = 0.5
+EC_MAX_YAW_RATE = 0.1
+EC_MAX_YAW_ACCEL = 0.1
+EC_MAX_OFFSET_S = 0.55
+
+
+def _smooth(y, window=8, poly=2):
+    return np.round(savgol_filter(y, polyorder=poly, window_length=min(window, y.shape[-1]), axis=-1), DECIMALS)
+
+
+def _deriv(y, order=1, window=5, poly=2):
+    return savgol_filter(y, polyorder=poly, window_length=min(window, y.shape[-1]), deriv=order, delta=DT, axis=-1)
+
+
+def _unwrap(headings):
+    adjust = np.zeros_like(headings)
+    adjust[..., 1:] = np.cumsum(np.round(np.diff(headings, axis=-1) / (2 * np.pi)), axis=-1)
+    return headings - 2 * np.pi * adjust
+
+
+def history_series(history_pose, history_velocity, history_acceleration) -> np.ndarray:
+    """The 14 past states NAVSIM prepends (§2.8): the logged states at -1.5, -1.0, -0.5, 0 s (2 Hz), linearly
+    interpolated at 0.1 s over [-1.5, 0) with the last sample dropped; steering, yaw rate and yaw acceleration 0."""
+    idx = np.arange(0, 16, 5)  # 2 Hz samples of the 10 Hz history
+    knots_t = (idx - 15) * DT
+    values = np.column_stack([history_pose, history_velocity, history_acceleration])[idx]
+    values[:, 2] = np.unwrap(values[:, 2])
+    t = np.arange(-15, 0) * DT  # -1.5 ... -0.1
+    t = t[:-1]  # the last sample is dropped: 14 states
+    out = np.zeros((len(t), STATE_SIZE))
+    cols = [S.X, S.Y, S.HEADING, S.VELOCITY_X, S.VELOCITY_Y, S.ACCELERATION_X, S.ACCELERATION_Y]
+    for j, col in enumerate(cols):
+        out[:, col] = np.interp(t, knots_t, values[:, j])
+    return out
+
+
+def _comfort_checks(states: np.ndarray) -> dict[str, np.ndarray]:
+    """Which of the six bounds hold at every sample, per proposal (P,)."""
+    d = C.EGO_REAR_AXLE_TO_CENTER_M
+    omega, alpha = states[..., S.ANGULAR_VELOCITY], states[..., S.ANGULAR_ACCELERATION]
+    ax_center = states[..., S.ACCELERATION_X] + d * omega**2 + d * alpha
+    ay_center = states[..., S.ACCELERATION_Y]
+    lon = _smooth(ax_center)
+    lat = _smooth(ay_center)
+    mag = _smooth(np.hypot(states[..., S.ACCELERATION_X], states[..., S.ACCELERATION_Y]))
+    jerk = np.round(_deriv(mag, 1, 15, 2), DECIMALS)
+    lon_jerk = np.round(_deriv(lon, 1, 15, 2), DECIMALS)
+    heading = _unwrap(states[..., S.HEADING])
+    yaw_rate = np.round(_deriv(heading, 1, 5, 2), DECIMALS)
+    yaw_accel = np.round(_deriv(heading, 2, 5, 3), DECIMALS)
+    within = lambda v, lo, hi: np.all((v > lo) & (v < hi), axis=-1)
+    return {
+        "lon_accel": within(lon, MIN_LON_ACCEL, MAX_LON_ACCEL),
+        "lat_accel": within(lat, -MAX_ABS_LAT_ACCEL, MAX_ABS_LAT_ACCEL),
+        "jerk": within(jerk, -MAX_ABS_MAG_JERK, MAX_ABS_MAG_JERK),
+        "lon_jerk": within(lon_jerk, -MAX_ABS_LON_JERK, MAX_ABS_LON_JERK),
+        "yaw_accel": within(yaw_accel, -MAX_ABS_YAW_ACCEL, MAX_ABS_YAW_ACCEL),
+        "yaw_rate": within(yaw_rate, -MAX_ABS_YAW_RATE, MAX_ABS_YAW_RATE),
+    }
+
+
+def history_comfort(states: np.ndarray, history: np.ndarray | None) -> list[MetricResult]:
+    """HC per proposal on the 14 history states followed by the 41 simulated ones; 1 without a history."""
+    if history is None:
+        return [MetricResult("hc", 1.0, detail="no history") for _ in range(states.shape[0])]
+    series = np.concatenate([np.broadcast_to(history, (states.shape[0],) + history.shape), states], axis=1)
+    checks = _comfort_checks(series)
+    out = []
+    for p in range(states.shape[0]):
+        failed = [name for name, ok in checks.items() if not ok[p]]
+        out.append(MetricResult("hc", 0.0 if failed else 1.0, True, None, None, ", ".join(failed)))
+    return out
+
+
+def _ec_features(states: np.ndarray) -> list[np.ndarray]:
+    accel = savgol_filter(np.hypot(states[..., S.ACCELERATION_X], states[..., S.ACCELERATION_Y]), polyorder=2,
+                          window_length=min(8, states.shape[-2]), axis=-1)
+    heading = _unwrap(states[..., S.HEADING])
+    return [accel, _deriv(accel, 1, 15, 2), _deriv(heading, 1, 5, 2), _deriv(heading, 2, 5, 2)]
+
+
+def extended_comfort(current: np.ndarray, previous: np.ndarray | None, offset_s: float | None) -> MetricResult:
+    """EC of two consecutive plans' simulated states (41, 11): their common 3.5 s compared feature by feature."""
+    if previous is None or offset_s is None:
+        return invalid("ec", "no previous frame")
+    if not 0.0 < offset_s < EC_MAX_OFFSET_S:
+        return invalid("ec", f"previous frame {offset_s:.2f} s earlier; expected 0 < offset < {EC_MAX_OFFSET_S} s")
+    o = int(round(offset_s / DT))
+    cur, prev = current[: C.NUM_SIM_STATES - o], previous[o:]
+    rms = [float(np.sqrt(np.mean((a - b) ** 2))) for a, b in zip(_ec_features(cur), _ec_features(prev))]
+    limits = (EC_MAX_ACCEL, EC_MAX_JERK, EC_MAX_YAW_RATE, EC_MAX_YAW_ACCEL)
+    names = ("accel", "jerk", "yaw_rate", "yaw_accel")
+    failed = [f"{n} rms {r:.3f} > {lim}" for n, r, lim in zip(names, rms, limits) if r > lim]
+    return MetricResult("ec", 0.0 if failed else 1.0, True, None, None, "; ".join(failed) or f"{len(cur)} samples compared")

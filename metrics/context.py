@@ -1,0 +1,131 @@
+"""What the scorer reads about the world: map layers, PDM-Closed's centreline, and the 41 observation frames.
+
+Everything is in the world frame (metres, radians). Build these once per scene with :func:`map_layers` and
+:func:`observation_from_traffic`; every sub-metric then reads them without touching the map again.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from evalkit.core import constants as C
+from evalkit.core.frames import normalize_angle
+from evalkit.core.geometry import lane_polygon, point_polyline_distance
+from evalkit.core.scene import LIGHT_NUM_SAMPLES, LIGHT_T0_INDEX, PolygonKind, SceneMap, TrafficLight
+from evalkit.core.traffic import TrafficFrames
+from evalkit.core.types import AgentType, TrafficLightState
+from metrics.geometry import points_in_ring
+
+CENTERLINE_MAX_LANES = 30
+STEPS_PER_LIGHT_SAMPLE = int(round(C.TRAFFIC_LIGHT_DT_S / C.SIM_DT_S))
+
+
+@dataclass(frozen=True)
+class MapLayers:
+    lane_ids: tuple[str, ...]
+    lane_rings: tuple[np.ndarray, ...]
+    """Polygons of every LANE and LANE_CONNECTOR (from centreline and width)."""
+    lane_on_route: np.ndarray
+    drivable_rings: tuple[np.ndarray, ...]
+    """ROADBLOCK, INTERSECTION and CARPARK polygons (lane connectors alone are not drivable, §1.6)."""
+    intersection_rings: tuple[np.ndarray, ...]
+    centerline: np.ndarray
+    """PDM-Closed's centreline (P, 2): from the starting lane along successors on the route; never changes lane."""
+    centerline_speed_limit_mps: float
+
+
+def _starting_lane(scene_map: SceneMap, rings: dict, rear_axle: np.ndarray, heading: float, center: np.ndarray):
+    route = [scene_map.lane(l) for l in scene_map.route_lane_ids]
+    if not route:
+        route = list(scene_map.lanes)
+    best, best_err = None, np.inf
+    for lane in route:
+        if points_in_ring(rear_axle[None], rings[lane.id])[0]:
+            d = np.diff(lane.centerline, axis=0)
+            k = int(np.argmin(np.linalg.norm(lane.centerline[:-1] - rear_axle, axis=1)))
+            err = abs(normalize_angle(np.arctan2(d[k, 1], d[k, 0]) - heading))
+            if err < best_err:
+                best, best_err = lane, err
+    if best is not None:
+        return best
+    for lane in route:
+        if points_in_ring(center[None], rings[lane.id])[0]:
+            return lane
+    return min(route, key=lambda ln: point_polyline_distance(center[None], ln.centerline)[0])
+
+
+def map_layers(scene_map: SceneMap, ego_pose: np.ndarray) -> MapLayers:
+    """Layers for scoring a scene whose ego starts at rear-axle pose ``ego_pose`` (world x, y, heading)."""
+    rings = {ln.id: lane_polygon(ln.centerline, ln.width_m) for ln in scene_map.lanes}
+    route = set(scene_map.route_lane_ids)
+    center = ego_pose[:2] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego_pose[2]), np.sin(ego_pose[2])])
+    start = _starting_lane(scene_map, rings, np.asarray(ego_pose[:2], float), float(ego_pose[2]), center)
+    parts, lane, seen = [start.centerline], start, {start.id}
+    for _ in range(CENTERLINE_MAX_LANES):
+        nxt = [s for s in lane.successors if s in route and s not in seen] or [s for s in lane.successors if s not in seen]
+        if not nxt:
+            break
+        lane = scene_map.lane(nxt[0])
+        seen.add(lane.id)
+        parts.append(lane.centerline[1:])
+    drivable_kinds = (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK)
+    return MapLayers(
+        lane_ids=tuple(rings),
+        lane_rings=tuple(rings.values()),
+        lane_on_route=np.array([lid in route for lid in rings], dtype=bool),
+        drivable_rings=tuple(p.ring for p in scene_map.polygons if p.kind in drivable_kinds),
+        intersection_rings=tuple(p.ring for p in scene_map.polygons if p.kind == PolygonKind.INTERSECTION),
+        centerline=np.vstack(parts),
+        centerline_speed_limit_mps=float(start.speed_limit_mps),
+    )
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Background objects over the 41 steps and the red-light polygons (``shared/specs/epdms.md`` §1.5)."""
+
+    ids: tuple[str, ...]
+    types: tuple[AgentType, ...]
+    length_m: np.ndarray
+    width_m: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    heading: np.ndarray
+    speed: np.ndarray
+    valid: np.ndarray
+    red_light_rings: tuple[np.ndarray, ...]
+    red_light_active: np.ndarray
+    """(num rings, 41): whether each on-route connector polygon is red at each step."""
+
+    @property
+    def is_agent(self) -> np.ndarray:
+        """nuPlan's ``Agent`` classes (vehicle, pedestrian, bicycle); the others are static objects."""
+        return np.array([not t.is_static_kind for t in self.types], dtype=bool)
+
+    def first_seen_speed(self) -> np.ndarray:
+        """Speed [m/s] in the first frame each object appears in (NAVSIM reads 'stopped' there, §10.1)."""
+        first = np.argmax(self.valid, axis=1)
+        return self.speed[np.arange(len(self.ids)), first] if len(self.ids) else np.zeros(0)
+
+
+def red_light_polygons(lights: tuple[TrafficLight, ...], scene_map: SceneMap, num_states: int = C.NUM_SIM_STATES):
+    """Whole on-route connector polygons whose light is RED, per step (2 Hz states held for 5 steps)."""
+    route = set(scene_map.route_lane_ids)
+    idx = np.minimum(LIGHT_T0_INDEX + np.arange(num_states) // STEPS_PER_LIGHT_SAMPLE, LIGHT_NUM_SAMPLES - 1)
+    rings, active = [], []
+    for light in lights:
+        red = light.states[idx] == TrafficLightState.RED
+        for lane_id in light.lane_ids:
+            if lane_id in route and red.any():
+                lane = scene_map.lane(lane_id)
+                rings.append(lane_polygon(lane.centerline, lane.width_m))
+                active.append(red)
+    return tuple(rings), np.array(active, dtype=bool).reshape(len(rings), num_states)
+
+
+def observation_from_traffic(frames: TrafficFrames, lights: tuple[TrafficLight, ...], scene_map: SceneMap) -> Observation:
+    rings, active = red_light_polygons(lights, scene_map, frames.x.shape[1])
+    return Observation(frames.ids, frames.types, frames.length_m, frames.width_m, frames.x, frames.y, frames.heading,
+                       frames.speed, frames.valid, rings, active)

@@ -1,0 +1,111 @@
+"""Scoring proposals and assembling EPDMS per scene (``shared/specs/epdms.md`` §2-3), with NAVSIM's human filter."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from evalkit.core.types import StateIndex as S
+from metrics.collisions import no_at_fault_collisions, time_to_collision
+from metrics.comfort import history_comfort
+from metrics.compliance import drivable_area_compliance, driving_direction_compliance, lane_keeping, traffic_light_compliance
+from metrics.context import MapLayers, Observation
+from metrics.flags import ego_area_flags
+from metrics.geometry import ego_coords
+from metrics.progress import normalised_progress, raw_progress
+from metrics.result import MetricResult
+
+METRIC_VERSION = "epdms-navsim-v2.2"
+"""Bump with every change that can move a score; every result carries it."""
+MULTIPLIERS = ("nc", "dac", "ddc", "tlc")
+WEIGHTS = {"ep": 5.0, "ttc": 5.0, "lk": 2.0, "hc": 2.0, "ec": 2.0}
+METRIC_NAMES = MULTIPLIERS + tuple(WEIGHTS)
+FILTERED = ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc")
+"""The human filter's columns; EC is never filtered (§3.2)."""
+
+
+@dataclass(frozen=True)
+class ProposalScore:
+    """Everything but EP's normalisation and EC, for one simulated proposal."""
+
+    metrics: dict[str, MetricResult]
+    progress_m: float
+
+    @property
+    def multiplier_product(self) -> float:
+        return float(np.prod([self.metrics[m].value for m in MULTIPLIERS]))
+
+
+def score_proposals(states: np.ndarray, layers: MapLayers, obs: Observation, history: np.ndarray | None) -> list[ProposalScore]:
+    """Score simulated proposals (P, 41, 11) against one observation. ``history``: the 14 HC history states or None."""
+    coords = ego_coords(states)
+    flags = ego_area_flags(coords, states[..., [S.X, S.Y]], layers)
+    per_metric = {
+        "nc": no_at_fault_collisions(states, coords, flags, obs),
+        "dac": drivable_area_compliance(flags),
+        "ddc": driving_direction_compliance(coords, flags),
+        "tlc": traffic_light_compliance(coords, obs),
+        "ttc": time_to_collision(states, coords, flags, obs),
+        "lk": lane_keeping(coords, flags, layers.centerline),
+        "hc": history_comfort(states, history),
+    }
+    progress = raw_progress(coords, layers.centerline)
+    return [ProposalScore({k: v[p] for k, v in per_metric.items()}, float(progress[p])) for p in range(states.shape[0])]
+
+
+def epdms(values: dict[str, float]) -> float:
+    """(product of multipliers) x (weighted mean of EP, TTC, LK, HC, EC); a NaN EC drops out with its weight."""
+    product = float(np.prod([values[m] for m in MULTIPLIERS]))
+    terms = [(w, values[m]) for m, w in WEIGHTS.items() if not (m == "ec" and np.isnan(values[m]))]
+    return product * sum(w * v for w, v in terms) / sum(w for w, _ in terms)
+
+
+def human_filter(agent: dict[str, float], human: dict[str, float]) -> dict[str, float]:
+    """f_m = 1 where the human's value is exactly 0, else the agent's (§3.2); a human 0.5 does not filter."""
+    return {m: (1.0 if m in FILTERED and human.get(m) == 0.0 else v) for m, v in agent.items()}
+
+
+@dataclass(frozen=True)
+class SceneScore:
+    """A scene's EPDMS and every sub-metric; ``values`` are the (filtered) numbers the score is computed from."""
+
+    token: str
+    metrics: dict[str, MetricResult]
+    """The agent's own results, before the human filter (EP normalised, EC if a previous frame was given)."""
+    values: dict[str, float]
+    """After the human filter: what the score uses and what reports print."""
+    score: float
+    human: dict[str, MetricResult] | None = None
+    reference_progress_m: float | None = None
+    progress_normaliser_m: float | None = None
+    filtered: tuple[str, ...] = ()
+    """Metrics the human filter set to 1."""
+    metric_version: str = METRIC_VERSION
+    extras: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self):
+        # The printed sub-scores and the score always come from the same numbers (NAVSIM #158, #172).
+        recomputed = epdms(self.values)
+        if not (np.isclose(recomputed, self.score) or (np.isnan(recomputed) and np.isnan(self.score))):
+            raise AssertionError(f"{self.token}: score {self.score} disagrees with its sub-scores ({recomputed})")
+
+    @property
+    def multiplier_product(self) -> float:
+        return float(np.prod([self.values[m] for m in MULTIPLIERS]))
+
+
+def assemble(token: str, agent: ProposalScore, reference: ProposalScore | None, ec: MetricResult,
+             human: dict[str, MetricResult] | None) -> SceneScore:
+    """EP normalisation against the reference (before any filter), EC, the human filter, and the score."""
+    pool = [(agent.progress_m, agent.multiplier_product)]
+    if reference is not None:
+        pool.append((reference.progress_m, reference.multiplier_product))
+    metrics = dict(agent.metrics)
+    metrics["ep"] = normalised_progress(agent.progress_m, pool)
+    metrics["ec"] = ec
+    raw = {m: metrics[m].value for m in METRIC_NAMES}
+    values = raw if human is None else human_filter(raw, {m: r.value for m, r in human.items()})
+    changed = tuple(m for m in METRIC_NAMES if values[m] != raw[m] and not (np.isnan(values[m]) and np.isnan(raw[m])))
+    return SceneScore(token, metrics, values, epdms(values), human,
+                      None if reference is None else reference.progress_m, max(p * m for p, m in pool), changed)
