@@ -9,7 +9,7 @@ from evalkit.core.frames import normalize_angle
 from evalkit.core.types import StateIndex as S
 from metrics.context import Observation
 from metrics.flags import EgoAreaFlags
-from metrics.geometry import box_corners, boxes_intersect, segments_intersect_boxes
+from metrics.geometry import box_corners, box_hits, segments_intersect_boxes
 from metrics.result import MetricResult
 
 STOPPED_SPEED_NC_MPS = 0.05
@@ -39,7 +39,7 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAre
         return [MetricResult("nc", 1.0) for _ in range(num_p)]
     obj = object_corners(obs)  # (N, T, 4, 2)
     ego = coords[..., :4, :]  # (P, T, 4, 2)
-    hits = boxes_intersect(ego[:, :, None], obj.transpose(1, 0, 2, 3)[None]) & obs.valid.T[None]  # (P, T, N)
+    hits = box_hits(ego[:, :, None], obj.transpose(1, 0, 2, 3)[None]) & obs.valid.T[None]  # (P, T, N)
     stopped_track = ~obs.is_agent | (obs.first_seen_speed() <= STOPPED_SPEED_NC_MPS)
     ego_speed = np.hypot(states[..., S.VELOCITY_X], states[..., S.VELOCITY_Y])
     out = []
@@ -87,7 +87,7 @@ def time_to_collision(states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlag
     projected = coords[:, steps, None, :4, :] + shift[:, :, :, None, :]  # (P, 32, K, 4, 2)
     future = steps[:, None] + offsets[None, :]  # (32, K)
     obj_future = obj[:, future]  # (N, 32, K, 4, 2)
-    hits = boxes_intersect(projected[:, :, :, None], obj_future.transpose(1, 2, 0, 3, 4)[None])  # (P, 32, K, N)
+    hits = box_hits(projected[:, :, :, None], obj_future.transpose(1, 2, 0, 3, 4)[None])  # (P, 32, K, N)
     hits &= obs.valid[:, future].transpose(1, 2, 0)[None]
     risky = flags.multiple_lanes | flags.non_drivable_area | flags.rear_axle_in_intersection
     out = []

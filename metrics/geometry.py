@@ -14,7 +14,7 @@ from evalkit.core.types import StateIndex as S
 
 BOUNDARY_EPS_M = 1e-9
 
-__all__ = ["box_corners", "boxes_intersect", "ego_coords", "points_in_ring", "segments_intersect_boxes", "boxes_intersect_ring"]
+__all__ = ["box_corners", "box_hits", "boxes_intersect", "ego_coords", "points_in_ring", "segments_intersect_boxes", "boxes_intersect_ring"]
 
 
 def ego_coords(states: np.ndarray) -> np.ndarray:
@@ -29,6 +29,20 @@ def ego_coords(states: np.ndarray) -> np.ndarray:
     x = cx[..., None] + c[..., None] * dx - s[..., None] * dy
     y = cy[..., None] + s[..., None] * dx + c[..., None] * dy
     return np.stack([x, y], axis=-1)
+
+
+def box_hits(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:
+    """:func:`boxes_intersect` over broadcast quads (..., 4, 2), running the separating-axis test only on pairs
+    whose bounding circles overlap (most pairs in a scene are far apart)."""
+    a, b = np.broadcast_arrays(corners_a, corners_b)
+    ca, cb = a.mean(axis=-2), b.mean(axis=-2)
+    ra = np.max(np.linalg.norm(a - ca[..., None, :], axis=-1), axis=-1)
+    rb = np.max(np.linalg.norm(b - cb[..., None, :], axis=-1), axis=-1)
+    near = np.linalg.norm(ca - cb, axis=-1) <= ra + rb + 1e-9
+    hits = np.zeros(near.shape, dtype=bool)
+    if near.any():
+        hits[near] = boxes_intersect(a[near], b[near])
+    return hits
 
 
 def points_in_ring(points: np.ndarray, ring: np.ndarray) -> np.ndarray:

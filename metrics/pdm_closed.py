@@ -29,7 +29,8 @@ IDM_ACCEL_MAX = 1.5
 IDM_DECEL_MAX = 3.0
 IDM_EXPONENT = 10.0
 PATH_STEP_M = 1.0
-PATH_EXTENSION_M = 200.0
+PATH_MARGIN_M = 20.0
+"""Path kept behind the ego and beyond the furthest point it can reach in 4 s [m]."""
 
 
 @dataclass(frozen=True)
@@ -55,25 +56,27 @@ def constant_velocity_observation(obs: Observation) -> Observation:
     )
 
 
-def _dense_path(centerline: np.ndarray, lateral_m: float) -> np.ndarray:
-    cum = polyline_arclength(centerline)
-    s = np.arange(0.0, cum[-1] + PATH_EXTENSION_M, PATH_STEP_M)
+def _dense_path(centerline: np.ndarray, lateral_m: float, s_from: float, s_to: float) -> np.ndarray:
+    """The centreline between arc lengths ``s_from`` and ``s_to`` [m] at 1 m steps, shifted ``lateral_m`` left."""
+    s = np.arange(s_from, s_to + PATH_STEP_M, PATH_STEP_M)
     pts, heading = interpolate_polyline(centerline, s)
     return pts + lateral_m * np.column_stack([-np.sin(heading), np.cos(heading)])
 
 
-def _idm_rollout(path: np.ndarray, s0: float, v0: float, target: float, forecast: Observation) -> np.ndarray:
+def _path_view(path: np.ndarray, forecast: Observation):
+    """Arc lengths and |lateral offsets| (T, N) of the forecast objects on ``path``, shared by all speed fractions."""
+    n, num = len(forecast.ids), forecast.x.shape[1]
+    if n == 0:
+        return np.zeros((num, 0)), np.zeros((num, 0))
+    s, d = project_to_polyline(np.column_stack([forecast.x.T.ravel(), forecast.y.T.ravel()]), path)
+    return s.reshape(num, n), np.abs(d).reshape(num, n)
+
+
+def _idm_rollout(path: np.ndarray, view, s0: float, v0: float, target: float, forecast: Observation) -> np.ndarray:
     """Rear-axle arc lengths (41,) along ``path`` driven by IDM against the forecast objects and red lights."""
     cum = polyline_arclength(path)
     num = C.NUM_SIM_STATES
-    obj_s, obj_d = [], []
-    for k in range(num):
-        if len(forecast.ids):
-            s_k, d_k = project_to_polyline(np.column_stack([forecast.x[:, k], forecast.y[:, k]]), path)
-        else:
-            s_k, d_k = np.zeros(0), np.zeros(0)
-        obj_s.append(s_k)
-        obj_d.append(np.abs(d_k))
+    obj_s, obj_d = view
     stop_s = []
     for ring, active in zip(forecast.red_light_rings, forecast.red_light_active):
         inside = points_in_polygon(path, ring)
@@ -110,11 +113,14 @@ def pdm_closed(initial_state: np.ndarray, layers: MapLayers, obs: Observation) -
     limit = layers.centerline_speed_limit_mps or FALLBACK_SPEED_MPS
     v0 = float(np.hypot(initial_state[S.VELOCITY_X], initial_state[S.VELOCITY_Y]))
     proposals = []
+    s_ego = float(project_to_polyline(initial_state[None, [S.X, S.Y]], layers.centerline)[0][0])
+    reach = max(limit, v0) * C.NUM_SIM_STEPS * C.SIM_DT_S + PATH_MARGIN_M
     for lateral in LATERAL_OFFSETS_M:
-        path = _dense_path(layers.centerline, lateral)
+        path = _dense_path(layers.centerline, lateral, max(0.0, s_ego - PATH_MARGIN_M), s_ego + reach)
         s0 = float(project_to_polyline(initial_state[None, [S.X, S.Y]], path)[0][0])
+        view = _path_view(path, forecast)
         for frac in SPEED_FRACTIONS:
-            s = _idm_rollout(path, s0, v0, frac * limit, forecast)
+            s = _idm_rollout(path, view, s0, v0, frac * limit, forecast)
             pts, heading = interpolate_polyline(path, s)
             poses = np.column_stack([pts, heading])
             proposals.append(poses)

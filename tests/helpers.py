@@ -81,3 +81,50 @@ def red_light(lane_ids=("c",), state=TrafficLightState.RED) -> TrafficLight:
 
 
 T0 = AGENT_T0_INDEX
+
+
+# --- scoring helpers ------------------------------------------------------------------------------
+def line_states(x0: float, speed: float, y: float = 0.0, heading: float = 0.0, accel: float = 0.0, steps: int = 41):
+    """(41, 11) rear-axle states moving straight along ``heading`` from (x0, y): speed + accel * t."""
+    from evalkit.core.types import StateIndex as S
+
+    t = np.arange(steps) * 0.1
+    v = np.maximum(speed + accel * t, 0.0)
+    dist = np.concatenate([[0.0], np.cumsum(v[:-1] * 0.1)])
+    out = np.zeros((steps, 11))
+    out[:, S.X] = x0 + np.cos(heading) * dist
+    out[:, S.Y] = y + np.sin(heading) * dist
+    out[:, S.HEADING] = heading
+    out[:, S.VELOCITY_X] = v
+    out[:, S.ACCELERATION_X] = np.where(v > 0, accel, 0.0)
+    return out
+
+
+def observe(scene, states=None):
+    """The scorer's observation of a hand-built scene under log replay (agents as logged from t = 0)."""
+    from evalkit.core.traffic import TrafficInput, log_replay
+    from metrics.context import observation_from_traffic
+
+    if states is None:
+        states = line_states(0.0, 0.0)
+    frames = log_replay(TrafficInput.from_scene(scene), states)
+    return observation_from_traffic(frames, scene.traffic_lights, scene.map)
+
+
+def score(scene, states, history=None):
+    """ProposalScore of one (41, 11) rollout on a hand-built scene (log replay, layers from the rollout start)."""
+    from metrics.context import map_layers
+    from metrics.epdms import score_proposals
+
+    layers = map_layers(scene.map, states[0, :3])
+    return score_proposals(states[None], layers, observe(scene, states), history)[0]
+
+
+def two_lane_map() -> SceneMap:
+    """Two parallel lanes along +x: 'r' at y = 0 (on route) and 'l' at y = 4 (same direction, not on route)."""
+    lanes = (
+        Lane("r", np.array([[-100.0, 0.0], [300.0, 0.0]]), 4.0, 15.0, False, "rb", left_neighbor="l"),
+        Lane("l", np.array([[-100.0, 4.0], [300.0, 4.0]]), 4.0, 15.0, False, "rb", right_neighbor="r"),
+    )
+    polys = (MapPolygon("rb", PolygonKind.ROADBLOCK, np.array([[-100.0, -2.0], [300.0, -2.0], [300.0, 6.0], [-100.0, 6.0]])),)
+    return SceneMap(lanes, polys, ("r",))

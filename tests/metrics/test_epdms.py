@@ -1,0 +1,59 @@
+import math
+
+import numpy as np
+import pytest
+
+from metrics.epdms import METRIC_VERSION, SceneScore, epdms, human_filter
+from metrics.progress import normalised_progress
+
+
+def test_worked_example_from_the_spec():
+    # NC 1, DAC 1, DDC 0.5, TLC 1, EP 0.8, TTC 1, LK 0, HC 1, EC 1 -> 0.5 * (4 + 5 + 0 + 2 + 2) / 16
+    values = dict(nc=1.0, dac=1.0, ddc=0.5, tlc=1.0, ep=0.8, ttc=1.0, lk=0.0, hc=1.0, ec=1.0)
+    assert epdms(values) == pytest.approx(0.40625)
+
+
+def test_missing_ec_drops_out_with_its_weight():
+    values = dict(nc=1.0, dac=1.0, ddc=1.0, tlc=1.0, ep=0.5, ttc=1.0, lk=1.0, hc=1.0, ec=math.nan)
+    assert epdms(values) == pytest.approx((2.5 + 5 + 2 + 2) / 14)
+
+
+def test_human_filter_turns_a_shared_failure_into_one_and_the_product_follows():
+    agent = dict(nc=1.0, dac=1.0, ddc=1.0, tlc=0.0, ep=0.9, ttc=0.0, lk=0.0, hc=1.0, ec=0.0)
+    human = dict(nc=1.0, dac=1.0, ddc=1.0, tlc=0.0, ep=1.0, ttc=0.0, lk=1.0, hc=1.0, ec=0.0)
+    filtered = human_filter(agent, human)
+    assert filtered["tlc"] == 1.0 and filtered["ttc"] == 1.0
+    assert filtered["lk"] == 0.0  # the human kept its lane
+    assert filtered["ec"] == 0.0  # EC is never filtered
+    assert epdms(agent) == 0.0
+    assert epdms(filtered) == pytest.approx((5 * 0.9 + 5 * 1 + 0 + 2 + 0) / 16)
+
+
+def test_a_human_half_does_not_filter_but_a_zero_lifts_a_half():
+    agent = dict(nc=0.5, dac=1.0, ddc=0.5, tlc=1.0, ep=1.0, ttc=1.0, lk=1.0, hc=1.0, ec=1.0)
+    assert human_filter(agent, dict(agent, nc=0.5))["nc"] == 0.5
+    assert human_filter(agent, dict(agent, ddc=0.0))["ddc"] == 1.0
+
+
+def test_a_score_that_disagrees_with_its_sub_scores_cannot_be_built():
+    values = dict(nc=1.0, dac=1.0, ddc=1.0, tlc=1.0, ep=1.0, ttc=1.0, lk=1.0, hc=1.0, ec=1.0)
+    SceneScore("t", {}, values, 1.0)
+    with pytest.raises(AssertionError, match="disagrees"):
+        SceneScore("t", {}, values, 0.0)  # NAVSIM #158: all sub-scores 1 but score 0
+    assert METRIC_VERSION.startswith("epdms-navsim-v2")
+
+
+@pytest.mark.parametrize(
+    "agent, pool, expected",
+    [
+        (10.0, [(10.0, 1.0), (20.0, 1.0)], 0.5),       # normalised by PDM-Closed's 20 m
+        (10.0, [(10.0, 1.0), (20.0, 0.0)], 1.0),       # PDM-Closed collided: it drops out, the agent's own 10 m
+        (8.0, [(8.0, 1.0), (20.0, 0.5)], 0.8),         # quirk: a multiplier of 0.5 halves the reference
+        (3.0, [(3.0, 1.0), (4.0, 1.0)], 1.0),          # normaliser under 5 m: EP = 1
+        (30.0, [(30.0, 1.0), (20.0, 1.0)], 1.0),       # further than PDM-Closed without infractions
+        (10.0, [(10.0, 0.0), (20.0, 1.0)], 0.5),       # v2: the agent's own infraction does not mask its EP
+        (0.0, [(0.0, 1.0), (20.0, 1.0)], 0.0),         # stopped in place
+    ],
+)
+def test_ep_normalisation(agent, pool, expected):
+    assert normalised_progress(agent, pool).value == pytest.approx(expected)
