@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 from scipy.signal import savgol_filter
 
@@ -25,12 +27,25 @@ EC_MAX_YAW_ACCEL = 0.1
 EC_MAX_OFFSET_S = 0.55
 
 
+@lru_cache(maxsize=64)
+def _savgol_operator(n: int, window: int, poly: int, deriv: int) -> np.ndarray:
+    """scipy's ``savgol_filter`` (mode "interp") on n samples is a linear map: this (n, n) matrix is scipy's own
+    filter applied to the identity, so a series costs one matrix product instead of scipy's edge polynomial fits.
+    It agrees with calling scipy directly to within float rounding (about 1e-13, far below the 8-decimal rounding
+    the comfort checks apply)."""
+    return savgol_filter(np.eye(n), polyorder=poly, window_length=min(window, n), deriv=deriv, delta=DT, axis=0).T
+
+
+def _savgol(y, window, poly, deriv=0):
+    return y @ _savgol_operator(y.shape[-1], window, poly, deriv)
+
+
 def _smooth(y, window=8, poly=2):
-    return np.round(savgol_filter(y, polyorder=poly, window_length=min(window, y.shape[-1]), axis=-1), DECIMALS)
+    return np.round(_savgol(y, window, poly), DECIMALS)
 
 
 def _deriv(y, order=1, window=5, poly=2):
-    return savgol_filter(y, polyorder=poly, window_length=min(window, y.shape[-1]), deriv=order, delta=DT, axis=-1)
+    return _savgol(y, window, poly, order)
 
 
 def _unwrap(headings):
@@ -94,8 +109,7 @@ def history_comfort(states: np.ndarray, history: np.ndarray | None) -> list[Metr
 
 
 def _ec_features(states: np.ndarray) -> list[np.ndarray]:
-    accel = savgol_filter(np.hypot(states[..., S.ACCELERATION_X], states[..., S.ACCELERATION_Y]), polyorder=2,
-                          window_length=min(8, states.shape[-2]), axis=-1)
+    accel = _savgol(np.hypot(states[..., S.ACCELERATION_X], states[..., S.ACCELERATION_Y]), 8, 2)
     heading = _unwrap(states[..., S.HEADING])
     return [accel, _deriv(accel, 1, 15, 2), _deriv(heading, 1, 5, 2), _deriv(heading, 2, 5, 2)]
 

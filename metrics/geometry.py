@@ -49,6 +49,15 @@ def points_in_ring(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
     """Strict interior test of points (..., 2) in a simple ring (R, 2): on the boundary counts as outside."""
     shape = points.shape[:-1]
     pts = points.reshape(-1, 2)
+    lo, hi = ring.min(axis=0), ring.max(axis=0)
+    candidate = np.all((pts > lo) & (pts < hi), axis=1)  # strictly inside the bounding box, else outside
+    result = np.zeros(len(pts), dtype=bool)
+    if candidate.any():
+        result[candidate] = _points_in_ring_exact(pts[candidate], ring)
+    return result.reshape(shape)
+
+
+def _points_in_ring_exact(pts: np.ndarray, ring: np.ndarray) -> np.ndarray:
     px, py = pts[:, 0:1], pts[:, 1:2]
     x0, y0 = ring[None, :, 0], ring[None, :, 1]
     x1, y1 = np.roll(ring[:, 0], -1)[None], np.roll(ring[:, 1], -1)[None]
@@ -62,7 +71,7 @@ def points_in_ring(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
     length = np.hypot(ex, ey)
     dot = (px - x0) * ex + (py - y0) * ey
     on_edge = (np.abs(cross) <= BOUNDARY_EPS_M * np.maximum(length, 1.0)) & (dot >= -BOUNDARY_EPS_M) & (dot <= length**2 + BOUNDARY_EPS_M)
-    return (inside & ~np.any(on_edge, axis=1)).reshape(shape)
+    return inside & ~np.any(on_edge, axis=1)
 
 
 def _orient(ax, ay, bx, by, cx, cy):

@@ -200,3 +200,39 @@ def test_stopping_in_place_keeps_every_multiplier_and_makes_no_progress():
     assert result.progress_m == pytest.approx(0.0)
     moving = score(make_scene(), line_states(0.0, 10.0))
     assert moving.progress_m == pytest.approx(40.0, abs=1e-6)
+
+
+# --- behaviours confirmed by running NAVSIM's scorer (spec §10) -------------------------------------
+def _oncoming(x0, speed):
+    """A car driving towards -x (heading pi) from x0 at t = 0."""
+    x, y, h, v = constant_speed_track(x0, speed, heading=np.pi)
+    return ("car", AgentType.VEHICLE, 4.5, 2.0, (x, y, h, v))
+
+
+def test_nc_ignore_list_forgives_a_later_frontal_contact():
+    # The car backs into the standing ego (stopped-ego contact, not at fault, token ignored); afterwards the ego
+    # drives into it front first, which no longer counts (§10.4).
+    scene = make_scene(agents=agents_from([_oncoming(8.0, 1.0)]))
+    states = line_states(0.0, 0.0)
+    t = np.arange(41) * 0.1
+    states[:, S.VELOCITY_X] = np.where(t >= 2.0, 3.0, 0.0)
+    states[:, S.X] = np.concatenate([[0.0], np.cumsum(states[:-1, S.VELOCITY_X] * 0.1)])
+    assert score(scene, states).metrics["nc"].value == 1.0
+    moving_from_start = line_states(0.0, 0.5)
+    assert score(scene, moving_from_start).metrics["nc"].value == 0.0  # first contact is active-front
+
+
+def test_two_stopped_thresholds():
+    # §10.5: at 0.03 m/s a head-on hit is NC 1 (stopped ego <= 0.05 m/s) but TTC 0 (TTC skips only < 5e-3 m/s);
+    # standing exactly still, both are 1.
+    scene = make_scene(agents=agents_from([_oncoming(20.0, 5.0)]))
+    creeping = score(scene, line_states(0.0, 0.03)).metrics
+    assert creeping["nc"].value == 1.0 and creeping["ttc"].value == 0.0
+    still = score(scene, line_states(0.0, 0.0)).metrics
+    assert still["nc"].value == 1.0 and still["ttc"].value == 1.0
+
+
+def test_leaving_the_road_counts_against_driving_direction_too():
+    # §10.6: off every on-route lane, the distance accumulates in DDC as well: DAC 0 and DDC 0 together.
+    result = score(make_scene(), line_states(0.0, 8.0, y=6.0)).metrics
+    assert result["dac"].value == 0.0 and result["ddc"].value == 0.0
