@@ -5,7 +5,7 @@
    ``highway-fast-v0`` stepping, both in simulated seconds per wall second.
 3. Reactive IDM traffic for one 4 s rollout vs log replay of the same scene.
 
-Run: ``python bench/bench_simulation.py``.
+Run: ``python bench/simulation.py``.
 """
 
 from __future__ import annotations
