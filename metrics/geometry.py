@@ -33,15 +33,18 @@ def ego_coords(states: np.ndarray) -> np.ndarray:
 
 def box_hits(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:
     """:func:`boxes_intersect` over broadcast quads (..., 4, 2), running the separating-axis test only on pairs
-    whose bounding circles overlap (most pairs in a scene are far apart)."""
-    a, b = np.broadcast_arrays(corners_a, corners_b)
-    ca, cb = a.mean(axis=-2), b.mean(axis=-2)
-    ra = np.max(np.linalg.norm(a - ca[..., None, :], axis=-1), axis=-1)
-    rb = np.max(np.linalg.norm(b - cb[..., None, :], axis=-1), axis=-1)
+    whose bounding circles overlap (most pairs in a scene are far apart). Centres and radii are taken before
+    broadcasting, so far pairs cost a 2-vector distance each."""
+    ca, cb = corners_a.mean(axis=-2), corners_b.mean(axis=-2)
+    ra = np.max(np.linalg.norm(corners_a - ca[..., None, :], axis=-1), axis=-1)
+    rb = np.max(np.linalg.norm(corners_b - cb[..., None, :], axis=-1), axis=-1)
     near = np.linalg.norm(ca - cb, axis=-1) <= ra + rb + 1e-9
     hits = np.zeros(near.shape, dtype=bool)
     if near.any():
-        hits[near] = boxes_intersect(a[near], b[near])
+        idx = np.nonzero(near)
+        a = np.broadcast_to(corners_a, near.shape + (4, 2))[idx]
+        b = np.broadcast_to(corners_b, near.shape + (4, 2))[idx]
+        hits[idx] = boxes_intersect(a, b)
     return hits
 
 
