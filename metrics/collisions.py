@@ -9,7 +9,7 @@ from evalkit.core.frames import normalize_angle
 from evalkit.core.types import StateIndex as S
 from metrics.context import Observation
 from metrics.flags import EgoAreaFlags
-from metrics.geometry import box_corners, box_hits, segments_intersect_boxes
+from metrics.geometry import box_corners, boxes_intersect, segments_intersect_boxes
 from metrics.result import MetricResult
 
 STOPPED_SPEED_NC_MPS = 0.05
@@ -21,9 +21,24 @@ TTC_OFFSETS = tuple(range(0, int(1.0 / C.SIM_DT_S), 3))  # (0, 3, 6, 9) steps = 
 TTC_LAST_STEP = C.NUM_SIM_STEPS - TTC_OFFSETS[-1]  # 31
 
 
-def object_corners(obs: Observation) -> np.ndarray:
-    """(N, T, 4, 2) object boxes."""
-    return box_corners(obs.x, obs.y, obs.heading, obs.length_m[:, None], obs.width_m[:, None])
+EGO_RADIUS_M = float(np.hypot(C.EGO_HALF_LENGTH_M, C.EGO_HALF_WIDTH_M))
+
+
+def _contacts(ego_center, ego_corners_fn, obj_x, obj_y, obj_h, obs):
+    """Boolean contacts over broadcast (..., N) ego/object pairs: bounding circles first, then the separating-axis
+    test on the few pairs that are close. ``ego_center`` (..., 1, 2); ``obj_*`` broadcast to (..., N), objects on
+    the last axis; ``ego_corners_fn(idx)`` gives the ego corners (M, 4, 2) of the candidate pairs."""
+    d = np.hypot(ego_center[..., 0] - obj_x, ego_center[..., 1] - obj_y)
+    radius = np.hypot(obs.length_m, obs.width_m) / 2.0
+    near = d <= EGO_RADIUS_M + radius + 1e-9
+    hits = np.zeros(near.shape, dtype=bool)
+    if near.any():
+        idx = np.nonzero(near)
+        n = idx[-1]
+        pick = lambda a: np.broadcast_to(a, near.shape)[idx]
+        obj = box_corners(pick(obj_x), pick(obj_y), pick(obj_h), obs.length_m[n], obs.width_m[n])
+        hits[idx] = boxes_intersect(ego_corners_fn(idx), obj)
+    return hits
 
 
 def _angle_to(states_t: np.ndarray, target_xy: np.ndarray) -> float:
@@ -37,10 +52,14 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAre
     num_p = states.shape[0]
     if len(obs.ids) == 0:
         return [MetricResult("nc", 1.0) for _ in range(num_p)]
-    obj = object_corners(obs)  # (N, T, 4, 2)
     ego = coords[..., :4, :]  # (P, T, 4, 2)
-    hits = box_hits(ego[:, :, None], obj.transpose(1, 0, 2, 3)[None]) & obs.valid.T[None]  # (P, T, N)
-    stopped_track = ~obs.is_agent | (obs.first_seen_speed() <= STOPPED_SPEED_NC_MPS)
+    hits = _contacts(coords[:, :, None, 4, :], lambda idx: ego[idx[0], idx[1]], obs.x.T[None], obs.y.T[None],
+                     obs.heading.T[None], obs)
+    hits &= obs.valid.T[None]  # (P, T, N)
+    if not hits.any():
+        return [MetricResult("nc", 1.0) for _ in range(num_p)]
+    is_agent = obs.is_agent
+    stopped_track = ~is_agent | (obs.first_seen_speed() <= STOPPED_SPEED_NC_MPS)
     ego_speed = np.hypot(states[..., S.VELOCITY_X], states[..., S.VELOCITY_Y])
     out = []
     for p in range(num_p):
@@ -55,7 +74,8 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAre
                 collision, at_fault = "stopped_track", True
             elif _angle_to(states[p, t], np.array([obs.x[n, t], obs.y[n, t]])) > BEHIND_ANGLE_RAD:
                 collision, at_fault = "active_rear", False
-            elif segments_intersect_boxes(coords[p, t, 0], coords[p, t, 3], obj[n, t]):
+            elif segments_intersect_boxes(coords[p, t, 0], coords[p, t, 3],
+                                          box_corners(obs.x[n, t], obs.y[n, t], obs.heading[n, t], obs.length_m[n], obs.width_m[n])):
                 collision, at_fault = "active_front", True
             else:
                 collision = "active_lateral"
@@ -63,7 +83,7 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAre
             if not at_fault:
                 ignore.add(int(n))
                 continue
-            score = 0.0 if obs.is_agent[n] else 0.5
+            score = 0.0 if is_agent[n] else 0.5
             if score < value:
                 value, step, who, kind = score, int(t), obs.ids[n], collision
         out.append(MetricResult("nc", value, True, step, who, kind))
@@ -77,17 +97,20 @@ def time_to_collision(states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlag
     num_p = states.shape[0]
     if len(obs.ids) == 0:
         return [MetricResult("ttc", 1.0) for _ in range(num_p)]
-    obj = object_corners(obs)
     steps = np.arange(TTC_LAST_STEP + 1)
     speed = np.hypot(states[:, steps, S.VELOCITY_X], states[:, steps, S.VELOCITY_Y])  # (P, 32)
     heading = states[:, steps, S.HEADING]
     direction = np.stack([np.cos(heading), np.sin(heading)], -1)  # (P, 32, 2)
     offsets = np.array(TTC_OFFSETS)
     shift = speed[..., None, None] * direction[:, :, None, :] * (offsets[None, None, :, None] * C.SIM_DT_S)  # (P, 32, K, 2)
-    projected = coords[:, steps, None, :4, :] + shift[:, :, :, None, :]  # (P, 32, K, 4, 2)
     future = steps[:, None] + offsets[None, :]  # (32, K)
-    obj_future = obj[:, future]  # (N, 32, K, 4, 2)
-    hits = box_hits(projected[:, :, :, None], obj_future.transpose(1, 2, 0, 3, 4)[None])  # (P, 32, K, N)
+    center = coords[:, : TTC_LAST_STEP + 1, 4, :][:, :, None, :] + shift  # (P, 32, K, 2) projected box centres
+
+    def ego_corners(idx):
+        return coords[idx[0], idx[1], :4, :] + shift[idx[0], idx[1], idx[2]][:, None, :]
+
+    fx, fy, fh = (a[:, future].transpose(1, 2, 0)[None] for a in (obs.x, obs.y, obs.heading))  # (1, 32, K, N)
+    hits = _contacts(center[..., None, :], ego_corners, fx, fy, fh, obs)
     hits &= obs.valid[:, future].transpose(1, 2, 0)[None]
     risky = flags.multiple_lanes | flags.non_drivable_area | flags.rear_axle_in_intersection
     out = []

@@ -22,30 +22,36 @@ class EgoAreaFlags:
 
 
 def _in_any(points: np.ndarray, rings: tuple[np.ndarray, ...]) -> np.ndarray:
-    """(K, ...) membership of points (..., 2) in each ring."""
+    """(K, ...) membership of points (..., 2) in each ring; rings whose bounding box misses every point are skipped."""
+    out = np.zeros((len(rings),) + points.shape[:-1], dtype=bool)
     if not rings:
-        return np.zeros((0,) + points.shape[:-1], dtype=bool)
-    return np.stack([points_in_ring(points, ring) for ring in rings])
+        return out
+    flat = points.reshape(-1, 2)
+    lo, hi = flat.min(axis=0), flat.max(axis=0)
+    for k, ring in enumerate(rings):
+        if np.all(ring.max(axis=0) > lo) and np.all(ring.min(axis=0) < hi):
+            out[k] = points_in_ring(points, ring)
+    return out
 
 
 def ego_area_flags(coords: np.ndarray, rear_axle_xy: np.ndarray, layers: MapLayers) -> EgoAreaFlags:
     """``coords`` (P, T, 5, 2): corners FL, RL, RR, FR and centre; ``rear_axle_xy`` (P, T, 2)."""
-    corners, center = coords[..., :4, :], coords[..., 4, :]
-    in_lane = _in_any(corners, layers.lane_rings)  # (L, P, T, 4)
-    lanes_touched = np.any(in_lane, axis=-1).sum(axis=0)  # lanes holding at least one corner
-    one_lane_holds_all = np.any(np.all(in_lane, axis=-1), axis=0)
+    in_lane = _in_any(coords, layers.lane_rings)  # (L, P, T, 5): corners and centre at once
+    corners_in_lane = in_lane[..., :4]
+    lanes_touched = np.any(corners_in_lane, axis=-1).sum(axis=0)  # lanes holding at least one corner
+    one_lane_holds_all = np.any(np.all(corners_in_lane, axis=-1), axis=0)
     multiple_lanes = (lanes_touched > 1) & ~one_lane_holds_all
 
-    in_drivable = _in_any(corners, layers.drivable_rings)
-    non_drivable = ~np.all(np.any(in_drivable, axis=0), axis=-1) if len(layers.drivable_rings) else np.ones(corners.shape[:2], bool)
+    in_drivable = _in_any(coords[..., :4, :], layers.drivable_rings)
+    non_drivable = ~np.all(np.any(in_drivable, axis=0), axis=-1) if len(layers.drivable_rings) else np.ones(coords.shape[:2], bool)
 
-    route_rings = tuple(r for r, on in zip(layers.lane_rings, layers.lane_on_route) if on)
-    center_on_route = np.any(_in_any(center, route_rings), axis=0) if route_rings else np.zeros(center.shape[:-1], bool)
-    inter = layers.intersection_rings
+    center_on_route = np.any(in_lane[layers.lane_on_route, ..., 4], axis=0)
+    inter = _in_any(np.concatenate([coords[..., 4:5, :], rear_axle_xy[..., None, :]], axis=-2), layers.intersection_rings)
+    inter = np.any(inter, axis=0)  # (P, T, 2): centre, rear axle
     return EgoAreaFlags(
         multiple_lanes=multiple_lanes,
         non_drivable_area=non_drivable,
         oncoming_traffic=~center_on_route,
-        center_in_intersection=np.any(_in_any(center, inter), axis=0) if inter else np.zeros(center.shape[:-1], bool),
-        rear_axle_in_intersection=np.any(_in_any(rear_axle_xy, inter), axis=0) if inter else np.zeros(center.shape[:-1], bool),
+        center_in_intersection=inter[..., 0],
+        rear_axle_in_intersection=inter[..., 1],
     )
