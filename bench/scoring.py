@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from evalkit.core.tracker import simulate_plan
 from evalkit.core.traffic import TrafficInput, reactive_idm
 from evalkit.core.types import Trajectory
-from metrics.api import scene_initial_state
+from metrics.api import human_metrics, scene_initial_state
 from metrics.comfort import history_comfort, history_series
 from metrics.context import map_layers, observation_from_traffic
 from metrics.epdms import ProposalScore, assemble, score_proposals
@@ -54,9 +54,8 @@ def prepare(scene):
 
 
 def score_ours(token, layers, obs, batch, human, human_obs, history):
-    agent, reference = score_proposals(batch, layers, obs, history)
-    human_score = score_proposals(human[None], layers, human_obs, None)[0]
-    return assemble(token, agent, reference, extended_comfort(batch[0], None, None), dict(human_score.metrics, ep=human_score.metrics["hc"]))
+    agent, reference, human_score = score_proposals(np.concatenate([batch, human[None]]), layers, [obs, obs, human_obs], [history, None, None])
+    return assemble(token, agent, reference, extended_comfort(batch[0], None, None), human_metrics(human_score))
 
 
 def score_reference(token, layers, obs, batch, human, human_obs, history):

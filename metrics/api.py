@@ -23,7 +23,8 @@ from evalkit.core.traffic import TrafficFrames, TrafficInput, simulate_traffic
 from evalkit.core.types import STATE_SIZE, Trajectory, TrajectoryError
 from metrics.comfort import extended_comfort, history_series
 from metrics.context import MapLayers, map_layers, observation_from_traffic
-from metrics.epdms import SceneScore, assemble, score_proposals
+from metrics.epdms import ProposalScore, SceneScore, assemble, score_proposals
+from metrics.progress import normalised_progress
 from metrics.pdm_closed import pdm_closed
 
 REAL_ROLES = (SceneRole.SINGLE, SceneRole.ORIGINAL, SceneRole.PREVIOUS)
@@ -53,16 +54,16 @@ def _check_states(states: np.ndarray, what: str) -> np.ndarray:
     return states
 
 
-def _human_metrics(scene: Scene, layers: MapLayers, policy: str):
+def human_rollout(scene: Scene, policy: str):
+    """The logged expert's 8 poses simulated like any plan, and the observation of the traffic reacting to it."""
     states = simulate_plan(scene_initial_state(scene), Trajectory(scene.ego.future_poses))
     frames = simulate_traffic(TrafficInput.from_scene(scene), states, policy)
-    obs = observation_from_traffic(frames, scene.traffic_lights, scene.map)
-    human = score_proposals(states[None], layers, obs, history=None)[0]
-    out = dict(human.metrics)
-    from metrics.progress import normalised_progress
+    return states, observation_from_traffic(frames, scene.traffic_lights, scene.map)
 
-    out["ep"] = normalised_progress(human.progress_m, [(human.progress_m, human.multiplier_product)])
-    return out, states
+
+def human_metrics(human: ProposalScore) -> dict:
+    """The human is scored alone, without history: its EP is normalised by itself (so 1) and its HC is 1."""
+    return dict(human.metrics, ep=normalised_progress(human.progress_m, [(human.progress_m, human.multiplier_product)]))
 
 
 def score_rollout(scene: Scene, ego_states: np.ndarray, frames: TrafficFrames, options: ScoringOptions = ScoringOptions(),
@@ -78,16 +79,22 @@ def score_rollout(scene: Scene, ego_states: np.ndarray, frames: TrafficFrames, o
     layers = map_layers(scene.map, scene.ego.current_pose)
     obs = observation_from_traffic(frames, scene.traffic_lights, scene.map)
     history = history_series(scene.ego.history_pose, scene.ego.history_velocity, scene.ego.history_acceleration)
-    reference_states = pdm_closed(scene_initial_state(scene), layers, obs).states if options.reference else None
-    batch = ego_states[None] if reference_states is None else np.stack([ego_states, reference_states])
-    scored = score_proposals(batch, layers, obs, history)
-    agent, reference = scored[0], (scored[1] if reference_states is not None else None)
-    if reference is not None:  # PDM-Closed is scored without history (HC = 1)
-        reference = type(reference)({**reference.metrics, "hc": type(reference.metrics["hc"])("hc", 1.0)}, reference.progress_m)
+    rows, observations, histories = [ego_states], [obs], [history]
+    if options.reference:  # PDM-Closed plans in the traffic that reacted to the agent (a NAVSIM quirk)
+        rows.append(pdm_closed(scene_initial_state(scene), layers, obs).states)
+        observations.append(obs)
+        histories.append(None)  # only its multipliers and progress matter
     use_filter = options.human_filter if options.human_filter is not None else scene.identity.role in REAL_ROLES
-    human = _human_metrics(scene, layers, options.traffic)[0] if use_filter else None
+    if use_filter:
+        human_states, human_obs = human_rollout(scene, options.traffic)
+        rows.append(human_states)
+        observations.append(human_obs)
+        histories.append(None)
+    scored = score_proposals(np.stack(rows), layers, observations, histories)
+    reference = scored[1] if options.reference else None
+    human = human_metrics(scored[-1]) if use_filter else None
     ec = extended_comfort(ego_states, previous_states, previous_offset_s)
-    return assemble(scene.token, agent, reference, ec, human)
+    return assemble(scene.token, scored[0], reference, ec, human)
 
 
 def score_plan(scene: Scene, plan: Trajectory | np.ndarray, options: ScoringOptions = ScoringOptions(),

@@ -75,16 +75,18 @@ def traffic_light_compliance(coords: np.ndarray, obs: Observation) -> list[Metri
 def lane_keeping(coords: np.ndarray, flags: EgoAreaFlags, centerline: np.ndarray) -> list[MetricResult]:
     """LK: 0 once the centre has been more than 0.5 m from the centreline for 20 consecutive samples;
     samples inside an intersection are skipped (neither counted nor resetting the run)."""
+    num_p, num_t = coords.shape[:2]
+    dev = point_polyline_distance(coords[:, :, 4, :].reshape(-1, 2), centerline).reshape(num_p, num_t)
     out = []
-    for p in range(coords.shape[0]):
-        dev = point_polyline_distance(coords[p, :, 4, :], centerline)
-        run, result = 0, MetricResult("lk", 1.0, detail=f"max deviation {dev.max():.2f} m")
-        for t in range(len(dev)):
-            if flags.center_in_intersection[p, t]:
-                continue
-            run = run + 1 if dev[t] > LK_DEVIATION_M else 0
-            if run >= LK_RUN_STEPS:
-                result = MetricResult("lk", 0.0, True, t, None, f"{LK_RUN_STEPS} samples beyond {LK_DEVIATION_M} m")
-                break
+    for p in range(num_p):
+        kept = np.flatnonzero(~flags.center_in_intersection[p])  # steps that count, in order
+        beyond = (dev[p, kept] > LK_DEVIATION_M).astype(np.int64)
+        result = MetricResult("lk", 1.0, detail=f"max deviation {dev[p].max():.2f} m")
+        if len(beyond) >= LK_RUN_STEPS:
+            runs = np.convolve(beyond, np.ones(LK_RUN_STEPS, dtype=np.int64), mode="valid")
+            full = np.flatnonzero(runs == LK_RUN_STEPS)
+            if len(full):
+                step = int(kept[full[0] + LK_RUN_STEPS - 1])
+                result = MetricResult("lk", 0.0, True, step, None, f"{LK_RUN_STEPS} samples beyond {LK_DEVIATION_M} m")
         out.append(result)
     return out

@@ -6,7 +6,7 @@ Everything is in the world frame (metres, radians). Build these once per scene w
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -34,6 +34,16 @@ class MapLayers:
     centerline: np.ndarray
     """PDM-Closed's centreline (P, 2): from the starting lane along successors on the route; never changes lane."""
     centerline_speed_limit_mps: float
+    lane_boxes: np.ndarray = field(init=False, repr=False)
+    """(K, 2, 2) bounding boxes (min, max) of ``lane_rings``; likewise ``drivable_boxes``, ``intersection_boxes``."""
+    drivable_boxes: np.ndarray = field(init=False, repr=False)
+    intersection_boxes: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self):
+        for rings, name in ((self.lane_rings, "lane_boxes"), (self.drivable_rings, "drivable_boxes"),
+                            (self.intersection_rings, "intersection_boxes")):
+            boxes = np.array([[r.min(axis=0), r.max(axis=0)] for r in rings]).reshape(len(rings), 2, 2)
+            object.__setattr__(self, name, boxes)
 
 
 def _starting_lane(scene_map: SceneMap, rings: dict, rear_axle: np.ndarray, heading: float, center: np.ndarray):

@@ -37,21 +37,45 @@ class ProposalScore:
         return float(np.prod([self.metrics[m].value for m in MULTIPLIERS]))
 
 
-def score_proposals(states: np.ndarray, layers: MapLayers, obs: Observation, history: np.ndarray | None) -> list[ProposalScore]:
-    """Score simulated proposals (P, 41, 11) against one observation. ``history``: the 14 HC history states or None."""
+def _groups(items: list) -> list[tuple[object, np.ndarray]]:
+    """Indices of the proposals sharing each distinct object (by identity), in first-seen order."""
+    order: dict[int, tuple[object, list[int]]] = {}
+    for i, item in enumerate(items):
+        order.setdefault(id(item), (item, []))[1].append(i)
+    return [(item, np.array(idx)) for item, idx in order.values()]
+
+
+def score_proposals(states: np.ndarray, layers: MapLayers, obs: Observation | list[Observation],
+                    history: np.ndarray | None | list) -> list[ProposalScore]:
+    """Score simulated proposals (P, 41, 11) on one map. ``obs`` is one observation for all proposals or one per
+    proposal (the human is scored in the traffic that reacted to it); ``history`` likewise: the 14 HC history
+    states, or None for HC = 1. Map-only checks run once for the whole batch."""
+    num_p = states.shape[0]
+    obs_list = list(obs) if isinstance(obs, (list, tuple)) else [obs] * num_p
+    hist_list = list(history) if isinstance(history, list) else [history] * num_p
     coords = ego_coords(states)
     flags = ego_area_flags(coords, states[..., [S.X, S.Y]], layers)
     per_metric = {
-        "nc": no_at_fault_collisions(states, coords, flags, obs),
         "dac": drivable_area_compliance(flags),
         "ddc": driving_direction_compliance(coords, flags),
-        "tlc": traffic_light_compliance(coords, obs),
-        "ttc": time_to_collision(states, coords, flags, obs),
         "lk": lane_keeping(coords, flags, layers.centerline),
-        "hc": history_comfort(states, history),
     }
+    for name in ("nc", "tlc", "ttc", "hc"):
+        per_metric[name] = [None] * num_p
+    for group_obs, idx in _groups(obs_list):
+        sub_flags = flags.take(idx)
+        for name, results in (
+            ("nc", no_at_fault_collisions(states[idx], coords[idx], sub_flags, group_obs)),
+            ("tlc", traffic_light_compliance(coords[idx], group_obs)),
+            ("ttc", time_to_collision(states[idx], coords[idx], sub_flags, group_obs)),
+        ):
+            for i, r in zip(idx, results):
+                per_metric[name][i] = r
+    for group_hist, idx in _groups(hist_list):
+        for i, r in zip(idx, history_comfort(states[idx], group_hist)):
+            per_metric["hc"][i] = r
     progress = raw_progress(coords, layers.centerline)
-    return [ProposalScore({k: v[p] for k, v in per_metric.items()}, float(progress[p])) for p in range(states.shape[0])]
+    return [ProposalScore({k: v[p] for k, v in per_metric.items()}, float(progress[p])) for p in range(num_p)]
 
 
 def epdms(values: dict[str, float]) -> float:
