@@ -57,3 +57,31 @@ def test_a_score_that_disagrees_with_its_sub_scores_cannot_be_built():
 )
 def test_ep_normalisation(agent, pool, expected):
     assert normalised_progress(agent, pool).value == pytest.approx(expected)
+
+
+def test_on_a_scene_the_filter_lifts_a_red_light_the_human_also_ran_and_the_score_follows():
+    from metrics.api import human_metrics
+    from metrics.epdms import assemble
+    from metrics.result import invalid
+    from tests.helpers import corridor_map, line_states, make_scene, red_light, score
+
+    scene = make_scene(scene_map=corridor_map(connector_at=(30.0, 50.0)), lights=[red_light()])
+    agent = score(scene, line_states(0.0, 10.0))  # front bumper reaches the red connector at 2.6 s
+    reference = score(scene, line_states(0.0, 6.0))  # stops short of it: 24 m, no infraction
+    assert agent.metrics["tlc"].value == 0.0 and reference.multiplier_product == 1.0
+    no_ec = invalid("ec", "no previous frame")
+
+    careful_human = human_metrics(score(scene, line_states(0.0, 5.0)))
+    unfiltered = assemble("t", agent, reference, no_ec, careful_human)
+    assert unfiltered.values["tlc"] == 0.0 and unfiltered.score == 0.0 and unfiltered.filtered == ()
+    # EP: the normaliser is max(40 m x 0, 24 m x 1) = 24 m, so the agent's 40 m gives EP = 1
+    assert unfiltered.progress_normaliser_m == pytest.approx(24.0, abs=1e-6)
+    assert unfiltered.values["ep"] == 1.0
+
+    red_running_human = human_metrics(score(scene, line_states(0.0, 10.0)))
+    assert red_running_human["ep"].value == 1.0  # normalised by itself
+    filtered = assemble("t", agent, reference, no_ec, red_running_human)
+    assert filtered.values["tlc"] == 1.0 and filtered.filtered == ("tlc",)
+    assert filtered.metrics["tlc"].value == 0.0  # the agent's own result is kept as evidence
+    assert filtered.multiplier_product == 1.0
+    assert filtered.score == pytest.approx((5 * 1 + 5 * 1 + 2 * 1 + 2 * 1) / 14)
