@@ -71,7 +71,7 @@ def _orient(a, b, c):
 
 def _seg_touch(p0, p1, q0, q1):
     o1, o2, o3, o4 = _orient(p0, p1, q0), _orient(p0, p1, q1), _orient(q0, q1, p0), _orient(q0, q1, p1)
-    if o1 == 0 and o2 == 0:
+    if o1 == 0 and o2 == 0 and o3 == 0 and o4 == 0:
         return (max(min(p0[0], p1[0]), min(q0[0], q1[0])) <= min(max(p0[0], p1[0]), max(q0[0], q1[0]))
                 and max(min(p0[1], p1[1]), min(q0[1], q1[1])) <= min(max(p0[1], p1[1]), max(q0[1], q1[1])))
     return o1 * o2 <= 0 and o3 * o4 <= 0

@@ -9,7 +9,8 @@ from evalkit.core.frames import normalize_angle
 from evalkit.core.types import StateIndex as S
 from metrics.context import Observation
 from metrics.flags import EgoAreaFlags
-from metrics.geometry import box_corners, boxes_intersect, segments_intersect_boxes
+from evalkit.core.geometry import oriented_boxes_overlap
+from metrics.geometry import box_corners, segments_intersect_boxes
 from metrics.result import MetricResult
 
 STOPPED_SPEED_NC_MPS = 0.05
@@ -24,10 +25,10 @@ TTC_LAST_STEP = C.NUM_SIM_STEPS - TTC_OFFSETS[-1]  # 31
 EGO_RADIUS_M = float(np.hypot(C.EGO_HALF_LENGTH_M, C.EGO_HALF_WIDTH_M))
 
 
-def _contacts(ego_center, ego_corners_fn, obj_x, obj_y, obj_h, obs):
+def _contacts(ego_center, ego_heading, obj_x, obj_y, obj_h, obs):
     """Boolean contacts over broadcast (..., N) ego/object pairs: bounding circles first, then the separating-axis
-    test on the few pairs that are close. ``ego_center`` (..., 1, 2); ``obj_*`` broadcast to (..., N), objects on
-    the last axis; ``ego_corners_fn(idx)`` gives the ego corners (M, 4, 2) of the candidate pairs."""
+    test on the few pairs that are close. ``ego_center`` (..., 1, 2) and ``ego_heading`` (..., 1) of the ego box;
+    ``obj_*`` broadcast to (..., N), objects on the last axis."""
     d = np.hypot(ego_center[..., 0] - obj_x, ego_center[..., 1] - obj_y)
     radius = np.hypot(obs.length_m, obs.width_m) / 2.0
     near = d <= EGO_RADIUS_M + radius + 1e-9
@@ -36,8 +37,11 @@ def _contacts(ego_center, ego_corners_fn, obj_x, obj_y, obj_h, obs):
         idx = np.nonzero(near)
         n = idx[-1]
         pick = lambda a: np.broadcast_to(a, near.shape)[idx]
-        obj = box_corners(pick(obj_x), pick(obj_y), pick(obj_h), obs.length_m[n], obs.width_m[n])
-        hits[idx] = boxes_intersect(ego_corners_fn(idx), obj)
+        centers = np.broadcast_to(ego_center, near.shape + (2,))[idx]
+        hits[idx] = oriented_boxes_overlap(
+            centers, pick(ego_heading), C.EGO_LENGTH_M, C.EGO_WIDTH_M,
+            np.column_stack([pick(obj_x), pick(obj_y)]), pick(obj_h), obs.length_m[n], obs.width_m[n],
+        )
     return hits
 
 
@@ -52,8 +56,7 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAre
     num_p = states.shape[0]
     if len(obs.ids) == 0:
         return [MetricResult("nc", 1.0) for _ in range(num_p)]
-    ego = coords[..., :4, :]  # (P, T, 4, 2)
-    hits = _contacts(coords[:, :, None, 4, :], lambda idx: ego[idx[0], idx[1]], obs.x.T[None], obs.y.T[None],
+    hits = _contacts(coords[:, :, None, 4, :], states[:, :, None, S.HEADING], obs.x.T[None], obs.y.T[None],
                      obs.heading.T[None], obs)
     hits &= obs.valid.T[None]  # (P, T, N)
     if not hits.any():
@@ -106,11 +109,8 @@ def time_to_collision(states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlag
     future = steps[:, None] + offsets[None, :]  # (32, K)
     center = coords[:, : TTC_LAST_STEP + 1, 4, :][:, :, None, :] + shift  # (P, 32, K, 2) projected box centres
 
-    def ego_corners(idx):
-        return coords[idx[0], idx[1], :4, :] + shift[idx[0], idx[1], idx[2]][:, None, :]
-
     fx, fy, fh = (a[:, future].transpose(1, 2, 0)[None] for a in (obs.x, obs.y, obs.heading))  # (1, 32, K, N)
-    hits = _contacts(center[..., None, :], ego_corners, fx, fy, fh, obs)
+    hits = _contacts(center[..., None, :], heading[:, :, None, None], fx, fy, fh, obs)
     hits &= obs.valid[:, future].transpose(1, 2, 0)[None]
     risky = flags.multiple_lanes | flags.non_drivable_area | flags.rear_axle_in_intersection
     out = []

@@ -89,7 +89,7 @@ def _segments_touch(p0, p1, q0, q1) -> np.ndarray:
     o4 = _orient(q0[..., 0], q0[..., 1], q1[..., 0], q1[..., 1], p1[..., 0], p1[..., 1])
     proper = (o1 * o2 <= 0) & (o3 * o4 <= 0)
     # collinear segments need overlapping extents
-    collinear = (o1 == 0) & (o2 == 0)
+    collinear = (o1 == 0) & (o2 == 0) & (o3 == 0) & (o4 == 0)  # all four: a degenerate segment is a point
     overlap = (np.maximum(np.minimum(p0[..., 0], p1[..., 0]), np.minimum(q0[..., 0], q1[..., 0]))
                <= np.minimum(np.maximum(p0[..., 0], p1[..., 0]), np.maximum(q0[..., 0], q1[..., 0]))) & (
         np.maximum(np.minimum(p0[..., 1], p1[..., 1]), np.minimum(q0[..., 1], q1[..., 1]))

@@ -63,3 +63,17 @@ def test_polyline_distance_and_projection():
 def test_lane_polygon_of_straight_lane():
     ring = lane_polygon(np.array([[0.0, 0.0], [10.0, 0.0]]), 4.0)
     assert points_in_polygon(np.array([[5.0, 1.9], [5.0, -2.1]]), ring).tolist() == [True, False]
+
+
+@settings(max_examples=300, deadline=None)
+@given(coord, coord, angle, size, size, coord, coord, angle, size, size)
+def test_analytic_obb_test_equals_the_corner_sat(x1, y1, h1, l1, w1, x2, y2, h2, l2, w2):
+    from evalkit.core.geometry import oriented_boxes_overlap
+
+    a = box_corners(x1, y1, h1, l1, w1)
+    b = box_corners(x2, y2, h2, l2, w2)
+    corner = bool(boxes_intersect(a, b))
+    analytic = bool(oriented_boxes_overlap(np.array([x1, y1]), h1, l1, w1, np.array([x2, y2]), h2, l2, w2))
+    if corner != analytic:  # only exact-touching cases may differ, by float rounding
+        gap = np.min(np.abs(np.linalg.norm(a[:, None] - b[None], axis=-1)))
+        assert gap < 1e-6 or abs(abs(x1 - x2) - (l1 + l2) / 2) < 1e-9

@@ -1,0 +1,58 @@
+"""Resolve an agent from the command line: a registry name or ``package.module:Class``, with ``key=value`` params."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from agents.baselines import ConstantVelocityAgent, HumanAgent, StopAgent
+
+BUILT_IN = {"constant-velocity": ConstantVelocityAgent, "human": HumanAgent, "stop": StopAgent}
+DEFAULT_AGENT = "constant-velocity"
+REQUIRED_METHODS = ("name", "compute_trajectory")
+
+
+class AgentSpecError(ValueError):
+    """An agent name, path or parameter could not be resolved; the message says what was expected."""
+
+
+def _parse_value(text: str) -> Any:
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return {"true": True, "false": False, "none": None}.get(text.lower(), text)
+
+
+def parse_params(items: list[str]) -> dict[str, Any]:
+    params = {}
+    for item in items:
+        if "=" not in item:
+            raise AgentSpecError(f"agent parameter {item!r}: expected key=value")
+        key, value = item.split("=", 1)
+        params[key.strip()] = _parse_value(value.strip())
+    return params
+
+
+def resolve_agent(spec: str, params: dict[str, Any] | None = None):
+    """An agent instance from a registry name or ``package.module:Class``."""
+    params = params or {}
+    if spec in BUILT_IN:
+        cls = BUILT_IN[spec]
+    elif ":" in spec:
+        module_name, _, attr = spec.partition(":")
+        try:
+            cls = getattr(importlib.import_module(module_name), attr)
+        except (ImportError, AttributeError) as exc:
+            raise AgentSpecError(f"agent {spec!r}: cannot import {attr!r} from {module_name!r} ({exc})") from None
+    else:
+        raise AgentSpecError(f"agent {spec!r}: expected one of {', '.join(BUILT_IN)} or package.module:Class")
+    try:
+        agent = cls(**params)
+    except TypeError as exc:
+        raise AgentSpecError(f"agent {spec!r}: bad parameters {params} ({exc})") from None
+    missing = [m for m in REQUIRED_METHODS if not callable(getattr(agent, m, None))]
+    if missing:
+        raise AgentSpecError(f"agent {spec!r}: missing method(s) {', '.join(missing)} of the agent interface")
+    return agent
