@@ -153,10 +153,48 @@ def cmd_generate(args) -> int:
     return 0
 
 
+def cmd_run(args) -> int:
+    from agents.registry import AgentSpecError, parse_params
+    from evalkit.runner import RunConfig, RunDirError, run
+
+    try:
+        cfg = RunConfig(agent=args.agent, agent_params=parse_params(args.param), split=args.split, stages=args.stages,
+                        traffic=args.traffic, workers=args.workers, limit=args.limit, agent_timeout_s=args.agent_timeout_s,
+                        planner_budget_ms=args.planner_budget_ms,
+                        human_filter={"auto": None, "on": True, "off": False}[args.human_filter])
+        out = Path(args.out) if args.out else Path("runs") / f"{args.agent.replace(':', '_').replace('/', '_')}-{args.split}-s{args.stages}-{cfg.config_hash()}"
+        with _progress_bar(f"{args.agent} on {args.split}") as progress:
+            task = progress.add_task("run", total=None)
+            summary = run(cfg, out, resume=args.resume, progress=lambda done, total: progress.update(task, completed=done, total=total))
+    except (AgentSpecError, RunDirError, ValueError) as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        return 2
+    console.print((out / "leaderboard.md").read_text(), soft_wrap=True)
+    lat = summary["planner_latency_ms"]
+    console.print(f"EPDMS {100 * summary['epdms']:.1f} over {summary['groups']} groups; {summary['invalid_scenes']} invalid scenes; "
+                  f"planner latency p50 {lat.get('p50', 0):.1f} ms, p95 {lat.get('p95', 0):.1f} ms; wall {summary['wall_time_s']:.0f} s")
+    console.print(f"results in {out}/ (scores.parquet, scores.csv, summary.json, leaderboard.md)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="evalkit", description="NAVSIM-style pseudo-closed-loop evaluation on highway-env worlds")
     parser.add_argument("--version", action="version", version=f"evalkit {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    p = sub.add_parser("run", help="evaluate an agent on a split (default: constant-velocity on navhard-mini)")
+    p.add_argument("--agent", default="constant-velocity", help="registry name (constant-velocity, human, stop) or package.module:Class")
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="agent constructor parameter (repeatable)")
+    p.add_argument("--split", default="navhard-mini")
+    p.add_argument("--stages", type=int, choices=(1, 2), default=2)
+    p.add_argument("--traffic", choices=("reactive", "log"), default="reactive")
+    p.add_argument("--human-filter", choices=("auto", "on", "off"), default="auto", help="auto: on real frames only, as NAVSIM")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--limit", type=int, help="only the first N groups")
+    p.add_argument("--out", help="output directory (default: runs/AGENT-SPLIT-sSTAGES-CONFIGHASH)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    p.add_argument("--agent-timeout-s", type=float, default=30.0, help="hard limit per planner call")
+    p.add_argument("--planner-budget-ms", type=float, help="mark calls slower than this in the results")
+    p.set_defaults(func=cmd_run)
     scen = sub.add_parser("scenarios", help="built-in scenario splits").add_subparsers(dest="action", required=True)
     p = scen.add_parser("list", help="splits, families and counts (generates missing splits)")
     p.add_argument("--split", help="only this split")

@@ -1,0 +1,167 @@
+"""``evalkit/PseudoSim-v0``: NAVSIM-style pseudo-closed-loop evaluation as a gymnasium environment.
+
+An episode is one group of scenes (``evalkit.protocol``). ``reset(options={"token": GROUP})`` returns the first
+scene to plan; each ``step(trajectory)`` simulates and scores that scene and returns the next one. The action is
+8 rear-axle poses (x [m], y [m], heading [rad]) at 0.5 s in the ego frame of the scene's current pose; a
+:class:`PlanFailure` instead marks the scene invalid (the planner raised, timed out or returned garbage).
+
+The reward is the scene's EPDMS without EC (EC needs the pair's other member); ``info["scene_score"]`` carries every
+sub-metric with validity and evidence. When the group is done, ``terminated`` is True and ``info["group"]`` holds the
+EC-complete scene records and the group score (S_g for two stages).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from agents.base import agent_input_from_scene
+from evalkit.core.frames import relative_to_absolute_poses
+from evalkit.core.scene import Scene
+from evalkit.core.types import Trajectory, TrajectoryError
+from evalkit.protocol import EC_OFFSET_S, Group, load_groups, two_stage_score
+from metrics.api import ScoringOptions, score_plan
+from metrics.comfort import extended_comfort
+from metrics.epdms import METRIC_NAMES, epdms
+from scenarios.schema import load_scene
+
+STATUS_SIZE = 11  # pose 3, velocity 2, acceleration 2, command 4
+
+
+@dataclass(frozen=True)
+class PlanFailure:
+    """Passed instead of a trajectory when the planner failed on a scene; ``reason`` ends up in the results."""
+
+    reason: str
+
+
+def _observation(scene: Scene) -> dict:
+    inp = agent_input_from_scene(scene)
+    status = np.array([np.concatenate([s.pose, s.velocity, s.acceleration, s.driving_command]) for s in inp.ego_statuses])
+    return {"ego_status": status.astype(np.float64)}
+
+
+class PseudoSimEnv(gym.Env):
+    metadata = {"render_modes": []}
+
+    def __init__(self, split: str = "navhard-mini", stages: int = 2, traffic: str = "reactive",
+                 human_filter: bool | None = None, split_dir: str | None = None):
+        if stages not in (1, 2):
+            raise ValueError(f"stages: expected 1 or 2, got {stages!r}")
+        if traffic not in ("reactive", "log"):
+            raise ValueError(f"traffic: expected 'reactive' or 'log', got {traffic!r}")
+        if split_dir is None:
+            from scenarios.splits import ensure_split
+
+            split_dir = ensure_split(split)
+        self.split, self.stages, self.split_dir = split, stages, Path(split_dir)
+        self.options = ScoringOptions(traffic=traffic, human_filter=human_filter)
+        self.groups = {g.id: g for g in load_groups(self.split_dir, stages)}
+        if not self.groups:
+            raise ValueError(f"split {split!r} at {self.split_dir} holds no scored scenes")
+        self.observation_space = spaces.Dict({"ego_status": spaces.Box(-np.inf, np.inf, (4, STATUS_SIZE), np.float64)})
+        self.action_space = spaces.Box(low=np.array([[-100.0, -100.0, -np.pi]] * 8), high=np.array([[100.0, 100.0, np.pi]] * 8), dtype=np.float64)
+        self._group: Group | None = None
+
+    # --- scenes ---------------------------------------------------------------------------------
+    def scene(self, token: str) -> Scene:
+        return load_scene(self.split_dir / f"{token}.json")
+
+    def group_ids(self) -> list[str]:
+        return list(self.groups)
+
+    def _info(self) -> dict:
+        scene = self._scene
+        return {"token": scene.token, "role": scene.identity.role.value, "group": None,
+                "agent_input": agent_input_from_scene(scene), "scene": scene, "index": self._index}
+
+    # --- gymnasium API --------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        token = (options or {}).get("token")
+        if token is None:
+            ids = self.group_ids()
+            token = ids[int(self.np_random.integers(len(ids)))]
+        if token not in self.groups:
+            raise KeyError(f"group {token!r} is not in split {self.split!r}")
+        self._group = self.groups[token]
+        self._index = 0
+        self._records: dict[str, dict] = {}
+        self._states: dict[str, np.ndarray] = {}
+        self._scene = self.scene(self._group.order[0])
+        return _observation(self._scene), self._info()
+
+    def step(self, action):
+        if self._group is None:
+            raise RuntimeError("call reset() before step()")
+        scene = self._scene
+        record, states, score = self._score(scene, action)
+        self._records[scene.token] = record
+        if states is not None:
+            self._states[scene.token] = states
+        self._index += 1
+        reward = float(record["epdms"]) if math.isfinite(record["epdms"]) else 0.0
+        done = self._index >= len(self._group.order)
+        if done:
+            info = {"token": scene.token, "role": record["role"], "scene_score": score, "group": self._finish()}
+            return _observation(scene), reward, True, False, info
+        self._scene = self.scene(self._group.order[self._index])
+        info = self._info()
+        info["scene_score"] = score
+        info["scored_token"] = scene.token
+        return _observation(self._scene), reward, False, False, info
+
+    # --- scoring --------------------------------------------------------------------------------
+    def _score(self, scene: Scene, action):
+        ident = scene.identity
+        record = {"token": scene.token, "group": self._group.id, "role": ident.role.value,
+                  "stage": 2 if ident.role.value.startswith("synthetic") else 1, "family": ident.family,
+                  "difficulty": ident.difficulty, "log_id": ident.log_id, "valid": True, "reason": "",
+                  "start_point": [float(v) for v in scene.ego.current_pose[:2]], "endpoint": None}
+        try:
+            if isinstance(action, PlanFailure):
+                raise TrajectoryError(action.reason)
+            trajectory = action if isinstance(action, Trajectory) else Trajectory(np.asarray(action, dtype=np.float64))
+            score, states = score_plan(scene, trajectory, self.options)
+        except (TrajectoryError, ValueError) as exc:
+            record.update(valid=False, reason=str(exc), epdms=0.0, **{m: math.nan for m in METRIC_NAMES})
+            return record, None, None
+        end = relative_to_absolute_poses(scene.ego.current_pose, trajectory.poses[-1:])[0]
+        record["endpoint"] = [float(end[0]), float(end[1])]
+        record.update({m: float(score.values[m]) for m in METRIC_NAMES})
+        record.update({f"raw_{m}": float(score.metrics[m].value) for m in METRIC_NAMES})
+        for m in METRIC_NAMES:
+            result = score.metrics[m]
+            record[f"{m}_step"] = -1 if result.first_step is None else int(result.first_step)
+            record[f"{m}_object"] = result.object_id or ""
+            record[f"{m}_detail"] = result.detail
+        record["filtered"] = list(score.filtered)
+        record["human_filter"] = score.human is not None
+        record["epdms"] = float(score.score)
+        return record, states, score
+
+    def _finish(self) -> dict:
+        group = self._group
+        for current, previous in group.ec_pairs:
+            a, b = self._states.get(current), self._states.get(previous)
+            ec = extended_comfort(a, b, EC_OFFSET_S).value if a is not None and b is not None else math.nan
+            members = (current, previous) if group.kind == "two_stage" else (current,)
+            for token in members:
+                rec = self._records[token]
+                if rec["valid"]:
+                    rec["ec"] = rec["raw_ec"] = float(ec)
+                    rec["epdms"] = float(epdms({m: rec[m] for m in METRIC_NAMES}))
+        records = self._records
+        if group.kind == "two_stage":
+            summary = two_stage_score(group, records)
+        else:
+            summary = {"group": group.id, "score": records[group.id]["epdms"]}
+        return {"id": group.id, "kind": group.kind, "records": [records[t] for t in group.order], **summary}
+
+
+gym.register(id="evalkit/PseudoSim-v0", entry_point="evalkit.env:PseudoSimEnv")

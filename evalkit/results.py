@@ -1,0 +1,132 @@
+"""Run results on disk: per-scene table (parquet), NAVSIM-compatible CSV, summary JSON and a leaderboard table."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from metrics.epdms import METRIC_NAMES
+
+NAVSIM_COLUMNS = {
+    "nc": "no_at_fault_collisions", "dac": "drivable_area_compliance", "ddc": "driving_direction_compliance",
+    "tlc": "traffic_light_compliance", "ep": "ego_progress", "ttc": "time_to_collision_within_bound",
+    "lk": "lane_keeping", "hc": "history_comfort", "ec": "two_frame_extended_comfort",
+}
+
+
+def atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def _nanmean(values) -> float:
+    arr = np.array([v for v in values], dtype=np.float64)
+    arr = arr[np.isfinite(arr)]
+    return float(arr.mean()) if len(arr) else math.nan
+
+
+def scene_rows(groups: list[dict]) -> list[dict]:
+    return [dict(r, filtered=",".join(r.get("filtered", []))) for g in groups for r in g["records"]]
+
+
+def write_parquet(path: Path, rows: list[dict]) -> None:
+    columns = sorted({k for r in rows for k in r})
+    table = {}
+    for c in columns:
+        values = [r.get(c) for r in rows]
+        if c in ("start_point", "endpoint"):
+            table[f"{c}_x"] = [None if v is None else v[0] for v in values]
+            table[f"{c}_y"] = [None if v is None else v[1] for v in values]
+        else:
+            table[c] = values
+    buf = pa.BufferOutputStream()
+    pq.write_table(pa.table(table), buf)
+    atomic_write(path, buf.getvalue().to_pybytes())
+
+
+def stage_means(groups: list[dict]) -> dict:
+    """Per-stage means of every sub-metric (stage 1: original and previous frames; stage 2: each group side's
+    weighted average), the stage EPDMS means, and the headline score, as NAVSIM's summary rows compute them."""
+    two_stage = groups and groups[0]["kind"] == "two_stage"
+    out = {}
+    if two_stage:
+        s1 = [r for g in groups for r in g["records"][:2]]
+        out["stage_one"] = {m: _nanmean(r[m] for r in s1) for m in METRIC_NAMES} | {"epdms": _nanmean(r["epdms"] for r in s1)}
+        sides = []
+        for g in groups:
+            recs = g["records"][2:]
+            for member in (0, 1):
+                side = recs[member::2]
+                if side:
+                    w = np.array([r["weight"] for r in side])
+                    sides.append({m: float(np.nansum(w * np.array([r[m] for r in side]))) for m in METRIC_NAMES + ("epdms",)})
+        out["stage_two"] = {k: _nanmean(s[k] for s in sides) for k in METRIC_NAMES + ("epdms",)} if sides else {}
+    else:
+        scored = [g["records"][-1] for g in groups]
+        out["stage_one"] = {m: _nanmean(r[m] for r in scored) for m in METRIC_NAMES} | {"epdms": _nanmean(r["epdms"] for r in scored)}
+    out["score"] = _nanmean(g["score"] for g in groups)
+    return out
+
+
+def navsim_csv(groups: list[dict]) -> str:
+    """The per-scene CSV of NAVSIM's ``run_pdm_score`` (two-stage) or ``run_pdm_score_one_stage`` (§5.4)."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    means = stage_means(groups)
+    fmt = lambda v: "" if v is None or (isinstance(v, float) and math.isnan(v)) else repr(float(v))
+    if groups and groups[0]["kind"] == "two_stage":
+        names = [NAVSIM_COLUMNS[m] for m in METRIC_NAMES]
+        writer.writerow([""] + ["token", "valid"] + [f"{n}_stage_one" for n in names] + [f"{n}_stage_two" for n in names] + ["score"])
+        i = 0
+        for g in groups:
+            for r in g["records"]:
+                one = [fmt(r[m]) if r["stage"] == 1 else "" for m in METRIC_NAMES]
+                two = [fmt(r[m]) if r["stage"] == 2 else "" for m in METRIC_NAMES]
+                writer.writerow([i, r["token"], r["valid"]] + one + two + [fmt(r["epdms"])])
+                i += 1
+        s1, s2 = means["stage_one"], means.get("stage_two", {})
+        blank = [""] * len(METRIC_NAMES)
+        writer.writerow([i, "extended_pdm_score_stage_one", True] + [fmt(s1[m]) for m in METRIC_NAMES] + blank + [fmt(s1["epdms"])])
+        writer.writerow([i + 1, "extended_pdm_score_stage_two", True] + blank + [fmt(s2.get(m)) for m in METRIC_NAMES] + [fmt(s2.get("epdms"))])
+        writer.writerow([i + 2, "extended_pdm_score_combined", True] + [fmt(s1[m]) for m in METRIC_NAMES]
+                        + [fmt(s2.get(m)) for m in METRIC_NAMES] + [fmt(means["score"])])
+    else:
+        writer.writerow([""] + ["token", "valid"] + [NAVSIM_COLUMNS[m] for m in METRIC_NAMES] + ["score"])
+        rows = [g["records"][-1] for g in groups]
+        for i, r in enumerate(rows):
+            writer.writerow([i, r["token"], r["valid"]] + [fmt(r[m]) for m in METRIC_NAMES] + [fmt(r["epdms"])])
+        s1 = means["stage_one"]
+        writer.writerow([len(rows), "average_all_frames", True] + [fmt(s1[m]) for m in METRIC_NAMES] + [fmt(s1["epdms"])])
+    return buf.getvalue()
+
+
+def leaderboard_markdown(rows: list[tuple[str, dict]], two_stage: bool) -> str:
+    """The GeoWAM paper's layouts: navhard (rows S1 / S2 per method) or navtest (one row per method), in percent."""
+    pct = lambda v: "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:.1f}"
+    head = [m.upper() for m in METRIC_NAMES]
+    if two_stage:
+        lines = ["| Method | Stage | " + " | ".join(head) + " | EPDMS |", "|---|---|" + "---|" * (len(head) + 1)]
+        for name, means in rows:
+            s1, s2 = means["stage_one"], means.get("stage_two", {})
+            lines.append(f"| {name} | S1 | " + " | ".join(pct(s1[m]) for m in METRIC_NAMES) + f" | {pct(means['score'])} |")
+            lines.append("|  | S2 | " + " | ".join(pct(s2.get(m)) for m in METRIC_NAMES) + " |  |")
+    else:
+        lines = ["| Method | " + " | ".join(head) + " | EPDMS |", "|---|" + "---|" * (len(head) + 1)]
+        for name, means in rows:
+            s1 = means["stage_one"]
+            lines.append(f"| {name} | " + " | ".join(pct(s1[m]) for m in METRIC_NAMES) + f" | {pct(means['score'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_json(path: Path, doc: dict) -> None:
+    atomic_write(path, (json.dumps(doc, indent=1, allow_nan=True, default=str) + "\n").encode())

@@ -1,0 +1,186 @@
+"""``evalkit run``: drive an agent through the PseudoSim environment over a split and write the results.
+
+Each group's scene records are written to ``DIR/groups/GROUP.json`` (atomically) as soon as the group is done, so an
+interrupted run resumes with ``--resume`` without redoing or losing finished groups. Groups are spread over worker
+processes that each build the agent once; the driver alone writes files, in group order, so the same inputs give
+identical results whatever the number of workers.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import signal
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from agents.registry import DEFAULT_AGENT, resolve_agent
+from evalkit import provenance
+from evalkit.env import PlanFailure, PseudoSimEnv
+from evalkit.results import atomic_write, leaderboard_markdown, navsim_csv, scene_rows, stage_means, write_json, write_parquet
+from metrics.epdms import METRIC_VERSION
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    agent: str = DEFAULT_AGENT
+    agent_params: dict = field(default_factory=dict)
+    split: str = "navhard-mini"
+    stages: int = 2
+    traffic: str = "reactive"
+    human_filter: bool | None = None
+    workers: int = 1
+    limit: int | None = None
+    agent_timeout_s: float = 30.0
+    planner_budget_ms: float | None = None
+
+    def config_hash(self) -> str:
+        """Everything that can change a score (not the worker count, which must not)."""
+        doc = {k: v for k, v in asdict(self).items() if k not in ("workers",)}
+        doc["metric_version"] = METRIC_VERSION
+        return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+class AgentTimeout(Exception):
+    pass
+
+
+def _on_alarm(signum, frame):
+    raise AgentTimeout()
+
+
+class _Worker:
+    """One environment and one agent, initialised once per process."""
+
+    def __init__(self, cfg: RunConfig, split_dir: str):
+        self.cfg = cfg
+        self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir)
+        self.agent = resolve_agent(cfg.agent, cfg.agent_params)
+        self.agent.initialize()
+
+    def _plan(self, info):
+        """The agent's plan, or a PlanFailure naming what went wrong; and the call's latency [ms]."""
+        scene = info["scene"] if getattr(self.agent, "requires_scene", False) else None
+        use_alarm = self.cfg.agent_timeout_s and hasattr(signal, "setitimer")
+        if use_alarm:
+            previous = signal.signal(signal.SIGALRM, _on_alarm)
+            signal.setitimer(signal.ITIMER_REAL, self.cfg.agent_timeout_s)
+        start = time.perf_counter()
+        try:
+            plan = self.agent.compute_trajectory(info["agent_input"], scene)
+        except AgentTimeout:
+            plan = PlanFailure(f"agent timed out after {self.cfg.agent_timeout_s:g} s")
+        except Exception as exc:  # a failing planner marks the scene invalid and the run goes on
+            plan = PlanFailure(f"agent raised {type(exc).__name__}: {exc}")
+        finally:
+            latency = (time.perf_counter() - start) * 1e3
+            if use_alarm:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+                signal.signal(signal.SIGALRM, previous)
+        return plan, latency
+
+    def run_group(self, group_id: str) -> dict:
+        obs, info = self.env.reset(options={"token": group_id})
+        latencies = {}
+        done = False
+        while not done:
+            token = info["token"]
+            plan, latencies[token] = self._plan(info)
+            obs, reward, done, truncated, info = self.env.step(plan)
+        group = info["group"]
+        budget = self.cfg.planner_budget_ms
+        for rec in group["records"]:
+            rec["latency_ms"] = latencies[rec["token"]]
+            rec["over_budget"] = bool(budget is not None and rec["latency_ms"] > budget)
+        return group
+
+
+_WORKER: _Worker | None = None
+
+
+def _init(cfg: RunConfig, split_dir: str) -> None:
+    global _WORKER
+    _WORKER = _Worker(cfg, split_dir)
+
+
+def _run_group(group_id: str) -> dict:
+    return _WORKER.run_group(group_id)
+
+
+class RunDirError(RuntimeError):
+    pass
+
+
+def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None) -> dict:
+    """Run ``cfg`` into ``out``; returns the summary. ``progress(done, total)`` is called after every group."""
+    from scenarios.splits import ensure_split
+
+    out = Path(out)
+    groups_dir = out / "groups"
+    meta_path = out / "run.json"
+    if meta_path.exists():
+        previous = json.loads(meta_path.read_text())
+        if not resume:
+            raise RunDirError(f"{out} already holds a run (config {previous['config_hash']}); pass --resume to continue it or choose another --out")
+        if previous["config_hash"] != cfg.config_hash():
+            raise RunDirError(f"{out} holds a run with another configuration ({previous['config_hash']} != {cfg.config_hash()}); cannot resume it")
+    split_dir = ensure_split(cfg.split)
+    write_json(meta_path, {"config": asdict(cfg), "config_hash": cfg.config_hash(), "metric_version": METRIC_VERSION})
+    probe = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=str(split_dir))
+    ids = probe.group_ids()[: cfg.limit] if cfg.limit else probe.group_ids()
+    done: dict[str, dict] = {}
+    for gid in ids:
+        path = groups_dir / f"{gid}.json"
+        if path.is_file():
+            done[gid] = json.loads(path.read_text())
+    pending = [g for g in ids if g not in done]
+    start = time.perf_counter()
+
+    def finished(group):
+        write_json(groups_dir / f"{group['id']}.json", group)
+        done[group["id"]] = group
+        if progress:
+            progress(len(done), len(ids))
+
+    if progress:
+        progress(len(done), len(ids))
+    if pending and cfg.workers > 1:
+        with ProcessPoolExecutor(max_workers=cfg.workers, initializer=_init, initargs=(cfg, str(split_dir))) as pool:
+            for group in pool.map(_run_group, pending):
+                finished(group)
+    elif pending:
+        worker = _Worker(cfg, str(split_dir))
+        for gid in pending:
+            finished(worker.run_group(gid))
+    groups = [done[g] for g in ids]
+    return write_results(cfg, out, groups, time.perf_counter() - start)
+
+
+def write_results(cfg: RunConfig, out: Path, groups: list[dict], wall_s: float) -> dict:
+    rows = scene_rows(groups)
+    write_parquet(out / "scores.parquet", rows)
+    atomic_write(out / "scores.csv", navsim_csv(groups).encode())
+    means = stage_means(groups)
+    latency = np.array([r["latency_ms"] for r in rows])
+    valid = [r["valid"] for r in rows]
+    agent_name = cfg.agent
+    summary = {
+        "agent": agent_name, "split": cfg.split, "stages": cfg.stages, "traffic": cfg.traffic,
+        "epdms": means["score"], "stage_one": means["stage_one"], "stage_two": means.get("stage_two"),
+        "groups": len(groups), "scenes": len(rows), "valid_scenes": int(sum(valid)), "invalid_scenes": int(len(valid) - sum(valid)),
+        "invalid_reasons": sorted({r["reason"] for r in rows if not r["valid"]}),
+        "metric_version": METRIC_VERSION, "config": asdict(cfg), "config_hash": cfg.config_hash(),
+        "environment": provenance.environment(), "wall_time_s": wall_s,
+        "planner_latency_ms": {"p50": float(np.percentile(latency, 50)), "p95": float(np.percentile(latency, 95)),
+                               "max": float(latency.max())} if len(latency) else {},
+        "over_budget_calls": int(sum(r["over_budget"] for r in rows)),
+    }
+    write_json(out / "summary.json", summary)
+    table = leaderboard_markdown([(agent_name, means)], groups[0]["kind"] == "two_stage" if groups else False)
+    atomic_write(out / "leaderboard.md", table.encode())
+    return summary
