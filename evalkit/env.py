@@ -5,8 +5,11 @@ scene to plan; each ``step(trajectory)`` simulates and scores that scene and ret
 8 rear-axle poses (x [m], y [m], heading [rad]) at 0.5 s in the ego frame of the scene's current pose; a
 :class:`PlanFailure` instead marks the scene invalid (the planner raised, timed out or returned garbage).
 
+Agents read ``env.agent_input()`` (the ego statuses the observation encodes) and, when privileged,
+``env.current_scene()``.
+
 The reward is the scene's EPDMS without EC (EC needs the pair's other member); ``info["scene_score"]`` carries every
-sub-metric with validity and evidence. When the group is done, ``terminated`` is True and ``info["group"]`` holds the
+sub-metric (None where not computable) and ``env.last_score()`` the full score with validity and evidence. When the group is done, ``terminated`` is True and ``info["group"]`` holds the
 EC-complete scene records and the group score (S_g for two stages).
 """
 
@@ -38,6 +41,17 @@ class PlanFailure:
     """Passed instead of a trajectory when the planner failed on a scene; ``reason`` ends up in the results."""
 
     reason: str
+
+
+def _plain(value):
+    """Info payloads as plain data with None for NaN, so two identical episodes give equal infos."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, float) and math.isnan(value):
+        return None
+    return value
 
 
 def _observation(scene: Scene) -> dict:
@@ -77,8 +91,23 @@ class PseudoSimEnv(gym.Env):
 
     def _info(self) -> dict:
         scene = self._scene
-        return {"token": scene.token, "role": scene.identity.role.value, "group": None,
-                "agent_input": agent_input_from_scene(scene), "scene": scene, "index": self._index}
+        return {"token": scene.token, "role": scene.identity.role.value, "group": None, "index": self._index}
+
+    def agent_input(self):
+        """The :class:`~agents.base.AgentInput` of the scene to plan now (what the observation encodes)."""
+        return agent_input_from_scene(self._scene)
+
+    def finished_group(self) -> dict:
+        """The last finished group with NaN kept for metrics that could not be computed (info uses None)."""
+        return self._finished
+
+    def last_score(self):
+        """The full :class:`~metrics.epdms.SceneScore` (with evidence) of the scene scored last, None if invalid."""
+        return self._last_score
+
+    def current_scene(self) -> Scene:
+        """The full scene to plan now, for privileged agents (``requires_scene``)."""
+        return self._scene
 
     # --- gymnasium API --------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -107,12 +136,15 @@ class PseudoSimEnv(gym.Env):
         self._index += 1
         reward = float(record["epdms"]) if math.isfinite(record["epdms"]) else 0.0
         done = self._index >= len(self._group.order)
+        self._last_score = score
+        summary = _plain({k: v for k, v in record.items() if k in METRIC_NAMES or k in ("epdms", "valid", "reason", "token")})
         if done:
-            info = {"token": scene.token, "role": record["role"], "scene_score": score, "group": self._finish()}
+            self._finished = self._finish()
+            info = {"token": scene.token, "role": record["role"], "scene_score": summary, "group": _plain(self._finished)}
             return _observation(scene), reward, True, False, info
         self._scene = self.scene(self._group.order[self._index])
         info = self._info()
-        info["scene_score"] = score
+        info["scene_score"] = summary
         info["scored_token"] = scene.token
         return _observation(self._scene), reward, False, False, info
 

@@ -54,6 +54,9 @@ def two_stage_score(group: Group, records: dict[str, dict]) -> dict:
     """S_g and the weighted stage-2 averages of one group from its scene records (EPDMS with EC)."""
     orig, prev = records[group.id], records[group.previous]
     out = {"group": group.id}
+    if not group.followups:  # stage 1 only: the mean of the two real frames
+        out["score"] = 0.5 * (orig["epdms"] + prev["epdms"])
+        return out
     sides = []
     for stage1, members in ((orig, [now for now, _ in group.followups]), (prev, [p for _, p in group.followups])):
         starts = np.array([records[t]["start_point"] for t in members]).reshape(len(members), 2)
@@ -65,9 +68,6 @@ def two_stage_score(group: Group, records: dict[str, dict]) -> dict:
         sides.append((members, weights))
         for token, w in zip(members, weights):
             records[token]["weight"] = float(w)
-    if not group.followups:
-        out["score"] = 0.5 * (orig["epdms"] + prev["epdms"])
-        return out
     (now_members, w_now), (prev_members, w_prev) = sides
     now_scores = np.array([records[t]["epdms"] for t in now_members])
     prev_scores = np.array([records[t]["epdms"] for t in prev_members])

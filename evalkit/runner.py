@@ -63,16 +63,17 @@ class _Worker:
         self.agent = resolve_agent(cfg.agent, cfg.agent_params)
         self.agent.initialize()
 
-    def _plan(self, info):
+    def _plan(self):
         """The agent's plan, or a PlanFailure naming what went wrong; and the call's latency [ms]."""
-        scene = info["scene"] if getattr(self.agent, "requires_scene", False) else None
+        scene = self.env.current_scene() if getattr(self.agent, "requires_scene", False) else None
+        agent_input = self.env.agent_input()
         use_alarm = self.cfg.agent_timeout_s and hasattr(signal, "setitimer")
         if use_alarm:
             previous = signal.signal(signal.SIGALRM, _on_alarm)
             signal.setitimer(signal.ITIMER_REAL, self.cfg.agent_timeout_s)
         start = time.perf_counter()
         try:
-            plan = self.agent.compute_trajectory(info["agent_input"], scene)
+            plan = self.agent.compute_trajectory(agent_input, scene)
         except AgentTimeout:
             plan = PlanFailure(f"agent timed out after {self.cfg.agent_timeout_s:g} s")
         except Exception as exc:  # a failing planner marks the scene invalid and the run goes on
@@ -90,9 +91,9 @@ class _Worker:
         done = False
         while not done:
             token = info["token"]
-            plan, latencies[token] = self._plan(info)
+            plan, latencies[token] = self._plan()
             obs, reward, done, truncated, info = self.env.step(plan)
-        group = info["group"]
+        group = self.env.finished_group()
         budget = self.cfg.planner_budget_ms
         for rec in group["records"]:
             rec["latency_ms"] = latencies[rec["token"]]

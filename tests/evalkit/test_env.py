@@ -1,0 +1,72 @@
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import evalkit.env  # noqa: F401  (registers evalkit/PseudoSim-v0)
+from agents.baselines import ConstantVelocityAgent, HumanAgent
+from evalkit.env import PlanFailure, PseudoSimEnv
+
+
+def play(env, agent, group_id):
+    obs, info = env.reset(options={"token": group_id})
+    done, rewards = False, []
+    while not done:
+        obs, reward, done, truncated, info = env.step(agent.compute_trajectory(env.agent_input(), env.current_scene()))
+        rewards.append(reward)
+    return env.finished_group(), rewards
+
+
+def test_check_env_passes(tiny_navhard):
+    env = gym.make("evalkit/PseudoSim-v0", split="navhard-mini", stages=1)
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+def test_a_two_stage_episode_scores_every_scene_of_its_group(tiny_navhard):
+    env = PseudoSimEnv("navhard-mini")
+    gid = env.group_ids()[0]
+    group, rewards = play(env, HumanAgent(), gid)
+    assert len(rewards) == 2 + 2 * 2
+    records = group["records"]
+    assert [r["role"] for r in records] == ["original", "previous", "synthetic_now", "synthetic_prev", "synthetic_now", "synthetic_prev"]
+    assert all(r["valid"] for r in records)
+    # EC: both members of a pair share one value
+    assert records[0]["ec"] == records[1]["ec"] and records[2]["ec"] == records[3]["ec"]
+    w_now = [records[2]["weight"], records[4]["weight"]]
+    assert sum(w_now) == pytest.approx(1.0)
+    s_g = 0.5 * (records[0]["epdms"] * (records[2]["weight"] * records[2]["epdms"] + records[4]["weight"] * records[4]["epdms"])
+                 + records[1]["epdms"] * (records[3]["weight"] * records[3]["epdms"] + records[5]["weight"] * records[5]["epdms"]))
+    assert group["score"] == pytest.approx(s_g)
+
+
+def test_a_failed_plan_is_recorded_invalid_and_the_episode_goes_on(tiny_navhard):
+    env = PseudoSimEnv("navhard-mini", stages=1)
+    obs, info = env.reset(options={"token": env.group_ids()[0]})
+    obs, reward, done, _, info = env.step(PlanFailure("agent raised RuntimeError: boom"))
+    assert reward == 0.0 and not done
+    obs, reward, done, _, info = env.step(np.full((8, 3), np.nan))
+    assert done
+    first, second = env.finished_group()["records"]
+    assert info["group"]["records"][0]["nc"] is None  # infos carry None where a metric could not be computed
+    assert not first["valid"] and "boom" in first["reason"]
+    assert not second["valid"] and "non-finite" in second["reason"]
+    assert first["epdms"] == 0.0 and math.isnan(first["nc"])
+
+
+def test_one_stage_episode_takes_ec_from_the_predecessor(tiny_navhard):
+    env = PseudoSimEnv("navtest-mini", stages=1)
+    group, rewards = play(env, HumanAgent(), env.group_ids()[0])
+    previous, frame = group["records"]
+    assert previous["role"] == "previous" and frame["role"] == "single"
+    assert frame["ec"] in (0.0, 1.0) and math.isnan(previous["ec"])
+    assert group["score"] == frame["epdms"]
+
+
+def test_unknown_group_and_bad_options_are_named(tiny_navhard):
+    env = PseudoSimEnv("navhard-mini")
+    with pytest.raises(KeyError, match="not in split"):
+        env.reset(options={"token": "nope"})
+    with pytest.raises(ValueError, match="traffic"):
+        PseudoSimEnv("navhard-mini", traffic="idm")
