@@ -61,7 +61,8 @@ class _Worker:
         self.cfg = cfg
         self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir)
         self.agent = resolve_agent(cfg.agent, cfg.agent_params)
-        self.agent.initialize()
+        if callable(getattr(self.agent, "initialize", None)):
+            self.agent.initialize()
 
     def _plan(self):
         """The agent's plan, or a PlanFailure naming what went wrong; and the call's latency [ms]."""

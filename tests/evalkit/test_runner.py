@@ -1,0 +1,119 @@
+import csv
+import filecmp
+import io
+import json
+
+import pytest
+
+from evalkit.results import NAVSIM_COLUMNS
+from evalkit.runner import RunConfig, RunDirError, run
+from metrics.epdms import METRIC_NAMES
+
+
+def _run(tmp_path, name, **kw):
+    cfg = RunConfig(split=kw.pop("split", "navhard-mini"), agent=kw.pop("agent", "constant-velocity"), **kw)
+    return run(cfg, tmp_path / name), tmp_path / name
+
+
+def test_end_to_end_two_stage_run_writes_every_result_file(tiny_navhard, tmp_path):
+    summary, out = _run(tmp_path, "cv")
+    for name in ("scores.parquet", "scores.csv", "summary.json", "leaderboard.md"):
+        assert (out / name).is_file()
+    assert summary["groups"] == 3 and summary["scenes"] == 3 * (2 + 2 * 2)
+    assert summary["metric_version"] == "epdms-navsim-v2.2"
+    assert len(summary["config_hash"]) == 12 and summary["environment"]["packages"]["numpy"]
+    assert 0.0 <= summary["epdms"] <= 1.0
+    board = (out / "leaderboard.md").read_text()
+    assert "| constant-velocity | S1 |" in board and "|  | S2 |" in board
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(out / "scores.parquet")
+    assert table.num_rows == summary["scenes"]
+    for col in ("nc", "nc_step", "nc_object", "epdms", "latency_ms", "stage", "weight", "valid", "reason"):
+        assert col in table.column_names
+
+
+def test_navsim_csv_has_the_exact_columns_and_summary_rows(tiny_navhard, tmp_path):
+    _, out = _run(tmp_path, "csv")
+    rows = list(csv.reader(io.StringIO((out / "scores.csv").read_text())))
+    names = [NAVSIM_COLUMNS[m] for m in METRIC_NAMES]
+    assert rows[0] == [""] + ["token", "valid"] + [f"{n}_stage_one" for n in names] + [f"{n}_stage_two" for n in names] + ["score"]
+    assert [r[1] for r in rows[-3:]] == ["extended_pdm_score_stage_one", "extended_pdm_score_stage_two", "extended_pdm_score_combined"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert float(rows[-1][-1]) == pytest.approx(summary["epdms"])
+    stage_one_row = rows[1]
+    assert stage_one_row[3] != "" and stage_one_row[3 + len(names)] == ""  # stage-1 rows fill only _stage_one
+
+
+def test_one_stage_csv(tiny_navhard, tmp_path):
+    summary, out = _run(tmp_path, "one", split="navtest-mini", stages=1)
+    rows = list(csv.reader(io.StringIO((out / "scores.csv").read_text())))
+    assert rows[0] == ["", "token", "valid"] + [NAVSIM_COLUMNS[m] for m in METRIC_NAMES] + ["score"]
+    assert rows[-1][1] == "average_all_frames" and len(rows) == 1 + 4 + 1
+    assert "| Stage |" not in (out / "leaderboard.md").read_text()
+
+
+def test_resumed_run_equals_an_uninterrupted_one_and_workers_do_not_matter(tiny_navhard, tmp_path, monkeypatch):
+    _, full = _run(tmp_path, "full")
+    _, two = _run(tmp_path, "two", workers=2)
+    import evalkit.runner as runner
+
+    calls = {"n": 0}
+    original = runner._Worker.run_group
+
+    def dies_after_one(self, gid):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt  # stands for a killed process after the first group
+        return original(self, gid)
+
+    monkeypatch.setattr(runner._Worker, "run_group", dies_after_one)
+    with pytest.raises(KeyboardInterrupt):
+        _run(tmp_path, "resumed")
+    monkeypatch.setattr(runner._Worker, "run_group", original)
+    with pytest.raises(RunDirError, match="--resume"):
+        _run(tmp_path, "resumed")
+    run(RunConfig(split="navhard-mini"), tmp_path / "resumed", resume=True)
+    for other in (two, tmp_path / "resumed"):
+        assert (other / "scores.csv").read_bytes() == (full / "scores.csv").read_bytes()
+        assert (other / "leaderboard.md").read_bytes() == (full / "leaderboard.md").read_bytes()
+        names = sorted(p.name for p in (full / "groups").iterdir())
+        assert names == sorted(p.name for p in (other / "groups").iterdir())
+        for name in names:  # identical per-scene records apart from the measured latencies
+            a = json.loads((full / "groups" / name).read_text())
+            b = json.loads((other / "groups" / name).read_text())
+            for rec in a["records"] + b["records"]:
+                rec.pop("latency_ms")
+            assert a == b
+
+
+def test_constant_velocity_scores_below_human(tiny_navhard, tmp_path):
+    cv, _ = _run(tmp_path, "cv2")
+    human, _ = _run(tmp_path, "human", agent="human")
+    assert cv["epdms"] < human["epdms"]
+
+
+class Exploding:
+    def name(self):
+        return "exploding"
+
+    def compute_trajectory(self, agent_input, scene=None):
+        raise RuntimeError("planner crashed")
+
+
+class Sleepy:
+    def name(self):
+        return "sleepy"
+
+    def compute_trajectory(self, agent_input, scene=None):
+        import time
+
+        time.sleep(5)
+
+
+def test_a_raising_or_hanging_agent_marks_scenes_invalid_and_the_run_goes_on(tiny_navhard, tmp_path):
+    summary, _ = _run(tmp_path, "boom", agent="tests.evalkit.test_runner:Exploding", stages=1, limit=1)
+    assert summary["invalid_scenes"] == 2 and summary["epdms"] == 0.0
+    assert any("planner crashed" in r for r in summary["invalid_reasons"])
+    summary, _ = _run(tmp_path, "slow", agent="tests.evalkit.test_runner:Sleepy", stages=1, limit=1, agent_timeout_s=0.2)
+    assert summary["invalid_scenes"] == 2 and any("timed out" in r for r in summary["invalid_reasons"])
