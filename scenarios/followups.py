@@ -26,10 +26,29 @@ PREV_STEP = 35
 ROLLOUT_STATES = 2 * C.NUM_SIM_STEPS + 1
 
 
-def plan_grid(rng: np.random.Generator, count: int) -> list[tuple[float, float]]:
+def plan_grid(rng: np.random.Generator) -> list[tuple[float, float]]:
+    """Every (lateral offset, speed factor) of the grid in a random order; callers keep the first usable ones."""
     grid = [(d, f) for d in LATERAL_OFFSETS_M for f in SPEED_FACTORS]
-    order = rng.permutation(len(grid))[:count]
-    return [grid[i] for i in sorted(order)]
+    return [grid[i] for i in rng.permutation(len(grid))]
+
+
+def usable_start(full_map, ego81: np.ndarray) -> bool:
+    """A follow-up is kept only if the ego box lies in the drivable area at both its frames (+3.5 s and +4.0 s):
+    otherwise every agent would fail DAC from t = 0 and the scene would only add noise. (An object overlapping the
+    ego there is harmless: both traffic policies drop such objects at t = 0.)"""
+    from evalkit.core.geometry import points_in_polygon
+    from evalkit.core.scene import PolygonKind
+    from evalkit.core.traffic import ego_corners
+
+    drivable = [p.ring for p in full_map.polygons if p.kind in (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK)]
+    for step in (PREV_STEP, NOW_STEP):
+        corners = ego_corners(ego81[step : step + 1])[0]
+        inside = np.zeros(4, dtype=bool)
+        for ring in drivable:
+            inside |= points_in_polygon(corners, ring)
+        if not inside.all():
+            return False
+    return True
 
 
 def perturb_plan(expert_future: np.ndarray, lateral_m: float, speed_factor: float) -> np.ndarray:

@@ -24,11 +24,11 @@ from evalkit.core.highway.export import export_map, export_tracks
 from evalkit.core.highway.world import run_world
 from evalkit.core.scene import Scene, SceneIdentity, SceneRole
 from scenarios.cutting import crop_map, cut_lights, cut_scene, driving_command, make_token
-from scenarios.followups import NOW_STEP, PREV_STEP, perturb_plan, plan_grid, rollout_followup, synthetic_parts
+from scenarios.followups import NOW_STEP, PREV_STEP, perturb_plan, plan_grid, rollout_followup, synthetic_parts, usable_start
 from scenarios.generators.families import DIFFICULTIES, FAMILIES
 from scenarios.schema import FORMAT_VERSION, _atomic_write, save_scene
 
-GENERATOR_VERSION = "gen-3"
+GENERATOR_VERSION = "gen-4"
 FAMILY_ORDER = tuple(FAMILIES)
 FIRST_T0_S = 4.0
 
@@ -141,9 +141,15 @@ def _two_stage_group(cfg, spec, tracks, full_map, seed, index, t_s, log_id, fami
     count = int(rng.integers(cfg.followups[0], cfg.followups[1] + 1))
     base = cut_scene(spec, tracks, full_map, k0, _identity(cfg, log_id, family, difficulty, SceneRole.ORIGINAL, t_s, orig_token, tags), extras)
     pairs, synthetic = [], []
-    for j, (lateral, factor) in enumerate(plan_grid(rng, count)):
+    candidates = []
+    for lateral, factor in plan_grid(rng):
+        if len(candidates) == count:
+            break
         plan = perturb_plan(base.ego.future_poses, lateral, factor)
         ego81, frames = rollout_followup(tracks, full_map, k0, plan)
+        if usable_start(full_map, ego81):
+            candidates.append((lateral, factor, ego81, frames))
+    for j, (lateral, factor, ego81, frames) in enumerate(candidates):
         now_tok = make_token(cfg.name, seed, index, "syn", k0, j, "now", synthetic=True)
         prev_tok = make_token(cfg.name, seed, index, "syn", k0, j, "prev", synthetic=True)
         pairs.append((now_tok, prev_tok))

@@ -166,3 +166,19 @@ def test_the_expert_yields_to_pedestrians_on_the_crosswalk():
         ego_xy = np.column_stack([log.ego_x, log.ego_y])
         gaps = [np.min(np.hypot(log.x[i] - ego_xy[:, 0], log.y[i] - ego_xy[:, 1])[log.present[i]]) for i in walkers]
         assert min(gaps) > 1.5
+
+
+def test_follow_up_starts_lie_in_the_drivable_area(generated_dir, generated_rows):
+    from evalkit.core.geometry import points_in_polygon
+    from evalkit.core.traffic import ego_corners
+    from evalkit.core.tracker import initial_ego_state
+
+    for row in (r for r in generated_rows if r["role"].startswith("synthetic")):
+        scene = load_scene(generated_dir / f"{row['token']}.json")
+        ego = scene.ego
+        corners = ego_corners(initial_ego_state(ego.current_pose, ego.history_velocity[-1], ego.history_acceleration[-1])[None])[0]
+        rings = [p.ring for p in scene.map.polygons if p.kind.value in ("roadblock", "intersection", "carpark")]
+        inside = np.zeros(4, bool)
+        for ring in rings:
+            inside |= points_in_polygon(corners, ring)
+        assert inside.all(), row["token"]
