@@ -6,8 +6,9 @@ import importlib
 from typing import Any
 
 from agents.baselines import ConstantVelocityAgent, HumanAgent, StopAgent
+from agents.submission import SubmissionAgent
 
-BUILT_IN = {"constant-velocity": ConstantVelocityAgent, "human": HumanAgent, "stop": StopAgent}
+BUILT_IN = {"constant-velocity": ConstantVelocityAgent, "human": HumanAgent, "stop": StopAgent, "submission": SubmissionAgent}
 DEFAULT_AGENT = "constant-velocity"
 REQUIRED_METHODS = ("name", "compute_trajectory")
 

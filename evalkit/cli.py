@@ -177,6 +177,29 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_score(args) -> int:
+    args.agent = "submission"
+    args.param = [f"path={Path(args.trajectories).resolve()}", f"trust_pickle={args.trust_pickle}"]
+    if args.label:
+        args.param.append(f"label={args.label}")
+    args.agent_timeout_s, args.planner_budget_ms = 30.0, None
+    return cmd_run(args)
+
+
+def cmd_leaderboard(args) -> int:
+    from evalkit.results import merged_leaderboard
+
+    try:
+        text = merged_leaderboard([Path(d) for d in args.dirs], args.format)
+    except ValueError as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        return 2
+    if args.out:
+        Path(args.out).write_text(text)
+    print(text, end="")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="evalkit", description="NAVSIM-style pseudo-closed-loop evaluation on highway-env worlds")
     parser.add_argument("--version", action="version", version=f"evalkit {__version__}")
@@ -195,6 +218,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--agent-timeout-s", type=float, default=30.0, help="hard limit per planner call")
     p.add_argument("--planner-budget-ms", type=float, help="mark calls slower than this in the results")
     p.set_defaults(func=cmd_run)
+    p = sub.add_parser("score", help="score precomputed trajectories (evalkit submission JSON/parquet, or NAVSIM's pickle)")
+    p.add_argument("--trajectories", required=True, help="submission file (see agents/submission.py)")
+    p.add_argument("--trust-pickle", action="store_true", help="allow reading a NAVSIM submission.pkl (runs code)")
+    p.add_argument("--label", help="method name in the leaderboard")
+    p.add_argument("--split", default="navhard-mini")
+    p.add_argument("--stages", type=int, choices=(1, 2), default=2)
+    p.add_argument("--traffic", choices=("reactive", "log"), default="reactive")
+    p.add_argument("--human-filter", choices=("auto", "on", "off"), default="auto")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--limit", type=int)
+    p.add_argument("--out")
+    p.add_argument("--resume", action="store_true")
+    p.set_defaults(func=cmd_score)
+    p = sub.add_parser("leaderboard", help="merge run directories into one ranked table")
+    p.add_argument("dirs", nargs="+")
+    p.add_argument("--format", choices=("md", "latex", "csv"), default="md")
+    p.add_argument("--out", help="also write the table to this file")
+    p.set_defaults(func=cmd_leaderboard)
     scen = sub.add_parser("scenarios", help="built-in scenario splits").add_subparsers(dest="action", required=True)
     p = scen.add_parser("list", help="splits, families and counts (generates missing splits)")
     p.add_argument("--split", help="only this split")

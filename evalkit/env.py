@@ -165,6 +165,7 @@ class PseudoSimEnv(gym.Env):
             return record, None, None
         end = relative_to_absolute_poses(scene.ego.current_pose, trajectory.poses[-1:])[0]
         record["endpoint"] = [float(end[0]), float(end[1])]
+        record["plan"] = trajectory.poses.tolist()
         record.update({m: float(score.values[m]) for m in METRIC_NAMES})
         record.update({f"raw_{m}": float(score.metrics[m].value) for m in METRIC_NAMES})
         for m in METRIC_NAMES:

@@ -36,7 +36,8 @@ def _nanmean(values) -> float:
 
 
 def scene_rows(groups: list[dict]) -> list[dict]:
-    return [dict(r, filtered=",".join(r.get("filtered", []))) for g in groups for r in g["records"]]
+    return [dict({k: v for k, v in r.items() if k != "plan"}, filtered=",".join(r.get("filtered", [])))
+            for g in groups for r in g["records"]]
 
 
 def write_parquet(path: Path, rows: list[dict]) -> None:
@@ -130,3 +131,49 @@ def leaderboard_markdown(rows: list[tuple[str, dict]], two_stage: bool) -> str:
 
 def write_json(path: Path, doc: dict) -> None:
     atomic_write(path, (json.dumps(doc, indent=1, allow_nan=True, default=str) + "\n").encode())
+
+
+def merged_leaderboard(run_dirs: list[Path], fmt: str = "md") -> str:
+    """Runs ranked by EPDMS in one table (markdown in the paper's layout, LaTeX or CSV). All runs must share the
+    split kind and the metric version; the error says which run differs."""
+    runs = []
+    for d in run_dirs:
+        path = Path(d) / "summary.json"
+        if not path.is_file():
+            raise ValueError(f"{d}: no summary.json (is it an evalkit run directory?)")
+        summary = json.loads(path.read_text())
+        runs.append((Path(d), summary))
+    first = runs[0][1]
+    for d, s in runs[1:]:
+        for key in ("metric_version", "split", "stages"):
+            if s[key] != first[key]:
+                raise ValueError(f"{d}: {key} {s[key]!r} differs from {runs[0][0]}'s {first[key]!r}; runs must be comparable")
+    runs.sort(key=lambda r: -(r[1]["epdms"] if r[1]["epdms"] == r[1]["epdms"] else -1))
+    two_stage = first.get("stage_two") is not None
+    rows = [(s["agent"] if list(x[1]["agent"] for x in runs).count(s["agent"]) == 1 else f"{s['agent']} ({d.name})",
+             {"stage_one": s["stage_one"], "stage_two": s.get("stage_two") or {}, "score": s["epdms"]}) for d, s in runs]
+    if fmt == "md":
+        return leaderboard_markdown(rows, two_stage)
+    cols = [m.upper() for m in METRIC_NAMES] + ["EPDMS"]
+    pct = lambda v: "" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:.1f}"
+    lines = []
+    for name, means in rows:
+        stages = [("S1", means["stage_one"]), ("S2", means["stage_two"])] if two_stage else [("", means["stage_one"])]
+        for k, (label, vals) in enumerate(stages):
+            cells = [pct(vals.get(m)) for m in METRIC_NAMES] + [pct(means["score"]) if k == 0 else ""]
+            lines.append(([name if k == 0 else ""] + ([label] if two_stage else []), cells))
+    if fmt == "csv":
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["method"] + (["stage"] if two_stage else []) + cols)
+        for head, cells in lines:
+            w.writerow(head + cells)
+        return buf.getvalue()
+    if fmt == "latex":
+        spec = "l" + ("c" if two_stage else "") + "|" + "c" * len(METRIC_NAMES) + "|c"
+        out = [f"\\begin{{tabular}}{{{spec}}}", "\\toprule",
+               " & ".join(["Method"] + (["Stage"] if two_stage else []) + cols) + " \\\\", "\\midrule"]
+        out += [" & ".join(head + cells) + " \\\\" for head, cells in lines]
+        out += ["\\bottomrule", "\\end{tabular}"]
+        return "\n".join(out) + "\n"
+    raise ValueError(f"format: expected md, latex or csv, got {fmt!r}")

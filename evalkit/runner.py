@@ -160,17 +160,16 @@ def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None) -> dict:
         for gid in pending:
             finished(worker.run_group(gid))
     groups = [done[g] for g in ids]
-    return write_results(cfg, out, groups, time.perf_counter() - start)
+    return write_results(cfg, out, groups, time.perf_counter() - start, resolve_agent(cfg.agent, cfg.agent_params).name())
 
 
-def write_results(cfg: RunConfig, out: Path, groups: list[dict], wall_s: float) -> dict:
+def write_results(cfg: RunConfig, out: Path, groups: list[dict], wall_s: float, agent_name: str) -> dict:
     rows = scene_rows(groups)
     write_parquet(out / "scores.parquet", rows)
     atomic_write(out / "scores.csv", navsim_csv(groups).encode())
     means = stage_means(groups)
     latency = np.array([r["latency_ms"] for r in rows])
     valid = [r["valid"] for r in rows]
-    agent_name = cfg.agent
     summary = {
         "agent": agent_name, "split": cfg.split, "stages": cfg.stages, "traffic": cfg.traffic,
         "epdms": means["score"], "stage_one": means["stage_one"], "stage_two": means.get("stage_two"),
@@ -183,6 +182,10 @@ def write_results(cfg: RunConfig, out: Path, groups: list[dict], wall_s: float) 
         "over_budget_calls": int(sum(r["over_budget"] for r in rows)),
     }
     write_json(out / "summary.json", summary)
+    from agents.submission import write_submission
+
+    plans = {r["token"]: r["plan"] for g in groups for r in g["records"] if r.get("plan") is not None}
+    write_submission(out / "trajectories.json", plans, cfg.agent, cfg.split)
     table = leaderboard_markdown([(agent_name, means)], groups[0]["kind"] == "two_stage" if groups else False)
     atomic_write(out / "leaderboard.md", table.encode())
     return summary
