@@ -159,7 +159,7 @@ def cmd_run(args) -> int:
 
     try:
         cfg = RunConfig(agent=args.agent, agent_params=parse_params(args.param), split=args.split, stages=args.stages,
-                        traffic=args.traffic, workers=args.workers, limit=args.limit, agent_timeout_s=args.agent_timeout_s,
+                        traffic=args.traffic, mode=args.mode, workers=args.workers, limit=args.limit, agent_timeout_s=args.agent_timeout_s,
                         planner_budget_ms=args.planner_budget_ms,
                         human_filter={"auto": None, "on": True, "off": False}[args.human_filter])
         out = Path(args.out) if args.out else Path("runs") / f"{args.agent.replace(':', '_').replace('/', '_')}-{args.split}-s{args.stages}-{cfg.config_hash()}"
@@ -210,6 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--split", default="navhard-mini")
     p.add_argument("--stages", type=int, choices=(1, 2), default=2)
     p.add_argument("--traffic", choices=("reactive", "log"), default="reactive")
+    p.add_argument("--mode", choices=("navsim", "exact"), default="navsim", help="exact: also score stage 2 from where the plan really went")
     p.add_argument("--human-filter", choices=("auto", "on", "off"), default="auto", help="auto: on real frames only, as NAVSIM")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--limit", type=int, help="only the first N groups")
@@ -226,6 +227,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stages", type=int, choices=(1, 2), default=2)
     p.add_argument("--traffic", choices=("reactive", "log"), default="reactive")
     p.add_argument("--human-filter", choices=("auto", "on", "off"), default="auto")
+    p.add_argument("--mode", choices=("navsim",), default="navsim", help="exact mode needs a planner, not fixed trajectories")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--limit", type=int)
     p.add_argument("--out")

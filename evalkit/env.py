@@ -64,9 +64,12 @@ class PseudoSimEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, split: str = "navhard-mini", stages: int = 2, traffic: str = "reactive",
-                 human_filter: bool | None = None, split_dir: str | None = None):
+                 human_filter: bool | None = None, split_dir: str | None = None, mode: str = "navsim"):
         if stages not in (1, 2):
             raise ValueError(f"stages: expected 1 or 2, got {stages!r}")
+        if mode not in ("navsim", "exact"):
+            raise ValueError(f"mode: expected 'navsim' or 'exact', got {mode!r}")
+        self.mode = mode
         if traffic not in ("reactive", "log"):
             raise ValueError(f"traffic: expected 'reactive' or 'log', got {traffic!r}")
         if split_dir is None:
@@ -84,6 +87,9 @@ class PseudoSimEnv(gym.Env):
 
     # --- scenes ---------------------------------------------------------------------------------
     def scene(self, token: str) -> Scene:
+        extra = getattr(self, "_extra", {})
+        if token in extra:
+            return extra[token]
         return load_scene(self.split_dir / f"{token}.json")
 
     def group_ids(self) -> list[str]:
@@ -119,10 +125,12 @@ class PseudoSimEnv(gym.Env):
         if token not in self.groups:
             raise KeyError(f"group {token!r} is not in split {self.split!r}")
         self._group = self.groups[token]
+        self._order = list(self._group.order)
+        self._extra: dict[str, Scene] = {}
         self._index = 0
         self._records: dict[str, dict] = {}
         self._states: dict[str, np.ndarray] = {}
-        self._scene = self.scene(self._group.order[0])
+        self._scene = self.scene(self._order[0])
         return _observation(self._scene), self._info()
 
     def step(self, action):
@@ -133,25 +141,38 @@ class PseudoSimEnv(gym.Env):
         self._records[scene.token] = record
         if states is not None:
             self._states[scene.token] = states
+        exact = self.mode == "exact" and self.stages == 2 and self._group.kind == "two_stage"
+        if exact and scene.token == self._group.id:
+            self._add_exact_followups(scene, states)
         self._index += 1
         reward = float(record["epdms"]) if math.isfinite(record["epdms"]) else 0.0
-        done = self._index >= len(self._group.order)
+        done = self._index >= len(self._order)
         self._last_score = score
         summary = _plain({k: v for k, v in record.items() if k in METRIC_NAMES or k in ("epdms", "valid", "reason", "token")})
         if done:
             self._finished = self._finish()
             info = {"token": scene.token, "role": record["role"], "scene_score": summary, "group": _plain(self._finished)}
             return _observation(scene), reward, True, False, info
-        self._scene = self.scene(self._group.order[self._index])
+        self._scene = self.scene(self._order[self._index])
         info = self._info()
         info["scene_score"] = summary
         info["scored_token"] = scene.token
         return _observation(self._scene), reward, False, False, info
 
+    def _add_exact_followups(self, original: Scene, states) -> None:
+        """Exact mode: stage 2 from where the agent's own stage-1 plan went (``scenarios.exact``)."""
+        if states is None:
+            return  # the plan was invalid: there is nowhere to start from; the exact score counts it as 0
+        from scenarios.exact import exact_followups
+
+        now, prev = exact_followups(original, states)
+        self._extra = {now.token: now, prev.token: prev}
+        self._order += [now.token, prev.token]
+
     # --- scoring --------------------------------------------------------------------------------
     def _score(self, scene: Scene, action):
         ident = scene.identity
-        record = {"token": scene.token, "group": self._group.id, "role": ident.role.value,
+        record = {"token": scene.token, "group": self._group.id, "role": ident.role.value, "exact": scene.token in self._extra,
                   "stage": 2 if ident.role.value.startswith("synthetic") else 1, "family": ident.family,
                   "difficulty": ident.difficulty, "log_id": ident.log_id, "valid": True, "reason": "",
                   "start_point": [float(v) for v in scene.ego.current_pose[:2]], "endpoint": None}
@@ -180,7 +201,11 @@ class PseudoSimEnv(gym.Env):
 
     def _finish(self) -> dict:
         group = self._group
-        for current, previous in group.ec_pairs:
+        pairs = list(group.ec_pairs)
+        exact_now = f"{group.id}-exact-now"
+        if exact_now in self._records:
+            pairs.append((exact_now, f"{group.id}-exact-prev"))
+        for current, previous in pairs:
             a, b = self._states.get(current), self._states.get(previous)
             ec = extended_comfort(a, b, EC_OFFSET_S).value if a is not None and b is not None else math.nan
             members = (current, previous) if group.kind == "two_stage" else (current,)
@@ -194,7 +219,12 @@ class PseudoSimEnv(gym.Env):
             summary = two_stage_score(group, records)
         else:
             summary = {"group": group.id, "score": records[group.id]["epdms"]}
-        return {"id": group.id, "kind": group.kind, "records": [records[t] for t in group.order], **summary}
+        if self.mode == "exact" and group.kind == "two_stage" and self.stages == 2:
+            o, p = records[group.id]["epdms"], records[group.previous]["epdms"]
+            now_e = records.get(exact_now, {}).get("epdms", 0.0)
+            prev_e = records.get(f"{group.id}-exact-prev", {}).get("epdms", 0.0)
+            summary["score_exact"] = 0.5 * (o * now_e + p * prev_e)
+        return {"id": group.id, "kind": group.kind, "records": [records[t] for t in self._order], **summary}
 
 
 gym.register(id="evalkit/PseudoSim-v0", entry_point="evalkit.env:PseudoSimEnv")

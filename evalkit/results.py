@@ -60,6 +60,7 @@ def stage_means(groups: list[dict]) -> dict:
     weighted average), the stage EPDMS means, and the headline score, as NAVSIM's summary rows compute them."""
     two_stage = groups and groups[0]["kind"] == "two_stage"
     out = {}
+    groups = [dict(g, records=[r for r in g["records"] if not r.get("exact")]) for g in groups]
     if two_stage:
         s1 = [r for g in groups for r in g["records"][:2]]
         out["stage_one"] = {m: _nanmean(r[m] for r in s1) for m in METRIC_NAMES} | {"epdms": _nanmean(r["epdms"] for r in s1)}
@@ -76,6 +77,8 @@ def stage_means(groups: list[dict]) -> dict:
         scored = [g["records"][-1] for g in groups]
         out["stage_one"] = {m: _nanmean(r[m] for r in scored) for m in METRIC_NAMES} | {"epdms": _nanmean(r["epdms"] for r in scored)}
     out["score"] = _nanmean(g["score"] for g in groups)
+    if groups and "score_exact" in groups[0]:
+        out["score_exact"] = _nanmean(g["score_exact"] for g in groups)
     return out
 
 
@@ -84,6 +87,7 @@ def navsim_csv(groups: list[dict]) -> str:
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     means = stage_means(groups)
+    groups = [dict(g, records=[r for r in g["records"] if not r.get("exact")]) for g in groups]  # NAVSIM has no exact rows
     fmt = lambda v: "" if v is None or (isinstance(v, float) and math.isnan(v)) else repr(float(v))
     if groups and groups[0]["kind"] == "two_stage":
         names = [NAVSIM_COLUMNS[m] for m in METRIC_NAMES]

@@ -33,6 +33,8 @@ class RunConfig:
     split: str = "navhard-mini"
     stages: int = 2
     traffic: str = "reactive"
+    mode: str = "navsim"
+    """"navsim" (pre-computed follow-ups, kernel weights) or "exact" (stage 2 also from where the plan really went)."""
     human_filter: bool | None = None
     workers: int = 1
     limit: int | None = None
@@ -59,7 +61,7 @@ class _Worker:
 
     def __init__(self, cfg: RunConfig, split_dir: str):
         self.cfg = cfg
-        self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir)
+        self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir, mode=cfg.mode)
         self.agent = resolve_agent(cfg.agent, cfg.agent_params)
         if callable(getattr(self.agent, "initialize", None)):
             self.agent.initialize()
@@ -172,7 +174,7 @@ def write_results(cfg: RunConfig, out: Path, groups: list[dict], wall_s: float, 
     valid = [r["valid"] for r in rows]
     summary = {
         "agent": agent_name, "split": cfg.split, "stages": cfg.stages, "traffic": cfg.traffic,
-        "epdms": means["score"], "stage_one": means["stage_one"], "stage_two": means.get("stage_two"),
+        "epdms": means["score"], "epdms_exact": means.get("score_exact"), "stage_one": means["stage_one"], "stage_two": means.get("stage_two"),
         "groups": len(groups), "scenes": len(rows), "valid_scenes": int(sum(valid)), "invalid_scenes": int(len(valid) - sum(valid)),
         "invalid_reasons": sorted({r["reason"] for r in rows if not r["valid"]}),
         "metric_version": METRIC_VERSION, "config": asdict(cfg), "config_hash": cfg.config_hash(),
@@ -187,5 +189,7 @@ def write_results(cfg: RunConfig, out: Path, groups: list[dict], wall_s: float, 
     plans = {r["token"]: r["plan"] for g in groups for r in g["records"] if r.get("plan") is not None}
     write_submission(out / "trajectories.json", plans, cfg.agent, cfg.split)
     table = leaderboard_markdown([(agent_name, means)], groups[0]["kind"] == "two_stage" if groups else False)
+    if means.get("score_exact") is not None:
+        table += f"\nExact stage 2 (from where the agent's own plan went): EPDMS {100 * means['score_exact']:.1f}\n"
     atomic_write(out / "leaderboard.md", table.encode())
     return summary

@@ -113,17 +113,22 @@ def rollout_followup(tracks: WorldTracks, full_map, k0: int, plan_local: np.ndar
     return ego81, frames
 
 
-def synthetic_parts(tracks: WorldTracks, k0: int, ego81: np.ndarray, frames: TrafficFrames, step: int) -> tuple[EgoLog, AgentTracks, np.ndarray]:
-    """The ego log and agent tracks of the synthetic frame ``step`` steps after t0 (40: now, 35: prev)."""
+def expert_future(tracks: WorldTracks, k0: int, step: int) -> np.ndarray:
+    """The expert's own motion over the 4 s after log index k0 + step, relative to its pose there (8, 3)."""
+    future_idx = k0 + step + 5 * (np.arange(C.TRAJECTORY_NUM_POSES) + 1)
+    return absolute_to_relative_poses(tracks.ego_pose[k0 + step], tracks.ego_pose[future_idx])
+
+
+def synthetic_parts(ego81: np.ndarray, frames: TrafficFrames, step: int, future_poses: np.ndarray) -> tuple[EgoLog, AgentTracks, np.ndarray]:
+    """The ego log and agent tracks of the synthetic frame ``step`` steps into an 81-state rollout (40: now,
+    35: prev); ``future_poses`` (8, 3) becomes its logged "human" future."""
     hist = slice(step - C.HISTORY_NUM_STEPS, step + 1)
     win = slice(step - C.HISTORY_NUM_STEPS, step + C.NUM_SIM_STEPS + 1)
-    expert = tracks.ego_pose
-    future_idx = k0 + step + 5 * (np.arange(C.TRAJECTORY_NUM_POSES) + 1)
     ego = EgoLog(
         history_pose=np.ascontiguousarray(ego81[hist][:, [S.X, S.Y, S.HEADING]]),
         history_velocity=np.ascontiguousarray(ego81[hist][:, [S.VELOCITY_X, S.VELOCITY_Y]]),
         history_acceleration=np.ascontiguousarray(ego81[hist][:, [S.ACCELERATION_X, S.ACCELERATION_Y]]),
-        future_poses=absolute_to_relative_poses(expert[k0 + step], expert[future_idx]),
+        future_poses=np.ascontiguousarray(future_poses, dtype=np.float64),
         driving_command=None,  # filled by the caller from the route
     )
     xy = ego81[step, :2]

@@ -24,7 +24,7 @@ from evalkit.core.highway.export import export_map, export_tracks
 from evalkit.core.highway.world import run_world
 from evalkit.core.scene import Scene, SceneIdentity, SceneRole
 from scenarios.cutting import crop_map, cut_lights, cut_scene, driving_command, make_token
-from scenarios.followups import NOW_STEP, PREV_STEP, perturb_plan, plan_grid, rollout_followup, synthetic_parts, usable_start
+from scenarios.followups import NOW_STEP, PREV_STEP, expert_future, perturb_plan, plan_grid, rollout_followup, synthetic_parts, usable_start
 from scenarios.generators.families import DIFFICULTIES, FAMILIES
 from scenarios.schema import FORMAT_VERSION, _atomic_write, save_scene
 
@@ -154,7 +154,7 @@ def _two_stage_group(cfg, spec, tracks, full_map, seed, index, t_s, log_id, fami
         prev_tok = make_token(cfg.name, seed, index, "syn", k0, j, "prev", synthetic=True)
         pairs.append((now_tok, prev_tok))
         for step, token, role, link in ((NOW_STEP, now_tok, SceneRole.SYNTHETIC_NOW, prev_tok), (PREV_STEP, prev_tok, SceneRole.SYNTHETIC_PREV, None)):
-            ego, agents, xy = synthetic_parts(tracks, k0, ego81, frames, step)
+            ego, agents, xy = synthetic_parts(ego81, frames, step, expert_future(tracks, k0, step))
             ego = dataclasses.replace(ego, driving_command=driving_command(spec, full_map, xy))
             scene_map = crop_map(full_map, xy)
             ident = _identity(cfg, log_id, family, difficulty, role, t_s + step * SIM_DT_S, token, tags,

@@ -70,3 +70,39 @@ def test_unknown_group_and_bad_options_are_named(tiny_navhard):
         env.reset(options={"token": "nope"})
     with pytest.raises(ValueError, match="traffic"):
         PseudoSimEnv("navhard-mini", traffic="idm")
+
+
+def test_exact_mode_starts_stage_two_where_the_agents_plan_went(tiny_navhard):
+    from evalkit.core.tracker import simulate_plan
+    from metrics.api import scene_initial_state
+
+    env = PseudoSimEnv("navhard-mini", mode="exact")
+    gid = env.group_ids()[0]
+    agent = ConstantVelocityAgent()
+    original = env.scene(gid)
+    plan = agent.compute_trajectory(__import__("agents.base", fromlist=["x"]).agent_input_from_scene(original))
+    reached = simulate_plan(scene_initial_state(original), plan)
+    group, rewards = play(env, agent, gid)
+    exact = [r for r in group["records"] if r["exact"]]
+    assert [r["role"] for r in exact] == ["synthetic_now", "synthetic_prev"]
+    assert exact[0]["start_point"] == pytest.approx(reached[40, :2].tolist(), abs=1e-9)
+    assert exact[1]["start_point"] == pytest.approx(reached[35, :2].tolist(), abs=1e-9)
+    assert exact[0]["ec"] == exact[1]["ec"]
+    o, p = group["records"][0]["epdms"], group["records"][1]["epdms"]
+    assert group["score_exact"] == pytest.approx(0.5 * (o * exact[0]["epdms"] + p * exact[1]["epdms"]))
+    assert len(rewards) == 2 + 2 * 2 + 2
+
+
+def test_vector_environments_work(tiny_navhard):
+    envs = gym.make_vec("evalkit/PseudoSim-v0", num_envs=2, vectorization_mode="sync", split="navhard-mini", stages=1)
+    obs, info = envs.reset(seed=3)
+    assert obs["ego_status"].shape == (2, 4, 11)
+    finished = np.zeros(2, bool)
+    for _ in range(4):
+        speed = obs["ego_status"][:, -1, 3]
+        actions = np.stack([np.column_stack([v * 0.5 * np.arange(1, 9), np.zeros(8), np.zeros(8)]) for v in speed])
+        obs, reward, terminated, truncated, info = envs.step(actions)
+        finished |= terminated
+        assert np.all((reward >= 0) & (reward <= 1))
+    assert finished.all()
+    envs.close()

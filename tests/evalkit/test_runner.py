@@ -117,3 +117,15 @@ def test_a_raising_or_hanging_agent_marks_scenes_invalid_and_the_run_goes_on(tin
     assert any("planner crashed" in r for r in summary["invalid_reasons"])
     summary, _ = _run(tmp_path, "slow", agent="tests.evalkit.test_runner:Sleepy", stages=1, limit=1, agent_timeout_s=0.2)
     assert summary["invalid_scenes"] == 2 and any("timed out" in r for r in summary["invalid_reasons"])
+
+
+def test_exact_mode_reports_beside_the_navsim_number(tiny_navhard, tmp_path):
+    summary, out = _run(tmp_path, "exact", mode="exact", limit=2)
+    navsim, _ = _run(tmp_path, "navsim", limit=2)
+    assert summary["epdms"] == pytest.approx(navsim["epdms"])  # the NAVSIM-style number is unchanged
+    assert 0.0 <= summary["epdms_exact"] <= 1.0
+    assert "Exact stage 2" in (out / "leaderboard.md").read_text()
+    assert "exact-now" not in (out / "scores.csv").read_text()  # NAVSIM's CSV knows no exact rows
+    import pyarrow.parquet as pq
+
+    assert sum(pq.read_table(out / "scores.parquet").column("exact").to_pylist()) == 2 * 2
