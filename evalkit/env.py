@@ -9,7 +9,9 @@ Agents read ``env.agent_input()`` (the ego statuses the observation encodes) and
 ``env.current_scene()``.
 
 The reward is the scene's EPDMS without EC (EC needs the pair's other member); ``info["scene_score"]`` carries every
-sub-metric (None where not computable) and ``env.last_score()`` the full score with validity and evidence. When the group is done, ``terminated`` is True and ``info["group"]`` holds the
+sub-metric (None where not computable: invalid) with its evidence (``nc_step``: first failing step or -1,
+``nc_object``: the object responsible, ``nc_detail``; ``raw_*`` before the human filter), and
+``env.last_score()`` the full :class:`~metrics.epdms.SceneScore`. When the group is done, ``terminated`` is True and ``info["group"]`` holds the
 EC-complete scene records and the group score (S_g for two stages).
 """
 
@@ -148,7 +150,8 @@ class PseudoSimEnv(gym.Env):
         reward = float(record["epdms"]) if math.isfinite(record["epdms"]) else 0.0
         done = self._index >= len(self._order)
         self._last_score = score
-        summary = _plain({k: v for k, v in record.items() if k in METRIC_NAMES or k in ("epdms", "valid", "reason", "token")})
+        summary = _plain({k: v for k, v in record.items()
+                          if k.split("_")[0] in METRIC_NAMES or k.startswith("raw_") or k in ("epdms", "valid", "reason", "token")})
         if done:
             self._finished = self._finish()
             info = {"token": scene.token, "role": record["role"], "scene_score": summary, "group": _plain(self._finished)}
@@ -226,5 +229,3 @@ class PseudoSimEnv(gym.Env):
             summary["score_exact"] = 0.5 * (o * now_e + p * prev_e)
         return {"id": group.id, "kind": group.kind, "records": [records[t] for t in self._order], **summary}
 
-
-gym.register(id="evalkit/PseudoSim-v0", entry_point="evalkit.env:PseudoSimEnv")
