@@ -6,7 +6,7 @@ Everything is in the world frame (metres, radians). Build these once per scene w
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -15,7 +15,7 @@ from evalkit.core.frames import normalize_angle
 from evalkit.core.geometry import lane_polygon, point_polyline_distance
 from evalkit.core.scene import LIGHT_NUM_SAMPLES, LIGHT_T0_INDEX, PolygonKind, SceneMap, TrafficLight
 from evalkit.core.traffic import TrafficFrames
-from evalkit.core.types import AgentType, TrafficLightState
+from evalkit.core.types import TrafficLightState
 from metrics.geometry import points_in_ring
 
 CENTERLINE_MAX_LANES = 30
@@ -93,18 +93,9 @@ def map_layers(scene_map: SceneMap, ego_pose: np.ndarray) -> MapLayers:
 
 
 @dataclass(frozen=True)
-class Observation:
-    """Background objects over the 41 steps and the red-light polygons (``shared/specs/epdms.md`` §1.5)."""
+class Observation(TrafficFrames):
+    """Background objects over the 41 steps (the traffic's frames) and the red-light polygons (§1.5)."""
 
-    ids: tuple[str, ...]
-    types: tuple[AgentType, ...]
-    length_m: np.ndarray
-    width_m: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    heading: np.ndarray
-    speed: np.ndarray
-    valid: np.ndarray
     red_light_rings: tuple[np.ndarray, ...]
     red_light_active: np.ndarray
     """(num rings, 41): whether each on-route connector polygon is red at each step."""
@@ -135,7 +126,10 @@ def red_light_polygons(lights: tuple[TrafficLight, ...], scene_map: SceneMap, nu
     return tuple(rings), np.array(active, dtype=bool).reshape(len(rings), num_states)
 
 
+def with_red_lights(frames: TrafficFrames, rings: tuple[np.ndarray, ...], active: np.ndarray) -> Observation:
+    return Observation(*(getattr(frames, f.name) for f in fields(TrafficFrames)), rings, active)
+
+
 def observation_from_traffic(frames: TrafficFrames, lights: tuple[TrafficLight, ...], scene_map: SceneMap) -> Observation:
     rings, active = red_light_polygons(lights, scene_map, frames.x.shape[1])
-    return Observation(frames.ids, frames.types, frames.length_m, frames.width_m, frames.x, frames.y, frames.heading,
-                       frames.speed, frames.valid, rings, active)
+    return with_red_lights(frames, rings, active)

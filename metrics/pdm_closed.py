@@ -16,7 +16,8 @@ from evalkit.core import constants as C
 from evalkit.core.geometry import interpolate_polyline, points_in_polygon, polyline_arclength, project_to_polyline
 from evalkit.core.tracker import simulate_reference
 from evalkit.core.types import StateIndex as S
-from metrics.context import MapLayers, Observation
+from evalkit.core.traffic import TrafficFrames
+from metrics.context import MapLayers, Observation, with_red_lights
 from metrics.epdms import MULTIPLIERS, score_proposals
 from metrics.progress import normalised_progress
 
@@ -49,11 +50,11 @@ def constant_velocity_observation(obs: Observation) -> Observation:
     t = np.arange(obs.x.shape[1]) * C.SIM_DT_S
     alive = obs.valid[:, :1]
     x0, y0, h0, v0 = obs.x[:, :1], obs.y[:, :1], obs.heading[:, :1], obs.speed[:, :1]
-    return Observation(
+    frames = TrafficFrames(
         obs.ids, obs.types, obs.length_m, obs.width_m, x0 + v0 * np.cos(h0) * t, y0 + v0 * np.sin(h0) * t,
-        np.repeat(h0, len(t), axis=1), np.repeat(v0, len(t), axis=1), np.repeat(alive, len(t), axis=1),
-        obs.red_light_rings, obs.red_light_active,
+        np.repeat(h0, len(t), axis=1), np.repeat(v0, len(t), axis=1), np.repeat(alive, len(t), axis=1), obs.reactive,
     )
+    return with_red_lights(frames, obs.red_light_rings, obs.red_light_active)
 
 
 def _dense_path(centerline: np.ndarray, lateral_m: float, s_from: float, s_to: float) -> np.ndarray:
