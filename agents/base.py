@@ -52,7 +52,9 @@ class AgentInput:
     ego_statuses: tuple[EgoStatus, ...]
     """The 4 history frames at 2 Hz, oldest first; the last one is the current frame (pose zero)."""
     cameras: tuple = ()
-    """Per requested history frame, a mapping camera name -> sensor data (filled once sensors exist)."""
+    """Per requested history frame (oldest first, 2 Hz, the last is now), an
+    :class:`~evalkit.sensors.camera.MultiViewFrame` (RGB, ego-frame points, validity per view); empty for agents
+    whose sensor config names no cameras."""
     command: DrivingCommand = DrivingCommand.UNKNOWN
 
     @property
@@ -60,8 +62,8 @@ class AgentInput:
         return self.ego_statuses[-1]
 
 
-def agent_input_from_scene(scene: Scene, sensors: SensorConfig = SensorConfig.no_sensors()) -> AgentInput:
-    """The ego statuses an agent may see: history at 2 Hz, nothing of the future."""
+def agent_input_from_scene(scene: Scene, sensors: SensorConfig = SensorConfig.no_sensors(), cameras: tuple = ()) -> AgentInput:
+    """The ego statuses an agent may see: history at 2 Hz, nothing of the future; ``cameras`` as rendered."""
     ego = scene.ego
     idx = np.arange(len(ego.history_pose) - 1, -1, -5)[:HISTORY_FRAMES][::-1]
     current = ego.current_pose
@@ -71,7 +73,7 @@ def agent_input_from_scene(scene: Scene, sensors: SensorConfig = SensorConfig.no
         EgoStatus(rel[j], ego.history_velocity[i].copy(), ego.history_acceleration[i].copy(), command)
         for j, i in enumerate(idx)
     )
-    return AgentInput(statuses, (), ego.driving_command)
+    return AgentInput(statuses, tuple(cameras), ego.driving_command)
 
 
 class Agent(ABC):

@@ -66,7 +66,10 @@ class PseudoSimEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, split: str = "navhard-mini", stages: int = 2, traffic: str = "reactive",
-                 human_filter: bool | None = None, split_dir: str | None = None, mode: str = "navsim"):
+                 human_filter: bool | None = None, split_dir: str | None = None, mode: str = "navsim",
+                 cameras: int = 0, rig=None):
+        """``cameras``: how many 2 Hz history frames of multiview camera images to render per scene (0: none);
+        ``rig``: the :class:`~evalkit.sensors.camera.CameraRig` (default 4 views of 32 x 64)."""
         if stages not in (1, 2):
             raise ValueError(f"stages: expected 1 or 2, got {stages!r}")
         if mode not in ("navsim", "exact"):
@@ -83,7 +86,18 @@ class PseudoSimEnv(gym.Env):
         self.groups = {g.id: g for g in load_groups(self.split_dir, stages)}
         if not self.groups:
             raise ValueError(f"split {split!r} at {self.split_dir} holds no scored scenes")
-        self.observation_space = spaces.Dict({"ego_status": spaces.Box(-np.inf, np.inf, (4, STATUS_SIZE), np.float64)})
+        if not 0 <= cameras <= 4:
+            raise ValueError(f"cameras: expected 0 ... 4 history frames, got {cameras!r}")
+        from evalkit.sensors.camera import CameraRig
+
+        self.cameras, self.rig = int(cameras), rig or CameraRig()
+        obs_space = {"ego_status": spaces.Box(-np.inf, np.inf, (4, STATUS_SIZE), np.float64)}
+        if self.cameras:
+            v, h, w = len(self.rig.yaws_rad), self.rig.height, self.rig.width
+            obs_space["rgb"] = spaces.Box(0, 255, (self.cameras, v, h, w, 3), np.uint8)
+            obs_space["points"] = spaces.Box(-np.inf, np.inf, (self.cameras, v, h, w, 3), np.float32)
+            obs_space["valid"] = spaces.MultiBinary((self.cameras, v, h, w))
+        self.observation_space = spaces.Dict(obs_space)
         self.action_space = spaces.Box(low=np.array([[-100.0, -100.0, -np.pi]] * 8), high=np.array([[100.0, 100.0, np.pi]] * 8), dtype=np.float64)
         self._group: Group | None = None
 
@@ -101,9 +115,32 @@ class PseudoSimEnv(gym.Env):
         scene = self._scene
         return {"token": scene.token, "role": scene.identity.role.value, "group": None, "index": self._index}
 
+    def _frames(self, scene: Scene) -> tuple:
+        """Camera frames of the last ``self.cameras`` 2 Hz history steps (oldest first), cached per scene."""
+        if not self.cameras:
+            return ()
+        if getattr(self, "_frames_for", None) != scene.token:
+            from evalkit.sensors.camera import render_scene_frame
+            from evalkit.sensors.world import ground_texture
+
+            texture = ground_texture(scene)
+            steps = [-5 * k for k in range(self.cameras - 1, -1, -1)]
+            self._frames_cache = tuple(render_scene_frame(scene, self.rig, step, texture=texture) for step in steps)
+            self._frames_for = scene.token
+        return self._frames_cache
+
+    def _observe(self, scene: Scene) -> dict:
+        obs = _observation(scene)
+        frames = self._frames(scene)
+        if frames:
+            obs["rgb"] = np.stack([f.rgb for f in frames])
+            obs["points"] = np.stack([f.points for f in frames])
+            obs["valid"] = np.stack([f.valid for f in frames]).astype(np.int8)
+        return obs
+
     def agent_input(self):
         """The :class:`~agents.base.AgentInput` of the scene to plan now (what the observation encodes)."""
-        return agent_input_from_scene(self._scene)
+        return agent_input_from_scene(self._scene, cameras=self._frames(self._scene))
 
     def finished_group(self) -> dict:
         """The last finished group with NaN kept for metrics that could not be computed (info uses None)."""
@@ -133,7 +170,7 @@ class PseudoSimEnv(gym.Env):
         self._records: dict[str, dict] = {}
         self._states: dict[str, np.ndarray] = {}
         self._scene = self.scene(self._order[0])
-        return _observation(self._scene), self._info()
+        return self._observe(self._scene), self._info()
 
     def step(self, action):
         if self._group is None:
@@ -155,12 +192,12 @@ class PseudoSimEnv(gym.Env):
         if done:
             self._finished = self._finish()
             info = {"token": scene.token, "role": record["role"], "scene_score": summary, "group": _plain(self._finished)}
-            return _observation(scene), reward, True, False, info
+            return self._observe(scene), reward, True, False, info
         self._scene = self.scene(self._order[self._index])
         info = self._info()
         info["scene_score"] = summary
         info["scored_token"] = scene.token
-        return _observation(self._scene), reward, False, False, info
+        return self._observe(self._scene), reward, False, False, info
 
     def _add_exact_followups(self, original: Scene, states) -> None:
         """Exact mode: stage 2 from where the agent's own stage-1 plan went (``scenarios.exact``)."""

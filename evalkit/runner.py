@@ -61,8 +61,11 @@ class _Worker:
 
     def __init__(self, cfg: RunConfig, split_dir: str):
         self.cfg = cfg
-        self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir, mode=cfg.mode)
         self.agent = resolve_agent(cfg.agent, cfg.agent_params)
+        sensors = self.agent.sensor_config() if callable(getattr(self.agent, "sensor_config", None)) else None
+        frames = sensors.history_frames if sensors is not None and sensors.cameras else 0
+        self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir, mode=cfg.mode,
+                                cameras=frames)
         if callable(getattr(self.agent, "initialize", None)):
             self.agent.initialize()
 

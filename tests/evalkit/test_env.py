@@ -106,3 +106,35 @@ def test_vector_environments_work(tiny_navhard):
         assert np.all((reward >= 0) & (reward <= 1))
     assert finished.all()
     envs.close()
+
+
+def test_camera_observations_for_agents_that_ask_for_them(tiny_navhard):
+    env = PseudoSimEnv("navhard-mini", stages=1, cameras=2)
+    obs, info = env.reset(options={"token": env.group_ids()[0]})
+    assert obs["rgb"].shape == (2, 4, 32, 64, 3) and obs["rgb"].dtype == np.uint8
+    assert obs["points"].shape == (2, 4, 32, 64, 3) and obs["valid"].shape == (2, 4, 32, 64)
+    assert env.observation_space.contains(obs)
+    frames = env.agent_input().cameras
+    assert len(frames) == 2 and np.array_equal(frames[-1].rgb, obs["rgb"][-1])
+    # the older frame was taken 0.5 s earlier, from the logged pose then: the images differ
+    assert not np.array_equal(obs["rgb"][0], obs["rgb"][1])
+    obs, *_ = env.step(ConstantVelocityAgent().compute_trajectory(env.agent_input()))
+    assert obs["rgb"].shape == (2, 4, 32, 64, 3)
+
+
+class CameraAgent(ConstantVelocityAgent):
+    def sensor_config(self):
+        from agents.base import SensorConfig
+
+        return SensorConfig(cameras=("cam0", "cam1", "cam2", "cam3"), history_frames=1)
+
+    def compute_trajectory(self, agent_input, scene=None):
+        assert len(agent_input.cameras) == 1 and agent_input.cameras[0].rgb.shape == (4, 32, 64, 3)
+        return super().compute_trajectory(agent_input)
+
+
+def test_the_runner_renders_cameras_for_an_agent_that_asks(tiny_navhard, tmp_path):
+    from evalkit.runner import RunConfig, run
+
+    summary = run(RunConfig(agent="tests.evalkit.test_env:CameraAgent", split="navhard-mini", stages=1, limit=1), tmp_path / "cam")
+    assert summary["invalid_scenes"] == 0
