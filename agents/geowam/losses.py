@@ -1,0 +1,118 @@
+"""GeoWAM's losses (``shared/specs/geowam.md`` §2.5 and §7.3).
+
+L = L_pt(current) + L_pt(future) + lambda_d L_distill + 5 L_traj + 5 L_pose, where the point loss is DVGT's
+``PointInEgoNLoss``: Euclidean regression + confidence-aware term (gamma 1, alpha 0.2, c = 1 + exp) + multi-scale
+normal consistency, on valid pixels, with the 98 % quantile outlier filter. Metric targets are scaled by 0.1.
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+
+GAMMA = 1.0
+ALPHA = 0.2
+QUANTILE = 0.98
+MIN_VALID = 100
+TRAJ_WEIGHT = 5.0
+POSE_WEIGHT = 5.0
+
+
+def _filter_quantile(values: torch.Tensor) -> torch.Tensor:
+    values = values.clamp(max=100.0)
+    if values.numel() > 1000:
+        keep = values < torch.quantile(values.detach(), QUANTILE)
+        if keep.sum() > 1000:
+            values = values[keep]
+    return values
+
+
+def _normals(points: torch.Tensor) -> torch.Tensor:
+    """Four unit normals per pixel from the cross products of neighbour differences: (N, 4, 3, H, W)."""
+    p = F.pad(points, (1, 1, 1, 1))
+    center = p[..., 1:-1, 1:-1]
+    up, down = p[..., :-2, 1:-1] - center, p[..., 2:, 1:-1] - center
+    left, right = p[..., 1:-1, :-2] - center, p[..., 1:-1, 2:] - center
+    pairs = [(up, left), (left, down), (down, right), (right, up)]
+    n = torch.stack([torch.cross(a, b, dim=1) for a, b in pairs], dim=1)
+    return F.normalize(n, dim=2, eps=1e-8)
+
+
+def _normal_valid(mask: torch.Tensor) -> torch.Tensor:
+    m = F.pad(mask.float(), (1, 1, 1, 1))
+    c = m[..., 1:-1, 1:-1]
+    up, down, left, right = m[..., :-2, 1:-1], m[..., 2:, 1:-1], m[..., 1:-1, :-2], m[..., 1:-1, 2:]
+    return torch.stack([c * up * left, c * left * down, c * down * right, c * right * up], dim=1) > 0
+
+
+def normal_loss(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean (1 - cos) between predicted and true surface normals at strides 1, 2, 4 (N, 3, H, W; mask N, H, W)."""
+    losses = []
+    for s in (1, 2, 4):
+        p, t, m = pred[..., ::s, ::s], target[..., ::s, ::s], mask[..., ::s, ::s]
+        n_p, n_t = _normals(p), _normals(t)
+        valid = _normal_valid(m)
+        cos = (n_p * n_t).sum(dim=2)
+        if valid.sum() < 10:
+            losses.append(pred.sum() * 0.0)
+            continue
+        losses.append((1.0 - cos[valid]).clamp(min=0.0, max=2.0).mean())
+    return torch.stack(losses).mean()
+
+
+def point_loss(pred: torch.Tensor, conf: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:
+    """Point-map loss on (N, 3, H, W) predictions, confidence (N, H, W), targets and masks; zero when fewer than
+    100 pixels are valid. Returns the three terms and their sum."""
+    zero = pred.sum() * 0.0
+    if mask.sum() < MIN_VALID:
+        return {"reg": zero, "conf": zero, "normal": zero, "total": zero}
+    err = (pred - target).norm(dim=1)[mask]
+    c = conf[mask]
+    reg = _filter_quantile(err).mean()
+    conf_term = _filter_quantile(GAMMA * err * c - ALPHA * torch.log(c)).mean()
+    normal = normal_loss(pred, target, mask)
+    return {"reg": reg, "conf": conf_term, "normal": normal, "total": reg + conf_term + normal}
+
+
+def distillation_loss(predicted: list[torch.Tensor], targets: list[torch.Tensor]) -> torch.Tensor:
+    """Mean over levels, steps, views and patches of 1 - cos(prediction, stop-gradient target)."""
+    terms = [(1.0 - F.cosine_similarity(p, t.detach(), dim=-1)).mean() for p, t in zip(predicted, targets)]
+    return torch.stack(terms).mean()
+
+
+def wrapped(diff: torch.Tensor) -> torch.Tensor:
+    return torch.atan2(torch.sin(diff), torch.cos(diff))
+
+
+def trajectory_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """L1 over F x (x, y [x0.1 m], yaw [rad, wrapped difference])."""
+    return torch.cat([(pred[..., :2] - target[..., :2]).abs(), wrapped(pred[..., 2:] - target[..., 2:]).abs()], -1).mean()
+
+
+def pose_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """L1 on the history relative poses (dx, dy [x0.1 m], dyaw [rad]), frame 0 excluded by construction."""
+    return trajectory_loss(pred, target)
+
+
+def total_loss(out: dict, batch: dict, distill_targets: list[torch.Tensor] | None, lambda_distill: float = 1.0,
+               future_steps: list[int] | None = None) -> dict[str, torch.Tensor]:
+    """All terms. ``batch``: points (B, K, V, 3, H, W), valid (B, K, V, H, W), future_points / future_valid
+    (B, F, V, 3, H, W), trajectory (B, F, 3), relative_pose (B, K-1, 3); ``future_steps``: a subset of the F steps
+    for the dense future loss (CPU budget), all when None."""
+    b, k, v = batch["points"].shape[:3]
+    h, w = batch["points"].shape[-2:]
+    cur = point_loss(out["points"].reshape(-1, 3, h, w), out["conf"].reshape(-1, h, w),
+                     batch["points"].reshape(-1, 3, h, w), batch["valid"].reshape(-1, h, w))
+    terms = {"pt_current": cur["total"]}
+    if "future_points" in out:
+        steps = future_steps if future_steps is not None else list(range(out["future_points"].shape[1]))
+        fp, fc = out["future_points"][:, steps], out["future_conf"][:, steps]
+        fut = point_loss(fp.reshape(-1, 3, h, w), fc.reshape(-1, h, w), batch["future_points"][:, steps].reshape(-1, 3, h, w),
+                         batch["future_valid"][:, steps].reshape(-1, h, w))
+        terms["pt_future"] = fut["total"]
+        if distill_targets is not None:
+            terms["distill"] = lambda_distill * distillation_loss(out["future_tokens"], distill_targets)
+    terms["traj"] = TRAJ_WEIGHT * trajectory_loss(out["trajectory"], batch["trajectory"])
+    terms["pose"] = POSE_WEIGHT * pose_loss(out["relative_pose"], batch["relative_pose"])
+    terms["total"] = sum(terms.values())
+    return terms

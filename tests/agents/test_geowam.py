@@ -1,0 +1,101 @@
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from agents.geowam.losses import distillation_loss, normal_loss, point_loss, pose_loss, trajectory_loss  # noqa: E402
+from agents.geowam.model import GeoWAM, GeoWAMConfig  # noqa: E402
+
+torch.set_flush_denormal(True)
+
+
+@pytest.fixture(scope="module")
+def model():
+    torch.manual_seed(0)
+    return GeoWAM(GeoWAMConfig()).eval()
+
+
+def test_shapes(model):
+    out = model(torch.rand(2, 3, 4, 3, 32, 64))
+    assert out["trajectory"].shape == (2, 8, 3)
+    assert out["relative_pose"].shape == (2, 2, 3)
+    assert out["points"].shape == (2, 3, 4, 3, 32, 64) and out["conf"].shape == (2, 3, 4, 32, 64)
+    assert out["future_points"].shape == (2, 8, 4, 3, 32, 64)
+    assert len(out["future_tokens"]) == 3 and out["future_tokens"][0].shape == (2, 8, 4, 32, 64)
+    assert torch.all(out["conf"] > 1.0)
+    assert 0.9e6 < sum(p.numel() for p in model.parameters()) < 1.3e6  # M-64: about 1.1 M parameters
+
+
+def test_history_features_ignore_future_frames(model):
+    images = torch.rand(1, 3, 4, 3, 32, 64)
+    perturbed = images.clone()
+    perturbed[:, 2] = torch.rand_like(perturbed[:, 2])  # change only the newest frame
+    with torch.no_grad():
+        a, b = model.encoder(images), model.encoder(perturbed)
+    for la, lb in zip(a, b):
+        assert torch.allclose(la[:, :2], lb[:, :2], atol=1e-6)  # frames 0 and 1 cannot see frame 2
+        assert not torch.allclose(la[:, 2], lb[:, 2])
+
+
+def test_distillation_target_is_the_current_frame_feature_of_its_window(model):
+    clip = torch.rand(1, 5, 4, 3, 32, 64)
+    windows = torch.stack([clip[:, 0:3], clip[:, 1:4], clip[:, 2:5]], dim=1)  # (B, F=3, K, V, ...)
+    targets = model.encode_targets(windows)
+    with torch.no_grad():
+        direct = model.encoder(clip[:, 2:5])
+    assert torch.allclose(targets[-1][:, 2], direct[-1][:, -1, :, 2:], atol=1e-6)
+    assert not targets[0].requires_grad
+
+
+def test_stop_gradient_keeps_planning_out_of_the_world_model():
+    torch.manual_seed(0)
+    for stop, expect_grad in ((True, False), (False, True)):
+        m = GeoWAM(GeoWAMConfig(stop_gradient=stop))
+        out = m(torch.rand(1, 3, 4, 3, 32, 64), decode_points=False)
+        out["trajectory"].sum().backward()
+        grads = [p.grad for p in m.decoder.parameters()]
+        has = any(g is not None and g.abs().sum() > 0 for g in grads)
+        assert has == expect_grad
+
+
+def test_no_future_geometry_variant_plans_from_history_only():
+    m = GeoWAM(GeoWAMConfig(use_future_geometry=False))
+    out = m(torch.rand(1, 3, 4, 3, 32, 64))
+    assert "future_tokens" not in out and out["trajectory"].shape == (1, 8, 3)
+
+
+def _smooth_points(n=2, h=32, w=64):
+    ys, xs = torch.meshgrid(torch.linspace(-1, 1, h), torch.linspace(-2, 2, w), indexing="ij")
+    z = 0.1 * xs**2 + 0.05 * ys
+    pts = torch.stack([xs, ys, z]).expand(n, -1, -1, -1).clone()
+    return pts, torch.ones(n, h, w, dtype=torch.bool)
+
+
+def test_each_loss_term_is_zero_on_a_perfect_prediction_and_positive_otherwise():
+    target, mask = _smooth_points()
+    sure = torch.full(mask.shape, 1.0 + 1e-12)  # c -> 1: log c -> 0
+    perfect = point_loss(target.clone(), sure, target, mask)
+    for name in ("reg", "conf", "normal"):
+        assert abs(float(perfect[name])) < 1e-6, name
+    noisy = target + 0.05 * torch.randn_like(target)
+    bad = point_loss(noisy, sure, target, mask)
+    for name in ("reg", "conf", "normal"):
+        assert float(bad[name]) > 1e-3, name
+    traj = torch.randn(2, 8, 3)
+    assert float(trajectory_loss(traj, traj)) == 0.0 and float(trajectory_loss(traj + 0.1, traj)) > 0
+    assert float(pose_loss(traj[:, :2], traj[:, :2])) == 0.0
+    # a yaw error of 2 pi is no error
+    shifted = traj.clone()
+    shifted[..., 2] += 2 * torch.pi
+    assert float(trajectory_loss(shifted, traj)) < 1e-5
+    tokens = [torch.randn(1, 8, 4, 32, 64)]
+    assert float(distillation_loss(tokens, [tokens[0].clone()])) < 1e-6
+    assert float(distillation_loss(tokens, [torch.randn_like(tokens[0])])) > 0.5
+    assert float(normal_loss(noisy, target, mask)) > 0
+
+
+def test_too_few_valid_pixels_skip_the_point_loss():
+    target, mask = _smooth_points()
+    few = torch.zeros_like(mask)
+    few[0, :5, :5] = True
+    out = point_loss(target + 1.0, torch.full(mask.shape, 2.0), target, few)
+    assert float(out["total"]) == 0.0
