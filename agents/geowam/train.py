@@ -1,0 +1,135 @@
+"""Training GeoWAM on navtrain (``shared/specs/geowam.md`` §7.3-7.4) and writing a safetensors checkpoint.
+
+The checkpoint is ``NAME.safetensors`` (tensors only, never pickle) beside ``NAME.json`` (model config, training
+config and metrics); :func:`load_checkpoint` rebuilds the model from both and refuses mismatched files with a message
+that says how to train one.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from agents.geowam.losses import total_loss
+from agents.geowam.model import GeoWAM, GeoWAMConfig
+
+CHECKPOINT_FORMAT = "evalkit.geowam-checkpoint"
+CHECKPOINT_VERSION = 1
+DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "geowam-m64"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    steps: int = 2100
+    batch: int = 4
+    lr: float = 5e-4
+    weight_decay: float = 0.05
+    warmup_fraction: float = 0.05
+    geometry_warmup_steps: int = 300
+    """Only the current-frame point loss and the pose loss before this step (the encoder's anchor)."""
+    lambda_distill: float = 1.0
+    future_subset: int = 2
+    """Future steps with the dense point loss per iteration (distillation uses all 8)."""
+    grad_clip: float = 1.0
+    seed: int = 0
+    model: dict = field(default_factory=dict)
+    """Overrides of :class:`GeoWAMConfig` fields (variants: use_future_geometry, stop_gradient, ...)."""
+
+
+def _batch(data: dict, idx: np.ndarray, k: int) -> dict[str, torch.Tensor]:
+    img = torch.from_numpy(data["images"][idx]).float().div_(255.0).permute(0, 1, 2, 5, 3, 4)  # (B, T, V, 3, H, W)
+    pts = torch.from_numpy(data["points"][idx].astype(np.float32)).permute(0, 1, 2, 5, 3, 4)
+    valid = torch.from_numpy(data["valid"][idx])
+    windows = torch.stack([img[:, j + 1 : j + 1 + k] for j in range(img.shape[1] - k)], dim=1)  # ends at t+1 .. t+F
+    return {
+        "images": img[:, :k], "windows": windows, "points": pts[:, :k], "valid": valid[:, :k],
+        "future_points": pts[:, k:], "future_valid": valid[:, k:],
+        "trajectory": torch.from_numpy(data["trajectory"][idx]), "relative_pose": torch.from_numpy(data["relative_pose"][idx]),
+    }
+
+
+def _lr(step: int, cfg: TrainConfig) -> float:
+    warm = max(1, int(cfg.warmup_fraction * cfg.steps))
+    if step < warm:
+        return cfg.lr * (step + 1) / warm
+    progress = (step - warm) / max(1, cfg.steps - warm)
+    return 1e-8 + 0.5 * (cfg.lr - 1e-8) * (1 + math.cos(math.pi * progress))
+
+
+def train(data: dict, cfg: TrainConfig, out: Path, progress=None) -> dict:
+    """Train from clips ``data`` (see :mod:`agents.geowam.data`) and write ``out``.safetensors / .json."""
+    torch.set_flush_denormal(True)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    model_cfg = GeoWAMConfig(**cfg.model)
+    model = GeoWAM(model_cfg)
+    opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    n = len(data["images"])
+    log, start = [], time.perf_counter()
+    for step in range(cfg.steps):
+        for group in opt.param_groups:
+            group["lr"] = _lr(step, cfg)
+        idx = rng.choice(n, size=min(cfg.batch, n), replace=False)
+        batch = _batch(data, idx, model_cfg.history)
+        warm = step < cfg.geometry_warmup_steps
+        out_m = model(batch["images"])
+        targets = None if warm or not model_cfg.use_future_geometry else model.encode_targets(batch["windows"])
+        subset = sorted(rng.choice(model_cfg.future, size=cfg.future_subset, replace=False).tolist())
+        terms = total_loss(out_m, batch, targets, cfg.lambda_distill, subset)
+        loss = terms["pt_current"] + terms["pose"] if warm else terms["total"]
+        opt.zero_grad()
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+        opt.step()
+        log.append({"step": step, "loss": float(loss), **{k: float(v) for k, v in terms.items()}})
+        if progress:
+            progress(step + 1, cfg.steps, log[-1])
+    metrics = {"train_seconds": time.perf_counter() - start, "final": log[-1] if log else {},
+               "mean_last_50": {k: float(np.mean([r[k] for r in log[-50:] if k in r])) for k in (log[-1] if log else {})}}
+    save_checkpoint(model, cfg, metrics, out)
+    (Path(str(out) + ".loss.jsonl")).write_text("".join(json.dumps(r) + "\n" for r in log))
+    return metrics
+
+
+def save_checkpoint(model: GeoWAM, cfg: TrainConfig, metrics: dict, out: Path) -> None:
+    from safetensors.torch import save_file
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    save_file({k: v.contiguous() for k, v in model.state_dict().items()}, str(out) + ".safetensors")
+    meta = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "model": model.cfg.to_dict(),
+            "train": asdict(cfg), "metrics": metrics}
+    Path(str(out) + ".json").write_text(json.dumps(meta, indent=1) + "\n")
+
+
+class CheckpointError(RuntimeError):
+    pass
+
+
+HOW_TO_TRAIN = "train one with `evalkit train geowam` (see the README) or pass checkpoint=PATH"
+
+
+def load_checkpoint(path: Path | str = DEFAULT_CHECKPOINT) -> GeoWAM:
+    """The model of ``path``(.safetensors + .json). Tensors only: nothing is unpickled."""
+    from safetensors.torch import load_file
+
+    path = Path(str(path).removesuffix(".safetensors").removesuffix(".json"))
+    weights, meta_path = Path(str(path) + ".safetensors"), Path(str(path) + ".json")
+    if not weights.is_file() or not meta_path.is_file():
+        raise CheckpointError(f"no GeoWAM checkpoint at {path}(.safetensors/.json); {HOW_TO_TRAIN}")
+    meta = json.loads(meta_path.read_text())
+    if meta.get("format") != CHECKPOINT_FORMAT or meta.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(f"{meta_path}: format {meta.get('format')!r} v{meta.get('version')!r}, expected "
+                              f"{CHECKPOINT_FORMAT!r} v{CHECKPOINT_VERSION}; {HOW_TO_TRAIN}")
+    try:
+        model = GeoWAM(GeoWAMConfig(**meta["model"]))
+        model.load_state_dict(load_file(str(weights)))
+    except (TypeError, RuntimeError) as exc:
+        raise CheckpointError(f"{weights}: incompatible with this GeoWAM ({exc}); {HOW_TO_TRAIN}") from None
+    return model.eval()

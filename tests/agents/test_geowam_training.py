@@ -1,0 +1,46 @@
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from agents.geowam.data import build_dataset  # noqa: E402
+from agents.geowam.train import CheckpointError, TrainConfig, load_checkpoint, train  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tiny_data(generated_dir, generated_rows, tmp_path_factory):
+    paths = [generated_dir / f"{r['token']}.json" for r in generated_rows if r["role"] == "single"][:3]
+    cache = tmp_path_factory.mktemp("geowam") / "clips.npz"
+    data = build_dataset(paths, cache)
+    again = build_dataset(paths, cache)  # the second call reads the cache
+    assert np.array_equal(data["images"], again["images"])
+    return data
+
+
+def test_clips_hold_every_target(tiny_data):
+    assert tiny_data["images"].shape == (3, 11, 4, 32, 64, 3)
+    assert tiny_data["points"].shape == (3, 11, 4, 32, 64, 3) and tiny_data["valid"].mean() > 0.3
+    assert tiny_data["trajectory"].shape == (3, 8, 3) and tiny_data["relative_pose"].shape == (3, 2, 3)
+
+
+def test_a_few_training_steps_write_a_checkpoint_that_loads_and_plans(tiny_data, tmp_path):
+    cfg = TrainConfig(steps=3, batch=2, geometry_warmup_steps=1)
+    metrics = train(tiny_data, cfg, tmp_path / "ckpt")
+    assert np.isfinite(metrics["final"]["total"])
+    meta = json.loads((tmp_path / "ckpt.json").read_text())
+    assert meta["model"]["dim"] == 64 and meta["train"]["steps"] == 3
+    assert (tmp_path / "ckpt.safetensors").stat().st_size < 20e6
+    model = load_checkpoint(tmp_path / "ckpt")
+    images = torch.from_numpy(tiny_data["images"][:1, :3]).float().div(255).permute(0, 1, 2, 5, 3, 4)
+    assert model(images, decode_points=False)["trajectory"].shape == (1, 8, 3)
+
+
+def test_missing_or_incompatible_checkpoints_say_how_to_train(tmp_path):
+    with pytest.raises(CheckpointError, match="evalkit train geowam"):
+        load_checkpoint(tmp_path / "nope")
+    (tmp_path / "bad.safetensors").write_bytes(b"")
+    (tmp_path / "bad.json").write_text(json.dumps({"format": "other", "version": 1}))
+    with pytest.raises(CheckpointError, match="expected 'evalkit.geowam-checkpoint'"):
+        load_checkpoint(tmp_path / "bad")
