@@ -36,9 +36,14 @@ def parse_params(items: list[str]) -> dict[str, Any]:
     return params
 
 
+LAZY = {"geowam": "agents.geowam.agent:GeoWAMAgent"}
+"""Built-ins imported on first use (they pull in torch)."""
+
+
 def resolve_agent(spec: str, params: dict[str, Any] | None = None):
     """An agent instance from a registry name or ``package.module:Class``."""
     params = params or {}
+    spec = LAZY.get(spec, spec)
     if spec in BUILT_IN:
         cls = BUILT_IN[spec]
     elif ":" in spec:
@@ -48,7 +53,7 @@ def resolve_agent(spec: str, params: dict[str, Any] | None = None):
         except (ImportError, AttributeError) as exc:
             raise AgentSpecError(f"agent {spec!r}: cannot import {attr!r} from {module_name!r} ({exc})") from None
     else:
-        raise AgentSpecError(f"agent {spec!r}: expected one of {', '.join(BUILT_IN)} or package.module:Class")
+        raise AgentSpecError(f"agent {spec!r}: expected one of {', '.join([*BUILT_IN, *LAZY])} or package.module:Class")
     try:
         agent = cls(**params)
     except TypeError as exc:

@@ -200,6 +200,43 @@ def cmd_leaderboard(args) -> int:
     return 0
 
 
+def cmd_train(args) -> int:
+    import json as _json
+
+    import yaml
+
+    from agents.geowam.data import build_dataset
+    from agents.geowam.train import TrainConfig, train
+    fields = set(TrainConfig.__dataclass_fields__)
+    overrides = {}
+    if args.config:
+        doc = yaml.safe_load(Path(args.config).read_text()) or {}
+        if not isinstance(doc, dict):
+            console.print(f"[red]error:[/red] {args.config}: expected a mapping of TrainConfig fields")
+            return 2
+        unknown = sorted(set(doc) - fields)
+        if unknown:
+            console.print(f"[red]error:[/red] {args.config}: unknown key(s) {', '.join(unknown)}; expected {', '.join(sorted(fields))}")
+            return 2
+        overrides.update(doc)
+    if args.steps is not None:
+        overrides["steps"] = args.steps
+    cfg = TrainConfig(**overrides)
+    directory = _ensure(args.split, args.num_logs)
+    paths = sorted(p for p in directory.glob("*.json") if p.name != "manifest.json")
+    cache = directory / "geowam-clips.npz"
+    with _progress_bar("rendering clips") as progress:
+        task = progress.add_task("clips", total=len(paths))
+        data = build_dataset(paths, cache, progress=lambda i, n: progress.update(task, completed=i))
+    out = Path(args.out)
+    with Progress(TextColumn("training"), BarColumn(), TextColumn("{task.completed}/{task.total} steps  loss {task.fields[loss]:.4f}"),
+                  TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console) as progress:
+        task = progress.add_task("train", total=cfg.steps, loss=float("nan"))
+        metrics = train(data, cfg, out, progress=lambda i, n, row: progress.update(task, completed=i, loss=row["loss"]))
+    console.print(f"checkpoint {out}.safetensors (+ .json, .loss.jsonl); last-50 mean losses {_json.dumps(metrics['mean_last_50'])}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="evalkit", description="NAVSIM-style pseudo-closed-loop evaluation on highway-env worlds")
     parser.add_argument("--version", action="version", version=f"evalkit {__version__}")
@@ -233,6 +270,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out")
     p.add_argument("--resume", action="store_true")
     p.set_defaults(func=cmd_score)
+    p = sub.add_parser("train", help="train a learned agent on a split (geowam)")
+    p.add_argument("model", choices=("geowam",))
+    p.add_argument("--config", help="YAML file of TrainConfig fields (agents/geowam/train.py)")
+    p.add_argument("--steps", type=int)
+    p.add_argument("--split", default="navtrain")
+    p.add_argument("--num-logs", type=int, help="a bigger or smaller navtrain")
+    p.add_argument("--out", default="runs/geowam-m64", help="checkpoint path without extension")
+    p.set_defaults(func=cmd_train)
     p = sub.add_parser("leaderboard", help="merge run directories into one ranked table")
     p.add_argument("dirs", nargs="+")
     p.add_argument("--format", choices=("md", "latex", "csv"), default="md")

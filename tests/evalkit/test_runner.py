@@ -129,3 +129,20 @@ def test_exact_mode_reports_beside_the_navsim_number(tiny_navhard, tmp_path):
     import pyarrow.parquet as pq
 
     assert sum(pq.read_table(out / "scores.parquet").column("exact").to_pylist()) == 2 * 2
+
+
+def test_evalkit_train_geowam_writes_a_checkpoint_and_rejects_bad_config_keys(tiny_navhard, tmp_path, capsys):
+    pytest.importorskip("torch")
+    from evalkit.cli import main
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("stepz: 3\n")
+    assert main(["train", "geowam", "--config", str(bad), "--split", "navtest-mini"]) == 2
+    assert "unknown key(s) stepz" in capsys.readouterr().out
+    good = tmp_path / "good.yaml"
+    good.write_text("batch: 2\ngeometry_warmup_steps: 1\n")
+    out = tmp_path / "ckpt"
+    assert main(["train", "geowam", "--config", str(good), "--steps", "2", "--split", "navtest-mini", "--out", str(out)]) == 0
+    assert (tmp_path / "ckpt.safetensors").is_file() and (tmp_path / "ckpt.loss.jsonl").read_text().count("\n") == 2
+    summary = run(RunConfig(agent="geowam", agent_params={"checkpoint": str(out)}, split="navhard-mini", stages=1, limit=1), tmp_path / "g")
+    assert summary["invalid_scenes"] == 0 and summary["agent"] == "geowam"
