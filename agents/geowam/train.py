@@ -87,7 +87,7 @@ def train(data: dict, cfg: TrainConfig, out: Path, progress=None) -> dict:
         loss.backward()
         torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
         opt.step()
-        log.append({"step": step, "loss": float(loss), **{k: float(v) for k, v in terms.items()}})
+        log.append({"step": step, "loss": float(loss.detach()), **{k: float(v.detach()) for k, v in terms.items()}})
         if progress:
             progress(step + 1, cfg.steps, log[-1])
     metrics = {"train_seconds": time.perf_counter() - start, "final": log[-1] if log else {},
