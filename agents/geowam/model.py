@@ -86,6 +86,21 @@ def causal_frame_mask(frames: int, tokens_per_frame: int, device=None) -> torch.
     return frame[None, :] > frame[:, None]
 
 
+def causal_temporal_cross(layer: Block, x: torch.Tensor, memory: torch.Tensor) -> torch.Tensor:
+    """One decoder layer on x (B, S, F, D): causal self-attention over the F steps of each of the S sequences,
+    then cross-attention of every token to ``memory`` (B, M, D), then the MLP."""
+    b, s, f, d = x.shape
+    mask = torch.triu(torch.ones(f, f, dtype=torch.bool, device=x.device), 1)
+    seq = x.reshape(b * s, f, d)
+    h = layer.norm1(seq)
+    seq = seq + layer.attn(h, h, h, attn_mask=mask, need_weights=False)[0]
+    y = seq.reshape(b, s * f, d)
+    kv = layer.norm_kv(memory)
+    y = y + layer.cross_attn(layer.norm_q(y), kv, kv, need_weights=False)[0]
+    y = y + layer.mlp(layer.norm2(y))
+    return y.reshape(b, s, f, d)
+
+
 class PatchEmbed(nn.Module):
     """Conv stem 3 -> 32 (3x3 s2) -> 64 (3x3 s2) -> D (2x2 s2): patch 8."""
 
@@ -151,18 +166,10 @@ class FutureGeometryDecoder(nn.Module):
         cfg, d, f, p = self.cfg, self.cfg.dim, self.cfg.future, self.cfg.patches
         q = (self.q_geom + self.pos)[None, None] + self.view_emb[:views][:, None, None]
         q = q + self.time_emb[None, :, None]  # (V, F, P, D)
-        x = q[None].expand(batch, -1, -1, -1, -1)  # (B, V, F, P, D)
-        mask = torch.triu(torch.ones(f, f, dtype=torch.bool, device=memory.device), 1)
+        x = q.permute(0, 2, 1, 3).reshape(1, views * p, f, d).expand(batch, -1, -1, -1)  # per (view, patch): F steps
         for layer in self.layers:
-            seq = x.permute(0, 1, 3, 2, 4).reshape(batch * views * p, f, d)  # per (view, patch): the F steps
-            h = layer.norm1(seq)
-            seq = seq + layer.attn(h, h, h, attn_mask=mask, need_weights=False)[0]
-            y = seq.reshape(batch, views, p, f, d).permute(0, 1, 3, 2, 4).reshape(batch, views * f * p, d)
-            kv = layer.norm_kv(memory)
-            y = y + layer.cross_attn(layer.norm_q(y), kv, kv, need_weights=False)[0]
-            y = y + layer.mlp(layer.norm2(y))
-            x = y.reshape(batch, views, f, p, d)
-        x = x.permute(0, 2, 1, 3, 4)  # (B, F, V, P, D)
+            x = causal_temporal_cross(layer, x, memory)
+        x = x.reshape(batch, views, p, f, d).permute(0, 3, 1, 2, 4)  # (B, F, V, P, D)
         return [proj(x) for proj in self.out]
 
 
@@ -213,18 +220,10 @@ class ActionBranch(nn.Module):
         """memory (B, M, D) -> future ego tokens (B, F, V, N_e, D)."""
         cfg, d, f, e = self.cfg, self.cfg.dim, self.cfg.future, self.cfg.ego_tokens
         q = self.seeds[None, None] + self.time_emb[:, None, None] + self.view_emb[None, :views, None]  # (F, V, E, D)
-        x = q[None].expand(batch, -1, -1, -1, -1)
-        mask = torch.triu(torch.ones(f, f, dtype=torch.bool, device=memory.device), 1)
+        x = q.permute(1, 2, 0, 3).reshape(1, views * e, f, d).expand(batch, -1, -1, -1)  # per (view, seed): F steps
         for layer in self.layers:
-            seq = x.permute(0, 2, 3, 1, 4).reshape(batch * views * e, f, d)
-            h = layer.norm1(seq)
-            seq = seq + layer.attn(h, h, h, attn_mask=mask, need_weights=False)[0]
-            y = seq.reshape(batch, views, e, f, d).permute(0, 3, 1, 2, 4).reshape(batch, f * views * e, d)
-            kv = layer.norm_kv(memory)
-            y = y + layer.cross_attn(layer.norm_q(y), kv, kv, need_weights=False)[0]
-            y = y + layer.mlp(layer.norm2(y))
-            x = y.reshape(batch, f, views, e, d)
-        return x
+            x = causal_temporal_cross(layer, x, memory)
+        return x.reshape(batch, views, e, f, d).permute(0, 3, 1, 2, 4)  # (B, F, V, E, D)
 
 
 class TrajectoryHead(nn.Module):
