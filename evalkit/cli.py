@@ -242,7 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"evalkit {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("run", help="evaluate an agent on a split (default: constant-velocity on navhard-mini)")
-    p.add_argument("--agent", default="constant-velocity", help="registry name (constant-velocity, human, stop) or package.module:Class")
+    from agents.registry import DEFAULT_AGENT
+
+    p.add_argument("--agent", default=DEFAULT_AGENT, help=f"registry name (default {DEFAULT_AGENT}; constant-velocity, human, stop, geowam, submission) or package.module:Class")
     p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="agent constructor parameter (repeatable)")
     p.add_argument("--split", default="navhard-mini")
     p.add_argument("--stages", type=int, choices=(1, 2), default=2)
