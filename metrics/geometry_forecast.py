@@ -38,21 +38,8 @@ def forecast_table(pred: np.ndarray, true: np.ndarray, valid: np.ndarray) -> dic
 
 
 def static_baseline(current: np.ndarray, steps: int) -> np.ndarray:
-    """Reuse the current-frame points (N, V, H, W, 3) for every future step: (N, F, V, H, W, 3)."""
+    """Reuse the current-frame points (N, V, H, W, 3) for every future step: (N, F, V, H, W, 3).
+
+    (The paper's "ego-warp" baseline needs the warped points re-projected into the future cameras' pixel grid,
+    with a z-buffer; it is not here yet.)"""
     return np.repeat(current[:, None], steps, axis=1)
-
-
-def ego_warp_baseline(current: np.ndarray, future_poses: np.ndarray) -> np.ndarray:
-    """Move the current points (N, V, H, W, 3) into the ego frames of the true future poses (N, F, 3) (x, y [m],
-    yaw [rad] relative to now): the best a static world can do; moving objects are what a model must add."""
-    n, f = future_poses.shape[:2]
-    out = np.empty((n, f) + current.shape[1:], dtype=np.float64)
-    for i in range(n):
-        for k in range(f):
-            x, y, yaw = future_poses[i, k]
-            c, s = np.cos(yaw), np.sin(yaw)
-            rel = current[i][..., :2] - np.array([x, y])
-            out[i, k, ..., 0] = c * rel[..., 0] + s * rel[..., 1]
-            out[i, k, ..., 1] = -s * rel[..., 0] + c * rel[..., 1]
-            out[i, k, ..., 2] = current[i][..., 2]
-    return out
