@@ -29,7 +29,6 @@ class GeoWAMAgent(Agent):
         from agents.geowam.train import DEFAULT_CHECKPOINT, load_checkpoint
 
         torch.set_num_threads(self.threads)
-        torch.set_flush_denormal(True)
         self.model = load_checkpoint(self.checkpoint or DEFAULT_CHECKPOINT)
 
     def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
@@ -39,7 +38,9 @@ class GeoWAMAgent(Agent):
             self.initialize()
         rgb = np.stack([frame.rgb for frame in agent_input.cameras])  # (K, V, H, W, 3)
         images = torch.from_numpy(rgb).float().div_(255.0).permute(0, 1, 4, 2, 3)[None]
-        with torch.no_grad():
+        from agents.geowam.model import flush_denormals
+
+        with torch.no_grad(), flush_denormals():
             traj = self.model(images, decode_points=False)["trajectory"][0].numpy().astype(np.float64)
         traj[:, :2] /= SCALE
         return Trajectory(traj)

@@ -46,6 +46,19 @@ class GeoWAMConfig:
         return asdict(self)
 
 
+class flush_denormals:
+    """Flush subnormal floats to zero inside the block (4-10x faster CPU training, spec §7.8), and restore IEEE
+    behaviour afterwards: the flag is process-wide, and leaking it breaks other numeric code."""
+
+    def __enter__(self):
+        torch.set_flush_denormal(True)
+        return self
+
+    def __exit__(self, *exc):
+        torch.set_flush_denormal(False)
+        return False
+
+
 def sinusoidal_2d(h: int, w: int, dim: int) -> torch.Tensor:
     """(h * w, dim) fixed 2-D sinusoidal position embedding (half the channels for rows, half for columns)."""
     quarter = dim // 4

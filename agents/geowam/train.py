@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from agents.geowam.losses import total_loss
-from agents.geowam.model import GeoWAM, GeoWAMConfig
+from agents.geowam.model import GeoWAM, GeoWAMConfig, flush_denormals
 
 CHECKPOINT_FORMAT = "evalkit.geowam-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -64,7 +64,11 @@ def _lr(step: int, cfg: TrainConfig) -> float:
 
 def train(data: dict, cfg: TrainConfig, out: Path, progress=None) -> dict:
     """Train from clips ``data`` (see :mod:`agents.geowam.data`) and write ``out``.safetensors / .json."""
-    torch.set_flush_denormal(True)
+    with flush_denormals():
+        return _train(data, cfg, out, progress)
+
+
+def _train(data: dict, cfg: TrainConfig, out: Path, progress=None) -> dict:
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
     model_cfg = GeoWAMConfig(**cfg.model)

@@ -5,7 +5,12 @@ torch = pytest.importorskip("torch")
 from agents.geowam.losses import distillation_loss, normal_loss, point_loss, pose_loss, trajectory_loss  # noqa: E402
 from agents.geowam.model import GeoWAM, GeoWAMConfig  # noqa: E402
 
-torch.set_flush_denormal(True)
+@pytest.fixture(autouse=True)
+def _fast_cpu():
+    from agents.geowam.model import flush_denormals
+
+    with flush_denormals():
+        yield
 
 
 @pytest.fixture(scope="module")

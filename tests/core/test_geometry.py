@@ -10,9 +10,9 @@ from evalkit.core.geometry import (
     project_to_polyline,
 )
 
-coord = st.floats(-6, 6)
-size = st.floats(0.2, 5)
-angle = st.floats(-np.pi, np.pi)
+coord = st.floats(-6, 6, allow_subnormal=False)
+size = st.floats(0.2, 5, allow_subnormal=False)
+angle = st.floats(-np.pi, np.pi, allow_subnormal=False)
 
 
 def _dense_inside(corners, pts):

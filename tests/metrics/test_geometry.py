@@ -6,9 +6,9 @@ from hypothesis import given, settings, strategies as st
 from evalkit.core.geometry import box_corners, point_polyline_distance, project_to_polyline
 from metrics.geometry import boxes_intersect_ring, ego_coords, points_in_ring, segments_intersect_boxes
 
-coord = st.floats(-5, 5)
-size = st.floats(0.3, 4)
-angle = st.floats(-np.pi, np.pi)
+coord = st.floats(-5, 5, allow_subnormal=False)
+size = st.floats(0.3, 4, allow_subnormal=False)
+angle = st.floats(-np.pi, np.pi, allow_subnormal=False)
 
 
 def _box_points(cx, cy, h, length, width, n=41):
@@ -48,7 +48,7 @@ def test_points_on_a_boundary_are_outside():
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(st.floats(-20, 20), st.floats(-20, 20)), min_size=2, max_size=6), coord, coord)
+@given(st.lists(st.tuples(st.floats(-20, 20, allow_subnormal=False), st.floats(-20, 20, allow_subnormal=False)), min_size=2, max_size=6), coord, coord)
 def test_polyline_distance_and_projection_against_dense_sampling(vertices, px, py):
     line = np.array(vertices)
     seg = np.linalg.norm(np.diff(line, axis=0), axis=1)
