@@ -120,7 +120,7 @@ def reference_scores(states, layers, obs) -> dict[str, float]:
     inter = [r.tolist() for r in layers.intersection_rings]
     centerline = layers.centerline.tolist()
     n_obj, steps = len(obs.ids), len(states)
-    ox, oy, oh, ov, valid = obs.x.tolist(), obs.y.tolist(), obs.heading.tolist(), obs.speed.tolist(), obs.valid.tolist()
+    ox, oy, oh, valid = obs.x.tolist(), obs.y.tolist(), obs.heading.tolist(), obs.valid.tolist()
     length, width = obs.length_m.tolist(), obs.width_m.tolist()
     agent = obs.is_agent.tolist()
     first_speed = obs.first_seen_speed().tolist()

@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import time
 
-import numpy as np
 
 from evalkit.sensors.camera import CameraRig, default_engine, render_scene_frame
 from evalkit.sensors.world import ground_texture

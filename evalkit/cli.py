@@ -77,12 +77,10 @@ def cmd_list(args) -> int:
 
 
 def _find_token(token: str):
-    from scenarios.splits import SPLITS, cache_root
+    from scenarios.splits import cache_root
 
-    root = cache_root() / "scenarios"
-    for path in sorted(root.glob(f"*/{token}.json")) if root.is_dir() else []:
-        return path
-    return None
+    matches = sorted((cache_root() / "scenarios").glob(f"*/{token}.json"))
+    return matches[0] if matches else None
 
 
 def cmd_show(args) -> int:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import signal
 import time
 from concurrent.futures import ProcessPoolExecutor

@@ -22,7 +22,7 @@ from evalkit.core.tracker import initial_ego_state, simulate_plan
 from evalkit.core.traffic import TrafficFrames, TrafficInput, simulate_traffic
 from evalkit.core.types import STATE_SIZE, Trajectory, TrajectoryError
 from metrics.comfort import extended_comfort, history_series
-from metrics.context import MapLayers, map_layers, observation_from_traffic
+from metrics.context import map_layers, observation_from_traffic
 from metrics.epdms import ProposalScore, SceneScore, assemble, score_proposals
 from metrics.progress import normalised_progress
 from metrics.pdm_closed import pdm_closed

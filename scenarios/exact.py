@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 
 from evalkit.core import constants as C
-from evalkit.core.scene import AGENT_T0_INDEX, LIGHT_NUM_SAMPLES, LIGHT_T0_INDEX, Scene, SceneIdentity, SceneRole, TrafficLight
+from evalkit.core.scene import AGENT_T0_INDEX, LIGHT_NUM_SAMPLES, Scene, SceneIdentity, SceneRole, TrafficLight
 from evalkit.core.traffic import TrafficInput, reactive_idm
 from evalkit.core.types import StateIndex as S
 from scenarios.followups import NOW_STEP, PREV_STEP, ROLLOUT_STATES, synthetic_parts

@@ -342,7 +342,7 @@ def _scene_from_records(v: _Validator, doc: dict[str, Any]) -> Scene:
     return Scene(identity=identity, map=scene_map, traffic_lights=lights, agents=agents, ego=ego, extras=extras)
 
 
-def _split_points(v: _Validator, name: str, counts: list[int], minimum: int, what: str) -> list[np.ndarray]:
+def _split_points(v: _Validator, name: str, counts: list[int], what: str) -> list[np.ndarray]:
     points = v.array(name, (None, 2), "f", "m; world")
     if sum(counts) != len(points):
         raise v.fail(f"arrays[{name}]", f"{len(points)} points", f"{sum(counts)} points (the sum of {what}.num_points)")
@@ -361,7 +361,7 @@ def _read_map(v: _Validator, map_doc: Any) -> SceneMap:
     if not isinstance(polys_doc, list):
         raise v.fail("map.polygons", polys_doc, "a list of polygon objects")
     counts = [v.integer(ld, "num_points", f"map.lanes[{i}]", minimum=2) for i, ld in enumerate(lanes_doc)]
-    centerlines = _split_points(v, "map.lane_points", counts, 2, "map.lanes[*]")
+    centerlines = _split_points(v, "map.lane_points", counts, "map.lanes[*]")
     lanes = []
     for i, (ld, line) in enumerate(zip(lanes_doc, centerlines)):
         w = f"map.lanes[{i}]"
@@ -396,7 +396,7 @@ def _read_map(v: _Validator, map_doc: Any) -> SceneMap:
                 raise v.fail(f"map.lanes[{i}].{key}", ref, "the id of a lane in map.lanes, or null")
 
     pcounts = [v.integer(pd, "num_points", f"map.polygons[{i}]", minimum=3) for i, pd in enumerate(polys_doc)]
-    rings = _split_points(v, "map.polygon_points", pcounts, 3, "map.polygons[*]")
+    rings = _split_points(v, "map.polygon_points", pcounts, "map.polygons[*]")
     polygons = tuple(
         MapPolygon(
             id=v.string(pd, "id", f"map.polygons[{i}]"),

@@ -176,7 +176,7 @@ class FutureGeometryDecoder(nn.Module):
 
     def forward(self, memory: torch.Tensor, batch: int, views: int) -> list[torch.Tensor]:
         """memory (B, M, D) -> L levels of future patch tokens (B, F, V, P, D)."""
-        cfg, d, f, p = self.cfg, self.cfg.dim, self.cfg.future, self.cfg.patches
+        d, f, p = self.cfg.dim, self.cfg.future, self.cfg.patches
         q = (self.q_geom + self.pos)[None, None] + self.view_emb[:views][:, None, None]
         q = q + self.time_emb[None, :, None]  # (V, F, P, D)
         x = q.permute(0, 2, 1, 3).reshape(1, views * p, f, d).expand(batch, -1, -1, -1)  # per (view, patch): F steps
@@ -231,7 +231,7 @@ class ActionBranch(nn.Module):
 
     def forward(self, memory: torch.Tensor, batch: int, views: int) -> torch.Tensor:
         """memory (B, M, D) -> future ego tokens (B, F, V, N_e, D)."""
-        cfg, d, f, e = self.cfg, self.cfg.dim, self.cfg.future, self.cfg.ego_tokens
+        d, f, e = self.cfg.dim, self.cfg.future, self.cfg.ego_tokens
         q = self.seeds[None, None] + self.time_emb[:, None, None] + self.view_emb[None, :views, None]  # (F, V, E, D)
         x = q.permute(1, 2, 0, 3).reshape(1, views * e, f, d).expand(batch, -1, -1, -1)  # per (view, seed): F steps
         for layer in self.layers:

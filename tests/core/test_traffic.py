@@ -5,7 +5,7 @@ from evalkit.core import constants as C
 from evalkit.core.tracker import initial_ego_state, simulate_plan
 from evalkit.core.traffic import TrafficInput, log_replay, reactive_idm, simulate_traffic
 from evalkit.core.types import AgentType, StateIndex as S, Trajectory
-from tests.helpers import T0, agents_from, constant_speed_track, corridor_map, ego_log, make_scene, red_light
+from tests.helpers import T0, agents_from, constant_speed_track, corridor_map, make_scene, red_light
 
 
 def ego_states(speed: float, x0: float = 0.0) -> np.ndarray:

@@ -1,5 +1,4 @@
 import csv
-import filecmp
 import io
 import json
 

@@ -1,6 +1,5 @@
 import math
 
-import numpy as np
 import pytest
 
 from metrics.epdms import METRIC_VERSION, SceneScore, epdms, human_filter

@@ -3,7 +3,6 @@
 import numpy as np
 import pytest
 
-from evalkit.core.scene import AGENT_T0_INDEX
 from evalkit.core.types import AgentType, TrafficLightState
 from scenarios.generators.families import FAMILIES
 from scenarios.schema import load_scene
