@@ -9,7 +9,7 @@ from agents.baselines import ConstantVelocityAgent, HumanAgent, StopAgent
 from agents.submission import SubmissionAgent
 
 BUILT_IN = {"constant-velocity": ConstantVelocityAgent, "human": HumanAgent, "stop": StopAgent, "submission": SubmissionAgent}
-DEFAULT_AGENT = "constant-velocity"
+DEFAULT_AGENT = "geowam"
 REQUIRED_METHODS = ("name", "compute_trajectory")
 
 

@@ -77,7 +77,7 @@ def cmd_list(args) -> int:
 
 
 def _find_token(token: str):
-    from scenarios.splits import cache_root
+    from evalkit.core.paths import cache_root
 
     matches = sorted((cache_root() / "scenarios").glob(f"*/{token}.json"))
     return matches[0] if matches else None
@@ -203,7 +203,7 @@ def cmd_train(args) -> int:
 
     import yaml
 
-    from agents.geowam.data import build_dataset
+    from agents.geowam.data import CLIPS_VERSION, build_dataset
     from agents.geowam.train import TrainConfig, train
     fields = set(TrainConfig.__dataclass_fields__)
     overrides = {}
@@ -219,19 +219,74 @@ def cmd_train(args) -> int:
         overrides.update(doc)
     if args.steps is not None:
         overrides["steps"] = args.steps
-    cfg = TrainConfig(**overrides)
+    if args.variant:
+        from agents.geowam.variants import variant_overrides
+
+        try:
+            overrides["model"] = {**overrides.get("model", {}), **variant_overrides(args.variant)}
+        except KeyError as exc:
+            console.print(f"[red]error:[/red] --variant: {exc.args[0]}")
+            return 2
+    try:
+        cfg = TrainConfig(**overrides)
+        from agents.geowam.model import GeoWAMConfig
+
+        GeoWAMConfig(**cfg.model)
+    except (TypeError, ValueError) as exc:
+        console.print(f"[red]error:[/red] {args.config or 'training config'}: {exc}")
+        return 2
     directory = _ensure(args.split, args.num_logs)
     paths = sorted(p for p in directory.glob("*.json") if p.name != "manifest.json")
-    cache = directory / "geowam-clips.npz"
+    cache = directory / f"geowam-clips-v{CLIPS_VERSION}.npz"
     with _progress_bar("rendering clips") as progress:
         task = progress.add_task("clips", total=len(paths))
         data = build_dataset(paths, cache, progress=lambda i, n: progress.update(task, completed=i))
-    out = Path(args.out)
+    if args.out:
+        out = Path(args.out)
+    elif args.variant:
+        from agents.geowam.variants import variant_checkpoint
+
+        out = variant_checkpoint(args.variant)
+    else:
+        out = Path("runs/geowam-m64")
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
     with Progress(TextColumn("training"), BarColumn(), TextColumn("{task.completed}/{task.total} steps  loss {task.fields[loss]:.4f}"),
                   TimeElapsedColumn(), TextColumn("ETA"), TimeRemainingColumn(), console=console) as progress:
         task = progress.add_task("train", total=cfg.steps, loss=float("nan"))
         metrics = train(data, cfg, out, progress=lambda i, n, row: progress.update(task, completed=i, loss=row["loss"]))
     console.print(f"checkpoint {out}.safetensors (+ .json, .loss.jsonl); last-50 mean losses {_json.dumps(metrics['mean_last_50'])}")
+    return 0
+
+
+def cmd_geometry_eval(args) -> int:
+    from agents.geowam.data import CLIPS_VERSION, build_dataset
+    from agents.geowam.train import CheckpointError, load_checkpoint
+    from agents.geowam.variants import resolve_checkpoint
+    from evalkit.geometry_eval import evaluate, format_geometry_table
+
+    try:
+        model = load_checkpoint(resolve_checkpoint(args.checkpoint, args.variant))
+    except (CheckpointError, KeyError, ValueError) as exc:
+        console.print(f"[red]error:[/red] {exc.args[0] if isinstance(exc, KeyError) else exc}")
+        return 2
+    directory = _ensure(args.split)
+    rows = [r for r in json.loads((directory / "manifest.json").read_text())["scenes"] if r["role"] in SCORED_ROLES]
+    paths = [directory / f"{r['token']}.json" for r in rows]
+    cache = directory / f"geowam-clips-v{CLIPS_VERSION}.npz"
+    with _progress_bar("rendering clips") as progress:
+        task = progress.add_task("clips", total=len(paths))
+        data = build_dataset(paths, cache, progress=lambda i, n: progress.update(task, completed=i))
+    if args.limit:
+        data = {k: v[: args.limit] for k, v in data.items()}
+    result = evaluate(model, data)
+    print(format_geometry_table(result, args.split), end="")
+    if "geowam" not in result["rows"]:
+        console.print("(this checkpoint forecasts images, not geometry: only the baselines have a row)")
+    if args.out:
+        Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
     return 0
 
 
@@ -276,8 +331,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int)
     p.add_argument("--split", default="navtrain")
     p.add_argument("--num-logs", type=int, help="a bigger or smaller navtrain")
-    p.add_argument("--out", default="runs/geowam-m64", help="checkpoint path without extension")
+    p.add_argument("--variant", help="an ablation variant (agents/geowam/variants.py): no-future, no-stop-grad, rgb-forecast, "
+                   "history-1, history-2, front-view, no-ego-status; written where `--param variant=NAME` finds it")
+    p.add_argument("--out", help="checkpoint path without extension (default runs/geowam-m64, or the variant's place)")
+    p.add_argument("--threads", type=int, help="torch CPU threads (two 1-thread runs side by side beat one 2-thread run)")
     p.set_defaults(func=cmd_train)
+    p = sub.add_parser("geometry-eval", help="GeoWAM's future-geometry table (ray depth Abs Rel, delta1) on held-out scenes")
+    p.add_argument("--checkpoint", help="checkpoint path without extension (default: the shipped one)")
+    p.add_argument("--variant", help="a trained variant (agents/geowam/variants.py)")
+    p.add_argument("--split", default="navtest-mini", help="held-out split (default navtest-mini)")
+    p.add_argument("--limit", type=int, help="only the first N clips")
+    p.add_argument("--out", help="also write the table as JSON")
+    p.set_defaults(func=cmd_geometry_eval)
     p = sub.add_parser("leaderboard", help="merge run directories into one ranked table")
     p.add_argument("dirs", nargs="+")
     p.add_argument("--format", choices=("md", "latex", "csv"), default="md")

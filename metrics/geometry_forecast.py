@@ -24,22 +24,64 @@ def depth_errors(pred_points: np.ndarray, true_points: np.ndarray, valid: np.nda
     return abs_rel, float(np.mean(ratio < DELTA_THRESHOLD))
 
 
-def forecast_table(pred: np.ndarray, true: np.ndarray, valid: np.ndarray) -> dict[str, np.ndarray]:
-    """Per-step Abs Rel and delta1 (F,) and their means, from (N, F, V, H, W, 3) predictions and truths in metres."""
-    n, f = pred.shape[:2]
-    abs_rel = np.full((n, f), np.nan)
-    delta = np.full((n, f), np.nan)
-    for i in range(n):
-        for k in range(f):
-            abs_rel[i, k], delta[i, k] = depth_errors(pred[i, k], true[i, k], valid[i, k])
-    per_step_abs, per_step_delta = np.nanmean(abs_rel, axis=0), np.nanmean(delta, axis=0)
+def step_errors(pred: np.ndarray, true: np.ndarray, valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(Abs Rel (F,), delta1 (F,)) of one sample from (F, V, H, W, 3) points in metres and its (F, V, H, W) mask."""
+    pairs = [depth_errors(pred[k], true[k], valid[k]) for k in range(len(pred))]
+    return np.array([a for a, _ in pairs]), np.array([d for _, d in pairs])
+
+
+def summarize(abs_rel: np.ndarray, delta1: np.ndarray) -> dict:
+    """Per-step means over samples of (N, F) per-sample errors (NaN samples skipped) and the mean over steps."""
+    per_step_abs, per_step_delta = np.nanmean(abs_rel, axis=0), np.nanmean(delta1, axis=0)
     return {"abs_rel": per_step_abs, "delta1": per_step_delta,
             "abs_rel_mean": float(np.nanmean(per_step_abs)), "delta1_mean": float(np.nanmean(per_step_delta))}
 
 
-def static_baseline(current: np.ndarray, steps: int) -> np.ndarray:
-    """Reuse the current-frame points (N, V, H, W, 3) for every future step: (N, F, V, H, W, 3).
+def forecast_table(pred: np.ndarray, true: np.ndarray, valid: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-step Abs Rel and delta1 (F,) and their means, from (N, F, V, H, W, 3) predictions and truths in metres."""
+    rows = [step_errors(pred[i], true[i], valid[i]) for i in range(len(pred))]
+    return summarize(np.array([a for a, _ in rows]), np.array([d for _, d in rows]))
 
-    (The paper's "ego-warp" baseline needs the warped points re-projected into the future cameras' pixel grid,
-    with a z-buffer; it is not here yet.)"""
+
+def static_baseline(current: np.ndarray, steps: int) -> np.ndarray:
+    """Reuse the current-frame points (N, V, H, W, 3) for every future step: (N, F, V, H, W, 3)."""
     return np.repeat(current[:, None], steps, axis=1)
+
+
+def ego_warp_baseline(current: np.ndarray, future_poses: np.ndarray, cam_rotations: np.ndarray, cam_origins: np.ndarray,
+                      focal_px: float, source_valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The world held still, the ego moved by its true future motion: the current points re-projected into the
+    future cameras.
+
+    ``current`` (V, H, W, 3) points [m] in the ego frame at t (one sample); ``future_poses`` (F, 3) the true ego
+    poses (x [m], y [m], heading [rad]) at t + k in the ego frame at t; ``cam_rotations`` (V, 3, 3) camera-to-ego
+    rotations and ``cam_origins`` (V, 3) [m] (camera frame: x optical axis, y image-left, z image-up); ``focal_px``
+    the pinhole focal length in pixels; ``source_valid`` (V, H, W) the current points to move (default all). Every
+    current point of every view is moved into the ego frame at t + k and
+    splatted into each view with a z-buffer (nearest camera depth wins). Returns the points (F, V, H, W, 3) in the
+    ego frame at t + k and ``covered`` (F, V, H, W): pixels no point reached keep the static prediction (the
+    current point of that pixel, as :func:`static_baseline`)."""
+    v, h, w, _ = current.shape
+    pts = current.reshape(-1, 3) if source_valid is None else current[source_valid]
+    out = np.repeat(current[None], len(future_poses), axis=0).astype(np.float64)
+    covered = np.zeros(out.shape[:-1], bool)
+    for k, (x, y, yaw) in enumerate(future_poses):
+        c, s = np.cos(yaw), np.sin(yaw)
+        shifted = pts - np.array([x, y, 0.0])
+        moved = np.stack([c * shifted[:, 0] + s * shifted[:, 1], -s * shifted[:, 0] + c * shifted[:, 1], shifted[:, 2]], -1)
+        for view in range(v):
+            cam = (moved - cam_origins[view]) @ cam_rotations[view]  # R^T (p - o), row vectors
+            ahead = cam[:, 0] > 1e-3
+            col = np.floor(-cam[ahead, 1] / cam[ahead, 0] * focal_px + w / 2).astype(int)
+            row = np.floor(-cam[ahead, 2] / cam[ahead, 0] * focal_px + h / 2).astype(int)
+            inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+            depth, src = cam[ahead, 0][inside], moved[ahead][inside]
+            pixel = row[inside] * w + col[inside]
+            order = np.lexsort((depth, pixel))  # by pixel, nearest first
+            first = np.ones(len(order), bool)
+            first[1:] = pixel[order][1:] != pixel[order][:-1]
+            winners = order[first]
+            flat = out[k, view].reshape(-1, 3)
+            flat[pixel[winners]] = src[winners]
+            covered[k, view].reshape(-1)[pixel[winners]] = True
+    return out, covered

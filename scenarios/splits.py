@@ -22,6 +22,7 @@ import numpy as np
 from evalkit.core.constants import SIM_DT_S
 from evalkit.core.highway.export import export_map, export_tracks
 from evalkit.core.highway.world import run_world
+from evalkit.core.paths import cache_root
 from evalkit.core.scene import Scene, SceneIdentity, SceneRole
 from scenarios.cutting import crop_map, cut_lights, cut_scene, driving_command, make_token
 from scenarios.followups import NOW_STEP, PREV_STEP, expert_future, perturb_plan, plan_grid, rollout_followup, synthetic_parts, usable_start
@@ -63,10 +64,6 @@ def split_config(name: str, num_logs: int | None = None) -> SplitConfig:
         raise KeyError(f"unknown split {name!r}; built-in splits: {', '.join(SPLITS)}")
     cfg = SPLITS[name]
     return cfg if num_logs is None else dataclasses.replace(cfg, num_logs=int(num_logs))
-
-
-def cache_root() -> Path:
-    return Path(os.environ.get("EVALKIT_CACHE", Path.home() / ".cache" / "evalkit"))
 
 
 def split_dir(cfg: SplitConfig) -> Path:

@@ -1,46 +1,74 @@
-"""GeoWAM as an evalkit agent: 3 history frames x 4 camera views in, 8 poses out."""
+"""GeoWAM as an evalkit agent: K history frames x V camera views (+ the ego status) in, 8 poses out."""
 
 from __future__ import annotations
+
+import json
+from pathlib import Path
 
 import numpy as np
 
 from agents.base import Agent, AgentInput, SensorConfig
-from agents.geowam.data import SCALE
+from agents.geowam.data import SCALE, ego_status_vector
 from evalkit.core.scene import Scene
 from evalkit.core.types import Trajectory
 
 
 class GeoWAMAgent(Agent):
-    """Sees only its cameras (3 frames at 2 Hz, 4 views of 32 x 64); loads ``checkpoint`` in ``initialize()``."""
+    """Sees its cameras (by default 3 frames at 2 Hz, 4 views of 32 x 64) and the current ego status.
 
-    def __init__(self, checkpoint: str | None = None, threads: int = 1):
-        self.checkpoint, self.threads = checkpoint, int(threads)
+    ``checkpoint``: a path (without extension); ``variant``: a name of :data:`agents.geowam.variants.VARIANTS`
+    trained with ``evalkit train geowam --variant NAME``; neither: the shipped checkpoint."""
+
+    def __init__(self, checkpoint: str | None = None, variant: str | None = None, threads: int = 1):
+        from agents.geowam.variants import resolve_checkpoint
+
+        self.checkpoint = resolve_checkpoint(checkpoint, variant)
+        self.variant = variant or ("geowam" if not checkpoint else Path(checkpoint).name)
+        self.threads = int(threads)
         self.model = None
+        self._model_cfg = self._read_config()
+
+    def _read_config(self) -> dict:
+        from agents.geowam.train import CheckpointError, HOW_TO_TRAIN
+        from agents.geowam.variants import VARIANTS
+
+        meta = Path(str(self.checkpoint).removesuffix(".safetensors").removesuffix(".json") + ".json")
+        if not meta.is_file():
+            how = f"train it with `evalkit train geowam --variant {self.variant}`" if self.variant in VARIANTS and self.variant != "geowam" else HOW_TO_TRAIN
+            raise CheckpointError(f"no GeoWAM checkpoint at {self.checkpoint}(.safetensors/.json); {how}")
+        return json.loads(meta.read_text()).get("model", {})
 
     def name(self) -> str:
-        return "geowam"
+        return "geowam" if self.variant == "geowam" else f"geowam[{self.variant}]"
 
     def sensor_config(self) -> SensorConfig:
-        return SensorConfig(cameras=("cam0", "cam1", "cam2", "cam3"), history_frames=3)
+        views, history = int(self._model_cfg.get("views", 4)), int(self._model_cfg.get("history", 3))
+        return SensorConfig(cameras=tuple(f"cam{i}" for i in range(views)), history_frames=history)
 
     def initialize(self) -> None:
         import torch
 
-        from agents.geowam.train import DEFAULT_CHECKPOINT, load_checkpoint
+        from agents.geowam.train import load_checkpoint
 
         torch.set_num_threads(self.threads)
-        self.model = load_checkpoint(self.checkpoint or DEFAULT_CHECKPOINT)
+        self.model = load_checkpoint(self.checkpoint)
 
     def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
         import torch
 
-        if self.model is None:
-            self.initialize()
-        rgb = np.stack([frame.rgb for frame in agent_input.cameras])  # (K, V, H, W, 3)
-        images = torch.from_numpy(rgb).float().div_(255.0).permute(0, 1, 4, 2, 3)[None]
         from agents.geowam.model import flush_denormals
 
+        if self.model is None:
+            self.initialize()
+        cfg = self.model.cfg
+        frames = agent_input.cameras[-cfg.history :]
+        if len(frames) < cfg.history:
+            raise ValueError(f"geowam: {len(frames)} camera frames in the agent input, expected {cfg.history}")
+        rgb = np.stack([frame.rgb[: cfg.views] for frame in frames])  # (K, V, H, W, 3)
+        images = torch.from_numpy(rgb).float().div_(255.0).permute(0, 1, 4, 2, 3)[None]
+        now = agent_input.current
+        status = torch.from_numpy(ego_status_vector(now.velocity, now.acceleration, now.driving_command))[None]
         with torch.no_grad(), flush_denormals():
-            traj = self.model(images, decode_points=False)["trajectory"][0].numpy().astype(np.float64)
+            traj = self.model(images, status, decode_points=False)["trajectory"][0].numpy().astype(np.float64)
         traj[:, :2] /= SCALE
         return Trajectory(traj)

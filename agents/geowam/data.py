@@ -19,6 +19,8 @@ from evalkit.sensors.camera import CameraRig, render_scene_frame
 from evalkit.sensors.world import ground_texture
 
 SCALE = 0.1
+CLIPS_VERSION = 2
+"""Bump when :class:`Clip` changes: the cache file is named after it (``geowam-clips-v2.npz``)."""
 HISTORY_STEPS = (-10, -5, 0)  # 10 Hz samples of the 2 Hz history frames
 FUTURE_STEPS = tuple(5 * (k + 1) for k in range(8))
 
@@ -30,6 +32,14 @@ class Clip:
     valid: np.ndarray         # (K + F, V, H, W) bool
     trajectory: np.ndarray    # (F, 3) float32: x, y [x0.1 m], yaw [rad] in the ego frame at t
     relative_pose: np.ndarray  # (K - 1, 3) float32: ego_{j-1} -> ego_j, x0.1 for x, y
+    ego_status: np.ndarray     # (8,) float32: see ego_status_vector
+
+
+def ego_status_vector(velocity: np.ndarray, acceleration: np.ndarray, command_one_hot: np.ndarray) -> np.ndarray:
+    """GeoWAM's ego-status input (8,): velocity and acceleration at t in the ego body frame (longitudinal, lateral)
+    [m/s, m/s^2] scaled by 0.1, then the one-hot driving command (left, straight, right, unknown)."""
+    return np.concatenate([np.asarray(velocity, float) * SCALE, np.asarray(acceleration, float) * SCALE,
+                           np.asarray(command_one_hot, float)]).astype(np.float32)
 
 
 def scene_clip(scene: Scene, rig: CameraRig = CameraRig()) -> Clip:
@@ -51,6 +61,7 @@ def scene_clip(scene: Scene, rig: CameraRig = CameraRig()) -> Clip:
         valid=np.stack([f.valid for f in frames]),
         trajectory=traj,
         relative_pose=rel,
+        ego_status=ego_status_vector(ego.history_velocity[-1], ego.history_acceleration[-1], ego.driving_command.one_hot),
     )
 
 

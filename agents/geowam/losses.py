@@ -27,15 +27,27 @@ def _filter_quantile(values: torch.Tensor) -> torch.Tensor:
     return values
 
 
+def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Cross product over dim 1 of (N, 3, H, W) tensors, written out (several times faster than torch.cross here)."""
+    return torch.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                        a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], dim=1)
+
+
 def _normals(points: torch.Tensor) -> torch.Tensor:
-    """Four unit normals per pixel from the cross products of neighbour differences: (N, 4, 3, H, W)."""
+    """Four unnormalised normals per pixel from the cross products of neighbour differences: (N, 4, 3, H, W)."""
     p = F.pad(points, (1, 1, 1, 1))
     center = p[..., 1:-1, 1:-1]
     up, down = p[..., :-2, 1:-1] - center, p[..., 2:, 1:-1] - center
     left, right = p[..., 1:-1, :-2] - center, p[..., 1:-1, 2:] - center
     pairs = [(up, left), (left, down), (down, right), (right, up)]
-    n = torch.stack([torch.cross(a, b, dim=1) for a, b in pairs], dim=1)
-    return F.normalize(n, dim=2, eps=1e-8)
+    return torch.stack([_cross(a, b) for a, b in pairs], dim=1)
+
+
+def _cosine(a: torch.Tensor, b: torch.Tensor, eps: float = 1e-8) -> torch.Tensor:
+    """cos between (N, 4, 3, H, W) vectors over dim 2; |x| is sqrt(x.x + eps^2), so degenerate (zero) normals give
+    cos 0 and a finite gradient."""
+    dot = (a * b).sum(dim=2)
+    return dot / ((a * a).sum(dim=2).add(eps * eps).sqrt() * (b * b).sum(dim=2).add(eps * eps).sqrt())
 
 
 def _normal_valid(mask: torch.Tensor) -> torch.Tensor:
@@ -50,9 +62,8 @@ def normal_loss(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) ->
     losses = []
     for s in (1, 2, 4):
         p, t, m = pred[..., ::s, ::s], target[..., ::s, ::s], mask[..., ::s, ::s]
-        n_p, n_t = _normals(p), _normals(t)
         valid = _normal_valid(m)
-        cos = (n_p * n_t).sum(dim=2)
+        cos = _cosine(_normals(p), _normals(t))
         if valid.sum() < 10:
             losses.append(pred.sum() * 0.0)
             continue
@@ -80,6 +91,11 @@ def distillation_loss(predicted: list[torch.Tensor], targets: list[torch.Tensor]
     return torch.stack(terms).mean()
 
 
+def rgb_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """The image-space variant's future term: mean L1 over RGB in [0, 1] (every pixel; sky included)."""
+    return (pred - target).abs().mean()
+
+
 def wrapped(diff: torch.Tensor) -> torch.Tensor:
     return torch.atan2(torch.sin(diff), torch.cos(diff))
 
@@ -94,25 +110,28 @@ def pose_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return trajectory_loss(pred, target)
 
 
-def total_loss(out: dict, batch: dict, distill_targets: list[torch.Tensor] | None, lambda_distill: float = 1.0,
-               future_steps: list[int] | None = None) -> dict[str, torch.Tensor]:
+def total_loss(out: dict, batch: dict, distill_targets: list[torch.Tensor] | None, lambda_distill: float = 1.0) -> dict[str, torch.Tensor]:
     """All terms. ``batch``: points (B, K, V, 3, H, W), valid (B, K, V, H, W), future_points / future_valid
-    (B, F, V, 3, H, W), trajectory (B, F, 3), relative_pose (B, K-1, 3); ``future_steps``: a subset of the F steps
-    for the dense future loss (CPU budget), all when None."""
+    (B, F, V, 3, H, W), future_images (same, RGB in [0, 1], image-space variant), trajectory (B, F, 3),
+    relative_pose (B, K-1, 3). The dense future terms cover the steps the model decoded (``out["future_decoded"]``,
+    a subset of the F steps to save CPU)."""
     b, k, v = batch["points"].shape[:3]
     h, w = batch["points"].shape[-2:]
     cur = point_loss(out["points"].reshape(-1, 3, h, w), out["conf"].reshape(-1, h, w),
                      batch["points"].reshape(-1, 3, h, w), batch["valid"].reshape(-1, h, w))
     terms = {"pt_current": cur["total"]}
     if "future_points" in out:
-        steps = future_steps if future_steps is not None else list(range(out["future_points"].shape[1]))
-        fp, fc = out["future_points"][:, steps], out["future_conf"][:, steps]
+        steps = out["future_decoded"]
+        fp, fc = out["future_points"], out["future_conf"]
         fut = point_loss(fp.reshape(-1, 3, h, w), fc.reshape(-1, h, w), batch["future_points"][:, steps].reshape(-1, 3, h, w),
                          batch["future_valid"][:, steps].reshape(-1, h, w))
         terms["pt_future"] = fut["total"]
         if distill_targets is not None:
             terms["distill"] = lambda_distill * distillation_loss(out["future_tokens"], distill_targets)
+    if "future_rgb" in out:
+        terms["rgb_future"] = rgb_loss(out["future_rgb"], batch["future_images"][:, out["future_decoded"]])
     terms["traj"] = TRAJ_WEIGHT * trajectory_loss(out["trajectory"], batch["trajectory"])
-    terms["pose"] = POSE_WEIGHT * pose_loss(out["relative_pose"], batch["relative_pose"])
+    if out["relative_pose"].numel():  # K = 1 has no relative pose
+        terms["pose"] = POSE_WEIGHT * pose_loss(out["relative_pose"], batch["relative_pose"])
     terms["total"] = sum(terms.values())
     return terms

@@ -33,6 +33,20 @@ class GeoWAMConfig:
     """Variant switch: False plans from history tokens only (no future-geometry branch)."""
     stop_gradient: bool = True
     """Variant switch: False lets planning losses reshape the predicted future tokens."""
+    future_target: str = "geometry"
+    """Variant switch: "geometry" (point maps + feature distillation) or "rgb" (image-space forecasting: the
+    decoder's tokens are trained to render the future RGB frames instead)."""
+    use_ego_status: bool = True
+    """Condition the action branch and the trajectory head on the current ego status (speed, acceleration,
+    driving command), as every NAVSIM camera agent is; the paper's model sees images only (set False)."""
+
+    def __post_init__(self):
+        if self.future_target not in ("geometry", "rgb"):
+            raise ValueError(f"GeoWAMConfig.future_target: expected 'geometry' or 'rgb', found {self.future_target!r}")
+        if not 1 <= self.history <= 3:
+            raise ValueError(f"GeoWAMConfig.history: expected 1..3 frames, found {self.history}")
+        if not 1 <= self.views <= 4:
+            raise ValueError(f"GeoWAMConfig.views: expected 1..4 cameras, found {self.views}")
 
     @property
     def grid(self) -> tuple[int, int]:
@@ -186,8 +200,14 @@ class FutureGeometryDecoder(nn.Module):
         return [proj(x) for proj in self.out]
 
 
+EGO_STATUS_DIM = 8
+"""(v_lon, v_lat [x0.1 m/s], a_lon, a_lat [x0.1 m/s^2], one-hot command left/straight/right/unknown)."""
+
+
 class PointHead(nn.Module):
     """Mini-DPT shared by current and future tokens: L levels (N, P, D) -> xyz (N, 3, H, W) and confidence."""
+
+    out_channels = 4
 
     def __init__(self, cfg: GeoWAMConfig):
         super().__init__()
@@ -198,9 +218,10 @@ class PointHead(nn.Module):
         scales = [4, 2, 1][: cfg.encoder_groups]
         self.up = nn.ModuleList(nn.ConvTranspose2d(c, c, s, s) if s > 1 else nn.Identity() for s in scales)
         self.fuse = nn.ModuleList(nn.Sequential(nn.Conv2d(c, c, 3, 1, 1), nn.GELU()) for _ in range(cfg.encoder_groups))
-        self.out = nn.Sequential(nn.Conv2d(c, 16, 3, 1, 1), nn.GELU(), nn.Conv2d(16, 4, 1))
+        self.out = nn.Sequential(nn.Conv2d(c, 16, 3, 1, 1), nn.GELU(), nn.Conv2d(16, self.out_channels, 1))
 
-    def forward(self, levels: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+    def decode(self, levels: list[torch.Tensor]) -> torch.Tensor:
+        """L levels (N, P, D) -> raw output maps (N, out_channels, H, W)."""
         gh, gw = self.cfg.grid
         feats = []
         for lvl, norm, proj, up in zip(levels, self.norms, self.proj, self.up):
@@ -210,10 +231,22 @@ class PointHead(nn.Module):
         for feat, fuse in zip(reversed(feats[:-1]), reversed(self.fuse[:-1])):
             x = fuse(F.interpolate(x, size=feat.shape[-2:], mode="bilinear", align_corners=False) + feat)
         x = F.interpolate(x, size=(self.cfg.height, self.cfg.width), mode="bilinear", align_corners=False)
-        out = self.out(x)
+        return self.out(x)
+
+    def forward(self, levels: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
+        out = self.decode(levels)
         xyz = torch.sign(out[:, :3]) * torch.expm1(out[:, :3].abs())  # inv_log
         conf = 1.0 + torch.exp(out[:, 3])
         return xyz, conf
+
+
+class RGBHead(PointHead):
+    """The image-space variant's decoder: the same mini-DPT trunk, RGB in [0, 1] out (N, 3, H, W)."""
+
+    out_channels = 3
+
+    def forward(self, levels: list[torch.Tensor]) -> torch.Tensor:
+        return torch.sigmoid(self.decode(levels))
 
 
 class ActionBranch(nn.Module):
@@ -252,8 +285,8 @@ class TrajectoryHead(nn.Module):
         self.readout = Block(d, cfg.heads, cross=True)
         self.mlp = nn.Sequential(nn.LayerNorm(d), nn.Linear(d, 4 * d), nn.GELU(), nn.Linear(4 * d, cfg.future * 3))
 
-    def forward(self, history_ego: torch.Tensor, future_ego: torch.Tensor | None) -> torch.Tensor:
-        """history_ego (B, K, V, E, D), future_ego (B, F, V, E, D) or None -> (B, F, 3)."""
+    def forward(self, history_ego: torch.Tensor, future_ego: torch.Tensor | None, status: torch.Tensor | None = None) -> torch.Tensor:
+        """history_ego (B, K, V, E, D), future_ego (B, F, V, E, D) or None, status token (B, 1, D) or None -> (B, F, 3)."""
         b, k, v, e, d = history_ego.shape
         frames = [history_ego + self.time_emb[None, :k, None, None]]
         if future_ego is not None:
@@ -264,7 +297,11 @@ class TrajectoryHead(nn.Module):
         mask = causal_frame_mask(t, v * e, x.device)
         for block in self.blocks:
             x = block(x, mask=mask)
-        out = self.readout(self.query.expand(b, -1, -1), memory=x)
+        query = self.query.expand(b, -1, -1)
+        if status is not None:
+            query = query + status
+            x = torch.cat([x, status], dim=1)
+        out = self.readout(query, memory=x)
         return self.mlp(out[:, 0]).reshape(b, self.cfg.future, 3)
 
 
@@ -275,16 +312,31 @@ class GeoWAM(nn.Module):
         self.encoder = GeometryEncoder(cfg)
         self.decoder = FutureGeometryDecoder(cfg) if cfg.use_future_geometry else None
         self.point_head = PointHead(cfg)
+        self.rgb_head = RGBHead(cfg) if cfg.use_future_geometry and cfg.future_target == "rgb" else None
+        self.status = (nn.Sequential(nn.Linear(EGO_STATUS_DIM, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, cfg.dim))
+                       if cfg.use_ego_status else None)
         self.action = ActionBranch(cfg)
         self.trajectory = TrajectoryHead(cfg)
         self.pose_head = nn.Sequential(nn.LayerNorm(cfg.dim), nn.Linear(cfg.dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, 3))
 
-    def forward(self, images: torch.Tensor, decode_points: bool = True) -> dict[str, torch.Tensor]:
-        """images (B, K, V, 3, H, W) in [0, 1]. Returns trajectory (B, F, 3) [x0.1 m, rad], relative poses
-        (B, K-1, 3), current point maps (B, K, V, 3, H, W) + confidence, future tokens per level
-        (B, F, V, P, D) and future point maps (B, F, V, 3, H, W) + confidence."""
+    def forward(self, images: torch.Tensor, ego_status: torch.Tensor | None = None, decode_points: bool = True,
+                future_steps: list[int] | None = None) -> dict[str, torch.Tensor]:
+        """images (B, K, V, 3, H, W) in [0, 1]; ego_status (B, 8) (see ``EGO_STATUS_DIM``), required when
+        ``cfg.use_ego_status``. Returns trajectory (B, F, 3) [x0.1 m, rad], relative poses (B, K-1, 3), current
+        point maps (B, K, V, 3, H, W) + confidence, future tokens per level (B, F, V, P, D) and future point maps
+        (B, F', V, 3, H, W) + confidence (or, for ``future_target="rgb"``, future images (B, F', V, 3, H, W)) of the
+        ``future_steps`` (default all F; indices 0 .. F-1, listed in ``out["future_decoded"]``)."""
         cfg = self.cfg
         b, k, v = images.shape[:3]
+        if (k, v) != (cfg.history, cfg.views) or images.shape[-2:] != (cfg.height, cfg.width):
+            raise ValueError(f"GeoWAM: images of shape {tuple(images.shape)}, expected (B, {cfg.history}, {cfg.views}, 3, "
+                             f"{cfg.height}, {cfg.width}) for this checkpoint")
+        status = None
+        if self.status is not None:
+            if ego_status is None or ego_status.shape != (b, EGO_STATUS_DIM):
+                found = None if ego_status is None else tuple(ego_status.shape)
+                raise ValueError(f"GeoWAM: ego_status {found}, expected ({b}, {EGO_STATUS_DIM}) for this checkpoint")
+            status = self.status(ego_status)[:, None]
         e = cfg.ego_tokens
         levels = self.encoder(images)
         deepest = levels[-1]
@@ -299,16 +351,23 @@ class GeoWAM(nn.Module):
             future = self.decoder(memory, b, v)
             out["future_tokens"] = future
             if decode_points:
-                fl = [lvl.reshape(b * cfg.future * v, cfg.patches, cfg.dim) for lvl in future]
-                xyz, conf = self.point_head(fl)
-                out["future_points"] = xyz.reshape(b, cfg.future, v, 3, cfg.height, cfg.width)
-                out["future_conf"] = conf.reshape(b, cfg.future, v, cfg.height, cfg.width)
+                steps = list(range(cfg.future)) if future_steps is None else list(future_steps)
+                out["future_decoded"] = steps
+                fl = [lvl[:, steps].reshape(b * len(steps) * v, cfg.patches, cfg.dim) for lvl in future]
+                if self.rgb_head is not None:
+                    out["future_rgb"] = self.rgb_head(fl).reshape(b, len(steps), v, 3, cfg.height, cfg.width)
+                else:
+                    xyz, conf = self.point_head(fl)
+                    out["future_points"] = xyz.reshape(b, len(steps), v, 3, cfg.height, cfg.width)
+                    out["future_conf"] = conf.reshape(b, len(steps), v, cfg.height, cfg.width)
             predicted = future[-1].reshape(b, -1, cfg.dim)
             if cfg.stop_gradient:
                 predicted = predicted.detach()
             action_memory = torch.cat([memory, predicted], dim=1)
+        if status is not None:
+            action_memory = torch.cat([action_memory, status], dim=1)
         future_ego = self.action(action_memory, b, v)
-        out["trajectory"] = self.trajectory(deepest[:, :, :, :e], future_ego)
+        out["trajectory"] = self.trajectory(deepest[:, :, :, :e], future_ego, status)
         pose_tokens = deepest[:, 1:, :, 0].mean(dim=2)  # view-averaged `pose` token of frames 1 .. K-1
         out["relative_pose"] = self.pose_head(pose_tokens)
         return out

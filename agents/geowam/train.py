@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from agents.geowam.data import HISTORY_STEPS
 from agents.geowam.losses import total_loss
 from agents.geowam.model import GeoWAM, GeoWAMConfig, flush_denormals
 
@@ -42,15 +43,19 @@ class TrainConfig:
     """Overrides of :class:`GeoWAMConfig` fields (variants: use_future_geometry, stop_gradient, ...)."""
 
 
-def _batch(data: dict, idx: np.ndarray, k: int) -> dict[str, torch.Tensor]:
-    img = torch.from_numpy(data["images"][idx]).float().div_(255.0).permute(0, 1, 2, 5, 3, 4)  # (B, T, V, 3, H, W)
-    pts = torch.from_numpy(data["points"][idx].astype(np.float32)).permute(0, 1, 2, 5, 3, 4)
-    valid = torch.from_numpy(data["valid"][idx])
-    windows = torch.stack([img[:, j + 1 : j + 1 + k] for j in range(img.shape[1] - k)], dim=1)  # ends at t+1 .. t+F
+def _batch(data: dict, idx: np.ndarray, cfg: GeoWAMConfig) -> dict[str, torch.Tensor]:
+    """The last ``cfg.history`` of the clips' history frames and their first ``cfg.views`` cameras."""
+    k, v, h = cfg.history, cfg.views, len(HISTORY_STEPS)
+    img = torch.from_numpy(data["images"][idx][:, :, :v]).float().div_(255.0).permute(0, 1, 2, 5, 3, 4)  # (B, T, V, 3, H, W)
+    pts = torch.from_numpy(data["points"][idx][:, :, :v].astype(np.float32)).permute(0, 1, 2, 5, 3, 4)
+    valid = torch.from_numpy(data["valid"][idx][:, :, :v])
+    windows = torch.stack([img[:, h + j - k + 1 : h + j + 1] for j in range(img.shape[1] - h)], dim=1)  # ends at t+1 .. t+F
     return {
-        "images": img[:, :k], "windows": windows, "points": pts[:, :k], "valid": valid[:, :k],
-        "future_points": pts[:, k:], "future_valid": valid[:, k:],
-        "trajectory": torch.from_numpy(data["trajectory"][idx]), "relative_pose": torch.from_numpy(data["relative_pose"][idx]),
+        "images": img[:, h - k : h], "windows": windows, "points": pts[:, h - k : h], "valid": valid[:, h - k : h],
+        "future_points": pts[:, h:], "future_valid": valid[:, h:], "future_images": img[:, h:],
+        "trajectory": torch.from_numpy(data["trajectory"][idx]),
+        "relative_pose": torch.from_numpy(data["relative_pose"][idx][:, h - k :]),
+        "ego_status": torch.from_numpy(data["ego_status"][idx]),
     }
 
 
@@ -76,28 +81,33 @@ def _train(data: dict, cfg: TrainConfig, out: Path, progress=None) -> dict:
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     n = len(data["images"])
     log, start = [], time.perf_counter()
-    for step in range(cfg.steps):
-        for group in opt.param_groups:
-            group["lr"] = _lr(step, cfg)
-        idx = rng.choice(n, size=min(cfg.batch, n), replace=False)
-        batch = _batch(data, idx, model_cfg.history)
-        warm = step < cfg.geometry_warmup_steps
-        out_m = model(batch["images"])
-        targets = None if warm or not model_cfg.use_future_geometry else model.encode_targets(batch["windows"])
-        subset = sorted(rng.choice(model_cfg.future, size=cfg.future_subset, replace=False).tolist())
-        terms = total_loss(out_m, batch, targets, cfg.lambda_distill, subset)
-        loss = terms["pt_current"] + terms["pose"] if warm else terms["total"]
-        opt.zero_grad()
-        loss.backward()
-        torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-        opt.step()
-        log.append({"step": step, "loss": float(loss.detach()), **{k: float(v.detach()) for k, v in terms.items()}})
-        if progress:
-            progress(step + 1, cfg.steps, log[-1])
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with open(str(out) + ".loss.jsonl", "w") as loss_log:  # written as training goes, to follow a long run
+        for step in range(cfg.steps):
+            for group in opt.param_groups:
+                group["lr"] = _lr(step, cfg)
+            idx = rng.choice(n, size=min(cfg.batch, n), replace=False)
+            batch = _batch(data, idx, model_cfg)
+            warm = step < cfg.geometry_warmup_steps
+            subset = sorted(rng.choice(model_cfg.future, size=cfg.future_subset, replace=False).tolist())
+            out_m = model(batch["images"], batch["ego_status"], future_steps=subset)
+            distill = model_cfg.use_future_geometry and model_cfg.future_target == "geometry"
+            targets = model.encode_targets(batch["windows"]) if distill and not warm else None
+            terms = total_loss(out_m, batch, targets, cfg.lambda_distill)
+            loss = terms["pt_current"] + terms.get("pose", 0.0) if warm else terms["total"]
+            opt.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+            opt.step()
+            log.append({"step": step, "loss": float(loss.detach()), **{k: float(v.detach()) for k, v in terms.items()}})
+            loss_log.write(json.dumps(log[-1]) + "\n")
+            loss_log.flush()
+            if progress:
+                progress(step + 1, cfg.steps, log[-1])
     metrics = {"train_seconds": time.perf_counter() - start, "final": log[-1] if log else {},
                "mean_last_50": {k: float(np.mean([r[k] for r in log[-50:] if k in r])) for k in (log[-1] if log else {})}}
     save_checkpoint(model, cfg, metrics, out)
-    (Path(str(out) + ".loss.jsonl")).write_text("".join(json.dumps(r) + "\n" for r in log))
     return metrics
 
 

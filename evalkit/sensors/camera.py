@@ -47,23 +47,32 @@ class CameraRig:
         f = (self.width / 2) / np.tan(self.hfov_rad / 2)
         return np.array([[f, 0, self.width / 2], [0, f, self.height / 2], [0, 0, 1.0]])
 
+    def focal_px(self) -> float:
+        return float((self.width / 2) / np.tan(self.hfov_rad / 2))
+
+    def extrinsics(self) -> tuple[np.ndarray, np.ndarray]:
+        """Camera-to-ego rotations (V, 3, 3) and camera origins (V, 3) in the ego frame. The camera frame is
+        x along the optical axis, y to the image's left, z to the image's top (a pixel's ray is (1, -u, -v))."""
+        cp, sp = np.cos(self.pitch_rad), np.sin(self.pitch_rad)
+        pitch = np.array([[cp, 0.0, -sp], [0.0, 1.0, 0.0], [sp, 0.0, cp]])
+        rots = []
+        for yaw in self.yaws_rad:
+            c, s = np.cos(yaw), np.sin(yaw)
+            rots.append(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]) @ pitch)
+        origins = np.tile([self.forward_offset_m, 0.0, self.height_m], (len(self.yaws_rad), 1))
+        return np.array(rots), origins
+
     def rays_ego(self) -> tuple[np.ndarray, np.ndarray]:
         """Ray origins (V, H, W, 3) and unit directions (V, H, W, 3) in the ego frame (x forward, y left, z up)."""
-        f = (self.width / 2) / np.tan(self.hfov_rad / 2)
+        f = self.focal_px()
         u = (np.arange(self.width) + 0.5 - self.width / 2) / f
         v = (np.arange(self.height) + 0.5 - self.height / 2) / f
         uu, vv = np.meshgrid(u, v)
         cam = np.stack([np.ones_like(uu), -uu, -vv], -1)  # forward, left (image right is -y), up (image down is -z)
-        cp, sp = np.cos(self.pitch_rad), np.sin(self.pitch_rad)
-        pitched = np.stack([cam[..., 0] * cp - cam[..., 2] * sp, cam[..., 1], cam[..., 0] * sp + cam[..., 2] * cp], -1)
-        dirs = []
-        for yaw in self.yaws_rad:
-            c, s = np.cos(yaw), np.sin(yaw)
-            dirs.append(np.stack([c * pitched[..., 0] - s * pitched[..., 1], s * pitched[..., 0] + c * pitched[..., 1], pitched[..., 2]], -1))
-        dirs = np.array(dirs)
+        rots, origins = self.extrinsics()
+        dirs = np.einsum("vij,hwj->vhwi", rots, cam)
         dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
-        origins = np.broadcast_to(np.array([self.forward_offset_m, 0.0, self.height_m]), dirs.shape).copy()
-        return origins, dirs
+        return np.broadcast_to(origins[:, None, None], dirs.shape).copy(), dirs
 
 
 @dataclass(frozen=True)

@@ -2,8 +2,13 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from agents.geowam.losses import distillation_loss, normal_loss, point_loss, pose_loss, trajectory_loss  # noqa: E402
-from agents.geowam.model import GeoWAM, GeoWAMConfig  # noqa: E402
+from agents.geowam.losses import distillation_loss, normal_loss, point_loss, pose_loss, rgb_loss, trajectory_loss  # noqa: E402
+from agents.geowam.model import EGO_STATUS_DIM, GeoWAM, GeoWAMConfig  # noqa: E402
+
+
+def _status(b=1):
+    return torch.rand(b, EGO_STATUS_DIM)
+
 
 @pytest.fixture(autouse=True)
 def _fast_cpu():
@@ -20,7 +25,7 @@ def model():
 
 
 def test_shapes(model):
-    out = model(torch.rand(2, 3, 4, 3, 32, 64))
+    out = model(torch.rand(2, 3, 4, 3, 32, 64), _status(2))
     assert out["trajectory"].shape == (2, 8, 3)
     assert out["relative_pose"].shape == (2, 2, 3)
     assert out["points"].shape == (2, 3, 4, 3, 32, 64) and out["conf"].shape == (2, 3, 4, 32, 64)
@@ -55,7 +60,7 @@ def test_stop_gradient_keeps_planning_out_of_the_world_model():
     torch.manual_seed(0)
     for stop, expect_grad in ((True, False), (False, True)):
         m = GeoWAM(GeoWAMConfig(stop_gradient=stop))
-        out = m(torch.rand(1, 3, 4, 3, 32, 64), decode_points=False)
+        out = m(torch.rand(1, 3, 4, 3, 32, 64), _status(), decode_points=False)
         out["trajectory"].sum().backward()
         grads = [p.grad for p in m.decoder.parameters()]
         has = any(g is not None and g.abs().sum() > 0 for g in grads)
@@ -64,8 +69,43 @@ def test_stop_gradient_keeps_planning_out_of_the_world_model():
 
 def test_no_future_geometry_variant_plans_from_history_only():
     m = GeoWAM(GeoWAMConfig(use_future_geometry=False))
-    out = m(torch.rand(1, 3, 4, 3, 32, 64))
+    out = m(torch.rand(1, 3, 4, 3, 32, 64), _status())
     assert "future_tokens" not in out and out["trajectory"].shape == (1, 8, 3)
+
+
+def test_image_space_variant_forecasts_rgb_instead_of_points():
+    m = GeoWAM(GeoWAMConfig(future_target="rgb"))
+    out = m(torch.rand(1, 3, 4, 3, 32, 64), _status())
+    assert "future_points" not in out and out["future_rgb"].shape == (1, 8, 4, 3, 32, 64)
+    assert float(out["future_rgb"].detach().min()) >= 0.0 and float(out["future_rgb"].detach().max()) <= 1.0
+    img = torch.rand(1, 8, 4, 3, 32, 64)
+    assert float(rgb_loss(img, img)) == 0.0 and float(rgb_loss(img, 1 - img)) > 0.1
+
+
+def test_fewer_frames_and_views_and_no_ego_status():
+    m = GeoWAM(GeoWAMConfig(history=1, views=1, use_ego_status=False))
+    out = m(torch.rand(2, 1, 1, 3, 32, 64))
+    assert out["trajectory"].shape == (2, 8, 3) and out["relative_pose"].shape == (2, 0, 3)
+    assert out["future_points"].shape == (2, 8, 1, 3, 32, 64)
+
+
+def test_the_ego_status_changes_the_plan_and_is_required_when_configured(model):
+    images = torch.rand(1, 3, 4, 3, 32, 64)
+    with torch.no_grad():
+        slow = model(images, torch.zeros(1, EGO_STATUS_DIM), decode_points=False)["trajectory"]
+        fast = model(images, torch.ones(1, EGO_STATUS_DIM), decode_points=False)["trajectory"]
+    assert not torch.allclose(slow, fast)
+    with pytest.raises(ValueError, match="ego_status None, expected"):
+        model(images)
+    with pytest.raises(ValueError, match=r"expected \(B, 3, 4, 3, 32, 64\)"):
+        model(torch.rand(1, 2, 4, 3, 32, 64), _status())
+
+
+def test_bad_variant_settings_name_the_field():
+    with pytest.raises(ValueError, match="future_target"):
+        GeoWAMConfig(future_target="video")
+    with pytest.raises(ValueError, match="history"):
+        GeoWAMConfig(history=4)
 
 
 def _smooth_points(n=2, h=32, w=64):

@@ -23,6 +23,20 @@ def test_clips_hold_every_target(tiny_data):
     assert tiny_data["images"].shape == (3, 11, 4, 32, 64, 3)
     assert tiny_data["points"].shape == (3, 11, 4, 32, 64, 3) and tiny_data["valid"].mean() > 0.3
     assert tiny_data["trajectory"].shape == (3, 8, 3) and tiny_data["relative_pose"].shape == (3, 2, 3)
+    status = tiny_data["ego_status"]
+    assert status.shape == (3, 8) and np.allclose(status[:, 4:].sum(axis=1), 1.0)  # one-hot command
+    assert np.all(status[:, 0] > 0)  # these scenes drive forward: positive longitudinal speed
+
+
+@pytest.mark.parametrize("model", [{"future_target": "rgb"}, {"history": 1, "views": 1, "use_ego_status": False},
+                                   {"use_future_geometry": False}, {"stop_gradient": False, "history": 2}])
+def test_every_variant_trains(tiny_data, tmp_path, model):
+    cfg = TrainConfig(steps=2, batch=2, geometry_warmup_steps=1, model=model)
+    metrics = train(tiny_data, cfg, tmp_path / "ckpt")
+    assert np.isfinite(metrics["final"]["total"])
+    assert ("rgb_future" in metrics["final"]) == (model.get("future_target") == "rgb")
+    assert ("distill" in metrics["final"]) == (model.get("future_target", "geometry") == "geometry" and model.get("use_future_geometry", True))
+    assert load_checkpoint(tmp_path / "ckpt").cfg.history == model.get("history", 3)
 
 
 def test_a_few_training_steps_write_a_checkpoint_that_loads_and_plans(tiny_data, tmp_path):
@@ -34,7 +48,8 @@ def test_a_few_training_steps_write_a_checkpoint_that_loads_and_plans(tiny_data,
     assert (tmp_path / "ckpt.safetensors").stat().st_size < 20e6
     model = load_checkpoint(tmp_path / "ckpt")
     images = torch.from_numpy(tiny_data["images"][:1, :3]).float().div(255).permute(0, 1, 2, 5, 3, 4)
-    assert model(images, decode_points=False)["trajectory"].shape == (1, 8, 3)
+    status = torch.from_numpy(tiny_data["ego_status"][:1])
+    assert model(images, status, decode_points=False)["trajectory"].shape == (1, 8, 3)
 
 
 def test_missing_or_incompatible_checkpoints_say_how_to_train(tmp_path):

@@ -72,7 +72,7 @@ def test_resumed_run_equals_an_uninterrupted_one_and_workers_do_not_matter(tiny_
     monkeypatch.setattr(runner._Worker, "run_group", original)
     with pytest.raises(RunDirError, match="--resume"):
         _run(tmp_path, "resumed")
-    run(RunConfig(split="navhard-mini"), tmp_path / "resumed", resume=True)
+    run(RunConfig(split="navhard-mini", agent="constant-velocity"), tmp_path / "resumed", resume=True)
     for other in (two, tmp_path / "resumed"):
         assert (other / "scores.csv").read_bytes() == (full / "scores.csv").read_bytes()
         assert (other / "leaderboard.md").read_bytes() == (full / "leaderboard.md").read_bytes()
@@ -144,4 +144,4 @@ def test_evalkit_train_geowam_writes_a_checkpoint_and_rejects_bad_config_keys(ti
     assert main(["train", "geowam", "--config", str(good), "--steps", "2", "--split", "navtest-mini", "--out", str(out)]) == 0
     assert (tmp_path / "ckpt.safetensors").is_file() and (tmp_path / "ckpt.loss.jsonl").read_text().count("\n") == 2
     summary = run(RunConfig(agent="geowam", agent_params={"checkpoint": str(out)}, split="navhard-mini", stages=1, limit=1), tmp_path / "g")
-    assert summary["invalid_scenes"] == 0 and summary["agent"] == "geowam"
+    assert summary["invalid_scenes"] == 0 and summary["agent"] == "geowam[ckpt]"  # named after its checkpoint

@@ -1,0 +1,68 @@
+"""GeoWAM's planning latency on one CPU core, beside what the environment spends producing its input (rendering the
+3 history frames x 4 views) and beside the constant-velocity baseline, measured in the same run on the same
+scenes (navhard-mini originals). The issue's budget is "well under 100 ms per plan on one core".
+
+Run: ``python bench/geowam.py [--checkpoint PATH]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+from agents.base import agent_input_from_scene
+from agents.baselines import ConstantVelocityAgent
+from agents.geowam.agent import GeoWAMAgent
+from evalkit.sensors.camera import CameraRig, render_scene_frame
+from evalkit.sensors.world import ground_texture
+from scenarios.schema import load_scene
+from scenarios.splits import ensure_split
+
+BUDGET_MS = 100.0
+
+
+def _timed(fn, repeats: int) -> np.ndarray:
+    out = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t)
+    return np.array(out) * 1e3
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--checkpoint")
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    directory = ensure_split("navhard-mini")
+    rows = json.loads((directory / "manifest.json").read_text())["scenes"]
+    scenes = [load_scene(directory / f"{r['token']}.json") for r in rows if r["role"] == "original"]
+    rig = CameraRig()
+    geowam = GeoWAMAgent(checkpoint=args.checkpoint, threads=1)
+    geowam.initialize()
+    cv = ConstantVelocityAgent()
+    render_ms, plan_ms, cv_ms = [], [], []
+    for scene in scenes:
+        texture = ground_texture(scene)
+        frames = []
+        render_ms.append(_timed(lambda: frames.append([render_scene_frame(scene, rig, s, texture=texture) for s in (-10, -5, 0)]), 1)[0])
+        agent_input = agent_input_from_scene(scene, cameras=tuple(frames[-1]))
+        geowam.compute_trajectory(agent_input)  # warm-up
+        plan_ms.extend(_timed(lambda: geowam.compute_trajectory(agent_input), args.repeats))
+        cv_ms.extend(_timed(lambda: cv.compute_trajectory(agent_input), args.repeats))
+    plan, render, base = np.array(plan_ms), np.array(render_ms), np.array(cv_ms)
+    print(f"{len(scenes)} scenes x {args.repeats}, torch {torch.__version__}, 1 thread")
+    print(f"geowam plan          : p50 {np.median(plan):6.1f} ms  p95 {np.percentile(plan, 95):6.1f} ms  "
+          f"({BUDGET_MS / np.median(plan):.1f}x under the {BUDGET_MS:.0f} ms budget)")
+    print(f"rendering its input  : p50 {np.median(render):6.1f} ms  (3 frames x 4 views, excluding the ground texture)")
+    print(f"constant-velocity    : p50 {np.median(base) * 1e3:6.1f} us  (geowam is {np.median(plan) / np.median(base):.0f}x slower)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,92 @@
+"""``evalkit geometry-eval``: the GeoWAM paper's Table 1 in miniature, on held-out scenes.
+
+For every clip (3 history frames, 8 future frames at 2 Hz; see :mod:`agents.geowam.data`) the model forecasts the
+point maps of the 8 future frames, each in the ego frame of its own time; ray depth Abs Rel and delta1 per step
+(``metrics.geometry_forecast``) are set beside two baselines built from the model's own current-frame prediction:
+*static* (the current points reused for every step) and *ego-warp* (the current points moved by the true future
+ego motion and re-projected into the future cameras). Step 0 is the current frame (the encoder's quality). Planning
+errors (ADE, FDE, L2 at 1 / 2 / 3 / 4 s) against the logged expert come with it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.geowam.data import HISTORY_STEPS, SCALE
+from evalkit.sensors.camera import CameraRig
+from metrics.geometry_forecast import depth_errors, ego_warp_baseline, step_errors, summarize
+
+L2_STEPS = {"1s": 1, "2s": 3, "3s": 5, "4s": 7}
+"""Future indices of the L2 errors at 1 .. 4 s (0.5 s steps), as DVGT reports them."""
+
+
+def _to_hw3(points) -> np.ndarray:
+    """torch (..., 3, H, W) in x0.1 units -> numpy (..., H, W, 3) metres."""
+    return np.moveaxis(points.numpy(), -3, -1).astype(np.float64) / SCALE
+
+
+def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) -> dict:
+    """The table for ``model`` (a :class:`agents.geowam.model.GeoWAM`) on clips ``data``. Returns
+    ``{"samples", "rows": {name: {"abs_rel": [F], "delta1": [F], "abs_rel_mean", "delta1_mean"}},
+    "current": {"abs_rel", "delta1"}, "planning": {...}}``; the model's row is missing for a model that forecasts
+    images (the ``rgb-forecast`` variant)."""
+    import torch
+
+    from agents.geowam.model import flush_denormals
+
+    cfg = model.cfg
+    h = len(HISTORY_STEPS)
+    rots, origins = rig.extrinsics()
+    rots, origins = rots[: cfg.views], origins[: cfg.views]
+    errors = {"geowam": [], "static": [], "ego-warp": []}
+    current, plan_err = [], []
+    n = len(data["images"])
+    for start in range(0, n, batch):
+        idx = np.arange(start, min(n, start + batch))
+        images = torch.from_numpy(data["images"][idx][:, h - cfg.history : h, : cfg.views]).float().div_(255.0).permute(0, 1, 2, 5, 3, 4)
+        status = torch.from_numpy(data["ego_status"][idx])
+        with torch.no_grad(), flush_denormals():
+            out = model(images, status if cfg.use_ego_status else None)
+        now = _to_hw3(out["points"][:, -1])  # (B, V, H, W, 3)
+        future_pred = _to_hw3(out["future_points"]) if "future_points" in out else None
+        for j, i in enumerate(idx):
+            true = data["points"][i, h:, : cfg.views].astype(np.float64) / SCALE
+            valid = data["valid"][i, h:, : cfg.views]
+            true_now = data["points"][i, h - 1, : cfg.views].astype(np.float64) / SCALE
+            current.append(depth_errors(now[j], true_now, data["valid"][i, h - 1, : cfg.views]))
+            poses = data["trajectory"][i].astype(np.float64).copy()
+            poses[:, :2] /= SCALE
+            if future_pred is not None:
+                errors["geowam"].append(step_errors(future_pred[j], true, valid))
+            errors["static"].append(step_errors(np.repeat(now[j][None], len(poses), axis=0), true, valid))
+            warped, _ = ego_warp_baseline(now[j], poses, rots, origins, rig.focal_px())
+            errors["ego-warp"].append(step_errors(warped, true, valid))
+            plan = out["trajectory"][j].numpy().astype(np.float64)
+            plan_err.append(np.linalg.norm(plan[:, :2] / SCALE - poses[:, :2], axis=-1))
+    rows = {}
+    for name, rows_ in errors.items():
+        if rows_:
+            table = summarize(np.array([a for a, _ in rows_]), np.array([d for _, d in rows_]))
+            rows[name] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in table.items()}
+    cur = np.array(current, dtype=float)
+    l2 = np.array(plan_err)
+    planning = {"ade_m": float(l2.mean()), "fde_m": float(l2[:, -1].mean()),
+                **{f"l2_{k}_m": float(l2[:, i].mean()) for k, i in L2_STEPS.items()}}
+    return {"samples": n, "rows": rows, "current": {"abs_rel": float(np.nanmean(cur[:, 0])), "delta1": float(np.nanmean(cur[:, 1]))},
+            "planning": planning}
+
+
+def format_geometry_table(result: dict, split: str) -> str:
+    """The table as Markdown: one row per method and metric, one column per horizon [s], then the mean."""
+    steps = len(next(iter(result["rows"].values()))["abs_rel"])
+    cur = result["current"]
+    lines = [f"Future ray depth on {split}, {result['samples']} held-out clips (current frame: Abs Rel "
+             f"{cur['abs_rel']:.3f}, delta1 {cur['delta1']:.3f})", "",
+             "| method | metric | " + " | ".join(f"{0.5 * (k + 1):.1f} s" for k in range(steps)) + " | mean |",
+             "|---|---|" + "---:|" * (steps + 1)]
+    for name, row in result["rows"].items():
+        for key, label in (("abs_rel", "Abs Rel"), ("delta1", "delta<1.25")):
+            lines.append(f"| {name} | {label} | " + " | ".join(f"{x:.3f}" for x in row[key]) + f" | {row[key + '_mean']:.3f} |")
+    p = result["planning"]
+    lines += ["", "Planning vs the logged expert: " + ", ".join(f"{k.removesuffix('_m').replace('_', ' ')} {v:.2f} m" for k, v in p.items())]
+    return "\n".join(lines) + "\n"

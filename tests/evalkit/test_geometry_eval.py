@@ -1,0 +1,32 @@
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from agents.geowam.data import build_dataset  # noqa: E402
+from agents.geowam.model import GeoWAM, GeoWAMConfig  # noqa: E402
+from evalkit.geometry_eval import evaluate, format_geometry_table  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def clips(generated_dir, generated_rows):
+    paths = [generated_dir / f"{r['token']}.json" for r in generated_rows if r["role"] == "single"][:2]
+    return build_dataset(paths)
+
+
+def test_the_table_has_the_model_and_both_baselines_per_horizon(clips):
+    torch.manual_seed(0)
+    result = evaluate(GeoWAM(GeoWAMConfig()).eval(), clips)
+    assert result["samples"] == 2 and set(result["rows"]) == {"geowam", "static", "ego-warp"}
+    for row in result["rows"].values():
+        assert len(row["abs_rel"]) == 8 and len(row["delta1"]) == 8
+        assert all(0.0 <= d <= 1.0 for d in row["delta1"]) and all(a >= 0.0 for a in row["abs_rel"])
+        assert row["abs_rel_mean"] == pytest.approx(np.mean(row["abs_rel"]))
+    assert result["planning"]["fde_m"] == pytest.approx(result["planning"]["l2_4s_m"])
+    text = format_geometry_table(result, "tiny")
+    assert text.count("| ego-warp |") == 2 and "4.0 s" in text and "ade" in text
+
+
+def test_an_image_space_model_has_no_geometry_row(clips):
+    result = evaluate(GeoWAM(GeoWAMConfig(future_target="rgb", views=1, history=2)).eval(), clips)
+    assert set(result["rows"]) == {"static", "ego-warp"}
