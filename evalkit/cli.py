@@ -203,7 +203,8 @@ def cmd_train(args) -> int:
 
     import yaml
 
-    from agents.geowam.data import CLIPS_VERSION, build_dataset
+    from agents.geowam.data import CLIPS_VERSION
+    from evalkit.clips import build_dataset
     from agents.geowam.train import TrainConfig, train
     fields = set(TrainConfig.__dataclass_fields__)
     overrides = {}
@@ -262,7 +263,8 @@ def cmd_train(args) -> int:
 
 
 def cmd_geometry_eval(args) -> int:
-    from agents.geowam.data import CLIPS_VERSION, build_dataset
+    from agents.geowam.data import CLIPS_VERSION
+    from evalkit.clips import build_dataset
     from agents.geowam.train import CheckpointError, load_checkpoint
     from agents.geowam.variants import resolve_checkpoint
     from evalkit.geometry_eval import evaluate, format_geometry_table

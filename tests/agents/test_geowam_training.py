@@ -5,7 +5,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from agents.geowam.data import build_dataset  # noqa: E402
+from evalkit.clips import build_dataset  # noqa: E402
 from agents.geowam.train import CheckpointError, TrainConfig, load_checkpoint, train  # noqa: E402
 
 

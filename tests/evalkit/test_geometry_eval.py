@@ -3,7 +3,7 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from agents.geowam.data import build_dataset  # noqa: E402
+from evalkit.clips import build_dataset  # noqa: E402
 from agents.geowam.model import GeoWAM, GeoWAMConfig  # noqa: E402
 from evalkit.geometry_eval import evaluate, format_geometry_table  # noqa: E402
 

@@ -1,0 +1,34 @@
+"""Imports only point down the layers of the brief: evalkit.core (1) <- scenarios, metrics, agents (2) <- the rest of
+evalkit (3). Checked on the source (every import statement, top-level or inside a function)."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ALLOWED = {
+    "evalkit/core": ("evalkit.core",),
+    "scenarios": ("evalkit.core", "scenarios"),
+    "metrics": ("evalkit.core", "metrics"),
+    "agents": ("evalkit.core", "metrics", "agents"),
+}
+OURS = ("evalkit", "scenarios", "metrics", "agents")
+
+
+def _imports(path: Path):
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            yield from (a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            yield node.module
+
+
+@pytest.mark.parametrize("folder", sorted(ALLOWED))
+def test_imports_point_down(folder):
+    bad = []
+    for path in sorted((ROOT / folder).rglob("*.py")):
+        for name in _imports(path):
+            if name.split(".")[0] in OURS and not any(name == a or name.startswith(a + ".") for a in ALLOWED[folder]):
+                bad.append(f"{path.relative_to(ROOT)} imports {name}")
+    assert not bad, "\n".join(bad)
