@@ -45,3 +45,14 @@ def test_show_unknown_token_says_how_to_get_it(tiny_splits, capsys):
 def test_unknown_split_is_an_error_not_a_traceback(tiny_splits, capsys):
     assert main(["scenarios", "list", "--split", "navtset"]) == 2
     assert "unknown split" in capsys.readouterr().out
+
+
+def test_train_rejects_an_unknown_variant_and_a_bad_model_field(tmp_path, capsys):
+    from evalkit.cli import main
+
+    assert main(["train", "geowam", "--variant", "bogus"]) == 2
+    assert "unknown GeoWAM variant 'bogus'" in capsys.readouterr().out
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("model: {history: 7}\n")
+    assert main(["train", "geowam", "--config", str(bad)]) == 2
+    assert "history: expected 1..3 frames, found 7" in capsys.readouterr().out

@@ -59,3 +59,28 @@ def test_missing_or_incompatible_checkpoints_say_how_to_train(tmp_path):
     (tmp_path / "bad.json").write_text(json.dumps({"format": "other", "version": 1}))
     with pytest.raises(CheckpointError, match="expected 'evalkit.geowam-checkpoint'"):
         load_checkpoint(tmp_path / "bad")
+
+
+def test_variants_resolve_to_their_own_checkpoint_and_say_how_to_train_a_missing_one(tmp_path, monkeypatch):
+    from agents.geowam.agent import GeoWAMAgent
+    from agents.geowam.train import DEFAULT_CHECKPOINT
+    from agents.geowam.variants import resolve_checkpoint, variant_overrides
+
+    monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
+    assert resolve_checkpoint() == DEFAULT_CHECKPOINT
+    assert resolve_checkpoint(variant="no-future") == tmp_path / "geowam" / "no-future"
+    assert variant_overrides("front-view") == {"views": 1}
+    with pytest.raises(KeyError, match="unknown GeoWAM variant 'bogus'"):
+        resolve_checkpoint(variant="bogus")
+    with pytest.raises(CheckpointError, match="evalkit train geowam --variant no-future"):
+        GeoWAMAgent(variant="no-future")
+    agent = GeoWAMAgent()
+    assert agent.name() == "geowam" and agent.sensor_config().history_frames == 3
+
+
+def test_a_variant_checkpoint_sets_what_the_agent_asks_the_environment_for(tiny_data, tmp_path):
+    from agents.geowam.agent import GeoWAMAgent
+
+    train(tiny_data, TrainConfig(steps=1, batch=2, model={"views": 1, "history": 2}), tmp_path / "front")
+    agent = GeoWAMAgent(checkpoint=str(tmp_path / "front"))
+    assert agent.sensor_config().cameras == ("cam0",) and agent.sensor_config().history_frames == 2
