@@ -5,7 +5,11 @@ from __future__ import annotations
 import numpy as np
 
 from agents.base import Agent, AgentInput
+from evalkit.core import constants as C
+from evalkit.core.frames import absolute_to_relative_poses
 from evalkit.core.scene import Scene
+from evalkit.core.traffic import TrafficInput, log_replay
+from evalkit.core.types import StateIndex as S
 from evalkit.core.types import Trajectory, TrajectoryError
 
 
@@ -43,3 +47,30 @@ class StopAgent(Agent):
 
     def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
         return Trajectory(np.zeros((8, 3)))
+
+
+class PDMClosedAgent(Agent):
+    """The scorer's PDM-Closed reference as a planner (privileged: it reads the scene's map, lights and the objects'
+    states at t = 0, and forecasts them at constant velocity). 15 IDM proposals on the centreline and +-1 m,
+    simulated with the LQR tracker and scored without history; the best one is the plan. Expected band: near the
+    top of every table (it is EP's normaliser), at or above the human log on NC and DAC."""
+
+    requires_scene = True
+
+    def name(self) -> str:
+        return "pdm-closed"
+
+    def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
+        from metrics.api import scene_initial_state
+        from metrics.context import map_layers, observation_from_traffic
+        from metrics.pdm_closed import pdm_closed
+
+        if scene is None:
+            raise TrajectoryError("the pdm-closed agent needs the scene (requires_scene = True)")
+        state0 = scene_initial_state(scene)
+        frames = log_replay(TrafficInput.from_scene(scene), np.repeat(state0[None], C.NUM_SIM_STATES, axis=0))
+        obs = observation_from_traffic(frames, scene.traffic_lights, scene.map)
+        states = pdm_closed(state0, map_layers(scene.map, scene.ego.current_pose), obs).states
+        step = int(round(C.TRAJECTORY_INTERVAL_S / C.SIM_DT_S))
+        poses = states[step::step, [S.X, S.Y, S.HEADING]][: C.TRAJECTORY_NUM_POSES]
+        return Trajectory(absolute_to_relative_poses(scene.ego.current_pose, poses))

@@ -198,9 +198,31 @@ def cmd_leaderboard(args) -> int:
     return 0
 
 
+def cmd_train_ego_mlp(args) -> int:
+    import numpy as np
+
+    from agents.ego_mlp import EgoMLPTrainConfig, scene_features, train_ego_mlp
+    from scenarios.schema import load_scene
+
+    if args.config or args.variant:
+        console.print("[red]error:[/red] ego-mlp takes --steps, --split, --num-logs and --out only")
+        return 2
+    cfg = EgoMLPTrainConfig(**({"steps": args.steps} if args.steps is not None else {}))
+    directory = _ensure(args.split, args.num_logs)
+    pairs = [scene_features(load_scene(p)) for p in sorted(directory.glob("*.json")) if p.name != "manifest.json"]
+    features, targets = np.stack([f for f, _ in pairs]), np.stack([t for _, t in pairs])
+    out = Path(args.out or "runs/ego-mlp")
+    metrics = train_ego_mlp(features, targets, cfg, out)
+    console.print(f"checkpoint {out}.safetensors (+ .json): {metrics['samples']} scenes, L1 {metrics['l1_train_set']:.3f} m/rad "
+                  f"on the training set, {metrics['train_seconds']:.0f} s")
+    return 0
+
+
 def cmd_train(args) -> int:
     import json as _json
 
+    if args.model == "ego-mlp":
+        return cmd_train_ego_mlp(args)
     import yaml
 
     from agents.geowam.data import CLIPS_VERSION
@@ -327,8 +349,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out")
     p.add_argument("--resume", action="store_true")
     p.set_defaults(func=cmd_score)
-    p = sub.add_parser("train", help="train a learned agent on a split (geowam)")
-    p.add_argument("model", choices=("geowam",))
+    p = sub.add_parser("train", help="train a learned agent on a split (geowam, ego-mlp)")
+    p.add_argument("model", choices=("geowam", "ego-mlp"))
     p.add_argument("--config", help="YAML file of TrainConfig fields (agents/geowam/train.py)")
     p.add_argument("--steps", type=int)
     p.add_argument("--split", default="navtrain")

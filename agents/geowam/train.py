@@ -1,8 +1,7 @@
 """Training GeoWAM on navtrain (``shared/specs/geowam.md`` §7.3-7.4) and writing a safetensors checkpoint.
 
-The checkpoint is ``NAME.safetensors`` (tensors only, never pickle) beside ``NAME.json`` (model config, training
-config and metrics); :func:`load_checkpoint` rebuilds the model from both and refuses mismatched files with a message
-that says how to train one.
+The checkpoint is ``NAME.safetensors`` beside ``NAME.json`` (:mod:`agents.checkpoint_io`); :func:`load_checkpoint`
+rebuilds the model from both and refuses mismatched files with a message that says how to train one.
 """
 
 from __future__ import annotations
@@ -16,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from agents.checkpoint_io import CheckpointError, checkpoint_stem, read_checkpoint, save_checkpoint
 from agents.geowam.data import HISTORY_STEPS
 from agents.geowam.losses import total_loss
 from agents.geowam.model import GeoWAM, GeoWAMConfig, flush_denormals
@@ -107,23 +107,14 @@ def _train(data: dict, cfg: TrainConfig, out: Path, progress=None) -> dict:
                 progress(step + 1, cfg.steps, log[-1])
     metrics = {"train_seconds": time.perf_counter() - start, "final": log[-1] if log else {},
                "mean_last_50": {k: float(np.mean([r[k] for r in log[-50:] if k in r])) for k in (log[-1] if log else {})}}
-    save_checkpoint(model, cfg, metrics, out)
+    save_geowam(model, cfg, metrics, out)
     return metrics
 
 
-def save_checkpoint(model: GeoWAM, cfg: TrainConfig, metrics: dict, out: Path) -> None:
-    from safetensors.torch import save_file
-
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    save_file({k: v.contiguous() for k, v in model.state_dict().items()}, str(out) + ".safetensors")
+def save_geowam(model: GeoWAM, cfg: TrainConfig, metrics: dict, out: Path) -> None:
     meta = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "model": model.cfg.to_dict(),
             "train": asdict(cfg), "metrics": metrics}
-    Path(str(out) + ".json").write_text(json.dumps(meta, indent=1) + "\n")
-
-
-class CheckpointError(RuntimeError):
-    pass
+    save_checkpoint(out, model.state_dict(), meta)
 
 
 HOW_TO_TRAIN = "train one with `evalkit train geowam` (see the README) or pass checkpoint=PATH"
@@ -131,19 +122,10 @@ HOW_TO_TRAIN = "train one with `evalkit train geowam` (see the README) or pass c
 
 def load_checkpoint(path: Path | str = DEFAULT_CHECKPOINT) -> GeoWAM:
     """The model of ``path``(.safetensors + .json). Tensors only: nothing is unpickled."""
-    from safetensors.torch import load_file
-
-    path = Path(str(path).removesuffix(".safetensors").removesuffix(".json"))
-    weights, meta_path = Path(str(path) + ".safetensors"), Path(str(path) + ".json")
-    if not weights.is_file() or not meta_path.is_file():
-        raise CheckpointError(f"no GeoWAM checkpoint at {path}(.safetensors/.json); {HOW_TO_TRAIN}")
-    meta = json.loads(meta_path.read_text())
-    if meta.get("format") != CHECKPOINT_FORMAT or meta.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"{meta_path}: format {meta.get('format')!r} v{meta.get('version')!r}, expected "
-                              f"{CHECKPOINT_FORMAT!r} v{CHECKPOINT_VERSION}; {HOW_TO_TRAIN}")
+    weights, meta = read_checkpoint(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "GeoWAM", HOW_TO_TRAIN)
     try:
         model = GeoWAM(GeoWAMConfig(**meta["model"]))
-        model.load_state_dict(load_file(str(weights)))
-    except (TypeError, RuntimeError) as exc:
-        raise CheckpointError(f"{weights}: incompatible with this GeoWAM ({exc}); {HOW_TO_TRAIN}") from None
+        model.load_state_dict(weights)
+    except (KeyError, TypeError, ValueError, RuntimeError) as exc:
+        raise CheckpointError(f"{checkpoint_stem(path)}: incompatible with this GeoWAM ({exc}); {HOW_TO_TRAIN}") from None
     return model.eval()
