@@ -170,7 +170,9 @@ def cmd_run(args) -> int:
     console.print((out / "leaderboard.md").read_text(), soft_wrap=True)
     lat = summary["planner_latency_ms"]
     console.print(f"EPDMS {100 * summary['epdms']:.1f} over {summary['groups']} groups; {summary['invalid_scenes']} invalid scenes; "
-                  f"planner latency p50 {lat.get('p50', 0):.1f} ms, p95 {lat.get('p95', 0):.1f} ms; wall {summary['wall_time_s']:.0f} s")
+                  f"planner latency p50 {lat.get('p50', 0):.1f} ms, p95 {lat.get('p95', 0):.1f} ms, max {lat.get('max', 0):.1f} ms"
+                  + (f" ({summary['over_budget_calls']} calls over the {args.planner_budget_ms:g} ms budget)" if args.planner_budget_ms else "")
+                  + f"; wall {summary['wall_time_s']:.0f} s", soft_wrap=True)
     console.print(f"results in {out}/ (scores.parquet, scores.csv, summary.json, leaderboard.md)")
     return 0
 

@@ -1,38 +1,12 @@
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
 from agents.registry import AgentSpecError, parse_params, resolve_agent
 
-PLANNER = '''
-import numpy as np
-from evalkit.core.types import Trajectory
-
-
-class TinyPlanner:
-    def __init__(self, speed_mps=5.0):
-        self.speed_mps = float(speed_mps)
-
-    def name(self):
-        return "tiny-planner"
-
-    def compute_trajectory(self, agent_input, scene=None):
-        k = np.arange(1, 9)
-        return Trajectory(np.column_stack([0.5 * k * self.speed_mps, np.zeros(8), np.zeros(8)]))
-'''
-PYPROJECT = '''
-[build-system]
-requires = ["setuptools>=61"]
-build-backend = "setuptools.build_meta"
-
-[project]
-name = "tiny-planner"
-version = "0.1"
-
-[project.entry-points."evalkit.agents"]
-tiny-planner = "tiny_planner:TinyPlanner"
-'''
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "lane_idm"
 
 
 def test_built_ins_paths_and_bad_specs():
@@ -47,14 +21,30 @@ def test_built_ins_paths_and_bad_specs():
     assert parse_params(["a=1", "b=0.5", "c=true", "d=x"]) == {"a": 1, "b": 0.5, "c": True, "d": "x"}
 
 
-def test_an_installed_package_is_an_agent_by_its_entry_point_name(tmp_path, monkeypatch):
-    src = tmp_path / "src"
-    src.mkdir()
-    (src / "tiny_planner.py").write_text(PLANNER)
-    (src / "pyproject.toml").write_text(PYPROJECT)
-    target = tmp_path / "site"
+def test_the_example_package_installed_is_an_agent_by_its_entry_point_name(tmp_path, monkeypatch):
+    import shutil
+
+    src, target = tmp_path / "lane_idm", tmp_path / "site"
+    shutil.copytree(EXAMPLE, src)  # setuptools writes build/ and egg-info beside the sources
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--no-index",
                     "--target", str(target), str(src)], check=True)
     monkeypatch.syspath_prepend(str(target))
-    agent = resolve_agent("tiny-planner", {"speed_mps": 2.0})
-    assert agent.name() == "tiny-planner" and agent.compute_trajectory(None).poses[-1, 0] == pytest.approx(8.0)
+    agent = resolve_agent("lane-idm", {"headway_s": 2.0})
+    assert agent.name() == "lane-idm" and agent.headway_s == 2.0
+
+
+def test_the_example_plans_by_module_path(tiny_scene, monkeypatch):
+    from agents.base import agent_input_from_scene
+
+    monkeypatch.syspath_prepend(str(EXAMPLE))
+    agent = resolve_agent("lane_idm:LaneIDMPlanner")
+    plan = agent.compute_trajectory(agent_input_from_scene(tiny_scene), tiny_scene)
+    assert plan.poses.shape == (8, 3) and plan.poses[-1, 0] > 5.0  # it drives forward along its lane
+
+
+@pytest.fixture
+def tiny_scene(generated_dir, generated_rows):
+    from scenarios.schema import load_scene
+
+    row = next(r for r in generated_rows if r["role"] == "single" and r["family"] == "highway_cruise")
+    return load_scene(generated_dir / f"{row['token']}.json")
