@@ -1,0 +1,43 @@
+"""Pinned ("golden") scores of the baselines on the mini splits.
+
+``python -m tests.golden.update`` reruns them and rewrites ``scores.json``. Do that only together with a bump of
+``metrics.epdms.METRIC_VERSION`` or ``scenarios.splits.GENERATOR_VERSION`` and a CHANGELOG.md entry that says why
+the numbers moved; ``tests/test_golden.py`` enforces all three.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+GOLDEN_FILE = Path(__file__).resolve().parent / "scores.json"
+AGENTS = ("constant-velocity", "human", "pdm-closed", "ego-mlp", "stop")
+SPLITS = {"navtest-mini": 1, "navhard-mini": 2}
+"""Split -> stages."""
+TOLERANCE = 1e-6
+"""Scores are in [0, 1]; this absorbs last-bit differences of BLAS kernels across CPUs (the ego-mlp), nothing else."""
+
+
+def versions() -> dict:
+    from metrics.epdms import METRIC_VERSION
+    from scenarios.splits import GENERATOR_VERSION
+
+    return {"metric_version": METRIC_VERSION, "generator_version": GENERATOR_VERSION}
+
+
+def pinned_numbers(summary: dict) -> dict:
+    """What is pinned of one run: the EPDMS, and every sub-metric of each stage."""
+    doc = {"epdms": summary["epdms"], "invalid_scenes": summary["invalid_scenes"], "stage_one": summary["stage_one"]}
+    if summary.get("stage_two"):
+        doc["stage_two"] = summary["stage_two"]
+    return doc
+
+
+def run_baselines(out: Path | None = None) -> dict:
+    from evalkit.runner import RunConfig, run
+
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(out or tmp)
+        return {split: {agent: pinned_numbers(run(RunConfig(agent=agent, split=split, stages=stages), root / f"{split}-{agent}"))
+                        for agent in AGENTS}
+                for split, stages in SPLITS.items()}
