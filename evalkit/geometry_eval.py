@@ -17,6 +17,10 @@ from evalkit.sensors.camera import CameraRig
 from metrics.geometry_forecast import depth_errors, ego_warp_baseline, step_errors, summarize
 
 L2_STEPS = {"1s": 1, "2s": 3, "3s": 5, "4s": 7}
+OBJECT_MIN_HEIGHT_M = 0.3
+"""Pixels whose true point is higher than this above the ground are "object" pixels (vehicles, pedestrians, static
+objects, light heads): on the flat textured ground a static forecast is nearly exact, so the object rows show where
+forecasting has work to do."""
 """Future indices of the L2 errors at 1 .. 4 s (0.5 s steps), as DVGT reports them."""
 
 
@@ -39,6 +43,7 @@ def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) ->
     rots, origins = rig.extrinsics()
     rots, origins = rots[: cfg.views], origins[: cfg.views]
     errors = {"geowam": [], "static": [], "ego-warp": []}
+    object_errors = {name: [] for name in errors}
     current, plan_err = [], []
     n = len(data["images"])
     for start in range(0, n, batch):
@@ -56,24 +61,32 @@ def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) ->
             current.append(depth_errors(now[j], true_now, data["valid"][i, h - 1, : cfg.views]))
             poses = data["trajectory"][i].astype(np.float64).copy()
             poses[:, :2] /= SCALE
-            if future_pred is not None:
-                errors["geowam"].append(step_errors(future_pred[j], true, valid))
-            errors["static"].append(step_errors(np.repeat(now[j][None], len(poses), axis=0), true, valid))
+            objects = valid & (true[..., 2] > OBJECT_MIN_HEIGHT_M)
             warped, _ = ego_warp_baseline(now[j], poses, rots, origins, rig.focal_px())
-            errors["ego-warp"].append(step_errors(warped, true, valid))
+            forecasts = {"static": np.repeat(now[j][None], len(poses), axis=0), "ego-warp": warped}
+            if future_pred is not None:
+                forecasts["geowam"] = future_pred[j]
+            for name, forecast in forecasts.items():
+                errors[name].append(step_errors(forecast, true, valid))
+                object_errors[name].append(step_errors(forecast, true, objects))
             plan = out["trajectory"][j].numpy().astype(np.float64)
             plan_err.append(np.linalg.norm(plan[:, :2] / SCALE - poses[:, :2], axis=-1))
-    rows = {}
-    for name, rows_ in errors.items():
-        if rows_:
-            table = summarize(np.array([a for a, _ in rows_]), np.array([d for _, d in rows_]))
-            rows[name] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in table.items()}
+    rows, object_rows = _tables(errors), _tables(object_errors)
     cur = np.array(current, dtype=float)
     l2 = np.array(plan_err)
     planning = {"ade_m": float(l2.mean()), "fde_m": float(l2[:, -1].mean()),
                 **{f"l2_{k}_m": float(l2[:, i].mean()) for k, i in L2_STEPS.items()}}
-    return {"samples": n, "rows": rows, "current": {"abs_rel": float(np.nanmean(cur[:, 0])), "delta1": float(np.nanmean(cur[:, 1]))},
+    return {"samples": n, "rows": rows, "object_rows": object_rows, "current": {"abs_rel": float(np.nanmean(cur[:, 0])), "delta1": float(np.nanmean(cur[:, 1]))},
             "planning": planning}
+
+
+def _tables(errors: dict) -> dict:
+    out = {}
+    for name, rows in errors.items():
+        if rows:
+            table = summarize(np.array([a for a, _ in rows]), np.array([d for _, d in rows]))
+            out[name] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in table.items()}
+    return out
 
 
 def format_geometry_table(result: dict, split: str) -> str:
@@ -84,9 +97,10 @@ def format_geometry_table(result: dict, split: str) -> str:
              f"{cur['abs_rel']:.3f}, delta1 {cur['delta1']:.3f})", "",
              "| method | metric | " + " | ".join(f"{0.5 * (k + 1):.1f} s" for k in range(steps)) + " | mean |",
              "|---|---|" + "---:|" * (steps + 1)]
-    for name, row in result["rows"].items():
-        for key, label in (("abs_rel", "Abs Rel"), ("delta1", "delta<1.25")):
-            lines.append(f"| {name} | {label} | " + " | ".join(f"{x:.3f}" for x in row[key]) + f" | {row[key + '_mean']:.3f} |")
+    for table, suffix in ((result["rows"], ""), (result.get("object_rows", {}), f" (objects, z > {OBJECT_MIN_HEIGHT_M} m)")):
+        for name, row in table.items():
+            for key, label in (("abs_rel", "Abs Rel"), ("delta1", "delta<1.25")):
+                lines.append(f"| {name}{suffix} | {label} | " + " | ".join(f"{x:.3f}" for x in row[key]) + f" | {row[key + '_mean']:.3f} |")
     p = result["planning"]
     lines += ["", "Planning vs the logged expert: " + ", ".join(f"{k.removesuffix('_m').replace('_', ' ')} {v:.2f} m" for k, v in p.items())]
     return "\n".join(lines) + "\n"

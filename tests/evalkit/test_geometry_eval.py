@@ -17,14 +17,14 @@ def clips(generated_dir, generated_rows):
 def test_the_table_has_the_model_and_both_baselines_per_horizon(clips):
     torch.manual_seed(0)
     result = evaluate(GeoWAM(GeoWAMConfig()).eval(), clips)
-    assert result["samples"] == 2 and set(result["rows"]) == {"geowam", "static", "ego-warp"}
+    assert result["samples"] == 2 and set(result["rows"]) == set(result["object_rows"]) == {"geowam", "static", "ego-warp"}
     for row in result["rows"].values():
         assert len(row["abs_rel"]) == 8 and len(row["delta1"]) == 8
         assert all(0.0 <= d <= 1.0 for d in row["delta1"]) and all(a >= 0.0 for a in row["abs_rel"])
         assert row["abs_rel_mean"] == pytest.approx(np.mean(row["abs_rel"]))
     assert result["planning"]["fde_m"] == pytest.approx(result["planning"]["l2_4s_m"])
     text = format_geometry_table(result, "tiny")
-    assert text.count("| ego-warp |") == 2 and "4.0 s" in text and "ade" in text
+    assert text.count("| ego-warp |") == 2 and text.count("| ego-warp (objects") == 2 and "4.0 s" in text and "ade" in text
 
 
 def test_an_image_space_model_has_no_geometry_row(clips):
