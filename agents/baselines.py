@@ -14,7 +14,8 @@ from evalkit.core.types import Trajectory, TrajectoryError
 
 
 class ConstantVelocityAgent(Agent):
-    """NAVSIM's ConstantVelocityAgent: straight ahead at the current speed. Sees only the ego status."""
+    """NAVSIM's ConstantVelocityAgent: straight ahead at the current speed. Sees only the ego status (not
+    privileged). Expected band: EPDMS about 60-65 on navtest-mini, 30-40 on navhard (it cannot turn or stop)."""
 
     def name(self) -> str:
         return "constant-velocity"
@@ -26,7 +27,8 @@ class ConstantVelocityAgent(Agent):
 
 
 class HumanAgent(Agent):
-    """The logged expert's future (privileged: it reads the scene). An upper reference, not a planner."""
+    """The logged expert's future (privileged: it reads the scene). An upper reference, not a planner. Expected band:
+    EPDMS above 90 on navtest-mini, 55-60 on navhard (its stage-2 starts are not where it would have been)."""
 
     requires_scene = True
 
@@ -40,7 +42,8 @@ class HumanAgent(Agent):
 
 
 class StopAgent(Agent):
-    """Stays where it is: every multiplier 1 where nothing hits it, EP near 0."""
+    """Stays where it is; sees nothing (not privileged). Every multiplier is 1 where nothing hits it and EP is near
+    0. Expected band: EPDMS 55-60 on navtest-mini, about 25 on navhard: the floor of every table."""
 
     def name(self) -> str:
         return "stop"

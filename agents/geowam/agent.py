@@ -14,7 +14,9 @@ from evalkit.core.types import Trajectory
 
 
 class GeoWAMAgent(Agent):
-    """Sees its cameras (by default 3 frames at 2 Hz, 4 views of 32 x 64) and the current ego status.
+    """Sees its cameras (by default 3 frames at 2 Hz, 4 views of 32 x 64) and the current ego status; not
+    privileged. Expected band (shipped checkpoint): EPDMS about 45-50 on navhard-mini, between constant velocity and
+    PDM-Closed.
 
     ``checkpoint``: a path (without extension); ``variant``: a name of :data:`agents.geowam.variants.VARIANTS`
     trained with ``evalkit train geowam --variant NAME``; neither: the shipped checkpoint."""
