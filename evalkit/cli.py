@@ -316,6 +316,35 @@ def cmd_geometry_eval(args) -> int:
     return 0
 
 
+BASELINES = ("human", "pdm-closed", "geowam", "ego-mlp", "constant-velocity", "stop")
+
+
+def cmd_baselines(args) -> int:
+    """Every baseline on one split, resumable, then the merged leaderboard (the README's results table)."""
+    from evalkit.results import merged_leaderboard
+    from evalkit.runner import RunConfig, run
+    from scenarios.splits import split_config
+
+    try:
+        kind = split_config(args.split).kind
+    except KeyError as exc:
+        console.print(f"[red]error:[/red] {exc.args[0]}")
+        return 2
+    stages = 2 if kind == "two_stage" else 1
+    root = Path(args.out or f"runs/baselines-{args.split}")
+    dirs = []
+    for agent in args.agents or BASELINES:
+        out = root / agent
+        cfg = RunConfig(agent=agent, split=args.split, stages=stages, workers=args.workers, limit=args.limit)
+        summary = run(cfg, out, resume=(out / "run.json").is_file())
+        console.print(f"{agent}: EPDMS {100 * summary['epdms']:.1f} ({summary['invalid_scenes']} invalid scenes, {summary['wall_time_s']:.0f} s)")
+        dirs.append(out)
+    text = merged_leaderboard(dirs, "md")
+    (root / "leaderboard.md").write_text(text)
+    print(text, end="")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="evalkit", description="NAVSIM-style pseudo-closed-loop evaluation on highway-env worlds")
     parser.add_argument("--version", action="version", version=f"evalkit {__version__}")
@@ -369,6 +398,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--limit", type=int, help="only the first N clips")
     p.add_argument("--out", help="also write the table as JSON")
     p.set_defaults(func=cmd_geometry_eval)
+    p = sub.add_parser("baselines", help="run every baseline on a split (resumable) and print the merged leaderboard")
+    p.add_argument("--split", default="navhard-mini")
+    p.add_argument("--agents", nargs="+", help=f"a subset (default: {' '.join(BASELINES)})")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--limit", type=int, help="only the first N groups")
+    p.add_argument("--out", help="root directory (default runs/baselines-SPLIT); one run directory per agent")
+    p.set_defaults(func=cmd_baselines)
     p = sub.add_parser("leaderboard", help="merge run directories into one ranked table")
     p.add_argument("dirs", nargs="+")
     p.add_argument("--format", choices=("md", "latex", "csv"), default="md")

@@ -56,3 +56,16 @@ def test_train_rejects_an_unknown_variant_and_a_bad_model_field(tmp_path, capsys
     bad.write_text("model: {history: 7}\n")
     assert main(["train", "geowam", "--config", str(bad)]) == 2
     assert "history: expected 1..3 frames, found 7" in capsys.readouterr().out
+
+
+def test_baselines_runs_each_agent_resumably_and_ranks_them(tiny_splits, capsys):
+    out = tiny_splits / "bl"
+    args = ["baselines", "--split", "navhard-mini", "--agents", "stop", "constant-velocity", "--limit", "2", "--out", str(out)]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert (out / "stop" / "summary.json").is_file() and (out / "leaderboard.md").is_file()
+    board = (out / "leaderboard.md").read_text()
+    assert board.index("constant-velocity") < board.index("stop")  # ranked by EPDMS
+    assert main(args) == 0  # the second call resumes the finished runs instead of refusing the directories
+    assert main(["baselines", "--split", "nope"]) == 2 and "unknown split 'nope'" in capsys.readouterr().out
+    assert "stop: EPDMS" in text
