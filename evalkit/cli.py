@@ -158,7 +158,7 @@ def cmd_run(args) -> int:
     try:
         cfg = RunConfig(agent=args.agent, agent_params=parse_params(args.param), split=args.split, stages=args.stages,
                         traffic=args.traffic, mode=args.mode, workers=args.workers, limit=args.limit, agent_timeout_s=args.agent_timeout_s,
-                        planner_budget_ms=args.planner_budget_ms,
+                        planner_budget_ms=args.planner_budget_ms, record=args.record,
                         human_filter={"auto": None, "on": True, "off": False}[args.human_filter])
         out = Path(args.out) if args.out else Path("runs") / f"{args.agent.replace(':', '_').replace('/', '_')}-{args.split}-s{args.stages}-{cfg.config_hash()}"
         with _progress_bar(f"{args.agent} on {args.split}") as progress:
@@ -316,6 +316,39 @@ def cmd_geometry_eval(args) -> int:
     return 0
 
 
+def cmd_view(args) -> int:
+    """Open (or, without a display, point to) a scene's recording; record it from the run's results if missing."""
+    import os
+    import subprocess
+
+    run_dir = Path(args.dir)
+    path = run_dir / "recordings" / f"{args.token}.rrd"
+    if not path.is_file():
+        record = next((r for g in sorted((run_dir / "groups").glob("*.json")) for r in json.loads(g.read_text())["records"]
+                       if r["token"] == args.token), None)
+        if record is None:
+            console.print(f"[red]error:[/red] {run_dir}: no scene {args.token!r} in this run (see {run_dir / 'scores.csv'})")
+            return 2
+        from evalkit.recording import record_scene
+        from scenarios.schema import load_scene
+
+        cfg = json.loads((run_dir / "run.json").read_text())["config"]
+        directory = _ensure(cfg["split"])
+        scene_file = directory / f"{args.token}.json"
+        if not scene_file.is_file():
+            console.print(f"[red]error:[/red] {scene_file}: scene not found (exact-mode follow-ups are recorded only during the run: --record)")
+            return 2
+        record_scene(path, load_scene(scene_file), record.get("plan"), record, cfg.get("traffic", "reactive"))
+    display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+    viewer = shutil.which("rerun")
+    if display and viewer and not args.no_viewer:
+        subprocess.Popen([viewer, str(path)])
+        console.print(f"opened {path} in the rerun viewer")
+    else:
+        console.print(f"recording: {path}\nopen it where there is a display with `rerun {path}`", soft_wrap=True)
+    return 0
+
+
 BASELINES = ("human", "pdm-closed", "geowam", "ego-mlp", "constant-velocity", "stop")
 
 
@@ -365,6 +398,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     p.add_argument("--agent-timeout-s", type=float, default=30.0, help="hard limit per planner call")
     p.add_argument("--planner-budget-ms", type=float, help="mark calls slower than this in the results")
+    p.add_argument("--record", choices=("all", "failures"), help="write a rerun recording (.rrd) per scene into OUT/recordings/")
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("score", help="score precomputed trajectories (evalkit submission JSON/parquet, or NAVSIM's pickle)")
     p.add_argument("--trajectories", required=True, help="submission file (see agents/submission.py)")
@@ -379,6 +413,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--limit", type=int)
     p.add_argument("--out")
     p.add_argument("--resume", action="store_true")
+    p.add_argument("--record", choices=("all", "failures"), help="write a rerun recording (.rrd) per scene into OUT/recordings/")
     p.set_defaults(func=cmd_score)
     p = sub.add_parser("train", help="train a learned agent on a split (geowam, ego-mlp)")
     p.add_argument("model", choices=("geowam", "ego-mlp"))
@@ -398,6 +433,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--limit", type=int, help="only the first N clips")
     p.add_argument("--out", help="also write the table as JSON")
     p.set_defaults(func=cmd_geometry_eval)
+    p = sub.add_parser("view", help="open a scene's rerun recording (made from the run's results if missing)")
+    p.add_argument("dir", help="a run directory")
+    p.add_argument("token", help="scene token (see scores.csv)")
+    p.add_argument("--no-viewer", action="store_true", help="only write / print the recording's path")
+    p.set_defaults(func=cmd_view)
     p = sub.add_parser("baselines", help="run every baseline on a split (resumable) and print the merged leaderboard")
     p.add_argument("--split", default="navhard-mini")
     p.add_argument("--agents", nargs="+", help=f"a subset (default: {' '.join(BASELINES)})")

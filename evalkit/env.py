@@ -138,6 +138,10 @@ class PseudoSimEnv(gym.Env):
             obs["valid"] = np.stack([f.valid for f in frames]).astype(np.int8)
         return obs
 
+    def camera_frames(self, scene: Scene) -> tuple:
+        """The camera frames an agent planning ``scene`` sees (empty without cameras)."""
+        return self._frames(scene)
+
     def agent_input(self):
         """The :class:`~agents.base.AgentInput` of the scene to plan now (what the observation encodes)."""
         return agent_input_from_scene(self._scene, cameras=self._frames(self._scene))

@@ -39,10 +39,12 @@ class RunConfig:
     limit: int | None = None
     agent_timeout_s: float = 30.0
     planner_budget_ms: float | None = None
+    record: str | None = None
+    """rerun recordings: "all" scenes, "failures" (invalid plan or a multiplier below 1), or None."""
 
     def config_hash(self) -> str:
         """Everything that can change a score (not the worker count, which must not)."""
-        doc = {k: v for k, v in asdict(self).items() if k not in ("workers",)}
+        doc = {k: v for k, v in asdict(self).items() if k not in ("workers", "record")}  # neither changes a score
         doc["metric_version"] = METRIC_VERSION
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
@@ -58,8 +60,8 @@ def _on_alarm(signum, frame):
 class _Worker:
     """One environment and one agent, initialised once per process."""
 
-    def __init__(self, cfg: RunConfig, split_dir: str):
-        self.cfg = cfg
+    def __init__(self, cfg: RunConfig, split_dir: str, out: str | None = None):
+        self.cfg, self.out = cfg, out
         self.agent = resolve_agent(cfg.agent, cfg.agent_params)
         sensors = self.agent.sensor_config() if callable(getattr(self.agent, "sensor_config", None)) else None
         frames = sensors.history_frames if sensors is not None and sensors.cameras else 0
@@ -103,15 +105,26 @@ class _Worker:
         for rec in group["records"]:
             rec["latency_ms"] = latencies[rec["token"]]
             rec["over_budget"] = bool(budget is not None and rec["latency_ms"] > budget)
+        if self.cfg.record and self.out:
+            self._record(group)
         return group
+
+    def _record(self, group: dict) -> None:
+        from evalkit.recording import record_scene, wants_recording
+
+        for rec in group["records"]:
+            if wants_recording(self.cfg.record, rec):
+                scene = self.env.scene(rec["token"])
+                record_scene(Path(self.out) / "recordings" / f"{rec['token']}.rrd", scene, rec.get("plan"), rec,
+                             self.cfg.traffic, self.env.camera_frames(scene))
 
 
 _WORKER: _Worker | None = None
 
 
-def _init(cfg: RunConfig, split_dir: str) -> None:
+def _init(cfg: RunConfig, split_dir: str, out: str) -> None:
     global _WORKER
-    _WORKER = _Worker(cfg, split_dir)
+    _WORKER = _Worker(cfg, split_dir, out)
 
 
 def _run_group(group_id: str) -> dict:
@@ -156,11 +169,11 @@ def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None) -> dict:
     if progress:
         progress(len(done), len(ids))
     if pending and cfg.workers > 1:
-        with ProcessPoolExecutor(max_workers=cfg.workers, initializer=_init, initargs=(cfg, str(split_dir))) as pool:
+        with ProcessPoolExecutor(max_workers=cfg.workers, initializer=_init, initargs=(cfg, str(split_dir), str(out))) as pool:
             for group in pool.map(_run_group, pending):
                 finished(group)
     elif pending:
-        worker = _Worker(cfg, str(split_dir))
+        worker = _Worker(cfg, str(split_dir), str(out))
         for gid in pending:
             finished(worker.run_group(gid))
     groups = [done[g] for g in ids]

@@ -1,0 +1,200 @@
+"""rerun recordings of scored scenes: one ``.rrd`` per scene, on a 10 Hz time line (``step`` 0..40, ``sim_time``).
+
+World frame, z up, metres. What a recording holds:
+
+* ``world/map/*`` (static): lane centrelines, connectors, and the polygons by kind (roadblocks, intersections,
+  car parks, crosswalks);
+* ``world/lights``: a point on each governed connector's start, coloured by its state at that step;
+* ``world/agents``: every object's box, labelled with its id and type, as the traffic policy moved it;
+* ``world/ego``: the ego's box along the simulated rollout;
+* ``world/plan`` (the 8 planned poses), ``world/rollout`` (the tracked 41 states), ``world/pdm_closed`` (the scorer's
+  reference), ``world/human`` (the logged expert, simulated the same way), all static;
+* ``cameras/camN/rgb`` and ``world/points`` (every valid pixel's 3-D point) at step 0 when the agent saw cameras;
+* ``metrics/NAME`` scalars and ``events`` text: each sub-metric's value, and its first infraction at the step it
+  happens.
+
+The scene is re-simulated here from its plan (deterministic, so it equals what was scored), which keeps the
+scoring path free of recording code.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from evalkit.core import constants as C
+from evalkit.core.frames import relative_to_absolute_poses
+from evalkit.core.scene import LIGHT_T0_INDEX, PolygonKind, Scene
+from evalkit.core.traffic import TrafficInput, simulate_traffic
+from evalkit.core.types import AgentType, TrafficLightState, Trajectory
+from evalkit.core.types import StateIndex as S
+from metrics.api import human_rollout, scene_initial_state
+from metrics.context import map_layers, observation_from_traffic
+from metrics.pdm_closed import pdm_closed
+
+APPLICATION_ID = "evalkit"
+STEPS_PER_LIGHT_SAMPLE = int(round(C.TRAFFIC_LIGHT_DT_S / C.SIM_DT_S))
+LIGHT_COLOURS = {TrafficLightState.GREEN: (40, 200, 60), TrafficLightState.YELLOW: (240, 200, 30),
+                 TrafficLightState.RED: (230, 40, 40), TrafficLightState.UNKNOWN: (150, 150, 150)}
+POLYGON_COLOURS = {PolygonKind.ROADBLOCK: (120, 120, 130), PolygonKind.INTERSECTION: (170, 140, 90),
+                   PolygonKind.CARPARK: (90, 130, 170), PolygonKind.CROSSWALK: (230, 230, 230)}
+AGENT_CLASS_IDS = {t: i + 1 for i, t in enumerate(AgentType)}
+MULTIPLIERS = ("nc", "dac", "ddc", "tlc")
+METRIC_NAMES = ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc", "ec")
+BOX_HEIGHT_M = 1.6
+
+
+def _xyz(xy: np.ndarray, z: float = 0.05) -> np.ndarray:
+    xy = np.asarray(xy, dtype=np.float64)
+    return np.column_stack([xy[:, 0], xy[:, 1], np.full(len(xy), z)])
+
+
+def _boxes(x, y, heading, length, width):
+    import rerun as rr
+
+    centers = np.column_stack([x, y, np.full(len(x), BOX_HEIGHT_M / 2)])
+    half = np.column_stack([np.asarray(length) / 2, np.asarray(width) / 2, np.full(len(x), BOX_HEIGHT_M / 2)])
+    rotations = [rr.RotationAxisAngle(axis=[0, 0, 1], radians=float(h)) for h in heading]
+    return centers, half, rotations
+
+
+def _ego_centres(states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    h = states[:, S.HEADING]
+    off = C.EGO_REAR_AXLE_TO_CENTER_M
+    return states[:, S.X] + off * np.cos(h), states[:, S.Y] + off * np.sin(h)
+
+
+def _log_map(rec, scene: Scene) -> None:
+    import rerun as rr
+
+    lanes = [_xyz(lane.centerline) for lane in scene.map.lanes if not lane.is_connector]
+    connectors = [_xyz(lane.centerline) for lane in scene.map.lanes if lane.is_connector]
+    if lanes:
+        rec.log("world/map/lanes", rr.LineStrips3D(lanes, colors=[[255, 255, 255]], radii=0.08), static=True)
+    if connectors:
+        rec.log("world/map/connectors", rr.LineStrips3D(connectors, colors=[[200, 200, 120]], radii=0.05), static=True)
+    for kind, colour in POLYGON_COLOURS.items():
+        rings = [_xyz(np.vstack([p.ring, p.ring[:1]]), 0.02) for p in scene.map.polygons if p.kind == kind]
+        if rings:
+            rec.log(f"world/map/{kind.value}", rr.LineStrips3D(rings, colors=[colour], radii=0.06), static=True)
+
+
+def _light_points(scene: Scene) -> tuple[list, np.ndarray]:
+    lanes = {lane.id: lane for lane in scene.map.lanes}
+    owners, points = [], []
+    for i, light in enumerate(scene.traffic_lights):
+        for lane_id in light.lane_ids:
+            if lane_id in lanes:
+                owners.append(i)
+                points.append(lanes[lane_id].centerline[0])
+    return owners, np.array(points).reshape(-1, 2)
+
+
+def record_scene(path: Path | str, scene: Scene, plan: Trajectory | np.ndarray | None, record: dict, traffic: str = "reactive",
+                 cameras: tuple = ()) -> Path:
+    """Write the recording of one scored scene to ``path`` (.rrd) and return it. ``record`` is the scene's row
+    (sub-metrics, ``*_step``, ``*_detail``, validity); ``plan`` None for an invalid plan (the map, the log and the
+    reason are still recorded)."""
+    import rerun as rr
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=scene.token)
+    partial = path.with_name(path.name + ".partial")
+    rec.save(str(partial))  # renamed once complete: a killed run never leaves a truncated .rrd behind
+    try:
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        _log_map(rec, scene)
+        state0 = scene_initial_state(scene)
+        states, frames = None, None
+        if plan is not None:
+            from evalkit.core.tracker import simulate_plan
+
+            trajectory = plan if isinstance(plan, Trajectory) else Trajectory(np.asarray(plan, dtype=np.float64))
+            states = simulate_plan(state0, trajectory)
+            frames = simulate_traffic(TrafficInput.from_scene(scene), states, traffic)
+            planned = relative_to_absolute_poses(scene.ego.current_pose, trajectory.poses)
+            rec.log("world/plan", rr.LineStrips3D([_xyz(np.vstack([state0[None, :2], planned[:, :2]]), 0.3)], colors=[[0, 200, 255]],
+                                                  radii=0.12, labels=["plan"]), static=True)
+            rec.log("world/plan/poses", rr.Points3D(_xyz(planned[:, :2], 0.3), colors=[[0, 200, 255]], radii=0.3), static=True)
+            rec.log("world/rollout", rr.LineStrips3D([_xyz(states[:, :2], 0.25)], colors=[[255, 140, 0]], radii=0.1,
+                                                     labels=["rollout"]), static=True)
+            obs = observation_from_traffic(frames, scene.traffic_lights, scene.map)
+            reference = pdm_closed(state0, map_layers(scene.map, scene.ego.current_pose), obs).states
+            rec.log("world/pdm_closed", rr.LineStrips3D([_xyz(reference[:, :2], 0.2)], colors=[[180, 80, 255]], radii=0.08,
+                                                        labels=["pdm-closed"]), static=True)
+        human, _ = human_rollout(scene, traffic)
+        rec.log("world/human", rr.LineStrips3D([_xyz(human[:, :2], 0.15)], colors=[[60, 220, 60]], radii=0.08, labels=["human"]),
+                static=True)
+        for name in METRIC_NAMES:
+            rec.log(f"metrics/{name}", rr.SeriesLines(names=[name]), static=True)
+        owners, light_xy = _light_points(scene)
+        for step in range(C.NUM_SIM_STATES):
+            rec.set_time("step", sequence=step)
+            rec.set_time("sim_time", duration=step * C.SIM_DT_S)
+            if len(light_xy):
+                index = min(LIGHT_T0_INDEX + step // STEPS_PER_LIGHT_SAMPLE, len(scene.traffic_lights[0].states) - 1)
+                colours = [LIGHT_COLOURS[scene.traffic_lights[i].state_at(index)] for i in owners]
+                rec.log("world/lights", rr.Points3D(_xyz(light_xy, 3.0), colors=colours, radii=0.6))
+            if frames is not None:
+                alive = frames.valid[:, step]
+                if alive.any():
+                    centers, half, rotations = _boxes(frames.x[alive, step], frames.y[alive, step], frames.heading[alive, step],
+                                                      frames.length_m[alive], frames.width_m[alive])
+                    ids = [i for i, a in zip(frames.ids, alive) if a]
+                    types = [t for t, a in zip(frames.types, alive) if a]
+                    rec.log("world/agents", rr.Boxes3D(centers=centers, half_sizes=half, rotation_axis_angles=rotations,
+                                                       labels=[f"{i} {t.value}" for i, t in zip(ids, types)],
+                                                       class_ids=[AGENT_CLASS_IDS[t] for t in types]))
+                else:
+                    rec.log("world/agents", rr.Clear(recursive=False))
+            if states is not None:
+                cx, cy = _ego_centres(states[step : step + 1])
+                centers, half, rotations = _boxes(cx, cy, states[step : step + 1, S.HEADING], [C.EGO_LENGTH_M], [C.EGO_WIDTH_M])
+                rec.log("world/ego", rr.Boxes3D(centers=centers, half_sizes=half, rotation_axis_angles=rotations,
+                                                colors=[[0, 200, 255]], labels=["ego"]))
+            if step == 0:
+                _log_cameras(rec, cameras, scene.ego.current_pose)
+                for name in METRIC_NAMES:
+                    value = record.get(name)
+                    if value is not None and np.isfinite(value):
+                        rec.log(f"metrics/{name}", rr.Scalars(float(value)))
+                if not record.get("valid", True):
+                    rec.log("events", rr.TextLog(f"invalid plan: {record.get('reason', '')}", level="ERROR"))
+            for name in METRIC_NAMES:
+                if record.get(f"{name}_step", -1) == step:
+                    level = "ERROR" if name in MULTIPLIERS else "WARN"
+                    detail = record.get(f"{name}_detail", "") or ""
+                    obj = record.get(f"{name}_object", "") or ""
+                    rec.log("events", rr.TextLog(f"{name} first fails at step {step}" + (f" ({obj})" if obj else "")
+                                                 + (f": {detail}" if detail else ""), level=level))
+    finally:
+        rec.disconnect()
+    partial.replace(path)
+    return path
+
+
+def _log_cameras(rec, cameras: tuple, pose: np.ndarray) -> None:
+    """The newest camera frame: each view's RGB, and every valid pixel's 3-D point moved from the ego frame at
+    t = 0 (``pose``: world x, y, heading of the rear axle) into the world."""
+    import rerun as rr
+
+    if not cameras:
+        return
+    frame = cameras[-1]
+    for v in range(frame.rgb.shape[0]):
+        rec.log(f"cameras/cam{v}/rgb", rr.Image(frame.rgb[v]))
+    pts, cols = frame.points[frame.valid], frame.rgb[frame.valid]
+    x, y, h = pose
+    world = np.column_stack([x + np.cos(h) * pts[:, 0] - np.sin(h) * pts[:, 1], y + np.sin(h) * pts[:, 0] + np.cos(h) * pts[:, 1], pts[:, 2]])
+    rec.log("world/points", rr.Points3D(world, colors=cols, radii=0.08))
+
+
+def wants_recording(mode: str, record: dict) -> bool:
+    """``mode`` "all" records every scene; "failures" those with an invalid plan or a multiplier below 1."""
+    if mode == "all":
+        return True
+    if not record.get("valid", True):
+        return True
+    return any(record.get(m) is not None and np.isfinite(record[m]) and record[m] < 1.0 for m in MULTIPLIERS)

@@ -1,0 +1,70 @@
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("rerun")
+from rerun.chunk import RrdReader  # noqa: E402
+
+from evalkit.recording import record_scene, wants_recording  # noqa: E402
+from evalkit.runner import RunConfig, run  # noqa: E402
+from evalkit.sensors.camera import render_scene_frame  # noqa: E402
+from scenarios.schema import load_scene  # noqa: E402
+
+
+def _read(path):
+    chunks = RrdReader(str(path)).store().stream().to_chunks()
+    entities = {c.entity_path for c in chunks}
+    steps = {}
+    for c in chunks:
+        if not c.is_static and "step" in c.timeline_names:
+            steps.setdefault(c.entity_path, set()).update(c.to_record_batch().column("step").to_pylist())
+    texts = [t for c in chunks if c.entity_path == "/events"
+             for t in c.to_record_batch().column("TextLog:text").to_pylist()]
+    return entities, steps, texts
+
+
+@pytest.fixture(scope="module")
+def scene(generated_dir, generated_rows):
+    row = next(r for r in generated_rows if r["role"] == "single" and r["family"] == "signalized_intersection")
+    return load_scene(generated_dir / f"{row['token']}.json")
+
+
+def test_a_recording_holds_the_map_the_traffic_the_plans_and_the_first_infraction(scene, tmp_path):
+    plan = np.column_stack([np.arange(1, 9) * 6.0, np.zeros(8), np.zeros(8)])
+    record = {"valid": True, "nc": 0.0, "dac": 1.0, "ep": 0.7, "nc_step": 12, "nc_object": "veh3", "nc_detail": "active_front"}
+    path = record_scene(tmp_path / "s.rrd", scene, plan, record, cameras=(render_scene_frame(scene),))
+    entities, steps, texts = _read(path)
+    for entity in ("/world/map/lanes", "/world/map/connectors", "/world/lights", "/world/agents", "/world/ego", "/world/plan",
+                   "/world/rollout", "/world/pdm_closed", "/world/human", "/world/points", "/cameras/cam0/rgb", "/metrics/nc", "/events"):
+        assert entity in entities, entity
+    assert steps["/world/ego"] == set(range(41)) and steps["/world/lights"] == set(range(41))
+    assert any("nc first fails at step 12 (veh3): active_front" in t for t in texts)
+    assert not list(tmp_path.glob("*.partial"))
+
+
+def test_an_invalid_plan_is_recorded_with_its_reason(scene, tmp_path):
+    path = record_scene(tmp_path / "bad.rrd", scene, None, {"valid": False, "reason": "trajectory: NaN at pose 3"})
+    entities, _, texts = _read(path)
+    assert "/world/human" in entities and "/world/ego" not in entities
+    assert any("invalid plan: trajectory: NaN at pose 3" in t for t in texts)
+
+
+def test_failures_mode_records_only_failing_scenes(tiny_navhard, tmp_path):
+    assert wants_recording("failures", {"valid": True, "nc": 1.0, "dac": 0.0}) and not wants_recording("failures", {"valid": True, "nc": 1.0})
+    out = tmp_path / "run"
+    run(RunConfig(agent="constant-velocity", split="navhard-mini", stages=2, limit=2, record="failures"), out)
+    rows = [r for g in (out / "groups").glob("*.json") for r in json.loads(g.read_text())["records"]]
+    failing = {r["token"] for r in rows if wants_recording("failures", r)}
+    assert {p.stem for p in (out / "recordings").glob("*.rrd")} == failing
+
+
+def test_view_makes_a_missing_recording_from_the_run(tiny_navhard, tmp_path, capsys):
+    from evalkit.cli import main
+
+    out = tmp_path / "run"
+    run(RunConfig(agent="constant-velocity", split="navhard-mini", stages=1, limit=1), out)
+    token = json.loads(next((out / "groups").glob("*.json")).read_text())["records"][0]["token"]
+    assert main(["view", str(out), token, "--no-viewer"]) == 0
+    assert (out / "recordings" / f"{token}.rrd").is_file() and "rerun " in capsys.readouterr().out
+    assert main(["view", str(out), "nope", "--no-viewer"]) == 2
