@@ -91,6 +91,17 @@ def _light_points(scene: Scene) -> tuple[list, np.ndarray]:
     return owners, np.array(points).reshape(-1, 2)
 
 
+def replay(scene: Scene, plan: Trajectory | np.ndarray, traffic: str = "reactive"):
+    """The scored rollout again (deterministic): ego states (41, 11), the traffic frames, and the planned poses in
+    the world frame (8, 3)."""
+    from evalkit.core.tracker import simulate_plan
+
+    trajectory = plan if isinstance(plan, Trajectory) else Trajectory(np.asarray(plan, dtype=np.float64))
+    states = simulate_plan(scene_initial_state(scene), trajectory)
+    frames = simulate_traffic(TrafficInput.from_scene(scene), states, traffic)
+    return states, frames, relative_to_absolute_poses(scene.ego.current_pose, trajectory.poses)
+
+
 def record_scene(path: Path | str, scene: Scene, plan: Trajectory | np.ndarray | None, record: dict, traffic: str = "reactive",
                  cameras: tuple = ()) -> Path:
     """Write the recording of one scored scene to ``path`` (.rrd) and return it. ``record`` is the scene's row
@@ -109,12 +120,7 @@ def record_scene(path: Path | str, scene: Scene, plan: Trajectory | np.ndarray |
         state0 = scene_initial_state(scene)
         states, frames = None, None
         if plan is not None:
-            from evalkit.core.tracker import simulate_plan
-
-            trajectory = plan if isinstance(plan, Trajectory) else Trajectory(np.asarray(plan, dtype=np.float64))
-            states = simulate_plan(state0, trajectory)
-            frames = simulate_traffic(TrafficInput.from_scene(scene), states, traffic)
-            planned = relative_to_absolute_poses(scene.ego.current_pose, trajectory.poses)
+            states, frames, planned = replay(scene, plan, traffic)
             rec.log("world/plan", rr.LineStrips3D([_xyz(np.vstack([state0[None, :2], planned[:, :2]]), 0.3)], colors=[[0, 200, 255]],
                                                   radii=0.12, labels=["plan"]), static=True)
             rec.log("world/plan/poses", rr.Points3D(_xyz(planned[:, :2], 0.3), colors=[[0, 200, 255]], radii=0.3), static=True)

@@ -111,12 +111,15 @@ class _Worker:
 
     def _record(self, group: dict) -> None:
         from evalkit.recording import record_scene, wants_recording
+        from evalkit.snapshots import first_failure, snapshot
 
         for rec in group["records"]:
             if wants_recording(self.cfg.record, rec):
                 scene = self.env.scene(rec["token"])
                 record_scene(Path(self.out) / "recordings" / f"{rec['token']}.rrd", scene, rec.get("plan"), rec,
                              self.cfg.traffic, self.env.camera_frames(scene))
+                if first_failure(rec) is not None:
+                    snapshot(Path(self.out) / "snapshots" / f"{rec['token']}.png", scene, rec, self.cfg.traffic)
 
 
 _WORKER: _Worker | None = None

@@ -57,6 +57,21 @@ def test_failures_mode_records_only_failing_scenes(tiny_navhard, tmp_path):
     rows = [r for g in (out / "groups").glob("*.json") for r in json.loads(g.read_text())["records"]]
     failing = {r["token"] for r in rows if wants_recording("failures", r)}
     assert {p.stem for p in (out / "recordings").glob("*.rrd")} == failing
+    from evalkit.snapshots import first_failure
+
+    snapped = {r["token"] for r in rows if first_failure(r) is not None}
+    assert snapped and {p.stem for p in (out / "snapshots").glob("*.png")} == snapped
+
+
+def test_a_snapshot_names_the_first_failing_multiplier(scene, tmp_path):
+    from evalkit.snapshots import first_failure, snapshot
+
+    plan = np.column_stack([np.arange(1, 9) * 6.0, np.zeros(8), np.zeros(8)]).tolist()
+    record = {"token": scene.token, "plan": plan, "nc": 0.0, "nc_step": 20, "nc_object": "", "dac": 0.0, "dac_step": 9, "tlc": 1.0}
+    assert first_failure(record) == ("dac", 9)
+    assert first_failure({"nc": 1.0, "dac": 1.0}) is None and snapshot(tmp_path / "none.png", scene, {"nc": 1.0}) is None
+    png = snapshot(tmp_path / "s.png", scene, record)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
 
 
 def test_view_makes_a_missing_recording_from_the_run(tiny_navhard, tmp_path, capsys):

@@ -1,0 +1,84 @@
+"""Failure snapshots: a bird's-eye PNG of a scene at the first step where a multiplier metric (NC, DAC, DDC, TLC)
+fails: the map, the objects at that step with the responsible one in red, the ego box in blue, the planned poses and
+the simulated path, and the metric, step and detail in the title. World frame, metres, x right, y up."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from evalkit.core import constants as C
+from evalkit.core.geometry import box_corners
+from evalkit.core.scene import PolygonKind, Scene
+from evalkit.core.types import StateIndex as S
+from evalkit.recording import MULTIPLIERS, replay
+
+HALF_VIEW_M = 35.0
+FILL = {PolygonKind.ROADBLOCK: "#d9d9de", PolygonKind.INTERSECTION: "#e6dccb", PolygonKind.CARPARK: "#d3e0ec",
+        PolygonKind.CROSSWALK: "#ffffff"}
+
+
+def first_failure(record: dict) -> tuple[str, int] | None:
+    """(metric, step) of the earliest failing multiplier of a scene's row, or None."""
+    fails = [(int(record.get(f"{m}_step", -1)), m) for m in MULTIPLIERS
+             if record.get(m) is not None and np.isfinite(record[m]) and record[m] < 1.0 and record.get(f"{m}_step", -1) >= 0]
+    if not fails:
+        return None
+    step, metric = min(fails)
+    return metric, step
+
+
+def snapshot(path: Path | str, scene: Scene, record: dict, traffic: str = "reactive") -> Path | None:
+    """Write the snapshot of ``record``'s first multiplier failure to ``path``; None when nothing failed."""
+    failure = first_failure(record)
+    if failure is None or record.get("plan") is None:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon
+
+    metric, step = failure
+    states, frames, planned = replay(scene, record["plan"], traffic)
+    fig, ax = plt.subplots(figsize=(6, 6), dpi=100)
+    for poly in scene.map.polygons:
+        ax.add_patch(Polygon(poly.ring, closed=True, facecolor=FILL[poly.kind], edgecolor="#9a9aa5", linewidth=0.5, zorder=0))
+    for lane in scene.map.lanes:
+        ax.plot(lane.centerline[:, 0], lane.centerline[:, 1], color="#b0b0b8" if lane.is_connector else "#8a8a95",
+                linewidth=0.6, linestyle=":" if lane.is_connector else "-", zorder=1)
+    responsible = record.get(f"{metric}_object") or ""
+    corners = frames.corners()[:, step]
+    for i, oid in enumerate(frames.ids):
+        if frames.valid[i, step]:
+            hit = oid == responsible
+            ax.add_patch(Polygon(corners[i], closed=True, facecolor="#e03030" if hit else "#707078", alpha=0.9, zorder=3))
+            if hit:
+                ax.annotate(oid, corners[i].mean(axis=0), color="#a00000", fontsize=8, zorder=5)
+    s = states[step]
+    off = C.EGO_REAR_AXLE_TO_CENTER_M
+    ego = box_corners(np.array(s[S.X] + off * np.cos(s[S.HEADING])), np.array(s[S.Y] + off * np.sin(s[S.HEADING])),
+                      np.array(s[S.HEADING]), C.EGO_LENGTH_M, C.EGO_WIDTH_M)
+    ax.add_patch(Polygon(np.asarray(ego).reshape(4, 2), closed=True, facecolor="#1f77ff", zorder=4, label="ego"))
+    ax.plot(states[:, S.X], states[:, S.Y], color="#ff8c00", linewidth=1.5, zorder=2, label="simulated")
+    ax.plot(planned[:, 0], planned[:, 1], "o--", color="#00b4e6", markersize=3, linewidth=1, zorder=2, label="plan")
+    cx, cy = s[S.X], s[S.Y]
+    ax.set_xlim(cx - HALF_VIEW_M, cx + HALF_VIEW_M)
+    ax.set_ylim(cy - HALF_VIEW_M, cy + HALF_VIEW_M)
+    ax.set_aspect("equal")
+    detail = record.get(f"{metric}_detail") or ""
+    ax.set_title(f"{metric.upper()} fails at step {step} ({step * C.SIM_DT_S:.1f} s)"
+                 + (f" with {responsible}" if responsible else "") + (f": {detail}" if detail else "")
+                 + f"\n{record.get('token', scene.token)} ({scene.identity.family}, {record.get('role', '')})", fontsize=9)
+    ax.legend(loc="lower right", fontsize=7)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.stem + ".partial.png")
+    fig.savefig(partial)
+    plt.close(fig)
+    partial.replace(path)
+    return path
