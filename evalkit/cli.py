@@ -349,6 +349,21 @@ def cmd_view(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from evalkit.report import ReportError, build_report
+    from evalkit.results import atomic_write
+
+    try:
+        page = build_report([Path(d) for d in args.dirs])
+    except (ReportError, ValueError) as exc:
+        console.print(f"[red]error:[/red] {exc}")
+        return 2
+    out = Path(args.out or Path(args.dirs[0]) / "report.html")
+    atomic_write(out, page.encode())
+    console.print(f"report: {out} ({len(page) // 1024} KB, self-contained)")
+    return 0
+
+
 BASELINES = ("human", "pdm-closed", "geowam", "ego-mlp", "constant-velocity", "stop")
 
 
@@ -433,6 +448,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--limit", type=int, help="only the first N clips")
     p.add_argument("--out", help="also write the table as JSON")
     p.set_defaults(func=cmd_geometry_eval)
+    p = sub.add_parser("report", help="a self-contained HTML report of one or more runs")
+    p.add_argument("dirs", nargs="+", help="run directories (comparable: same split kind and metric version)")
+    p.add_argument("--out", help="HTML file (default DIR/report.html of the first run)")
+    p.set_defaults(func=cmd_report)
     p = sub.add_parser("view", help="open a scene's rerun recording (made from the run's results if missing)")
     p.add_argument("dir", help="a run directory")
     p.add_argument("token", help="scene token (see scores.csv)")

@@ -1,0 +1,168 @@
+"""``evalkit report DIR [DIR...]``: one self-contained HTML page (figures inlined as PNG) about one or more runs.
+
+Sections: the leaderboard; each sub-metric per agent and stage; the distribution of per-scene EPDMS; EPDMS by scene
+family; the worst scenes of each run with their failure snapshots (made from the run's results where the run had
+no ``--record``); and every run's provenance (metric version, config hash, commit, package versions).
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+
+from evalkit.results import merged_leaderboard
+
+METRICS = ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc", "ec")
+WORST_SCENES = 6
+STYLE = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}
+table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}
+th{background:#f0f0f4}td:first-child,th:first-child{text-align:left}img{max-width:100%}
+.grid{display:grid;grid-template-columns:repeat(auto-fill,minmax(320px,1fr));gap:12px}
+.card{border:1px solid #ddd;padding:8px;border-radius:6px}code{background:#f4f4f4;padding:1px 4px}"""
+
+
+class ReportError(ValueError):
+    pass
+
+
+def _load(run_dir: Path) -> dict:
+    import pyarrow.parquet as pq
+
+    summary_path = run_dir / "summary.json"
+    if not summary_path.is_file():
+        raise ReportError(f"{run_dir}: no summary.json (is it an evalkit run directory?)")
+    summary = json.loads(summary_path.read_text())
+    rows = pq.read_table(run_dir / "scores.parquet").to_pylist()
+    return {"dir": run_dir, "summary": summary, "rows": rows}
+
+
+def _png(fig) -> str:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
+
+
+def _figures(runs: list[dict]) -> dict[str, str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [r["summary"]["agent"] for r in runs]
+    stages = [("stage_one", "stage 1")] + ([("stage_two", "stage 2")] if any(r["summary"].get("stage_two") for r in runs) else [])
+    out = {}
+    fig, axes = plt.subplots(len(stages), 1, figsize=(10, 3.2 * len(stages)), squeeze=False)
+    width = 0.8 / len(runs)
+    for ax, (key, label) in zip(axes[:, 0], stages):
+        for i, r in enumerate(runs):
+            means = r["summary"].get(key) or {}
+            ax.bar(np.arange(len(METRICS)) + i * width, [100 * (means.get(m) if means.get(m) is not None else np.nan) for m in METRICS],
+                   width, label=names[i])
+        ax.set_xticks(np.arange(len(METRICS)) + 0.4 - width / 2, [m.upper() for m in METRICS])
+        ax.set_ylim(0, 105)
+        ax.set_ylabel(f"{label} mean [%]")
+    axes[0, 0].legend(fontsize=8, ncol=min(4, len(runs)))
+    fig.tight_layout()
+    out["submetrics"] = _png(fig)
+    fig, ax = plt.subplots(figsize=(10, 3.2))
+    bins = np.linspace(0, 1, 21)
+    for r, name in zip(runs, names):
+        scores = [row["epdms"] for row in r["rows"] if row["valid"]]
+        ax.hist(scores, bins=bins, histtype="step", linewidth=1.5, label=name)
+    ax.set_xlabel("per-scene EPDMS")
+    ax.set_ylabel("scenes")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    out["distribution"] = _png(fig)
+    families = sorted({row["family"] for r in runs for row in r["rows"]})
+    fig, ax = plt.subplots(figsize=(10, 3.6))
+    for i, (r, name) in enumerate(zip(runs, names)):
+        means = [100 * np.mean([row["epdms"] for row in r["rows"] if row["family"] == f] or [np.nan]) for f in families]
+        ax.bar(np.arange(len(families)) + i * width, means, width, label=name)
+    ax.set_xticks(np.arange(len(families)) + 0.4 - width / 2, [f.replace("_", "\n") for f in families], fontsize=7)
+    ax.set_ylabel("mean scene EPDMS [%]")
+    ax.set_ylim(0, 105)
+    ax.legend(fontsize=8, ncol=min(4, len(runs)))
+    fig.tight_layout()
+    out["families"] = _png(fig)
+    return out
+
+
+def _snapshot_uri(run: dict, row: dict) -> str | None:
+    """The scene's failure snapshot (made now from the run's results if missing), as a data URI."""
+    path = run["dir"] / "snapshots" / f"{row['token']}.png"
+    if not path.is_file():
+        from evalkit.snapshots import snapshot
+        from scenarios.schema import load_scene
+        from scenarios.splits import ensure_split
+
+        record = next((r for g in (run["dir"] / "groups").glob("*.json") for r in json.loads(g.read_text())["records"]
+                       if r["token"] == row["token"]), None)
+        scene_file = ensure_split(run["summary"]["split"]) / f"{row['token']}.json"
+        if record is None or not scene_file.is_file() or snapshot(path, load_scene(scene_file), record, run["summary"]["traffic"]) is None:
+            return None
+    return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode()
+
+
+def _markdown_table(md: str) -> str:
+    lines = [ln for ln in md.strip().splitlines() if ln.startswith("|")]
+    if not lines:
+        return f"<pre>{html.escape(md)}</pre>"
+    cells = [[c.strip() for c in ln.strip("|").split("|")] for ln in lines if not set(ln) <= set("|-: ")]
+    head, body = cells[0], cells[1:]
+    return ("<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in head) + "</tr>"
+            + "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in body) + "</table>")
+
+
+def _worst(run: dict) -> str:
+    rows = sorted(run["rows"], key=lambda r: (r["valid"], r["epdms"]))[:WORST_SCENES]
+    cards = []
+    for row in rows:
+        fails = [m.upper() for m in ("nc", "dac", "ddc", "tlc") if row.get(m) is not None and np.isfinite(row[m]) and row[m] < 1]
+        uri = _snapshot_uri(run, row) if fails else None
+        what = html.escape(row["reason"]) if not row["valid"] else ("fails " + ", ".join(fails) if fails else "no multiplier failure")
+        img = f'<img alt="snapshot of {row["token"]}" src="{uri}">' if uri else ""
+        cards.append(f'<div class="card"><b>{html.escape(row["token"])}</b> ({html.escape(row["family"])}, {html.escape(row["role"])}): '
+                     f'EPDMS {100 * row["epdms"]:.1f}, {what}<br>{img}<br><code>evalkit view {html.escape(str(run["dir"]))} '
+                     f'{html.escape(row["token"])}</code></div>')
+    return '<div class="grid">' + "".join(cards) + "</div>"
+
+
+def _provenance(run: dict) -> str:
+    s = run["summary"]
+    env = s.get("environment", {})
+    packages = ", ".join(f"{k} {v}" for k, v in sorted(env.get("packages", {}).items()))
+    items = {"run": str(run["dir"]), "agent": s["agent"], "split": s["split"], "stages": s["stages"], "traffic": s["traffic"],
+             "metric version": s["metric_version"], "config hash": s["config_hash"], "code commit": env.get("commit", "?"),
+             "python": env.get("python", "?"), "packages": packages, "scenes": f"{s['scenes']} ({s['invalid_scenes']} invalid)",
+             "planner latency": ", ".join(f"{k} {v:.1f} ms" for k, v in s.get("planner_latency_ms", {}).items())}
+    return "<table>" + "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in items.items()) + "</table>"
+
+
+def build_report(run_dirs: list[Path]) -> str:
+    """The HTML page (a string) of ``run_dirs``; they must be comparable (the leaderboard's rule)."""
+    runs = [_load(Path(d)) for d in run_dirs]
+    board = merged_leaderboard([r["dir"] for r in runs], "md")
+    figures = _figures(runs)
+    title = "evalkit report: " + ", ".join(r["summary"]["agent"] for r in runs) + f" on {runs[0]['summary']['split']}"
+    parts = [f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>{STYLE}</style></head><body>",
+             f"<h1>{html.escape(title)}</h1>", "<h2>Leaderboard</h2>", _markdown_table(board),
+             "<p>EPDMS = NC x DAC x DDC x TLC x (5 EP + 5 TTC + 2 LK + 2 HC + 2 EC) / 16, per scene; two-stage splits "
+             "average stage 1 with the weighted stage 2 of each group.</p>",
+             "<h2>Sub-metrics per stage</h2>", f'<img alt="sub-metrics" src="{figures["submetrics"]}">',
+             "<h2>Per-scene EPDMS</h2>", f'<img alt="distribution" src="{figures["distribution"]}">',
+             "<h2>By scene family</h2>", f'<img alt="families" src="{figures["families"]}">', "<h2>Worst scenes</h2>"]
+    for run in runs:
+        parts += [f"<h3>{html.escape(run['summary']['agent'])}</h3>", _worst(run)]
+    parts.append("<h2>Provenance</h2>")
+    parts += [_provenance(run) for run in runs]
+    parts.append("</body></html>")
+    return "\n".join(parts)
