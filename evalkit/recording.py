@@ -10,6 +10,9 @@ World frame, z up, metres. What a recording holds:
 * ``world/plan`` (the 8 planned poses), ``world/rollout`` (the tracked 41 states), ``world/pdm_closed`` (the scorer's
   reference), ``world/human`` (the logged expert, simulated the same way), all static;
 * ``cameras/camN/rgb`` and ``world/points`` (every valid pixel's 3-D point) at step 0 when the agent saw cameras;
+* ``world/followups`` (stage-1 scenes of a two-stage group): the stage-2 start points, sized by kernel weight;
+* ``world/forecast/predicted`` and ``world/forecast/true`` at each 0.5 s step for agents that forecast geometry
+  (GeoWAM): its predicted future point maps beside the true ones;
 * ``metrics/NAME`` scalars and ``events`` text: each sub-metric's value, and its first infraction at the step it
   happens.
 
@@ -103,10 +106,12 @@ def replay(scene: Scene, plan: Trajectory | np.ndarray, traffic: str = "reactive
 
 
 def record_scene(path: Path | str, scene: Scene, plan: Trajectory | np.ndarray | None, record: dict, traffic: str = "reactive",
-                 cameras: tuple = ()) -> Path:
+                 cameras: tuple = (), followups: list[tuple[np.ndarray, float]] = (), forecast: dict | None = None) -> Path:
     """Write the recording of one scored scene to ``path`` (.rrd) and return it. ``record`` is the scene's row
     (sub-metrics, ``*_step``, ``*_detail``, validity); ``plan`` None for an invalid plan (the map, the log and the
-    reason are still recorded)."""
+    reason are still recorded). ``followups``: for a stage-1 scene, its stage-2 start points (world x, y [m]) and
+    kernel weights. ``forecast``: an agent's predicted future point maps, ``{"points": (F, V, H, W, 3)}`` in the ego
+    frame of each future 0.5 s step, logged beside the true ones rendered from the simulated rollout."""
     import rerun as rr
 
     path = Path(path)
@@ -130,6 +135,13 @@ def record_scene(path: Path | str, scene: Scene, plan: Trajectory | np.ndarray |
             reference = pdm_closed(state0, map_layers(scene.map, scene.ego.current_pose), obs).states
             rec.log("world/pdm_closed", rr.LineStrips3D([_xyz(reference[:, :2], 0.2)], colors=[[180, 80, 255]], radii=0.08,
                                                         labels=["pdm-closed"]), static=True)
+        if len(followups):
+            xy = np.array([p for p, _ in followups], dtype=np.float64).reshape(-1, 2)
+            w = np.array([wt for _, wt in followups], dtype=np.float64)
+            rec.log("world/followups", rr.Points3D(_xyz(xy, 0.4), radii=0.3 + 1.2 * w, colors=[[255, 60, 200]],
+                                                   labels=[f"w {v:.2f}" for v in w]), static=True)
+        if forecast is not None and states is not None:
+            _log_forecast(rec, scene, states, forecast)
         human, _ = human_rollout(scene, traffic)
         rec.log("world/human", rr.LineStrips3D([_xyz(human[:, :2], 0.15)], colors=[[60, 220, 60]], radii=0.08, labels=["human"]),
                 static=True)
@@ -181,6 +193,33 @@ def record_scene(path: Path | str, scene: Scene, plan: Trajectory | np.ndarray |
     return path
 
 
+def _to_world(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    x, y, h = pose
+    return np.column_stack([x + np.cos(h) * points[:, 0] - np.sin(h) * points[:, 1],
+                            y + np.sin(h) * points[:, 0] + np.cos(h) * points[:, 1], points[:, 2]])
+
+
+def _log_forecast(rec, scene: Scene, states: np.ndarray, forecast: dict) -> None:
+    """Predicted future points (each step in its own future ego frame) and the true ones (the objects where the log
+    has them), both placed at the simulated ego pose of that step, on the step time line."""
+    import rerun as rr
+
+    from evalkit.sensors.camera import render_scene_frame
+
+    predicted = np.asarray(forecast["points"])
+    views = predicted.shape[1]
+    every = int(round(C.TRAJECTORY_INTERVAL_S / C.SIM_DT_S))
+    for k in range(len(predicted)):
+        step = every * (k + 1)
+        pose = states[step, [S.X, S.Y, S.HEADING]]
+        true = render_scene_frame(scene, step=step, ego_pose=pose)
+        rec.set_time("step", sequence=step)
+        rec.set_time("sim_time", duration=step * C.SIM_DT_S)
+        seen = true.valid[:views]
+        rec.log("world/forecast/predicted", rr.Points3D(_to_world(predicted[k][seen], pose), colors=[[255, 80, 80]], radii=0.08))
+        rec.log("world/forecast/true", rr.Points3D(_to_world(true.points[:views][seen], pose), colors=[[80, 200, 80]], radii=0.08))
+
+
 def _log_cameras(rec, cameras: tuple, pose: np.ndarray) -> None:
     """The newest camera frame: each view's RGB, and every valid pixel's 3-D point moved from the ego frame at
     t = 0 (``pose``: world x, y, heading of the rear axle) into the world."""
@@ -191,10 +230,7 @@ def _log_cameras(rec, cameras: tuple, pose: np.ndarray) -> None:
     frame = cameras[-1]
     for v in range(frame.rgb.shape[0]):
         rec.log(f"cameras/cam{v}/rgb", rr.Image(frame.rgb[v]))
-    pts, cols = frame.points[frame.valid], frame.rgb[frame.valid]
-    x, y, h = pose
-    world = np.column_stack([x + np.cos(h) * pts[:, 0] - np.sin(h) * pts[:, 1], y + np.sin(h) * pts[:, 0] + np.cos(h) * pts[:, 1], pts[:, 2]])
-    rec.log("world/points", rr.Points3D(world, colors=cols, radii=0.08))
+    rec.log("world/points", rr.Points3D(_to_world(frame.points[frame.valid], pose), colors=frame.rgb[frame.valid], radii=0.08))
 
 
 def wants_recording(mode: str, record: dict) -> bool:

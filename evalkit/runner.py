@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.base import agent_input_from_scene
 from agents.registry import DEFAULT_AGENT, resolve_agent
 from evalkit import provenance
 from evalkit.env import PlanFailure, PseudoSimEnv
@@ -113,11 +114,16 @@ class _Worker:
         from evalkit.recording import record_scene, wants_recording
         from evalkit.snapshots import first_failure, snapshot
 
+        stage_two = {"original": "synthetic_now", "previous": "synthetic_prev"}
+        forecaster = getattr(self.agent, "forecast", None)
         for rec in group["records"]:
             if wants_recording(self.cfg.record, rec):
                 scene = self.env.scene(rec["token"])
+                cameras = self.env.camera_frames(scene)
+                followups = [(r["start_point"], r.get("weight") or 0.0) for r in group["records"] if r["role"] == stage_two.get(rec["role"])]
+                forecast = forecaster(agent_input_from_scene(scene, cameras=cameras)) if callable(forecaster) and cameras else None
                 record_scene(Path(self.out) / "recordings" / f"{rec['token']}.rrd", scene, rec.get("plan"), rec,
-                             self.cfg.traffic, self.env.camera_frames(scene))
+                             self.cfg.traffic, cameras, followups, forecast)
                 if first_failure(rec) is not None:
                     snapshot(Path(self.out) / "snapshots" / f"{rec['token']}.png", scene, rec, self.cfg.traffic)
 

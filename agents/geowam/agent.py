@@ -55,13 +55,9 @@ class GeoWAMAgent(Agent):
         torch.set_num_threads(self.threads)
         self.model = load_checkpoint(self.checkpoint)
 
-    def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
+    def _inputs(self, agent_input: AgentInput):
         import torch
 
-        from agents.geowam.model import flush_denormals
-
-        if self.model is None:
-            self.initialize()
         cfg = self.model.cfg
         frames = agent_input.cameras[-cfg.history :]
         if len(frames) < cfg.history:
@@ -70,7 +66,31 @@ class GeoWAMAgent(Agent):
         images = torch.from_numpy(rgb).float().div_(255.0).permute(0, 1, 4, 2, 3)[None]
         now = agent_input.current
         status = torch.from_numpy(ego_status_vector(now.velocity, now.acceleration, now.driving_command))[None]
+        return images, status if cfg.use_ego_status else None
+
+    def forecast(self, agent_input: AgentInput) -> dict | None:
+        """The predicted future point maps {"points": (F, V, H, W, 3)} [m], each in the ego frame of its own future
+        0.5 s step (for recordings); None for a model without a geometry forecast."""
+        import torch
+
+        from agents.geowam.model import flush_denormals
+
+        if self.model is None:
+            self.initialize()
         with torch.no_grad(), flush_denormals():
-            traj = self.model(images, status, decode_points=False)["trajectory"][0].numpy().astype(np.float64)
+            out = self.model(*self._inputs(agent_input))
+        if "future_points" not in out:
+            return None
+        return {"points": out["future_points"][0].permute(0, 1, 3, 4, 2).numpy().astype(np.float64) / SCALE}
+
+    def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
+        import torch
+
+        from agents.geowam.model import flush_denormals
+
+        if self.model is None:
+            self.initialize()
+        with torch.no_grad(), flush_denormals():
+            traj = self.model(*self._inputs(agent_input), decode_points=False)["trajectory"][0].numpy().astype(np.float64)
         traj[:, :2] /= SCALE
         return Trajectory(traj)

@@ -83,3 +83,27 @@ def test_view_makes_a_missing_recording_from_the_run(tiny_navhard, tmp_path, cap
     assert main(["view", str(out), token, "--no-viewer"]) == 0
     assert (out / "recordings" / f"{token}.rrd").is_file() and "rerun " in capsys.readouterr().out
     assert main(["view", str(out), "nope", "--no-viewer"]) == 2
+
+
+def test_followups_and_a_geometry_forecast_are_recorded(scene, tmp_path):
+    plan = np.column_stack([np.arange(1, 9) * 5.0, np.zeros(8), np.zeros(8)])
+    predicted = np.zeros((8, 4, 32, 64, 3))
+    predicted[..., 0] = 10.0  # a wall 10 m ahead at every step
+    path = record_scene(tmp_path / "f.rrd", scene, plan, {"valid": True}, followups=[(np.array([1.0, 2.0]), 0.75), (np.array([3.0, 4.0]), 0.25)],
+                        forecast={"points": predicted})
+    entities, steps, _ = _read(path)
+    assert "/world/followups" in entities
+    assert steps["/world/forecast/predicted"] == steps["/world/forecast/true"] == {5, 10, 15, 20, 25, 30, 35, 40}
+
+
+def test_geowam_forecasts_metric_point_maps_for_the_recording(generated_dir, generated_rows):
+    pytest.importorskip("torch")
+    from agents.base import agent_input_from_scene
+    from agents.geowam.agent import GeoWAMAgent
+
+    row = next(r for r in generated_rows if r["role"] == "single")
+    scene_ = load_scene(generated_dir / f"{row['token']}.json")
+    frames = tuple(render_scene_frame(scene_, step=s) for s in (-10, -5, 0))
+    forecast = GeoWAMAgent().forecast(agent_input_from_scene(scene_, cameras=frames))
+    depth = np.linalg.norm(forecast["points"], axis=-1)
+    assert forecast["points"].shape == (8, 4, 32, 64, 3) and 1.0 < np.median(depth) < 60.0  # metres, not x0.1 units
