@@ -324,8 +324,9 @@ def cmd_view(args) -> int:
     run_dir = Path(args.dir)
     path = run_dir / "recordings" / f"{args.token}.rrd"
     if not path.is_file():
-        record = next((r for g in sorted((run_dir / "groups").glob("*.json")) for r in json.loads(g.read_text())["records"]
-                       if r["token"] == args.token), None)
+        from evalkit.results import find_record
+
+        record = find_record(run_dir, args.token)
         if record is None:
             console.print(f"[red]error:[/red] {run_dir}: no scene {args.token!r} in this run (see {run_dir / 'scores.csv'})")
             return 2

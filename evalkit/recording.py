@@ -34,6 +34,7 @@ from evalkit.core.types import AgentType, TrafficLightState, Trajectory
 from evalkit.core.types import StateIndex as S
 from metrics.api import human_rollout, scene_initial_state
 from metrics.context import map_layers, observation_from_traffic
+from metrics.epdms import METRIC_NAMES, MULTIPLIERS
 from metrics.pdm_closed import pdm_closed
 
 APPLICATION_ID = "evalkit"
@@ -43,8 +44,6 @@ LIGHT_COLOURS = {TrafficLightState.GREEN: (40, 200, 60), TrafficLightState.YELLO
 POLYGON_COLOURS = {PolygonKind.ROADBLOCK: (120, 120, 130), PolygonKind.INTERSECTION: (170, 140, 90),
                    PolygonKind.CARPARK: (90, 130, 170), PolygonKind.CROSSWALK: (230, 230, 230)}
 AGENT_CLASS_IDS = {t: i + 1 for i, t in enumerate(AgentType)}
-MULTIPLIERS = ("nc", "dac", "ddc", "tlc")
-METRIC_NAMES = ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc", "ec")
 BOX_HEIGHT_M = 1.6
 
 

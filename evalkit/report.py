@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from evalkit.results import merged_leaderboard
+from evalkit.results import find_record, merged_leaderboard
+from metrics.epdms import METRIC_NAMES, MULTIPLIERS
 
-METRICS = ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc", "ec")
 WORST_SCENES = 6
 STYLE = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}
 table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}
@@ -64,9 +64,9 @@ def _figures(runs: list[dict]) -> dict[str, str]:
     for ax, (key, label) in zip(axes[:, 0], stages):
         for i, r in enumerate(runs):
             means = r["summary"].get(key) or {}
-            ax.bar(np.arange(len(METRICS)) + i * width, [100 * (means.get(m) if means.get(m) is not None else np.nan) for m in METRICS],
+            ax.bar(np.arange(len(METRIC_NAMES)) + i * width, [100 * (means.get(m) if means.get(m) is not None else np.nan) for m in METRIC_NAMES],
                    width, label=names[i])
-        ax.set_xticks(np.arange(len(METRICS)) + 0.4 - width / 2, [m.upper() for m in METRICS])
+        ax.set_xticks(np.arange(len(METRIC_NAMES)) + 0.4 - width / 2, [m.upper() for m in METRIC_NAMES])
         ax.set_ylim(0, 105)
         ax.set_ylabel(f"{label} mean [%]")
     axes[0, 0].legend(fontsize=8, ncol=min(4, len(runs)))
@@ -104,8 +104,7 @@ def _snapshot_uri(run: dict, row: dict) -> str | None:
         from scenarios.schema import load_scene
         from scenarios.splits import ensure_split
 
-        record = next((r for g in (run["dir"] / "groups").glob("*.json") for r in json.loads(g.read_text())["records"]
-                       if r["token"] == row["token"]), None)
+        record = find_record(run["dir"], row["token"])
         scene_file = ensure_split(run["summary"]["split"]) / f"{row['token']}.json"
         if record is None or not scene_file.is_file() or snapshot(path, load_scene(scene_file), record, run["summary"]["traffic"]) is None:
             return None
@@ -126,7 +125,7 @@ def _worst(run: dict) -> str:
     rows = sorted(run["rows"], key=lambda r: (r["valid"], r["epdms"]))[:WORST_SCENES]
     cards = []
     for row in rows:
-        fails = [m.upper() for m in ("nc", "dac", "ddc", "tlc") if row.get(m) is not None and np.isfinite(row[m]) and row[m] < 1]
+        fails = [m.upper() for m in MULTIPLIERS if row.get(m) is not None and np.isfinite(row[m]) and row[m] < 1]
         uri = _snapshot_uri(run, row) if fails else None
         what = html.escape(row["reason"]) if not row["valid"] else ("fails " + ", ".join(fails) if fails else "no multiplier failure")
         img = f'<img alt="snapshot of {row["token"]}" src="{uri}">' if uri else ""

@@ -137,6 +137,15 @@ def write_json(path: Path, doc: dict) -> None:
     atomic_write(path, (json.dumps(doc, indent=1, allow_nan=True, default=str) + "\n").encode())
 
 
+def find_record(run_dir: Path, token: str) -> dict | None:
+    """The scene record (sub-metrics, plan, steps, details) of ``token`` in a run directory's group files."""
+    for path in sorted((Path(run_dir) / "groups").glob("*.json")):
+        for record in json.loads(path.read_text())["records"]:
+            if record["token"] == token:
+                return record
+    return None
+
+
 def merged_leaderboard(run_dirs: list[Path], fmt: str = "md") -> str:
     """Runs ranked by EPDMS in one table (markdown in the paper's layout, LaTeX or CSV). All runs must share the
     split kind and the metric version; the error says which run differs."""

@@ -12,7 +12,8 @@ from evalkit.core import constants as C
 from evalkit.core.geometry import box_corners
 from evalkit.core.scene import PolygonKind, Scene
 from evalkit.core.types import StateIndex as S
-from evalkit.recording import MULTIPLIERS, replay
+from evalkit.recording import replay
+from metrics.epdms import MULTIPLIERS
 
 HALF_VIEW_M = 35.0
 FILL = {PolygonKind.ROADBLOCK: "#d9d9de", PolygonKind.INTERSECTION: "#e6dccb", PolygonKind.CARPARK: "#d3e0ec",
