@@ -137,6 +137,19 @@ def write_json(path: Path, doc: dict) -> None:
     atomic_write(path, (json.dumps(doc, indent=1, allow_nan=True, default=str) + "\n").encode())
 
 
+def load_groups_of_run(run_dir: Path) -> tuple[dict, list[dict]]:
+    """A finished run's summary and its group records in group-file order; the error names what is missing."""
+    run_dir = Path(run_dir)
+    path = run_dir / "summary.json"
+    if not path.is_file():
+        raise ValueError(f"{run_dir}: no summary.json (is it a finished evalkit run directory?)")
+    summary = json.loads(path.read_text())
+    groups = [json.loads(p.read_text()) for p in sorted((run_dir / "groups").glob("*.json"))]
+    if not groups:
+        raise ValueError(f"{run_dir}: no group files in {run_dir / 'groups'}")
+    return summary, groups
+
+
 def find_record(run_dir: Path, token: str) -> dict | None:
     """The scene record (sub-metrics, plan, steps, details) of ``token`` in a run directory's group files."""
     for path in sorted((Path(run_dir) / "groups").glob("*.json")):

@@ -1,0 +1,296 @@
+"""``evalkit compare BASE NEW``: is NEW's EPDMS really different from BASE's, or is it noise?
+
+Pairs the two runs unit by unit on what both scored: groups for two-stage runs (the headline is the mean of group
+scores S_g, so groups are the resampling unit), scenes for one-stage runs. For EPDMS and every sub-metric per stage
+it gives the mean paired difference with a seeded bootstrap 95% interval (``evalkit.stats``); for the EPDMS rows the
+sign test and the sign-flip permutation test too. Scene by scene it lists the multipliers that flipped (NC 1 -> 0 ...)
+and the scenes whose EPDMS moved most. A group-level sub-metric is the mean over that group's scenes of the stage
+(stage 2: the kernel-weighted side averages), so the deltas equal the difference of the stage means of
+``summary.json`` whenever no scene is invalid.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import xml.etree.ElementTree as ET
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from evalkit.results import load_groups_of_run
+from evalkit.stats import DEFAULT_RESAMPLES, PairedTest, bootstrap_ci, paired_test, sign_test
+from metrics.epdms import METRIC_NAMES, MULTIPLIERS
+
+FLIP_ROWS = 20
+CHANGED_ROWS = 10
+MUST_MATCH = ("metric_version", "split", "stages")
+"""Summary fields that make two runs incomparable when they differ (override: ``allow_mismatch``)."""
+NOTED = ("traffic", "mode", "human_filter", "limit")
+"""Config fields that may differ on purpose (an ablation of the environment) but are worth saying."""
+
+
+class CompareError(ValueError):
+    pass
+
+
+@dataclass(frozen=True)
+class MetricDelta:
+    metric: str
+    """``epdms`` (the headline), ``s1.epdms`` / ``s2.epdms`` (stage means), ``s1.nc`` ... ``s2.ec``."""
+    base: float
+    new: float
+    test: PairedTest
+
+
+@dataclass(frozen=True)
+class SceneChange:
+    token: str
+    group: str
+    role: str
+    metric: str
+    base: float
+    new: float
+
+
+@dataclass(frozen=True)
+class Comparison:
+    base_dir: str
+    new_dir: str
+    base_agent: str
+    new_agent: str
+    split: str
+    unit: str
+    """"group" (two-stage) or "scene" (one-stage)."""
+    shared: int
+    only_base: tuple[str, ...]
+    only_new: tuple[str, ...]
+    seed: int
+    resamples: int
+    deltas: tuple[MetricDelta, ...]
+    flips: tuple[SceneChange, ...]
+    """Scenes whose multiplier went from 1 to below 1 or back, or whose plan became (in)valid."""
+    changed: tuple[SceneChange, ...]
+    """Scenes with the largest |EPDMS change|."""
+    notes: tuple[str, ...] = ()
+    gate: dict = field(default_factory=dict)
+
+    def delta(self, metric: str) -> MetricDelta:
+        return next(d for d in self.deltas if d.metric == metric)
+
+    def with_gate(self, drop_points: float) -> "Comparison":
+        """Trips when EPDMS fell by more than ``drop_points`` (EPDMS x 100) and the interval's upper bound is below 0."""
+        d = self.delta("epdms").test
+        tripped = bool(d.mean_delta * 100 < -drop_points and d.ci_high < 0)
+        why = (f"EPDMS dropped {-100 * d.mean_delta:.2f} points (95% CI {100 * d.ci_low:+.2f} .. {100 * d.ci_high:+.2f}) "
+               f"over {d.n} {self.unit}s, more than the allowed {drop_points:g}" if tripped else
+               f"EPDMS change {100 * d.mean_delta:+.2f} points (95% CI {100 * d.ci_low:+.2f} .. {100 * d.ci_high:+.2f}): "
+               f"not a drop of more than {drop_points:g} points with an interval below zero")
+        return replace(self, gate={"drop_points": drop_points, "tripped": tripped, "message": why})
+
+    def to_json(self) -> str:
+        doc = asdict(self)
+        return json.dumps(_finite(doc), indent=1) + "\n"
+
+
+def _finite(value):
+    if isinstance(value, dict):
+        return {k: _finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _real(records: list[dict]) -> list[dict]:
+    return [r for r in records if not r.get("exact")]
+
+
+def group_values(group: dict) -> dict[str, float]:
+    """The per-unit values a comparison pairs: the group's headline score, and each sub-metric's stage mean."""
+    records = _real(group["records"])
+    out = {"epdms": float(group["score"])}
+    if group["kind"] == "two_stage":
+        stage_one = records[:2]
+        for m in METRIC_NAMES + ("epdms",):
+            vals = np.array([r[m] for r in stage_one], dtype=np.float64)
+            out[f"s1.{m}"] = float(np.nanmean(vals)) if np.isfinite(vals).any() else math.nan
+        rest = records[2:]
+        sides = [rest[k::2] for k in (0, 1) if rest[k::2]]
+        for m in METRIC_NAMES + ("epdms",):
+            if sides:
+                out[f"s2.{m}"] = float(np.mean([np.nansum([r["weight"] * r[m] for r in side]) for side in sides]))
+        if "score_exact" in group:
+            out["epdms_exact"] = float(group["score_exact"])
+    else:
+        last = records[-1]
+        for m in METRIC_NAMES + ("epdms",):
+            out[f"s1.{m}"] = float(last[m])
+    return out
+
+
+def _metric_order(keys: set[str]) -> list[str]:
+    order = ["epdms", "epdms_exact"]
+    for stage in ("s1", "s2"):
+        order += [f"{stage}.epdms"] + [f"{stage}.{m}" for m in METRIC_NAMES]
+    return [k for k in order if k in keys]
+
+
+def _scene_index(groups: dict[str, dict]) -> dict[str, dict]:
+    return {r["token"]: r for g in groups.values() for r in g["records"]}
+
+
+def _is_one(value) -> bool:
+    return value is not None and math.isfinite(value) and value == 1.0
+
+
+def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = DEFAULT_RESAMPLES,
+                 allow_mismatch: bool = False) -> Comparison:
+    """Pair two finished run directories; raises :class:`CompareError` (saying why) when they are not comparable."""
+    try:
+        base_summary, base_groups = load_groups_of_run(base_dir)
+        new_summary, new_groups = load_groups_of_run(new_dir)
+    except ValueError as exc:
+        raise CompareError(str(exc)) from None
+    notes = []
+    for key in MUST_MATCH:
+        if base_summary.get(key) != new_summary.get(key):
+            why = (f"{key} differs: {base_dir} has {base_summary.get(key)!r}, {new_dir} has {new_summary.get(key)!r}")
+            if not allow_mismatch:
+                raise CompareError(why + "; the scores are not on the same scale or scenes "
+                                   "(pass --allow-mismatch to compare them anyway)")
+            notes.append(why + " (compared anyway: --allow-mismatch)")
+    base_cfg, new_cfg = base_summary.get("config", {}), new_summary.get("config", {})
+    for key in NOTED:
+        if base_cfg.get(key) != new_cfg.get(key):
+            notes.append(f"{key} differs: {base_cfg.get(key)!r} in BASE, {new_cfg.get(key)!r} in NEW")
+    base_by_id = {g["id"]: g for g in base_groups}
+    new_by_id = {g["id"]: g for g in new_groups}
+    if base_groups[0]["kind"] != new_groups[0]["kind"]:
+        raise CompareError(f"{base_dir} is a {base_groups[0]['kind']} run and {new_dir} a {new_groups[0]['kind']} run")
+    shared = sorted(set(base_by_id) & set(new_by_id))
+    if not shared:
+        raise CompareError(f"{base_dir} and {new_dir} share no scored {('group' if base_groups[0]['kind'] == 'two_stage' else 'scene')}")
+    only_base = tuple(sorted(set(base_by_id) - set(new_by_id)))
+    only_new = tuple(sorted(set(new_by_id) - set(base_by_id)))
+    unit = "group" if base_groups[0]["kind"] == "two_stage" else "scene"
+    if only_base or only_new:
+        notes.append(f"compared on the {len(shared)} {unit}s both runs scored; {len(only_base)} only in BASE, "
+                     f"{len(only_new)} only in NEW are left out")
+
+    base_vals = [group_values(base_by_id[g]) for g in shared]
+    new_vals = [group_values(new_by_id[g]) for g in shared]
+    keys = set(base_vals[0]) & set(new_vals[0])
+    deltas = []
+    for k, metric in enumerate(_metric_order(keys)):
+        b = np.array([v.get(metric, math.nan) for v in base_vals])
+        n = np.array([v.get(metric, math.nan) for v in new_vals])
+        if metric.endswith("epdms") or metric == "epdms_exact":
+            test = paired_test(b, n, seed + k, resamples)
+        else:  # sub-metrics: interval and sign test; the slower permutation test only where the gate looks
+            d = n - b
+            d = d[np.isfinite(d)]
+            low, high = bootstrap_ci(d, seed + k, resamples)
+            test = PairedTest(len(d), float(d.mean()) if len(d) else math.nan, low, high, sign_test(d), math.nan,
+                              int((d > 0).sum()), int((d < 0).sum()))
+        deltas.append(MetricDelta(metric, float(np.nanmean(b)) if np.isfinite(b).any() else math.nan,
+                                  float(np.nanmean(n)) if np.isfinite(n).any() else math.nan, test))
+
+    base_scenes = _scene_index({g: base_by_id[g] for g in shared})
+    new_scenes = _scene_index({g: new_by_id[g] for g in shared})
+    flips, changed = [], []
+    for token in sorted(set(base_scenes) & set(new_scenes)):
+        b, n = base_scenes[token], new_scenes[token]
+        where = dict(token=token, group=b["group"], role=b["role"])
+        if b["valid"] != n["valid"]:
+            flips.append(SceneChange(**where, metric="valid", base=float(b["valid"]), new=float(n["valid"])))
+        for m in MULTIPLIERS:
+            if b["valid"] and n["valid"] and _is_one(b[m]) != _is_one(n[m]):
+                flips.append(SceneChange(**where, metric=m, base=float(b[m]), new=float(n[m])))
+        if b["epdms"] != n["epdms"]:
+            changed.append(SceneChange(**where, metric="epdms", base=float(b["epdms"]), new=float(n["epdms"])))
+    changed.sort(key=lambda c: (-abs(c.new - c.base), c.token))
+    flips.sort(key=lambda c: (c.new >= c.base, c.token, c.metric))  # regressions first
+    return Comparison(str(base_dir), str(new_dir), base_summary.get("agent", "?"), new_summary.get("agent", "?"),
+                      base_summary.get("split", "?"), unit, len(shared), only_base, only_new, seed, resamples,
+                      tuple(deltas), tuple(flips), tuple(changed[:CHANGED_ROWS]), tuple(notes))
+
+
+# --- presentation ------------------------------------------------------------------------------------------------
+def _pct(v: float, sign: bool = False) -> str:
+    if v is None or not math.isfinite(v):
+        return "-"
+    return f"{100 * v:+.2f}" if sign else f"{100 * v:.2f}"
+
+
+def _p(v: float) -> str:
+    return "-" if v is None or not math.isfinite(v) else (f"{v:.3f}" if v >= 0.001 else "<0.001")
+
+
+def _label(metric: str) -> str:
+    if metric == "epdms":
+        return "EPDMS"
+    if metric == "epdms_exact":
+        return "EPDMS (exact stage 2)"
+    stage, name = metric.split(".")
+    return f"{'S1' if stage == 's1' else 'S2'} {name.upper()}"
+
+
+def table_rows(c: Comparison) -> list[list[str]]:
+    """Rows of the metric table: metric, BASE, NEW, delta, 95% CI, sign p, permutation p, better/worse units."""
+    return [[_label(d.metric), _pct(d.base), _pct(d.new), _pct(d.test.mean_delta, True),
+             f"{_pct(d.test.ci_low, True)} .. {_pct(d.test.ci_high, True)}", _p(d.test.sign_p), _p(d.test.permutation_p),
+             f"{d.test.improved}/{d.test.worsened}"] for d in c.deltas]
+
+
+HEADER = ["metric", "BASE", "NEW", "NEW - BASE", "95% CI", "sign p", "perm. p", "better/worse"]
+
+
+def _flip_text(f: SceneChange) -> str:
+    fmt = lambda v: ("valid" if v else "invalid") if f.metric == "valid" else f"{v:g}"
+    return f"{f.metric.upper()} {fmt(f.base)} -> {fmt(f.new)}"
+
+
+def to_markdown(c: Comparison) -> str:
+    lines = [f"# {c.new_agent} ({c.new_dir}) vs {c.base_agent} ({c.base_dir})", "",
+             f"Split {c.split}; paired over {c.shared} {c.unit}s; EPDMS and sub-metrics in points (x 100); bootstrap "
+             f"95% intervals resample {c.unit}s ({c.resamples} resamples, seed {c.seed}).", ""]
+    lines += [f"- note: {n}" for n in c.notes] + ([""] if c.notes else [])
+    if c.gate:
+        lines += [f"**Regression gate: {'FAILED' if c.gate['tripped'] else 'passed'}** — {c.gate['message']}.", ""]
+    lines += ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+    lines += ["| " + " | ".join(r) + " |" for r in table_rows(c)]
+    worse = sum(f.new < f.base for f in c.flips)
+    lines += ["", f"## Multiplier flips: {len(c.flips)} ({worse} for the worse)", ""]
+    if c.flips:
+        lines += ["| scene | group | role | flip |", "|---|---|---|---|"]
+        lines += [f"| {f.token} | {f.group} | {f.role} | {_flip_text(f)} |" for f in c.flips[:FLIP_ROWS]]
+        if len(c.flips) > FLIP_ROWS:
+            lines.append(f"\n... and {len(c.flips) - FLIP_ROWS} more (see the JSON output)")
+    lines += ["", "## Scenes that changed most (scene EPDMS)", ""]
+    if c.changed:
+        lines += ["| scene | group | role | BASE | NEW |", "|---|---|---|---|---|"]
+        lines += [f"| {s.token} | {s.group} | {s.role} | {_pct(s.base)} | {_pct(s.new)} |" for s in c.changed]
+    else:
+        lines.append("No scene's EPDMS changed.")
+    return "\n".join(lines) + "\n"
+
+
+def to_junit(c: Comparison) -> str:
+    """One test case, the EPDMS regression gate (fails when it trips), with the markdown report as its output."""
+    suite = ET.Element("testsuite", name="evalkit.compare", tests="1", failures=str(int(bool(c.gate.get("tripped")))),
+                       errors="0", skipped="0")
+    props = ET.SubElement(suite, "properties")
+    d = c.delta("epdms").test
+    for name, value in (("base", c.base_dir), ("new", c.new_dir), ("split", c.split), ("shared_units", c.shared),
+                        ("epdms_delta_points", f"{100 * d.mean_delta:.4f}"), ("ci_low_points", f"{100 * d.ci_low:.4f}"),
+                        ("ci_high_points", f"{100 * d.ci_high:.4f}"), ("seed", c.seed)):
+        ET.SubElement(props, "property", name=name, value=str(value))
+    name = f"EPDMS drops by at most {c.gate['drop_points']:g} points" if c.gate else "EPDMS comparison (no gate set)"
+    case = ET.SubElement(suite, "testcase", classname=f"evalkit.compare.{c.split}", name=name)
+    if c.gate.get("tripped"):
+        ET.SubElement(case, "failure", message=c.gate["message"], type="EPDMSRegression").text = c.gate["message"]
+    ET.SubElement(case, "system-out").text = to_markdown(c)
+    return ET.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"

@@ -1,0 +1,161 @@
+"""``evalkit compare`` on hand-built runs whose differences are known, and on real runs through the CLI."""
+
+import json
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from evalkit.cli import main
+from evalkit.compare import CompareError, compare_runs, to_junit, to_markdown
+from metrics.epdms import METRIC_NAMES, METRIC_VERSION, epdms
+from metrics.two_stage import group_score
+
+PERFECT = {m: 1.0 for m in METRIC_NAMES}
+
+
+def _record(token, group, role, stage, weight=None, **values):
+    vals = dict(PERFECT, **values)
+    rec = {"token": token, "group": group, "role": role, "stage": stage, "valid": True, "reason": "", **vals,
+           "epdms": float(epdms(vals))}
+    if weight is not None:
+        rec["weight"] = weight
+    return rec
+
+
+def _group(gid, original=None, followup_ep=1.0):
+    """Original + previous frame and one follow-up pair (weight 1), every metric perfect unless overridden."""
+    records = [_record(f"{gid}-o", gid, "original", 1, **(original or {})), _record(f"{gid}-p", gid, "previous", 1),
+               _record(f"{gid}-a", gid, "synthetic_now", 2, 1.0, ep=followup_ep),
+               _record(f"{gid}-b", gid, "synthetic_prev", 2, 1.0, ep=followup_ep)]
+    o, p, a, b = (r["epdms"] for r in records)
+    score = group_score(o, p, np.array([a]), np.array([1.0]), np.array([b]), np.array([1.0]))
+    return {"id": gid, "kind": "two_stage", "records": records, "score": score}
+
+
+def _write_run(path, groups, agent="planner", split="navhard-mini", metric_version=METRIC_VERSION):
+    (path / "groups").mkdir(parents=True)
+    for g in groups:
+        (path / "groups" / f"{g['id']}.json").write_text(json.dumps(g))
+    summary = {"agent": agent, "split": split, "stages": 2, "metric_version": metric_version,
+               "epdms": float(np.mean([g["score"] for g in groups])), "config": {"traffic": "reactive", "mode": "navsim"}}
+    (path / "summary.json").write_text(json.dumps(summary))
+    return path
+
+
+GROUPS = 40
+REGRESSED = 12
+
+
+@pytest.fixture()
+def runs(tmp_path):
+    base = _write_run(tmp_path / "base", [_group(f"g{i:02d}") for i in range(GROUPS)])
+    # The injected regression: NEW collides (NC 0) in the original frame of 12 of the 40 groups. Each such group's
+    # S_g = 1/2 (0 * 1 + 1 * 1) = 0.5 instead of 1, so EPDMS drops by 12 * 0.5 / 40 = 0.15 (15 points).
+    new = _write_run(tmp_path / "new", [_group(f"g{i:02d}", {"nc": 0.0} if i < REGRESSED else None) for i in range(GROUPS)],
+                     agent="candidate")
+    return base, new
+
+
+def test_injected_regression_is_detected(runs):
+    base, new = runs
+    c = compare_runs(base, new, seed=0, resamples=2000)
+    d = c.delta("epdms")
+    assert d.base == pytest.approx(1.0) and d.new == pytest.approx(0.85)
+    assert d.test.mean_delta == pytest.approx(-0.15)
+    assert d.test.ci_high < 0 and d.test.worsened == REGRESSED and d.test.improved == 0
+    assert d.test.sign_p == pytest.approx(2 * 0.5 ** REGRESSED)  # 12 of 12 non-tied groups worse
+    assert d.test.permutation_p < 0.01
+    assert c.delta("s1.nc").test.mean_delta == pytest.approx(-REGRESSED * 0.5 / GROUPS)  # NC mean over the 2 real frames
+    assert c.delta("s2.epdms").test.mean_delta == pytest.approx(0.0)
+    assert sorted(f.token for f in c.flips) == [f"g{i:02d}-o" for i in range(REGRESSED)]
+    assert all(f.metric == "nc" and f.base == 1.0 and f.new == 0.0 for f in c.flips)
+    assert [s.token for s in c.changed][:3] == ["g00-o", "g01-o", "g02-o"] and c.changed[0].new == 0.0
+    gated = c.with_gate(5.0)
+    assert gated.gate["tripped"] and "15.00 points" in gated.gate["message"]
+    assert not c.with_gate(20.0).gate["tripped"]  # a 15-point drop is within a 20-point allowance
+
+
+def test_a_run_against_itself_has_zero_deltas_and_passes(runs):
+    base, _ = runs
+    c = compare_runs(base, base, seed=0, resamples=500).with_gate(0.0)
+    for d in c.deltas:
+        assert d.test.mean_delta == 0.0 and (d.test.ci_low, d.test.ci_high) == (0.0, 0.0)
+        assert d.test.sign_p == 1.0
+    assert not c.flips and not c.changed and not c.gate["tripped"]
+
+
+def test_symmetric_noise_is_not_a_regression(tmp_path):
+    """Half the groups better by a follow-up EP of 0.5, half worse: mean zero, interval across zero, no trip."""
+    base = _write_run(tmp_path / "b", [_group(f"g{i:02d}", followup_ep=0.5) for i in range(20)])
+    new = _write_run(tmp_path / "n", [_group(f"g{i:02d}", followup_ep=1.0 if i % 2 else 0.0) for i in range(20)])
+    c = compare_runs(base, new, seed=1, resamples=2000).with_gate(0.0)
+    d = c.delta("epdms").test
+    assert d.mean_delta == pytest.approx(0.0) and d.ci_low < 0 < d.ci_high
+    assert not c.gate["tripped"] and d.sign_p == 1.0
+
+
+def test_bootstrap_is_reproducible_by_seed(runs):
+    base, new = runs
+    a = compare_runs(base, new, seed=3, resamples=1000).delta("epdms").test
+    b = compare_runs(base, new, seed=3, resamples=1000).delta("epdms").test
+    c = compare_runs(base, new, seed=4, resamples=1000).delta("epdms").test
+    assert (a.ci_low, a.ci_high) == (b.ci_low, b.ci_high)
+    assert (a.ci_low, a.ci_high) != (c.ci_low, c.ci_high)
+
+
+def test_refuses_other_splits_and_metric_versions_unless_told(tmp_path, runs):
+    base, _ = runs
+    other_split = _write_run(tmp_path / "split", [_group("g00")], split="navtest-mini")
+    other_version = _write_run(tmp_path / "version", [_group("g00")], metric_version="epdms-older")
+    with pytest.raises(CompareError, match="split differs: .* 'navhard-mini', .* 'navtest-mini'.*--allow-mismatch"):
+        compare_runs(base, other_split)
+    with pytest.raises(CompareError, match="metric_version differs"):
+        compare_runs(base, other_version)
+    c = compare_runs(base, other_version, allow_mismatch=True, resamples=200)
+    assert any("metric_version differs" in n for n in c.notes)
+    with pytest.raises(CompareError, match="no summary.json"):
+        compare_runs(base, tmp_path / "missing")
+
+
+def test_pairs_only_shared_groups_and_says_so(tmp_path, runs):
+    base, _ = runs
+    partial = _write_run(tmp_path / "partial", [_group(f"g{i:02d}") for i in range(10)] + [_group("extra")])
+    c = compare_runs(base, partial, resamples=200)
+    assert c.shared == 10 and len(c.only_base) == 30 and c.only_new == ("extra",)
+    assert any("30 only in BASE, 1 only in NEW" in n for n in c.notes)
+
+
+def test_markdown_json_and_junit(runs):
+    base, new = runs
+    c = compare_runs(base, new, seed=0, resamples=500).with_gate(1.0)
+    md = to_markdown(c)
+    assert "**Regression gate: FAILED**" in md and "| g00-o | g00 | original | NC 1 -> 0 |" in md
+    assert "| EPDMS | 100.00 | 85.00 | -15.00 |" in md
+    doc = json.loads(c.to_json())
+    assert doc["gate"]["tripped"] is True and doc["deltas"][0]["metric"] == "epdms"
+    suite = ET.fromstring(to_junit(c))
+    assert suite.get("failures") == "1"
+    assert suite.find("testcase/failure").get("type") == "EPDMSRegression"
+    passed = ET.fromstring(to_junit(compare_runs(base, base, resamples=200).with_gate(1.0)))
+    assert passed.get("failures") == "0" and passed.find("testcase/failure") is None
+
+
+def test_regression_gate_workflow_through_the_cli(tiny_navhard, tmp_path, capsys):
+    """The README's regression-gate commands: a reference run, a candidate, the gated comparison."""
+    base, new = tmp_path / "runs" / "base", tmp_path / "runs" / "new"
+    assert main(["run", "--agent", "constant-velocity", "--split", "navhard-mini", "--out", str(base)]) == 0
+    assert main(["run", "--agent", "stop", "--split", "navhard-mini", "--out", str(new)]) == 0
+    capsys.readouterr()
+    junit = tmp_path / "compare.xml"
+    code = main(["compare", str(base), str(new), "--fail-if-drop", "1", "--junit", str(junit)])
+    out = capsys.readouterr().out
+    suite = ET.fromstring(junit.read_text())
+    assert code == (1 if suite.get("failures") == "1" else 0)  # the exit code follows the gate
+    assert "EPDMS" in out and "regression gate" in out
+    assert main(["compare", str(base), str(base), "--fail-if-drop", "0"]) == 0
+    one_stage = tmp_path / "runs" / "navtest"
+    assert main(["run", "--agent", "constant-velocity", "--split", "navtest-mini", "--stages", "1", "--out", str(one_stage)]) == 0
+    capsys.readouterr()
+    assert main(["compare", str(base), str(one_stage)]) == 2
+    assert "split differs" in capsys.readouterr().out
