@@ -153,18 +153,21 @@ def cmd_generate(args) -> int:
 
 def cmd_run(args) -> int:
     from agents.registry import AgentSpecError, parse_params
+    from evalkit.backends import RayUnavailable
     from evalkit.runner import RunConfig, RunDirError, run
 
     try:
         cfg = RunConfig(agent=args.agent, agent_params=parse_params(args.param), split=args.split, stages=args.stages,
                         traffic=args.traffic, mode=args.mode, workers=args.workers, limit=args.limit, agent_timeout_s=args.agent_timeout_s,
-                        planner_budget_ms=args.planner_budget_ms, record=args.record,
-                        human_filter={"auto": None, "on": True, "off": False}[args.human_filter])
+                        planner_budget_ms=args.planner_budget_ms, record=args.record, seed=args.seed,
+                        kernel_sigma_squared_m2=args.kernel_sigma_squared_m2,
+                        human_filter={"auto": None, "on": True, "off": False}[args.human_filter]).validate()
         out = Path(args.out) if args.out else Path("runs") / f"{args.agent.replace(':', '_').replace('/', '_')}-{args.split}-s{args.stages}-{cfg.config_hash()}"
         with _progress_bar(f"{args.agent} on {args.split}") as progress:
             task = progress.add_task("run", total=None)
-            summary = run(cfg, out, resume=args.resume, progress=lambda done, total: progress.update(task, completed=done, total=total))
-    except (AgentSpecError, RunDirError, ValueError) as exc:
+            summary = run(cfg, out, resume=args.resume, progress=lambda done, total: progress.update(task, completed=done, total=total),
+                          backend=args.backend, address=args.address)
+    except (AgentSpecError, RunDirError, RayUnavailable, ValueError) as exc:
         console.print(f"[red]error:[/red] {exc}")
         return 2
     console.print((out / "leaderboard.md").read_text(), soft_wrap=True)
@@ -182,7 +185,7 @@ def cmd_score(args) -> int:
     args.param = [f"path={Path(args.trajectories).resolve()}", f"trust_pickle={args.trust_pickle}"]
     if args.label:
         args.param.append(f"label={args.label}")
-    args.agent_timeout_s, args.planner_budget_ms = 30.0, None
+    args.agent_timeout_s, args.planner_budget_ms, args.seed = 30.0, None, 0
     return cmd_run(args)
 
 
@@ -442,6 +445,14 @@ def cmd_baselines(args) -> int:
     return 0
 
 
+def _scoring_and_backend_options(p) -> None:
+    p.add_argument("--kernel-sigma-squared-m2", type=float, default=0.1,
+                   help="variance of the stage-2 weighting kernel [m^2] (NAVSIM: 0.1)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local worker processes, or actors on a Ray cluster (same result files)")
+    p.add_argument("--address", help="Ray cluster address (default: start a local Ray with --workers cores)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="evalkit", description="NAVSIM-style pseudo-closed-loop evaluation on highway-env worlds")
     parser.add_argument("--version", action="version", version=f"evalkit {__version__}")
@@ -463,6 +474,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--agent-timeout-s", type=float, default=30.0, help="hard limit per planner call")
     p.add_argument("--planner-budget-ms", type=float, help="mark calls slower than this in the results")
     p.add_argument("--record", choices=("all", "failures"), help="write a rerun recording (.rrd) per scene into OUT/recordings/ and a PNG of each multiplier failure into OUT/snapshots/")
+    p.add_argument("--seed", type=int, default=0, help="seeds the global RNGs per group (stochastic planners)")
+    _scoring_and_backend_options(p)
     p.set_defaults(func=cmd_run)
     p = sub.add_parser("score", help="score precomputed trajectories (evalkit submission JSON/parquet, or NAVSIM's pickle)")
     p.add_argument("--trajectories", required=True, help="submission file (see agents/submission.py)")
@@ -478,6 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out")
     p.add_argument("--resume", action="store_true")
     p.add_argument("--record", choices=("all", "failures"), help="write a rerun recording (.rrd) per scene into OUT/recordings/ and a PNG of each multiplier failure into OUT/snapshots/")
+    _scoring_and_backend_options(p)
     p.set_defaults(func=cmd_score)
     p = sub.add_parser("train", help="train a learned agent on a split (geowam, ego-mlp)")
     p.add_argument("model", choices=("geowam", "ego-mlp"))

@@ -33,6 +33,7 @@ from evalkit.protocol import EC_OFFSET_S, Group, load_groups, two_stage_score
 from metrics.api import ScoringOptions, score_plan
 from metrics.comfort import extended_comfort
 from metrics.epdms import METRIC_NAMES, epdms
+from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
 from scenarios.schema import load_scene
 
 STATUS_SIZE = 11  # pose 3, velocity 2, acceleration 2, command 4
@@ -67,9 +68,15 @@ class PseudoSimEnv(gym.Env):
 
     def __init__(self, split: str = "navhard-mini", stages: int = 2, traffic: str = "reactive",
                  human_filter: bool | None = None, split_dir: str | None = None, mode: str = "navsim",
-                 cameras: int = 0, rig=None):
+                 cameras: int = 0, rig=None, kernel_sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2,
+                 frame_cache: str | Path | None = None):
         """``cameras``: how many 2 Hz history frames of multiview camera images to render per scene (0: none);
-        ``rig``: the :class:`~evalkit.sensors.camera.CameraRig` (default 4 views of 32 x 64)."""
+        ``rig``: the :class:`~evalkit.sensors.camera.CameraRig` (default 4 views of 32 x 64);
+        ``kernel_sigma_squared_m2``: the stage-2 weighting kernel's variance [m^2] (NAVSIM: 0.1);
+        ``frame_cache``: a directory of rendered frames shared with other runs (:mod:`evalkit.sensors.cache`)."""
+        if not (isinstance(kernel_sigma_squared_m2, (int, float)) and kernel_sigma_squared_m2 > 0):
+            raise ValueError(f"kernel_sigma_squared_m2: expected a positive variance in m^2, got {kernel_sigma_squared_m2!r}")
+        self.kernel_sigma_squared_m2 = float(kernel_sigma_squared_m2)
         if stages not in (1, 2):
             raise ValueError(f"stages: expected 1 or 2, got {stages!r}")
         if mode not in ("navsim", "exact"):
@@ -91,6 +98,12 @@ class PseudoSimEnv(gym.Env):
         from evalkit.sensors.camera import CameraRig
 
         self.cameras, self.rig = int(cameras), rig or CameraRig()
+        if frame_cache is not None and self.cameras:
+            from evalkit.sensors.cache import FrameCache
+
+            self.frame_cache = FrameCache(Path(frame_cache), self.rig)
+        else:
+            self.frame_cache = None
         obs_space = {"ego_status": spaces.Box(-np.inf, np.inf, (4, STATUS_SIZE), np.float64)}
         if self.cameras:
             v, h, w = len(self.rig.yaws_rad), self.rig.height, self.rig.width
@@ -120,12 +133,19 @@ class PseudoSimEnv(gym.Env):
         if not self.cameras:
             return ()
         if getattr(self, "_frames_for", None) != scene.token:
-            from evalkit.sensors.camera import render_scene_frame
-            from evalkit.sensors.world import ground_texture
+            steps = tuple(-5 * k for k in range(self.cameras - 1, -1, -1))
+            from_file = scene.token not in getattr(self, "_extra", {})  # exact-mode follow-ups exist only in this run
+            scene_file = self.split_dir / f"{scene.token}.json"
+            frames = self.frame_cache.get(scene_file, steps) if self.frame_cache and from_file else None
+            if frames is None:
+                from evalkit.sensors.camera import render_scene_frame
+                from evalkit.sensors.world import ground_texture
 
-            texture = ground_texture(scene)
-            steps = [-5 * k for k in range(self.cameras - 1, -1, -1)]
-            self._frames_cache = tuple(render_scene_frame(scene, self.rig, step, texture=texture) for step in steps)
+                texture = ground_texture(scene)
+                frames = tuple(render_scene_frame(scene, self.rig, step, texture=texture) for step in steps)
+                if self.frame_cache and from_file:
+                    self.frame_cache.put(scene_file, steps, frames)
+            self._frames_cache = frames
             self._frames_for = scene.token
         return self._frames_cache
 
@@ -260,7 +280,7 @@ class PseudoSimEnv(gym.Env):
                     rec["epdms"] = float(epdms({m: rec[m] for m in METRIC_NAMES}))
         records = self._records
         if group.kind == "two_stage":
-            summary = two_stage_score(group, records)
+            summary = two_stage_score(group, records, self.kernel_sigma_squared_m2)
         else:
             summary = {"group": group.id, "score": records[group.id]["epdms"]}
         if self.mode == "exact" and group.kind == "two_stage" and self.stages == 2:

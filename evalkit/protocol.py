@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from metrics.two_stage import followup_weights, group_score
+from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2, followup_weights, group_score
 
 EC_OFFSET_S = 0.5
 
@@ -50,8 +50,9 @@ def load_groups(split_dir: Path, stages: int) -> list[Group]:
     return groups
 
 
-def two_stage_score(group: Group, records: dict[str, dict]) -> dict:
-    """S_g and the weighted stage-2 averages of one group from its scene records (EPDMS with EC)."""
+def two_stage_score(group: Group, records: dict[str, dict], sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2) -> dict:
+    """S_g and the weighted stage-2 averages of one group from its scene records (EPDMS with EC); the kernel's
+    variance ``sigma_squared_m2`` [m^2] is NAVSIM's 0.1 unless a sensitivity study sets another."""
     orig, prev = records[group.id], records[group.previous]
     out = {"group": group.id}
     if not group.followups:  # stage 1 only: the mean of the two real frames
@@ -64,7 +65,7 @@ def two_stage_score(group: Group, records: dict[str, dict]) -> dict:
         if endpoint is None or not np.all(np.isfinite(endpoint)):
             weights = np.full(len(members), 1.0 / max(len(members), 1))
         else:
-            weights = followup_weights(np.asarray(endpoint), starts)
+            weights = followup_weights(np.asarray(endpoint), starts, sigma_squared_m2)
         sides.append((members, weights))
         for token, w in zip(members, weights):
             records[token]["weight"] = float(w)

@@ -10,20 +10,19 @@ from __future__ import annotations
 
 import hashlib
 import json
-import signal
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from agents.base import agent_input_from_scene
 from agents.registry import DEFAULT_AGENT, resolve_agent
 from evalkit import provenance
-from evalkit.env import PlanFailure, PseudoSimEnv
+from evalkit.backends import BACKENDS, map_groups
+from evalkit.env import PseudoSimEnv
 from evalkit.results import atomic_write, leaderboard_markdown, navsim_csv, scene_rows, stage_means, write_json, write_parquet
 from metrics.epdms import METRIC_VERSION
+from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
 
 
 @dataclass(frozen=True)
@@ -42,112 +41,66 @@ class RunConfig:
     planner_budget_ms: float | None = None
     record: str | None = None
     """rerun recordings: "all" scenes, "failures" (invalid plan or a multiplier below 1), or None."""
+    kernel_sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2
+    """Variance [m^2] of the stage-2 weighting kernel (NAVSIM's 0.1; other values are a sensitivity study)."""
+    seed: int = 0
+    """Seeds Python's, numpy's and torch's global generators before every group (mixed with the group's token), so a
+    stochastic planner gives the same plans whatever the number of workers or the order groups run in."""
+    frame_cache: str | None = None
+    """Directory of rendered camera frames shared between runs (a sweep's cells); never changes a score."""
 
     def config_hash(self) -> str:
-        """Everything that can change a score (not the worker count, which must not)."""
-        doc = {k: v for k, v in asdict(self).items() if k not in ("workers", "record")}  # neither changes a score
+        """Everything that can change a score (not the workers, recordings or frame cache, which must not)."""
+        doc = {k: v for k, v in asdict(self).items() if k not in EXECUTION_ONLY}
         doc["metric_version"] = METRIC_VERSION
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
-
-class AgentTimeout(Exception):
-    pass
-
-
-def _on_alarm(signum, frame):
-    raise AgentTimeout()
-
-
-class _Worker:
-    """One environment and one agent, initialised once per process."""
-
-    def __init__(self, cfg: RunConfig, split_dir: str, out: str | None = None):
-        self.cfg, self.out = cfg, out
-        self.agent = resolve_agent(cfg.agent, cfg.agent_params)
-        sensors = self.agent.sensor_config() if callable(getattr(self.agent, "sensor_config", None)) else None
-        frames = sensors.history_frames if sensors is not None and sensors.cameras else 0
-        self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir, mode=cfg.mode,
-                                cameras=frames)
-        if callable(getattr(self.agent, "initialize", None)):
-            self.agent.initialize()
-
-    def _plan(self):
-        """The agent's plan, or a PlanFailure naming what went wrong; and the call's latency [ms]."""
-        scene = self.env.current_scene() if getattr(self.agent, "requires_scene", False) else None
-        agent_input = self.env.agent_input()
-        use_alarm = self.cfg.agent_timeout_s and hasattr(signal, "setitimer")
-        if use_alarm:
-            previous = signal.signal(signal.SIGALRM, _on_alarm)
-            signal.setitimer(signal.ITIMER_REAL, self.cfg.agent_timeout_s)
-        start = time.perf_counter()
-        try:
-            plan = self.agent.compute_trajectory(agent_input, scene)
-        except AgentTimeout:
-            plan = PlanFailure(f"agent timed out after {self.cfg.agent_timeout_s:g} s")
-        except Exception as exc:  # a failing planner marks the scene invalid and the run goes on
-            plan = PlanFailure(f"agent raised {type(exc).__name__}: {exc}")
-        finally:
-            latency = (time.perf_counter() - start) * 1e3
-            if use_alarm:
-                signal.setitimer(signal.ITIMER_REAL, 0)
-                signal.signal(signal.SIGALRM, previous)
-        return plan, latency
-
-    def run_group(self, group_id: str) -> dict:
-        obs, info = self.env.reset(options={"token": group_id})
-        latencies = {}
-        done = False
-        while not done:
-            token = info["token"]
-            plan, latencies[token] = self._plan()
-            obs, reward, done, truncated, info = self.env.step(plan)
-        group = self.env.finished_group()
-        budget = self.cfg.planner_budget_ms
-        for rec in group["records"]:
-            rec["latency_ms"] = latencies[rec["token"]]
-            rec["over_budget"] = bool(budget is not None and rec["latency_ms"] > budget)
-        if self.cfg.record and self.out:
-            self._record(group)
-        return group
-
-    def _record(self, group: dict) -> None:
-        from evalkit.recording import record_scene, wants_recording
-        from evalkit.snapshots import first_failure, snapshot
-
-        stage_two = {"original": "synthetic_now", "previous": "synthetic_prev"}
-        forecaster = getattr(self.agent, "forecast", None)
-        for rec in group["records"]:
-            if wants_recording(self.cfg.record, rec):
-                scene = self.env.scene(rec["token"])
-                cameras = self.env.camera_frames(scene)
-                followups = [(r["start_point"], r.get("weight") or 0.0) for r in group["records"] if r["role"] == stage_two.get(rec["role"])]
-                forecast = forecaster(agent_input_from_scene(scene, cameras=cameras)) if callable(forecaster) and cameras else None
-                record_scene(Path(self.out) / "recordings" / f"{rec['token']}.rrd", scene, rec.get("plan"), rec,
-                             self.cfg.traffic, cameras, followups, forecast)
-                if first_failure(rec) is not None:
-                    snapshot(Path(self.out) / "snapshots" / f"{rec['token']}.png", scene, rec, self.cfg.traffic)
+    def validate(self) -> "RunConfig":
+        """Raises ValueError naming the field and what it expects; returns self."""
+        choices = {"stages": (1, 2), "traffic": ("reactive", "log"), "mode": ("navsim", "exact"),
+                   "human_filter": (None, True, False), "record": (None, "all", "failures")}
+        for name, allowed in choices.items():
+            value = getattr(self, name)
+            if not any(value is a or (type(value) is type(a) and value == a) for a in allowed):
+                raise ValueError(f"{name}: expected one of {', '.join(map(repr, allowed))}, got {value!r}")
+        if not isinstance(self.agent, str) or not self.agent:
+            raise ValueError(f"agent: expected a registry name or package.module:Class, got {self.agent!r}")
+        if not isinstance(self.agent_params, dict):
+            raise ValueError(f"agent_params: expected a mapping of constructor parameters, got {self.agent_params!r}")
+        if not isinstance(self.split, str):
+            raise ValueError(f"split: expected a split name, got {self.split!r}")
+        for name, low in (("workers", 1), ("limit", 1)):
+            value = getattr(self, name)
+            if not (value is None and name == "limit") and not (isinstance(value, int) and not isinstance(value, bool) and value >= low):
+                raise ValueError(f"{name}: expected an integer >= {low}, got {value!r}")
+        if not isinstance(self.seed, int) or isinstance(self.seed, bool):
+            raise ValueError(f"seed: expected an integer, got {self.seed!r}")
+        sigma = self.kernel_sigma_squared_m2
+        if isinstance(sigma, bool) or not isinstance(sigma, (int, float)) or not sigma > 0:
+            raise ValueError(f"kernel_sigma_squared_m2: expected a positive variance in m^2, got {sigma!r}")
+        return self
 
 
-_WORKER: _Worker | None = None
-
-
-def _init(cfg: RunConfig, split_dir: str, out: str) -> None:
-    global _WORKER
-    _WORKER = _Worker(cfg, split_dir, out)
-
-
-def _run_group(group_id: str) -> dict:
-    return _WORKER.run_group(group_id)
+EXECUTION_ONLY = ("workers", "record", "frame_cache")
+"""RunConfig fields that change how a run executes, never its scores (left out of the config hash)."""
 
 
 class RunDirError(RuntimeError):
     pass
 
 
-def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None) -> dict:
-    """Run ``cfg`` into ``out``; returns the summary. ``progress(done, total)`` is called after every group."""
+def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None, backend: str = "local",
+        address: str | None = None) -> dict:
+    """Run ``cfg`` into ``out``; returns the summary. ``progress(done, total)`` is called after every group.
+
+    ``backend`` "local" (worker processes on this machine) or "ray" (actors on the Ray cluster at ``address``, or a
+    local one); either way the driver alone writes the files, so both give the same bytes. Finished groups are only
+    on disk while the run goes on (the driver's memory does not grow with the run), and read back at the end."""
     from scenarios.splits import ensure_split
 
+    cfg.validate()
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
     out = Path(out)
     groups_dir = out / "groups"
     meta_path = out / "run.json"
@@ -161,31 +114,17 @@ def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None) -> dict:
     write_json(meta_path, {"config": asdict(cfg), "config_hash": cfg.config_hash(), "metric_version": METRIC_VERSION})
     probe = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=str(split_dir))
     ids = probe.group_ids()[: cfg.limit] if cfg.limit else probe.group_ids()
-    done: dict[str, dict] = {}
-    for gid in ids:
-        path = groups_dir / f"{gid}.json"
-        if path.is_file():
-            done[gid] = json.loads(path.read_text())
+    done = {gid for gid in ids if (groups_dir / f"{gid}.json").is_file()}
     pending = [g for g in ids if g not in done]
     start = time.perf_counter()
-
-    def finished(group):
-        write_json(groups_dir / f"{group['id']}.json", group)
-        done[group["id"]] = group
-        if progress:
-            progress(len(done), len(ids))
-
     if progress:
         progress(len(done), len(ids))
-    if pending and cfg.workers > 1:
-        with ProcessPoolExecutor(max_workers=cfg.workers, initializer=_init, initargs=(cfg, str(split_dir), str(out))) as pool:
-            for group in pool.map(_run_group, pending):
-                finished(group)
-    elif pending:
-        worker = _Worker(cfg, str(split_dir), str(out))
-        for gid in pending:
-            finished(worker.run_group(gid))
-    groups = [done[g] for g in ids]
+    for group in map_groups(cfg, str(split_dir), str(out), pending, backend, address):
+        write_json(groups_dir / f"{group['id']}.json", group)
+        done.add(group["id"])
+        if progress:
+            progress(len(done), len(ids))
+    groups = [json.loads((groups_dir / f"{g}.json").read_text()) for g in ids]
     return write_results(cfg, out, groups, time.perf_counter() - start, resolve_agent(cfg.agent, cfg.agent_params).name())
 
 

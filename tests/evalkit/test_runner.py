@@ -55,10 +55,10 @@ def test_one_stage_csv(tiny_navhard, tmp_path):
 def test_resumed_run_equals_an_uninterrupted_one_and_workers_do_not_matter(tiny_navhard, tmp_path, monkeypatch):
     _, full = _run(tmp_path, "full")
     _, two = _run(tmp_path, "two", workers=2)
-    import evalkit.runner as runner
+    from evalkit.worker import Worker
 
     calls = {"n": 0}
-    original = runner._Worker.run_group
+    original = Worker.run_group
 
     def dies_after_one(self, gid):
         calls["n"] += 1
@@ -66,10 +66,10 @@ def test_resumed_run_equals_an_uninterrupted_one_and_workers_do_not_matter(tiny_
             raise KeyboardInterrupt  # stands for a killed process after the first group
         return original(self, gid)
 
-    monkeypatch.setattr(runner._Worker, "run_group", dies_after_one)
+    monkeypatch.setattr(Worker, "run_group", dies_after_one)
     with pytest.raises(KeyboardInterrupt):
         _run(tmp_path, "resumed")
-    monkeypatch.setattr(runner._Worker, "run_group", original)
+    monkeypatch.setattr(Worker, "run_group", original)
     with pytest.raises(RunDirError, match="--resume"):
         _run(tmp_path, "resumed")
     run(RunConfig(split="navhard-mini", agent="constant-velocity"), tmp_path / "resumed", resume=True)

@@ -1,0 +1,105 @@
+"""Where a run's groups are played: in this process, in local worker processes, or on Ray actors.
+
+Every backend yields finished groups (any order) to the driver, which alone writes files; a group's result depends
+only on the configuration and the group (the worker seeds per group), so every backend gives the same files.
+
+Ray: one actor per worker builds the environment and the agent once; groups are handed to idle actors one at a time
+(``ActorPool``), so no more than ``workers`` results are in flight and each is dropped from the object store once
+the driver has it. NAVSIM's Ray runs grow until they run out of memory because every scene's result is held as a
+future until the end (its issues #83, #150); here nothing accumulates.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+
+from evalkit.worker import Worker
+
+BACKENDS = ("local", "ray")
+
+_WORKER: Worker | None = None
+
+
+def _init(cfg, split_dir: str, out: str) -> None:
+    global _WORKER
+    _WORKER = Worker(cfg, split_dir, out)
+
+
+def _run_group(group_id: str) -> dict:
+    return _WORKER.run_group(group_id)
+
+
+def local_groups(cfg, split_dir: str, out: str, pending: list[str]) -> Iterator[dict]:
+    if not pending:
+        return
+    if cfg.workers > 1:
+        with ProcessPoolExecutor(max_workers=cfg.workers, initializer=_init, initargs=(cfg, split_dir, out)) as pool:
+            yield from pool.map(_run_group, pending)
+    else:
+        worker = Worker(cfg, split_dir, out)
+        for gid in pending:
+            yield worker.run_group(gid)
+
+
+class RayUnavailable(RuntimeError):
+    pass
+
+
+def ray_session(address: str | None, num_cpus: int | None):
+    """Connect to the cluster at ``address`` or start a local one (``num_cpus`` cores), unless Ray is already up.
+    Returns a function that shuts down what this call started (nothing when it joined a running session)."""
+    try:
+        import ray
+    except ImportError:
+        raise RayUnavailable("--backend ray needs Ray: pip install 'evalkit[ray]'") from None
+    if ray.is_initialized():
+        return lambda: None
+    from evalkit.core.paths import cache_root
+
+    kwargs = {"address": address} if address else {"num_cpus": num_cpus}
+    # Workers find the scenario cache and the trained checkpoints where the driver does.
+    ray.init(**kwargs, include_dashboard=False, log_to_driver=False, configure_logging=False,
+             runtime_env={"env_vars": {"EVALKIT_CACHE": str(cache_root())}})
+    return ray.shutdown
+
+
+def ray_groups(cfg, split_dir: str, out: str, pending: list[str], address: str | None = None) -> Iterator[dict]:
+    if not pending:
+        return
+    stop = ray_session(address, cfg.workers)
+    import ray
+    from ray.util import ActorPool
+
+    try:
+        actor = ray.remote(num_cpus=1)(_RayWorker)
+        actors = [actor.remote(cfg, split_dir, out) for _ in range(min(cfg.workers, len(pending)))]
+        pool = ActorPool(actors)
+        yield from pool.map_unordered(lambda a, gid: a.run_group.remote(gid), pending)
+        for a in actors:
+            ray.kill(a)
+    finally:
+        stop()
+
+
+class _RayWorker:
+    """A :class:`Worker` in a Ray actor; falls back to generating the split where the driver's path is not there."""
+
+    def __init__(self, cfg, split_dir: str, out: str):
+        from pathlib import Path
+
+        if not (Path(split_dir) / "manifest.json").is_file():  # a node of a remote cluster: same generator, same scenes
+            from scenarios.splits import ensure_split
+
+            split_dir = str(ensure_split(cfg.split))
+        self.worker = Worker(cfg, split_dir, out)
+
+    def run_group(self, group_id: str) -> dict:
+        return self.worker.run_group(group_id)
+
+
+def map_groups(cfg, split_dir: str, out: str, pending: list[str], backend: str = "local",
+               address: str | None = None) -> Iterator[dict]:
+    if backend == "ray":
+        return ray_groups(cfg, split_dir, out, pending, address)
+    return local_groups(cfg, split_dir, out, pending)
