@@ -251,6 +251,42 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    """A grid of runs from a YAML file, resumable, joined into one table with per-axis intervals."""
+    from evalkit.backends import RayUnavailable
+    from evalkit.sweep import SweepError, load_sweep, run_sweep
+
+    overrides = {k: v for k, v in (("limit", args.limit), ("workers", args.workers)) if v is not None}
+    try:
+        sweep = load_sweep(Path(args.file), overrides)
+    except SweepError as exc:
+        console.print(f"[red]error:[/red] {exc}", soft_wrap=True)
+        return 2
+    out = Path(args.out or Path("runs") / "sweeps" / sweep.name)
+    if args.dry_run:
+        for cmd in sweep.setup:
+            console.print(f"setup: evalkit {' '.join(cmd)}", soft_wrap=True)
+        for cell in sweep.cells:
+            console.print(f"{out / 'cells' / cell.name}: " + ", ".join(f"{k}={v!r}" for k, v in cell.params.items())
+                          + f"  (config {cell.config.config_hash()})", soft_wrap=True)
+        console.print(f"{len(sweep.cells)} cells; axes: {', '.join(sweep.axes)}")
+        return 0
+    try:
+        record = run_sweep(sweep, out, backend=args.backend, address=args.address,
+                           log=lambda line: console.print(line, soft_wrap=True))
+    except (SweepError, RayUnavailable) as exc:
+        console.print(f"[red]error:[/red] {exc}", soft_wrap=True)
+        return 2
+    print((out / "summary.md").read_text(), end="")
+    failed = [c["name"] for c in record["cells"] if c["status"] != "done"]
+    console.print(f"sweep {sweep.name}: {len(record['cells']) - len(failed)}/{len(record['cells'])} cells done; "
+                  f"{out}/ (cells.parquet, cells.csv, scenes.parquet, summary.md, sweep.png, sweep.json)", soft_wrap=True)
+    if failed:
+        console.print(f"[red]not done:[/red] {', '.join(failed)} (rerun the same command to retry them)", soft_wrap=True)
+        return 1
+    return 0
+
+
 def cmd_train_ego_mlp(args) -> int:
     import numpy as np
 
@@ -284,6 +320,14 @@ def cmd_train(args) -> int:
     fields = set(TrainConfig.__dataclass_fields__)
     overrides = {}
     if args.config:
+        import agents.geowam
+
+        shipped = Path(agents.geowam.__file__).parent / "configs" / f"{args.config}.yaml"
+        if not Path(args.config).is_file() and shipped.is_file():
+            args.config = str(shipped)  # a shipped config by name: m64, ablation
+        if not Path(args.config).is_file():
+            console.print(f"[red]error:[/red] --config {args.config}: no such file (shipped configs: m64, ablation)")
+            return 2
         doc = yaml.safe_load(Path(args.config).read_text()) or {}
         if not isinstance(doc, dict):
             console.print(f"[red]error:[/red] {args.config}: expected a mapping of TrainConfig fields")
@@ -325,6 +369,9 @@ def cmd_train(args) -> int:
         out = variant_checkpoint(args.variant)
     else:
         out = Path("runs/geowam-m64")
+    if args.if_missing and out.with_suffix(".safetensors").is_file():
+        console.print(f"{out}.safetensors exists; not training again (--if-missing)")
+        return 0
     if args.threads:
         import torch
 
@@ -503,6 +550,7 @@ def build_parser() -> argparse.ArgumentParser:
                    "history-1, history-2, front-view, no-ego-status; written where `--param variant=NAME` finds it")
     p.add_argument("--out", help="checkpoint path without extension (default runs/geowam-m64, or the variant's place)")
     p.add_argument("--threads", type=int, help="torch CPU threads (two 1-thread runs side by side beat one 2-thread run)")
+    p.add_argument("--if-missing", action="store_true", help="do nothing when the checkpoint already exists (sweep setup)")
     p.set_defaults(func=cmd_train)
     p = sub.add_parser("geometry-eval", help="GeoWAM's future-geometry table (ray depth Abs Rel, delta1) on held-out scenes")
     p.add_argument("--checkpoint", help="checkpoint path without extension (default: the shipped one)")
@@ -540,6 +588,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--resamples", type=int, default=10_000)
     p.add_argument("--allow-mismatch", action="store_true", help="compare runs of different splits or metric versions anyway")
     p.set_defaults(func=cmd_compare)
+    p = sub.add_parser("sweep", help="a declarative grid of runs (YAML), resumable, joined with per-axis intervals")
+    p.add_argument("file", help="sweep file (see sweeps/ and evalkit/sweep.py)")
+    p.add_argument("--out", help="sweep directory (default runs/sweeps/NAME)")
+    p.add_argument("--workers", type=int, help="override every cell's worker count")
+    p.add_argument("--limit", type=int, help="override every cell's group limit (a quick look; other cells than the full sweep)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--address", help="Ray cluster address (default: a local Ray)")
+    p.add_argument("--dry-run", action="store_true", help="print the setup commands and cells, run nothing")
+    p.set_defaults(func=cmd_sweep)
     p = sub.add_parser("leaderboard", help="merge run directories into one ranked table")
     p.add_argument("dirs", nargs="+")
     p.add_argument("--format", choices=("md", "latex", "csv"), default="md")

@@ -12,6 +12,7 @@ from evalkit.core.paths import cache_root
 
 VARIANTS: dict[str, dict] = {
     "geowam": {},
+    "full": {},
     "no-future": {"use_future_geometry": False},
     "no-stop-grad": {"stop_gradient": False},
     "rgb-forecast": {"future_target": "rgb"},
@@ -20,7 +21,8 @@ VARIANTS: dict[str, dict] = {
     "front-view": {"views": 1},
     "no-ego-status": {"use_ego_status": False},
 }
-"""Name -> model overrides. ``no-future`` plans from history tokens only; ``no-stop-grad`` lets the planning loss
+"""Name -> model overrides. ``geowam`` is the shipped checkpoint; ``full`` the same model trained anew (at the
+ablation budget, so the variants have a control trained alike); ``no-future`` plans from history tokens only; ``no-stop-grad`` lets the planning loss
 reshape the predicted future tokens; ``rgb-forecast`` forecasts future images instead of point maps (image-space
 WAM); ``history-K`` sees K frames; ``front-view`` the front camera only; ``no-ego-status`` images only, as the paper."""
 

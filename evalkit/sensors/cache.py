@@ -31,25 +31,30 @@ class FrameCache:
         self.rig_key = hashlib.sha256(json.dumps([FRAME_CACHE_VERSION, asdict(rig)], sort_keys=True).encode()).hexdigest()[:12]
         self.hits = self.misses = 0
 
-    def _path(self, scene_file: Path, steps: tuple[int, ...]) -> Path:
+    def _path(self, scene_file: Path, step: int) -> Path:
         digest = hashlib.sha256(Path(scene_file).read_bytes()).hexdigest()[:16]
-        return self.root / f"{Path(scene_file).stem}-{digest}-{self.rig_key}-{'_'.join(map(str, steps))}.npz"
+        return self.root / f"{Path(scene_file).stem}-{digest}-{self.rig_key}-{step}.npz"
 
     def get(self, scene_file: Path, steps: tuple[int, ...]) -> tuple[MultiViewFrame, ...] | None:
-        path = self._path(scene_file, steps)
-        if not path.is_file():
-            self.misses += 1
-            return None
-        with np.load(path) as data:
-            frames = tuple(MultiViewFrame(**{f: data[f][k] for f in FIELDS}) for k in range(len(steps)))
+        """The frames at ``steps`` (samples from t = 0) of the scene in ``scene_file``, or None if any is missing.
+        One entry per step, so an agent that sees fewer history frames reuses another's."""
+        frames = []
+        for step in steps:
+            path = self._path(scene_file, step)
+            if not path.is_file():
+                self.misses += 1
+                return None
+            with np.load(path) as data:
+                frames.append(MultiViewFrame(**{f: data[f] for f in FIELDS}))
         self.hits += 1
-        return frames
+        return tuple(frames)
 
     def put(self, scene_file: Path, steps: tuple[int, ...], frames: tuple[MultiViewFrame, ...]) -> None:
-        path = self._path(scene_file, steps)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        buf = io.BytesIO()
-        np.savez(buf, **{f: np.stack([getattr(fr, f) for fr in frames]) for f in FIELDS})
-        tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-        tmp.write_bytes(buf.getvalue())
-        os.replace(tmp, path)
+        for step, frame in zip(steps, frames):
+            path = self._path(scene_file, step)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            buf = io.BytesIO()
+            np.savez(buf, **{f: getattr(frame, f) for f in FIELDS})
+            tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+            tmp.write_bytes(buf.getvalue())
+            os.replace(tmp, path)

@@ -1,0 +1,184 @@
+"""``evalkit sweep``: the file's validation, the grid, resuming, joined outputs, shared frames, the shipped sweeps."""
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+
+from evalkit.cli import main
+from evalkit.sweep import SweepError, load_sweep, run_sweep
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _write(tmp_path, text, name="s.yaml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("text, message", [
+    ("grid: {traffic: reactive}", r"grid.traffic: expected a non-empty list"),
+    ("grid: {speed: [1, 2]}", r"grid: unknown parameter 'speed'"),
+    ("base: {agnet: stop}\ngrid: {seed: [0, 1]}", r"base.agnet: unknown RunConfig field"),
+    ("colour: red\ngrid: {seed: [0]}", r"unknown key\(s\) colour"),
+    ("grid: {traffic: [reactive, fast]}", r"traffic: expected one of 'reactive', 'log', got 'fast'"),
+    ("grid: {kernel_sigma_squared_m2: [0.1, -1]}", r"kernel_sigma_squared_m2: expected a positive variance"),
+    ("cells: [{agent: stop}, {agent: stop}]", r"two cells with the same parameters"),
+    ("grid: {seed: [0, 1]}\ncells: [{seed: 2}]", r"cells\[0\].seed: also a grid axis"),
+    ("grid: {seed: [0, 1]}\nreference: {traffic: log}", r"reference.traffic: not a swept parameter"),
+    ("grid: {seed: [0, 1]}\nreference: {seed: 5}", r"reference.seed: no cell has seed = 5"),
+    ("grid: {seed: [0]}\nsetup: [train geowam]", r"setup: expected a list of evalkit command lines"),
+    ("name: x", r"nothing to sweep"),
+    ("[1, 2]", r"expected a mapping"),
+])
+def test_bad_sweep_files_name_the_file_and_key(tmp_path, text, message):
+    path = _write(tmp_path, text)
+    with pytest.raises(SweepError, match=message) as err:
+        load_sweep(path)
+    assert str(path) in str(err.value)
+
+
+def test_grid_is_a_product_crossed_with_the_explicit_cells(tmp_path):
+    sweep = load_sweep(_write(tmp_path, """
+base: {split: navhard-mini, workers: 2}
+grid: {traffic: [reactive, log], human_filter: [null, false]}
+cells: [{agent: stop}, {agent: geowam, agent_params.variant: no-future}]
+"""))
+    assert len(sweep.cells) == 2 * 2 * 2
+    assert sweep.axes == ("agent", "traffic", "human_filter", "agent_params.variant")
+    first, last = sweep.cells[0], sweep.cells[-1]
+    assert first.name == "agent-stop_traffic-reactive_human-filter-auto"
+    assert last.name == "agent-geowam_variant-no-future_traffic-log_human-filter-off"
+    assert last.config.agent_params == {"variant": "no-future"} and last.config.traffic == "log"
+    assert last.config.human_filter is False and last.config.workers == 2
+    assert len({c.config.config_hash() for c in sweep.cells}) == 8
+    quick = load_sweep(_write(tmp_path, "grid: {seed: [0, 1]}", "q.yaml"), {"limit": 3})
+    assert all(c.config.limit == 3 for c in quick.cells)
+
+
+TWO_CELLS = """
+name: two
+base: {agent: constant-velocity, split: navhard-mini}
+grid: {traffic: [reactive, log]}
+"""
+
+
+def _cells_table(out):
+    return {r["cell"]: r for r in csv.DictReader(io.StringIO((out / "cells.csv").read_text()))}
+
+
+def test_two_cell_sweep_end_to_end_interrupted_and_resumed(tiny_navhard, tmp_path, monkeypatch):
+    sweep = load_sweep(_write(tmp_path, TWO_CELLS))
+    full = run_sweep(sweep, tmp_path / "full", log=lambda line: None)
+    assert [c["status"] for c in full["cells"]] == ["done", "done"]
+
+    from evalkit.worker import Worker
+
+    original, calls = Worker.run_group, {"n": 0}
+
+    def dies_in_the_second_cell(self, gid):
+        calls["n"] += 1
+        if calls["n"] == 5:  # cell 1 has 3 groups: the second cell stops after its first group
+            raise KeyboardInterrupt
+        return original(self, gid)
+
+    monkeypatch.setattr(Worker, "run_group", dies_in_the_second_cell)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(sweep, tmp_path / "resumed", log=lambda line: None)
+    assert len(list((tmp_path / "resumed" / "cells" / "traffic-log" / "groups").glob("*.json"))) == 1
+    calls["n"] = 100  # no more interruptions; count what the resumed sweep still plays
+    lines = []
+    run_sweep(sweep, tmp_path / "resumed", log=lines.append)
+    assert calls["n"] == 102  # only the second cell's two missing groups
+    assert lines[0] == "[1/2] traffic-reactive: finished earlier"
+    a, b = _cells_table(tmp_path / "full"), _cells_table(tmp_path / "resumed")
+    for cell in ("traffic-reactive", "traffic-log"):
+        for column in ("epdms", "s1_epdms", "s2_epdms", "delta_vs_reference", "delta_ci_low", "config_hash"):
+            assert a[cell][column] == b[cell][column]
+        assert (tmp_path / "full" / "cells" / cell / "scores.csv").read_bytes() == \
+            (tmp_path / "resumed" / "cells" / cell / "scores.csv").read_bytes()
+
+    out = tmp_path / "full"
+    cells = pq.read_table(out / "cells.parquet").to_pylist()
+    assert [c["traffic"] for c in cells] == ["reactive", "log"] and cells[0]["delta_vs_reference"] == 0.0
+    summary = json.loads((out / "cells" / "traffic-log" / "summary.json").read_text())
+    assert cells[1]["epdms"] == summary["epdms"]  # every cell is a normal run directory
+    scenes = pq.read_table(out / "scenes.parquet")
+    assert scenes.num_rows == 2 * 3 * 6 and "traffic" in scenes.column_names
+    md = (out / "summary.md").read_text()
+    assert "## traffic (marginal over the other axes; reference reactive)" in md and "| log | 1 |" in md
+    assert (out / "sweep.png").read_bytes()[:4] == b"\x89PNG"
+    record = json.loads((out / "sweep.json").read_text())
+    assert record["metric_version"] and record["environment"]["packages"]["numpy"] and record["shared_groups"] == 3
+
+
+def test_a_failing_cell_is_recorded_and_the_sweep_goes_on(tiny_navhard, tmp_path, capsys):
+    path = _write(tmp_path, """
+base: {split: navhard-mini, limit: 1}
+cells: [{agent: constant-velocity}, {agent: "no_such_module:Planner"}]
+""")
+    assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 1
+    out = capsys.readouterr().out
+    assert "no_such_module" in out and "1/2 cells done" in out
+    table = _cells_table(tmp_path / "out")
+    failed = table["agent-no-such-module-Planner"]
+    assert failed["status"] == "failed" and "no_such_module" in failed["reason"]
+    assert table["agent-constant-velocity"]["status"] == "done"
+
+
+def test_cells_share_rendered_frames(tiny_navhard, tmp_path, monkeypatch):
+    """Two GeoWAM cells that differ only in a metric option render the scenes once; the cached frames give the
+    scores a run without the cache gives."""
+    import evalkit.sensors.camera as camera
+    from evalkit.runner import RunConfig, run
+
+    renders = {"n": 0}
+    original = camera.render_scene_frame
+
+    def counting(*args, **kwargs):
+        renders["n"] += 1
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(camera, "render_scene_frame", counting)
+    sweep = load_sweep(_write(tmp_path, """
+base: {agent: geowam, split: navhard-mini, limit: 1}
+grid: {kernel_sigma_squared_m2: [0.1, 0.5]}
+"""))
+    lines = []
+    run_sweep(sweep, tmp_path / "sw", log=lines.append)
+    first = renders["n"]
+    assert first == 6 * 3  # one group: 6 scenes x 3 history frames, all in the first cell
+    assert len(list((tmp_path / "sw" / "frames").glob("*.npz"))) == first
+    plain = run(RunConfig(agent="geowam", split="navhard-mini", limit=1, kernel_sigma_squared_m2=0.5), tmp_path / "plain")
+    assert renders["n"] == 2 * first  # the plain run renders again; the second cell did not
+    cell = tmp_path / "sw" / "cells" / "kernel-sigma-squared-m2-0.5"
+    assert (cell / "scores.csv").read_bytes() == (tmp_path / "plain" / "scores.csv").read_bytes()
+    assert plain["config_hash"] == json.loads((cell / "summary.json").read_text())["config_hash"]
+
+
+def test_shipped_sweeps_load_and_the_ablation_reproduces_the_readme_table():
+    for path in sorted((ROOT / "sweeps").glob("*.yaml")):
+        load_sweep(path)
+    from agents.geowam.variants import VARIANTS
+
+    sweep = load_sweep(ROOT / "sweeps" / "geowam_ablation.yaml")
+    variants = [c.params["agent_params.variant"] for c in sweep.cells if c.config.agent == "geowam"]
+    assert variants[0] == "geowam" and set(variants) == set(VARIANTS)
+    trained = {cmd[cmd.index("--variant") + 1] for cmd in sweep.setup if cmd[:2] == ("train", "geowam")}
+    assert trained == set(VARIANTS) - {"geowam"}  # every variant but the shipped one is trained by setup
+    assert all("--if-missing" in cmd and "ablation" in cmd for cmd in sweep.setup)
+    assert {c.config.agent for c in sweep.cells} >= {"human", "pdm-closed", "ego-mlp", "constant-velocity", "stop"}
+    assert all(c.config.split == "navhard" and c.config.limit == 20 for c in sweep.cells)
+    assert sweep.reference == {"agent_params.variant": "geowam"}
+
+
+def test_readme_sweep_workflow(tiny_navhard, tmp_path, capsys):
+    """The README's quick sweep, limited to one group per cell."""
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(ROOT / "sweeps" / "traffic_and_filter.yaml"), "--limit", "1", "--out", str(out)]) == 0
+    assert "8/8 cells done" in capsys.readouterr().out
+    assert len(_cells_table(out)) == 8
