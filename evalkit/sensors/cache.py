@@ -2,7 +2,7 @@
 
 The sweep points every cell at one cache: cells that differ only in agent parameters, traffic, metric options or
 seeds plan from the same logged frames. A frame depends on the scene file, the rig, the history steps and the
-renderer, and its key holds all four (the scene file by the SHA-256 of its bytes, so a regenerated split never reads
+renderer, and its key holds all four (the scene by the SHA-256 of its JSON and array files, so a regenerated split never reads
 stale frames). Entries are written atomically; two workers rendering the same scene write the same bytes.
 """
 
@@ -32,7 +32,12 @@ class FrameCache:
         self.hits = self.misses = 0
 
     def _path(self, scene_file: Path, step: int) -> Path:
-        digest = hashlib.sha256(Path(scene_file).read_bytes()).hexdigest()[:16]
+        scene_file = Path(scene_file)
+        h = hashlib.sha256(scene_file.read_bytes())
+        arrays = scene_file.with_suffix(".npz")  # a scene is its JSON and, beside it, its arrays
+        if arrays.is_file():
+            h.update(arrays.read_bytes())
+        digest = h.hexdigest()[:16]
         return self.root / f"{Path(scene_file).stem}-{digest}-{self.rig_key}-{step}.npz"
 
     def get(self, scene_file: Path, steps: tuple[int, ...]) -> tuple[MultiViewFrame, ...] | None:

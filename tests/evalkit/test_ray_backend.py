@@ -55,3 +55,18 @@ def test_ray_and_local_backends_give_identical_results_on_navhard_mini(ray_head,
         a = json.loads((tmp_path / "local" / "groups" / name).read_text())
         b = json.loads((tmp_path / "ray" / "groups" / name).read_text())
         assert _without_timings(a) == _without_timings(b)
+
+
+def test_a_sweep_on_ray_equals_the_local_sweep(ray_head, tiny_navhard, tmp_path):
+    from evalkit.sweep import load_sweep, run_sweep
+
+    path = tmp_path / "two.yaml"
+    path.write_text("base: {agent: constant-velocity, split: navhard-mini}\ngrid: {traffic: [reactive, log]}\n")
+    sweep = load_sweep(path)
+    local = run_sweep(sweep, tmp_path / "local", log=lambda line: None)
+    remote = run_sweep(sweep, tmp_path / "ray", backend="ray", address=ray_head, log=lambda line: None)
+    assert [c["status"] for c in remote["cells"]] == ["done", "done"]
+    for cell in sweep.cells:
+        a = (tmp_path / "local" / "cells" / cell.name / "scores.csv").read_bytes()
+        assert a == (tmp_path / "ray" / "cells" / cell.name / "scores.csv").read_bytes()
+    assert local["marginals"] == remote["marginals"]

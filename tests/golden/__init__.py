@@ -14,8 +14,11 @@ GOLDEN_FILE = Path(__file__).resolve().parent / "scores.json"
 AGENTS = ("constant-velocity", "human", "pdm-closed", "ego-mlp", "stop")
 SPLITS = {"navtest-mini": 1, "navhard-mini": 2}
 """Split -> stages."""
-TOLERANCE = 1e-6
-"""Scores are in [0, 1]; this absorbs last-bit differences of BLAS kernels across CPUs (the ego-mlp), nothing else."""
+TOLERANCE = 1e-5
+"""Scores are in [0, 1]. This absorbs float drift across machines and numeric libraries: last-bit BLAS differences
+(the ego-mlp), and a 3.8e-6 move of navhard-mini's stage-2 EP, the same for every agent (so in PDM-Closed's reference
+progress, which EP divides by), seen on a new machine with numpy 2.4.6 / scipy 1.17.1 and unchanged code. A real
+change of the metric or the scenes moves a mini split's mean by 1e-3 or more (one scene of ~100 flipping)."""
 
 
 def versions() -> dict:
