@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -54,7 +55,7 @@ def build_dataset(scene_paths: list[Path], cache: Path | None = None, rig: Camer
     data = {name: np.stack([getattr(c, name) for c in clips]) for name in Clip.__dataclass_fields__}
     if cache is not None:
         Path(cache).parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(cache).with_name(Path(cache).name + ".tmp.npz")
+        tmp = Path(cache).with_name(f"{Path(cache).name}.tmp{os.getpid()}.npz")  # trainings side by side may both write
         np.savez(tmp, **data)
         tmp.replace(cache)
     return data
