@@ -209,21 +209,26 @@ def load_sweep(path: Path, overrides: dict | None = None) -> Sweep:
 
 # --- running -----------------------------------------------------------------------------------------------------
 def _run_setup(sweep: Sweep, log) -> None:
-    """Setup commands as ``python -m evalkit.cli ...`` subprocesses, ``setup_workers`` at a time; any failure stops
-    the sweep (the cells need what setup makes)."""
+    """Setup commands as ``python -m evalkit.cli ...`` subprocesses, ``setup_workers`` at a time. They are
+    independent, so all of them run; then any failure stops the sweep (the cells need what setup makes)."""
     if not sweep.setup:
         return
 
     def one(argv):
         log(f"setup: evalkit {' '.join(argv)}")
+        start = time.perf_counter()
         done = subprocess.run([sys.executable, "-m", "evalkit.cli", *argv], capture_output=True, text=True)
+        log(f"setup: evalkit {' '.join(argv)}: exit {done.returncode} after {time.perf_counter() - start:.0f} s")
         return argv, done
 
+    failures = []
     with ThreadPoolExecutor(max_workers=sweep.setup_workers) as pool:
         for argv, done in pool.map(one, sweep.setup):
             if done.returncode != 0:
                 tail = (done.stdout + done.stderr).strip().splitlines()[-5:]
-                raise SweepError(f"setup command `evalkit {' '.join(argv)}` failed (exit {done.returncode}): " + " | ".join(tail))
+                failures.append(f"`evalkit {' '.join(argv)}` failed (exit {done.returncode}): " + " | ".join(tail))
+    if failures:
+        raise SweepError("setup: " + "; ".join(failures))
 
 
 def _cell_done(cell_dir: Path, cfg: RunConfig) -> bool:

@@ -182,3 +182,17 @@ def test_readme_sweep_workflow(tiny_navhard, tmp_path, capsys):
     assert main(["sweep", str(ROOT / "sweeps" / "traffic_and_filter.yaml"), "--limit", "1", "--out", str(out)]) == 0
     assert "8/8 cells done" in capsys.readouterr().out
     assert len(_cells_table(out)) == 8
+
+
+def test_setup_commands_run_first_and_a_failure_stops_the_sweep(tmp_path):
+    path = _write(tmp_path, """
+base: {agent: constant-velocity, split: navhard-mini}
+grid: {seed: [0, 1]}
+setup: [[--version], [no-such-command]]
+setup_workers: 2
+""")
+    lines = []
+    with pytest.raises(SweepError, match=r"`evalkit no-such-command` failed \(exit 2\)"):
+        run_sweep(load_sweep(path), tmp_path / "out", log=lines.append)
+    assert "setup: evalkit --version: exit 0" in " ".join(lines)
+    assert not list((tmp_path / "out" / "cells").iterdir())  # no cell ran
