@@ -73,6 +73,8 @@ class Comparison:
     """Scenes whose multiplier went from 1 to below 1 or back, or whose plan became (in)valid."""
     changed: tuple[SceneChange, ...]
     """Scenes with the largest |EPDMS change|."""
+    by_family: tuple[dict, ...] = ()
+    """Per scene family (of the group's scored scene): units, BASE, NEW, paired EPDMS delta and its interval."""
     notes: tuple[str, ...] = ()
     gate: dict = field(default_factory=dict)
 
@@ -212,10 +214,20 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
         if b["epdms"] != n["epdms"]:
             changed.append(SceneChange(**where, metric="epdms", base=float(b["epdms"]), new=float(n["epdms"])))
     changed.sort(key=lambda c: (-abs(c.new - c.base), c.token))
+    by_family = []
+    families = [_real(base_by_id[g]["records"])[0].get("family", "?") if unit == "group" else base_by_id[g]["records"][-1].get("family", "?")
+                for g in shared]
+    for k, fam in enumerate(sorted(set(families))):
+        idx = [i for i, f in enumerate(families) if f == fam]
+        b = np.array([base_vals[i]["epdms"] for i in idx])
+        n = np.array([new_vals[i]["epdms"] for i in idx])
+        low, high = bootstrap_ci(n - b, seed + 100 + k, resamples)
+        by_family.append({"family": fam, "units": len(idx), "base": float(b.mean()), "new": float(n.mean()),
+                          "delta": float((n - b).mean()), "ci_low": low, "ci_high": high})
     flips.sort(key=lambda c: (c.new >= c.base, c.token, c.metric))  # regressions first
     return Comparison(str(base_dir), str(new_dir), base_summary.get("agent", "?"), new_summary.get("agent", "?"),
                       base_summary.get("split", "?"), unit, len(shared), only_base, only_new, seed, resamples,
-                      tuple(deltas), tuple(flips), tuple(changed[:CHANGED_ROWS]), tuple(notes))
+                      tuple(deltas), tuple(flips), tuple(changed[:CHANGED_ROWS]), tuple(by_family), tuple(notes))
 
 
 # --- presentation ------------------------------------------------------------------------------------------------
@@ -262,6 +274,11 @@ def to_markdown(c: Comparison) -> str:
         lines += [f"**Regression gate: {'FAILED' if c.gate['tripped'] else 'passed'}** — {c.gate['message']}.", ""]
     lines += ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
     lines += ["| " + " | ".join(r) + " |" for r in table_rows(c)]
+    if len(c.by_family) > 1:
+        lines += ["", "## EPDMS by scene family", "", "| family | " + c.unit + "s | BASE | NEW | NEW - BASE | 95% CI |",
+                  "|---|---|---|---|---|---|"]
+        lines += [f"| {f['family']} | {f['units']} | {_pct(f['base'])} | {_pct(f['new'])} | {_pct(f['delta'], True)} | "
+                  f"{_pct(f['ci_low'], True)} .. {_pct(f['ci_high'], True)} |" for f in c.by_family]
     worse = sum(f.new < f.base for f in c.flips)
     lines += ["", f"## Multiplier flips: {len(c.flips)} ({worse} for the worse)", ""]
     if c.flips:

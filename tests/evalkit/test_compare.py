@@ -14,18 +14,19 @@ from metrics.two_stage import group_score
 PERFECT = {m: 1.0 for m in METRIC_NAMES}
 
 
-def _record(token, group, role, stage, weight=None, **values):
+def _record(token, group, role, stage, weight=None, family="cruise", **values):
     vals = dict(PERFECT, **values)
-    rec = {"token": token, "group": group, "role": role, "stage": stage, "valid": True, "reason": "", **vals,
+    rec = {"token": token, "group": group, "role": role, "stage": stage, "family": family, "valid": True, "reason": "", **vals,
            "epdms": float(epdms(vals))}
     if weight is not None:
         rec["weight"] = weight
     return rec
 
 
-def _group(gid, original=None, followup_ep=1.0):
+def _group(gid, original=None, followup_ep=1.0, family="cruise"):
     """Original + previous frame and one follow-up pair (weight 1), every metric perfect unless overridden."""
-    records = [_record(f"{gid}-o", gid, "original", 1, **(original or {})), _record(f"{gid}-p", gid, "previous", 1),
+    records = [_record(f"{gid}-o", gid, "original", 1, family=family, **(original or {})),
+               _record(f"{gid}-p", gid, "previous", 1),
                _record(f"{gid}-a", gid, "synthetic_now", 2, 1.0, ep=followup_ep),
                _record(f"{gid}-b", gid, "synthetic_prev", 2, 1.0, ep=followup_ep)]
     o, p, a, b = (r["epdms"] for r in records)
@@ -49,11 +50,12 @@ REGRESSED = 12
 
 @pytest.fixture()
 def runs(tmp_path):
-    base = _write_run(tmp_path / "base", [_group(f"g{i:02d}") for i in range(GROUPS)])
+    family = lambda i: "merge" if i < REGRESSED else "cruise"
+    base = _write_run(tmp_path / "base", [_group(f"g{i:02d}", family=family(i)) for i in range(GROUPS)])
     # The injected regression: NEW collides (NC 0) in the original frame of 12 of the 40 groups. Each such group's
     # S_g = 1/2 (0 * 1 + 1 * 1) = 0.5 instead of 1, so EPDMS drops by 12 * 0.5 / 40 = 0.15 (15 points).
-    new = _write_run(tmp_path / "new", [_group(f"g{i:02d}", {"nc": 0.0} if i < REGRESSED else None) for i in range(GROUPS)],
-                     agent="candidate")
+    new = _write_run(tmp_path / "new", [_group(f"g{i:02d}", {"nc": 0.0} if i < REGRESSED else None, family=family(i))
+                                        for i in range(GROUPS)], agent="candidate")
     return base, new
 
 
@@ -71,6 +73,9 @@ def test_injected_regression_is_detected(runs):
     assert sorted(f.token for f in c.flips) == [f"g{i:02d}-o" for i in range(REGRESSED)]
     assert all(f.metric == "nc" and f.base == 1.0 and f.new == 0.0 for f in c.flips)
     assert [s.token for s in c.changed][:3] == ["g00-o", "g01-o", "g02-o"] and c.changed[0].new == 0.0
+    fams = {f["family"]: f for f in c.by_family}
+    assert fams["merge"]["units"] == REGRESSED and fams["merge"]["delta"] == pytest.approx(-0.5)
+    assert fams["cruise"]["delta"] == 0.0 and (fams["cruise"]["ci_low"], fams["cruise"]["ci_high"]) == (0.0, 0.0)
     gated = c.with_gate(5.0)
     assert gated.gate["tripped"] and "15.00 points" in gated.gate["message"]
     assert not c.with_gate(20.0).gate["tripped"]  # a 15-point drop is within a 20-point allowance
@@ -131,7 +136,7 @@ def test_markdown_json_and_junit(runs):
     c = compare_runs(base, new, seed=0, resamples=500).with_gate(1.0)
     md = to_markdown(c)
     assert "**Regression gate: FAILED**" in md and "| g00-o | g00 | original | NC 1 -> 0 |" in md
-    assert "| EPDMS | 100.00 | 85.00 | -15.00 |" in md
+    assert "| EPDMS | 100.00 | 85.00 | -15.00 |" in md and "| merge | 12 | 100.00 | 50.00 | -50.00 |" in md
     doc = json.loads(c.to_json())
     assert doc["gate"]["tripped"] is True and doc["deltas"][0]["metric"] == "epdms"
     suite = ET.fromstring(to_junit(c))
