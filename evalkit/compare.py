@@ -23,6 +23,8 @@ from evalkit.results import load_groups_of_run
 from evalkit.stats import DEFAULT_RESAMPLES, PairedTest, bootstrap_ci, paired_test, sign_test
 from metrics.epdms import METRIC_NAMES, MULTIPLIERS
 
+MIN_UNITS_FOR_CI = 5
+"""Fewer units than this get no interval: a bootstrap of 1-4 values only restates them."""
 FLIP_ROWS = 20
 CHANGED_ROWS = 10
 MUST_MATCH = ("metric_version", "split", "stages")
@@ -221,7 +223,7 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
         idx = [i for i, f in enumerate(families) if f == fam]
         b = np.array([base_vals[i]["epdms"] for i in idx])
         n = np.array([new_vals[i]["epdms"] for i in idx])
-        low, high = bootstrap_ci(n - b, seed + 100 + k, resamples)
+        low, high = bootstrap_ci(n - b, seed + 100 + k, resamples) if len(idx) >= MIN_UNITS_FOR_CI else (math.nan, math.nan)
         by_family.append({"family": fam, "units": len(idx), "base": float(b.mean()), "new": float(n.mean()),
                           "delta": float((n - b).mean()), "ci_low": low, "ci_high": high})
     flips.sort(key=lambda c: (c.new >= c.base, c.token, c.metric))  # regressions first
@@ -278,7 +280,8 @@ def to_markdown(c: Comparison) -> str:
         lines += ["", "## EPDMS by scene family", "", "| family | " + c.unit + "s | BASE | NEW | NEW - BASE | 95% CI |",
                   "|---|---|---|---|---|---|"]
         lines += [f"| {f['family']} | {f['units']} | {_pct(f['base'])} | {_pct(f['new'])} | {_pct(f['delta'], True)} | "
-                  f"{_pct(f['ci_low'], True)} .. {_pct(f['ci_high'], True)} |" for f in c.by_family]
+                  (f"{_pct(f['ci_low'], True)} .. {_pct(f['ci_high'], True)} |" if math.isfinite(f["ci_low"]) else f"(under {MIN_UNITS_FOR_CI} {c.unit}s) |")
+                  for f in c.by_family]
     worse = sum(f.new < f.base for f in c.flips)
     lines += ["", f"## Multiplier flips: {len(c.flips)} ({worse} for the worse)", ""]
     if c.flips:
