@@ -280,7 +280,7 @@ def to_markdown(c: Comparison) -> str:
         lines += ["", "## EPDMS by scene family", "", "| family | " + c.unit + "s | BASE | NEW | NEW - BASE | 95% CI |",
                   "|---|---|---|---|---|---|"]
         lines += [f"| {f['family']} | {f['units']} | {_pct(f['base'])} | {_pct(f['new'])} | {_pct(f['delta'], True)} | "
-                  (f"{_pct(f['ci_low'], True)} .. {_pct(f['ci_high'], True)} |" if math.isfinite(f["ci_low"]) else f"(under {MIN_UNITS_FOR_CI} {c.unit}s) |")
+                  + (f"{_pct(f['ci_low'], True)} .. {_pct(f['ci_high'], True)} |" if math.isfinite(f["ci_low"]) else f"(under {MIN_UNITS_FOR_CI} {c.unit}s) |")
                   for f in c.by_family]
     worse = sum(f.new < f.base for f in c.flips)
     lines += ["", f"## Multiplier flips: {len(c.flips)} ({worse} for the worse)", ""]
