@@ -128,6 +128,42 @@ def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None, backend:
     return write_results(cfg, out, groups, time.perf_counter() - start, resolve_agent(cfg.agent, cfg.agent_params).name())
 
 
+def reweighting_source(cfg: RunConfig, other: RunConfig) -> bool:
+    """Whether a finished run of ``other`` holds everything a run of ``cfg`` would compute: the same configuration
+    but the stage-2 kernel's variance, in NAVSIM mode on two stages. The kernel only weighs the pre-computed
+    follow-ups by the stage-1 endpoint; no plan, rollout or scene score depends on it."""
+    strip = lambda c: {k: v for k, v in asdict(c).items() if k not in EXECUTION_ONLY + ("kernel_sigma_squared_m2",)}
+    return cfg.mode == "navsim" and cfg.stages == 2 and strip(cfg) == strip(other)
+
+
+def reweight_run(cfg: RunConfig, source: Path, out: Path) -> dict:
+    """A run of ``cfg`` made from the finished run in ``source`` (see :func:`reweighting_source`) by re-weighting
+    its follow-ups with ``cfg.kernel_sigma_squared_m2``: the files a full run would write, timings copied."""
+    from evalkit.protocol import load_groups, two_stage_score
+    from evalkit.results import load_groups_of_run
+    from scenarios.splits import ensure_split
+
+    cfg.validate()
+    source_summary, source_groups = load_groups_of_run(source)
+    other = RunConfig(**source_summary["config"])
+    if not reweighting_source(cfg, other):
+        raise RunDirError(f"{source}: its configuration differs from this run's in more than the kernel variance")
+    start = time.perf_counter()
+    out = Path(out)
+    protocol_groups = {g.id: g for g in load_groups(ensure_split(cfg.split), cfg.stages)}
+    write_json(out / "run.json", {"config": asdict(cfg), "config_hash": cfg.config_hash(), "metric_version": METRIC_VERSION,
+                                  "reweighted_from": str(source)})
+    groups = []
+    by_id = {g["id"]: g for g in source_groups}
+    for g in [by_id[gid] for gid in protocol_groups if gid in by_id]:  # the run's order: the split's manifest order
+        records = {r["token"]: r for r in g["records"]}
+        summary = two_stage_score(protocol_groups[g["id"]], records, cfg.kernel_sigma_squared_m2)
+        group = {**g, **summary, "records": [records[r["token"]] for r in g["records"]]}
+        write_json(out / "groups" / f"{g['id']}.json", group)
+        groups.append(group)
+    return write_results(cfg, out, groups, time.perf_counter() - start, source_summary["agent"])
+
+
 def write_results(cfg: RunConfig, out: Path, groups: list[dict], wall_s: float, agent_name: str) -> dict:
     rows = scene_rows(groups)
     write_parquet(out / "scores.parquet", rows)

@@ -19,7 +19,9 @@ Axis names are :class:`~evalkit.runner.RunConfig` fields (agent, split, stages, 
 kernel_sigma_squared_m2, seed, limit, ...) or ``agent_params.NAME``. Every cell is a normal run directory
 ``OUT/cells/NAME`` named by its parameters, so ``evalkit compare`` and ``evalkit report`` work on cells; a finished
 cell is never redone, an interrupted one resumes; a failing cell is recorded with its reason and the sweep goes on.
-Cells share one camera-frame cache (``OUT/frames``): what one cell rendered, the next reads.
+Cells share one camera-frame cache (``OUT/frames``): what one cell rendered, the next reads. A cell that differs
+from a finished one only in ``kernel_sigma_squared_m2`` is made by re-weighting that cell's follow-ups, without
+simulating anything (:func:`evalkit.runner.reweight_run`).
 
 Outputs: ``cells.parquet`` / ``cells.csv`` (one row per cell keyed by the swept parameters), ``scenes.parquet``
 (every scene of every cell), ``summary.md`` (cells with paired deltas against the reference cell; per axis the
@@ -49,7 +51,7 @@ import yaml
 from evalkit import provenance
 from evalkit.compare import group_values
 from evalkit.results import atomic_write, load_groups_of_run, scene_rows, write_json, write_parquet
-from evalkit.runner import RunConfig, run
+from evalkit.runner import RunConfig, reweight_run, reweighting_source, run
 from evalkit.stats import bootstrap_ci
 from metrics.epdms import METRIC_NAMES, METRIC_VERSION
 
@@ -256,7 +258,14 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | No
                 log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: finished earlier")
                 continue
             start = time.perf_counter()
+            source = next((out / "cells" / c.name for c in sweep.cells[:k] if status.get(c.name, {}).get("status") == "done"
+                           and reweighting_source(cfg, c.config)), None)
             try:
+                if source is not None:  # only the kernel variance differs: re-weigh a finished cell, simulate nothing
+                    summary = reweight_run(cfg, source, cell_dir)
+                    status[cell.name] = {"status": "done", "reweighted_from": source.name}
+                    log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: EPDMS {100 * summary['epdms']:.1f} (re-weighted from {source.name})")
+                    continue
                 summary = run(cfg, cell_dir, resume=(cell_dir / "run.json").is_file(), backend=backend, address=address)
             except Exception as exc:  # one failing cell (a missing checkpoint, a broken agent) never stops the sweep
                 status[cell.name] = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}"}

@@ -131,8 +131,8 @@ cells: [{agent: constant-velocity}, {agent: "no_such_module:Planner"}]
 
 
 def test_cells_share_rendered_frames(tiny_navhard, tmp_path, monkeypatch):
-    """Two GeoWAM cells that differ only in a metric option render the scenes once; the cached frames give the
-    scores a run without the cache gives."""
+    """Two GeoWAM cells that differ only in the traffic render the scenes once; the cached frames give the scores a
+    run without the cache gives."""
     import evalkit.sensors.camera as camera
     from evalkit.runner import RunConfig, run
 
@@ -146,18 +146,41 @@ def test_cells_share_rendered_frames(tiny_navhard, tmp_path, monkeypatch):
     monkeypatch.setattr(camera, "render_scene_frame", counting)
     sweep = load_sweep(_write(tmp_path, """
 base: {agent: geowam, split: navhard-mini, limit: 1}
-grid: {kernel_sigma_squared_m2: [0.1, 0.5]}
+grid: {traffic: [reactive, log]}
 """))
     lines = []
     run_sweep(sweep, tmp_path / "sw", log=lines.append)
     first = renders["n"]
     assert first == 6 * 3  # one group: 6 scenes x 3 history frames, all in the first cell
     assert len(list((tmp_path / "sw" / "frames").glob("*.npz"))) == first
-    plain = run(RunConfig(agent="geowam", split="navhard-mini", limit=1, kernel_sigma_squared_m2=0.5), tmp_path / "plain")
+    plain = run(RunConfig(agent="geowam", split="navhard-mini", limit=1, traffic="log"), tmp_path / "plain")
     assert renders["n"] == 2 * first  # the plain run renders again; the second cell did not
-    cell = tmp_path / "sw" / "cells" / "kernel-sigma-squared-m2-0.5"
+    cell = tmp_path / "sw" / "cells" / "traffic-log"
     assert (cell / "scores.csv").read_bytes() == (tmp_path / "plain" / "scores.csv").read_bytes()
     assert plain["config_hash"] == json.loads((cell / "summary.json").read_text())["config_hash"]
+
+
+def test_a_kernel_variance_cell_is_reweighted_from_its_sibling(tiny_navhard, tmp_path):
+    """Only the follow-ups' weights depend on sigma^2: the second cell simulates nothing, and its files are those
+    of a full run with that sigma^2."""
+    from evalkit.runner import RunConfig, run
+
+    sweep = load_sweep(_write(tmp_path, """
+base: {agent: constant-velocity, split: navhard-mini}
+grid: {kernel_sigma_squared_m2: [0.1, 1.0]}
+"""))
+    lines = []
+    record = run_sweep(sweep, tmp_path / "sw", log=lines.append)
+    assert "re-weighted from kernel-sigma-squared-m2-0.1" in lines[1]
+    assert record["cells"][1]["reweighted_from"] == "kernel-sigma-squared-m2-0.1"
+    plain = run(RunConfig(agent="constant-velocity", split="navhard-mini", kernel_sigma_squared_m2=1.0), tmp_path / "plain")
+    cell = tmp_path / "sw" / "cells" / "kernel-sigma-squared-m2-1.0"
+    for name in ("scores.csv", "leaderboard.md", "trajectories.json"):
+        assert (cell / name).read_bytes() == (tmp_path / "plain" / name).read_bytes(), name
+    assert json.loads((cell / "summary.json").read_text())["config_hash"] == plain["config_hash"]
+    narrow = pq.read_table(tmp_path / "sw" / "cells" / "kernel-sigma-squared-m2-0.1" / "scores.parquet").column("weight").to_pylist()
+    wide = pq.read_table(cell / "scores.parquet").column("weight").to_pylist()
+    assert narrow != wide  # sigma^2 did change the weights
 
 
 def test_shipped_sweeps_load_and_the_ablation_reproduces_the_readme_table():
