@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from evalkit import provenance
 from evalkit.results import load_groups_of_run
 from evalkit.stats import DEFAULT_RESAMPLES, PairedTest, bootstrap_ci, paired_test, sign_test
 from metrics.epdms import METRIC_NAMES, MULTIPLIERS
@@ -75,6 +76,8 @@ class Comparison:
     """Scenes whose multiplier went from 1 to below 1 or back, or whose plan became (in)valid."""
     changed: tuple[SceneChange, ...]
     """Scenes with the largest |EPDMS change|."""
+    provenance: dict = field(default_factory=dict)
+    """Both runs' metric versions and config hashes, and the comparing environment (code commit, packages)."""
     by_family: tuple[dict, ...] = ()
     """Per scene family (of the group's scored scene): units, BASE, NEW, paired EPDMS delta and its interval."""
     notes: tuple[str, ...] = ()
@@ -229,7 +232,11 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
     flips.sort(key=lambda c: (c.new >= c.base, c.token, c.metric))  # regressions first
     return Comparison(str(base_dir), str(new_dir), base_summary.get("agent", "?"), new_summary.get("agent", "?"),
                       base_summary.get("split", "?"), unit, len(shared), only_base, only_new, seed, resamples,
-                      tuple(deltas), tuple(flips), tuple(changed[:CHANGED_ROWS]), tuple(by_family), tuple(notes))
+                      tuple(deltas), tuple(flips), tuple(changed[:CHANGED_ROWS]),
+                      {"base": {k: base_summary.get(k) for k in ("metric_version", "config_hash")},
+                       "new": {k: new_summary.get(k) for k in ("metric_version", "config_hash")},
+                       "environment": provenance.environment()},
+                      tuple(by_family), tuple(notes))
 
 
 # --- presentation ------------------------------------------------------------------------------------------------

@@ -139,6 +139,7 @@ def test_markdown_json_and_junit(runs):
     assert "| EPDMS | 100.00 | 85.00 | -15.00 |" in md and "| merge | 12 | 100.00 | 50.00 | -50.00 |" in md
     doc = json.loads(c.to_json())
     assert doc["gate"]["tripped"] is True and doc["deltas"][0]["metric"] == "epdms"
+    assert doc["provenance"]["base"]["metric_version"] == METRIC_VERSION and doc["provenance"]["environment"]["packages"]
     suite = ET.fromstring(to_junit(c))
     assert suite.get("failures") == "1"
     assert suite.find("testcase/failure").get("type") == "EPDMSRegression"
