@@ -483,7 +483,7 @@ def cmd_baselines(args) -> int:
     for agent in args.agents or BASELINES:
         out = root / agent
         cfg = RunConfig(agent=agent, split=args.split, stages=stages, workers=args.workers, limit=args.limit)
-        summary = run(cfg, out, resume=(out / "run.json").is_file())
+        summary = run(cfg, out, resume=(out / "run.json").is_file(), backend=args.backend, address=args.address)
         console.print(f"{agent}: EPDMS {100 * summary['epdms']:.1f} ({summary['invalid_scenes']} invalid scenes, {summary['wall_time_s']:.0f} s)")
         dirs.append(out)
     text = merged_leaderboard(dirs, "md")
@@ -574,6 +574,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--limit", type=int, help="only the first N groups")
     p.add_argument("--out", help="root directory (default runs/baselines-SPLIT); one run directory per agent")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--address", help="Ray cluster address (default: a local Ray)")
     p.set_defaults(func=cmd_baselines)
     p = sub.add_parser("compare", help="paired comparison of two runs with bootstrap intervals; a regression gate for CI")
     p.add_argument("base", help="run directory of the reference (e.g. the main branch's planner)")
