@@ -165,3 +165,23 @@ def test_regression_gate_workflow_through_the_cli(tiny_navhard, tmp_path, capsys
     capsys.readouterr()
     assert main(["compare", str(base), str(one_stage)]) == 2
     assert "split differs" in capsys.readouterr().out
+
+
+def test_one_stage_runs_pair_scenes_and_have_no_stage_two_rows(tmp_path):
+    def run_dir(name, ep_of):
+        groups = []
+        for i in range(8):
+            prev = _record(f"s{i}-p", f"s{i}", "previous", 1)
+            frame = _record(f"s{i}", f"s{i}", "single", 1, ep=ep_of(i))
+            groups.append({"id": f"s{i}", "kind": "one_stage", "records": [prev, frame], "score": frame["epdms"]})
+        path = _write_run(tmp_path / name, groups, split="navtest-mini")
+        return path
+
+    base = run_dir("b", lambda i: 1.0)
+    new = run_dir("n", lambda i: 0.5 if i < 4 else 1.0)
+    c = compare_runs(base, new, resamples=500)
+    assert c.unit == "scene" and c.shared == 8
+    assert not any(d.metric.startswith("s2.") for d in c.deltas)
+    # EP 1 -> 0.5 on 4 of 8 frames: EPDMS = (5 * EP + 5 + 2 + 2 + 2) / 16 goes 1 -> 13.5 / 16, a mean drop of 2.5 / 32
+    assert c.delta("epdms").test.mean_delta == pytest.approx(-2.5 / 32)
+    assert c.delta("s1.ep").test.mean_delta == pytest.approx(-0.25)
