@@ -417,7 +417,9 @@ def _plot(sweep: Sweep, marginals: dict, path: Path) -> None:
 
     if not marginals:
         return
-    fig, axes = plt.subplots(1, len(marginals), figsize=(max(4.0, 3.2 * len(marginals)), 3.4), squeeze=False)
+    width = sum(2.4 + 0.35 * len(m["levels"]) for m in marginals.values())
+    fig, axes = plt.subplots(1, len(marginals), figsize=(max(5.0, width), 3.8), squeeze=False,
+                             gridspec_kw={"width_ratios": [2.4 + 0.35 * len(m["levels"]) for m in marginals.values()]})
     for ax, (axis, m) in zip(axes[0], marginals.items()):
         levels = m["levels"]
         x = np.arange(len(levels))
@@ -436,8 +438,8 @@ def _plot(sweep: Sweep, marginals: dict, path: Path) -> None:
         ax.set_ylabel("EPDMS (95% CI)")
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].legend(fontsize=7, loc="best")
-    fig.suptitle(f"sweep {sweep.name}: EPDMS per level (thin: the level's interval over groups; thick: the paired "
-                 "interval of its difference to the reference level)", fontsize=8)
+    fig.suptitle(f"sweep {sweep.name}: EPDMS per level\nthin: the level's 95% interval over groups; thick: the paired "
+                 "95% interval of its difference to the reference level", fontsize=8)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)
