@@ -236,6 +236,8 @@ def cmd_compare(args) -> int:
         for row in table_rows(result):
             table.add_row(*row)
         Console(width=max(console.width, 110)).print(table)  # 80 columns would truncate the intervals
+        console.print(f"resolution: EPDMS interval ±{result.resolution_points():.1f} points; smaller changes are noise "
+                      f"on these {result.shared} {result.unit}s", soft_wrap=True)
         worse = [f for f in result.flips if f.new < f.base]
         console.print(f"{len(result.flips)} multiplier flips ({len(worse)} for the worse)"
                       + (": " + ", ".join(f"{f.token} {f.metric.upper()} {f.base:g}->{f.new:g}" for f in worse[:5]) if worse else ""),

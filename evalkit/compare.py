@@ -86,6 +86,12 @@ class Comparison:
     def delta(self, metric: str) -> MetricDelta:
         return next(d for d in self.deltas if d.metric == metric)
 
+    def resolution_points(self) -> float:
+        """Half the width of the EPDMS interval in points: on these units, smaller changes are not told from noise
+        (a guide for choosing ``--fail-if-drop``)."""
+        d = self.delta("epdms").test
+        return 50.0 * (d.ci_high - d.ci_low)
+
     def with_gate(self, drop_points: float) -> "Comparison":
         """Trips when EPDMS fell by more than ``drop_points`` (EPDMS x 100) and the interval's upper bound is below 0."""
         d = self.delta("epdms").test
@@ -279,6 +285,9 @@ def to_markdown(c: Comparison) -> str:
              f"Split {c.split}; paired over {c.shared} {c.unit}s; EPDMS and sub-metrics in points (x 100); bootstrap "
              f"95% intervals resample {c.unit}s ({c.resamples} resamples, seed {c.seed}).", ""]
     lines += [f"- note: {n}" for n in c.notes] + ([""] if c.notes else [])
+    if c.delta("epdms").test.mean_delta != 0.0 or c.resolution_points() > 0:
+        lines += [f"Resolution: the EPDMS interval is ±{c.resolution_points():.1f} points wide at half; changes smaller than "
+                  f"that are not told from noise on these {c.shared} {c.unit}s.", ""]
     if c.gate:
         lines += [f"**Regression gate: {'FAILED' if c.gate['tripped'] else 'passed'}** — {c.gate['message']}.", ""]
     lines += ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]

@@ -136,6 +136,8 @@ def test_markdown_json_and_junit(runs):
     c = compare_runs(base, new, seed=0, resamples=500).with_gate(1.0)
     md = to_markdown(c)
     assert "**Regression gate: FAILED**" in md and "| g00-o | g00 | original | NC 1 -> 0 |" in md
+    d = c.delta("epdms").test
+    assert c.resolution_points() == pytest.approx(50 * (d.ci_high - d.ci_low)) and "Resolution: the EPDMS interval" in md
     assert "| EPDMS | 100.00 | 85.00 | -15.00 |" in md and "| merge | 12 | 100.00 | 50.00 | -50.00 |" in md
     doc = json.loads(c.to_json())
     assert doc["gate"]["tripped"] is True and doc["deltas"][0]["metric"] == "epdms"
