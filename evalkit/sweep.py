@@ -249,8 +249,15 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | No
 
         stop = ray_session(address, max(c.config.workers for c in sweep.cells))  # one Ray for every cell
     status = {}
+
+    def progress():  # a long sweep can be watched: sweep.json says what is done while it runs
+        write_json(out / "sweep.json", {"name": sweep.name, "file": sweep.path, "running": True,
+                                        "cells": [{"name": c.name, "params": c.params, **status.get(c.name, {"status": "pending"})}
+                                                  for c in sweep.cells]})
+
     try:
         for k, cell in enumerate(sweep.cells):
+            progress()
             cell_dir = out / "cells" / cell.name
             cfg = replace(cell.config, frame_cache=str(out / "frames"))
             if _cell_done(cell_dir, cfg):
@@ -337,7 +344,7 @@ def write_sweep_outputs(sweep: Sweep, out: Path, status: dict | None = None) -> 
     atomic_write(out / "summary.md", _summary_md(sweep, rows, marginals, ref, len(shared)).encode())
     if done:
         _plot(sweep, marginals, out / "sweep.png")
-    record = {"name": sweep.name, "file": sweep.path, "axes": list(sweep.axes), "reference": sweep.reference,
+    record = {"name": sweep.name, "file": sweep.path, "running": False, "axes": list(sweep.axes), "reference": sweep.reference,
               "cells": [{"name": c.name, "params": c.params, "config": asdict(c.config), "config_hash": c.config.config_hash(),
                          **status[c.name]} for c in sweep.cells],
               "shared_groups": len(shared), "marginals": marginals, "metric_version": METRIC_VERSION,

@@ -90,6 +90,8 @@ def test_two_cell_sweep_end_to_end_interrupted_and_resumed(tiny_navhard, tmp_pat
     with pytest.raises(KeyboardInterrupt):
         run_sweep(sweep, tmp_path / "resumed", log=lambda line: None)
     assert len(list((tmp_path / "resumed" / "cells" / "traffic-log" / "groups").glob("*.json"))) == 1
+    live = json.loads((tmp_path / "resumed" / "sweep.json").read_text())
+    assert live["running"] and [c["status"] for c in live["cells"]] == ["done", "pending"]
     calls["n"] = 100  # no more interruptions; count what the resumed sweep still plays
     lines = []
     run_sweep(sweep, tmp_path / "resumed", log=lines.append)
