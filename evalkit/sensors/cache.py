@@ -11,12 +11,12 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import os
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
+from evalkit.results import atomic_write
 from evalkit.sensors.camera import CameraRig, MultiViewFrame
 
 FRAME_CACHE_VERSION = 1
@@ -29,37 +29,31 @@ class FrameCache:
     def __init__(self, root: Path, rig: CameraRig):
         self.root = Path(root)
         self.rig_key = hashlib.sha256(json.dumps([FRAME_CACHE_VERSION, asdict(rig)], sort_keys=True).encode()).hexdigest()[:12]
-        self.hits = self.misses = 0
 
-    def _path(self, scene_file: Path, step: int) -> Path:
+    def _paths(self, scene_file: Path, steps: tuple[int, ...]) -> list[Path]:
+        """One entry per step; the scene's files are hashed once for all of them."""
         scene_file = Path(scene_file)
         h = hashlib.sha256(scene_file.read_bytes())
         arrays = scene_file.with_suffix(".npz")  # a scene is its JSON and, beside it, its arrays
         if arrays.is_file():
             h.update(arrays.read_bytes())
-        digest = h.hexdigest()[:16]
-        return self.root / f"{Path(scene_file).stem}-{digest}-{self.rig_key}-{step}.npz"
+        prefix = f"{scene_file.stem}-{h.hexdigest()[:16]}-{self.rig_key}"
+        return [self.root / f"{prefix}-{step}.npz" for step in steps]
 
     def get(self, scene_file: Path, steps: tuple[int, ...]) -> tuple[MultiViewFrame, ...] | None:
         """The frames at ``steps`` (samples from t = 0) of the scene in ``scene_file``, or None if any is missing.
         One entry per step, so an agent that sees fewer history frames reuses another's."""
+        paths = self._paths(scene_file, steps)
+        if not all(p.is_file() for p in paths):
+            return None
         frames = []
-        for step in steps:
-            path = self._path(scene_file, step)
-            if not path.is_file():
-                self.misses += 1
-                return None
+        for path in paths:
             with np.load(path) as data:
                 frames.append(MultiViewFrame(**{f: data[f] for f in FIELDS}))
-        self.hits += 1
         return tuple(frames)
 
     def put(self, scene_file: Path, steps: tuple[int, ...], frames: tuple[MultiViewFrame, ...]) -> None:
-        for step, frame in zip(steps, frames):
-            path = self._path(scene_file, step)
-            path.parent.mkdir(parents=True, exist_ok=True)
+        for path, frame in zip(self._paths(scene_file, steps), frames):
             buf = io.BytesIO()
             np.savez(buf, **{f: getattr(frame, f) for f in FIELDS})
-            tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-            tmp.write_bytes(buf.getvalue())
-            os.replace(tmp, path)
+            atomic_write(path, buf.getvalue())
