@@ -70,8 +70,14 @@ def history_series(history_pose, history_velocity, history_acceleration) -> np.n
     return out
 
 
-def _comfort_checks(states: np.ndarray) -> dict[str, np.ndarray]:
-    """Which of the six bounds hold at every sample, per proposal (P,)."""
+HC_BOUNDS = {"lon_accel": (MIN_LON_ACCEL, MAX_LON_ACCEL), "lat_accel": (-MAX_ABS_LAT_ACCEL, MAX_ABS_LAT_ACCEL),
+             "jerk": (-MAX_ABS_MAG_JERK, MAX_ABS_MAG_JERK), "lon_jerk": (-MAX_ABS_LON_JERK, MAX_ABS_LON_JERK),
+             "yaw_accel": (-MAX_ABS_YAW_ACCEL, MAX_ABS_YAW_ACCEL), "yaw_rate": (-MAX_ABS_YAW_RATE, MAX_ABS_YAW_RATE)}
+"""HC's strict (min, max) bounds [m/s^2, m/s^3, rad/s^2, rad/s] on each filtered signal."""
+
+
+def _comfort_signals(states: np.ndarray) -> dict[str, np.ndarray]:
+    """The six filtered signals (P, n) HC bounds, each rounded to 8 decimals."""
     d = C.EGO_REAR_AXLE_TO_CENTER_M
     omega, alpha = states[..., S.ANGULAR_VELOCITY], states[..., S.ANGULAR_ACCELERATION]
     ax_center = states[..., S.ACCELERATION_X] + d * omega**2 + d * alpha
@@ -84,15 +90,8 @@ def _comfort_checks(states: np.ndarray) -> dict[str, np.ndarray]:
     heading = _unwrap(states[..., S.HEADING])
     yaw_rate = np.round(_deriv(heading, 1, 5, 2), DECIMALS)
     yaw_accel = np.round(_deriv(heading, 2, 5, 3), DECIMALS)
-    within = lambda v, lo, hi: np.all((v > lo) & (v < hi), axis=-1)
-    return {
-        "lon_accel": within(lon, MIN_LON_ACCEL, MAX_LON_ACCEL),
-        "lat_accel": within(lat, -MAX_ABS_LAT_ACCEL, MAX_ABS_LAT_ACCEL),
-        "jerk": within(jerk, -MAX_ABS_MAG_JERK, MAX_ABS_MAG_JERK),
-        "lon_jerk": within(lon_jerk, -MAX_ABS_LON_JERK, MAX_ABS_LON_JERK),
-        "yaw_accel": within(yaw_accel, -MAX_ABS_YAW_ACCEL, MAX_ABS_YAW_ACCEL),
-        "yaw_rate": within(yaw_rate, -MAX_ABS_YAW_RATE, MAX_ABS_YAW_RATE),
-    }
+    return {"lon_accel": lon, "lat_accel": lat, "jerk": jerk, "lon_jerk": lon_jerk, "yaw_accel": yaw_accel,
+            "yaw_rate": yaw_rate}
 
 
 def history_comfort(states: np.ndarray, history: np.ndarray | None) -> list[MetricResult]:
@@ -100,18 +99,42 @@ def history_comfort(states: np.ndarray, history: np.ndarray | None) -> list[Metr
     if history is None:
         return [MetricResult("hc", 1.0, detail="no history") for _ in range(states.shape[0])]
     series = np.concatenate([np.broadcast_to(history, (states.shape[0],) + history.shape), states], axis=1)
-    checks = _comfort_checks(series)
+    signals = _comfort_signals(series)
+    checks = {name: np.all((v > HC_BOUNDS[name][0]) & (v < HC_BOUNDS[name][1]), axis=-1) for name, v in signals.items()}
     out = []
     for p in range(states.shape[0]):
         failed = [name for name, ok in checks.items() if not ok[p]]
-        out.append(MetricResult("hc", 0.0 if failed else 1.0, True, None, None, ", ".join(failed)))
+        evidence = {"signals": {name: v[p] for name, v in signals.items()}, "bounds": dict(HC_BOUNDS),
+                    "history_samples": history.shape[0]}
+        out.append(MetricResult("hc", 0.0 if failed else 1.0, True, None, None, ", ".join(failed), evidence=evidence))
     return out
 
 
-def _ec_features(states: np.ndarray) -> list[np.ndarray]:
-    accel = _savgol(np.hypot(states[..., S.ACCELERATION_X], states[..., S.ACCELERATION_Y]), 8, 2)
-    heading = _unwrap(states[..., S.HEADING])
-    return [accel, _deriv(accel, 1, 15, 2), _deriv(heading, 1, 5, 2), _deriv(heading, 2, 5, 2)]
+def _ec_features(states: np.ndarray) -> dict[str, np.ndarray]:
+    """EC's four features of one (n, 11) series, as NAVSIM's ``extract_features`` computes them: scipy's filter called
+    directly, on the time axis ``arange(n) * 0.1`` (its mean step is the derivative's delta), and every feature rounded
+    to 8 decimals, the jerk taken from the *rounded* acceleration (§2.9)."""
+    n = states.shape[0]
+    delta = float(np.diff(np.arange(n) * DT).mean())
+    accel = np.round(savgol_filter(np.hypot(states[:, S.ACCELERATION_X], states[:, S.ACCELERATION_Y]),
+                                   window_length=min(8, n), polyorder=2), DECIMALS)
+    heading = _unwrap(states[:, S.HEADING])
+    deriv = lambda y, order, window: np.round(
+        savgol_filter(y, window_length=min(window, n), polyorder=2, deriv=order, delta=delta), DECIMALS)
+    return {"accel": accel, "jerk": deriv(accel, 1, 15), "yaw_rate": deriv(heading, 1, 5),
+            "yaw_accel": deriv(heading, 2, 5)}
+
+
+EC_LIMITS = {"accel": EC_MAX_ACCEL, "jerk": EC_MAX_JERK, "yaw_rate": EC_MAX_YAW_RATE, "yaw_accel": EC_MAX_YAW_ACCEL}
+"""EC's thresholds on the RMS of each feature's difference [m/s^2, m/s^3, rad/s, rad/s^2]; a value equal to its
+limit passes."""
+
+
+def extended_comfort_rms(current: np.ndarray, previous: np.ndarray, offset_s: float) -> dict[str, float]:
+    """RMS over the common window of the difference of each EC feature between two simulated rollouts (41, 11)."""
+    o = int(round(offset_s / DT))
+    cur, prev = _ec_features(current[: C.NUM_SIM_STATES - o]), _ec_features(previous[o:])
+    return {name: float(np.sqrt(np.mean((cur[name] - prev[name]) ** 2))) for name in EC_LIMITS}
 
 
 def extended_comfort(current: np.ndarray, previous: np.ndarray | None, offset_s: float | None) -> MetricResult:
@@ -120,10 +143,8 @@ def extended_comfort(current: np.ndarray, previous: np.ndarray | None, offset_s:
         return invalid("ec", "no previous frame")
     if not 0.0 < offset_s < EC_MAX_OFFSET_S:
         return invalid("ec", f"previous frame {offset_s:.2f} s earlier; expected 0 < offset < {EC_MAX_OFFSET_S} s")
-    o = int(round(offset_s / DT))
-    cur, prev = current[: C.NUM_SIM_STATES - o], previous[o:]
-    rms = [float(np.sqrt(np.mean((a - b) ** 2))) for a, b in zip(_ec_features(cur), _ec_features(prev))]
-    limits = (EC_MAX_ACCEL, EC_MAX_JERK, EC_MAX_YAW_RATE, EC_MAX_YAW_ACCEL)
-    names = ("accel", "jerk", "yaw_rate", "yaw_accel")
-    failed = [f"{n} rms {r:.3f} > {lim}" for n, r, lim in zip(names, rms, limits) if r > lim]
-    return MetricResult("ec", 0.0 if failed else 1.0, True, None, None, "; ".join(failed) or f"{len(cur)} samples compared")
+    rms = extended_comfort_rms(current, previous, offset_s)
+    failed = [f"{n} rms {r:.3f} > {EC_LIMITS[n]}" for n, r in rms.items() if r > EC_LIMITS[n]]
+    samples = C.NUM_SIM_STATES - int(round(offset_s / DT))
+    return MetricResult("ec", 0.0 if failed else 1.0, True, None, None, "; ".join(failed) or f"{samples} samples compared",
+                        evidence={"rms": rms, "limits": dict(EC_LIMITS), "samples": samples})

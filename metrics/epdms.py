@@ -16,7 +16,7 @@ from metrics.geometry import ego_coords
 from metrics.progress import normalised_progress, raw_progress
 from metrics.result import MetricResult
 
-METRIC_VERSION = "epdms-navsim-v2.2"
+METRIC_VERSION = "epdms-navsim-v2.2-r2"
 """Bump with every change that can move a score; every result carries it."""
 MULTIPLIERS = ("nc", "dac", "ddc", "tlc")
 WEIGHTS = {"ep": 5.0, "ttc": 5.0, "lk": 2.0, "hc": 2.0, "ec": 2.0}

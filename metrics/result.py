@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 
 @dataclass(frozen=True)
@@ -16,6 +16,9 @@ class MetricResult:
     object_id: str | None = None
     """The object responsible for the failure, where there is one."""
     detail: str = ""
+    evidence: dict = field(default_factory=dict, compare=False)
+    """The numbers behind the verdict, where a metric has them: HC's six filtered signals and EC's four RMS values
+    with their limits (see :mod:`metrics.comfort`). Kept in memory for the API; not written to result files."""
 
     @property
     def time_s(self) -> float | None:

@@ -29,7 +29,7 @@ from scenarios.followups import NOW_STEP, PREV_STEP, expert_future, perturb_plan
 from scenarios.generators.families import DIFFICULTIES, FAMILIES
 from scenarios.schema import FORMAT_VERSION, _atomic_write, save_scene
 
-GENERATOR_VERSION = "gen-4"
+GENERATOR_VERSION = "gen-5"
 FAMILY_ORDER = tuple(FAMILIES)
 FIRST_T0_S = 4.0
 

@@ -11,6 +11,10 @@ import math
 # --- time base -----------------------------------------------------------------------------------
 SIM_DT_S = 0.1
 """Simulation and log step [s] (10 Hz)."""
+BICYCLE_DT_S = 100_000 * 1e-6
+"""The step [s] NAVSIM's bicycle model integrates with: nuPlan's ``TimePoint.time_s`` of a 100,000 us difference,
+``time_us * 1e-6``, which is 0.09999999999999999, one ulp below the 0.1 its tracker uses. Kept so the rollout
+equals NAVSIM's to the last bit."""
 NUM_SIM_STEPS = 40
 """Steps simulated after t = 0; the rollout holds NUM_SIM_STEPS + 1 = 41 states."""
 NUM_SIM_STATES = NUM_SIM_STEPS + 1

@@ -1,7 +1,8 @@
 """NAVSIM's ego simulation: LQR tracker + kinematic bicycle at 10 Hz, batched over proposals in numpy.
 
 A re-implementation of ``PDMSimulator.simulate_proposals`` (``BatchLQRTracker`` + ``BatchKinematicBicycleModel``)
-as ``shared/specs/epdms.md`` §1.1-1.4 describes it. Frames: every pose is a **rear-axle** pose in the **world**
+as ``shared/specs/epdms.md`` §1.1-1.4 describes it, and as NAVSIM's code computes it where the two differ
+(the velocity fit's penalty matrix, §1.3; the bicycle's float step). Frames: every pose is a **rear-axle** pose in the **world**
 frame; velocities and accelerations are in the ego body frame. Constants live in :mod:`evalkit.core.constants`.
 
 Public entry points:
@@ -61,24 +62,40 @@ def interpolate_plan(initial_pose_world: np.ndarray, poses_local: np.ndarray, in
 
 
 # --- reference profile fit (batch_lqr_utils) -----------------------------------------------------
+# Every product below is taken in the order NAVSIM takes it (pinv(A^T A + penalty) @ A^T, then @ y; the LQR gains
+# as -1 / (B^T Q B + R) times B^T Q x): the rollout is meant to equal NAVSIM's to the last bit, not just closely.
 def _profile(initial: np.ndarray, derivatives: np.ndarray, dt: float) -> np.ndarray:
     cumsum = np.cumsum(derivatives * dt, axis=-1)
     return initial[..., None] + np.pad(cumsum, [(0, 0), (1, 0)])
 
 
-def _difference_matrix(rows: int) -> np.ndarray:
+def navsim_penalty_matrix(rows: int) -> np.ndarray:
+    """The (rows, rows + 1) matrix NAVSIM's velocity fit penalises with (``_make_banded_difference_matrix``).
+
+    Its docstring promises a difference matrix, but the code writes the +1 band and then overwrites it with the -1
+    band: the result is -I with a single +1 at (rows - 1, rows). So the fit penalises the accelerations themselves
+    (a_0 ... a_{n-1}, and a_{n-1} - a_n in the last row), not their differences. ``shared/specs/epdms.md`` §1.3.
+    """
     band = np.zeros((rows, rows + 1), dtype=np.float64)
-    eye = np.eye(rows)
+    eye = np.eye(rows, dtype=np.float64)
     band[:, 1:] = eye
-    band[:, :-1] -= eye
+    band[:, :-1] = -eye  # overwrites every +1 but the last row's, as NAVSIM does
     return band
+
+
+def _least_squares(lhs_matrix: np.ndarray, penalty: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """x = pinv(A^T A + penalty) A^T y per batch row, with NAVSIM's association of the products."""
+    a_t = lhs_matrix.transpose(0, 2, 1)
+    normal = np.einsum("bij, bjk -> bik", a_t, lhs_matrix) + penalty
+    return np.einsum("bij, bj -> bi", np.einsum("bij, bjk -> bik", np.linalg.pinv(normal), a_t), target)
 
 
 def fit_velocity_and_curvature_profiles(poses: np.ndarray, dt: float = C.SIM_DT_S) -> tuple[np.ndarray, np.ndarray]:
     """Velocity [m/s] and curvature [1/m] profiles (B, M) from M + 1 reference poses (B, M + 1, 3).
 
-    Two regularised least-squares fits: displacement = (v0 + sum a dt) cos(heading) dt with a jerk penalty,
-    then heading change = v (kappa0 + sum kappa_rate dt) dt with a curvature-rate penalty.
+    Two regularised least-squares fits: displacement = (v0 + sum a dt) cos(heading) dt with NAVSIM's penalty
+    1e-4 |R [v0, a]|^2 (:func:`navsim_penalty_matrix`), then heading change = v (kappa0 + sum kappa_rate dt) dt with a
+    curvature-rate penalty 1e-2 (and 1e-10 on kappa0).
     """
     diffs = np.diff(poses, axis=1)
     xy_disp = diffs[..., :2]
@@ -94,10 +111,10 @@ def fit_velocity_and_curvature_profiles(poses: np.ndarray, dt: float = C.SIM_DT_
     a_mat[..., 0] = col * dt
     strictly_upper = np.repeat(np.triu(np.ones((m, m), dtype=bool), k=1), 2, axis=0)
     a_mat[:, strictly_upper] = 0.0
-    band = _difference_matrix(m - 2)
-    reg = np.block([np.zeros((len(band), 1)), band])
-    lhs = np.einsum("bji,bjk->bik", a_mat, a_mat) + C.LQR_JERK_PENALTY * (reg.T @ reg)[None]
-    sol = np.einsum("bij,bjk,bk->bi", np.linalg.pinv(lhs), a_mat.transpose(0, 2, 1), y)
+    band = navsim_penalty_matrix(m - 2)
+    reg = np.repeat(np.block([np.zeros((len(band), 1)), band])[None], batch, axis=0)
+    penalty = C.LQR_JERK_PENALTY * np.einsum("bij, bjk -> bik", reg.transpose(0, 2, 1), reg)
+    sol = _least_squares(a_mat, penalty, y)
     velocity = _profile(sol[:, 0], sol[:, 1:], dt)
 
     # curvature / curvature rate: unknowns [kappa0, kappa_rate_0 .. kappa_rate_{m-2}]
@@ -106,13 +123,33 @@ def fit_velocity_and_curvature_profiles(poses: np.ndarray, dt: float = C.SIM_DT_
     k_mat[:, 1:, 1:] *= (velocity[:, 1:] * dt**2)[:, :, None]
     q = C.LQR_CURVATURE_RATE_PENALTY * np.eye(m)
     q[0, 0] = C.LQR_INITIAL_CURVATURE_PENALTY
-    lhs = np.einsum("bji,bjk->bik", k_mat, k_mat) + q[None]
-    sol = np.einsum("bij,bjk,bk->bi", np.linalg.pinv(lhs), k_mat.transpose(0, 2, 1), heading_disp)
+    sol = _least_squares(k_mat, q, heading_disp)
     curvature = _profile(sol[:, 0], sol[:, 1:], dt)
     return velocity, curvature
 
 
 # --- tracker --------------------------------------------------------------------------------------
+def _lateral_composition(v_lin: np.ndarray, kappa: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The 10 Euler steps of the lateral error dynamics composed into x_N = A x_0 + B u + g: (A, B, g)."""
+    dt, horizon = C.SIM_DT_S, C.LQR_TRACKING_HORIZON
+    batch = v_lin.shape[0]
+    in_matrix = np.zeros((3, 1))
+    in_matrix[2] = dt
+    a_total = np.tile(np.eye(3), (batch, 1, 1))
+    b_total = np.zeros((batch, 3, 1))
+    g_total = np.zeros((batch, 3))
+    for step in range(horizon):
+        a_step = np.tile(np.eye(3), (batch, 1, 1))
+        a_step[:, 0, 1] = v_lin[:, step] * dt
+        a_step[:, 1, 2] = v_lin[:, step] * dt / C.EGO_WHEELBASE_M
+        affine = np.zeros((batch, 3))
+        affine[:, 1] = -v_lin[:, step] * kappa[:, step] * dt
+        a_total = np.einsum("bij, bjk -> bik", a_step, a_total)
+        b_total = np.einsum("bij, bjk -> bik", a_step, b_total) + in_matrix
+        g_total = np.einsum("bij, bj -> bi", a_step, g_total) + affine
+    return a_total, b_total, g_total
+
+
 def _lqr_commands(
     states: np.ndarray, reference: np.ndarray, velocity_profile: np.ndarray, curvature_profile: np.ndarray, k: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -129,10 +166,11 @@ def _lqr_commands(
 
     ref_idx = min(k + horizon, num_profile - 1)
     v_ref = velocity_profile[:, ref_idx]
-    kappa = np.empty((batch, horizon))
+    kappa = np.zeros((batch, horizon))
     n_ref = ref_idx - k
     kappa[:, :n_ref] = curvature_profile[:, k:ref_idx]
-    kappa[:, n_ref:] = curvature_profile[:, ref_idx, None]
+    if n_ref < horizon:
+        kappa[:, n_ref:] = curvature_profile[:, ref_idx, None]
 
     accel = np.zeros(batch)
     steer_rate = np.zeros(batch)
@@ -141,43 +179,29 @@ def _lqr_commands(
 
     go = ~stop
     if np.any(go):
-        b_lon = horizon * dt
-        q_lon, r_lon = C.LQR_Q_LONGITUDINAL, C.LQR_R_LONGITUDINAL
-        accel[go] = -(b_lon * q_lon / (b_lon * q_lon * b_lon + r_lon)) * (v_now[go] - v_ref[go])
+        b_lon, q_lon = horizon * dt, C.LQR_Q_LONGITUDINAL
+        inverse = -1.0 / (b_lon * q_lon * b_lon + C.LQR_R_LONGITUDINAL)
+        accel[go] = inverse * b_lon * q_lon * (1.0 * v_now[go] + 0.0 - v_ref[go])
 
         v_lin = _profile(v_now[go], np.repeat(accel[go, None], horizon, axis=1), dt)[:, :horizon]
-        n_go = int(go.sum())
-        a_total = np.tile(np.eye(3), (n_go, 1, 1))
-        b_total = np.zeros((n_go, 3))
-        g_total = np.zeros((n_go, 3))
-        for step in range(horizon):
-            a_step = np.tile(np.eye(3), (n_go, 1, 1))
-            a_step[:, 0, 1] = v_lin[:, step] * dt
-            a_step[:, 1, 2] = v_lin[:, step] * dt / C.EGO_WHEELBASE_M
-            affine = np.zeros((n_go, 3))
-            affine[:, 1] = -v_lin[:, step] * kappa[go, step] * dt
-            a_total = np.einsum("bij,bjk->bik", a_step, a_total)
-            b_total = np.einsum("bij,bj->bi", a_step, b_total)
-            b_total[:, 2] += dt
-            g_total = np.einsum("bij,bj->bi", a_step, g_total) + affine
-        q_lat = np.diag(C.LQR_Q_LATERAL)
-        zero_input_error = np.einsum("bij,bj->bi", a_total, lateral_state[go]) + g_total
+        a_total, b_total, g_total = _lateral_composition(v_lin, kappa[go])
+        zero_input_error = np.einsum("bij, bj -> bi", a_total, lateral_state[go]) + g_total
         zero_input_error[:, 1:] = normalize_angle(zero_input_error[:, 1:])
-        bq = b_total @ q_lat
-        steer_rate[go] = -np.einsum("bi,bi->b", bq, zero_input_error) / (
-            np.einsum("bi,bi->b", bq, b_total) + C.LQR_R_LATERAL
-        )
+        bt_q = np.einsum("bij, jk -> bik", b_total.transpose(0, 2, 1), np.diag(C.LQR_Q_LATERAL))
+        inverse = -1.0 / (np.einsum("bij, bji -> bi", bt_q, b_total) + np.diag([C.LQR_R_LATERAL]))
+        steer_rate[go] = (inverse * np.einsum("bij, bj -> bi", bt_q, zero_input_error))[:, 0]
     return accel, steer_rate
 
 
 def _bicycle_step(states: np.ndarray, accel_cmd: np.ndarray, steer_rate_cmd: np.ndarray) -> np.ndarray:
-    """One Euler step (dt = 0.1 s) of NAVSIM's kinematic bicycle with first-order command lags."""
-    dt, wheelbase = C.SIM_DT_S, C.EGO_WHEELBASE_M
+    """One Euler step (0.1 s, as NAVSIM's float :data:`~evalkit.core.constants.BICYCLE_DT_S`) of NAVSIM's kinematic
+    bicycle with first-order command lags."""
+    dt, wheelbase = C.BICYCLE_DT_S, C.EGO_WHEELBASE_M
     accel_prev = states[:, S.ACCELERATION_X]
     steer_prev = states[:, S.STEERING_ANGLE]
-    accel = accel_prev + dt / (dt + C.BICYCLE_ACCEL_TIME_CONSTANT_S) * (accel_cmd - accel_prev)
-    steer_ideal = steer_prev + dt * steer_rate_cmd
-    steer_lagged = steer_prev + dt / (dt + C.BICYCLE_STEERING_TIME_CONSTANT_S) * (steer_ideal - steer_prev)
+    accel = dt / (dt + C.BICYCLE_ACCEL_TIME_CONSTANT_S) * (accel_cmd - accel_prev) + accel_prev
+    steer_ideal = dt * steer_rate_cmd + steer_prev
+    steer_lagged = dt / (dt + C.BICYCLE_STEERING_TIME_CONSTANT_S) * (steer_ideal - steer_prev) + steer_prev
     steer_rate = (steer_lagged - steer_prev) / dt
 
     v, heading = states[:, S.VELOCITY_X], states[:, S.HEADING]

@@ -121,3 +121,80 @@ def test_interpolation_holds_last_pose_for_short_plans_and_takes_shortest_arc():
 def test_reference_shape_is_checked():
     with pytest.raises(ValueError, match="expected shape"):
         simulate_reference(np.zeros(11), np.zeros((40, 3)))
+
+
+# --- equality with a plain implementation of NAVSIM's tracker (tests/core/navsim_reference_tracker.py) ----------
+from evalkit.core.tracker import navsim_penalty_matrix  # noqa: E402
+from tests.core import navsim_reference_tracker as plain  # noqa: E402
+
+TOLERANCE = 1e-9
+UTM_XY_TOLERANCE = 1e-8
+
+
+def _cases(seed: int, per_kind: int):
+    rng = np.random.default_rng(seed)
+    return [(kind,) + plain.random_case(rng, kind) for kind in plain.KINDS for _ in range(per_kind)]
+
+
+def _deviation(sim: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Per-column largest |difference|, headings compared on the circle."""
+    diff = np.abs(sim - ref)
+    diff[..., S.HEADING] = np.abs(np.arctan2(np.sin(sim[..., S.HEADING] - ref[..., S.HEADING]),
+                                             np.cos(sim[..., S.HEADING] - ref[..., S.HEADING])))
+    return diff.reshape(-1, diff.shape[-1]).max(axis=0)
+
+
+def test_penalty_matrix_is_navsims_overwritten_band_not_a_difference_matrix():
+    # NAVSIM's _make_banded_difference_matrix writes +eye at [:, 1:], then -eye at [:, :-1]: the second write wins
+    # everywhere but the last row's +1 (checked against batch_lqr_utils.py, main @ 0a380a9).
+    expected = np.array([[-1.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 1.0]])
+    assert np.array_equal(navsim_penalty_matrix(3), expected)
+    assert np.array_equal(navsim_penalty_matrix(38), plain.penalty_matrix(38))
+
+
+def test_the_penalty_matters_a_textbook_difference_matrix_gives_another_velocity_profile():
+    ref = plain._drive(2.0 + 2.5 * np.arange(41) * 0.1, np.zeros(41), np.zeros(3))
+    navsim_v, _ = fit_velocity_and_curvature_profiles(ref[None])
+    textbook_v, _ = plain.fit_profiles(ref, penalty=plain.textbook_difference_matrix)
+    assert np.abs(navsim_v[0] - plain.fit_profiles(ref)[0]).max() < TOLERANCE
+    # the textbook fit follows the ramp; NAVSIM's shrinks the accelerations towards 0 (up to ~1 m/s apart)
+    assert np.abs(navsim_v[0] - textbook_v).max() > 0.1
+
+
+def test_bicycle_integrates_with_navsims_float_step():
+    assert C.BICYCLE_DT_S == 100_000 * 1e-6 and C.BICYCLE_DT_S < C.SIM_DT_S
+    state = np.zeros((1, 11))
+    state[0, S.VELOCITY_X] = 7.0
+    out = _bicycle_step(state, np.array([0.0]), np.array([0.0]))
+    assert out[0, S.X] == 7.0 * 0.09999999999999999
+
+
+@pytest.mark.parametrize("kind", plain.KINDS)
+def test_every_kind_of_reference_equals_the_plain_implementation(kind):
+    rng = np.random.default_rng(100 + plain.KINDS.index(kind))
+    state, ref = plain.random_case(rng, kind)
+    sim = simulate_reference(state, ref)
+    dev = _deviation(sim, plain.simulate(state, ref))
+    xy_tol = UTM_XY_TOLERANCE if abs(ref[0, 0]) > 1e5 else TOLERANCE
+    assert dev[:2].max() < xy_tol and dev[2:].max() < TOLERANCE, (kind, dev)
+
+
+def test_a_few_hundred_random_references_equal_the_plain_implementation_batched():
+    cases = _cases(seed=13, per_kind=20)  # 16 kinds x 20 = 320 references
+    states = np.stack([c[1] for c in cases])
+    refs = np.stack([c[2] for c in cases])
+    batched = simulate_reference(states, refs)
+    worst = np.zeros(11)
+    for b, (kind, state, ref) in enumerate(cases):
+        dev = _deviation(batched[b], plain.simulate(state, ref))
+        xy_tol = UTM_XY_TOLERANCE if abs(ref[0, 0]) > 1e5 else TOLERANCE
+        assert dev[:2].max() < xy_tol and dev[2:].max() < TOLERANCE, (b, kind, dev)
+        worst = np.maximum(worst, dev)
+    assert np.isfinite(worst).all()
+
+
+def test_the_comparison_can_fail_a_micrometre_shift_of_the_reference_is_caught():
+    state, ref = plain.random_case(np.random.default_rng(3), "s_curve")
+    sim = simulate_reference(state, ref)
+    detuned = plain.simulate(state, ref + np.array([0.0, 1e-6, 0.0]))
+    assert _deviation(sim, detuned).max() > TOLERANCE

@@ -6,7 +6,7 @@ import pytest
 
 from evalkit.results import NAVSIM_COLUMNS
 from evalkit.runner import RunConfig, RunDirError, run
-from metrics.epdms import METRIC_NAMES
+from metrics.epdms import METRIC_NAMES, METRIC_VERSION
 
 
 def _run(tmp_path, name, **kw):
@@ -19,7 +19,7 @@ def test_end_to_end_two_stage_run_writes_every_result_file(tiny_navhard, tmp_pat
     for name in ("scores.parquet", "scores.csv", "summary.json", "leaderboard.md"):
         assert (out / name).is_file()
     assert summary["groups"] == 3 and summary["scenes"] == 3 * (2 + 2 * 2)
-    assert summary["metric_version"] == "epdms-navsim-v2.2"
+    assert summary["metric_version"] == METRIC_VERSION
     assert len(summary["config_hash"]) == 12 and summary["environment"]["packages"]["numpy"]
     assert 0.0 <= summary["epdms"] <= 1.0
     board = (out / "leaderboard.md").read_text()

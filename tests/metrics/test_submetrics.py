@@ -192,6 +192,42 @@ def test_ec_compares_36_shared_samples():
     assert not extended_comfort(current, previous, 0.6).valid
 
 
+def _constant_accel_pair(accel_current):
+    """Two rollouts whose only EC feature that differs is the acceleration magnitude: the current plan at a
+    constant ``accel_current`` [m/s^2], the previous at 0. Savitzky-Golay keeps a constant, so by hand the RMS of
+    the difference is |round(accel_current, 8)|, jerk and yaw features are 0."""
+    current, previous = line_states(0.0, 10.0), line_states(0.0, 10.0)
+    current[:, S.ACCELERATION_X] = accel_current
+    previous[:, S.ACCELERATION_X] = 0.0
+    return current, previous
+
+
+def test_ec_rounds_features_to_eight_decimals_before_the_rms():
+    # NAVSIM rounds every EC feature to 8 decimals (np.round(..., 8)) and takes the RMS of the rounded series
+    # (checked against pdm_comfort_metrics.extract_features / ego_is_two_frame_extended_comfort, main @ 0a380a9).
+    # 0.700000004 rounds to 0.7: RMS 0.7 <= 0.7 passes, though unrounded it would be 4e-9 above the limit.
+    current, previous = _constant_accel_pair(0.700000004)
+    on_limit = extended_comfort(current, previous, 0.5)
+    assert on_limit.evidence["rms"]["accel"] == pytest.approx(0.7, abs=1e-12)
+    assert on_limit.value == 1.0 and on_limit.evidence["samples"] == 36
+    # 0.700000006 rounds to 0.70000001: 1e-8 above the limit, EC fails.
+    current, previous = _constant_accel_pair(0.700000006)
+    above = extended_comfort(current, previous, 0.5)
+    assert above.evidence["rms"]["accel"] == pytest.approx(0.70000001, abs=1e-12)
+    assert above.value == 0.0 and "accel rms" in above.detail
+    assert set(above.evidence["rms"]) == {"accel", "jerk", "yaw_rate", "yaw_accel"}
+    assert above.evidence["rms"]["jerk"] == pytest.approx(0.0, abs=1e-8)
+
+
+def test_hc_evidence_holds_the_filtered_signals_it_bounds():
+    ego = ego_log(10.0)
+    history = history_series(ego.history_pose, ego.history_velocity, ego.history_acceleration)
+    result = score(make_scene(), line_states(0.0, 10.0, accel=-6.0), history).metrics["hc"]
+    signals = result.evidence["signals"]
+    assert set(signals) == {"lon_accel", "lat_accel", "jerk", "lon_jerk", "yaw_accel", "yaw_rate"}
+    assert signals["lon_accel"].shape == (14 + 41,) and signals["lon_accel"].min() < -4.05  # why it failed
+
+
 # --- EP ----------------------------------------------------------------------------------------------
 def test_stopping_in_place_keeps_every_multiplier_and_makes_no_progress():
     car = ("car", AgentType.VEHICLE, 4.0, 2.0, constant_speed_track(60.0, 8.0))
