@@ -86,7 +86,7 @@ def _find_token(token: str):
 def cmd_show(args) -> int:
     import numpy as np
 
-    from evalkit.core.scene import AGENT_T0_INDEX, light_times_s
+    from evalkit.core.scene import AGENT_T0_INDEX, agent_times_s, light_times_s
     from evalkit.core.types import TrafficLightState
     from scenarios.schema import load_scene
 
@@ -117,7 +117,8 @@ def cmd_show(args) -> int:
                   f"{len(m.route_lane_ids)} on route; polygons: " + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())))
     names = {s.value: s.name.lower() for s in TrafficLightState}
     for light in scene.traffic_lights:
-        timeline = " ".join(f"{t:+.1f}:{names[int(s)][0].upper()}" for t, s in zip(light_times_s(), light.states))
+        times = agent_times_s() if light.is_10hz else light_times_s()
+        timeline = " ".join(f"{t:+.1f}:{names[int(s)][0].upper()}" for t, s in zip(times, light.states))
         console.print(f"  light {light.id} ({len(light.lane_ids)} connectors): {timeline}")
     ag = scene.agents
     counts = Counter(t.value for t in ag.types)

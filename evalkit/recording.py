@@ -28,7 +28,7 @@ import numpy as np
 
 from evalkit.core import constants as C
 from evalkit.core.frames import relative_to_absolute_poses
-from evalkit.core.scene import LIGHT_T0_INDEX, PolygonKind, Scene
+from evalkit.core.scene import PolygonKind, Scene
 from evalkit.core.traffic import TrafficInput, simulate_traffic
 from evalkit.core.types import AgentType, TrafficLightState, Trajectory
 from evalkit.core.types import StateIndex as S
@@ -38,7 +38,6 @@ from metrics.epdms import METRIC_NAMES, MULTIPLIERS
 from metrics.pdm_closed import pdm_closed
 
 APPLICATION_ID = "evalkit"
-STEPS_PER_LIGHT_SAMPLE = int(round(C.TRAFFIC_LIGHT_DT_S / C.SIM_DT_S))
 LIGHT_COLOURS = {TrafficLightState.GREEN: (40, 200, 60), TrafficLightState.YELLOW: (240, 200, 30),
                  TrafficLightState.RED: (230, 40, 40), TrafficLightState.UNKNOWN: (150, 150, 150)}
 POLYGON_COLOURS = {PolygonKind.ROADBLOCK: (120, 120, 130), PolygonKind.INTERSECTION: (170, 140, 90),
@@ -151,8 +150,7 @@ def record_scene(path: Path | str, scene: Scene, plan: Trajectory | np.ndarray |
             rec.set_time("step", sequence=step)
             rec.set_time("sim_time", duration=step * C.SIM_DT_S)
             if len(light_xy):
-                index = min(LIGHT_T0_INDEX + step // STEPS_PER_LIGHT_SAMPLE, len(scene.traffic_lights[0].states) - 1)
-                colours = [LIGHT_COLOURS[scene.traffic_lights[i].state_at(index)] for i in owners]
+                colours = [LIGHT_COLOURS[TrafficLightState(int(scene.traffic_lights[i].states_at_steps(step)))] for i in owners]
                 rec.log("world/lights", rr.Points3D(_xyz(light_xy, 3.0), colors=colours, radii=0.6))
             if frames is not None:
                 alive = frames.valid[:, step]

@@ -12,14 +12,13 @@ import numpy as np
 
 from evalkit.core import constants as C
 from evalkit.core.frames import normalize_angle
-from evalkit.core.geometry import lane_polygon, point_polyline_distance
-from evalkit.core.scene import LIGHT_NUM_SAMPLES, LIGHT_T0_INDEX, PolygonKind, SceneMap, TrafficLight
+from evalkit.core.geometry import point_polyline_distance
+from evalkit.core.scene import PolygonKind, SceneMap, TrafficLight, lane_ring
 from evalkit.core.traffic import TrafficFrames
 from evalkit.core.types import TrafficLightState
 from metrics.geometry import points_in_ring
 
 CENTERLINE_MAX_LANES = 30
-STEPS_PER_LIGHT_SAMPLE = int(round(C.TRAFFIC_LIGHT_DT_S / C.SIM_DT_S))
 
 
 @dataclass(frozen=True)
@@ -66,12 +65,8 @@ def _starting_lane(scene_map: SceneMap, rings: dict, rear_axle: np.ndarray, head
     return min(route, key=lambda ln: point_polyline_distance(center[None], ln.centerline)[0])
 
 
-def map_layers(scene_map: SceneMap, ego_pose: np.ndarray) -> MapLayers:
-    """Layers for scoring a scene whose ego starts at rear-axle pose ``ego_pose`` (world x, y, heading)."""
-    rings = {ln.id: lane_polygon(ln.centerline, ln.width_m) for ln in scene_map.lanes}
-    route = set(scene_map.route_lane_ids)
-    center = ego_pose[:2] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego_pose[2]), np.sin(ego_pose[2])])
-    start = _starting_lane(scene_map, rings, np.asarray(ego_pose[:2], float), float(ego_pose[2]), center)
+def _route_centerline(scene_map: SceneMap, start, route: set) -> np.ndarray:
+    """From the starting lane along successors (on the route first) through up to 30 lanes; never changes lane."""
     parts, lane, seen = [start.centerline], start, {start.id}
     for _ in range(CENTERLINE_MAX_LANES):
         nxt = [s for s in lane.successors if s in route and s not in seen] or [s for s in lane.successors if s not in seen]
@@ -80,6 +75,25 @@ def map_layers(scene_map: SceneMap, ego_pose: np.ndarray) -> MapLayers:
         lane = scene_map.lane(nxt[0])
         seen.add(lane.id)
         parts.append(lane.centerline[1:])
+    return np.vstack(parts)
+
+
+def map_layers(scene_map: SceneMap, ego_pose: np.ndarray, centerline: np.ndarray | None = None) -> MapLayers:
+    """Layers for scoring a scene whose ego starts at rear-axle pose ``ego_pose`` (world x, y, heading).
+
+    ``centerline`` (P, 2) world [m], when given, is PDM-Closed's centreline as the data has it (e.g. a NAVSIM
+    metric cache's); otherwise it is built from the starting lane along its successors on the route (§1.6).
+    """
+    rings = {ln.id: lane_ring(ln) for ln in scene_map.lanes}
+    route = set(scene_map.route_lane_ids)
+    center = ego_pose[:2] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego_pose[2]), np.sin(ego_pose[2])])
+    start = _starting_lane(scene_map, rings, np.asarray(ego_pose[:2], float), float(ego_pose[2]), center)
+    if centerline is None:
+        line = _route_centerline(scene_map, start, route)
+    else:
+        line = np.asarray(centerline, dtype=np.float64)
+        if line.ndim != 2 or line.shape[0] < 2 or line.shape[1] != 2 or not np.all(np.isfinite(line)):
+            raise ValueError(f"centerline: expected a finite (P >= 2, 2) polyline [m, world], got shape {line.shape}")
     drivable_kinds = (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK)
     return MapLayers(
         lane_ids=tuple(rings),
@@ -87,7 +101,7 @@ def map_layers(scene_map: SceneMap, ego_pose: np.ndarray) -> MapLayers:
         lane_on_route=np.array([lid in route for lid in rings], dtype=bool),
         drivable_rings=tuple(p.ring for p in scene_map.polygons if p.kind in drivable_kinds),
         intersection_rings=tuple(p.ring for p in scene_map.polygons if p.kind == PolygonKind.INTERSECTION),
-        centerline=np.vstack(parts),
+        centerline=line,
         centerline_speed_limit_mps=float(start.speed_limit_mps),
     )
 
@@ -112,16 +126,16 @@ class Observation(TrafficFrames):
 
 
 def red_light_polygons(lights: tuple[TrafficLight, ...], scene_map: SceneMap, num_states: int = C.NUM_SIM_STATES):
-    """Whole on-route connector polygons whose light is RED, per step (2 Hz states held for 5 steps)."""
+    """Whole on-route connector polygons whose light is RED, per step (2 Hz states held for 5 steps, 10 Hz states
+    read step by step)."""
     route = set(scene_map.route_lane_ids)
-    idx = np.minimum(LIGHT_T0_INDEX + np.arange(num_states) // STEPS_PER_LIGHT_SAMPLE, LIGHT_NUM_SAMPLES - 1)
     rings, active = [], []
     for light in lights:
-        red = light.states[idx] == TrafficLightState.RED
+        red = light.states_at_steps(np.arange(num_states)) == TrafficLightState.RED
         for lane_id in light.lane_ids:
             if lane_id in route and red.any():
                 lane = scene_map.lane(lane_id)
-                rings.append(lane_polygon(lane.centerline, lane.width_m))
+                rings.append(lane_ring(lane))
                 active.append(red)
     return tuple(rings), np.array(active, dtype=bool).reshape(len(rings), num_states)
 

@@ -12,9 +12,8 @@ import numpy as np
 
 from evalkit.core import constants as C
 from evalkit.core.frames import absolute_to_relative_poses, normalize_angle, relative_to_absolute_poses
-from evalkit.core.geometry import lane_polygon
 from evalkit.core.highway.export import WorldTracks
-from evalkit.core.scene import AgentTracks, EgoLog
+from evalkit.core.scene import AgentTracks, EgoLog, lane_ring
 from evalkit.core.tracker import initial_ego_state, simulate_plan
 from evalkit.core.traffic import TrafficFrames, TrafficInput, reactive_idm
 from evalkit.core.types import StateIndex as S
@@ -96,7 +95,7 @@ def traffic_input_from_log(tracks: WorldTracks, full_map, k0: int) -> TrafficInp
     steps = np.minimum(k0 + np.arange(ROLLOUT_STATES), tracks.light_states.shape[1] - 1)
     for j, lane_ids in enumerate(tracks.light_lane_ids):
         for lid in lane_ids:
-            polygons.append(lane_polygon(lanes[lid].centerline, lanes[lid].width_m))
+            polygons.append(lane_ring(lanes[lid]))
             states.append(tracks.light_states[j, steps])
     return TrafficInput(
         tuple(tracks.ids[i] for i in idx), tuple(tracks.types[i] for i in idx), tracks.length_m[idx], tracks.width_m[idx],

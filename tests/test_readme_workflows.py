@@ -55,3 +55,13 @@ def test_ablation_sweep_workflow(in_project_copy, capsys):
     assert main(ablation + ["--dry-run"]) == 0  # the full ablation trains for hours; its expansion is checked here
     out = capsys.readouterr().out
     assert "14 cells" in out and out.count("setup: evalkit train geowam") == 8
+
+
+def test_scene_from_arrays_example_runs_and_says_what_the_readme_says(capsys):
+    text = (ROOT / "README.md").read_text()
+    match = re.search(r"<!-- example: scene-from-arrays -->\s*```python\n(.*?)```", text, re.S)
+    assert match, "README.md has no scene-from-arrays example"
+    exec(compile(match.group(1), "README.md:scene-from-arrays", "exec"), {})
+    out = capsys.readouterr().out
+    assert "keep going: EPDMS 0.000" in out and "'nc': 0.0" in out and "'tlc': 0.0" in out
+    assert "brake: EPDMS 1.000" in out

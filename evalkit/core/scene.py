@@ -4,8 +4,10 @@ All positions are in the evalkit **world** frame (metres, z-up, see :mod:`evalki
 radians, speeds in m/s. Time axes are fixed:
 
 * agent tracks: 10 Hz from -1.5 s to +4.0 s, 56 samples, t = 0 at index :data:`AGENT_T0_INDEX`;
-* ego history: 10 Hz from -1.5 s to 0 s, 16 samples (the last one is the current state);
-* traffic lights: 2 Hz from -1.5 s to +4.0 s, 12 samples, t = 0 at index :data:`LIGHT_T0_INDEX`;
+* ego history: 10 Hz from -1.5 s to 0 s, 16 samples (the last one is the current state); a scene built for
+  scoring only may hold just the current sample, and then has no past (HC = 1, as NAVSIM without a past trajectory);
+* traffic lights: 2 Hz from -1.5 s to +4.0 s, 12 samples, t = 0 at index :data:`LIGHT_T0_INDEX` (as NAVSIM's
+  metric cache holds them), or 10 Hz on the agent tracks' 56 samples for logs that have them;
 * the logged expert future: 8 rear-axle poses at 0.5 s in the ego frame of the current pose.
 
 The on-disk format (JSON + NPZ) lives in :mod:`scenarios.schema`.
@@ -19,6 +21,7 @@ from enum import Enum
 import numpy as np
 
 from evalkit.core.constants import HISTORY_NUM_STEPS, NUM_SIM_STEPS, SIM_DT_S, TRAFFIC_LIGHT_DT_S
+from evalkit.core.geometry import lane_polygon
 from evalkit.core.types import AgentType, DrivingCommand, TrafficLightState
 
 AGENT_T0_INDEX = HISTORY_NUM_STEPS
@@ -83,6 +86,16 @@ class Lane:
     left_neighbor: str | None = None
     right_neighbor: str | None = None
     direction: LaneDirection = LaneDirection.FORWARD
+    polygon: np.ndarray | None = None
+    """(P, 2) world [m], P >= 3: the lane's own outline (NAVSIM's lane polygon), when the map has one. Without it
+    the lane's area is the centreline swept by ``width_m`` (:func:`lane_ring`)."""
+
+
+def lane_ring(lane: Lane) -> np.ndarray:
+    """The lane's area as a ring (P, 2) in the world frame [m]: its given polygon, else centreline +- width / 2."""
+    if lane.polygon is not None:
+        return np.asarray(lane.polygon, dtype=np.float64)
+    return lane_polygon(lane.centerline, lane.width_m)
 
 
 @dataclass(frozen=True)
@@ -113,7 +126,27 @@ class TrafficLight:
     lane_ids: tuple[str, ...]
     """The lane connectors this light governs."""
     states: np.ndarray
-    """(12,) int8 :class:`~evalkit.core.types.TrafficLightState` at 2 Hz, see :func:`light_times_s`."""
+    """int8 :class:`~evalkit.core.types.TrafficLightState`: (12,) at 2 Hz over :func:`light_times_s`, or (56,) at
+    10 Hz over :func:`agent_times_s`."""
+
+    def __post_init__(self):
+        if len(self.states) not in (LIGHT_NUM_SAMPLES, AGENT_NUM_SAMPLES):
+            raise ValueError(f"traffic light {self.id!r}: expected {LIGHT_NUM_SAMPLES} states at 2 Hz or "
+                             f"{AGENT_NUM_SAMPLES} at 10 Hz, got {len(self.states)}")
+
+    @property
+    def is_10hz(self) -> bool:
+        return len(self.states) == AGENT_NUM_SAMPLES
+
+    def states_at_steps(self, steps: np.ndarray | int) -> np.ndarray:
+        """States at simulation steps (0.1 s each from t = 0; negative into the past), clipped to the logged span.
+        2 Hz states hold for the 5 steps from their sample on (NAVSIM's ``_interpolate_traffic_light_status``)."""
+        steps = np.asarray(steps)
+        if self.is_10hz:
+            idx = AGENT_T0_INDEX + steps
+        else:
+            idx = LIGHT_T0_INDEX + np.floor_divide(steps, round(TRAFFIC_LIGHT_DT_S / SIM_DT_S))
+        return self.states[np.clip(idx, 0, len(self.states) - 1)]
 
     def state_at(self, index: int) -> TrafficLightState:
         return TrafficLightState(int(self.states[index]))
@@ -151,18 +184,26 @@ class EgoLog:
     """The ego's log at the rear axle: history up to t = 0 and the expert ("human") future."""
 
     history_pose: np.ndarray
-    """(16, 3) world (x [m], y [m], heading [rad]) at -1.5 ... 0 s; the last row is the current pose."""
+    """(16, 3) world (x [m], y [m], heading [rad]) at -1.5 ... 0 s; the last row is the current pose. A scene
+    without a past holds only that row (1, 3) (and (1, 2) velocity and acceleration): see :attr:`has_history`."""
     history_velocity: np.ndarray
     """(16, 2) [m/s] in the ego body frame of each sample (longitudinal, lateral)."""
     history_acceleration: np.ndarray
     """(16, 2) [m/s^2] in the ego body frame of each sample."""
-    future_poses: np.ndarray
-    """(8, 3) logged expert poses at 0.5 ... 4.0 s in the ego rear-axle frame of the current pose."""
+    future_poses: np.ndarray | None
+    """(8, 3) logged expert poses at 0.5 ... 4.0 s in the ego rear-axle frame of the current pose; None only in a
+    scene built for scoring whose log has no expert future (the human filter then needs the human's states given,
+    :func:`metrics.api.score_rollout`)."""
     driving_command: DrivingCommand
 
     @property
     def current_pose(self) -> np.ndarray:
         return self.history_pose[-1]
+
+    @property
+    def has_history(self) -> bool:
+        """Whether the full 1.5 s past is logged (HC needs it; without it NAVSIM sets HC = 1, §2.8)."""
+        return len(self.history_pose) == EGO_HISTORY_NUM_SAMPLES
 
 
 @dataclass(frozen=True)

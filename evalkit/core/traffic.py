@@ -18,15 +18,13 @@ from evalkit.core.frames import normalize_angle
 from evalkit.core.geometry import (
     box_corners,
     boxes_intersect,
-    lane_polygon,
     point_polyline_distance,
     points_in_polygon,
     polyline_arclength,
 )
-from evalkit.core.scene import AGENT_T0_INDEX, LIGHT_T0_INDEX, Scene, SceneMap
+from evalkit.core.scene import AGENT_T0_INDEX, Scene, SceneMap, lane_ring
 from evalkit.core.types import AgentType, StateIndex as S, TrafficLightState
 
-STEPS_PER_LIGHT_SAMPLE = int(round(C.TRAFFIC_LIGHT_DT_S / C.SIM_DT_S))
 PARKED_SPEED_MPS = 0.05
 PATH_EXTENSION_M = 300.0
 LANE_PATH_LENGTH_M = 200.0
@@ -79,12 +77,10 @@ class TrafficInput:
     @staticmethod
     def from_scene(scene: Scene) -> TrafficInput:
         polygons, states = [], []
-        per_step = np.minimum(LIGHT_T0_INDEX + np.arange(C.NUM_SIM_STATES) // STEPS_PER_LIGHT_SAMPLE, 11)
         for light in scene.traffic_lights:
             for lane_id in light.lane_ids:
-                lane = scene.map.lane(lane_id)
-                polygons.append(lane_polygon(lane.centerline, lane.width_m))
-                states.append(light.states[per_step])
+                polygons.append(lane_ring(scene.map.lane(lane_id)))
+                states.append(light.states_at_steps(np.arange(C.NUM_SIM_STATES)))
         ag = scene.agents
         return TrafficInput(
             ag.ids, ag.types, ag.length_m, ag.width_m, ag.x, ag.y, ag.heading, ag.speed, ag.valid,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evalkit.core.geometry import points_in_polygon
-from evalkit.core.scene import AGENT_T0_INDEX, LIGHT_T0_INDEX, PolygonKind, Scene
+from evalkit.core.scene import AGENT_T0_INDEX, PolygonKind, Scene
 from evalkit.core.types import AgentType, TrafficLightState
 
 TEXTURE_RESOLUTION_M = 0.25
@@ -127,9 +127,8 @@ def scene_boxes(scene: Scene, step: int = 0) -> Boxes:
         jitter = (zlib.crc32(ag.ids[i].encode()) % 7 - 3) * 8.0  # per-object variation, stable across processes
         colors.append(np.clip(base + jitter, 0, 255))
     heads_c, heads_h, heads_col = [], [], []
-    light_k = min(LIGHT_T0_INDEX + max(step, -15) // 5, 11)
     for light in scene.traffic_lights:
-        state = TrafficLightState(int(light.states[max(light_k, 0)]))
+        state = TrafficLightState(int(light.states_at_steps(step)))
         line = scene.map.lane(light.lane_ids[0]).centerline  # one head per light, at its stop line
         d = line[1] - line[0]
         h = float(np.arctan2(d[1], d[0]))

@@ -187,3 +187,22 @@ def test_one_stage_runs_pair_scenes_and_have_no_stage_two_rows(tmp_path):
     # EP 1 -> 0.5 on 4 of 8 frames: EPDMS = (5 * EP + 5 + 2 + 2 + 2) / 16 goes 1 -> 13.5 / 16, a mean drop of 2.5 / 32
     assert c.delta("epdms").test.mean_delta == pytest.approx(-2.5 / 32)
     assert c.delta("s1.ep").test.mean_delta == pytest.approx(-0.25)
+
+
+def test_runs_scored_under_the_previous_metric_version_still_load_but_compare_only_when_told(tmp_path, runs, capsys):
+    # epdms-navsim-v2.2 used a textbook difference matrix in the tracker's profile fit; its numbers are not
+    # comparable with epdms-navsim-v2.2-r2's, so the gate refuses them unless the user says so.
+    base, _ = runs
+    old = _write_run(tmp_path / "old", [_group(f"g{i:02d}") for i in range(GROUPS)], metric_version="epdms-navsim-v2.2")
+    assert METRIC_VERSION != "epdms-navsim-v2.2"
+    assert main(["compare", str(old), str(base)]) == 2
+    refused = capsys.readouterr()
+    assert "metric_version differs" in refused.out + refused.err and "--allow-mismatch" in refused.out + refused.err
+    assert main(["compare", str(old), str(base), "--allow-mismatch", "--format", "json"]) == 0
+    assert "metric_version differs" in json.loads(capsys.readouterr().out)["notes"][0]
+    summary = json.loads((old / "summary.json").read_text())
+    (old / "summary.json").write_text(json.dumps(dict(summary, stage_one=PERFECT, stage_two=PERFECT)))
+    assert main(["leaderboard", str(old)]) == 0  # an old run alone still loads and prints
+    assert "| planner |" in capsys.readouterr().out
+    assert main(["leaderboard", str(old), str(base)]) == 2  # but is not ranked beside a new one
+    assert "metric_version" in capsys.readouterr().out

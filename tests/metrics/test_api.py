@@ -74,3 +74,153 @@ def test_pdm_closed_drives_the_lane_and_stops_behind_a_stopped_car():
     plan = pdm_closed(state0, map_layers(blocked.map, blocked.ego.current_pose), observe(blocked))
     ego_front = plan.states[:, 0] + 4.049
     assert ego_front.max() < 40.0 - 2.25  # stops behind the car's rear
+
+
+# --- scoring someone else's data: every input given, nothing re-derived ------------------------------------------
+from unittest import mock  # noqa: E402
+
+from evalkit.core.scene import AGENT_NUM_SAMPLES, AGENT_T0_INDEX, Lane, TrafficLight  # noqa: E402
+from evalkit.core.traffic import TrafficInput, log_replay  # noqa: E402
+from evalkit.core.types import StateIndex as S, TrafficLightState  # noqa: E402
+from metrics.api import build_scene, object_frames, object_tracks  # noqa: E402
+from metrics.comfort import history_series  # noqa: E402
+from tests.helpers import corridor_map, ego_log, red_light  # noqa: E402
+
+NO_FILTER = ScoringOptions(human_filter=False)
+
+
+def _replay(scene, states):
+    return log_replay(TrafficInput.from_scene(scene), states)
+
+
+def test_given_reference_states_normalise_ep_and_pdm_closed_is_not_planned():
+    scene = make_scene()
+    agent, reference = line_states(0.0, 5.0), line_states(0.0, 10.0)  # 20 m and 40 m of centre progress
+    with mock.patch("metrics.api.pdm_closed", side_effect=AssertionError("PDM-Closed must not be re-planned")):
+        result = score_rollout(scene, agent, _replay(scene, agent), NO_FILTER, reference_states=reference)
+    assert result.reference_progress_m == pytest.approx(40.0, abs=1e-6)
+    assert result.values["ep"] == pytest.approx(20.0 / 40.0, abs=1e-6)
+    # A reference that leaves the road has multiplier product 0: it drops out of the normaliser, EP = 20 / 20 = 1.
+    off_road = line_states(0.0, 10.0, y=6.0)
+    result = score_rollout(scene, agent, _replay(scene, agent), NO_FILTER, reference_states=off_road)
+    assert result.progress_normaliser_m == pytest.approx(20.0, abs=1e-6) and result.values["ep"] == 1.0
+
+
+def test_given_human_states_drive_the_false_positive_filter():
+    scene = make_scene()
+    agent = line_states(0.0, 8.0, y=6.0)  # off the road: DAC 0
+    frames = _replay(scene, agent)
+    kept = score_rollout(scene, agent, frames, ScoringOptions(human_filter=True),
+                         human_states=line_states(0.0, 8.0), human_frames=frames)
+    assert kept.values["dac"] == 0.0 and kept.human["dac"].value == 1.0
+    forgiven = score_rollout(scene, agent, frames, ScoringOptions(human_filter=True),
+                             human_states=line_states(0.0, 8.0, y=6.0), human_frames=frames)
+    assert forgiven.human["dac"].value == 0.0 and forgiven.values["dac"] == 1.0 and "dac" in forgiven.filtered
+    with pytest.raises(TrajectoryError, match="human_states"):
+        score_rollout(scene, agent, frames, ScoringOptions(human_filter=True), human_states=agent[:8])
+
+
+def test_no_past_trajectory_gives_hc_one_as_navsim():
+    scene = make_scene()
+    braking = line_states(0.0, 10.0, accel=-6.0)  # fails the longitudinal-acceleration bound with a past
+    frames = _replay(scene, braking)
+    with_past = score_rollout(scene, braking, frames, NO_FILTER)
+    assert with_past.metrics["hc"].value == 0.0 and "lon_accel" in with_past.metrics["hc"].detail
+    assert score_rollout(scene, braking, frames, NO_FILTER, history=None).metrics["hc"].value == 1.0
+    ego = ego_log(10.0)
+    past = history_series(ego.history_pose, ego.history_velocity, ego.history_acceleration)
+    assert score_rollout(scene, braking, frames, NO_FILTER, history=past).metrics["hc"].value == 0.0
+    # a scene built without a past scores HC 1 by default
+    bare = build_scene(lanes=scene.map.lanes, polygons=scene.map.polygons, route_lane_ids=scene.map.route_lane_ids,
+                       ego_pose=[0.0, 0.0, 0.0], ego_velocity=[10.0, 0.0])
+    assert not bare.ego.has_history
+    assert score_rollout(bare, braking, frames, NO_FILTER).metrics["hc"].value == 1.0
+    with pytest.raises(TrajectoryError, match="history"):
+        score_rollout(scene, braking, frames, NO_FILTER, history=np.zeros((14, 3)))
+
+
+def test_lane_polygons_replace_centreline_and_width():
+    # Connector 'c' spans x = 12 ... 22 by its centreline; its own polygon reaches back to x = 2. The standing ego's
+    # box (x = -1.127 ... 4.049) touches that polygon, which is red: TLC 0, and 1 with the swept-width lane.
+    base = corridor_map(connector_at=(12.0, 22.0))
+    polygon = np.array([[2.0, -2.0], [22.0, -2.0], [22.0, 2.0], [2.0, 2.0]])
+    lanes = tuple(Lane(**{**ln.__dict__, "polygon": polygon}) if ln.id == "c" else ln for ln in base.lanes)
+    standing = line_states(0.0, 0.0)
+    for lanes_, expected in ((base.lanes, 1.0), (lanes, 0.0)):
+        scene = make_scene(scene_map=type(base)(lanes_, base.polygons, base.route_lane_ids), lights=(red_light(),))
+        assert score_rollout(scene, standing, _replay(scene, standing), NO_FILTER).values["tlc"] == expected
+
+
+def test_pdm_closed_centreline_given_directly():
+    scene = make_scene()
+    states = line_states(0.0, 10.0)
+    frames = _replay(scene, states)
+    assert score_rollout(scene, states, frames, NO_FILTER).values["lk"] == 1.0
+    shifted = np.array([[-100.0, 1.0], [300.0, 1.0]])  # 1 m to the left: 1.0 > 0.5 m for 41 samples
+    result = score_rollout(scene, states, frames, NO_FILTER, centerline=shifted)
+    assert result.values["lk"] == 0.0 and result.metrics["lk"].first_step == 19  # the 20th sample over the limit
+    with pytest.raises(ValueError, match="centerline"):
+        score_rollout(scene, states, frames, NO_FILTER, centerline=np.zeros((1, 2)))
+
+
+def test_traffic_lights_at_10hz_are_read_step_by_step():
+    # Red only from 1.2 to 1.4 s: a 10 Hz light catches the standing ego inside the connector; sampled at 2 Hz
+    # (..., 1.0, 1.5, ...) the same light is never red.
+    scene_map = corridor_map(connector_at=(-10.0, 10.0))
+    states_10hz = np.full(AGENT_NUM_SAMPLES, int(TrafficLightState.GREEN), dtype=np.int8)
+    states_10hz[AGENT_T0_INDEX + 12: AGENT_T0_INDEX + 15] = int(TrafficLightState.RED)
+    light_10hz = TrafficLight("L0", ("c",), states_10hz)
+    light_2hz = TrafficLight("L0", ("c",), states_10hz[::5][:12])
+    standing = line_states(0.0, 0.0)
+    for light, expected in ((light_10hz, 0.0), (light_2hz, 1.0)):
+        scene = make_scene(scene_map=scene_map, lights=(light,))
+        result = score_rollout(scene, standing, _replay(scene, standing), NO_FILTER)
+        assert result.values["tlc"] == expected
+    assert list(light_10hz.states_at_steps(np.array([11, 12, 14, 15]))) == [int(TrafficLightState.GREEN)] + \
+        [int(TrafficLightState.RED)] * 2 + [int(TrafficLightState.GREEN)]
+    assert list(light_2hz.states_at_steps(np.array([-15, -1, 0, 4, 5, 40, 99]))) == list(light_2hz.states[[0, 2, 3, 3, 4, 11, 11]])
+    with pytest.raises(ValueError, match="12 states at 2 Hz or 56 at 10 Hz"):
+        TrafficLight("bad", ("c",), np.zeros(41, dtype=np.int8))
+
+
+def test_object_velocity_as_a_vector_not_along_the_heading():
+    # A car crabbing along +x at 3 m/s with its heading across the road (pi / 2) closes on the ego (1 m/s) from
+    # behind. NAVSIM reads |v| = 3 m/s: an active track hitting the rear, not at fault (NC 1). Its speed along the
+    # heading would be 0: a stopped track, at fault (NC 0) - the case a speed-only input gets wrong.
+    scene = make_scene()
+    ego = line_states(0.0, 1.0)
+    t = np.arange(41) * 0.1
+    x, y, heading = (-6.0 + 3.0 * t)[None], np.zeros((1, 41)), np.full((1, 41), np.pi / 2)
+    velocity = np.stack([np.full((1, 41), 3.0), np.zeros((1, 41))], axis=-1)
+    moving = object_frames(["car"], ["vehicle"], [4.5], [2.0], x, y, heading, velocity_xy=velocity)
+    assert moving.speed == pytest.approx(np.full((1, 41), 3.0))
+    assert score_rollout(scene, ego, moving, NO_FILTER).values["nc"] == 1.0
+    along_heading = object_frames(["car"], ["vehicle"], [4.5], [2.0], x, y, heading, speed=np.zeros((1, 41)))
+    assert score_rollout(scene, ego, along_heading, NO_FILTER).values["nc"] == 0.0
+    with pytest.raises(ValueError, match="exactly one of speed"):
+        object_frames(["car"], ["vehicle"], [4.5], [2.0], x, y, heading)
+    tracks = object_tracks(["car"], ["vehicle"], [4.5], [2.0], x, y, heading, velocity_xy=velocity)
+    assert tracks.x.shape == (1, AGENT_NUM_SAMPLES) and not tracks.valid[0, :AGENT_T0_INDEX].any()
+
+
+def test_hc_and_ec_evidence_reach_the_scene_score():
+    scene = make_scene()
+    states = line_states(0.0, 10.0)
+    result = score_rollout(scene, states, _replay(scene, states), NO_FILTER, previous_states=line_states(-5.0, 10.0),
+                           previous_offset_s=0.5)
+    assert set(result.metrics["ec"].evidence["rms"]) == {"accel", "jerk", "yaw_rate", "yaw_accel"}
+    assert result.metrics["ec"].evidence["rms"]["accel"] == pytest.approx(0.0, abs=1e-8)
+    assert result.metrics["hc"].evidence["signals"]["yaw_rate"].shape == (14 + 41,)
+
+
+def test_build_scene_names_bad_input():
+    scene = make_scene()
+    with pytest.raises(ValueError, match="route_lane_ids: 'nope'"):
+        build_scene(lanes=scene.map.lanes, polygons=(), route_lane_ids=["nope"], ego_pose=[0, 0, 0])
+    with pytest.raises(ValueError, match=r"history\['pose'\]"):
+        build_scene(lanes=scene.map.lanes, polygons=(), route_lane_ids=["a"], ego_pose=[0, 0, 0],
+                    history={"pose": np.zeros((4, 3)), "velocity": np.zeros((16, 2)), "acceleration": np.zeros((16, 2))})
+    bare = build_scene(lanes=scene.map.lanes, polygons=scene.map.polygons, route_lane_ids=["a"], ego_pose=[0, 0, 0])
+    with pytest.raises(ValueError, match="no expert future"):
+        score_plan(bare, np.zeros((8, 3)), ScoringOptions(human_filter=True))
+    assert score_plan(bare, np.zeros((8, 3)))[0].human is None  # auto: no future, no filter
