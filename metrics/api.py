@@ -292,6 +292,6 @@ def build_scene(*, lanes: Sequence[Lane], polygons: Sequence[MapPolygon], route_
     for lane_id in route_lane_ids:
         if lane_id not in known:
             raise ValueError(f"route_lane_ids: {lane_id!r} is not the id of a lane in lanes")
-    identity = SceneIdentity(token, log_id=token, timestamp_us=0, family="user", difficulty="", split="user", role=role)
+    identity = SceneIdentity(token, log_id=token, timestamp_us=0, family="user", difficulty="unknown", split="user", role=role)
     return Scene(identity, scene_map, tuple(traffic_lights), objects if objects is not None else AgentTracks.empty(),
                  EgoLog(hist_pose, hist_vel, hist_acc, future, driving_command))

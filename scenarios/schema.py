@@ -10,24 +10,32 @@ JSON layout (every key required unless marked optional)::
      "identity": {"token", "log_id", "timestamp_us", "family", "difficulty", "split", "role",
                   "original_token"?, "previous_token"?, "followup_tokens"?: [[now, prev], ...], "tags"?: [...]},
      "map": {"lanes": [{"id", "num_points", "width_m", "speed_limit_mps", "is_connector", "roadblock_id",
-                        "successors", "predecessors", "left_neighbor", "right_neighbor", "direction"}],
+                        "successors", "predecessors", "left_neighbor", "right_neighbor", "direction",
+                        "num_polygon_points"?}],
              "polygons": [{"id", "kind", "num_points"}],
              "route_lane_ids": [...]},
      "traffic_lights": [{"id", "lane_ids"}],
      "agents": {"ids": [...], "types": [...]},
-     "ego": {"driving_command"},
+     "ego": {"driving_command", "expert_future"?: false},
      "extras"?: {...}}
 
 NPZ arrays (float64 unless noted; world frame, metres, radians, seconds):
 
     map.lane_points (sum P, 2)      lane centrelines, concatenated in lane order
     map.polygon_points (sum P, 2)   polygon rings, concatenated in polygon order
-    traffic_lights.states (L, 12)   int8 TrafficLightState at 2 Hz, -1.5 ... 4.0 s
+    map.lane_polygon_points (sum P, 2)   optional: the own outlines of the lanes that have "num_polygon_points",
+                                    concatenated in lane order (other lanes are centreline +- width / 2)
+    traffic_lights.states (L, 12)   int8 TrafficLightState at 2 Hz, -1.5 ... 4.0 s; or (L, 56) at 10 Hz
     agents.length_m, agents.width_m (N,)
     agents.x, agents.y, agents.heading, agents.speed (N, 56)   box centres, 10 Hz, -1.5 ... 4.0 s
     agents.valid (N, 56) bool
-    ego.history_pose (16, 3), ego.history_velocity (16, 2), ego.history_acceleration (16, 2)   rear axle
-    ego.future_poses (8, 3)          expert poses at 0.5 ... 4.0 s, ego rear-axle frame
+    ego.history_pose (16, 3), ego.history_velocity (16, 2), ego.history_acceleration (16, 2)   rear axle,
+                                    -1.5 ... 0 s; or (1, .) for a scene with no past (HC = 1)
+    ego.future_poses (8, 3)          expert poses at 0.5 ... 4.0 s, ego rear-axle frame; absent only where the
+                                    JSON says "expert_future": false (a log without an expert)
+
+The optional parts (lane polygons, 10 Hz lights, no past, no expert future) are for scenes from other data; the
+generated splits use none of them, and a scene without them is written exactly as before.
 """
 
 from __future__ import annotations
@@ -130,6 +138,7 @@ def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray
                     "left_neighbor": ln.left_neighbor,
                     "right_neighbor": ln.right_neighbor,
                     "direction": ln.direction.value,
+                    **({} if ln.polygon is None else {"num_polygon_points": int(len(ln.polygon))}),
                 }
                 for ln in scene.map.lanes
             ],
@@ -140,7 +149,8 @@ def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray
         },
         "traffic_lights": [{"id": tl.id, "lane_ids": list(tl.lane_ids)} for tl in scene.traffic_lights],
         "agents": {"ids": list(scene.agents.ids), "types": [t.value for t in scene.agents.types]},
-        "ego": {"driving_command": scene.ego.driving_command.value},
+        "ego": {"driving_command": scene.ego.driving_command.value,
+                **({"expert_future": False} if scene.ego.future_poses is None else {})},
         "extras": scene.extras,
     }
     ag = scene.agents
@@ -149,7 +159,7 @@ def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray
         "map.polygon_points": _concat([pg.ring for pg in scene.map.polygons]),
         "traffic_lights.states": np.array(
             [tl.states for tl in scene.traffic_lights], dtype=np.int8
-        ).reshape(len(scene.traffic_lights), LIGHT_NUM_SAMPLES),
+        ).reshape(len(scene.traffic_lights), _light_samples(scene.traffic_lights)),
         "agents.length_m": np.asarray(ag.length_m, dtype=np.float64),
         "agents.width_m": np.asarray(ag.width_m, dtype=np.float64),
         "agents.x": np.asarray(ag.x, dtype=np.float64),
@@ -160,9 +170,20 @@ def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray
         "ego.history_pose": np.asarray(scene.ego.history_pose, dtype=np.float64),
         "ego.history_velocity": np.asarray(scene.ego.history_velocity, dtype=np.float64),
         "ego.history_acceleration": np.asarray(scene.ego.history_acceleration, dtype=np.float64),
-        "ego.future_poses": np.asarray(scene.ego.future_poses, dtype=np.float64),
     }
+    if scene.ego.future_poses is not None:
+        arrays["ego.future_poses"] = np.asarray(scene.ego.future_poses, dtype=np.float64)
+    if any(ln.polygon is not None for ln in scene.map.lanes):
+        arrays["map.lane_polygon_points"] = _concat([ln.polygon for ln in scene.map.lanes if ln.polygon is not None])
     return doc, arrays
+
+
+def _light_samples(lights) -> int:
+    """States per light: 12 (2 Hz) unless the lights are at 10 Hz (56); all lights of a scene share one rate."""
+    rates = {len(tl.states) for tl in lights}
+    if len(rates) > 1:
+        raise ValueError(f"traffic lights: all lights of a scene need the same rate, found {sorted(rates)} samples")
+    return rates.pop() if rates else LIGHT_NUM_SAMPLES
 
 
 def _concat(parts: list[np.ndarray]) -> np.ndarray:
@@ -327,13 +348,14 @@ def _scene_from_records(v: _Validator, doc: dict[str, Any]) -> Scene:
     lights = _read_lights(v, v.get(doc, "traffic_lights", ""), scene_map)
     agents = _read_agents(v, v.get(doc, "agents", ""))
     ego_doc = v.get(doc, "ego", "")
+    history = v.arrays.get("ego.history_pose")
+    samples = 1 if history is not None and history.ndim == 2 and len(history) == 1 else EGO_HISTORY_NUM_SAMPLES
     ego = EgoLog(
-        history_pose=v.array("ego.history_pose", (EGO_HISTORY_NUM_SAMPLES, 3), "f", "m, m, rad; world; rear axle"),
-        history_velocity=v.array("ego.history_velocity", (EGO_HISTORY_NUM_SAMPLES, 2), "f", "m/s; ego body frame"),
-        history_acceleration=v.array(
-            "ego.history_acceleration", (EGO_HISTORY_NUM_SAMPLES, 2), "f", "m/s^2; ego body frame"
-        ),
-        future_poses=v.array("ego.future_poses", (TRAJECTORY_NUM_POSES, 3), "f", "m, m, rad; ego rear-axle frame"),
+        history_pose=v.array("ego.history_pose", (samples, 3), "f", "m, m, rad; world; rear axle; 16 samples, or 1 for no past"),
+        history_velocity=v.array("ego.history_velocity", (samples, 2), "f", "m/s; ego body frame"),
+        history_acceleration=v.array("ego.history_acceleration", (samples, 2), "f", "m/s^2; ego body frame"),
+        future_poses=(v.array("ego.future_poses", (TRAJECTORY_NUM_POSES, 3), "f", "m, m, rad; ego rear-axle frame")
+                      if v.get(ego_doc, "expert_future", "ego", optional=True, default=True) is not False else None),
         driving_command=v.enum(ego_doc, "driving_command", "ego", DrivingCommand),
     )
     extras = v.get(doc, "extras", "", optional=True, default={})
@@ -362,6 +384,11 @@ def _read_map(v: _Validator, map_doc: Any) -> SceneMap:
         raise v.fail("map.polygons", polys_doc, "a list of polygon objects")
     counts = [v.integer(ld, "num_points", f"map.lanes[{i}]", minimum=2) for i, ld in enumerate(lanes_doc)]
     centerlines = _split_points(v, "map.lane_points", counts, "map.lanes[*]")
+    with_polygon = [i for i, ld in enumerate(lanes_doc) if isinstance(ld, dict) and "num_polygon_points" in ld]
+    lane_polygons = dict.fromkeys(range(len(lanes_doc)))
+    if with_polygon or "map.lane_polygon_points" in v.arrays:
+        pcounts = [v.integer(lanes_doc[i], "num_polygon_points", f"map.lanes[{i}]", minimum=3) for i in with_polygon]
+        lane_polygons.update(zip(with_polygon, _split_points(v, "map.lane_polygon_points", pcounts, "map.lanes[*]")))
     lanes = []
     for i, (ld, line) in enumerate(zip(lanes_doc, centerlines)):
         w = f"map.lanes[{i}]"
@@ -378,6 +405,7 @@ def _read_map(v: _Validator, map_doc: Any) -> SceneMap:
                 left_neighbor=v.string(ld, "left_neighbor", w, optional=True),
                 right_neighbor=v.string(ld, "right_neighbor", w, optional=True),
                 direction=v.enum(ld, "direction", w, LaneDirection),
+                polygon=lane_polygons[i],
             )
         )
     ids = [ln.id for ln in lanes]
@@ -415,7 +443,10 @@ def _read_map(v: _Validator, map_doc: Any) -> SceneMap:
 def _read_lights(v: _Validator, lights_doc: Any, scene_map: SceneMap) -> tuple[TrafficLight, ...]:
     if not isinstance(lights_doc, list):
         raise v.fail("traffic_lights", lights_doc, "a list of traffic-light objects")
-    states = v.array("traffic_lights.states", (len(lights_doc), LIGHT_NUM_SAMPLES), "i", "TrafficLightState code")
+    found = v.arrays.get("traffic_lights.states")
+    per_light = AGENT_NUM_SAMPLES if found is not None and found.ndim == 2 and found.shape[1] == AGENT_NUM_SAMPLES else LIGHT_NUM_SAMPLES
+    states = v.array("traffic_lights.states", (len(lights_doc), per_light), "i",
+                     "TrafficLightState code; 12 per light at 2 Hz or 56 at 10 Hz")
     allowed = {int(s) for s in TrafficLightState}
     bad = ~np.isin(states, list(allowed))
     if np.any(bad):

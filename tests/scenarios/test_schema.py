@@ -182,3 +182,27 @@ def test_pickled_arrays_are_refused(saved):
 def test_missing_file(tmp_path):
     with pytest.raises(SceneFormatError, match="existing scene JSON"):
         load_scene(tmp_path / "nope.json")
+
+
+def test_scenes_from_other_data_round_trip_lane_polygons_10hz_lights_no_past_no_expert(tmp_path):
+    from evalkit.core.scene import AGENT_NUM_SAMPLES, Lane, TrafficLight
+    from metrics.api import build_scene
+    from tests.helpers import corridor_map
+
+    base = corridor_map(connector_at=(12.0, 22.0))
+    polygon = np.array([[2.0, -2.0], [22.0, -2.0], [22.0, 2.0], [2.0, 2.0]])
+    lanes = tuple(Lane(**{**ln.__dict__, "polygon": polygon}) if ln.id == "c" else ln for ln in base.lanes)
+    light = TrafficLight("L0", ("c",), (np.arange(AGENT_NUM_SAMPLES) % 3).astype(np.int8))
+    scene = build_scene(lanes=lanes, polygons=base.polygons, route_lane_ids=base.route_lane_ids, ego_pose=[0, 0, 0.1],
+                        ego_velocity=[3.0, 0.0], traffic_lights=[light])
+    back = load_scene(save_scene(scene, tmp_path))
+    assert np.array_equal(back.map.lane("c").polygon, polygon) and back.map.lane("a").polygon is None
+    assert back.traffic_lights[0].is_10hz and np.array_equal(back.traffic_lights[0].states, light.states)
+    assert not back.ego.has_history and back.ego.future_poses is None
+    assert np.array_equal(back.ego.current_pose, [0, 0, 0.1])
+    # the same scene without the JSON's "expert_future": false is a damaged file, named as such
+    doc = json.loads((tmp_path / "scene.json").read_text())
+    del doc["ego"]["expert_future"]
+    (tmp_path / "scene.json").write_text(json.dumps(doc))
+    with pytest.raises(SceneFormatError, match=r"arrays\[ego.future_poses\]"):
+        load_scene(tmp_path / "scene.json")
