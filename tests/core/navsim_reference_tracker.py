@@ -20,6 +20,8 @@ import math
 
 import numpy as np
 
+# NAVSIM's defaults, restated from its code rather than imported from evalkit.core.constants, so that a wrong
+# production constant is caught too.
 DT = 0.1
 BICYCLE_DT = 100_000 * 1e-6
 WHEELBASE = 3.089
