@@ -33,7 +33,13 @@ def _savgol_operator(n: int, window: int, poly: int, deriv: int) -> np.ndarray:
     filter applied to the identity, so a series costs one matrix product instead of scipy's edge polynomial fits.
     It agrees with calling scipy directly to within float rounding (about 1e-13, far below the 8-decimal rounding
     the comfort checks apply)."""
-    return savgol_filter(np.eye(n), polyorder=poly, window_length=min(window, n), deriv=deriv, delta=DT, axis=0).T
+    return savgol_filter(np.eye(n), polyorder=poly, window_length=min(window, n), deriv=deriv, delta=_time_step(n), axis=0).T
+
+
+def _time_step(n: int) -> float:
+    """The derivative's delta as NAVSIM computes it: the mean step of the time axis ``arange(n) * 0.1`` (which is
+    0.1 only up to the last bit)."""
+    return float(np.diff(np.arange(n) * DT).mean())
 
 
 def _savgol(y, window, poly, deriv=0):
@@ -115,7 +121,7 @@ def _ec_features(states: np.ndarray) -> dict[str, np.ndarray]:
     directly, on the time axis ``arange(n) * 0.1`` (its mean step is the derivative's delta), and every feature rounded
     to 8 decimals, the jerk taken from the *rounded* acceleration (§2.9)."""
     n = states.shape[0]
-    delta = float(np.diff(np.arange(n) * DT).mean())
+    delta = _time_step(n)
     accel = np.round(savgol_filter(np.hypot(states[:, S.ACCELERATION_X], states[:, S.ACCELERATION_Y]),
                                    window_length=min(8, n), polyorder=2), DECIMALS)
     heading = _unwrap(states[:, S.HEADING])

@@ -181,7 +181,7 @@ def _lqr_commands(
     if np.any(go):
         b_lon, q_lon = horizon * dt, C.LQR_Q_LONGITUDINAL
         inverse = -1.0 / (b_lon * q_lon * b_lon + C.LQR_R_LONGITUDINAL)
-        accel[go] = inverse * b_lon * q_lon * (1.0 * v_now[go] + 0.0 - v_ref[go])
+        accel[go] = inverse * b_lon * q_lon * (v_now[go] - v_ref[go])
 
         v_lin = _profile(v_now[go], np.repeat(accel[go, None], horizon, axis=1), dt)[:, :horizon]
         a_total, b_total, g_total = _lateral_composition(v_lin, kappa[go])
