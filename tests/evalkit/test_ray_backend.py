@@ -1,6 +1,7 @@
 """The Ray backend against a Ray head node the test starts: the same files as the local backend."""
 
 import json
+import secrets
 import shutil
 import socket
 import subprocess
@@ -22,17 +23,24 @@ def _free_port() -> int:
 
 @pytest.fixture(scope="module")
 def ray_head(tmp_path_factory):
-    """``ray start --head`` on loopback, as a user would start a one-machine cluster; stopped afterwards."""
+    """``ray start --head`` on loopback, as a user would start a one-machine cluster; stopped afterwards.
+
+    Ray 2.61 refuses ``ray start`` without an authentication token (token auth became the default; Ray >= 2.52
+    honours these variables, older ones ignore them): the head and this process, the client, share one token
+    through the environment, as the nodes of a real cluster would."""
     cli = shutil.which("ray") or str(Path(sys.executable).with_name("ray"))
     port = _free_port()
     temp = tmp_path_factory.mktemp("ray")
-    started = subprocess.run([cli, "start", "--head", "--num-cpus", "2", "--port", str(port), "--include-dashboard", "false",
-                              "--node-ip-address", "127.0.0.1", f"--temp-dir={temp}", "--disable-usage-stats"],
-                             capture_output=True, text=True, timeout=180)
-    if started.returncode != 0:
-        pytest.fail(f"could not start a local Ray head: {started.stdout}\n{started.stderr}")
-    yield f"127.0.0.1:{port}"
-    subprocess.run([cli, "stop", "--force"], capture_output=True, timeout=120)
+    with pytest.MonkeyPatch.context() as env:
+        env.setenv("RAY_AUTH_MODE", "token")
+        env.setenv("RAY_AUTH_TOKEN", secrets.token_hex(32))
+        started = subprocess.run([cli, "start", "--head", "--num-cpus", "2", "--port", str(port), "--include-dashboard", "false",
+                                  "--node-ip-address", "127.0.0.1", f"--temp-dir={temp}", "--disable-usage-stats"],
+                                 capture_output=True, text=True, timeout=180)
+        if started.returncode != 0:
+            pytest.fail(f"could not start a local Ray head: {started.stdout}\n{started.stderr}")
+        yield f"127.0.0.1:{port}"
+        subprocess.run([cli, "stop", "--force"], capture_output=True, timeout=120)
 
 
 def _without_timings(group: dict) -> dict:
