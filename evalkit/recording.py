@@ -150,7 +150,7 @@ def record_scene(path: Path | str, scene: Scene, plan: Trajectory | np.ndarray |
             rec.set_time("step", sequence=step)
             rec.set_time("sim_time", duration=step * C.SIM_DT_S)
             if len(light_xy):
-                colours = [LIGHT_COLOURS[TrafficLightState(int(scene.traffic_lights[i].states_at_steps(step)))] for i in owners]
+                colours = [LIGHT_COLOURS[scene.traffic_lights[i].state_at_step(step)] for i in owners]
                 rec.log("world/lights", rr.Points3D(_xyz(light_xy, 3.0), colors=colours, radii=0.6))
             if frames is not None:
                 alive = frames.valid[:, step]

@@ -148,8 +148,9 @@ class TrafficLight:
             idx = LIGHT_T0_INDEX + np.floor_divide(steps, round(TRAFFIC_LIGHT_DT_S / SIM_DT_S))
         return self.states[np.clip(idx, 0, len(self.states) - 1)]
 
-    def state_at(self, index: int) -> TrafficLightState:
-        return TrafficLightState(int(self.states[index]))
+    def state_at_step(self, step: int) -> TrafficLightState:
+        """The state at one simulation step (see :meth:`states_at_steps`)."""
+        return TrafficLightState(int(self.states_at_steps(step)))
 
 
 @dataclass(frozen=True)

@@ -112,8 +112,9 @@ def fit_velocity_and_curvature_profiles(poses: np.ndarray, dt: float = C.SIM_DT_
     strictly_upper = np.repeat(np.triu(np.ones((m, m), dtype=bool), k=1), 2, axis=0)
     a_mat[:, strictly_upper] = 0.0
     band = navsim_penalty_matrix(m - 2)
-    reg = np.repeat(np.block([np.zeros((len(band), 1)), band])[None], batch, axis=0)
-    penalty = C.LQR_JERK_PENALTY * np.einsum("bij, bjk -> bik", reg.transpose(0, 2, 1), reg)
+    reg = np.block([np.zeros((len(band), 1)), band])
+    # NAVSIM forms R^T R once per batch row; its entries are small integers, exact in any order, so once is enough.
+    penalty = C.LQR_JERK_PENALTY * (reg.T @ reg)
     sol = _least_squares(a_mat, penalty, y)
     velocity = _profile(sol[:, 0], sol[:, 1:], dt)
 

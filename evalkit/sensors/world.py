@@ -128,7 +128,7 @@ def scene_boxes(scene: Scene, step: int = 0) -> Boxes:
         colors.append(np.clip(base + jitter, 0, 255))
     heads_c, heads_h, heads_col = [], [], []
     for light in scene.traffic_lights:
-        state = TrafficLightState(int(light.states_at_steps(step)))
+        state = light.state_at_step(step)
         line = scene.map.lane(light.lane_ids[0]).centerline  # one head per light, at its stop line
         d = line[1] - line[0]
         h = float(np.arctan2(d[1], d[0]))
