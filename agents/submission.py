@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.base import Agent, AgentInput
+from evalkit.core.files import atomic_write
 from evalkit.core.scene import Scene
 from evalkit.core.types import Trajectory, TrajectoryError
 
@@ -92,10 +93,7 @@ def load_submission(path: Path | str, trust_pickle: bool = False) -> dict[str, n
 def write_submission(path: Path | str, trajectories: dict[str, np.ndarray], agent: str, split: str) -> None:
     doc = {"format": FORMAT, "version": VERSION, "agent": agent, "split": split,
            "trajectories": {t: np.asarray(p, dtype=float).tolist() for t, p in trajectories.items()}}
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(doc) + "\n")
-    tmp.replace(path)
+    atomic_write(Path(path), (json.dumps(doc) + "\n").encode())
 
 
 class SubmissionAgent(Agent):

@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 from concurrent.futures import ProcessPoolExecutor
 
+from evalkit.records import GroupResult
 from evalkit.worker import Worker
 
 BACKENDS = ("local", "ray")
@@ -26,11 +27,11 @@ def _init(cfg, split_dir: str, out: str) -> None:
     _WORKER = Worker(cfg, split_dir, out)
 
 
-def _run_group(group_id: str) -> dict:
+def _run_group(group_id: str) -> GroupResult:
     return _WORKER.run_group(group_id)
 
 
-def local_groups(cfg, split_dir: str, out: str, pending: list[str]) -> Iterator[dict]:
+def local_groups(cfg, split_dir: str, out: str, pending: list[str]) -> Iterator[GroupResult]:
     if not pending:
         return
     if cfg.workers > 1:
@@ -64,7 +65,7 @@ def ray_session(address: str | None, num_cpus: int | None):
     return ray.shutdown
 
 
-def ray_groups(cfg, split_dir: str, out: str, pending: list[str], address: str | None = None) -> Iterator[dict]:
+def ray_groups(cfg, split_dir: str, out: str, pending: list[str], address: str | None = None) -> Iterator[GroupResult]:
     if not pending:
         return
     stop = ray_session(address, cfg.workers)
@@ -94,12 +95,12 @@ class _RayWorker:
             split_dir = str(ensure_split(cfg.split))
         self.worker = Worker(cfg, split_dir, out)
 
-    def run_group(self, group_id: str) -> dict:
+    def run_group(self, group_id: str) -> GroupResult:
         return self.worker.run_group(group_id)
 
 
 def map_groups(cfg, split_dir: str, out: str, pending: list[str], backend: str = "local",
-               address: str | None = None) -> Iterator[dict]:
+               address: str | None = None) -> Iterator[GroupResult]:
     if backend == "ray":
         return ray_groups(cfg, split_dir, out, pending, address)
     return local_groups(cfg, split_dir, out, pending)

@@ -207,7 +207,7 @@ def cmd_leaderboard(args) -> int:
 def cmd_compare(args) -> int:
     """Paired comparison of two runs; exit 1 when the --fail-if-drop gate trips (a planner's CI check)."""
     from evalkit.compare import CompareError, compare_runs, table_rows, to_junit, to_markdown
-    from evalkit.results import atomic_write
+    from evalkit.core.files import atomic_write
 
     try:
         result = compare_runs(Path(args.base), Path(args.new), seed=args.seed, resamples=args.resamples,
@@ -425,9 +425,9 @@ def cmd_view(args) -> int:
     run_dir = Path(args.dir)
     path = run_dir / "recordings" / f"{args.token}.rrd"
     if not path.is_file():
-        from evalkit.results import find_record
+        from evalkit.rundir import RunDir
 
-        record = find_record(run_dir, args.token)
+        record = RunDir(run_dir).record(args.token)
         if record is None:
             console.print(f"[red]error:[/red] {run_dir}: no scene {args.token!r} in this run (see {run_dir / 'scores.csv'})")
             return 2
@@ -440,7 +440,7 @@ def cmd_view(args) -> int:
         if not scene_file.is_file():
             console.print(f"[red]error:[/red] {scene_file}: scene not found (exact-mode follow-ups are recorded only during the run: --record)")
             return 2
-        record_scene(path, load_scene(scene_file), record.get("plan"), record, cfg.get("traffic", "reactive"))
+        record_scene(path, load_scene(scene_file), record, cfg.get("traffic", "reactive"))
     display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     viewer = shutil.which("rerun")
     if display and viewer and not args.no_viewer:
@@ -452,12 +452,12 @@ def cmd_view(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from evalkit.report import ReportError, build_report
-    from evalkit.results import atomic_write
+    from evalkit.report import build_report
+    from evalkit.core.files import atomic_write
 
     try:
         page = build_report([Path(d) for d in args.dirs])
-    except (ReportError, ValueError) as exc:
+    except ValueError as exc:
         console.print(f"[red]error:[/red] {exc}")
         return 2
     out = Path(args.out or Path(args.dirs[0]) / "report.html")

@@ -20,7 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from evalkit import provenance
-from evalkit.results import load_groups_of_run
+from evalkit.core.files import plain
+from evalkit.records import GroupResult, SceneRecord
+from evalkit.rundir import RunDir
 from evalkit.stats import DEFAULT_RESAMPLES, PairedTest, bootstrap_ci, paired_test, sign_test
 from metrics.epdms import METRIC_NAMES, MULTIPLIERS
 
@@ -104,43 +106,30 @@ class Comparison:
 
     def to_json(self) -> str:
         doc = asdict(self)
-        return json.dumps(_finite(doc), indent=1) + "\n"
+        return json.dumps(plain(doc), indent=1) + "\n"
 
 
-def _finite(value):
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+def _metric(r: SceneRecord, m: str) -> float:
+    return r.epdms if m == "epdms" else r.value(m)
 
 
-def _real(records: list[dict]) -> list[dict]:
-    return [r for r in records if not r.get("exact")]
-
-
-def group_values(group: dict) -> dict[str, float]:
+def group_values(group: GroupResult) -> dict[str, float]:
     """The per-unit values a comparison pairs: the group's headline score, and each sub-metric's stage mean."""
-    records = _real(group["records"])
-    out = {"epdms": float(group["score"])}
-    if group["kind"] == "two_stage":
-        stage_one = records[:2]
-        for m in METRIC_NAMES + ("epdms",):
-            vals = np.array([r[m] for r in stage_one], dtype=np.float64)
+    out = {"epdms": float(group.score)}
+    keys = METRIC_NAMES + ("epdms",)
+    if group.two_stage:
+        for m in keys:
+            vals = np.array([_metric(r, m) for r in group.stage_one()], dtype=np.float64)
             out[f"s1.{m}"] = float(np.nanmean(vals)) if np.isfinite(vals).any() else math.nan
-        rest = records[2:]
-        sides = [rest[k::2] for k in (0, 1) if rest[k::2]]
-        for m in METRIC_NAMES + ("epdms",):
+        sides = group.stage_two_sides()
+        for m in keys:
             if sides:
-                out[f"s2.{m}"] = float(np.mean([np.nansum([r["weight"] * r[m] for r in side]) for side in sides]))
-        if "score_exact" in group:
-            out["epdms_exact"] = float(group["score_exact"])
+                out[f"s2.{m}"] = float(np.mean([np.nansum([r.weight * _metric(r, m) for r in side]) for side in sides]))
+        if group.score_exact is not None:
+            out["epdms_exact"] = float(group.score_exact)
     else:
-        last = records[-1]
-        for m in METRIC_NAMES + ("epdms",):
-            out[f"s1.{m}"] = float(last[m])
+        for m in keys:
+            out[f"s1.{m}"] = float(_metric(group.scored(), m))
     return out
 
 
@@ -151,8 +140,8 @@ def _metric_order(keys: set[str]) -> list[str]:
     return [k for k in order if k in keys]
 
 
-def _scene_index(groups: dict[str, dict]) -> dict[str, dict]:
-    return {r["token"]: r for g in groups.values() for r in g["records"]}
+def _scene_index(groups: dict[str, GroupResult]) -> dict[str, SceneRecord]:
+    return {r.token: r for g in groups.values() for r in g.records}
 
 
 def _is_one(value) -> bool:
@@ -163,8 +152,8 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
                  allow_mismatch: bool = False) -> Comparison:
     """Pair two finished run directories; raises :class:`CompareError` (saying why) when they are not comparable."""
     try:
-        base_summary, base_groups = load_groups_of_run(base_dir)
-        new_summary, new_groups = load_groups_of_run(new_dir)
+        base_summary, base_groups = RunDir(base_dir).summary(), RunDir(base_dir).groups()
+        new_summary, new_groups = RunDir(new_dir).summary(), RunDir(new_dir).groups()
     except ValueError as exc:
         raise CompareError(str(exc)) from None
     notes = []
@@ -179,16 +168,16 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
     for key in NOTED:
         if base_cfg.get(key) != new_cfg.get(key):
             notes.append(f"{key} differs: {base_cfg.get(key)!r} in BASE, {new_cfg.get(key)!r} in NEW")
-    base_by_id = {g["id"]: g for g in base_groups}
-    new_by_id = {g["id"]: g for g in new_groups}
-    if base_groups[0]["kind"] != new_groups[0]["kind"]:
-        raise CompareError(f"{base_dir} is a {base_groups[0]['kind']} run and {new_dir} a {new_groups[0]['kind']} run")
+    base_by_id = {g.id: g for g in base_groups}
+    new_by_id = {g.id: g for g in new_groups}
+    if base_groups[0].kind != new_groups[0].kind:
+        raise CompareError(f"{base_dir} is a {base_groups[0].kind} run and {new_dir} a {new_groups[0].kind} run")
     shared = sorted(set(base_by_id) & set(new_by_id))
     if not shared:
-        raise CompareError(f"{base_dir} and {new_dir} share no scored {('group' if base_groups[0]['kind'] == 'two_stage' else 'scene')}")
+        raise CompareError(f"{base_dir} and {new_dir} share no scored {('group' if base_groups[0].two_stage else 'scene')}")
     only_base = tuple(sorted(set(base_by_id) - set(new_by_id)))
     only_new = tuple(sorted(set(new_by_id) - set(base_by_id)))
-    unit = "group" if base_groups[0]["kind"] == "two_stage" else "scene"
+    unit = "group" if base_groups[0].two_stage else "scene"
     if only_base or only_new:
         notes.append(f"compared on the {len(shared)} {unit}s both runs scored; {len(only_base)} only in BASE, "
                      f"{len(only_new)} only in NEW are left out")
@@ -216,18 +205,17 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
     flips, changed = [], []
     for token in sorted(set(base_scenes) & set(new_scenes)):
         b, n = base_scenes[token], new_scenes[token]
-        where = dict(token=token, group=b["group"], role=b["role"])
-        if b["valid"] != n["valid"]:
-            flips.append(SceneChange(**where, metric="valid", base=float(b["valid"]), new=float(n["valid"])))
+        where = dict(token=token, group=b.group, role=b.role)
+        if b.valid != n.valid:
+            flips.append(SceneChange(**where, metric="valid", base=float(b.valid), new=float(n.valid)))
         for m in MULTIPLIERS:
-            if b["valid"] and n["valid"] and _is_one(b[m]) != _is_one(n[m]):
-                flips.append(SceneChange(**where, metric=m, base=float(b[m]), new=float(n[m])))
-        if b["epdms"] != n["epdms"]:
-            changed.append(SceneChange(**where, metric="epdms", base=float(b["epdms"]), new=float(n["epdms"])))
+            if b.valid and n.valid and _is_one(b.value(m)) != _is_one(n.value(m)):
+                flips.append(SceneChange(**where, metric=m, base=b.value(m), new=n.value(m)))
+        if b.epdms != n.epdms:
+            changed.append(SceneChange(**where, metric="epdms", base=float(b.epdms), new=float(n.epdms)))
     changed.sort(key=lambda c: (-abs(c.new - c.base), c.token))
     by_family = []
-    families = [_real(base_by_id[g]["records"])[0].get("family", "?") if unit == "group" else base_by_id[g]["records"][-1].get("family", "?")
-                for g in shared]
+    families = [base_by_id[g].scored().family for g in shared]
     for k, fam in enumerate(sorted(set(families))):
         idx = [i for i, f in enumerate(families) if f == fam]
         b = np.array([base_vals[i]["epdms"] for i in idx])

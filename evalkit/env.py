@@ -26,13 +26,13 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.base import agent_input_from_scene
-from evalkit.core.frames import relative_to_absolute_poses
+from evalkit.core.files import plain
 from evalkit.core.scene import Scene
 from evalkit.core.types import Trajectory, TrajectoryError
-from evalkit.protocol import EC_OFFSET_S, Group, load_groups, two_stage_score
+from evalkit.protocol import Group, complete_group, load_groups
+from evalkit.records import GroupResult, SceneRecord, invalid_record, scored_record
 from metrics.api import ScoringOptions, score_plan
-from metrics.comfort import extended_comfort
-from metrics.epdms import METRIC_NAMES, epdms
+from metrics.epdms import METRIC_NAMES, SceneScore
 from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
 from scenarios.schema import load_scene
 
@@ -44,17 +44,6 @@ class PlanFailure:
     """Passed instead of a trajectory when the planner failed on a scene; ``reason`` ends up in the results."""
 
     reason: str
-
-
-def _plain(value):
-    """Info payloads as plain data with None for NaN, so two identical episodes give equal infos."""
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    if isinstance(value, float) and math.isnan(value):
-        return None
-    return value
 
 
 def _observation(scene: Scene) -> dict:
@@ -166,8 +155,8 @@ class PseudoSimEnv(gym.Env):
         """The :class:`~agents.base.AgentInput` of the scene to plan now (what the observation encodes)."""
         return agent_input_from_scene(self._scene, cameras=self._frames(self._scene))
 
-    def finished_group(self) -> dict:
-        """The last finished group with NaN kept for metrics that could not be computed (info uses None)."""
+    def finished_group(self) -> GroupResult:
+        """The last finished group (NaN kept for metrics that could not be computed; ``info["group"]`` uses None)."""
         return self._finished
 
     def last_score(self):
@@ -191,7 +180,7 @@ class PseudoSimEnv(gym.Env):
         self._order = list(self._group.order)
         self._extra: dict[str, Scene] = {}
         self._index = 0
-        self._records: dict[str, dict] = {}
+        self._records: dict[str, SceneRecord] = {}
         self._states: dict[str, np.ndarray] = {}
         self._scene = self.scene(self._order[0])
         return self._observe(self._scene), self._info()
@@ -204,24 +193,29 @@ class PseudoSimEnv(gym.Env):
         self._records[scene.token] = record
         if states is not None:
             self._states[scene.token] = states
-        exact = self.mode == "exact" and self.stages == 2 and self._group.kind == "two_stage"
-        if exact and scene.token == self._group.id:
+        if self._exact and scene.token == self._group.id:
             self._add_exact_followups(scene, states)
         self._index += 1
-        reward = float(record["epdms"]) if math.isfinite(record["epdms"]) else 0.0
+        reward = record.epdms if math.isfinite(record.epdms) else 0.0
         done = self._index >= len(self._order)
         self._last_score = score
-        summary = _plain({k: v for k, v in record.items()
+        row = record.to_row()
+        summary = plain({k: v for k, v in row.items()
                           if k.split("_")[0] in METRIC_NAMES or k.startswith("raw_") or k in ("epdms", "valid", "reason", "token")})
         if done:
-            self._finished = self._finish()
-            info = {"token": scene.token, "role": record["role"], "scene_score": summary, "group": _plain(self._finished)}
+            self._finished = complete_group(self._group, self._records, self._states, self._order,
+                                            self.kernel_sigma_squared_m2, exact=self._exact)
+            info = {"token": scene.token, "role": record.role, "scene_score": summary, "group": plain(self._finished.to_json())}
             return self._observe(scene), reward, True, False, info
         self._scene = self.scene(self._order[self._index])
         info = self._info()
         info["scene_score"] = summary
         info["scored_token"] = scene.token
         return self._observe(self._scene), reward, False, False, info
+
+    @property
+    def _exact(self) -> bool:
+        return self.mode == "exact" and self.stages == 2 and self._group.kind == "two_stage"
 
     def _add_exact_followups(self, original: Scene, states) -> None:
         """Exact mode: stage 2 from where the agent's own stage-1 plan went (``scenarios.exact``)."""
@@ -234,59 +228,13 @@ class PseudoSimEnv(gym.Env):
         self._order += [now.token, prev.token]
 
     # --- scoring --------------------------------------------------------------------------------
-    def _score(self, scene: Scene, action):
-        ident = scene.identity
-        record = {"token": scene.token, "group": self._group.id, "role": ident.role.value, "exact": scene.token in self._extra,
-                  "stage": 2 if ident.role.value.startswith("synthetic") else 1, "family": ident.family,
-                  "difficulty": ident.difficulty, "log_id": ident.log_id, "valid": True, "reason": "",
-                  "start_point": [float(v) for v in scene.ego.current_pose[:2]], "endpoint": None}
+    def _score(self, scene: Scene, action) -> tuple[SceneRecord, np.ndarray | None, SceneScore | None]:
+        exact = scene.token in self._extra
         try:
             if isinstance(action, PlanFailure):
                 raise TrajectoryError(action.reason)
             trajectory = action if isinstance(action, Trajectory) else Trajectory(np.asarray(action, dtype=np.float64))
             score, states = score_plan(scene, trajectory, self.options)
         except (TrajectoryError, ValueError) as exc:
-            record.update(valid=False, reason=str(exc), epdms=0.0, **{m: math.nan for m in METRIC_NAMES})
-            return record, None, None
-        end = relative_to_absolute_poses(scene.ego.current_pose, trajectory.poses[-1:])[0]
-        record["endpoint"] = [float(end[0]), float(end[1])]
-        record["plan"] = trajectory.poses.tolist()
-        record.update({m: float(score.values[m]) for m in METRIC_NAMES})
-        record.update({f"raw_{m}": float(score.metrics[m].value) for m in METRIC_NAMES})
-        for m in METRIC_NAMES:
-            result = score.metrics[m]
-            record[f"{m}_step"] = -1 if result.first_step is None else int(result.first_step)
-            record[f"{m}_object"] = result.object_id or ""
-            record[f"{m}_detail"] = result.detail
-        record["filtered"] = list(score.filtered)
-        record["human_filter"] = score.human is not None
-        record["epdms"] = float(score.score)
-        return record, states, score
-
-    def _finish(self) -> dict:
-        group = self._group
-        pairs = list(group.ec_pairs)
-        exact_now = f"{group.id}-exact-now"
-        if exact_now in self._records:
-            pairs.append((exact_now, f"{group.id}-exact-prev"))
-        for current, previous in pairs:
-            a, b = self._states.get(current), self._states.get(previous)
-            ec = extended_comfort(a, b, EC_OFFSET_S).value if a is not None and b is not None else math.nan
-            members = (current, previous) if group.kind == "two_stage" else (current,)
-            for token in members:
-                rec = self._records[token]
-                if rec["valid"]:
-                    rec["ec"] = rec["raw_ec"] = float(ec)
-                    rec["epdms"] = float(epdms({m: rec[m] for m in METRIC_NAMES}))
-        records = self._records
-        if group.kind == "two_stage":
-            summary = two_stage_score(group, records, self.kernel_sigma_squared_m2)
-        else:
-            summary = {"group": group.id, "score": records[group.id]["epdms"]}
-        if self.mode == "exact" and group.kind == "two_stage" and self.stages == 2:
-            o, p = records[group.id]["epdms"], records[group.previous]["epdms"]
-            now_e = records.get(exact_now, {}).get("epdms", 0.0)
-            prev_e = records.get(f"{group.id}-exact-prev", {}).get("epdms", 0.0)
-            summary["score_exact"] = 0.5 * (o * now_e + p * prev_e)
-        return {"id": group.id, "kind": group.kind, "records": [records[t] for t in self._order], **summary}
-
+            return invalid_record(scene, self._group.id, str(exc), exact), None, None
+        return scored_record(scene, self._group.id, trajectory.poses, score, exact), states, score

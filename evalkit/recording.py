@@ -32,6 +32,7 @@ from evalkit.core.scene import PolygonKind, Scene
 from evalkit.core.traffic import TrafficInput, simulate_traffic
 from evalkit.core.types import AgentType, TrafficLightState, Trajectory
 from evalkit.core.types import StateIndex as S
+from evalkit.records import SceneRecord
 from metrics.api import human_rollout, scene_initial_state
 from metrics.context import map_layers, observation_from_traffic
 from metrics.epdms import METRIC_NAMES, MULTIPLIERS
@@ -103,11 +104,10 @@ def replay(scene: Scene, plan: Trajectory | np.ndarray, traffic: str = "reactive
     return states, frames, relative_to_absolute_poses(scene.ego.current_pose, trajectory.poses)
 
 
-def record_scene(path: Path | str, scene: Scene, plan: Trajectory | np.ndarray | None, record: dict, traffic: str = "reactive",
+def record_scene(path: Path | str, scene: Scene, record: SceneRecord, traffic: str = "reactive",
                  cameras: tuple = (), followups: list[tuple[np.ndarray, float]] = (), forecast: dict | None = None) -> Path:
-    """Write the recording of one scored scene to ``path`` (.rrd) and return it. ``record`` is the scene's row
-    (sub-metrics, ``*_step``, ``*_detail``, validity); ``plan`` None for an invalid plan (the map, the log and the
-    reason are still recorded). ``followups``: for a stage-1 scene, its stage-2 start points (world x, y [m]) and
+    """Write the recording of one scored scene to ``path`` (.rrd) and return it. ``record`` holds the plan (None
+    for an invalid plan: the map, the log and the reason are still recorded), the sub-metrics and their evidence. ``followups``: for a stage-1 scene, its stage-2 start points (world x, y [m]) and
     kernel weights. ``forecast``: an agent's predicted future point maps, ``{"points": (F, V, H, W, 3)}`` in the ego
     frame of each future 0.5 s step, logged beside the true ones rendered from the simulated rollout."""
     import rerun as rr
@@ -122,8 +122,8 @@ def record_scene(path: Path | str, scene: Scene, plan: Trajectory | np.ndarray |
         _log_map(rec, scene)
         state0 = scene_initial_state(scene)
         states, frames = None, None
-        if plan is not None:
-            states, frames, planned = replay(scene, plan, traffic)
+        if record.plan is not None:
+            states, frames, planned = replay(scene, record.plan, traffic)
             rec.log("world/plan", rr.LineStrips3D([_xyz(np.vstack([state0[None, :2], planned[:, :2]]), 0.3)], colors=[[0, 200, 255]],
                                                   radii=0.12, labels=["plan"]), static=True)
             rec.log("world/plan/poses", rr.Points3D(_xyz(planned[:, :2], 0.3), colors=[[0, 200, 255]], radii=0.3), static=True)
@@ -172,18 +172,15 @@ def record_scene(path: Path | str, scene: Scene, plan: Trajectory | np.ndarray |
             if step == 0:
                 _log_cameras(rec, cameras, scene.ego.current_pose)
                 for name in METRIC_NAMES:
-                    value = record.get(name)
-                    if value is not None and np.isfinite(value):
-                        rec.log(f"metrics/{name}", rr.Scalars(float(value)))
-                if not record.get("valid", True):
-                    rec.log("events", rr.TextLog(f"invalid plan: {record.get('reason', '')}", level="ERROR"))
-            for name in METRIC_NAMES:
-                if record.get(f"{name}_step", -1) == step:
+                    if np.isfinite(record.value(name)):
+                        rec.log(f"metrics/{name}", rr.Scalars(record.value(name)))
+                if not record.valid:
+                    rec.log("events", rr.TextLog(f"invalid plan: {record.reason}", level="ERROR"))
+            for name, ev in record.evidence.items():
+                if ev.step == step:
                     level = "ERROR" if name in MULTIPLIERS else "WARN"
-                    detail = record.get(f"{name}_detail", "") or ""
-                    obj = record.get(f"{name}_object", "") or ""
-                    rec.log("events", rr.TextLog(f"{name} first fails at step {step}" + (f" ({obj})" if obj else "")
-                                                 + (f": {detail}" if detail else ""), level=level))
+                    rec.log("events", rr.TextLog(f"{name} first fails at step {step}" + (f" ({ev.object_id})" if ev.object_id else "")
+                                                 + (f": {ev.detail}" if ev.detail else ""), level=level))
     finally:
         rec.disconnect()
     partial.replace(path)
@@ -230,10 +227,6 @@ def _log_cameras(rec, cameras: tuple, pose: np.ndarray) -> None:
     rec.log("world/points", rr.Points3D(_to_world(frame.points[frame.valid], pose), colors=frame.rgb[frame.valid], radii=0.08))
 
 
-def wants_recording(mode: str, record: dict) -> bool:
+def wants_recording(mode: str, record: SceneRecord) -> bool:
     """``mode`` "all" records every scene; "failures" those with an invalid plan or a multiplier below 1."""
-    if mode == "all":
-        return True
-    if not record.get("valid", True):
-        return True
-    return any(record.get(m) is not None and np.isfinite(record[m]) and record[m] < 1.0 for m in MULTIPLIERS)
+    return mode == "all" or not record.valid or bool(record.failing_multipliers())

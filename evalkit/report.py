@@ -10,12 +10,12 @@ from __future__ import annotations
 import base64
 import html
 import io
-import json
 from pathlib import Path
 
 import numpy as np
 
-from evalkit.results import find_record, merged_leaderboard
+from evalkit.results import merged_leaderboard
+from evalkit.rundir import RunDir
 from metrics.epdms import METRIC_NAMES, MULTIPLIERS
 
 WORST_SCENES = 6
@@ -26,19 +26,9 @@ th{background:#f0f0f4}td:first-child,th:first-child{text-align:left}img{max-widt
 .card{border:1px solid #ddd;padding:8px;border-radius:6px}code{background:#f4f4f4;padding:1px 4px}"""
 
 
-class ReportError(ValueError):
-    pass
-
-
 def _load(run_dir: Path) -> dict:
-    import pyarrow.parquet as pq
-
-    summary_path = run_dir / "summary.json"
-    if not summary_path.is_file():
-        raise ReportError(f"{run_dir}: no summary.json (is it an evalkit run directory?)")
-    summary = json.loads(summary_path.read_text())
-    rows = pq.read_table(run_dir / "scores.parquet").to_pylist()
-    return {"dir": run_dir, "summary": summary, "rows": rows}
+    run = RunDir(run_dir)
+    return {"dir": run_dir, "summary": run.summary(), "rows": run.rows()}
 
 
 def _png(fig) -> str:
@@ -104,7 +94,7 @@ def _snapshot_uri(run: dict, row: dict) -> str | None:
         from scenarios.schema import load_scene
         from scenarios.splits import ensure_split
 
-        record = find_record(run["dir"], row["token"])
+        record = RunDir(run["dir"]).record(row["token"])
         scene_file = ensure_split(run["summary"]["split"]) / f"{row['token']}.json"
         if record is None or not scene_file.is_file() or snapshot(path, load_scene(scene_file), record, run["summary"]["traffic"]) is None:
             return None

@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from evalkit.core.files import atomic_write
+from evalkit.records import GroupResult, SceneRecord
+from evalkit.rundir import RunDir
 from metrics.epdms import METRIC_NAMES
 
 NAVSIM_COLUMNS = {
@@ -22,22 +23,15 @@ NAVSIM_COLUMNS = {
 }
 
 
-def atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def _nanmean(values) -> float:
     arr = np.array([v for v in values], dtype=np.float64)
     arr = arr[np.isfinite(arr)]
     return float(arr.mean()) if len(arr) else math.nan
 
 
-def scene_rows(groups: list[dict]) -> list[dict]:
-    return [dict({k: v for k, v in r.items() if k != "plan"}, filtered=",".join(r.get("filtered", [])))
-            for g in groups for r in g["records"]]
+def scene_rows(groups: list[GroupResult]) -> list[dict]:
+    """One flat row per scene (no plan; the human filter's metrics comma-joined), for the tables."""
+    return [dict(r.to_row(plan=False), filtered=",".join(r.filtered)) for g in groups for r in g.records]
 
 
 def write_parquet(path: Path, rows: list[dict]) -> None:
@@ -55,49 +49,46 @@ def write_parquet(path: Path, rows: list[dict]) -> None:
     atomic_write(path, buf.getvalue().to_pybytes())
 
 
-def stage_means(groups: list[dict]) -> dict:
+def _side_average(side: list[SceneRecord], metric: str) -> float:
+    """A stage-2 side's kernel-weighted average of one metric (NaN entries count 0, as NAVSIM's weighted sums)."""
+    values = np.array([r.epdms if metric == "epdms" else r.value(metric) for r in side])
+    return float(np.nansum(np.array([r.weight for r in side]) * values))
+
+
+def _metric(r: SceneRecord, m: str) -> float:
+    return r.epdms if m == "epdms" else r.value(m)
+
+
+def stage_means(groups: list[GroupResult]) -> dict:
     """Per-stage means of every sub-metric (stage 1: original and previous frames; stage 2: each group side's
     weighted average), the stage EPDMS means, and the headline score, as NAVSIM's summary rows compute them."""
-    two_stage = groups and groups[0]["kind"] == "two_stage"
-    out = {}
-    groups = [dict(g, records=[r for r in g["records"] if not r.get("exact")]) for g in groups]
-    if two_stage:
-        s1 = [r for g in groups for r in g["records"][:2]]
-        out["stage_one"] = {m: _nanmean(r[m] for r in s1) for m in METRIC_NAMES} | {"epdms": _nanmean(r["epdms"] for r in s1)}
-        sides = []
-        for g in groups:
-            recs = g["records"][2:]
-            for member in (0, 1):
-                side = recs[member::2]
-                if side:
-                    w = np.array([r["weight"] for r in side])
-                    sides.append({m: float(np.nansum(w * np.array([r[m] for r in side]))) for m in METRIC_NAMES + ("epdms",)})
-        out["stage_two"] = {k: _nanmean(s[k] for s in sides) for k in METRIC_NAMES + ("epdms",)} if sides else {}
-    else:
-        scored = [g["records"][-1] for g in groups]
-        out["stage_one"] = {m: _nanmean(r[m] for r in scored) for m in METRIC_NAMES} | {"epdms": _nanmean(r["epdms"] for r in scored)}
-    out["score"] = _nanmean(g["score"] for g in groups)
-    if groups and "score_exact" in groups[0]:
-        out["score_exact"] = _nanmean(g["score_exact"] for g in groups)
+    keys = METRIC_NAMES + ("epdms",)
+    stage_one = [r for g in groups for r in g.stage_one()]
+    out = {"stage_one": {m: _nanmean(_metric(r, m) for r in stage_one) for m in keys}}
+    if groups and groups[0].two_stage:
+        sides = [{m: _side_average(side, m) for m in keys} for g in groups for side in g.stage_two_sides()]
+        out["stage_two"] = {k: _nanmean(s[k] for s in sides) for k in keys} if sides else {}
+    out["score"] = _nanmean(g.score for g in groups)
+    if groups and groups[0].score_exact is not None:
+        out["score_exact"] = _nanmean(g.score_exact for g in groups)
     return out
 
 
-def navsim_csv(groups: list[dict]) -> str:
+def navsim_csv(groups: list[GroupResult]) -> str:
     """The per-scene CSV of NAVSIM's ``run_pdm_score`` (two-stage) or ``run_pdm_score_one_stage`` (§5.4)."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     means = stage_means(groups)
-    groups = [dict(g, records=[r for r in g["records"] if not r.get("exact")]) for g in groups]  # NAVSIM has no exact rows
     fmt = lambda v: "" if v is None or (isinstance(v, float) and math.isnan(v)) else repr(float(v))
-    if groups and groups[0]["kind"] == "two_stage":
+    if groups and groups[0].two_stage:
         names = [NAVSIM_COLUMNS[m] for m in METRIC_NAMES]
         writer.writerow([""] + ["token", "valid"] + [f"{n}_stage_one" for n in names] + [f"{n}_stage_two" for n in names] + ["score"])
         i = 0
         for g in groups:
-            for r in g["records"]:
-                one = [fmt(r[m]) if r["stage"] == 1 else "" for m in METRIC_NAMES]
-                two = [fmt(r[m]) if r["stage"] == 2 else "" for m in METRIC_NAMES]
-                writer.writerow([i, r["token"], r["valid"]] + one + two + [fmt(r["epdms"])])
+            for r in g.real_records():  # NAVSIM has no exact-mode rows
+                one = [fmt(r.value(m)) if r.stage == 1 else "" for m in METRIC_NAMES]
+                two = [fmt(r.value(m)) if r.stage == 2 else "" for m in METRIC_NAMES]
+                writer.writerow([i, r.token, r.valid] + one + two + [fmt(r.epdms)])
                 i += 1
         s1, s2 = means["stage_one"], means.get("stage_two", {})
         blank = [""] * len(METRIC_NAMES)
@@ -107,9 +98,9 @@ def navsim_csv(groups: list[dict]) -> str:
                         + [fmt(s2.get(m)) for m in METRIC_NAMES] + [fmt(means["score"])])
     else:
         writer.writerow([""] + ["token", "valid"] + [NAVSIM_COLUMNS[m] for m in METRIC_NAMES] + ["score"])
-        rows = [g["records"][-1] for g in groups]
+        rows = [g.scored() for g in groups]
         for i, r in enumerate(rows):
-            writer.writerow([i, r["token"], r["valid"]] + [fmt(r[m]) for m in METRIC_NAMES] + [fmt(r["epdms"])])
+            writer.writerow([i, r.token, r.valid] + [fmt(r.value(m)) for m in METRIC_NAMES] + [fmt(r.epdms)])
         s1 = means["stage_one"]
         writer.writerow([len(rows), "average_all_frames", True] + [fmt(s1[m]) for m in METRIC_NAMES] + [fmt(s1["epdms"])])
     return buf.getvalue()
@@ -133,42 +124,10 @@ def leaderboard_markdown(rows: list[tuple[str, dict]], two_stage: bool) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_json(path: Path, doc: dict) -> None:
-    atomic_write(path, (json.dumps(doc, indent=1, allow_nan=True, default=str) + "\n").encode())
-
-
-def load_groups_of_run(run_dir: Path) -> tuple[dict, list[dict]]:
-    """A finished run's summary and its group records in group-file order; the error names what is missing."""
-    run_dir = Path(run_dir)
-    path = run_dir / "summary.json"
-    if not path.is_file():
-        raise ValueError(f"{run_dir}: no summary.json (is it a finished evalkit run directory?)")
-    summary = json.loads(path.read_text())
-    groups = [json.loads(p.read_text()) for p in sorted((run_dir / "groups").glob("*.json"))]
-    if not groups:
-        raise ValueError(f"{run_dir}: no group files in {run_dir / 'groups'}")
-    return summary, groups
-
-
-def find_record(run_dir: Path, token: str) -> dict | None:
-    """The scene record (sub-metrics, plan, steps, details) of ``token`` in a run directory's group files."""
-    for path in sorted((Path(run_dir) / "groups").glob("*.json")):
-        for record in json.loads(path.read_text())["records"]:
-            if record["token"] == token:
-                return record
-    return None
-
-
 def merged_leaderboard(run_dirs: list[Path], fmt: str = "md") -> str:
     """Runs ranked by EPDMS in one table (markdown in the paper's layout, LaTeX or CSV). All runs must share the
     split kind and the metric version; the error says which run differs."""
-    runs = []
-    for d in run_dirs:
-        path = Path(d) / "summary.json"
-        if not path.is_file():
-            raise ValueError(f"{d}: no summary.json (is it an evalkit run directory?)")
-        summary = json.loads(path.read_text())
-        runs.append((Path(d), summary))
+    runs = [(Path(d), RunDir(d).summary()) for d in run_dirs]
     first = runs[0][1]
     for d, s in runs[1:]:
         for key in ("metric_version", "split", "stages"):

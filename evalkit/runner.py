@@ -20,7 +20,10 @@ from agents.registry import DEFAULT_AGENT, resolve_agent
 from evalkit import provenance
 from evalkit.backends import BACKENDS, map_groups
 from evalkit.env import PseudoSimEnv
-from evalkit.results import atomic_write, leaderboard_markdown, navsim_csv, scene_rows, stage_means, write_json, write_parquet
+from evalkit.core.files import atomic_write
+from evalkit.records import GroupResult
+from evalkit.results import leaderboard_markdown, navsim_csv, scene_rows, stage_means, write_parquet
+from evalkit.rundir import RunDir, RunDirError, write_json
 from metrics.epdms import METRIC_VERSION
 from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
 
@@ -85,10 +88,6 @@ EXECUTION_ONLY = ("workers", "record", "frame_cache")
 """RunConfig fields that change how a run executes, never its scores (left out of the config hash)."""
 
 
-class RunDirError(RuntimeError):
-    pass
-
-
 def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None, backend: str = "local",
         address: str | None = None) -> dict:
     """Run ``cfg`` into ``out``; returns the summary. ``progress(done, total)`` is called after every group.
@@ -102,10 +101,10 @@ def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None, backend:
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
     out = Path(out)
-    groups_dir = out / "groups"
+    run_dir = RunDir(out)
     meta_path = out / "run.json"
     if meta_path.exists():
-        previous = json.loads(meta_path.read_text())
+        previous = run_dir.meta()
         if not resume:
             raise RunDirError(f"{out} already holds a run (config {previous['config_hash']}); pass --resume to continue it or choose another --out")
         if previous["config_hash"] != cfg.config_hash():
@@ -114,17 +113,17 @@ def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None, backend:
     write_json(meta_path, {"config": asdict(cfg), "config_hash": cfg.config_hash(), "metric_version": METRIC_VERSION})
     probe = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=str(split_dir))
     ids = probe.group_ids()[: cfg.limit] if cfg.limit else probe.group_ids()
-    done = {gid for gid in ids if (groups_dir / f"{gid}.json").is_file()}
+    done = {gid for gid in ids if run_dir.has_group(gid)}
     pending = [g for g in ids if g not in done]
     start = time.perf_counter()
     if progress:
         progress(len(done), len(ids))
     for group in map_groups(cfg, str(split_dir), str(out), pending, backend, address):
-        write_json(groups_dir / f"{group['id']}.json", group)
-        done.add(group["id"])
+        run_dir.write_group(group)
+        done.add(group.id)
         if progress:
             progress(len(done), len(ids))
-    groups = [json.loads((groups_dir / f"{g}.json").read_text()) for g in ids]
+    groups = run_dir.groups(ids)
     return write_results(cfg, out, groups, time.perf_counter() - start, resolve_agent(cfg.agent, cfg.agent_params).name())
 
 
@@ -139,12 +138,11 @@ def reweighting_source(cfg: RunConfig, other: RunConfig) -> bool:
 def reweight_run(cfg: RunConfig, source: Path, out: Path) -> dict:
     """A run of ``cfg`` made from the finished run in ``source`` (see :func:`reweighting_source`) by re-weighting
     its follow-ups with ``cfg.kernel_sigma_squared_m2``: the files a full run would write, timings copied."""
-    from evalkit.protocol import load_groups, two_stage_score
-    from evalkit.results import load_groups_of_run
+    from evalkit.protocol import load_groups, reweighted
     from scenarios.splits import ensure_split
 
     cfg.validate()
-    source_summary, source_groups = load_groups_of_run(source)
+    source_summary, source_groups = RunDir(source).summary(), RunDir(source).groups()
     other = RunConfig(**source_summary["config"])
     if not reweighting_source(cfg, other):
         raise RunDirError(f"{source}: its configuration differs from this run's in more than the kernel variance")
@@ -154,17 +152,15 @@ def reweight_run(cfg: RunConfig, source: Path, out: Path) -> dict:
     write_json(out / "run.json", {"config": asdict(cfg), "config_hash": cfg.config_hash(), "metric_version": METRIC_VERSION,
                                   "reweighted_from": str(source)})
     groups = []
-    by_id = {g["id"]: g for g in source_groups}
+    by_id = {g.id: g for g in source_groups}
     for g in [by_id[gid] for gid in protocol_groups if gid in by_id]:  # the run's order: the split's manifest order
-        records = {r["token"]: r for r in g["records"]}
-        summary = two_stage_score(protocol_groups[g["id"]], records, cfg.kernel_sigma_squared_m2)
-        group = {**g, **summary, "records": [records[r["token"]] for r in g["records"]]}
-        write_json(out / "groups" / f"{g['id']}.json", group)
+        group = reweighted(g, protocol_groups[g.id], cfg.kernel_sigma_squared_m2)
+        RunDir(out).write_group(group)
         groups.append(group)
     return write_results(cfg, out, groups, time.perf_counter() - start, source_summary["agent"])
 
 
-def write_results(cfg: RunConfig, out: Path, groups: list[dict], wall_s: float, agent_name: str) -> dict:
+def write_results(cfg: RunConfig, out: Path, groups: list[GroupResult], wall_s: float, agent_name: str) -> dict:
     rows = scene_rows(groups)
     write_parquet(out / "scores.parquet", rows)
     atomic_write(out / "scores.csv", navsim_csv(groups).encode())
@@ -185,9 +181,9 @@ def write_results(cfg: RunConfig, out: Path, groups: list[dict], wall_s: float, 
     write_json(out / "summary.json", summary)
     from agents.submission import write_submission
 
-    plans = {r["token"]: r["plan"] for g in groups for r in g["records"] if r.get("plan") is not None}
+    plans = {r.token: r.plan for g in groups for r in g.records if r.plan is not None}
     write_submission(out / "trajectories.json", plans, cfg.agent, cfg.split)
-    table = leaderboard_markdown([(agent_name, means)], groups[0]["kind"] == "two_stage" if groups else False)
+    table = leaderboard_markdown([(agent_name, means)], groups[0].two_stage if groups else False)
     if means.get("score_exact") is not None:
         table += f"\nExact stage 2 (from where the agent's own plan went): EPDMS {100 * means['score_exact']:.1f}\n"
     atomic_write(out / "leaderboard.md", table.encode())

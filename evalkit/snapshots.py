@@ -13,27 +13,17 @@ from evalkit.core.geometry import box_corners
 from evalkit.core.scene import PolygonKind, Scene
 from evalkit.core.types import StateIndex as S
 from evalkit.recording import replay
-from metrics.epdms import MULTIPLIERS
+from evalkit.records import SceneRecord
 
 HALF_VIEW_M = 35.0
 FILL = {PolygonKind.ROADBLOCK: "#d9d9de", PolygonKind.INTERSECTION: "#e6dccb", PolygonKind.CARPARK: "#d3e0ec",
         PolygonKind.CROSSWALK: "#ffffff"}
 
 
-def first_failure(record: dict) -> tuple[str, int] | None:
-    """(metric, step) of the earliest failing multiplier of a scene's row, or None."""
-    fails = [(int(record.get(f"{m}_step", -1)), m) for m in MULTIPLIERS
-             if record.get(m) is not None and np.isfinite(record[m]) and record[m] < 1.0 and record.get(f"{m}_step", -1) >= 0]
-    if not fails:
-        return None
-    step, metric = min(fails)
-    return metric, step
-
-
-def snapshot(path: Path | str, scene: Scene, record: dict, traffic: str = "reactive") -> Path | None:
+def snapshot(path: Path | str, scene: Scene, record: SceneRecord, traffic: str = "reactive") -> Path | None:
     """Write the snapshot of ``record``'s first multiplier failure to ``path``; None when nothing failed."""
-    failure = first_failure(record)
-    if failure is None or record.get("plan") is None:
+    failure = record.first_failure()
+    if failure is None or record.plan is None:
         return None
     import matplotlib
 
@@ -42,14 +32,14 @@ def snapshot(path: Path | str, scene: Scene, record: dict, traffic: str = "react
     from matplotlib.patches import Polygon
 
     metric, step = failure
-    states, frames, planned = replay(scene, record["plan"], traffic)
+    states, frames, planned = replay(scene, record.plan, traffic)
     fig, ax = plt.subplots(figsize=(6, 6), dpi=100)
     for poly in scene.map.polygons:
         ax.add_patch(Polygon(poly.ring, closed=True, facecolor=FILL[poly.kind], edgecolor="#9a9aa5", linewidth=0.5, zorder=0))
     for lane in scene.map.lanes:
         ax.plot(lane.centerline[:, 0], lane.centerline[:, 1], color="#b0b0b8" if lane.is_connector else "#8a8a95",
                 linewidth=0.6, linestyle=":" if lane.is_connector else "-", zorder=1)
-    responsible = record.get(f"{metric}_object") or ""
+    responsible, detail = record.evidence[metric].object_id, record.evidence[metric].detail
     corners = frames.corners()[:, step]
     for i, oid in enumerate(frames.ids):
         if frames.valid[i, step]:
@@ -68,10 +58,9 @@ def snapshot(path: Path | str, scene: Scene, record: dict, traffic: str = "react
     ax.set_xlim(cx - HALF_VIEW_M, cx + HALF_VIEW_M)
     ax.set_ylim(cy - HALF_VIEW_M, cy + HALF_VIEW_M)
     ax.set_aspect("equal")
-    detail = record.get(f"{metric}_detail") or ""
     ax.set_title(f"{metric.upper()} fails at step {step} ({step * C.SIM_DT_S:.1f} s)"
                  + (f" with {responsible}" if responsible else "") + (f": {detail}" if detail else "")
-                 + f"\n{record.get('token', scene.token)} ({scene.identity.family}, {record.get('role', '')})", fontsize=9)
+                 + f"\n{record.token} ({scene.identity.family}, {record.role})", fontsize=9)
     ax.legend(loc="lower right", fontsize=7)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")

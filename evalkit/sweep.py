@@ -50,7 +50,9 @@ import yaml
 
 from evalkit import provenance
 from evalkit.compare import group_values
-from evalkit.results import atomic_write, load_groups_of_run, scene_rows, write_json, write_parquet
+from evalkit.core.files import atomic_write
+from evalkit.results import scene_rows, write_parquet
+from evalkit.rundir import RunDir, write_json
 from evalkit.runner import RunConfig, reweight_run, reweighting_source, run
 from evalkit.stats import bootstrap_ci
 from metrics.epdms import METRIC_NAMES, METRIC_VERSION
@@ -308,14 +310,14 @@ def write_sweep_outputs(sweep: Sweep, out: Path, status: dict | None = None) -> 
     for cell in sweep.cells:
         cell_dir = out / "cells" / cell.name
         if _cell_done(cell_dir, cell.config):
-            summary, groups = load_groups_of_run(cell_dir)
+            summary, groups = RunDir(cell_dir).summary(), RunDir(cell_dir).groups()
             loaded[cell.name] = (summary, groups)
             status.setdefault(cell.name, {"status": "done"})
         else:
             status.setdefault(cell.name, {"status": "not run"})
     done = [c for c in sweep.cells if c.name in loaded]
     ref = _reference_cell(sweep, done)
-    per_group = {c.name: {g["id"]: group_values(g) for g in loaded[c.name][1]} for c in done}
+    per_group = {c.name: {g.id: group_values(g) for g in loaded[c.name][1]} for c in done}
     shared = sorted(set.intersection(*(set(v) for v in per_group.values()))) if per_group else []
     rows, scene_table = [], []
     for k, cell in enumerate(sweep.cells):

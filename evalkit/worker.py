@@ -11,6 +11,7 @@ import sys
 import threading
 import time
 import zlib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ import numpy as np
 from agents.base import agent_input_from_scene
 from agents.registry import resolve_agent
 from evalkit.env import PlanFailure, PseudoSimEnv
+from evalkit.records import GroupResult
 
 
 class AgentTimeout(Exception):
@@ -65,7 +67,7 @@ class Worker:
                 signal.signal(signal.SIGALRM, previous)
         return plan, latency
 
-    def run_group(self, group_id: str) -> dict:
+    def run_group(self, group_id: str) -> GroupResult:
         seed_everything(self.cfg.seed, group_id)
         obs, info = self.env.reset(options={"token": group_id})
         latencies = {}
@@ -74,31 +76,31 @@ class Worker:
             token = info["token"]
             plan, latencies[token] = self._plan()
             obs, reward, done, truncated, info = self.env.step(plan)
-        group = self.env.finished_group()
         budget = self.cfg.planner_budget_ms
-        for rec in group["records"]:
-            rec["latency_ms"] = latencies[rec["token"]]
-            rec["over_budget"] = bool(budget is not None and rec["latency_ms"] > budget)
+        group = self.env.finished_group()
+        group = group.with_records(replace(r, latency_ms=latencies[r.token],
+                                           over_budget=bool(budget is not None and latencies[r.token] > budget))
+                                   for r in group.records)
         if self.cfg.record and self.out:
             self._record(group)
         return group
 
-    def _record(self, group: dict) -> None:
+    def _record(self, group: GroupResult) -> None:
         from evalkit.recording import record_scene, wants_recording
-        from evalkit.snapshots import first_failure, snapshot
+        from evalkit.snapshots import snapshot
 
         stage_two = {"original": "synthetic_now", "previous": "synthetic_prev"}
         forecaster = getattr(self.agent, "forecast", None)
-        for rec in group["records"]:
+        for rec in group.records:
             if wants_recording(self.cfg.record, rec):
-                scene = self.env.scene(rec["token"])
+                scene = self.env.scene(rec.token)
                 cameras = self.env.camera_frames(scene)
-                followups = [(r["start_point"], r.get("weight") or 0.0) for r in group["records"] if r["role"] == stage_two.get(rec["role"])]
+                followups = [(r.start_point, r.weight or 0.0) for r in group.records if r.role == stage_two.get(rec.role)]
                 forecast = forecaster(agent_input_from_scene(scene, cameras=cameras)) if callable(forecaster) and cameras else None
-                record_scene(Path(self.out) / "recordings" / f"{rec['token']}.rrd", scene, rec.get("plan"), rec,
-                             self.cfg.traffic, cameras, followups, forecast)
-                if first_failure(rec) is not None:
-                    snapshot(Path(self.out) / "snapshots" / f"{rec['token']}.png", scene, rec, self.cfg.traffic)
+                record_scene(Path(self.out) / "recordings" / f"{rec.token}.rrd", scene, rec, self.cfg.traffic, cameras,
+                             followups, forecast)
+                if rec.first_failure() is not None:
+                    snapshot(Path(self.out) / "snapshots" / f"{rec.token}.png", scene, rec, self.cfg.traffic)
 
 
 def seed_everything(seed: int, group_id: str) -> None:

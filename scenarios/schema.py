@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -50,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from evalkit.core.constants import TRAJECTORY_NUM_POSES
+from evalkit.core.files import atomic_write
 from evalkit.core.scene import (
     AGENT_NUM_SAMPLES,
     EGO_HISTORY_NUM_SAMPLES,
@@ -84,12 +84,6 @@ class SceneFormatError(ValueError):
 
 
 # --- writing --------------------------------------------------------------------------------------
-def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
-
-
 def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
     """An NPZ with fixed member timestamps, so identical arrays give identical bytes (np.savez stamps 'now')."""
     buf = io.BytesIO()
@@ -198,8 +192,8 @@ def save_scene(scene: Scene, directory: Path | str) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
     doc, arrays = scene_to_records(scene)
     json_path = directory / f"{scene.token}.json"
-    _atomic_write(directory / doc["arrays"], _npz_bytes(arrays))
-    _atomic_write(json_path, (json.dumps(doc, indent=1, allow_nan=False) + "\n").encode())
+    atomic_write(directory / doc["arrays"], _npz_bytes(arrays))
+    atomic_write(json_path, (json.dumps(doc, indent=1, allow_nan=False) + "\n").encode())
     return json_path
 
 

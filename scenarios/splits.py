@@ -22,12 +22,13 @@ import numpy as np
 from evalkit.core.constants import SIM_DT_S
 from evalkit.core.highway.export import export_map, export_tracks
 from evalkit.core.highway.world import run_world
+from evalkit.core.files import atomic_write
 from evalkit.core.paths import cache_root
 from evalkit.core.scene import Scene, SceneIdentity, SceneRole
 from scenarios.cutting import crop_map, cut_lights, cut_scene, driving_command, make_token
 from scenarios.followups import NOW_STEP, PREV_STEP, expert_future, perturb_plan, plan_grid, rollout_followup, synthetic_parts, usable_start
 from scenarios.generators.families import DIFFICULTIES, FAMILIES
-from scenarios.schema import FORMAT_VERSION, _atomic_write, save_scene
+from scenarios.schema import FORMAT_VERSION, save_scene
 
 GENERATOR_VERSION = "gen-5"
 FAMILY_ORDER = tuple(FAMILIES)
@@ -179,7 +180,7 @@ def _generate_one(args):
         family = FAMILY_ORDER[index % len(FAMILY_ORDER)]
         raise GenerationError(f"split {cfg.name}: log {index} ({family}, seed {_log_seed(cfg, index)}) failed: {exc!r}") from exc
     done.parent.mkdir(exist_ok=True)
-    _atomic_write(done, json.dumps(rows).encode())
+    atomic_write(done, json.dumps(rows).encode())
     return index, rows
 
 
@@ -189,7 +190,7 @@ def ensure_split(name: str, num_logs: int | None = None, workers: int | None = N
     Each finished log leaves a marker in ``.logs/``, so an interrupted generation resumes where it stopped."""
     cfg = split_config(name, num_logs)
     out = split_dir(cfg)
-    manifest = out / "manifest.json"
+    manifest = out / MANIFEST
     if manifest.is_file():
         return out
     out.mkdir(parents=True, exist_ok=True)
@@ -213,9 +214,40 @@ def ensure_split(name: str, num_logs: int | None = None, workers: int | None = N
         "generator_version": GENERATOR_VERSION, "format_version": FORMAT_VERSION,
         "scenes": [row for i in sorted(results) for row in results[i]],
     }
-    _atomic_write(manifest, (json.dumps(doc, indent=1) + "\n").encode())
+    atomic_write(manifest, (json.dumps(doc, indent=1) + "\n").encode())
     return out
 
 
+MANIFEST = "manifest.json"
+SCORED_ROLES = ("single", "original")
+"""Manifest roles of the scenes a split scores (a group is named after them)."""
+
+
+def read_manifest(directory: Path | str) -> dict:
+    """The manifest of a generated split directory; the error names the file and what is wrong with it."""
+    path = Path(directory) / MANIFEST
+    if not path.is_file():
+        raise ValueError(f"{path}: no split manifest (is {directory} a generated or exported split directory?)")
+    try:
+        doc = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    for key in ("config", "scenes"):
+        if key not in doc:
+            raise ValueError(f"{path}: field {key!r} missing; expected a manifest written by scenarios.splits")
+    return doc
+
+
+def scene_files(directory: Path | str) -> list[Path]:
+    """Every scene file of a split directory, sorted (the manifest is not one)."""
+    return sorted(p for p in Path(directory).glob("*.json") if p.name != MANIFEST)
+
+
+def scored_rows(manifest: dict) -> list[dict]:
+    """The manifest rows of the scenes a split scores, in manifest order."""
+    return [row for row in manifest["scenes"] if row["role"] in SCORED_ROLES]
+
+
 def load_manifest(name: str, num_logs: int | None = None) -> dict:
-    return json.loads((ensure_split(name, num_logs) / "manifest.json").read_text())
+    """The manifest of a built-in split, generating it first if it is not cached."""
+    return read_manifest(ensure_split(name, num_logs))

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evalkit.results import atomic_write
+from evalkit.core.files import atomic_write
 from evalkit.sensors.camera import CameraRig, MultiViewFrame
 
 FRAME_CACHE_VERSION = 1

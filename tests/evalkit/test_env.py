@@ -29,16 +29,19 @@ def test_a_two_stage_episode_scores_every_scene_of_its_group(tiny_navhard):
     gid = env.group_ids()[0]
     group, rewards = play(env, HumanAgent(), gid)
     assert len(rewards) == 2 + 2 * 2
-    records = group["records"]
-    assert [r["role"] for r in records] == ["original", "previous", "synthetic_now", "synthetic_prev", "synthetic_now", "synthetic_prev"]
-    assert all(r["valid"] for r in records)
+    records = group.records
+    assert [r.role for r in records] == ["original", "previous", "synthetic_now", "synthetic_prev", "synthetic_now", "synthetic_prev"]
+    assert all(r.valid for r in records)
     # EC: both members of a pair share one value
-    assert records[0]["ec"] == records[1]["ec"] and records[2]["ec"] == records[3]["ec"]
-    w_now = [records[2]["weight"], records[4]["weight"]]
+    assert records[0].value("ec") == records[1].value("ec") and records[2].value("ec") == records[3].value("ec")
+    w_now = [records[2].weight, records[4].weight]
     assert sum(w_now) == pytest.approx(1.0)
-    s_g = 0.5 * (records[0]["epdms"] * (records[2]["weight"] * records[2]["epdms"] + records[4]["weight"] * records[4]["epdms"])
-                 + records[1]["epdms"] * (records[3]["weight"] * records[3]["epdms"] + records[5]["weight"] * records[5]["epdms"]))
-    assert group["score"] == pytest.approx(s_g)
+    s_g = 0.5 * (records[0].epdms * (records[2].weight * records[2].epdms + records[4].weight * records[4].epdms)
+                 + records[1].epdms * (records[3].weight * records[3].epdms + records[5].weight * records[5].epdms))
+    assert group.score == pytest.approx(s_g)
+    assert [r.token for r in group.stage_one()] == [records[0].token, records[1].token]
+    assert [[r.token for r in side] for side in group.stage_two_sides()] == [[records[2].token, records[4].token],
+                                                                            [records[3].token, records[5].token]]
 
 
 def test_a_failed_plan_is_recorded_invalid_and_the_episode_goes_on(tiny_navhard):
@@ -48,20 +51,20 @@ def test_a_failed_plan_is_recorded_invalid_and_the_episode_goes_on(tiny_navhard)
     assert reward == 0.0 and not done
     obs, reward, done, _, info = env.step(np.full((8, 3), np.nan))
     assert done
-    first, second = env.finished_group()["records"]
+    first, second = env.finished_group().records
     assert info["group"]["records"][0]["nc"] is None  # infos carry None where a metric could not be computed
-    assert not first["valid"] and "boom" in first["reason"]
-    assert not second["valid"] and "non-finite" in second["reason"]
-    assert first["epdms"] == 0.0 and math.isnan(first["nc"])
+    assert not first.valid and "boom" in first.reason
+    assert not second.valid and "non-finite" in second.reason
+    assert first.epdms == 0.0 and math.isnan(first.value("nc"))
 
 
 def test_one_stage_episode_takes_ec_from_the_predecessor(tiny_navhard):
     env = PseudoSimEnv("navtest-mini", stages=1)
     group, rewards = play(env, HumanAgent(), env.group_ids()[0])
-    previous, frame = group["records"]
-    assert previous["role"] == "previous" and frame["role"] == "single"
-    assert frame["ec"] in (0.0, 1.0) and math.isnan(previous["ec"])
-    assert group["score"] == frame["epdms"]
+    previous, frame = group.records
+    assert previous.role == "previous" and frame.role == "single"
+    assert frame.value("ec") in (0.0, 1.0) and math.isnan(previous.value("ec"))
+    assert group.score == frame.epdms and group.scored() is frame and group.stage_one() == [frame]
 
 
 def test_unknown_group_and_bad_options_are_named(tiny_navhard):
@@ -83,13 +86,14 @@ def test_exact_mode_starts_stage_two_where_the_agents_plan_went(tiny_navhard):
     plan = agent.compute_trajectory(__import__("agents.base", fromlist=["x"]).agent_input_from_scene(original))
     reached = simulate_plan(scene_initial_state(original), plan)
     group, rewards = play(env, agent, gid)
-    exact = [r for r in group["records"] if r["exact"]]
-    assert [r["role"] for r in exact] == ["synthetic_now", "synthetic_prev"]
-    assert exact[0]["start_point"] == pytest.approx(reached[40, :2].tolist(), abs=1e-9)
-    assert exact[1]["start_point"] == pytest.approx(reached[35, :2].tolist(), abs=1e-9)
-    assert exact[0]["ec"] == exact[1]["ec"]
-    o, p = group["records"][0]["epdms"], group["records"][1]["epdms"]
-    assert group["score_exact"] == pytest.approx(0.5 * (o * exact[0]["epdms"] + p * exact[1]["epdms"]))
+    exact = [r for r in group.records if r.exact]
+    assert [r.role for r in exact] == ["synthetic_now", "synthetic_prev"]
+    assert exact[0].start_point == pytest.approx(reached[40, :2].tolist(), abs=1e-9)
+    assert exact[1].start_point == pytest.approx(reached[35, :2].tolist(), abs=1e-9)
+    assert exact[0].value("ec") == exact[1].value("ec")
+    o, p = group.records[0].epdms, group.records[1].epdms
+    assert group.score_exact == pytest.approx(0.5 * (o * exact[0].epdms + p * exact[1].epdms))
+    assert not any(r.exact for side in group.stage_two_sides() for r in side)  # NAVSIM's stage 2 never sees them
     assert len(rewards) == 2 + 2 * 2 + 2
 
 

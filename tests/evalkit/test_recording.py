@@ -1,5 +1,3 @@
-import json
-
 import numpy as np
 import pytest
 
@@ -7,6 +5,8 @@ pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
 from evalkit.recording import record_scene, wants_recording  # noqa: E402
+from evalkit.records import Evidence, SceneRecord  # noqa: E402
+from evalkit.rundir import RunDir  # noqa: E402
 from evalkit.runner import RunConfig, run  # noqa: E402
 from evalkit.sensors.camera import render_scene_frame  # noqa: E402
 from scenarios.schema import load_scene  # noqa: E402
@@ -24,6 +24,14 @@ def _read(path):
     return entities, steps, texts
 
 
+def _record(scene, plan=None, valid=True, reason="", **values):
+    evidence = {k[:-5]: v for k, v in values.items() if k.endswith("_evid")}
+    values = {k: v for k, v in values.items() if not k.endswith("_evid")}
+    return SceneRecord(token=scene.token, group=scene.token, role="single", stage=1, family="f", difficulty="easy", log_id="l",
+                       start_point=(0.0, 0.0), valid=valid, reason=reason, values=values, evidence=evidence,
+                       plan=None if plan is None else tuple(map(tuple, np.asarray(plan, float))))
+
+
 @pytest.fixture(scope="module")
 def scene(generated_dir, generated_rows):
     row = next(r for r in generated_rows if r["role"] == "single" and r["family"] == "signalized_intersection")
@@ -32,8 +40,8 @@ def scene(generated_dir, generated_rows):
 
 def test_a_recording_holds_the_map_the_traffic_the_plans_and_the_first_infraction(scene, tmp_path):
     plan = np.column_stack([np.arange(1, 9) * 6.0, np.zeros(8), np.zeros(8)])
-    record = {"valid": True, "nc": 0.0, "dac": 1.0, "ep": 0.7, "nc_step": 12, "nc_object": "veh3", "nc_detail": "active_front"}
-    path = record_scene(tmp_path / "s.rrd", scene, plan, record, cameras=(render_scene_frame(scene),))
+    record = _record(scene, plan, nc=0.0, dac=1.0, ep=0.7, nc_evid=Evidence(12, "veh3", "active_front"))
+    path = record_scene(tmp_path / "s.rrd", scene, record, cameras=(render_scene_frame(scene),))
     entities, steps, texts = _read(path)
     for entity in ("/world/map/lanes", "/world/map/connectors", "/world/lights", "/world/agents", "/world/ego", "/world/plan",
                    "/world/rollout", "/world/pdm_closed", "/world/human", "/world/points", "/cameras/cam0/rgb", "/metrics/nc", "/events"):
@@ -44,32 +52,32 @@ def test_a_recording_holds_the_map_the_traffic_the_plans_and_the_first_infractio
 
 
 def test_an_invalid_plan_is_recorded_with_its_reason(scene, tmp_path):
-    path = record_scene(tmp_path / "bad.rrd", scene, None, {"valid": False, "reason": "trajectory: NaN at pose 3"})
+    path = record_scene(tmp_path / "bad.rrd", scene, _record(scene, valid=False, reason="trajectory: NaN at pose 3"))
     entities, _, texts = _read(path)
     assert "/world/human" in entities and "/world/ego" not in entities
     assert any("invalid plan: trajectory: NaN at pose 3" in t for t in texts)
 
 
-def test_failures_mode_records_only_failing_scenes(tiny_navhard, tmp_path):
-    assert wants_recording("failures", {"valid": True, "nc": 1.0, "dac": 0.0}) and not wants_recording("failures", {"valid": True, "nc": 1.0})
+def test_failures_mode_records_only_failing_scenes(tiny_navhard, scene, tmp_path):
+    assert wants_recording("failures", _record(scene, nc=1.0, dac=0.0)) and not wants_recording("failures", _record(scene, nc=1.0))
+    assert wants_recording("failures", _record(scene, valid=False, reason="x"))
     out = tmp_path / "run"
     run(RunConfig(agent="constant-velocity", split="navhard-mini", stages=2, limit=2, record="failures"), out)
-    rows = [r for g in (out / "groups").glob("*.json") for r in json.loads(g.read_text())["records"]]
-    failing = {r["token"] for r in rows if wants_recording("failures", r)}
+    rows = [r for g in RunDir(out).groups() for r in g.records]
+    failing = {r.token for r in rows if wants_recording("failures", r)}
     assert {p.stem for p in (out / "recordings").glob("*.rrd")} == failing
-    from evalkit.snapshots import first_failure
-
-    snapped = {r["token"] for r in rows if first_failure(r) is not None}
+    snapped = {r.token for r in rows if r.first_failure() is not None}
     assert snapped and {p.stem for p in (out / "snapshots").glob("*.png")} == snapped
 
 
 def test_a_snapshot_names_the_first_failing_multiplier(scene, tmp_path):
-    from evalkit.snapshots import first_failure, snapshot
+    from evalkit.snapshots import snapshot
 
-    plan = np.column_stack([np.arange(1, 9) * 6.0, np.zeros(8), np.zeros(8)]).tolist()
-    record = {"token": scene.token, "plan": plan, "nc": 0.0, "nc_step": 20, "nc_object": "", "dac": 0.0, "dac_step": 9, "tlc": 1.0}
-    assert first_failure(record) == ("dac", 9)
-    assert first_failure({"nc": 1.0, "dac": 1.0}) is None and snapshot(tmp_path / "none.png", scene, {"nc": 1.0}) is None
+    plan = np.column_stack([np.arange(1, 9) * 6.0, np.zeros(8), np.zeros(8)])
+    record = _record(scene, plan, nc=0.0, nc_evid=Evidence(20), dac=0.0, dac_evid=Evidence(9), tlc=1.0)
+    assert record.first_failure() == ("dac", 9)
+    passing = _record(scene, plan, nc=1.0, dac=1.0)
+    assert passing.first_failure() is None and snapshot(tmp_path / "none.png", scene, passing) is None
     png = snapshot(tmp_path / "s.png", scene, record)
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
 
@@ -79,7 +87,7 @@ def test_view_makes_a_missing_recording_from_the_run(tiny_navhard, tmp_path, cap
 
     out = tmp_path / "run"
     run(RunConfig(agent="constant-velocity", split="navhard-mini", stages=1, limit=1), out)
-    token = json.loads(next((out / "groups").glob("*.json")).read_text())["records"][0]["token"]
+    token = RunDir(out).groups()[0].records[0].token
     assert main(["view", str(out), token, "--no-viewer"]) == 0
     assert (out / "recordings" / f"{token}.rrd").is_file() and "rerun " in capsys.readouterr().out
     assert main(["view", str(out), "nope", "--no-viewer"]) == 2
@@ -89,7 +97,7 @@ def test_followups_and_a_geometry_forecast_are_recorded(scene, tmp_path):
     plan = np.column_stack([np.arange(1, 9) * 5.0, np.zeros(8), np.zeros(8)])
     predicted = np.zeros((8, 4, 32, 64, 3))
     predicted[..., 0] = 10.0  # a wall 10 m ahead at every step
-    path = record_scene(tmp_path / "f.rrd", scene, plan, {"valid": True}, followups=[(np.array([1.0, 2.0]), 0.75), (np.array([3.0, 4.0]), 0.25)],
+    path = record_scene(tmp_path / "f.rrd", scene, _record(scene, plan), followups=[(np.array([1.0, 2.0]), 0.75), (np.array([3.0, 4.0]), 0.25)],
                         forecast={"points": predicted})
     entities, steps, _ = _read(path)
     assert "/world/followups" in entities

@@ -7,7 +7,8 @@ from html.parser import HTMLParser
 import pytest
 
 from evalkit.cli import main
-from evalkit.report import ReportError, build_report
+from evalkit.report import build_report
+from evalkit.rundir import RunDirError
 from evalkit.runner import RunConfig, run
 
 
@@ -52,7 +53,7 @@ def test_the_report_is_self_contained_and_holds_every_section(two_runs):
 def test_the_cli_writes_the_page_and_refuses_a_non_run(two_runs, tmp_path, capsys):
     out = tmp_path / "r.html"
     assert main(["report", *map(str, two_runs), "--out", str(out)]) == 0 and out.stat().st_size > 10_000
-    with pytest.raises(ReportError, match="no summary.json"):
+    with pytest.raises(RunDirError, match="no summary.json"):
         build_report([tmp_path])
     assert main(["report", str(tmp_path)]) == 2
 

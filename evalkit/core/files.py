@@ -1,0 +1,35 @@
+"""Writing files so that a reader never sees half of one, and JSON-safe plain data."""
+
+from __future__ import annotations
+
+import math
+import os
+import threading
+from pathlib import Path
+
+
+def atomic_write(path: Path | str, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same directory and one rename: a killed process
+    leaves the old file or the new one, never a truncated one. The temporary name is unique per process and thread,
+    so concurrent writers of the same path do not collide (the last rename wins)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}-{threading.get_ident()}")
+    try:
+        tmp.write_bytes(data)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def plain(value):
+    """``value`` with every non-finite float replaced by None, through dicts, lists and tuples (as lists): what JSON
+    without NaN, and equality between two identical results, need."""
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value

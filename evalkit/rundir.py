@@ -1,0 +1,106 @@
+"""One reader of run directories, for everything that opens a finished (or interrupted) run.
+
+A run directory holds ``run.json`` (the configuration, written first), ``groups/GROUP.json`` (one per finished
+group, written as each finishes) and, once the run is complete, ``summary.json``, ``scores.parquet``,
+``scores.csv``, ``leaderboard.md`` and ``trajectories.json``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+from evalkit.core.files import atomic_write
+from evalkit.records import GroupResult, SceneRecord
+
+
+class RunDirError(ValueError):
+    """A directory that is not the run it was expected to be; the message names the directory and what is missing."""
+
+
+def write_json(path: Path, doc: dict) -> None:
+    atomic_write(path, (json.dumps(doc, indent=1, allow_nan=True, default=str) + "\n").encode())
+
+
+@dataclass(frozen=True)
+class RunDir:
+    path: Path
+
+    def __post_init__(self):
+        object.__setattr__(self, "path", Path(self.path))
+
+    @staticmethod
+    def is_run(path: Path | str) -> bool:
+        """Whether ``path`` holds a run (finished or not)."""
+        return (Path(path) / "run.json").is_file()
+
+    @property
+    def finished(self) -> bool:
+        return (self.path / "summary.json").is_file()
+
+    def _json(self, name: str, what: str) -> dict:
+        path = self.path / name
+        if not path.is_file():
+            raise RunDirError(f"{self.path}: no {name} (is it {what}?)")
+        try:
+            return json.loads(path.read_text())
+        except json.JSONDecodeError as exc:
+            raise RunDirError(f"{path}: not valid JSON ({exc})") from None
+
+    def meta(self) -> dict:
+        """``run.json``: the configuration, its hash and the metric version the run was started with."""
+        return self._json("run.json", "an evalkit run directory")
+
+    def summary(self) -> dict:
+        return self._json("summary.json", "a finished evalkit run directory")
+
+    def config(self) -> dict:
+        """The run's configuration as written (a finished run's summary has it too)."""
+        return self.meta()["config"]
+
+    def group_path(self, group_id: str) -> Path:
+        return self.path / "groups" / f"{group_id}.json"
+
+    def has_group(self, group_id: str) -> bool:
+        return self.group_path(group_id).is_file()
+
+    def write_group(self, group: GroupResult) -> None:
+        write_json(self.group_path(group.id), group.to_json())
+
+    def group(self, group_id: str) -> GroupResult:
+        path = self.group_path(group_id)
+        try:
+            return GroupResult.from_json(json.loads(path.read_text()))
+        except FileNotFoundError:
+            raise RunDirError(f"{self.path}: no group {group_id!r} (expected {path})") from None
+        except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+            raise RunDirError(f"{path}: not a group result ({type(exc).__name__}: {exc})") from None
+
+    def group_ids(self) -> list[str]:
+        """The groups on disk, sorted by id."""
+        return sorted(p.stem for p in (self.path / "groups").glob("*.json"))
+
+    def groups(self, ids: list[str] | None = None) -> list[GroupResult]:
+        """The group results in ``ids``' order (default: every group on disk, by id); at least one."""
+        ids = self.group_ids() if ids is None else ids
+        if not ids:
+            raise RunDirError(f"{self.path}: no group files in {self.path / 'groups'}")
+        return [self.group(g) for g in ids]
+
+    def record(self, token: str) -> SceneRecord | None:
+        """The record of scene ``token``, None when no group of this run has it."""
+        for gid in self.group_ids():
+            for record in self.group(gid).records:
+                if record.token == token:
+                    return record
+        return None
+
+    def rows(self) -> list[dict]:
+        """The flat per-scene rows of ``scores.parquet``."""
+        import pyarrow.parquet as pq
+
+        path = self.path / "scores.parquet"
+        if not path.is_file():
+            raise RunDirError(f"{self.path}: no scores.parquet (is it a finished evalkit run directory?)")
+        return pq.read_table(path).to_pylist()
