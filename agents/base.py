@@ -15,6 +15,7 @@ import numpy as np
 
 from evalkit.core.frames import absolute_to_relative_poses, rotate_to_body
 from evalkit.core.scene import Scene
+from evalkit.core.sensors.camera import MultiViewFrame
 from evalkit.core.types import DrivingCommand, Trajectory
 
 HISTORY_FRAMES = 4
@@ -51,10 +52,9 @@ class EgoStatus:
 class AgentInput:
     ego_statuses: tuple[EgoStatus, ...]
     """The 4 history frames at 2 Hz, oldest first; the last one is the current frame (pose zero)."""
-    cameras: tuple = ()
-    """Per requested history frame (oldest first, 2 Hz, the last is now), an
-    :class:`~evalkit.sensors.camera.MultiViewFrame` (RGB, ego-frame points, validity per view); empty for agents
-    whose sensor config names no cameras."""
+    cameras: tuple[MultiViewFrame, ...] = ()
+    """Per requested history frame (oldest first, 2 Hz, the last is now) the multiview camera frame (RGB, ego-frame
+    points, validity per view); empty for agents whose sensor config names no cameras."""
     command: DrivingCommand = DrivingCommand.UNKNOWN
 
     @property
@@ -62,7 +62,7 @@ class AgentInput:
         return self.ego_statuses[-1]
 
 
-def agent_input_from_scene(scene: Scene, sensors: SensorConfig = SensorConfig.no_sensors(), cameras: tuple = ()) -> AgentInput:
+def agent_input_from_scene(scene: Scene, cameras: tuple[MultiViewFrame, ...] = ()) -> AgentInput:
     """The ego statuses an agent may see: history at 2 Hz, nothing of the future; ``cameras`` as rendered."""
     ego = scene.ego
     idx = np.arange(len(ego.history_pose) - 1, -1, -5)[:HISTORY_FRAMES][::-1]

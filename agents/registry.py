@@ -50,6 +50,11 @@ def plugin_agents() -> dict:
     return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name not in BUILT_IN and ep.name not in LAZY}
 
 
+def agent_names() -> list[str]:
+    """Every name ``--agent`` takes besides ``package.module:Class``: built-ins, then installed plug-ins."""
+    return [DEFAULT_AGENT] + sorted(n for n in [*BUILT_IN, *LAZY] if n != DEFAULT_AGENT) + sorted(plugin_agents())
+
+
 def resolve_agent(spec: str, params: dict[str, Any] | None = None):
     """An agent instance from a registry name or ``package.module:Class``."""
     params = params or {}
@@ -74,6 +79,8 @@ def resolve_agent(spec: str, params: dict[str, Any] | None = None):
         agent = cls(**params)
     except TypeError as exc:
         raise AgentSpecError(f"agent {spec!r}: bad parameters {params} ({exc})") from None
+    except (OSError, RuntimeError, ValueError) as exc:  # a missing checkpoint, an unknown variant: say so, no traceback
+        raise AgentSpecError(f"agent {spec!r}{f' with {params}' if params else ''}: {exc}") from None
     missing = [m for m in REQUIRED_METHODS if not callable(getattr(agent, m, None))]
     if missing:
         raise AgentSpecError(f"agent {spec!r}: missing method(s) {', '.join(missing)} of the agent interface")

@@ -17,8 +17,8 @@ import torch
 from agents.base import agent_input_from_scene
 from agents.baselines import ConstantVelocityAgent
 from agents.geowam.agent import GeoWAMAgent
-from evalkit.sensors.camera import CameraRig, render_scene_frame
-from evalkit.sensors.world import ground_texture
+from evalkit.core.sensors.camera import CameraRig, render_scene_frame
+from evalkit.core.sensors.world import ground_texture
 from scenarios.schema import load_scene
 from scenarios.splits import ensure_split
 

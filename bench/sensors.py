@@ -10,8 +10,8 @@ import json
 import time
 
 
-from evalkit.sensors.camera import CameraRig, default_engine, render_scene_frame
-from evalkit.sensors.world import ground_texture
+from evalkit.core.sensors.camera import CameraRig, default_engine, render_scene_frame
+from evalkit.core.sensors.world import ground_texture
 from scenarios.schema import load_scene
 from scenarios.splits import ensure_split
 

@@ -35,8 +35,11 @@ def local_groups(cfg, split_dir: str, out: str, pending: list[str]) -> Iterator[
     if not pending:
         return
     if cfg.workers > 1:
-        with ProcessPoolExecutor(max_workers=cfg.workers, initializer=_init, initargs=(cfg, split_dir, out)) as pool:
+        pool = ProcessPoolExecutor(max_workers=cfg.workers, initializer=_init, initargs=(cfg, split_dir, out))
+        try:
             yield from pool.map(_run_group, pending)
+        finally:  # a driver that stops early (fail fast, Ctrl-C) does not wait for the groups not yet started
+            pool.shutdown(wait=True, cancel_futures=True)
     else:
         worker = Worker(cfg, split_dir, out)
         for gid in pending:

@@ -26,6 +26,7 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.base import agent_input_from_scene
+from evalkit.config import EvalMode
 from evalkit.core.files import plain
 from evalkit.core.scene import Scene
 from evalkit.core.types import Trajectory, TrajectoryError
@@ -60,19 +61,15 @@ class PseudoSimEnv(gym.Env):
                  cameras: int = 0, rig=None, kernel_sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2,
                  frame_cache: str | Path | None = None):
         """``cameras``: how many 2 Hz history frames of multiview camera images to render per scene (0: none);
-        ``rig``: the :class:`~evalkit.sensors.camera.CameraRig` (default 4 views of 32 x 64);
+        ``rig``: the :class:`~evalkit.core.sensors.camera.CameraRig` (default 4 views of 32 x 64);
         ``kernel_sigma_squared_m2``: the stage-2 weighting kernel's variance [m^2] (NAVSIM: 0.1);
-        ``frame_cache``: a directory of rendered frames shared with other runs (:mod:`evalkit.sensors.cache`)."""
+        ``frame_cache``: a directory of rendered frames shared with other runs (:mod:`evalkit.core.sensors.cache`)."""
         if not (isinstance(kernel_sigma_squared_m2, (int, float)) and kernel_sigma_squared_m2 > 0):
             raise ValueError(f"kernel_sigma_squared_m2: expected a positive variance in m^2, got {kernel_sigma_squared_m2!r}")
         self.kernel_sigma_squared_m2 = float(kernel_sigma_squared_m2)
         if stages not in (1, 2):
             raise ValueError(f"stages: expected 1 or 2, got {stages!r}")
-        if mode not in ("navsim", "exact"):
-            raise ValueError(f"mode: expected 'navsim' or 'exact', got {mode!r}")
-        self.mode = mode
-        if traffic not in ("reactive", "log"):
-            raise ValueError(f"traffic: expected 'reactive' or 'log', got {traffic!r}")
+        self.mode = EvalMode.parse(mode, "mode")
         if split_dir is None:
             from scenarios.splits import ensure_split
 
@@ -84,11 +81,11 @@ class PseudoSimEnv(gym.Env):
             raise ValueError(f"split {split!r} at {self.split_dir} holds no scored scenes")
         if not 0 <= cameras <= 4:
             raise ValueError(f"cameras: expected 0 ... 4 history frames, got {cameras!r}")
-        from evalkit.sensors.camera import CameraRig
+        from evalkit.core.sensors.camera import CameraRig
 
         self.cameras, self.rig = int(cameras), rig or CameraRig()
         if frame_cache is not None and self.cameras:
-            from evalkit.sensors.cache import FrameCache
+            from evalkit.core.sensors.cache import FrameCache
 
             self.frame_cache = FrameCache(Path(frame_cache), self.rig)
         else:
@@ -127,8 +124,8 @@ class PseudoSimEnv(gym.Env):
             scene_file = self.split_dir / f"{scene.token}.json"
             frames = self.frame_cache.get(scene_file, steps) if self.frame_cache and from_file else None
             if frames is None:
-                from evalkit.sensors.camera import render_scene_frame
-                from evalkit.sensors.world import ground_texture
+                from evalkit.core.sensors.camera import render_scene_frame
+                from evalkit.core.sensors.world import ground_texture
 
                 texture = ground_texture(scene)
                 frames = tuple(render_scene_frame(scene, self.rig, step, texture=texture) for step in steps)
@@ -215,7 +212,7 @@ class PseudoSimEnv(gym.Env):
 
     @property
     def _exact(self) -> bool:
-        return self.mode == "exact" and self.stages == 2 and self._group.kind == "two_stage"
+        return self.mode is EvalMode.EXACT and self.stages == 2 and self._group.kind == "two_stage"
 
     def _add_exact_followups(self, original: Scene, states) -> None:
         """Exact mode: stage 2 from where the agent's own stage-1 plan went (``scenarios.exact``)."""
@@ -238,3 +235,8 @@ class PseudoSimEnv(gym.Env):
         except (TrajectoryError, ValueError) as exc:
             return invalid_record(scene, self._group.id, str(exc), exact), None, None
         return scored_record(scene, self._group.id, trajectory.poses, score, exact), states, score
+
+
+ENV_ID = "evalkit/PseudoSim-v0"
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="evalkit.env:PseudoSimEnv")

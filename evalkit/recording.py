@@ -198,7 +198,7 @@ def _log_forecast(rec, scene: Scene, states: np.ndarray, forecast: dict) -> None
     has them), both placed at the simulated ego pose of that step, on the step time line."""
     import rerun as rr
 
-    from evalkit.sensors.camera import render_scene_frame
+    from evalkit.core.sensors.camera import render_scene_frame
 
     predicted = np.asarray(forecast["points"])
     views = predicted.shape[1]

@@ -136,14 +136,16 @@ def _provenance(run: dict) -> str:
     return "<table>" + "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in items.items()) + "</table>"
 
 
-def build_report(run_dirs: list[Path]) -> str:
-    """The HTML page (a string) of ``run_dirs``; they must be comparable (the leaderboard's rule)."""
+def build_report(run_dirs: list[Path], warnings: list[str] = ()) -> str:
+    """The HTML page (a string) of ``run_dirs``; they must be comparable (the leaderboard's rule). ``warnings``
+    (e.g. runs over different scenes, from :func:`evalkit.results.scene_coverage`) head the page."""
     runs = [_load(Path(d)) for d in run_dirs]
     board = merged_leaderboard([r["dir"] for r in runs], "md")
     figures = _figures(runs)
     title = "evalkit report: " + ", ".join(r["summary"]["agent"] for r in runs) + f" on {runs[0]['summary']['split']}"
     parts = [f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>{STYLE}</style></head><body>",
-             f"<h1>{html.escape(title)}</h1>", "<h2>Leaderboard</h2>", _markdown_table(board),
+             f"<h1>{html.escape(title)}</h1>"] + [f"<p><b>Warning:</b> {html.escape(w)}</p>" for w in warnings] + [
+             "<h2>Leaderboard</h2>", _markdown_table(board),
              "<p>EPDMS = NC x DAC x DDC x TLC x (5 EP + 5 TTC + 2 LK + 2 HC + 2 EC) / 16, per scene; two-stage splits "
              "average stage 1 with the weighted stage 2 of each group.</p>",
              "<h2>Sub-metrics per stage</h2>", f'<img alt="sub-metrics" src="{figures["submetrics"]}">',

@@ -124,6 +124,26 @@ def leaderboard_markdown(rows: list[tuple[str, dict]], two_stage: bool) -> str:
     return "\n".join(lines) + "\n"
 
 
+def scene_coverage(run_dirs: list[Path], allow_mismatch: bool = False) -> list[str]:
+    """Whether runs scored the same groups; raises ValueError naming the runs that differ (a ranking of 3 groups
+    against 10 says nothing), or with ``allow_mismatch`` returns that as warnings. Also warns when two runs carry the
+    same agent name (the tables tell them apart by directory)."""
+    runs = [(Path(d), set(RunDir(d).group_ids())) for d in run_dirs]
+    notes = []
+    first_dir, first = runs[0]
+    for d, ids in runs[1:]:
+        if ids != first:
+            why = (f"{d} scored {len(ids)} groups and {first_dir} {len(first)} ({len(ids & first)} in common): "
+                   "they are ranked over different scenes")
+            if not allow_mismatch:
+                raise ValueError(why + "; run them on the same split and --limit, or pass --allow-mismatch")
+            notes.append(why)
+    names = [RunDir(d).summary()["agent"] for d, _ in runs]
+    for name in sorted({n for n in names if names.count(n) > 1}):
+        notes.append(f"agent {name!r} appears {names.count(name)} times; its rows are labelled with their run directories")
+    return notes
+
+
 def merged_leaderboard(run_dirs: list[Path], fmt: str = "md") -> str:
     """Runs ranked by EPDMS in one table (markdown in the paper's layout, LaTeX or CSV). All runs must share the
     split kind and the metric version; the error says which run differs."""

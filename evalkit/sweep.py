@@ -53,7 +53,8 @@ from evalkit.compare import group_values
 from evalkit.core.files import atomic_write
 from evalkit.results import scene_rows, write_parquet
 from evalkit.rundir import RunDir, write_json
-from evalkit.runner import RunConfig, reweight_run, reweighting_source, run
+from evalkit.config import RunConfig, human_filter_text
+from evalkit.runner import reweight_run, reweighting_source, run
 from evalkit.stats import bootstrap_ci
 from metrics.epdms import METRIC_NAMES, METRIC_VERSION
 
@@ -115,8 +116,8 @@ def _apply(cfg: RunConfig, params: dict) -> RunConfig:
 
 def _value_text(value, axis: str = "") -> str:
     """How a level reads in names and tables; human_filter as the CLI spells it (auto / on / off)."""
-    if axis == "human_filter":
-        return {None: "auto", True: "on", False: "off"}.get(value, str(value))
+    if axis == "human_filter" and value in (None, True, False):
+        return human_filter_text(value)
     return "none" if value is None else "true" if value is True else "false" if value is False else str(value)
 
 
@@ -176,14 +177,14 @@ def load_sweep(path: Path, overrides: dict | None = None) -> Sweep:
     try:
         base_cfg = RunConfig(**base)
         base_cfg = replace(base_cfg, **(overrides or {}))
-    except TypeError as exc:
+    except (TypeError, ValueError) as exc:
         raise SweepError(f"{path}: base: {exc}") from None
     cells, names = [], {}
     for k, c in enumerate(explicit):
         for combo in itertools.product(*grid.values()) if grid else [()]:
             params = dict(c, **dict(zip(grid, combo)))
             try:
-                cfg = _apply(base_cfg, params).validate()
+                cfg = _apply(base_cfg, params)
             except (TypeError, ValueError) as exc:
                 raise SweepError(f"{path}: cells[{k}] {params}: {exc}") from None
             name = cell_name(params)

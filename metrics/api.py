@@ -55,7 +55,7 @@ from evalkit.core.scene import (
 )
 from evalkit.core.tracker import initial_ego_state, simulate_plan
 from evalkit.core.traffic import TrafficFrames, TrafficInput, simulate_traffic
-from evalkit.core.types import STATE_SIZE, AgentType, DrivingCommand, Trajectory, TrajectoryError
+from evalkit.core.types import STATE_SIZE, AgentType, DrivingCommand, TrafficPolicy, Trajectory, TrajectoryError
 from metrics.comfort import extended_comfort, history_series
 from metrics.context import map_layers, observation_from_traffic
 from metrics.epdms import ProposalScore, SceneScore, assemble, score_proposals
@@ -69,12 +69,17 @@ FROM_SCENE = "from-scene"
 
 @dataclass(frozen=True)
 class ScoringOptions:
-    traffic: str = "reactive"
-    """"reactive" (IDM vehicles react to the simulated ego; navhard's policy) or "log" (replay)."""
+    traffic: TrafficPolicy = TrafficPolicy.REACTIVE
+    """"reactive" (IDM vehicles react to the simulated ego; navhard's policy) or "log" (replay); a string is taken."""
     human_filter: bool | None = None
     """NAVSIM's false-positive filter; None applies it to real (logged) scenes only, as NAVSIM does."""
     reference: bool = True
     """Score PDM-Closed for EP's normaliser; without it EP is normalised by the agent alone."""
+
+    def __post_init__(self):
+        object.__setattr__(self, "traffic", TrafficPolicy.parse(self.traffic, "traffic"))
+        if self.human_filter not in (None, True, False) or not isinstance(self.human_filter, (bool, type(None))):
+            raise ValueError(f"human_filter: expected None (auto), True or False, got {self.human_filter!r}")
 
 
 def scene_initial_state(scene: Scene) -> np.ndarray:

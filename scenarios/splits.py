@@ -62,7 +62,7 @@ SPLITS: dict[str, SplitConfig] = {
 
 def split_config(name: str, num_logs: int | None = None) -> SplitConfig:
     if name not in SPLITS:
-        raise KeyError(f"unknown split {name!r}; built-in splits: {', '.join(SPLITS)}")
+        raise ValueError(f"unknown split {name!r}; built-in splits: {', '.join(SPLITS)}")
     cfg = SPLITS[name]
     return cfg if num_logs is None else dataclasses.replace(cfg, num_logs=int(num_logs))
 

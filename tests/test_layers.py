@@ -32,3 +32,15 @@ def test_imports_point_down(folder):
             if name.split(".")[0] in OURS and not any(name == a or name.startswith(a + ".") for a in ALLOWED[folder]):
                 bad.append(f"{path.relative_to(ROOT)} imports {name}")
     assert not bad, "\n".join(bad)
+
+
+def test_importing_the_core_imports_nothing_of_the_app():
+    import subprocess
+    import sys
+
+    code = ("import sys, evalkit.core.constants, evalkit.core.scene, evalkit.core.tracker, evalkit.core.sensors.camera; "
+            "ours = sorted(m for m in sys.modules if m.split('.')[0] in ('evalkit', 'scenarios', 'metrics', 'agents') "
+            "and not (m == 'evalkit' or m.startswith('evalkit.core'))); "
+            "print(ours, 'gymnasium' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout.strip()
+    assert out == "[] False", out

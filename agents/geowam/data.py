@@ -1,5 +1,5 @@
 """GeoWAM's training clips: K = 3 history frames and F = 8 future frames at 2 Hz (rendered by
-:mod:`evalkit.clips`, which sits a layer above the agents because it needs the cameras).
+:mod:`agents.geowam.clips` with the core's cameras).
 
 For a scene at t = 0: frames at -1.0, -0.5, 0 s (the logged ego poses) and +0.5 ... +4.0 s (the logged expert
 future), each rendered with the multiview rig from that frame's own ego pose, with the objects where the log has

@@ -29,7 +29,7 @@ WAM); ``history-K`` sees K frames; ``front-view`` the front camera only; ``no-eg
 
 def variant_overrides(name: str) -> dict:
     if name not in VARIANTS:
-        raise KeyError(f"unknown GeoWAM variant {name!r}; expected one of {', '.join(VARIANTS)}")
+        raise ValueError(f"unknown GeoWAM variant {name!r}; expected one of {', '.join(VARIANTS)}")
     return dict(VARIANTS[name])
 
 

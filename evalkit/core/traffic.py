@@ -23,7 +23,7 @@ from evalkit.core.geometry import (
     polyline_arclength,
 )
 from evalkit.core.scene import AGENT_T0_INDEX, Scene, SceneMap, lane_ring
-from evalkit.core.types import AgentType, StateIndex as S, TrafficLightState
+from evalkit.core.types import AgentType, StateIndex as S, TrafficLightState, TrafficPolicy
 
 PARKED_SPEED_MPS = 0.05
 PATH_EXTENSION_M = 300.0
@@ -305,10 +305,7 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
     return TrafficFrames(frames.ids, frames.types, frames.length_m, frames.width_m, x, y, heading, speed, valid, reactive)
 
 
-def simulate_traffic(inp: TrafficInput, ego_states: np.ndarray, policy: str) -> TrafficFrames:
-    """``policy`` is ``"log"`` (replay) or ``"reactive"`` (IDM)."""
-    if policy == "log":
-        return log_replay(inp, ego_states)
-    if policy == "reactive":
-        return reactive_idm(inp, ego_states)
-    raise ValueError(f"traffic policy: expected 'log' or 'reactive', got {policy!r}")
+def simulate_traffic(inp: TrafficInput, ego_states: np.ndarray, policy: TrafficPolicy | str) -> TrafficFrames:
+    """``policy``: :class:`TrafficPolicy` or its value, ``"log"`` (replay) or ``"reactive"`` (IDM)."""
+    policy = TrafficPolicy.parse(policy, "traffic policy")
+    return log_replay(inp, ego_states) if policy is TrafficPolicy.LOG else reactive_idm(inp, ego_states)

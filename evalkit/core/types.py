@@ -10,6 +10,31 @@ import numpy as np
 from evalkit.core.constants import TRAJECTORY_INTERVAL_S, TRAJECTORY_NUM_POSES
 
 
+class Choice(str, Enum):
+    """A string option with a fixed set of values (compares and serialises as its value)."""
+
+    @classmethod
+    def parse(cls, value, field: str):
+        """``value`` as a member; the error names ``field`` and the allowed values."""
+        try:
+            return cls(value)
+        except ValueError:
+            allowed = ", ".join(repr(m.value) for m in cls)
+            raise ValueError(f"{field}: expected one of {allowed}, got {value!r}") from None
+
+    def __str__(self) -> str:
+        return self.value
+
+
+class TrafficPolicy(Choice):
+    """How the other objects move while the ego's plan is simulated."""
+
+    REACTIVE = "reactive"
+    """IDM vehicles on their logged paths react to the simulated ego (navhard's policy)."""
+    LOG = "log"
+    """Every object replays its log."""
+
+
 class StateIndex(IntEnum):
     """Columns of a simulated ego state (NAVSIM ``StateIndex``); every value refers to the rear axle.
 

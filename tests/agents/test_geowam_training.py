@@ -5,7 +5,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from evalkit.clips import build_dataset  # noqa: E402
+from agents.geowam.clips import build_dataset  # noqa: E402
+from scenarios.schema import load_scene  # noqa: E402
 from agents.geowam.train import CheckpointError, TrainConfig, load_checkpoint, train  # noqa: E402
 
 
@@ -13,8 +14,8 @@ from agents.geowam.train import CheckpointError, TrainConfig, load_checkpoint, t
 def tiny_data(generated_dir, generated_rows, tmp_path_factory):
     paths = [generated_dir / f"{r['token']}.json" for r in generated_rows if r["role"] == "single"][:3]
     cache = tmp_path_factory.mktemp("geowam") / "clips.npz"
-    data = build_dataset(paths, cache)
-    again = build_dataset(paths, cache)  # the second call reads the cache
+    data = build_dataset(paths, load_scene, cache)
+    again = build_dataset(paths, load_scene, cache)  # the second call reads the cache
     assert np.array_equal(data["images"], again["images"])
     return data
 
@@ -70,7 +71,7 @@ def test_variants_resolve_to_their_own_checkpoint_and_say_how_to_train_a_missing
     assert resolve_checkpoint() == DEFAULT_CHECKPOINT
     assert resolve_checkpoint(variant="no-future") == tmp_path / "geowam" / "no-future"
     assert variant_overrides("front-view") == {"views": 1}
-    with pytest.raises(KeyError, match="unknown GeoWAM variant 'bogus'"):
+    with pytest.raises(ValueError, match="unknown GeoWAM variant 'bogus'"):
         resolve_checkpoint(variant="bogus")
     with pytest.raises(CheckpointError, match="evalkit train geowam --variant no-future"):
         GeoWAMAgent(variant="no-future")

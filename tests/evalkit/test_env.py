@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import evalkit  # noqa: F401  (importing evalkit registers evalkit/PseudoSim-v0)
+import evalkit.env  # noqa: F401  (importing evalkit.env registers evalkit/PseudoSim-v0)
 from agents.baselines import ConstantVelocityAgent, HumanAgent
 from evalkit.env import PlanFailure, PseudoSimEnv
 

@@ -8,7 +8,7 @@ from evalkit.recording import record_scene, wants_recording  # noqa: E402
 from evalkit.records import Evidence, SceneRecord  # noqa: E402
 from evalkit.rundir import RunDir  # noqa: E402
 from evalkit.runner import RunConfig, run  # noqa: E402
-from evalkit.sensors.camera import render_scene_frame  # noqa: E402
+from evalkit.core.sensors.camera import render_scene_frame  # noqa: E402
 from scenarios.schema import load_scene  # noqa: E402
 
 

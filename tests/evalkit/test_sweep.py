@@ -135,7 +135,7 @@ cells: [{agent: constant-velocity}, {agent: "no_such_module:Planner"}]
 def test_cells_share_rendered_frames(tiny_navhard, tmp_path, monkeypatch):
     """Two GeoWAM cells that differ only in the traffic render the scenes once; the cached frames give the scores a
     run without the cache gives."""
-    import evalkit.sensors.camera as camera
+    import evalkit.core.sensors.camera as camera
     from evalkit.runner import RunConfig, run
 
     renders = {"n": 0}

@@ -42,7 +42,7 @@ def _cast(rig, wall_x_m=None):
 
 
 def test_ego_warp_reprojects_into_the_future_cameras():
-    from evalkit.sensors.camera import CameraRig
+    from evalkit.core.sensors.camera import CameraRig
     from metrics.geometry_forecast import ego_warp_baseline
 
     rig = CameraRig()
@@ -64,7 +64,7 @@ def test_ego_warp_reprojects_into_the_future_cameras():
 
 
 def test_ego_warp_keeps_a_left_turn_a_left_turn():
-    from evalkit.sensors.camera import CameraRig
+    from evalkit.core.sensors.camera import CameraRig
     from metrics.geometry_forecast import ego_warp_baseline
 
     rig = CameraRig()

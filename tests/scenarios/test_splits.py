@@ -54,7 +54,7 @@ def test_built_in_split_sizes_meet_the_issue():
 
 
 def test_unknown_split_is_named():
-    with pytest.raises(KeyError, match="navtest-mini"):
+    with pytest.raises(ValueError, match="navtest-mini"):
         split_config("navtset")
 
 

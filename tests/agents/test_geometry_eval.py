@@ -3,15 +3,16 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from evalkit.clips import build_dataset  # noqa: E402
+from agents.geowam.clips import build_dataset  # noqa: E402
+from scenarios.schema import load_scene  # noqa: E402
 from agents.geowam.model import GeoWAM, GeoWAMConfig  # noqa: E402
-from evalkit.geometry_eval import evaluate, format_geometry_table  # noqa: E402
+from agents.geowam.geometry_eval import evaluate, format_geometry_table  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def clips(generated_dir, generated_rows):
     paths = [generated_dir / f"{r['token']}.json" for r in generated_rows if r["role"] == "single"][:2]
-    return build_dataset(paths)
+    return build_dataset(paths, load_scene)
 
 
 def test_the_table_has_the_model_and_both_baselines_per_horizon(clips):

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from evalkit.core.types import AgentType
-from evalkit.sensors.camera import MAX_DEPTH_M, CameraRig, default_engine, render_scene_frame
-from evalkit.sensors.world import ground_texture
+from evalkit.core.sensors.camera import MAX_DEPTH_M, CameraRig, default_engine, render_scene_frame
+from evalkit.core.sensors.world import ground_texture
 from tests.helpers import agents_from, constant_speed_track, make_scene, two_lane_map
 
 ENGINES = ["numpy"] + (["embree"] if default_engine() == "embree" else [])

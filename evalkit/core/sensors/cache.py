@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from evalkit.core.files import atomic_write
-from evalkit.sensors.camera import CameraRig, MultiViewFrame
+from evalkit.core.sensors.camera import CameraRig, MultiViewFrame
 
 FRAME_CACHE_VERSION = 1
 """Bump when the renderer changes what it draws."""

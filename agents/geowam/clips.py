@@ -6,14 +6,15 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
 from agents.geowam.data import FUTURE_STEPS, HISTORY_STEPS, SCALE, Clip, ego_status_vector
 from evalkit.core.frames import absolute_to_relative_poses, relative_to_absolute_poses
 from evalkit.core.scene import Scene
-from evalkit.sensors.camera import CameraRig, render_scene_frame
-from evalkit.sensors.world import ground_texture
+from evalkit.core.sensors.camera import CameraRig, render_scene_frame
+from evalkit.core.sensors.world import ground_texture
 
 
 def scene_clip(scene: Scene, rig: CameraRig | None = None) -> Clip:
@@ -40,10 +41,10 @@ def scene_clip(scene: Scene, rig: CameraRig | None = None) -> Clip:
     )
 
 
-def build_dataset(scene_paths: list[Path], cache: Path | None = None, rig: CameraRig | None = None, progress=None) -> dict[str, np.ndarray]:
-    """Stacked clips of every scene (arrays with a leading N), cached as one NPZ (no pickle) when ``cache`` is set."""
-    from scenarios.schema import load_scene
-
+def build_dataset(scene_paths: list[Path], load_scene: Callable[[Path], Scene], cache: Path | None = None,
+                  rig: CameraRig | None = None, progress=None) -> dict[str, np.ndarray]:
+    """Stacked clips of every scene (arrays with a leading N), cached as one NPZ (no pickle) when ``cache`` is set.
+    ``load_scene`` reads a scene file (``scenarios.schema.load_scene``; the agents layer does not import it)."""
     if cache is not None and Path(cache).is_file():
         with np.load(cache, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}

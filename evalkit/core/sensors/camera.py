@@ -17,7 +17,7 @@ import numpy as np
 
 from evalkit.core import constants as C
 from evalkit.core.scene import Scene
-from evalkit.sensors.world import Boxes, GroundTexture, ground_texture, scene_boxes
+from evalkit.core.sensors.world import Boxes, GroundTexture, ground_texture, scene_boxes
 
 MIN_DEPTH_M = 0.5
 MAX_DEPTH_M = 50.0

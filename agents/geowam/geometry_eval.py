@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.geowam.data import HISTORY_STEPS, SCALE
-from evalkit.sensors.camera import CameraRig
+from evalkit.core.sensors.camera import CameraRig
 from metrics.geometry_forecast import depth_errors, ego_warp_baseline, step_errors, summarize
 
 L2_STEPS = {"1s": 1, "2s": 3, "3s": 5, "4s": 7}

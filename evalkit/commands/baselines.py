@@ -1,0 +1,50 @@
+"""``evalkit baselines``: every baseline on one split, resumable, then the merged leaderboard."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from evalkit.commands.common import console, error, progress
+from evalkit.commands.run import add_backend_options
+from evalkit.config import DEFAULT_SPLIT
+
+BASELINES = ("human", "pdm-closed", "geowam", "ego-mlp", "constant-velocity", "stop")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("baselines", help="run every baseline on a split (resumable) and print the merged leaderboard")
+    p.add_argument("--split", default=DEFAULT_SPLIT)
+    p.add_argument("--agents", nargs="+", help=f"a subset (default: {' '.join(BASELINES)})")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--limit", type=int, help="only the first N groups")
+    p.add_argument("--out", help="root directory (default runs/baselines-SPLIT); one run directory per agent")
+    add_backend_options(p)
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    from evalkit.config import RunConfig
+    from evalkit.results import merged_leaderboard
+    from evalkit.runner import run
+    from evalkit.rundir import RunDir
+    from scenarios.splits import split_config
+
+    try:
+        stages = 2 if split_config(args.split).kind == "two_stage" else 1
+        configs = [RunConfig(agent=a, split=args.split, stages=stages, workers=args.workers, limit=args.limit)
+                   for a in args.agents or BASELINES]
+    except ValueError as exc:
+        return error(str(exc))
+    root = Path(args.out or f"runs/baselines-{args.split}")
+    dirs = []
+    for cfg in configs:
+        out = root / cfg.agent
+        with progress(f"{cfg.agent} on {cfg.split}") as update:
+            summary = run(cfg, out, resume=RunDir.is_run(out), progress=update, backend=args.backend, address=args.address)
+        console.print(f"{cfg.agent}: EPDMS {100 * summary['epdms']:.1f} ({summary['invalid_scenes']} invalid scenes, "
+                      f"{summary['wall_time_s']:.0f} s)")
+        dirs.append(out)
+    text = merged_leaderboard(dirs, "md")
+    (root / "leaderboard.md").write_text(text)
+    print(text, end="")
+    return 0

@@ -1,0 +1,33 @@
+"""``evalkit leaderboard``: run directories merged into one ranked table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from evalkit.commands.common import console, error
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("leaderboard", help="merge run directories into one ranked table")
+    p.add_argument("dirs", nargs="+")
+    p.add_argument("--format", choices=("md", "latex", "csv"), default="md")
+    p.add_argument("--out", help="also write the table to this file")
+    p.add_argument("--allow-mismatch", action="store_true", help="rank runs over different scenes anyway (with a warning)")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    from evalkit.results import merged_leaderboard, scene_coverage
+
+    dirs = [Path(d) for d in args.dirs]
+    try:
+        notes = scene_coverage(dirs, allow_mismatch=args.allow_mismatch)
+        text = merged_leaderboard(dirs, args.format)
+    except ValueError as exc:
+        return error(str(exc))
+    for note in notes:
+        console.print(f"[yellow]warning:[/yellow] {note}", soft_wrap=True, stderr=True)
+    if args.out:
+        Path(args.out).write_text(text)
+    print(text, end="")
+    return 0

@@ -1,0 +1,66 @@
+"""``evalkit run``: an agent on a split, resumable, into a run directory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from evalkit.commands.common import console, error, progress
+from evalkit.config import RunConfig, add_run_options, config_from_args
+
+
+def add_parser(sub) -> None:
+    from agents.registry import DEFAULT_AGENT, agent_names
+
+    p = sub.add_parser("run", help=f"evaluate an agent on a split (default: {DEFAULT_AGENT} on navhard-mini)")
+    add_run_options(p)
+    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="agent constructor parameter (repeatable)")
+    p.add_argument("--out", help="output directory (default: runs/AGENT-SPLIT-sSTAGES-CONFIGHASH)")
+    p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
+    add_backend_options(p)
+    p.epilog = f"agents: {', '.join(agent_names())} or package.module:Class"
+    p.set_defaults(func=main)
+
+
+def add_backend_options(p) -> None:
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local worker processes, or actors on a Ray cluster (same result files)")
+    p.add_argument("--address", help="Ray cluster address (default: start a local Ray with --workers cores)")
+
+
+def default_out(cfg: RunConfig) -> Path:
+    return Path("runs") / f"{cfg.agent.replace(':', '_').replace('/', '_')}-{cfg.split}-s{cfg.stages}-{cfg.config_hash()}"
+
+
+def execute(cfg: RunConfig, out: Path | None, resume: bool, backend: str, address: str | None) -> int:
+    """Run ``cfg`` with progress and print the outcome; the exit status."""
+    from agents.checkpoint_io import CheckpointError
+    from agents.registry import AgentSpecError
+    from evalkit.backends import RayUnavailable
+    from evalkit.runner import AllInvalid, RunDirError, run
+
+    out = out or default_out(cfg)
+    try:
+        with progress(f"{cfg.agent} on {cfg.split}") as update:
+            summary = run(cfg, out, resume=resume, progress=update, backend=backend, address=address)
+    except AllInvalid as exc:
+        return error(str(exc))
+    except (AgentSpecError, CheckpointError, RunDirError, RayUnavailable, ValueError) as exc:
+        return error(str(exc))
+    console.print((out / "leaderboard.md").read_text(), soft_wrap=True)
+    lat = summary["planner_latency_ms"]
+    console.print(f"EPDMS {100 * summary['epdms']:.1f} over {summary['groups']} groups; {summary['invalid_scenes']} invalid scenes; "
+                  f"planner latency p50 {lat.get('p50', 0):.1f} ms, p95 {lat.get('p95', 0):.1f} ms, max {lat.get('max', 0):.1f} ms"
+                  + (f" ({summary['over_budget_calls']} calls over the {cfg.planner_budget_ms:g} ms budget)" if cfg.planner_budget_ms else "")
+                  + f"; wall {summary['wall_time_s']:.0f} s", soft_wrap=True)
+    console.print(f"results in {out}/ (scores.parquet, scores.csv, summary.json, leaderboard.md)")
+    return 0
+
+
+def main(args) -> int:
+    from agents.registry import AgentSpecError, parse_params
+
+    try:
+        cfg = config_from_args(args, agent_params=parse_params(args.param))
+    except (AgentSpecError, ValueError) as exc:
+        return error(str(exc))
+    return execute(cfg, Path(args.out) if args.out else None, args.resume, args.backend, args.address)

@@ -1,0 +1,150 @@
+"""``evalkit scenarios list|show|export|generate``: the built-in splits and their scenes."""
+
+from __future__ import annotations
+
+import shutil
+from collections import Counter
+from pathlib import Path
+
+from rich.table import Table
+
+from evalkit.commands.common import console, ensure_split, error
+
+
+def add_parser(sub) -> None:
+    scen = sub.add_parser("scenarios", help="built-in scenario splits").add_subparsers(dest="action", required=True)
+    p = scen.add_parser("list", help="splits, families and counts (generates missing splits)")
+    p.add_argument("--split", help="only this split")
+    p.set_defaults(func=list_splits)
+    p = scen.add_parser("show", help="a readable summary of one scene")
+    p.add_argument("token", help="scene token (searched in cached splits) or path to a scene JSON")
+    p.set_defaults(func=show)
+    p = scen.add_parser("export", help="copy a split's scene files to a directory")
+    p.add_argument("split")
+    p.add_argument("dir")
+    p.set_defaults(func=export)
+    p = scen.add_parser("generate", help="generate (or find cached) a split")
+    p.add_argument("split")
+    p.add_argument("--num-logs", type=int, help="override the split's number of logs (e.g. a bigger navtrain)")
+    p.add_argument("--workers", type=int, help="worker processes (default: up to 2)")
+    p.set_defaults(func=generate)
+
+
+def list_splits(args) -> int:
+    from scenarios.splits import FAMILY_ORDER, SPLITS, read_manifest, scored_rows
+
+    if args.split and args.split not in SPLITS:
+        return error(f"unknown split {args.split!r}; built-in splits: {', '.join(SPLITS)}")
+    names = [args.split] if args.split else list(SPLITS)
+    for name in names:
+        doc = read_manifest(ensure_split(name))
+        rows = doc["scenes"]
+        scored = scored_rows(doc)
+        roles = Counter(r["role"] for r in rows)
+        kind = doc["config"]["kind"]
+        title = f"{name}  ({kind}; {len(rows)} scene files: " + ", ".join(f"{roles[k]} {k}" for k in sorted(roles)) + ")"
+        console.print(title, soft_wrap=True)
+        table = Table()
+        table.add_column("family", no_wrap=True, min_width=max(len(f) for f in FAMILY_ORDER))
+        table.add_column("scored" if kind != "two_stage" else "groups", justify="right")
+        for d in ("easy", "medium", "hard"):
+            table.add_column(d, justify="right")
+        if kind == "two_stage":
+            table.add_column("follow-up pairs", justify="right")
+        table.add_column("commands (L/S/R)", justify="right")
+        for fam in FAMILY_ORDER:
+            fam_rows = [r for r in scored if r["family"] == fam]
+            diff = Counter(r["difficulty"] for r in fam_rows)
+            cmds = Counter(r["command"] for r in fam_rows)
+            cells = [fam, str(len(fam_rows))] + [str(diff[d]) for d in ("easy", "medium", "hard")]
+            if kind == "two_stage":
+                cells.append(str(sum(len(r["followups"]) for r in fam_rows)))
+            cells.append(f"{cmds['left']}/{cmds['straight']}/{cmds['right']}")
+            table.add_row(*cells)
+        console.print(table)
+        console.print(f"  cached in {ensure_split(name)}\n")
+    return 0
+
+
+def find_scene_file(token: str) -> Path | None:
+    """A scene file: ``token`` itself when it is a path to one, else the token's file in a cached split."""
+    from evalkit.core.paths import cache_root
+
+    if token.endswith(".json"):
+        return Path(token) if Path(token).is_file() else None
+    matches = sorted((cache_root() / "scenarios").glob(f"*/{token}.json"))
+    return matches[0] if matches else None
+
+
+def show(args) -> int:
+    import numpy as np
+
+    from evalkit.core.scene import AGENT_T0_INDEX, agent_times_s, light_times_s
+    from evalkit.core.types import TrafficLightState
+    from scenarios.schema import load_scene
+
+    path = find_scene_file(args.token)
+    if path is None:
+        return error(f"no cached scene with token {args.token!r}; generate its split first "
+                     "(evalkit scenarios generate SPLIT) or pass the path of a scene JSON file")
+    scene = load_scene(path)
+    ident = scene.identity
+    console.print(f"[bold]{ident.token}[/bold]  {path}")
+    console.print(f"  split {ident.split}, family {ident.family}, difficulty {ident.difficulty}, role {ident.role.value}")
+    console.print(f"  log {ident.log_id} at t = {ident.timestamp_us / 1e6:.1f} s; tags: {', '.join(ident.tags) or '-'}")
+    for label, value in (("original", ident.original_token), ("previous", ident.previous_token)):
+        if value:
+            console.print(f"  {label} scene: {value}")
+    if ident.followup_tokens:
+        console.print(f"  stage-2 follow-ups: {len(ident.followup_tokens)} pairs, e.g. {ident.followup_tokens[0][0]} / {ident.followup_tokens[0][1]}")
+    ego = scene.ego
+    pose = ego.current_pose
+    console.print(f"  ego (rear axle, world): x {pose[0]:.1f} m, y {pose[1]:.1f} m, heading {np.degrees(pose[2]):.0f} deg, "
+                  f"speed {ego.history_velocity[-1, 0]:.1f} m/s, accel {ego.history_acceleration[-1, 0]:+.2f} m/s^2, command {ego.driving_command.value}")
+    end = ego.future_poses[-1]
+    console.print(f"  expert endpoint at 4 s (ego frame): {end[0]:.1f} m ahead, {end[1]:+.1f} m left, heading {np.degrees(end[2]):+.0f} deg")
+    m = scene.map
+    kinds = Counter(p.kind.value for p in m.polygons)
+    console.print(f"  map: {sum(not l.is_connector for l in m.lanes)} lanes, {sum(l.is_connector for l in m.lanes)} connectors, "
+                  f"{len(m.route_lane_ids)} on route; polygons: " + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())))
+    names = {s.value: s.name.lower() for s in TrafficLightState}
+    for light in scene.traffic_lights:
+        times = agent_times_s() if light.is_10hz else light_times_s()
+        timeline = " ".join(f"{t:+.1f}:{names[int(s)][0].upper()}" for t, s in zip(times, light.states))
+        console.print(f"  light {light.id} ({len(light.lane_ids)} connectors): {timeline}")
+    ag = scene.agents
+    counts = Counter(t.value for t in ag.types)
+    console.print(f"  agents: {ag.num_agents} (" + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())) + ")")
+    if ag.num_agents:
+        valid0 = ag.valid[:, AGENT_T0_INDEX]
+        d = np.hypot(ag.x[:, AGENT_T0_INDEX] - pose[0], ag.y[:, AGENT_T0_INDEX] - pose[1])
+        d[~valid0] = np.inf
+        for i in np.argsort(d)[:5]:
+            if np.isfinite(d[i]):
+                console.print(f"    {ag.ids[i]:>8} {ag.types[i].value:<14} {d[i]:6.1f} m away, {ag.speed[i, AGENT_T0_INDEX]:4.1f} m/s")
+    return 0
+
+
+def export(args) -> int:
+    try:
+        src = ensure_split(args.split)
+    except ValueError as exc:
+        return error(str(exc))
+    dest = Path(args.dir)
+    dest.mkdir(parents=True, exist_ok=True)
+    count = 0
+    for path in sorted(src.iterdir()):
+        if path.suffix in (".json", ".npz"):
+            shutil.copy2(path, dest / path.name)
+            count += 1
+    console.print(f"exported {count} files of {args.split} to {dest}")
+    return 0
+
+
+def generate(args) -> int:
+    try:
+        path = ensure_split(args.split, args.num_logs, args.workers)
+    except ValueError as exc:
+        return error(str(exc))
+    console.print(f"{args.split}: {path}")
+    return 0

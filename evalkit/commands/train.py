@@ -1,0 +1,74 @@
+"""``evalkit train geowam|ego-mlp``: train a learned agent on a split."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from evalkit.commands.common import console, ensure_split, error, progress
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("train", help="train a learned agent on a split (geowam, ego-mlp)")
+    p.add_argument("model", choices=("geowam", "ego-mlp"))
+    p.add_argument("--config", help="YAML file of TrainConfig fields (agents/geowam/train.py), or a shipped one: m64, ablation")
+    p.add_argument("--steps", type=int)
+    p.add_argument("--split", default="navtrain")
+    p.add_argument("--num-logs", type=int, help="a bigger or smaller navtrain")
+    p.add_argument("--variant", help="an ablation variant (agents/geowam/variants.py): no-future, no-stop-grad, rgb-forecast, "
+                   "history-1, history-2, front-view, no-ego-status; written where `--param variant=NAME` finds it")
+    p.add_argument("--out", help="checkpoint path without extension (default runs/geowam-m64, or the variant's place)")
+    p.add_argument("--threads", type=int, help="torch CPU threads (two 1-thread runs side by side beat one 2-thread run)")
+    p.add_argument("--if-missing", action="store_true", help="do nothing when the checkpoint already exists (sweep setup)")
+    p.set_defaults(func=main)
+
+
+def _ego_mlp(args) -> int:
+    import numpy as np
+
+    from agents.ego_mlp import EgoMLPTrainConfig, scene_features, train_ego_mlp
+    from scenarios.schema import load_scene
+    from scenarios.splits import scene_files
+
+    if args.config or args.variant:
+        return error("ego-mlp takes --steps, --split, --num-logs and --out only")
+    cfg = EgoMLPTrainConfig(**({"steps": args.steps} if args.steps is not None else {}))
+    pairs = [scene_features(load_scene(p)) for p in scene_files(ensure_split(args.split, args.num_logs))]
+    features, targets = np.stack([f for f, _ in pairs]), np.stack([t for _, t in pairs])
+    out = Path(args.out or "runs/ego-mlp")
+    metrics = train_ego_mlp(features, targets, cfg, out)
+    console.print(f"checkpoint {out}.safetensors (+ .json): {metrics['samples']} scenes, L1 {metrics['l1_train_set']:.3f} m/rad "
+                  f"on the training set, {metrics['train_seconds']:.0f} s")
+    return 0
+
+
+def main(args) -> int:
+    if args.model == "ego-mlp":
+        return _ego_mlp(args)
+    from agents.geowam.clips import build_dataset
+    from agents.geowam.configs import output_path, train_config
+    from agents.geowam.data import CLIPS_VERSION
+    from agents.geowam.train import train
+    from scenarios.schema import load_scene
+    from scenarios.splits import scene_files
+
+    try:
+        cfg = train_config(args.config, args.steps, args.variant)
+        out = output_path(args.out, args.variant)
+    except ValueError as exc:
+        return error(str(exc))
+    if args.if_missing and out.with_suffix(".safetensors").is_file():
+        console.print(f"{out}.safetensors exists; not training again (--if-missing)")
+        return 0
+    directory = ensure_split(args.split, args.num_logs)
+    paths = scene_files(directory)
+    with progress("rendering clips", "scenes") as update:
+        data = build_dataset(paths, load_scene, directory / f"geowam-clips-v{CLIPS_VERSION}.npz", progress=update)
+    if args.threads:
+        import torch
+
+        torch.set_num_threads(args.threads)
+    with progress("training", "steps") as update:
+        metrics = train(data, cfg, out, progress=lambda i, n, row: update(i, n, loss=row["loss"]))
+    console.print(f"checkpoint {out}.safetensors (+ .json, .loss.jsonl); last-50 mean losses {json.dumps(metrics['mean_last_50'])}")
+    return 0

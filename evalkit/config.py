@@ -1,0 +1,160 @@
+"""The run configuration: one typed, frozen record of everything a run does, checked once when it is made.
+
+Every entry point builds a :class:`RunConfig` (the CLI from options generated from its fields, sweeps from YAML,
+Python callers directly), and the checks live in ``__post_init__`` only, so a bad value is refused with the same
+message wherever it comes from (and ``dataclasses.replace`` re-checks). Choices are enums whose values are the
+strings the files and the command line use.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import typing
+from dataclasses import MISSING, asdict, dataclass, field, fields
+
+from agents.registry import DEFAULT_AGENT
+from evalkit.core.types import Choice, TrafficPolicy
+from metrics.epdms import METRIC_VERSION
+from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
+
+DEFAULT_SPLIT = "navhard-mini"
+
+
+class EvalMode(Choice):
+    NAVSIM = "navsim"
+    """Stage 2 from the pre-computed follow-ups, weighted by the stage-1 endpoint (NAVSIM's protocol)."""
+    EXACT = "exact"
+    """Also stage 2 from where the agent's own stage-1 plan went."""
+
+
+class RecordMode(Choice):
+    ALL = "all"
+    FAILURES = "failures"
+    """Scenes with an invalid plan or a multiplier below 1."""
+
+
+HUMAN_FILTER = {"auto": None, "on": True, "off": False}
+"""How the command line and tables spell the human filter's three settings (auto: real frames only, as NAVSIM)."""
+
+
+def human_filter_text(value: bool | None) -> str:
+    return next(k for k, v in HUMAN_FILTER.items() if v is value)
+
+
+def _help(text: str, **extra) -> dict:
+    return {"help": text, **extra}
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    agent: str = field(default=DEFAULT_AGENT, metadata=_help(
+        "registry name (listed below) or package.module:Class"))
+    agent_params: dict = field(default_factory=dict, metadata=_help("agent constructor parameters", cli=False))
+    split: str = field(default=DEFAULT_SPLIT, metadata=_help("built-in split name (see `evalkit scenarios list`)"))
+    stages: int = field(default=2, metadata=_help("1: stage 1 only; 2: both stages (two-stage splits)", choices=(1, 2)))
+    traffic: TrafficPolicy = field(default=TrafficPolicy.REACTIVE, metadata=_help(
+        "reactive: IDM vehicles react to the ego (navhard); log: every object replays its log"))
+    mode: EvalMode = field(default=EvalMode.NAVSIM, metadata=_help(
+        "exact: also score stage 2 from where the plan really went"))
+    human_filter: bool | None = field(default=None, metadata=_help("auto: on real frames only, as NAVSIM"))
+    workers: int = field(default=1, metadata=_help("worker processes (or Ray actors)", minimum=1))
+    limit: int | None = field(default=None, metadata=_help("only the first N groups", minimum=1))
+    agent_timeout_s: float | None = field(default=30.0, metadata=_help("hard limit per planner call [s]; None: no limit"))
+    planner_budget_ms: float | None = field(default=None, metadata=_help("mark calls slower than this [ms] in the results"))
+    record: RecordMode | None = field(default=None, metadata=_help(
+        "write a rerun recording (.rrd) per scene into OUT/recordings/ and a PNG of each multiplier failure into OUT/snapshots/"))
+    kernel_sigma_squared_m2: float = field(default=KERNEL_SIGMA_SQUARED_M2, metadata=_help(
+        "variance of the stage-2 weighting kernel [m^2] (NAVSIM: 0.1; others are a sensitivity study)"))
+    seed: int = field(default=0, metadata=_help("seeds Python's, numpy's and torch's global RNGs per group (stochastic planners)"))
+    frame_cache: str | None = field(default=None, metadata=_help(
+        "directory of rendered camera frames shared between runs (never changes a score)", cli=False))
+
+    def __post_init__(self):
+        for name, cls in (("traffic", TrafficPolicy), ("mode", EvalMode)):
+            object.__setattr__(self, name, cls.parse(getattr(self, name), name))
+        if self.record is not None:
+            object.__setattr__(self, "record", RecordMode.parse(self.record, "record"))
+        if not isinstance(self.agent, str) or not self.agent:
+            raise ValueError(f"agent: expected a registry name or package.module:Class, got {self.agent!r}")
+        if not isinstance(self.agent_params, dict):
+            raise ValueError(f"agent_params: expected a mapping of constructor parameters, got {self.agent_params!r}")
+        if not isinstance(self.split, str) or not self.split:
+            raise ValueError(f"split: expected a split name, got {self.split!r}")
+        if not _is_int(self.stages) or self.stages not in (1, 2):
+            raise ValueError(f"stages: expected 1 or 2, got {self.stages!r}")
+        if self.human_filter not in (None, True, False) or not isinstance(self.human_filter, (bool, type(None))):
+            raise ValueError(f"human_filter: expected None (auto), True (on) or False (off), got {self.human_filter!r}")
+        for name in ("workers", "limit"):
+            value = getattr(self, name)
+            if not (value is None and name == "limit") and not (_is_int(value) and value >= 1):
+                raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
+        if not _is_int(self.seed):
+            raise ValueError(f"seed: expected an integer, got {self.seed!r}")
+        for name, optional in (("agent_timeout_s", True), ("planner_budget_ms", True), ("kernel_sigma_squared_m2", False)):
+            value = getattr(self, name)
+            if not (value is None and optional) and not (_is_number(value) and value > 0):
+                raise ValueError(f"{name}: expected a positive number, got {value!r}")
+
+    def config_hash(self) -> str:
+        """Everything that can change a score (not the workers, recordings or frame cache, which must not)."""
+        doc = {k: v for k, v in asdict(self).items() if k not in EXECUTION_ONLY}
+        doc["metric_version"] = METRIC_VERSION
+        return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+    def to_json(self) -> dict:
+        """Plain data (enums as their values), as ``run.json`` and ``summary.json`` hold it."""
+        return json.loads(json.dumps(asdict(self), default=str))
+
+
+EXECUTION_ONLY = ("workers", "record", "frame_cache")
+"""RunConfig fields that change how a run executes, never its scores (left out of the config hash)."""
+
+
+def _is_int(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+# --- the command line ---------------------------------------------------------------------------------------------
+def _option_type(hint):
+    """(argparse type, choices) of a field's type hint."""
+    args = [a for a in typing.get_args(hint) if a is not type(None)] or [hint]
+    base = args[0]
+    if isinstance(base, type) and issubclass(base, Choice):
+        return str, [m.value for m in base]
+    return base, None
+
+
+def add_run_options(parser: argparse.ArgumentParser, only: tuple[str, ...] | None = None, **choices) -> None:
+    """``--FIELD`` options for the RunConfig fields (all that have a command-line form, or ``only``), with types,
+    choices, defaults and help taken from the fields; ``choices`` narrows a field's choices (``mode=("navsim",)``)."""
+    hints = typing.get_type_hints(RunConfig)
+    for f in fields(RunConfig):
+        if not f.metadata.get("cli", True) or (only is not None and f.name not in only):
+            continue
+        default = f.default if f.default is not MISSING else f.default_factory()
+        flag = "--" + f.name.replace("_", "-")
+        help_text = f.metadata.get("help", "")
+        if f.name == "human_filter":
+            parser.add_argument(flag, choices=tuple(HUMAN_FILTER), default=human_filter_text(default),
+                                help=f"{help_text} (default: %(default)s)")
+            continue
+        kind, allowed = _option_type(hints[f.name])
+        allowed = choices.get(f.name, f.metadata.get("choices", allowed))
+        shown = str(default) if default is not None else None
+        parser.add_argument(flag, type=kind, choices=allowed, default=shown if allowed and kind is str else default,
+                            help=help_text + (" (default: %(default)s)" if default is not None else ""))
+
+
+def config_from_args(args: argparse.Namespace, **values) -> RunConfig:
+    """The RunConfig of parsed options (``add_run_options``), with ``values`` set on top (e.g. ``agent_params``)."""
+    given = {f.name: getattr(args, f.name) for f in fields(RunConfig) if hasattr(args, f.name)}
+    if "human_filter" in given:
+        given["human_filter"] = HUMAN_FILTER[given["human_filter"]]
+    return RunConfig(**{**given, **values})
