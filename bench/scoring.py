@@ -30,7 +30,7 @@ from metrics.api import human_metrics, scene_initial_state
 from metrics.comfort import history_comfort, history_series
 from metrics.context import map_layers, observation_from_traffic
 from metrics.epdms import assemble, score_proposals
-from metrics.geometry import ego_coords
+from metrics.shapes import ego_coords
 from metrics.pdm_closed import pdm_closed
 from metrics.progress import raw_progress
 from metrics.comfort import extended_comfort

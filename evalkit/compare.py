@@ -22,6 +22,7 @@ import numpy as np
 from evalkit import provenance
 from evalkit.core.files import plain
 from evalkit.records import GroupResult, SceneRecord
+from evalkit.results import side_average
 from evalkit.rundir import RunDir
 from evalkit.stats import DEFAULT_RESAMPLES, PairedTest, bootstrap_ci, paired_test, sign_test
 from metrics.epdms import METRIC_NAMES, MULTIPLIERS
@@ -124,7 +125,7 @@ def group_values(group: GroupResult) -> dict[str, float]:
         sides = group.stage_two_sides()
         for m in keys:
             if sides:
-                out[f"s2.{m}"] = float(np.mean([np.nansum([r.weight * _metric(r, m) for r in side]) for side in sides]))
+                out[f"s2.{m}"] = float(np.mean([side_average(side, m) for side in sides]))
         if group.score_exact is not None:
             out["epdms_exact"] = float(group.score_exact)
     else:

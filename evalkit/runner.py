@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.registry import resolve_agent
 from evalkit import provenance
 from evalkit.config import EXECUTION_ONLY, EvalMode, RunConfig
 from evalkit.backends import BACKENDS, map_groups
 from evalkit.env import PseudoSimEnv
+from evalkit.worker import load_agent
 from evalkit.core.files import atomic_write
 from evalkit.records import GroupResult
 from evalkit.results import leaderboard_markdown, navsim_csv, scene_rows, stage_means, write_parquet
@@ -74,7 +74,7 @@ def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None, backend:
             raise RunDirError(f"{out} already holds a run (config {previous['config_hash']}); pass --resume to continue it or choose another --out")
         if previous["config_hash"] != cfg.config_hash():
             raise RunDirError(f"{out} holds a run with another configuration ({previous['config_hash']} != {cfg.config_hash()}); cannot resume it")
-    agent_name = resolve_agent(cfg.agent, cfg.agent_params).name()
+    agent_name = load_agent(cfg.agent, cfg.agent_params).name()
     split_dir = ensure_split(cfg.split)
     existed = out.exists() and any(out.iterdir())
     write_json(meta_path, {"config": cfg.to_json(), "config_hash": cfg.config_hash(), "metric_version": METRIC_VERSION})

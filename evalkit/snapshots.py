@@ -1,6 +1,7 @@
 """Failure snapshots: a bird's-eye PNG of a scene at the first step where a multiplier metric (NC, DAC, DDC, TLC)
-fails: the map, the objects at that step with the responsible one in red, the ego box in blue, the planned poses and
-the simulated path, and the metric, step and detail in the title. World frame, metres, x right, y up."""
+fails: the map, the objects at that step with the responsible one in red, the ego box (see-through) at that step,
+and above them the plan, the simulated path, the human's path and a mark at the failing step; cropped to those,
+with the metric, step and detail in the title. World frame, metres, x right, y up."""
 
 from __future__ import annotations
 
@@ -15,9 +16,29 @@ from evalkit.core.types import StateIndex as S
 from evalkit.recording import replay
 from evalkit.records import SceneRecord
 
-HALF_VIEW_M = 35.0
+MARGIN_M = 6.0
+MIN_HALF_VIEW_M = 12.0
 FILL = {PolygonKind.ROADBLOCK: "#d9d9de", PolygonKind.INTERSECTION: "#e6dccb", PolygonKind.CARPARK: "#d3e0ec",
         PolygonKind.CROSSWALK: "#ffffff"}
+
+
+def view_bounds(parts: list[np.ndarray], margin_m: float = MARGIN_M, min_half_m: float = MIN_HALF_VIEW_M):
+    """A square window (lower-left, upper-right) around every point of ``parts`` (the rollout, the plan, the ego
+    and the responsible object): cropped to the action, never smaller than ``2 min_half_m`` across."""
+    pts = np.vstack([np.asarray(p, float).reshape(-1, 2) for p in parts])
+    low, high = pts.min(axis=0) - margin_m, pts.max(axis=0) + margin_m
+    centre, half = (low + high) / 2, max(float((high - low).max()) / 2, min_half_m)
+    return centre - half, centre + half
+
+
+def _human_path(scene: Scene, traffic: str) -> np.ndarray | None:
+    """The logged human's simulated path (41, 2), None where the scene has no expert future."""
+    from metrics.api import human_rollout
+
+    if scene.ego.future_poses is None:
+        return None
+    states, _ = human_rollout(scene, traffic)
+    return states[:, :2]
 
 
 def snapshot(path: Path | str, scene: Scene, record: SceneRecord, traffic: str = "reactive") -> Path | None:
@@ -49,14 +70,21 @@ def snapshot(path: Path | str, scene: Scene, record: SceneRecord, traffic: str =
                 ax.annotate(oid, corners[i].mean(axis=0), color="#a00000", fontsize=8, zorder=5)
     s = states[step]
     off = C.EGO_REAR_AXLE_TO_CENTER_M
-    ego = box_corners(np.array(s[S.X] + off * np.cos(s[S.HEADING])), np.array(s[S.Y] + off * np.sin(s[S.HEADING])),
-                      np.array(s[S.HEADING]), C.EGO_LENGTH_M, C.EGO_WIDTH_M)
-    ax.add_patch(Polygon(np.asarray(ego).reshape(4, 2), closed=True, facecolor="#1f77ff", zorder=4, label="ego"))
-    ax.plot(states[:, S.X], states[:, S.Y], color="#ff8c00", linewidth=1.5, zorder=2, label="simulated")
-    ax.plot(planned[:, 0], planned[:, 1], "o--", color="#00b4e6", markersize=3, linewidth=1, zorder=2, label="plan")
-    cx, cy = s[S.X], s[S.Y]
-    ax.set_xlim(cx - HALF_VIEW_M, cx + HALF_VIEW_M)
-    ax.set_ylim(cy - HALF_VIEW_M, cy + HALF_VIEW_M)
+    ego = np.asarray(box_corners(np.array(s[S.X] + off * np.cos(s[S.HEADING])), np.array(s[S.Y] + off * np.sin(s[S.HEADING])),
+                                 np.array(s[S.HEADING]), C.EGO_LENGTH_M, C.EGO_WIDTH_M)).reshape(4, 2)
+    # the ego box is see-through and the paths are drawn above every box: they are what the snapshot is about
+    ax.add_patch(Polygon(ego, closed=True, facecolor="#1f77ff", alpha=0.35, edgecolor="#1f5fcc", zorder=4, label="ego at the failure"))
+    human = _human_path(scene, traffic)
+    if human is not None:
+        ax.plot(human[:, 0], human[:, 1], color="#2ca02c", linewidth=1.2, zorder=6, label="human")
+    ax.plot(states[:, S.X], states[:, S.Y], color="#ff8c00", linewidth=1.8, zorder=7, label="simulated")
+    ax.plot(planned[:, 0], planned[:, 1], "o--", color="#00b4e6", markersize=3, linewidth=1, zorder=8, label="plan")
+    ax.plot([s[S.X]], [s[S.Y]], "X", color="#d00000", markersize=9, markeredgecolor="white", zorder=9,
+            label=f"step {step} ({step * C.SIM_DT_S:.1f} s)")
+    hit = [corners[i] for i, oid in enumerate(frames.ids) if oid == responsible and frames.valid[i, step]]
+    (x0, y0), (x1, y1) = view_bounds([states[:, :2], planned[:, :2], ego] + hit)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
     ax.set_aspect("equal")
     ax.set_title(f"{metric.upper()} fails at step {step} ({step * C.SIM_DT_S:.1f} s)"
                  + (f" with {responsible}" if responsible else "") + (f": {detail}" if detail else "")

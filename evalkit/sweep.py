@@ -49,7 +49,7 @@ import numpy as np
 import yaml
 
 from evalkit import provenance
-from evalkit.compare import group_values
+from evalkit.compare import MIN_UNITS_FOR_CI, group_values
 from evalkit.core.files import atomic_write
 from evalkit.results import scene_rows, write_parquet
 from evalkit.rundir import RunDir, write_json
@@ -285,7 +285,10 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | No
             log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: EPDMS {100 * summary['epdms']:.1f} ({time.perf_counter() - start:.0f} s)")
     finally:
         stop()
-    return write_sweep_outputs(sweep, out, status)
+    record = write_sweep_outputs(sweep, out, status)
+    if few_groups_warning(record["shared_groups"]):
+        log(f"warning: {few_groups_warning(record['shared_groups'])}")
+    return record
 
 
 # --- joining -----------------------------------------------------------------------------------------------------
@@ -380,7 +383,7 @@ def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str
             entries.append({"level": _value_text(level, axis), "cells": sum(_cell_level(sweep, c, axis) == level for c in done),
                             "epdms": float(v.mean()), "ci_low": low, "ci_high": high,
                             "delta": float(d.mean()), "delta_ci_low": dlow, "delta_ci_high": dhigh})
-        out[axis] = {"reference": _value_text(reference, axis), "levels": entries}
+        out[axis] = {"reference": _value_text(reference, axis), "levels": entries, "few_groups": len(shared) < MIN_UNITS_FOR_CI}
     return out
 
 
@@ -398,10 +401,20 @@ def _pts(v) -> str:
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{100 * v:.1f}"
 
 
+def few_groups_warning(shared: int) -> str | None:
+    """The warning a sweep over too few shared groups carries: its intervals only restate the values."""
+    if shared >= MIN_UNITS_FOR_CI:
+        return None
+    return (f"only {shared} group(s) shared by every finished cell: the intervals have no width to speak of "
+            f"(a bootstrap needs {MIN_UNITS_FOR_CI} or more); run more groups (--limit) before reading them")
+
+
 def _summary_md(sweep: Sweep, rows: list[dict], marginals: dict, ref: Cell | None, shared: int) -> str:
     lines = [f"# Sweep {sweep.name}", "", f"{len(rows)} cells from `{sweep.path}`; EPDMS in points; intervals are "
              f"bootstrap 95% over the {shared} groups every finished cell scored; the reference cell is "
              f"`{ref.name if ref else '(none finished)'}`.", ""]
+    if few_groups_warning(shared):
+        lines += [f"**Warning:** {few_groups_warning(shared)}.", ""]
     head = list(sweep.axes) + ["EPDMS", "S1 EPDMS", "S2 EPDMS", "vs reference (95% CI)", "status"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
@@ -448,8 +461,9 @@ def _plot(sweep: Sweep, marginals: dict, path: Path) -> None:
         ax.set_ylabel("EPDMS (95% CI)")
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].legend(fontsize=7, loc="best")
+    note = "\nWARNING: too few groups, the intervals mean nothing" if any(m.get("few_groups") for m in marginals.values()) else ""
     fig.suptitle(f"sweep {sweep.name}: EPDMS per level\nthin: the level's 95% interval over groups; thick: the paired "
-                 "95% interval of its difference to the reference level", fontsize=8)
+                 "95% interval of its difference to the reference level" + note, fontsize=8)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110)

@@ -22,6 +22,17 @@ from evalkit.env import PlanFailure, PseudoSimEnv
 from evalkit.records import GroupResult
 
 
+def load_agent(spec: str, params: dict | None = None):
+    """The agent of a registry name or ``package.module:Class``, a NAVSIM-shaped one adapted to evalkit's interface
+    (:mod:`evalkit.navsim_compat`, imported only then: it needs torch)."""
+    agent = resolve_agent(spec, params)
+    if callable(getattr(agent, "get_sensor_config", None)):
+        from evalkit.navsim_compat import as_evalkit_agent
+
+        agent = as_evalkit_agent(agent)
+    return agent
+
+
 class AgentTimeout(Exception):
     pass
 
@@ -35,7 +46,7 @@ class Worker:
 
     def __init__(self, cfg, split_dir: str, out: str | None = None):
         self.cfg, self.out = cfg, out
-        self.agent = resolve_agent(cfg.agent, cfg.agent_params)
+        self.agent = load_agent(cfg.agent, cfg.agent_params)
         sensors = self.agent.sensor_config() if callable(getattr(self.agent, "sensor_config", None)) else None
         frames = sensors.history_frames if sensors is not None and sensors.cameras else 0
         self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir, mode=cfg.mode,

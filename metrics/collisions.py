@@ -10,7 +10,7 @@ from evalkit.core.types import StateIndex as S
 from metrics.context import Observation
 from metrics.flags import EgoAreaFlags
 from evalkit.core.geometry import oriented_boxes_overlap
-from metrics.geometry import box_corners, segments_intersect_boxes
+from metrics.shapes import box_corners, segments_intersect_boxes
 from metrics.result import MetricResult
 
 STOPPED_SPEED_NC_MPS = 0.05

@@ -10,7 +10,7 @@ from evalkit.core import constants as C
 from evalkit.core.geometry import point_polyline_distance
 from metrics.context import Observation
 from metrics.flags import EgoAreaFlags
-from metrics.geometry import boxes_intersect_ring
+from metrics.shapes import boxes_intersect_ring
 from metrics.result import MetricResult
 
 DDC_HORIZON_STEPS = int(1.0 / C.SIM_DT_S)  # 10: the window holds 11 displacement terms (a NAVSIM quirk)

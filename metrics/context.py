@@ -16,7 +16,7 @@ from evalkit.core.geometry import point_polyline_distance
 from evalkit.core.scene import PolygonKind, SceneMap, TrafficLight, lane_ring
 from evalkit.core.traffic import TrafficFrames
 from evalkit.core.types import TrafficLightState
-from metrics.geometry import points_in_ring
+from metrics.shapes import points_in_ring
 
 CENTERLINE_MAX_LANES = 30
 
@@ -65,17 +65,31 @@ def _starting_lane(scene_map: SceneMap, rings: dict, rear_axle: np.ndarray, head
     return min(route, key=lambda ln: point_polyline_distance(center[None], ln.centerline)[0])
 
 
-def _route_centerline(scene_map: SceneMap, start, route: set) -> np.ndarray:
-    """From the starting lane along successors (on the route first) through up to 30 lanes; never changes lane."""
-    parts, lane, seen = [start.centerline], start, {start.id}
+def route_lanes(scene_map: SceneMap, start) -> tuple:
+    """From the starting lane along successors (on the route first) through up to 30 more lanes; never changes lane."""
+    route = set(scene_map.route_lane_ids)
+    lanes, lane, seen = [start], start, {start.id}
     for _ in range(CENTERLINE_MAX_LANES):
         nxt = [s for s in lane.successors if s in route and s not in seen] or [s for s in lane.successors if s not in seen]
         if not nxt:
             break
         lane = scene_map.lane(nxt[0])
         seen.add(lane.id)
-        parts.append(lane.centerline[1:])
-    return np.vstack(parts)
+        lanes.append(lane)
+    return tuple(lanes)
+
+
+def route_centerline(scene_map: SceneMap, start) -> np.ndarray:
+    """PDM-Closed's centreline (P, 2) world [m]: the :func:`route_lanes` centrelines joined."""
+    lanes = route_lanes(scene_map, start)
+    return np.vstack([lanes[0].centerline] + [lane.centerline[1:] for lane in lanes[1:]])
+
+
+def starting_lane(scene_map: SceneMap, ego_pose: np.ndarray):
+    """The lane an ego at rear-axle pose ``ego_pose`` (world x, y, heading) starts in, as the scorer picks it."""
+    rings = {ln.id: lane_ring(ln) for ln in scene_map.lanes}
+    center = ego_pose[:2] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego_pose[2]), np.sin(ego_pose[2])])
+    return _starting_lane(scene_map, rings, np.asarray(ego_pose[:2], float), float(ego_pose[2]), center)
 
 
 def map_layers(scene_map: SceneMap, ego_pose: np.ndarray, centerline: np.ndarray | None = None) -> MapLayers:
@@ -89,7 +103,7 @@ def map_layers(scene_map: SceneMap, ego_pose: np.ndarray, centerline: np.ndarray
     center = ego_pose[:2] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego_pose[2]), np.sin(ego_pose[2])])
     start = _starting_lane(scene_map, rings, np.asarray(ego_pose[:2], float), float(ego_pose[2]), center)
     if centerline is None:
-        line = _route_centerline(scene_map, start, route)
+        line = route_centerline(scene_map, start)
     else:
         line = np.asarray(centerline, dtype=np.float64)
         if line.ndim != 2 or line.shape[0] < 2 or line.shape[1] != 2 or not np.all(np.isfinite(line)):

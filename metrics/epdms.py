@@ -12,7 +12,7 @@ from metrics.comfort import history_comfort
 from metrics.compliance import drivable_area_compliance, driving_direction_compliance, lane_keeping, traffic_light_compliance
 from metrics.context import MapLayers, Observation
 from metrics.flags import ego_area_flags
-from metrics.geometry import ego_coords
+from metrics.shapes import ego_coords
 from metrics.progress import normalised_progress, raw_progress
 from metrics.result import MetricResult
 

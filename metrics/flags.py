@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from metrics.context import MapLayers
-from metrics.geometry import points_in_ring
+from metrics.shapes import points_in_ring
 
 
 @dataclass(frozen=True)

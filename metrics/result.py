@@ -20,10 +20,6 @@ class MetricResult:
     """The numbers behind the verdict, where a metric has them: HC's six filtered signals and EC's four RMS values
     with their limits (see :mod:`metrics.comfort`). Kept in memory for the API; not written to result files."""
 
-    @property
-    def time_s(self) -> float | None:
-        return None if self.first_step is None else round(self.first_step * 0.1, 1)
-
 
 def invalid(name: str, reason: str) -> MetricResult:
     return MetricResult(name, float("nan"), False, detail=reason)

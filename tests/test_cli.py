@@ -69,3 +69,52 @@ def test_baselines_runs_each_agent_resumably_and_ranks_them(tiny_splits, capsys)
     assert main(args) == 0  # the second call resumes the finished runs instead of refusing the directories
     assert main(["baselines", "--split", "nope"]) == 2 and "unknown split 'nope'" in capsys.readouterr().out
     assert "stop: EPDMS" in text
+
+
+def test_run_help_names_the_real_default_and_every_agent(capsys):
+    with pytest.raises(SystemExit):
+        main(["run", "--help"])
+    out = " ".join(capsys.readouterr().out.split())
+    assert "(default: geowam)" in out
+    for name in ("constant-velocity", "ego-mlp", "human", "pdm-closed", "stop", "submission"):
+        assert name in out
+    assert "(default: 0.1)" in out  # the kernel variance comes from the constant, not a second literal
+
+
+def test_progress_outside_a_terminal_prints_plain_lines():
+    import io
+
+    from evalkit.commands.common import PlainProgress
+
+    t = [0.0]
+    out = io.StringIO()
+    bar = PlainProgress("cv on navhard", "groups", every_s=30, stream=out, clock=lambda: t[0])
+    bar.update(0, 100)
+    for done in range(1, 101):
+        t[0] += 1.0
+        bar.update(done, 100)
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("cv on navhard: 0/100 groups") and lines[-1].startswith("cv on navhard: 100/100 groups")
+    assert len(lines) == 5  # at 0, 30, 60, 90 s and the end: not one per group
+    assert "1.00/s, ETA 70 s" in lines[1]
+
+
+def test_leaderboard_refuses_runs_over_different_groups_unless_told(tiny_splits, tmp_path, capsys):
+    from evalkit.config import RunConfig
+    from evalkit.runner import run
+
+    run(RunConfig(agent="stop", split="navhard-mini", stages=1, limit=1), tmp_path / "one")
+    run(RunConfig(agent="constant-velocity", split="navhard-mini", stages=1, limit=2), tmp_path / "two")
+    assert main(["leaderboard", str(tmp_path / "one"), str(tmp_path / "two")]) == 2
+    assert "ranked over different scenes" in " ".join(capsys.readouterr().out.split())
+    assert main(["leaderboard", str(tmp_path / "one"), str(tmp_path / "two"), "--allow-mismatch"]) == 0
+    assert "stop" in capsys.readouterr().out
+
+
+def test_debug_plans_one_scene_and_prints_its_sub_metrics(tiny_splits, tmp_path, capsys):
+    manifest = splits.load_manifest("navhard-mini")
+    token = next(r["token"] for r in manifest["scenes"] if r["role"] == "original")
+    assert main(["debug", token, "--agent", "stop", "--out", str(tmp_path / "dbg")]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert f"stop on {token}" in out and "EPDMS" in out and "TTC" in out and "plan (ego frame" in out
+    assert main(["debug", "no-such-token", "--agent", "stop"]) == 2

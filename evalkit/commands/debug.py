@@ -26,12 +26,13 @@ def main(args) -> int:
 
     from agents.base import agent_input_from_scene
     from agents.checkpoint_io import CheckpointError
-    from agents.registry import AgentSpecError, parse_params, resolve_agent
+    from agents.registry import AgentSpecError, parse_params
     from evalkit.commands.scenarios import find_scene_file
     from evalkit.core.constants import SIM_DT_S
     from evalkit.core.types import Trajectory, TrajectoryError
     from evalkit.records import scored_record
     from evalkit.snapshots import snapshot
+    from evalkit.worker import load_agent
     from metrics.api import ScoringOptions, score_plan
     from metrics.epdms import METRIC_NAMES, MULTIPLIERS
     from scenarios.schema import SceneFormatError, load_scene
@@ -41,7 +42,7 @@ def main(args) -> int:
         return error(f"no cached scene with token {args.token!r}; generate its split first or pass a scene JSON path")
     try:
         scene = load_scene(path)
-        agent = resolve_agent(args.agent, parse_params(args.param))
+        agent = load_agent(args.agent, parse_params(args.param))
         if callable(getattr(agent, "initialize", None)):
             agent.initialize()
     except (AgentSpecError, CheckpointError, SceneFormatError, ValueError) as exc:

@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
-from evalkit.commands.common import console, error
+from evalkit.commands.common import error
 
 
 def add_parser(sub) -> None:
@@ -26,7 +27,7 @@ def main(args) -> int:
     except ValueError as exc:
         return error(str(exc))
     for note in notes:
-        console.print(f"[yellow]warning:[/yellow] {note}", soft_wrap=True, stderr=True)
+        print(f"warning: {note}", file=sys.stderr)  # stdout stays the table alone (it is often redirected)
     if args.out:
         Path(args.out).write_text(text)
     print(text, end="")

@@ -21,7 +21,6 @@ NUM_SIM_STATES = NUM_SIM_STEPS + 1
 TRAJECTORY_NUM_POSES = 8
 """Poses an agent outputs (t = 0.5 ... 4.0 s, the current pose excluded)."""
 TRAJECTORY_INTERVAL_S = 0.5
-HISTORY_DURATION_S = 1.5
 HISTORY_NUM_STEPS = 15
 """Ego history samples before t = 0 at 10 Hz (-1.5 ... -0.1 s); with t = 0 that is 16 samples."""
 TRAFFIC_LIGHT_DT_S = 0.5
@@ -65,8 +64,6 @@ IDM_ACCEL_MAX_MPS2 = 1.0
 IDM_DECEL_MAX_MPS2 = 2.0
 IDM_EXPONENT = 4.0
 IDM_RADIUS_M = 100.0
-IDM_PATH_HALF_WIDTH_M = 1.5
-"""Half-width of the corridor along an IDM agent's path in which an object counts as its leader."""
 
 # --- scene extent -------------------------------------------------------------------------------
 SCENE_RADIUS_M = 100.0

@@ -40,7 +40,6 @@ def hwy_to_world_heading(heading_hwy: np.ndarray | float) -> np.ndarray | float:
 
 
 world_to_hwy_xy = hwy_to_world_xy  # the mirror is its own inverse
-world_to_hwy_heading = hwy_to_world_heading
 
 
 # --- rigid transforms -------------------------------------------------------------------------------

@@ -12,7 +12,7 @@ from highway_env.road.road import RoadNetwork
 
 from evalkit.core.highway.spec import EdgeInfo, ExpertSpec, LightSpec, PedestrianSpec, StaticSpec, VehicleSpec, WorldSpec
 from evalkit.core.types import AgentType
-from scenarios.generators.geometry import C, N, S, annulus_ring, arc, rectangle, right_of, straight, unit
+from scenarios.generators.road_shapes import DASHED, NO_LINE, SOLID, annulus_ring, arc, rectangle, right_of, straight, unit
 
 DIFFICULTIES = ("easy", "medium", "hard")
 _DENSITY = {"easy": 0.6, "medium": 1.0, "hard": 1.5}
@@ -21,7 +21,7 @@ LANE_W = 4.0
 
 def _multilane(net: RoadNetwork, a: str, b: str, x0: float, x1: float, n: int, limit: float, y0: float = 0.0) -> None:
     for k in range(n):
-        lines = (C if k == 0 else S, C if k == n - 1 else N)
+        lines = (SOLID if k == 0 else DASHED, SOLID if k == n - 1 else NO_LINE)
         net.add_lane(a, b, straight([x0, y0 + LANE_W * k], [x1, y0 + LANE_W * k], LANE_W, limit, lines))
 
 
@@ -126,11 +126,11 @@ def on_ramp_merge(rng, difficulty, t0_s):
     net = RoadNetwork()
     limit = 22.0
     _multilane(net, "a", "b", 0.0, 300.0, 2, limit)
-    net.add_lane("b", "c", straight([300, 0], [420, 0], LANE_W, limit, (C, S)))
-    net.add_lane("b", "c", straight([300, 4], [420, 4], LANE_W, limit, (N, S)))
-    net.add_lane("b", "c", straight([300, 8], [420, 8], LANE_W, limit, (N, C)))
+    net.add_lane("b", "c", straight([300, 0], [420, 0], LANE_W, limit, (SOLID, DASHED)))
+    net.add_lane("b", "c", straight([300, 4], [420, 4], LANE_W, limit, (NO_LINE, DASHED)))
+    net.add_lane("b", "c", straight([300, 8], [420, 8], LANE_W, limit, (NO_LINE, SOLID)))
     _multilane(net, "c", "d", 420.0, 1200.0, 2, limit)
-    net.add_lane("j", "b", straight([100, 8 + 20], [300, 8], LANE_W, 18.0, (C, C)))
+    net.add_lane("j", "b", straight([100, 8 + 20], [300, 8], LANE_W, 18.0, (SOLID, SOLID)))
     on_ramp = bool(rng.random() < 0.5)
     if on_ramp:
         lane, route = ("j", "b", 0), [("j", "b"), ("b", "c"), ("c", "d")]
@@ -156,7 +156,7 @@ def curved_road(rng, difficulty, t0_s):
     x_b = 120.0
     for k in range(2):
         y = LANE_W * k
-        lines = (C if k == 0 else S, C if k == 1 else N)
+        lines = (SOLID if k == 0 else DASHED, SOLID if k == 1 else NO_LINE)
         net.add_lane("a", "b", straight([0, y], [x_b, y], LANE_W, limit, lines))
         if right:  # centre below the road on screen; lane k is nearer the centre
             center, r, phi0 = np.array([x_b, radius]), radius - y, -np.pi / 2
@@ -178,8 +178,8 @@ def curved_road(rng, difficulty, t0_s):
 
 
 def _two_way(net: RoadNetwork, length: float, limit: float) -> None:
-    net.add_lane("a", "b", straight([0, LANE_W / 2], [length, LANE_W / 2], LANE_W, limit, (S, C)))
-    net.add_lane("b", "a", straight([length, -LANE_W / 2], [0, -LANE_W / 2], LANE_W, limit, (S, C)))
+    net.add_lane("a", "b", straight([0, LANE_W / 2], [length, LANE_W / 2], LANE_W, limit, (DASHED, SOLID)))
+    net.add_lane("b", "a", straight([length, -LANE_W / 2], [0, -LANE_W / 2], LANE_W, limit, (DASHED, SOLID)))
 
 
 def two_way_road(rng, difficulty, t0_s):
@@ -240,9 +240,9 @@ def signalized_intersection(rng, difficulty, t0_s):
         u = unit(i * np.pi / 2)
         lat_in = right_of(-u)  # the incoming lane lies to the right of its travel direction (-u)
         p_far, p_in = arm * u + (w / 2) * lat_in, h * u + (w / 2) * lat_in
-        net.add_lane(f"o{i}", f"i{i}", straight(p_far, p_in, w, limit, (S, C)))
+        net.add_lane(f"o{i}", f"i{i}", straight(p_far, p_in, w, limit, (DASHED, SOLID)))
         lat_out = right_of(u)
-        net.add_lane(f"x{i}", f"e{i}", straight(h * u + (w / 2) * lat_out, arm * u + (w / 2) * lat_out, w, limit, (S, C)))
+        net.add_lane(f"x{i}", f"e{i}", straight(h * u + (w / 2) * lat_out, arm * u + (w / 2) * lat_out, w, limit, (DASHED, SOLID)))
     for i in range(4):
         u_i = unit(i * np.pi / 2)
         start = h * u_i + (w / 2) * right_of(-u_i)
@@ -253,13 +253,13 @@ def signalized_intersection(rng, difficulty, t0_s):
             u_j = unit(j * np.pi / 2)
             end = h * u_j + (w / 2) * right_of(u_j)
             if (j - i) % 4 == 2:  # straight across
-                lane = straight(start, end, w, limit, (N, N))
+                lane = straight(start, end, w, limit, (NO_LINE, NO_LINE))
             else:
                 d_in = -u_i
                 right_turn = d_in[0] * u_j[1] - d_in[1] * u_j[0] > 0  # y-down: heading angle grows = clockwise on screen = right
                 side = right_of(d_in) if right_turn else -right_of(d_in)
                 radius = float(abs(np.dot(end - start, d_in)))
-                lane = arc(start + radius * side, radius, start, end, right_turn, w, 8.0 if right_turn else 9.0, (N, N))
+                lane = arc(start + radius * side, radius, start, end, right_turn, w, 8.0 if right_turn else 9.0, (NO_LINE, NO_LINE))
             net.add_lane(f"i{i}", f"x{j}", lane)
             edges[(f"i{i}", f"x{j}")] = EdgeInfo(connector=True, drivable=False)
             light_edges.append((f"i{i}", f"x{j}"))
@@ -312,10 +312,10 @@ def roundabout(rng, difficulty, t0_s):
         tan_in, tan_out = t_c * u + (w / 2) * side_in, t_c * u - (w / 2) * side_in
         ring_in, ring_out = radius * c_e / np.linalg.norm(c_e), radius * c_x / np.linalg.norm(c_x)
         ring_phase_in[k], ring_phase_out[k] = ring_in, ring_out
-        net.add_lane(f"o{k}", f"a{k}", straight(arm * u + (w / 2) * side_in, tan_in, w, limit, (S, C)))
+        net.add_lane(f"o{k}", f"a{k}", straight(arm * u + (w / 2) * side_in, tan_in, w, limit, (DASHED, SOLID)))
         net.add_lane(f"a{k}", f"in{k}", arc(c_e, r_e, tan_in, ring_in, True, w, 9.0))
         net.add_lane(f"out{k}", f"b{k}", arc(c_x, r_e, ring_out, tan_out, True, w, 9.0))
-        net.add_lane(f"b{k}", f"e{k}", straight(tan_out, arm * u - (w / 2) * side_in, w, limit, (S, C)))
+        net.add_lane(f"b{k}", f"e{k}", straight(tan_out, arm * u - (w / 2) * side_in, w, limit, (DASHED, SOLID)))
         edges[(f"a{k}", f"in{k}")] = EdgeInfo(connector=True, drivable=False)
         edges[(f"out{k}", f"b{k}")] = EdgeInfo(connector=True, drivable=False)
     for k in range(4):

@@ -82,6 +82,16 @@ def test_a_snapshot_names_the_first_failing_multiplier(scene, tmp_path):
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
 
 
+def test_a_snapshot_is_cropped_to_the_paths_and_the_responsible_object():
+    from evalkit.snapshots import MIN_HALF_VIEW_M, view_bounds
+
+    rollout = np.column_stack([np.linspace(100.0, 140.0, 41), np.full(41, -20.0)])
+    (x0, y0), (x1, y1) = view_bounds([rollout, np.array([[150.0, -20.0]])], margin_m=5.0)
+    assert (x0, x1) == pytest.approx((95.0, 155.0)) and y1 - y0 == pytest.approx(60.0)  # square, around the action
+    (x0, y0), (x1, y1) = view_bounds([np.array([[0.0, 0.0]])], margin_m=1.0)
+    assert x1 - x0 == pytest.approx(2 * MIN_HALF_VIEW_M)  # a standing ego still gets a readable window
+
+
 def test_view_makes_a_missing_recording_from_the_run(tiny_navhard, tmp_path, capsys):
     from evalkit.cli import main
 

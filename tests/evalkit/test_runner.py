@@ -145,3 +145,26 @@ def test_evalkit_train_geowam_writes_a_checkpoint_and_rejects_bad_config_keys(ti
     assert (tmp_path / "ckpt.safetensors").is_file() and (tmp_path / "ckpt.loss.jsonl").read_text().count("\n") == 2
     summary = run(RunConfig(agent="geowam", agent_params={"checkpoint": str(out)}, split="navhard-mini", stages=1, limit=1), tmp_path / "g")
     assert summary["invalid_scenes"] == 0 and summary["agent"] == "geowam[ckpt]"  # named after its checkpoint
+
+
+def test_a_run_whose_first_groups_all_fail_for_one_reason_stops_and_leaves_nothing_behind(tiny_navhard, tmp_path):
+    from evalkit.runner import FAIL_FAST_GROUPS, AllInvalid
+
+    out = tmp_path / "boom"
+    cfg = RunConfig(agent="tests.evalkit.test_runner:Exploding", split="navhard-mini", stages=1, limit=FAIL_FAST_GROUPS + 1)
+    with pytest.raises(AllInvalid, match=f"first {FAIL_FAST_GROUPS} groups is invalid: agent raised RuntimeError: planner crashed"):
+        run(cfg, out)
+    assert not out.exists()  # the same command can run again once the agent is fixed
+
+
+def test_a_failed_start_names_the_problem_and_writes_no_run_directory(tiny_navhard, tmp_path):
+    from agents.registry import AgentSpecError
+
+    out = tmp_path / "missing"
+    with pytest.raises(AgentSpecError, match="unknown GeoWAM variant 'nope'"):
+        run(RunConfig(agent="geowam", agent_params={"variant": "nope"}, split="navhard-mini", limit=1), out)
+    assert not (out / "run.json").exists()
+    with pytest.raises(ValueError, match="traffic: expected one of 'reactive', 'log', got 'idm'"):
+        RunConfig(traffic="idm")
+    with pytest.raises(ValueError, match="workers: expected an integer >= 1, got 0"):
+        RunConfig(workers=0)

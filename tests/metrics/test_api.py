@@ -81,6 +81,7 @@ from unittest import mock  # noqa: E402
 
 from evalkit.core.scene import AGENT_NUM_SAMPLES, AGENT_T0_INDEX, Lane, TrafficLight  # noqa: E402
 from evalkit.core.traffic import TrafficInput, log_replay  # noqa: E402
+from evalkit.core.types import TrafficLightState  # noqa: E402
 from metrics.api import build_scene, object_frames, object_tracks  # noqa: E402
 from metrics.comfort import history_series  # noqa: E402
 from tests.helpers import corridor_map, ego_log, red_light  # noqa: E402

@@ -43,10 +43,6 @@ class CameraRig:
     def names(self) -> tuple[str, ...]:
         return tuple(f"cam{i}" for i in range(len(self.yaws_rad)))
 
-    def intrinsics(self) -> np.ndarray:
-        f = (self.width / 2) / np.tan(self.hfov_rad / 2)
-        return np.array([[f, 0, self.width / 2], [0, f, self.height / 2], [0, 0, 1.0]])
-
     def focal_px(self) -> float:
         return float((self.width / 2) / np.tan(self.hfov_rad / 2))
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 from highway_env.road.lane import CircularLane, LineType, StraightLane
 
-C, S, N = LineType.CONTINUOUS_LINE, LineType.STRIPED, LineType.NONE
+SOLID, DASHED, NO_LINE = LineType.CONTINUOUS_LINE, LineType.STRIPED, LineType.NONE
+"""highway-env's lane-edge markings (left, right) as the generators write them."""
 
 
 def unit(angle: float) -> np.ndarray:
@@ -17,22 +18,17 @@ def right_of(direction: np.ndarray) -> np.ndarray:
     return np.array([-direction[1], direction[0]])
 
 
-def straight(start, end, width=4.0, speed_limit=20.0, lines=(S, S)) -> StraightLane:
+def straight(start, end, width=4.0, speed_limit=20.0, lines=(DASHED, DASHED)) -> StraightLane:
     return StraightLane(np.asarray(start, float), np.asarray(end, float), width=width, line_types=lines, speed_limit=speed_limit)
 
 
-def arc(center, radius, p_start, p_end, right_turn: bool, width=4.0, speed_limit=10.0, lines=(N, N)) -> CircularLane:
+def arc(center, radius, p_start, p_end, right_turn: bool, width=4.0, speed_limit=10.0, lines=(NO_LINE, NO_LINE)) -> CircularLane:
     """A circular lane from ``p_start`` to ``p_end`` around ``center``; a right turn (on screen) increases the phase."""
     center = np.asarray(center, float)
     phi0 = float(np.arctan2(*(np.asarray(p_start) - center)[::-1]))
     phi1 = float(np.arctan2(*(np.asarray(p_end) - center)[::-1]))
     sweep = (phi1 - phi0) % (2 * np.pi) if right_turn else -((phi0 - phi1) % (2 * np.pi))
     return CircularLane(center, radius, phi0, phi0 + sweep, clockwise=right_turn, width=width, line_types=lines, speed_limit=speed_limit)
-
-
-def circle_ring(radius: float, num: int = 48, start: float = 0.0) -> np.ndarray:
-    t = start + np.linspace(0.0, 2 * np.pi, num, endpoint=False)
-    return radius * np.column_stack([np.cos(t), np.sin(t)])
 
 
 def annulus_ring(inner: float, outer: float, num: int = 64) -> np.ndarray:
