@@ -50,10 +50,9 @@ def constant_velocity_observation(obs: Observation) -> Observation:
     t = np.arange(obs.x.shape[1]) * C.SIM_DT_S
     alive = obs.valid[:, :1]
     x0, y0, h0, v0 = obs.x[:, :1], obs.y[:, :1], obs.heading[:, :1], obs.speed[:, :1]
-    frames = TrafficFrames(
-        obs.ids, obs.types, obs.length_m, obs.width_m, x0 + v0 * np.cos(h0) * t, y0 + v0 * np.sin(h0) * t,
-        np.repeat(h0, len(t), axis=1), np.repeat(v0, len(t), axis=1), np.repeat(alive, len(t), axis=1), obs.reactive,
-    )
+    moved = dict(x=x0 + v0 * np.cos(h0) * t, y=y0 + v0 * np.sin(h0) * t, heading=np.repeat(h0, len(t), axis=1),
+                 speed=np.repeat(v0, len(t), axis=1), valid=np.repeat(alive, len(t), axis=1))
+    frames = TrafficFrames(**{**obs.track_fields(), **moved}, reactive=obs.reactive)
     return with_red_lights(frames, obs.red_light_rings, obs.red_light_active)
 
 

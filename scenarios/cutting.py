@@ -95,19 +95,9 @@ def driving_command(spec: WorldSpec, full: SceneMap, ego_xy: np.ndarray) -> Driv
 def cut_agents(tracks: WorldTracks, k0: int, ego_xy: np.ndarray, radius_m: float = SCENE_RADIUS_M) -> AgentTracks:
     """Objects seen within ``radius_m`` of the ego during the scene window around log index ``k0``."""
     window = slice(k0 - HISTORY_NUM_STEPS, k0 + NUM_SIM_STEPS + 1)
-    present = tracks.present[:, window]
     dist = np.hypot(tracks.x[:, window] - ego_xy[0], tracks.y[:, window] - ego_xy[1])
-    keep = np.where(np.any(present & (dist <= radius_m), axis=1))[0]
-    def cut(a):
-        return np.ascontiguousarray(a[keep][:, window], dtype=np.float64)
-    return AgentTracks(
-        ids=tuple(tracks.ids[i] for i in keep),
-        types=tuple(tracks.types[i] for i in keep),
-        length_m=tracks.length_m[keep].astype(np.float64),
-        width_m=tracks.width_m[keep].astype(np.float64),
-        x=cut(tracks.x), y=cut(tracks.y), heading=cut(tracks.heading), speed=cut(tracks.speed),
-        valid=np.ascontiguousarray(present[keep]),
-    )
+    keep = np.any(tracks.valid[:, window] & (dist <= radius_m), axis=1)
+    return AgentTracks(**tracks.subset(keep, window).track_fields())
 
 
 def cut_lights(tracks: WorldTracks, k0: int, scene_map: SceneMap) -> tuple[TrafficLight, ...]:

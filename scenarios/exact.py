@@ -42,8 +42,8 @@ def _extended_input(scene: Scene) -> TrafficInput:
         y[i, t_len:] = base.y[i, last] + np.sin(base.heading[i, last]) * base.speed[i, last] * dt
         heading[i, t_len:], speed[i, t_len:], valid[i, t_len:] = base.heading[i, last], base.speed[i, last], True
     lights = np.concatenate([base.light_states, np.repeat(base.light_states[:, -1:], EXTRA_STEPS, axis=1)], axis=1)
-    return TrafficInput(base.ids, base.types, base.length_m, base.width_m, x, y, heading, speed, valid,
-                        AGENT_T0_INDEX, scene.map, base.light_polygons, lights)
+    return dataclasses.replace(base, x=x, y=y, heading=heading, speed=speed, valid=valid, t0_index=AGENT_T0_INDEX, scene_map=scene.map,
+                               light_states=lights)
 
 
 def _hold_speed(states: np.ndarray) -> np.ndarray:

@@ -90,17 +90,15 @@ def traffic_input_from_log(tracks: WorldTracks, full_map, k0: int) -> TrafficInp
     win = slice(k0, k0 + ROLLOUT_STATES)
     ego_xy = tracks.ego_pose[win, :2]
     near = np.hypot(tracks.x[:, win] - ego_xy[None, :, 0], tracks.y[:, win] - ego_xy[None, :, 1]) < RELEVANT_RADIUS_M
-    idx = np.where(np.any(near & tracks.present[:, win], axis=1))[0]
+    idx = np.where(np.any(near & tracks.valid[:, win], axis=1))[0]
     polygons, states = [], []
     steps = np.minimum(k0 + np.arange(ROLLOUT_STATES), tracks.light_states.shape[1] - 1)
     for j, lane_ids in enumerate(tracks.light_lane_ids):
         for lid in lane_ids:
             polygons.append(lane_ring(lanes[lid]))
             states.append(tracks.light_states[j, steps])
-    return TrafficInput(
-        tuple(tracks.ids[i] for i in idx), tuple(tracks.types[i] for i in idx), tracks.length_m[idx], tracks.width_m[idx],
-        tracks.x[idx], tracks.y[idx], tracks.heading[idx], tracks.speed[idx], tracks.present[idx], k0, full_map, tuple(polygons), np.array(states, dtype=np.int8).reshape(len(polygons), ROLLOUT_STATES),
-    )
+    return TrafficInput(**tracks.subset(idx).track_fields(), t0_index=k0, scene_map=full_map, light_polygons=tuple(polygons),
+                        light_states=np.array(states, dtype=np.int8).reshape(len(polygons), ROLLOUT_STATES))
 
 
 def rollout_followup(tracks: WorldTracks, full_map, k0: int, plan_local: np.ndarray) -> tuple[np.ndarray, TrafficFrames]:
@@ -132,12 +130,6 @@ def synthetic_parts(ego81: np.ndarray, frames: TrafficFrames, step: int, future_
     )
     xy = ego81[step, :2]
     dist = np.hypot(frames.x[:, win] - xy[0], frames.y[:, win] - xy[1])
-    keep = np.where(np.any(frames.valid[:, win] & (dist <= C.SCENE_RADIUS_M), axis=1))[0]
-    agents = AgentTracks(
-        ids=tuple(frames.ids[i] for i in keep), types=tuple(frames.types[i] for i in keep),
-        length_m=frames.length_m[keep].astype(np.float64), width_m=frames.width_m[keep].astype(np.float64),
-        x=np.ascontiguousarray(frames.x[keep][:, win]), y=np.ascontiguousarray(frames.y[keep][:, win]),
-        heading=np.ascontiguousarray(frames.heading[keep][:, win]), speed=np.ascontiguousarray(frames.speed[keep][:, win]),
-        valid=np.ascontiguousarray(frames.valid[keep][:, win]),
-    )
+    keep = np.any(frames.valid[:, win] & (dist <= C.SCENE_RADIUS_M), axis=1)
+    agents = AgentTracks(**frames.subset(keep, win).track_fields())
     return ego, agents, xy

@@ -22,7 +22,8 @@ import numpy as np
 
 from evalkit.core.constants import HISTORY_NUM_STEPS, NUM_SIM_STEPS, SIM_DT_S, TRAFFIC_LIGHT_DT_S
 from evalkit.core.geometry import lane_polygon
-from evalkit.core.types import AgentType, DrivingCommand, TrafficLightState
+from evalkit.core.tracks import Tracks
+from evalkit.core.types import DrivingCommand, TrafficLightState
 
 AGENT_T0_INDEX = HISTORY_NUM_STEPS
 AGENT_NUM_SAMPLES = HISTORY_NUM_STEPS + 1 + NUM_SIM_STEPS
@@ -154,21 +155,9 @@ class TrafficLight:
 
 
 @dataclass(frozen=True)
-class AgentTracks:
-    """Background objects. Arrays are (N, 56) over :func:`agent_times_s`; ``valid`` marks observed samples.
-
-    Positions are box centres in the world frame [m]; heading [rad]; speed [m/s] along the heading.
-    """
-
-    ids: tuple[str, ...]
-    types: tuple[AgentType, ...]
-    length_m: np.ndarray
-    width_m: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    heading: np.ndarray
-    speed: np.ndarray
-    valid: np.ndarray
+class AgentTracks(Tracks):
+    """A scene's background objects: :class:`Tracks` (N, 56) over :func:`agent_times_s` in the world frame;
+    ``valid`` marks observed samples."""
 
     @property
     def num_agents(self) -> int:

@@ -9,7 +9,8 @@ included - and against red lights on connectors its path enters.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 
@@ -23,6 +24,7 @@ from evalkit.core.geometry import (
     polyline_arclength,
 )
 from evalkit.core.scene import AGENT_T0_INDEX, Scene, SceneMap, lane_ring
+from evalkit.core.tracks import Tracks
 from evalkit.core.types import AgentType, StateIndex as S, TrafficLightState, TrafficPolicy
 
 PARKED_SPEED_MPS = 0.05
@@ -34,40 +36,20 @@ PATH_POINT_SPACING_M = 1.0
 
 
 @dataclass(frozen=True)
-class TrafficFrames:
-    """Object boxes over a rollout: (N, T) arrays of box centres [m], heading [rad], speed [m/s], validity."""
+class TrafficFrames(Tracks):
+    """Object boxes over a rollout: :class:`Tracks` (N, T) in the world frame, one sample per simulation step."""
 
-    ids: tuple[str, ...]
-    types: tuple[AgentType, ...]
-    length_m: np.ndarray
-    width_m: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    heading: np.ndarray
-    speed: np.ndarray
-    valid: np.ndarray
     reactive: np.ndarray
     """(N,) True where the object was simulated by IDM rather than replayed."""
 
-    def corners(self) -> np.ndarray:
-        """(N, T, 4, 2) box corners in the world frame."""
-        return box_corners(self.x, self.y, self.heading, self.length_m[:, None], self.width_m[:, None])
+    PER_OBJECT: ClassVar[tuple[str, ...]] = Tracks.PER_OBJECT + ("reactive",)
 
 
 @dataclass(frozen=True)
-class TrafficInput:
+class TrafficInput(Tracks):
     """What the traffic policies need: tracks (N, T_log) with the rollout start at ``t0_index``, the map, and the
     red-light polygons per governed connector with the light state at each rollout step."""
 
-    ids: tuple[str, ...]
-    types: tuple[AgentType, ...]
-    length_m: np.ndarray
-    width_m: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    heading: np.ndarray
-    speed: np.ndarray
-    valid: np.ndarray
     t0_index: int
     scene_map: SceneMap
     light_polygons: tuple[np.ndarray, ...]
@@ -81,12 +63,9 @@ class TrafficInput:
             for lane_id in light.lane_ids:
                 polygons.append(lane_ring(scene.map.lane(lane_id)))
                 states.append(light.states_at_steps(np.arange(C.NUM_SIM_STATES)))
-        ag = scene.agents
-        return TrafficInput(
-            ag.ids, ag.types, ag.length_m, ag.width_m, ag.x, ag.y, ag.heading, ag.speed, ag.valid,
-            AGENT_T0_INDEX, scene.map, tuple(polygons),
-            np.array(states, dtype=np.int8).reshape(len(polygons), C.NUM_SIM_STATES),
-        )
+        return TrafficInput(**scene.agents.track_fields(), t0_index=AGENT_T0_INDEX, scene_map=scene.map,
+                            light_polygons=tuple(polygons),
+                            light_states=np.array(states, dtype=np.int8).reshape(len(polygons), C.NUM_SIM_STATES))
 
 
 def ego_corners(ego_states: np.ndarray) -> np.ndarray:
@@ -98,17 +77,10 @@ def ego_corners(ego_states: np.ndarray) -> np.ndarray:
 
 
 def _replay(inp: TrafficInput, num_states: int, keep: np.ndarray) -> TrafficFrames:
-    sl = slice(inp.t0_index, inp.t0_index + num_states)
-    n = len(inp.ids)
     if inp.x.shape[1] < inp.t0_index + num_states:
         raise ValueError(f"tracks hold {inp.x.shape[1] - inp.t0_index} states after t0, {num_states} needed")
-    return TrafficFrames(
-        ids=tuple(inp.ids[i] for i in range(n) if keep[i]),
-        types=tuple(inp.types[i] for i in range(n) if keep[i]),
-        length_m=inp.length_m[keep], width_m=inp.width_m[keep],
-        x=inp.x[keep, sl].copy(), y=inp.y[keep, sl].copy(), heading=inp.heading[keep, sl].copy(),
-        speed=inp.speed[keep, sl].copy(), valid=inp.valid[keep, sl].copy(), reactive=np.zeros(int(keep.sum()), bool),
-    )
+    window = inp.subset(keep, slice(inp.t0_index, inp.t0_index + num_states))
+    return TrafficFrames(**window.track_fields(), reactive=np.zeros(window.num_objects, bool))
 
 
 def overlapping_ego_at_start(inp: TrafficInput, ego_state0: np.ndarray) -> np.ndarray:
@@ -123,14 +95,6 @@ def log_replay(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
     """Non-reactive traffic: the log as recorded, without the objects that overlap the ego at t = 0."""
     return _replay(inp, len(ego_states), ~overlapping_ego_at_start(inp, ego_states[0]))
 
-
-def _subset(inp: TrafficInput, keep: np.ndarray) -> TrafficInput:
-    idx = np.where(keep)[0]
-    return TrafficInput(
-        tuple(inp.ids[i] for i in idx), tuple(inp.types[i] for i in idx), inp.length_m[idx], inp.width_m[idx],
-        inp.x[idx], inp.y[idx], inp.heading[idx], inp.speed[idx], inp.valid[idx], inp.t0_index, inp.scene_map,
-        inp.light_polygons, inp.light_states,
-    )
 
 
 # --- reactive IDM -------------------------------------------------------------------------------
@@ -233,7 +197,7 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
     num_states = len(ego_states)
     t0 = inp.t0_index
     kept = ~overlapping_ego_at_start(inp, ego_states[0])
-    inp = _subset(inp, kept)
+    inp = inp.subset(kept)
     n = len(inp.ids)
     moving = np.array([np.any(inp.speed[i][inp.valid[i]] > PARKED_SPEED_MPS) for i in range(n)], dtype=bool)
     is_idm = np.array([t == AgentType.VEHICLE for t in inp.types], bool) & inp.valid[:, t0] & moving
@@ -302,7 +266,7 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
         v = np.maximum(v + accel * C.SIM_DT_S, 0.0)
     reactive = np.zeros(n, bool)
     reactive[idm] = True
-    return TrafficFrames(frames.ids, frames.types, frames.length_m, frames.width_m, x, y, heading, speed, valid, reactive)
+    return replace(frames, x=x, y=y, heading=heading, speed=speed, valid=valid, reactive=reactive)
 
 
 def simulate_traffic(inp: TrafficInput, ego_states: np.ndarray, policy: TrafficPolicy | str) -> TrafficFrames:

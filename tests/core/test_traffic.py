@@ -109,5 +109,5 @@ def test_replayed_kinds_stay_on_their_log_in_reactive_mode():
 
 
 def test_unknown_policy_is_named():
-    with pytest.raises(ValueError, match="expected 'log' or 'reactive'"):
+    with pytest.raises(ValueError, match="traffic policy: expected one of 'reactive', 'log', got 'idm'"):
         simulate_traffic(TrafficInput.from_scene(make_scene()), ego_states(5.0), "idm")

@@ -163,7 +163,7 @@ def test_the_expert_yields_to_pedestrians_on_the_crosswalk():
         assert not log.ego_crashed.any(), f"seed {seed}: the expert hit someone"
         walkers = [i for i, t in enumerate(log.types) if t == AgentType.PEDESTRIAN]
         ego_xy = np.column_stack([log.ego_x, log.ego_y])
-        gaps = [np.min(np.hypot(log.x[i] - ego_xy[:, 0], log.y[i] - ego_xy[:, 1])[log.present[i]]) for i in walkers]
+        gaps = [np.min(np.hypot(log.x[i] - ego_xy[:, 0], log.y[i] - ego_xy[:, 1])[log.valid[i]]) for i in walkers]
         assert min(gaps) > 1.5
 
 

@@ -12,7 +12,7 @@ from evalkit.core.frames import center_to_rear_axle, hwy_to_world_heading, hwy_t
 from evalkit.core.highway.spec import EdgeInfo, WorldSpec
 from evalkit.core.highway.world import WorldLog
 from evalkit.core.scene import Lane, MapPolygon, PolygonKind, SceneMap
-from evalkit.core.types import AgentType
+from evalkit.core.tracks import Tracks
 
 SAMPLE_STEP_M = 1.0
 ENDPOINT_TOLERANCE_M = 1.0
@@ -34,19 +34,11 @@ def _edge_line(lane: AbstractLane, lateral_m: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class WorldTracks:
-    """A :class:`WorldLog` in the evalkit world frame. Object poses are box centres; the ego is at its rear axle."""
+class WorldTracks(Tracks):
+    """A :class:`WorldLog` in the evalkit world frame: its objects as :class:`Tracks` (box centres, 0 where not
+    ``valid``); the ego at its rear axle."""
 
     times_s: np.ndarray
-    ids: tuple[str, ...]
-    types: tuple[AgentType, ...]
-    length_m: np.ndarray
-    width_m: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    heading: np.ndarray
-    speed: np.ndarray
-    present: np.ndarray
     ego_pose: np.ndarray
     """(T, 3) rear-axle x, y [m], heading [rad]."""
     ego_velocity: np.ndarray
@@ -78,11 +70,11 @@ def export_tracks(log: WorldLog) -> WorldTracks:
         types=log.types,
         length_m=log.length_m,
         width_m=log.width_m,
-        x=np.where(log.present, xy[..., 0], 0.0),
-        y=np.where(log.present, xy[..., 1], 0.0),
-        heading=np.where(log.present, heading, 0.0),
+        x=np.where(log.valid, xy[..., 0], 0.0),
+        y=np.where(log.valid, xy[..., 1], 0.0),
+        heading=np.where(log.valid, heading, 0.0),
         speed=log.speed,
-        present=log.present,
+        valid=log.valid,
         ego_pose=ego_pose,
         ego_velocity=np.column_stack([log.ego_speed, np.zeros_like(log.ego_speed)]),
         ego_acceleration=np.column_stack([log.ego_accel, log.ego_speed * yaw_rate]),

@@ -12,26 +12,19 @@ from highway_env.vehicle.objects import Obstacle
 from evalkit.core.constants import EGO_LENGTH_M, EGO_WIDTH_M, SIM_DT_S
 from evalkit.core.highway.spec import WorldSpec
 from evalkit.core.highway.vehicles import ExpertVehicle, Pedestrian, SignalAwareIDM
+from evalkit.core.tracks import Tracks
 from evalkit.core.types import AgentType
 
 SPAWN_CLEARANCE_M = 10.0
 
 
 @dataclass(frozen=True)
-class WorldLog:
-    """A recorded world in highway-env's frame. Object arrays are (N, T); ego arrays (T,) refer to its box centre."""
+class WorldLog(Tracks):
+    """A recorded world: its objects as :class:`Tracks` (N, T) in highway-env's (y-down) frame, ``valid`` where an
+    object is on the road; ego arrays (T,) refer to its box centre."""
 
     spec: WorldSpec
     times_s: np.ndarray
-    ids: tuple[str, ...]
-    types: tuple[AgentType, ...]
-    length_m: np.ndarray
-    width_m: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    heading: np.ndarray
-    speed: np.ndarray
-    present: np.ndarray
     ego_x: np.ndarray
     ego_y: np.ndarray
     ego_heading: np.ndarray
@@ -167,7 +160,7 @@ def run_world(spec: WorldSpec, duration_s: float, seed: int) -> WorldLog:
         y=arr[:, 1],
         heading=arr[:, 2],
         speed=arr[:, 3],
-        present=present,
+        valid=present,
         ego_x=ego_rec[0],
         ego_y=ego_rec[1],
         ego_heading=ego_rec[2],
