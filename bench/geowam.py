@@ -8,7 +8,6 @@ Run: ``python bench/geowam.py [--checkpoint PATH]``.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np
@@ -20,7 +19,7 @@ from agents.geowam.agent import GeoWAMAgent
 from evalkit.core.sensors.camera import CameraRig, render_scene_frame
 from evalkit.core.sensors.world import ground_texture
 from scenarios.schema import load_scene
-from scenarios.splits import ensure_split
+from scenarios.splits import ensure_split, read_manifest
 
 BUDGET_MS = 100.0
 
@@ -41,7 +40,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     directory = ensure_split("navhard-mini")
-    rows = json.loads((directory / "manifest.json").read_text())["scenes"]
+    rows = read_manifest(directory)["scenes"]
     scenes = [load_scene(directory / f"{r['token']}.json") for r in rows if r["role"] == "original"]
     rig = CameraRig()
     geowam = GeoWAMAgent(checkpoint=args.checkpoint, threads=1)

@@ -36,7 +36,7 @@ from metrics.progress import raw_progress
 from metrics.comfort import extended_comfort
 from reference_scorer import reference_scores
 from scenarios.schema import load_scene
-from scenarios.splits import ensure_split
+from scenarios.splits import ensure_split, scene_files
 
 
 def prepare(scene):
@@ -75,7 +75,7 @@ def main() -> None:
     parser.add_argument("--limit", type=int, default=200)
     args = parser.parse_args()
     directory = ensure_split(args.split)
-    paths = sorted(p for p in directory.glob("*.json") if p.name != "manifest.json")
+    paths = scene_files(directory)
     scenes = [s for s in (load_scene(p) for p in paths) if s.identity.role.value in ("single", "original")][: args.limit]
     t = time.perf_counter()
     inputs = [prepare(s) for s in scenes]

@@ -6,19 +6,18 @@ Run: ``python bench/sensors.py``.
 
 from __future__ import annotations
 
-import json
 import time
 
 
 from evalkit.core.sensors.camera import CameraRig, default_engine, render_scene_frame
 from evalkit.core.sensors.world import ground_texture
 from scenarios.schema import load_scene
-from scenarios.splits import ensure_split
+from scenarios.splits import ensure_split, read_manifest
 
 
 def main() -> None:
     directory = ensure_split("navhard-mini")
-    rows = json.loads((directory / "manifest.json").read_text())["scenes"]
+    rows = read_manifest(directory)["scenes"]
     scenes = [load_scene(directory / f"{r['token']}.json") for r in rows if r["role"] == "original"]
     rig = CameraRig()
     t = time.perf_counter()

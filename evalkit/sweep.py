@@ -237,8 +237,8 @@ def _run_setup(sweep: Sweep, log) -> None:
 
 
 def _cell_done(cell_dir: Path, cfg: RunConfig) -> bool:
-    summary = cell_dir / "summary.json"
-    return summary.is_file() and json.loads(summary.read_text()).get("config_hash") == cfg.config_hash()
+    run_dir = RunDir(cell_dir)
+    return run_dir.finished and run_dir.summary().get("config_hash") == cfg.config_hash()
 
 
 def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | None = None, log=print) -> dict:
@@ -276,7 +276,7 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | No
                     status[cell.name] = {"status": "done", "reweighted_from": source.name}
                     log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: EPDMS {100 * summary['epdms']:.1f} (re-weighted from {source.name})")
                     continue
-                summary = run(cfg, cell_dir, resume=(cell_dir / "run.json").is_file(), backend=backend, address=address)
+                summary = run(cfg, cell_dir, resume=RunDir.is_run(cell_dir), backend=backend, address=address)
             except Exception as exc:  # one failing cell (a missing checkpoint, a broken agent) never stops the sweep
                 status[cell.name] = {"status": "failed", "reason": f"{type(exc).__name__}: {exc}"}
                 log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: FAILED: {exc}")
