@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from evalkit import provenance
-from evalkit.core.files import plain
+from evalkit.core.files import plain, points
 from evalkit.records import GroupResult, SceneRecord
 from evalkit.results import side_average
 from evalkit.rundir import RunDir
@@ -235,12 +235,6 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
 
 
 # --- presentation ------------------------------------------------------------------------------------------------
-def _pct(v: float, sign: bool = False) -> str:
-    if v is None or not math.isfinite(v):
-        return "-"
-    return f"{100 * v:+.2f}" if sign else f"{100 * v:.2f}"
-
-
 def _p(v: float) -> str:
     return "-" if v is None or not math.isfinite(v) else (f"{v:.3f}" if v >= 0.001 else "<0.001")
 
@@ -256,8 +250,8 @@ def _label(metric: str) -> str:
 
 def table_rows(c: Comparison) -> list[list[str]]:
     """Rows of the metric table: metric, BASE, NEW, delta, 95% CI, sign p, permutation p, better/worse units."""
-    return [[_label(d.metric), _pct(d.base), _pct(d.new), _pct(d.test.mean_delta, True),
-             f"{_pct(d.test.ci_low, True)} .. {_pct(d.test.ci_high, True)}", _p(d.test.sign_p), _p(d.test.permutation_p),
+    return [[_label(d.metric), points(d.base, 2), points(d.new, 2), points(d.test.mean_delta, 2, True),
+             f"{points(d.test.ci_low, 2, True)} .. {points(d.test.ci_high, 2, True)}", _p(d.test.sign_p), _p(d.test.permutation_p),
              f"{d.test.improved}/{d.test.worsened}"] for d in c.deltas]
 
 
@@ -284,8 +278,8 @@ def to_markdown(c: Comparison) -> str:
     if len(c.by_family) > 1:
         lines += ["", "## EPDMS by scene family", "", "| family | " + c.unit + "s | BASE | NEW | NEW - BASE | 95% CI |",
                   "|---|---|---|---|---|---|"]
-        lines += [f"| {f['family']} | {f['units']} | {_pct(f['base'])} | {_pct(f['new'])} | {_pct(f['delta'], True)} | "
-                  + (f"{_pct(f['ci_low'], True)} .. {_pct(f['ci_high'], True)} |" if math.isfinite(f["ci_low"]) else f"(under {MIN_UNITS_FOR_CI} {c.unit}s) |")
+        lines += [f"| {f['family']} | {f['units']} | {points(f['base'], 2)} | {points(f['new'], 2)} | {points(f['delta'], 2, True)} | "
+                  + (f"{points(f['ci_low'], 2, True)} .. {points(f['ci_high'], 2, True)} |" if math.isfinite(f["ci_low"]) else f"(under {MIN_UNITS_FOR_CI} {c.unit}s) |")
                   for f in c.by_family]
     worse = sum(f.new < f.base for f in c.flips)
     lines += ["", f"## Multiplier flips: {len(c.flips)} ({worse} for the worse)", ""]
@@ -297,7 +291,7 @@ def to_markdown(c: Comparison) -> str:
     lines += ["", "## Scenes that changed most (scene EPDMS)", ""]
     if c.changed:
         lines += ["| scene | group | role | BASE | NEW |", "|---|---|---|---|---|"]
-        lines += [f"| {s.token} | {s.group} | {s.role} | {_pct(s.base)} | {_pct(s.new)} |" for s in c.changed]
+        lines += [f"| {s.token} | {s.group} | {s.role} | {points(s.base, 2)} | {points(s.new, 2)} |" for s in c.changed]
     else:
         lines.append("No scene's EPDMS changed.")
     return "\n".join(lines) + "\n"

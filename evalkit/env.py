@@ -11,8 +11,11 @@ Agents read ``env.agent_input()`` (the ego statuses the observation encodes) and
 The reward is the scene's EPDMS without EC (EC needs the pair's other member); ``info["scene_score"]`` carries every
 sub-metric (None where not computable: invalid) with its evidence (``nc_step``: first failing step or -1,
 ``nc_object``: the object responsible, ``nc_detail``; ``raw_*`` before the human filter), and
-``env.last_score()`` the full :class:`~metrics.epdms.SceneScore`. When the group is done, ``terminated`` is True and ``info["group"]`` holds the
-EC-complete scene records and the group score (S_g for two stages).
+``env.last_score()`` the full :class:`~metrics.epdms.SceneScore`. When the group is done, ``terminated`` is True,
+``info["group"]`` holds the EC-complete scene records and the group score (S_g for two stages) as plain data, and
+``env.finished_group()`` the same as a :class:`~evalkit.records.GroupResult`.
+
+Importing this module registers the environment with gymnasium.
 """
 
 from __future__ import annotations

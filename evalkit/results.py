@@ -11,7 +11,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from evalkit.core.files import atomic_write
+from evalkit.core.files import atomic_write, points
 from evalkit.records import GroupResult, SceneRecord
 from evalkit.rundir import RunDir
 from metrics.epdms import METRIC_NAMES
@@ -110,7 +110,7 @@ def navsim_csv(groups: list[GroupResult]) -> str:
 
 def leaderboard_markdown(rows: list[tuple[str, dict]], two_stage: bool) -> str:
     """The GeoWAM paper's layouts: navhard (rows S1 / S2 per method) or navtest (one row per method), in percent."""
-    pct = lambda v: "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:.1f}"
+    pct = points
     head = [m.upper() for m in METRIC_NAMES]
     if two_stage:
         lines = ["| Method | Stage | " + " | ".join(head) + " | EPDMS |", "|---|---|" + "---|" * (len(head) + 1)]
@@ -162,7 +162,7 @@ def merged_leaderboard(run_dirs: list[Path], fmt: str = "md") -> str:
     if fmt == "md":
         return leaderboard_markdown(rows, two_stage)
     cols = [m.upper() for m in METRIC_NAMES] + ["EPDMS"]
-    pct = lambda v: "" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{100 * v:.1f}"
+    pct = lambda v: points(v, missing="")
     lines = []
     for name, means in rows:
         stages = [("S1", means["stage_one"]), ("S2", means["stage_two"])] if two_stage else [("", means["stage_one"])]

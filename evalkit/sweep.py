@@ -15,7 +15,7 @@ A sweep file::
       - [train, geowam, --variant, no-future, --config, ablation, --if-missing]
     setup_workers: 2                  # setup commands run side by side
 
-Axis names are :class:`~evalkit.runner.RunConfig` fields (agent, split, stages, traffic, mode, human_filter,
+Axis names are :class:`~evalkit.config.RunConfig` fields (agent, split, stages, traffic, mode, human_filter,
 kernel_sigma_squared_m2, seed, limit, ...) or ``agent_params.NAME``. Every cell is a normal run directory
 ``OUT/cells/NAME`` named by its parameters, so ``evalkit compare`` and ``evalkit report`` work on cells; a finished
 cell is never redone, an interrupted one resumes; a failing cell is recorded with its reason and the sweep goes on.
@@ -50,7 +50,7 @@ import yaml
 
 from evalkit import provenance
 from evalkit.compare import MIN_UNITS_FOR_CI, group_values
-from evalkit.core.files import atomic_write
+from evalkit.core.files import atomic_write, points
 from evalkit.results import scene_rows, write_parquet
 from evalkit.rundir import RunDir, write_json
 from evalkit.config import RunConfig, human_filter_text
@@ -397,10 +397,6 @@ def _csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def _pts(v) -> str:
-    return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{100 * v:.1f}"
-
-
 def few_groups_warning(shared: int) -> str | None:
     """The warning a sweep over too few shared groups carries: its intervals only restate the values."""
     if shared >= MIN_UNITS_FOR_CI:
@@ -421,13 +417,13 @@ def _summary_md(sweep: Sweep, rows: list[dict], marginals: dict, ref: Cell | Non
         delta = (f"{100 * r['delta_vs_reference']:+.1f} ({100 * r['delta_ci_low']:+.1f} .. {100 * r['delta_ci_high']:+.1f})"
                  if "delta_vs_reference" in r else "-")
         state = r["status"] + (f": {r['reason']}" if r["reason"] else "")
-        lines.append("| " + " | ".join([r[a] for a in sweep.axes] + [_pts(r.get("epdms")), _pts(r.get("s1_epdms")),
-                                        _pts(r.get("s2_epdms")), delta, state]) + " |")
+        lines.append("| " + " | ".join([r[a] for a in sweep.axes] + [points(r.get("epdms")), points(r.get("s1_epdms")),
+                                        points(r.get("s2_epdms")), delta, state]) + " |")
     for axis, m in marginals.items():
         lines += ["", f"## {axis} (marginal over the other axes; reference {m['reference']})", "",
                   "| level | cells | EPDMS (95% CI) | vs reference (95% CI) |", "|---|---|---|---|"]
         for e in m["levels"]:
-            lines.append(f"| {e['level']} | {e['cells']} | {_pts(e['epdms'])} ({_pts(e['ci_low'])} .. {_pts(e['ci_high'])}) | "
+            lines.append(f"| {e['level']} | {e['cells']} | {points(e['epdms'])} ({points(e['ci_low'])} .. {points(e['ci_high'])}) | "
                          f"{100 * e['delta']:+.1f} ({100 * e['delta_ci_low']:+.1f} .. {100 * e['delta_ci_high']:+.1f}) |")
     return "\n".join(lines) + "\n"
 

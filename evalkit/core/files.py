@@ -33,3 +33,10 @@ def plain(value):
     if isinstance(value, float) and not math.isfinite(value):
         return None
     return value
+
+
+def points(value, decimals: int = 1, sign: bool = False, missing: str = "-") -> str:
+    """A score in [0, 1] as points of 100 (``0.4567`` -> ``"45.7"``), ``missing`` for None, NaN or inf."""
+    if value is None or not math.isfinite(value):
+        return missing
+    return f"{100 * value:+.{decimals}f}" if sign else f"{100 * value:.{decimals}f}"

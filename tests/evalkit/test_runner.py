@@ -168,3 +168,13 @@ def test_a_failed_start_names_the_problem_and_writes_no_run_directory(tiny_navha
         RunConfig(traffic="idm")
     with pytest.raises(ValueError, match="workers: expected an integer >= 1, got 0"):
         RunConfig(workers=0)
+
+
+def test_an_all_invalid_two_stage_run_reports_unknown_sub_metrics_in_both_stages(tiny_navhard, tmp_path):
+    import math
+
+    summary = run(RunConfig(agent="tests.evalkit.test_runner:Exploding", split="navhard-mini", limit=1), tmp_path / "boom")
+    assert summary["epdms"] == 0.0 and summary["stage_one"]["epdms"] == 0.0 and summary["stage_two"]["epdms"] == 0.0
+    assert math.isnan(summary["stage_one"]["nc"]) and math.isnan(summary["stage_two"]["nc"])  # "-" in both, not 0.0 in one
+    table = (tmp_path / "boom" / "leaderboard.md").read_text().splitlines()
+    assert table[2].split("|")[3].strip() == "-" and table[3].split("|")[3].strip() == "-"
