@@ -93,10 +93,11 @@ class RunConfig:
                 raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
         if not _is_int(self.seed):
             raise ValueError(f"seed: expected an integer, got {self.seed!r}")
-        for name, optional in (("agent_timeout_s", True), ("planner_budget_ms", True), ("kernel_sigma_squared_m2", False)):
+        for name, optional, what in (("agent_timeout_s", True, "number of seconds"), ("planner_budget_ms", True, "number of ms"),
+                                     ("kernel_sigma_squared_m2", False, "variance in m^2")):
             value = getattr(self, name)
             if not (value is None and optional) and not (_is_number(value) and value > 0):
-                raise ValueError(f"{name}: expected a positive number, got {value!r}")
+                raise ValueError(f"{name}: expected a positive {what}, got {value!r}")
 
     def config_hash(self) -> str:
         """Everything that can change a score (not the workers, recordings or frame cache, which must not)."""
