@@ -29,7 +29,7 @@ import numpy as np
 from gymnasium import spaces
 
 from agents.base import agent_input_from_scene
-from evalkit.config import EvalMode
+from evalkit.config import DEFAULT_SPLIT, EvalMode
 from evalkit.core.files import plain
 from evalkit.core.scene import Scene
 from evalkit.core.types import Trajectory, TrajectoryError
@@ -59,7 +59,7 @@ def _observation(scene: Scene) -> dict:
 class PseudoSimEnv(gym.Env):
     metadata = {"render_modes": []}
 
-    def __init__(self, split: str = "navhard-mini", stages: int = 2, traffic: str = "reactive",
+    def __init__(self, split: str = DEFAULT_SPLIT, stages: int = 2, traffic: str = "reactive",
                  human_filter: bool | None = None, split_dir: str | None = None, mode: str = "navsim",
                  cameras: int = 0, rig=None, kernel_sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2,
                  frame_cache: str | Path | None = None):

@@ -6,17 +6,15 @@ from pathlib import Path
 
 from evalkit.commands.common import console, error, progress
 from evalkit.commands.run import add_backend_options
-from evalkit.config import DEFAULT_SPLIT
+from evalkit.config import add_run_options
 
 BASELINES = ("human", "pdm-closed", "geowam", "ego-mlp", "constant-velocity", "stop")
 
 
 def add_parser(sub) -> None:
     p = sub.add_parser("baselines", help="run every baseline on a split (resumable) and print the merged leaderboard")
-    p.add_argument("--split", default=DEFAULT_SPLIT)
+    add_run_options(p, only=("split", "workers", "limit"))
     p.add_argument("--agents", nargs="+", help=f"a subset (default: {' '.join(BASELINES)})")
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--limit", type=int, help="only the first N groups")
     p.add_argument("--out", help="root directory (default runs/baselines-SPLIT); one run directory per agent")
     add_backend_options(p)
     p.set_defaults(func=main)
