@@ -1,6 +1,7 @@
 """NAVSIM's constant-velocity and ego-status-MLP agents as NAVSIM's repository writes them, with only the imports
-changed to ``evalkit.navsim_compat`` (the port a user does). Torch's checkpoint loading is kept: the test writes a
-Lightning-style ``state_dict`` file for it."""
+changed to ``evalkit.navsim_compat`` (the port a user does), and one line more: the checkpoint is read with
+``torch.load(..., weights_only=True)``, which NAVSIM leaves implicit, so loading it can never run code. The test
+writes a Lightning-style ``state_dict`` file for it."""
 
 from typing import Any, Dict, List, Optional
 
@@ -69,7 +70,7 @@ class EgoStatusMLPAgent(AbstractAgent):
         return self.__class__.__name__
 
     def initialize(self) -> None:
-        state_dict: Dict[str, Any] = torch.load(self._checkpoint_path, map_location=torch.device("cpu"))["state_dict"]
+        state_dict: Dict[str, Any] = torch.load(self._checkpoint_path, map_location=torch.device("cpu"), weights_only=True)["state_dict"]
         self.load_state_dict({k.replace("agent.", ""): v for k, v in state_dict.items()})
 
     def get_sensor_config(self) -> SensorConfig:
