@@ -110,17 +110,13 @@ class Comparison:
         return json.dumps(plain(doc), indent=1) + "\n"
 
 
-def _metric(r: SceneRecord, m: str) -> float:
-    return r.epdms if m == "epdms" else r.value(m)
-
-
 def group_values(group: GroupResult) -> dict[str, float]:
     """The per-unit values a comparison pairs: the group's headline score, and each sub-metric's stage mean."""
     out = {"epdms": float(group.score)}
     keys = METRIC_NAMES + ("epdms",)
     if group.two_stage:
         for m in keys:
-            vals = np.array([_metric(r, m) for r in group.stage_one()], dtype=np.float64)
+            vals = np.array([r.value(m) for r in group.stage_one()], dtype=np.float64)
             out[f"s1.{m}"] = float(np.nanmean(vals)) if np.isfinite(vals).any() else math.nan
         sides = group.stage_two_sides()
         for m in keys:
@@ -130,7 +126,7 @@ def group_values(group: GroupResult) -> dict[str, float]:
             out["epdms_exact"] = float(group.score_exact)
     else:
         for m in keys:
-            out[f"s1.{m}"] = float(_metric(group.scored(), m))
+            out[f"s1.{m}"] = float(group.scored().value(m))
     return out
 
 

@@ -122,16 +122,14 @@ class PseudoSimEnv(gym.Env):
         if not self.cameras:
             return ()
         if getattr(self, "_frames_for", None) != scene.token:
-            steps = tuple(-5 * k for k in range(self.cameras - 1, -1, -1))
+            from evalkit.core.sensors.camera import history_steps, render_frames
+
+            steps = history_steps(self.cameras)
             from_file = scene.token not in getattr(self, "_extra", {})  # exact-mode follow-ups exist only in this run
             scene_file = self.split_dir / f"{scene.token}.json"
             frames = self.frame_cache.get(scene_file, steps) if self.frame_cache and from_file else None
             if frames is None:
-                from evalkit.core.sensors.camera import render_scene_frame
-                from evalkit.core.sensors.world import ground_texture
-
-                texture = ground_texture(scene)
-                frames = tuple(render_scene_frame(scene, self.rig, step, texture=texture) for step in steps)
+                frames = render_frames(scene, steps, self.rig)
                 if self.frame_cache and from_file:
                     self.frame_cache.put(scene_file, steps, frames)
             self._frames_cache = frames

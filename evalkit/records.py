@@ -67,8 +67,9 @@ class SceneRecord:
     over_budget: bool | None = None
 
     def value(self, metric: str) -> float:
-        """The sub-metric after the filter; NaN where not computed (an invalid plan)."""
-        return float(self.values.get(metric, math.nan))
+        """The sub-metric after the filter (NaN where not computed: an invalid plan), or the scene's EPDMS for
+        ``"epdms"``."""
+        return float(self.epdms) if metric == "epdms" else float(self.values.get(metric, math.nan))
 
     @property
     def real(self) -> bool:

@@ -51,14 +51,10 @@ def write_parquet(path: Path, rows: list[dict]) -> None:
 
 def side_average(side: list[SceneRecord], metric: str) -> float:
     """A stage-2 side's kernel-weighted average of one metric (NaN entries count 0, as NAVSIM's weighted sums)."""
-    values = np.array([r.epdms if metric == "epdms" else r.value(metric) for r in side])
+    values = np.array([r.value(metric) for r in side])
     if np.isnan(values).all():  # no follow-up of the side could be scored: unknown, as stage 1 shows it, not 0
         return math.nan
     return float(np.nansum(np.array([r.weight for r in side]) * values))
-
-
-def _metric(r: SceneRecord, m: str) -> float:
-    return r.epdms if m == "epdms" else r.value(m)
 
 
 def stage_means(groups: list[GroupResult]) -> dict:
@@ -66,7 +62,7 @@ def stage_means(groups: list[GroupResult]) -> dict:
     weighted average), the stage EPDMS means, and the headline score, as NAVSIM's summary rows compute them."""
     keys = METRIC_NAMES + ("epdms",)
     stage_one = [r for g in groups for r in g.stage_one()]
-    out = {"stage_one": {m: _nanmean(_metric(r, m) for r in stage_one) for m in keys}}
+    out = {"stage_one": {m: _nanmean(r.value(m) for r in stage_one) for m in keys}}
     if groups and groups[0].two_stage:
         sides = [{m: side_average(side, m) for m in keys} for g in groups for side in g.stage_two_sides()]
         out["stage_two"] = {k: _nanmean(s[k] for s in sides) for k in keys} if sides else {}

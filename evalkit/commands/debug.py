@@ -50,11 +50,9 @@ def main(args) -> int:
     sensors = agent.sensor_config() if callable(getattr(agent, "sensor_config", None)) else None
     cameras = ()
     if sensors is not None and sensors.cameras:
-        from evalkit.core.sensors.camera import render_scene_frame
-        from evalkit.core.sensors.world import ground_texture
+        from evalkit.core.sensors.camera import history_steps, render_frames
 
-        texture = ground_texture(scene)
-        cameras = tuple(render_scene_frame(scene, step=-5 * k, texture=texture) for k in range(sensors.history_frames - 1, -1, -1))
+        cameras = render_frames(scene, history_steps(sensors.history_frames))
     try:
         plan = agent.compute_trajectory(agent_input_from_scene(scene, cameras=cameras), scene if getattr(agent, "requires_scene", False) else None)
         trajectory = plan if isinstance(plan, Trajectory) else Trajectory(plan)

@@ -210,3 +210,14 @@ def render_scene_frame(scene: Scene, rig: CameraRig = CameraRig(), step: int = 0
         k = len(scene.ego.history_pose) - 1 + min(step, 0)
         ego_pose = scene.ego.history_pose[k]
     return render(rig, np.asarray(ego_pose, float), scene_boxes(scene, step), texture or ground_texture(scene), engine)
+
+
+def history_steps(count: int) -> tuple[int, ...]:
+    """Simulation steps (10 Hz, 0 = t = 0) of the last ``count`` 2 Hz history frames, oldest first."""
+    return tuple(-5 * k for k in range(count - 1, -1, -1))
+
+
+def render_frames(scene: Scene, steps: tuple[int, ...], rig: CameraRig = CameraRig()) -> tuple[MultiViewFrame, ...]:
+    """The camera frames of ``scene`` at ``steps`` (the logged ego poses), sharing one ground texture."""
+    texture = ground_texture(scene)
+    return tuple(render_scene_frame(scene, rig, step, texture=texture) for step in steps)
