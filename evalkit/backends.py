@@ -92,9 +92,9 @@ class _RayWorker:
     def __init__(self, cfg, split_dir: str, out: str):
         from pathlib import Path
 
-        if not (Path(split_dir) / "manifest.json").is_file():  # a node of a remote cluster: same generator, same scenes
-            from scenarios.splits import ensure_split
+        from scenarios.splits import MANIFEST, ensure_split
 
+        if not (Path(split_dir) / MANIFEST).is_file():  # a node of a remote cluster: same generator, same scenes
             split_dir = str(ensure_split(cfg.split))
         self.worker = Worker(cfg, split_dir, out)
 

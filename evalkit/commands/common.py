@@ -79,10 +79,10 @@ def progress(label: str, unit: str = "groups"):
 
 def ensure_split(name: str, num_logs: int | None = None, workers: int | None = None) -> Path:
     """A built-in split's directory, generated (with progress) if it is not cached yet."""
-    from scenarios.splits import ensure_split as generate, split_config, split_dir
+    from scenarios.splits import MANIFEST, ensure_split as generate, split_config, split_dir
 
     cfg = split_config(name, num_logs)
-    if (split_dir(cfg) / "manifest.json").is_file():
+    if (split_dir(cfg) / MANIFEST).is_file():
         return split_dir(cfg)
     with progress(f"generating {name}", "logs") as update:
         return generate(name, num_logs, workers, progress=update)
