@@ -36,8 +36,10 @@ def read_checkpoint(path: Path | str, fmt: str, version: int, what: str, how_to_
         raise CheckpointError(f"no {what} checkpoint at {stem}(.safetensors/.json); {how_to_train}")
     try:
         meta = json.loads(meta_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise CheckpointError(f"{meta_path}: not JSON ({exc}); {how_to_train}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise CheckpointError(f"{meta_path}: not JSON ({type(exc).__name__}: {exc}); {how_to_train}") from None
+    if not isinstance(meta, dict):
+        raise CheckpointError(f"{meta_path}: expected a JSON object, found {type(meta).__name__}; {how_to_train}")
     if meta.get("format") != fmt or meta.get("version") != version:
         raise CheckpointError(f"{meta_path}: format {meta.get('format')!r} v{meta.get('version')!r}, expected {fmt!r} v{version}; "
                               f"{how_to_train}")

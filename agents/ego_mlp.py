@@ -15,6 +15,7 @@ import numpy as np
 
 from agents.base import Agent, AgentInput
 from agents.checkpoint_io import CheckpointError, checkpoint_stem, read_checkpoint, save_checkpoint
+from evalkit.core.checks import require_int, require_number
 from evalkit.core.scene import Scene
 from evalkit.core.types import Trajectory
 
@@ -51,6 +52,12 @@ class EgoMLPTrainConfig:
     batch: int = 64
     lr: float = 1e-4
     seed: int = 0
+
+    def __post_init__(self):
+        require_int("steps", self.steps, minimum=1)
+        require_int("batch", self.batch, minimum=1)
+        require_number("lr", self.lr, positive=True)
+        require_int("seed", self.seed)
 
 
 def train_ego_mlp(features: np.ndarray, targets: np.ndarray, cfg: EgoMLPTrainConfig, out: Path | str, progress=None) -> dict:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import json
 import pickle
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ import numpy as np
 from agents.base import Agent, AgentInput
 from evalkit.core.files import atomic_write
 from evalkit.core.scene import Scene
-from evalkit.core.types import Trajectory, TrajectoryError
+from evalkit.core.types import Trajectory, TrajectoryError, plan_poses
 
 FORMAT = "evalkit.submission"
 VERSION = 1
@@ -47,33 +48,71 @@ class _NavsimUnpickler(pickle.Unpickler):
         return super().find_class(module, name)
 
 
-def load_submission(path: Path | str, trust_pickle: bool = False) -> dict[str, np.ndarray]:
-    """token -> (8, 3) poses, validated; errors name the file, the token and what was expected."""
+@dataclass(frozen=True)
+class Submission:
+    """A read submission file: its trajectories (token -> (8, 3) poses) and, where the format has them, the split and
+    the agent it names."""
+
+    path: str
+    trajectories: dict[str, np.ndarray]
+    split: str | None = None
+    agent: str | None = None
+
+
+def _no_duplicate_keys(path: Path):
+    def hook(pairs):
+        seen = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise SubmissionError(f"{path}: key {key!r} appears more than once in one object (a token planned twice?)")
+            seen.add(key)
+        return dict(pairs)
+
+    return hook
+
+
+def read_submission(path: Path | str, trust_pickle: bool = False) -> Submission:
+    """The submission in ``path``, validated: every error (:class:`SubmissionError`) names the file, and the token or
+    field with what was expected. A token given twice is refused, not silently overwritten."""
     path = Path(path)
     if not path.is_file():
         raise SubmissionError(f"{path}: no such submission file")
+    split = agent = None
     if path.suffix == ".pkl":
         if not trust_pickle:
             raise SubmissionError(f"{path}: a pickle can run arbitrary code when loaded; pass --trust-pickle if you trust its source")
-        with path.open("rb") as fh:
-            doc = _NavsimUnpickler(fh).load()
-        raw = {}
+        try:
+            with path.open("rb") as fh:
+                doc = _NavsimUnpickler(fh).load()
+        except Exception as exc:  # a damaged pickle raises anything
+            raise SubmissionError(f"{path}: not a readable NAVSIM submission pickle ({type(exc).__name__}: {exc})") from None
+        if not isinstance(doc, dict):
+            raise SubmissionError(f"{path}: expected NAVSIM's submission dict, found {type(doc).__name__}")
+        pairs = []
         for key in ("first_stage_predictions", "second_stage_predictions"):
-            for block in doc.get(key, []):
-                for token, traj in block.items():
-                    raw[token] = getattr(traj, "poses", traj)
+            blocks = doc.get(key, [])
+            if not isinstance(blocks, list) or not all(isinstance(b, dict) for b in blocks):
+                raise SubmissionError(f"{path}: field {key!r}: expected a list of token -> trajectory dicts")
+            pairs += [(token, traj) for block in blocks for token, traj in block.items()]  # sampling checked too
     elif path.suffix == ".parquet":
         import pyarrow.parquet as pq
 
-        table = pq.read_table(path).to_pydict()
+        try:
+            table = pq.read_table(path).to_pydict()
+        except Exception as exc:
+            raise SubmissionError(f"{path}: not a readable parquet file ({type(exc).__name__}: {exc})") from None
         if "token" not in table or "poses" not in table:
             raise SubmissionError(f"{path}: expected columns 'token' and 'poses', found {sorted(table)}")
-        raw = dict(zip(table["token"], table["poses"]))
+        pairs = list(zip(table["token"], table["poses"]))
     else:
         try:
-            doc = json.loads(path.read_text())
+            doc = json.loads(path.read_bytes().decode("utf-8"), object_pairs_hook=_no_duplicate_keys(path))
+        except UnicodeDecodeError as exc:
+            raise SubmissionError(f"{path}: not UTF-8 text, so not a JSON submission ({exc})") from None
         except json.JSONDecodeError as exc:
             raise SubmissionError(f"{path}: not valid JSON ({exc})") from None
+        except RecursionError:
+            raise SubmissionError(f"{path}: JSON nested too deeply to be a submission") from None
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:
             raise SubmissionError(f"{path}: field 'format': expected {FORMAT!r}, found {doc.get('format') if isinstance(doc, dict) else type(doc).__name__!r}")
         if doc.get("version") != VERSION:
@@ -81,13 +120,37 @@ def load_submission(path: Path | str, trust_pickle: bool = False) -> dict[str, n
         raw = doc.get("trajectories")
         if not isinstance(raw, dict):
             raise SubmissionError(f"{path}: field 'trajectories': expected an object token -> 8 poses")
+        for name in ("split", "agent"):
+            if doc.get(name) is not None and not isinstance(doc[name], str):
+                raise SubmissionError(f"{path}: field {name!r}: expected a string, found {doc[name]!r}")
+        split, agent = doc.get("split"), doc.get("agent")
+        pairs = list(raw.items())
     out = {}
-    for token, poses in raw.items():
+    for token, poses in pairs:
+        if not isinstance(token, str) or not token:
+            raise SubmissionError(f"{path}: token {token!r}: expected a non-empty string")
+        if token in out:
+            raise SubmissionError(f"{path}: token {token!r} has more than one trajectory")
         try:
-            out[str(token)] = Trajectory(np.asarray(poses, dtype=np.float64)).poses
-        except (TrajectoryError, TypeError, ValueError) as exc:
+            out[token] = plan_poses(poses)
+        except TrajectoryError as exc:
             raise SubmissionError(f"{path}: trajectories[{token!r}]: {exc}") from None
-    return out
+    return Submission(str(path), out, split, agent)
+
+
+def load_submission(path: Path | str, trust_pickle: bool = False) -> dict[str, np.ndarray]:
+    """token -> (8, 3) poses of :func:`read_submission`."""
+    return read_submission(path, trust_pickle).trajectories
+
+
+def coverage(submission: Submission, planned: list[str]) -> dict:
+    """How a submission's tokens meet the scenes a run plans: ``matched``, ``missing`` (planned, no trajectory: they
+    score as invalid) and ``unknown`` (a trajectory for no planned scene: ignored), with a few examples of each."""
+    planned_set, given = set(planned), set(submission.trajectories)
+    missing = [t for t in planned if t not in given]
+    unknown = sorted(given - planned_set)
+    return {"file": submission.path, "trajectories": len(given), "matched": len(planned_set & given),
+            "missing": len(missing), "unknown": len(unknown), "missing_examples": missing[:5], "unknown_examples": unknown[:5]}
 
 
 def write_submission(path: Path | str, trajectories: dict[str, np.ndarray], agent: str, split: str) -> None:

@@ -22,16 +22,24 @@ BACKENDS = ("local", "ray")
 _WORKER: Worker | None = None
 
 
+_START_ERROR: Exception | None = None
+
+
 def _init(cfg, split_dir: str, out: str) -> None:
-    global _WORKER
-    _WORKER = Worker(cfg, split_dir, out)
+    global _WORKER, _START_ERROR
+    try:
+        _WORKER = Worker(cfg, split_dir, out)
+    except Exception as exc:  # reported with the first group, not as a broken pool that says nothing
+        _START_ERROR = exc
 
 
 def _run_group(group_id: str) -> GroupResult:
+    if _START_ERROR is not None:
+        raise _START_ERROR
     return _WORKER.run_group(group_id)
 
 
-def local_groups(cfg, split_dir: str, out: str, pending: list[str]) -> Iterator[GroupResult]:
+def local_groups(cfg, split_dir: str, out: str, pending: list[str], planner=None) -> Iterator[GroupResult]:
     if not pending:
         return
     if cfg.workers > 1:
@@ -41,9 +49,13 @@ def local_groups(cfg, split_dir: str, out: str, pending: list[str]) -> Iterator[
         finally:  # a driver that stops early (fail fast, Ctrl-C) does not wait for the groups not yet started
             pool.shutdown(wait=True, cancel_futures=True)
     else:
-        worker = Worker(cfg, split_dir, out)
-        for gid in pending:
-            yield worker.run_group(gid)
+        worker = Worker(cfg, split_dir, out, planner)
+        try:
+            for gid in pending:
+                yield worker.run_group(gid)
+        finally:
+            if planner is None:
+                worker.close()
 
 
 class RayUnavailable(RuntimeError):
@@ -81,6 +93,7 @@ def ray_groups(cfg, split_dir: str, out: str, pending: list[str], address: str |
         pool = ActorPool(actors)
         yield from pool.map_unordered(lambda a, gid: a.run_group.remote(gid), pending)
         for a in actors:
+            ray.get(a.close.remote())
             ray.kill(a)
     finally:
         stop()
@@ -101,9 +114,13 @@ class _RayWorker:
     def run_group(self, group_id: str) -> GroupResult:
         return self.worker.run_group(group_id)
 
+    def close(self) -> None:
+        self.worker.close()
+
 
 def map_groups(cfg, split_dir: str, out: str, pending: list[str], backend: str = "local",
-               address: str | None = None) -> Iterator[GroupResult]:
+               address: str | None = None, planner=None) -> Iterator[GroupResult]:
+    """``planner``: a started planner process for the one local worker to use (it stays the caller's to close)."""
     if backend == "ray":
         return ray_groups(cfg, split_dir, out, pending, address)
-    return local_groups(cfg, split_dir, out, pending)
+    return local_groups(cfg, split_dir, out, pending, planner)

@@ -97,6 +97,10 @@ class Comparison:
 
     def with_gate(self, drop_points: float) -> "Comparison":
         """Trips when EPDMS fell by more than ``drop_points`` (EPDMS x 100) and the interval's upper bound is below 0."""
+        if isinstance(drop_points, bool) or not isinstance(drop_points, (int, float)) or not math.isfinite(drop_points) \
+                or drop_points < 0:
+            raise CompareError(f"--fail-if-drop: expected a finite number of points >= 0, got {drop_points!r} "
+                               "(a NaN gate could never trip; a negative one trips on no change)")
         d = self.delta("epdms").test
         tripped = bool(d.mean_delta * 100 < -drop_points and d.ci_high < 0)
         why = (f"EPDMS dropped {-100 * d.mean_delta:.2f} points (95% CI {100 * d.ci_low:+.2f} .. {100 * d.ci_high:+.2f}) "

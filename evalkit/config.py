@@ -11,11 +11,11 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import math
 import typing
 from dataclasses import MISSING, asdict, dataclass, field, fields
 
 from agents.registry import DEFAULT_AGENT
+from evalkit.core.checks import is_int, is_number
 from evalkit.core.types import Choice, TrafficPolicy
 from metrics.epdms import METRIC_VERSION
 from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
@@ -62,7 +62,10 @@ class RunConfig:
     human_filter: bool | None = field(default=None, metadata=_help("auto: on real frames only, as NAVSIM"))
     workers: int = field(default=1, metadata=_help("worker processes (or Ray actors)", minimum=1))
     limit: int | None = field(default=None, metadata=_help("only the first N groups", minimum=1))
-    agent_timeout_s: float | None = field(default=30.0, metadata=_help("hard limit per planner call [s]; None: no limit"))
+    agent_timeout_s: float | None = field(default=30.0, metadata=_help(
+        "hard limit per planner call [s]: an overrun kills the planner's process, marks the scene invalid and restarts it; None: no limit"))
+    agent_init_timeout_s: float | None = field(default=600.0, metadata=_help(
+        "hard limit on building and initialize() of the agent [s], at the start and at every restart; None: no limit"))
     planner_budget_ms: float | None = field(default=None, metadata=_help("mark calls slower than this [ms] in the results"))
     record: RecordMode | None = field(default=None, metadata=_help(
         "write a rerun recording (.rrd) per scene into OUT/recordings/ and a PNG of each multiplier failure into OUT/snapshots/"))
@@ -83,25 +86,27 @@ class RunConfig:
             raise ValueError(f"agent_params: expected a mapping of constructor parameters, got {self.agent_params!r}")
         if not isinstance(self.split, str) or not self.split:
             raise ValueError(f"split: expected a split name, got {self.split!r}")
-        if not _is_int(self.stages) or self.stages not in (1, 2):
+        if not is_int(self.stages) or self.stages not in (1, 2):
             raise ValueError(f"stages: expected 1 or 2, got {self.stages!r}")
         if self.human_filter not in (None, True, False) or not isinstance(self.human_filter, (bool, type(None))):
             raise ValueError(f"human_filter: expected None (auto), True (on) or False (off), got {self.human_filter!r}")
         for name in ("workers", "limit"):
             value = getattr(self, name)
-            if not (value is None and name == "limit") and not (_is_int(value) and value >= 1):
+            if not (value is None and name == "limit") and not (is_int(value) and value >= 1):
                 raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
-        if not _is_int(self.seed):
+        if not is_int(self.seed):
             raise ValueError(f"seed: expected an integer, got {self.seed!r}")
-        for name, optional, what in (("agent_timeout_s", True, "number of seconds"), ("planner_budget_ms", True, "number of ms"),
+        for name, optional, what in (("agent_timeout_s", True, "number of seconds"), ("agent_init_timeout_s", True, "number of seconds"),
+                                     ("planner_budget_ms", True, "number of ms"),
                                      ("kernel_sigma_squared_m2", False, "variance in m^2")):
             value = getattr(self, name)
-            if not (value is None and optional) and not (_is_number(value) and value > 0):
+            if not (value is None and optional) and not (is_number(value) and value > 0):
                 raise ValueError(f"{name}: expected a positive {what}, got {value!r}")
 
     def config_hash(self) -> str:
         """Everything that can change a score (not the workers, recordings or frame cache, which must not)."""
         doc = {k: v for k, v in asdict(self).items() if k not in EXECUTION_ONLY}
+        doc.update(HASH_PINNED)
         doc["metric_version"] = METRIC_VERSION
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
@@ -110,16 +115,13 @@ class RunConfig:
         return json.loads(json.dumps(asdict(self), default=str))
 
 
-EXECUTION_ONLY = ("workers", "record", "frame_cache")
-"""RunConfig fields that change how a run executes, never its scores (left out of the config hash)."""
-
-
-def _is_int(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool)
-
-
-def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+EXECUTION_ONLY = ("workers", "record", "frame_cache", "planner_budget_ms", "agent_init_timeout_s")
+"""RunConfig fields that change how a run executes or is reported, never its scores (left out of the config hash,
+so a resume may change them: the budget flags are derived from the stored latencies when the results are
+written)."""
+HASH_PINNED = {"planner_budget_ms": None}
+"""Execution-only fields that were hashed once, hashed at their old default ever since: every earlier run's hash
+still matches (resume, sweeps' finished cells, comparisons)."""
 
 
 # --- the command line ---------------------------------------------------------------------------------------------

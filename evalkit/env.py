@@ -31,14 +31,15 @@ from gymnasium import spaces
 from agents.base import agent_input_from_scene
 from evalkit.config import DEFAULT_SPLIT, EvalMode
 from evalkit.core.files import plain
-from evalkit.core.scene import Scene
-from evalkit.core.types import Trajectory, TrajectoryError
+from evalkit.core.scene import Scene, read_only
+from evalkit.core.types import Trajectory, TrajectoryError, plan_poses
 from evalkit.protocol import Group, complete_group, load_groups
-from evalkit.records import GroupResult, SceneRecord, invalid_record, scored_record
+from evalkit.records import GroupResult, SceneRecord, invalid_record, scored_record, unreadable_record
 from metrics.api import ScoringOptions, score_plan
 from metrics.epdms import METRIC_NAMES, SceneScore
 from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
-from scenarios.schema import load_scene
+from scenarios.schema import SceneFormatError, load_scene
+from scenarios.splits import read_manifest
 
 STATUS_SIZE = 11  # pose 3, velocity 2, acceleration 2, command 4
 
@@ -80,6 +81,7 @@ class PseudoSimEnv(gym.Env):
         self.split, self.stages, self.split_dir = split, stages, Path(split_dir)
         self.options = ScoringOptions(traffic=traffic, human_filter=human_filter)
         self.groups = {g.id: g for g in load_groups(self.split_dir, stages)}
+        self._rows = {row["token"]: row for row in read_manifest(self.split_dir)["scenes"]}
         if not self.groups:
             raise ValueError(f"split {split!r} at {self.split_dir} holds no scored scenes")
         if not 0 <= cameras <= 4:
@@ -180,12 +182,36 @@ class PseudoSimEnv(gym.Env):
         self._index = 0
         self._records: dict[str, SceneRecord] = {}
         self._states: dict[str, np.ndarray] = {}
-        self._scene = self.scene(self._order[0])
+        self._scene = self._next_scene()
+        if self._scene is None:  # not one scene of the group could be read: it is over before it began
+            self._finished = self._complete()
+            empty = {k: np.zeros(space.shape, space.dtype) for k, space in self.observation_space.spaces.items()}
+            return empty, {"token": None, "role": None, "group": plain(self._finished.to_json()), "index": self._index,
+                           "terminated": True}
         return self._observe(self._scene), self._info()
+
+    def _next_scene(self) -> Scene | None:
+        """The scene at ``self._index`` or, where scene files cannot be read, the next readable one (each unreadable
+        scene recorded as invalid with the loader's reason, so one damaged file costs only itself); None at the
+        group's end."""
+        while self._index < len(self._order):
+            token = self._order[self._index]
+            try:
+                return self.scene(token)
+            except SceneFormatError as exc:
+                self._records[token] = unreadable_record(token, self._group.id, self._rows.get(token, {}), str(exc))
+                self._index += 1
+        return None
+
+    def _complete(self) -> GroupResult:
+        return complete_group(self._group, self._records, self._states, self._order, self.kernel_sigma_squared_m2,
+                              exact=self._exact)
 
     def step(self, action):
         if self._group is None:
             raise RuntimeError("call reset() before step()")
+        if self._scene is None or self._index >= len(self._order):
+            raise RuntimeError(f"group {self._group.id!r} is finished (terminated was True): call reset() before step()")
         scene = self._scene
         record, states, score = self._score(scene, action)
         self._records[scene.token] = record
@@ -195,17 +221,17 @@ class PseudoSimEnv(gym.Env):
             self._add_exact_followups(scene, states)
         self._index += 1
         reward = record.epdms if math.isfinite(record.epdms) else 0.0
-        done = self._index >= len(self._order)
+        following = self._next_scene()
+        done = following is None
         self._last_score = score
         row = record.to_row()
         summary = plain({k: v for k, v in row.items()
                           if k.split("_")[0] in METRIC_NAMES or k.startswith("raw_") or k in ("epdms", "valid", "reason", "token")})
         if done:
-            self._finished = complete_group(self._group, self._records, self._states, self._order,
-                                            self.kernel_sigma_squared_m2, exact=self._exact)
+            self._finished = self._complete()
             info = {"token": scene.token, "role": record.role, "scene_score": summary, "group": plain(self._finished.to_json())}
             return self._observe(scene), reward, True, False, info
-        self._scene = self.scene(self._order[self._index])
+        self._scene = following
         info = self._info()
         info["scene_score"] = summary
         info["scored_token"] = scene.token
@@ -221,7 +247,7 @@ class PseudoSimEnv(gym.Env):
             return  # the plan was invalid: there is nowhere to start from; the exact score counts it as 0
         from scenarios.exact import exact_followups
 
-        now, prev = exact_followups(original, states)
+        now, prev = (read_only(s) for s in exact_followups(original, states))
         self._extra = {now.token: now, prev.token: prev}
         self._order += [now.token, prev.token]
 
@@ -231,7 +257,7 @@ class PseudoSimEnv(gym.Env):
         try:
             if isinstance(action, PlanFailure):
                 raise TrajectoryError(action.reason)
-            trajectory = action if isinstance(action, Trajectory) else Trajectory(np.asarray(action, dtype=np.float64))
+            trajectory = Trajectory(plan_poses(action))
             score, states = score_plan(scene, trajectory, self.options)
         except (TrajectoryError, ValueError) as exc:
             return invalid_record(scene, self._group.id, str(exc), exact), None, None

@@ -57,15 +57,21 @@ def load_groups(split_dir: Path, stages: int) -> list[Group]:
 def stage_two_weights(group: Group, records: Mapping[str, SceneRecord],
                       sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2) -> dict[str, float]:
     """Kernel weight of every follow-up from its side's stage-1 planned endpoint (uniform when that plan was invalid:
-    there is no endpoint to weigh by), each side normalised to sum 1 (spec §4.4)."""
+    there is no endpoint to weigh by), each side normalised to sum 1 (spec §4.4). A follow-up whose scene file
+    could not be read has no start point: it gets weight 0 and the others share the side (all of them uniform
+    when none has one)."""
     weights = {}
     for stage1, members in ((group.id, [now for now, _ in group.followups]), (group.previous, [p for _, p in group.followups])):
         starts = np.array([records[t].start_point for t in members], dtype=np.float64).reshape(len(members), 2)
+        known = np.all(np.isfinite(starts), axis=1)
+        if not np.any(known):
+            known[:] = True
         endpoint = records[stage1].endpoint
+        w = np.zeros(len(members))
         if endpoint is None or not np.all(np.isfinite(endpoint)):
-            w = np.full(len(members), 1.0 / max(len(members), 1))
+            w[known] = 1.0 / max(int(known.sum()), 1)
         else:
-            w = followup_weights(np.asarray(endpoint), starts, sigma_squared_m2)
+            w[known] = followup_weights(np.asarray(endpoint), starts[known], sigma_squared_m2)
         weights.update({t: float(v) for t, v in zip(members, w)})
     return weights
 

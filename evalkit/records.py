@@ -174,6 +174,22 @@ def invalid_record(scene: Scene, group: str, reason: str, exact: bool = False) -
                        values={m: math.nan for m in METRIC_NAMES}, epdms=0.0)
 
 
+UNREADABLE = "scene file unreadable"
+"""How the reason of a scene whose file could not be read begins."""
+
+
+def unreadable_record(token: str, group: str, row: dict, error: str) -> SceneRecord:
+    """The record of a scene whose file could not be read (identity from its manifest ``row``; ``error`` the
+    loader's message): invalid like a failed plan (EPDMS 0), with no start point (a follow-up without one gets no
+    stage-2 weight)."""
+    reason = f"{UNREADABLE}: {error}"
+    role = str(row.get("role", "single"))
+    return SceneRecord(token=token, group=group, role=role, stage=2 if role.startswith("synthetic") else 1,
+                       family=str(row.get("family", "")), difficulty=str(row.get("difficulty", "")),
+                       log_id=str(row.get("log_id", "")), start_point=(math.nan, math.nan), valid=False, reason=reason,
+                       values={m: math.nan for m in METRIC_NAMES}, epdms=0.0)
+
+
 @dataclass(frozen=True)
 class GroupResult:
     """One group's scene records in scoring order and its score: S_g (two-stage), the frame's EPDMS (one-stage)."""

@@ -2,17 +2,24 @@
 
 A run directory holds ``run.json`` (the configuration, written first), ``groups/GROUP.json`` (one per finished
 group, written as each finishes) and, once the run is complete, ``summary.json``, ``scores.parquet``,
-``scores.csv``, ``leaderboard.md`` and ``trajectories.json``.
+``scores.csv``, ``leaderboard.md`` and ``trajectories.json``, with ``summary.json`` last: a directory with a
+summary is complete. While a process writes it, it holds ``.lock`` (an advisory lock, released by the kernel however
+the process ends).
 """
 
 from __future__ import annotations
 
 import json
+import os
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
-from evalkit.core.files import atomic_write
+from evalkit.core.files import atomic_write, remove_temporaries
 from evalkit.records import GroupResult, SceneRecord
+
+
+LOCK = ".lock"
 
 
 class RunDirError(ValueError):
@@ -34,6 +41,32 @@ class RunDir:
     def is_run(path: Path | str) -> bool:
         """Whether ``path`` holds a run (finished or not)."""
         return (Path(path) / "run.json").is_file()
+
+    def holds_anything(self) -> bool:
+        """Whether the directory holds anything of a run (more than a lock or half-written temporaries)."""
+        return self.path.is_dir() and any(p.name != LOCK and not p.name.startswith(".") for p in self.path.iterdir())
+
+    @contextmanager
+    def locked(self):
+        """Hold the directory's lock for writing: a second process writing the same run directory (two
+        ``--resume``) is refused. Temporaries of an earlier, killed writer are removed once the lock is held."""
+        import fcntl
+
+        self.path.mkdir(parents=True, exist_ok=True)
+        lock = self.path / LOCK
+        with open(lock, "a+") as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise RunDirError(f"{self.path}: another evalkit process is writing this run directory; "
+                                  "wait for it to finish (or stop it) before resuming") from None
+            remove_temporaries(self.path)
+            fh.seek(0), fh.truncate(), fh.write(f"{os.getpid()}\n"), fh.flush()
+            try:
+                yield self
+            finally:
+                if lock.exists():
+                    lock.unlink()
 
     @property
     def finished(self) -> bool:

@@ -9,7 +9,7 @@ identical results whatever the number of workers.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +18,7 @@ from evalkit import provenance
 from evalkit.config import EXECUTION_ONLY, EvalMode, RunConfig
 from evalkit.backends import BACKENDS, map_groups
 from evalkit.env import PseudoSimEnv
-from evalkit.worker import load_agent
+from evalkit.worker import planner_process
 from evalkit.core.files import atomic_write
 from evalkit.records import GroupResult
 from evalkit.results import leaderboard_markdown, navsim_csv, scene_rows, stage_means, write_parquet
@@ -51,7 +51,7 @@ def _discard_fresh(out: Path, existed: bool) -> None:
 
 
 def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None, backend: str = "local",
-        address: str | None = None) -> dict:
+        address: str | None = None, summary_extra: dict | None = None) -> dict:
     """Run ``cfg`` into ``out``; returns the summary. ``progress(done, total)`` is called after every group.
 
     ``backend`` "local" (worker processes on this machine) or "ray" (actors on the Ray cluster at ``address``, or a
@@ -60,7 +60,8 @@ def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None, backend:
 
     The agent is built once here first, so a bad name, parameter or missing checkpoint fails before anything is
     written; a new run whose first :data:`FAIL_FAST_GROUPS` groups all fail for one reason raises
-    :class:`AllInvalid` with it and leaves no directory behind."""
+    :class:`AllInvalid` with it and leaves no directory behind. ``summary_extra``: more entries for
+    ``summary.json`` (``evalkit score`` records how the submission's tokens matched)."""
     from scenarios.splits import ensure_split
 
     if backend not in BACKENDS:
@@ -74,11 +75,32 @@ def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None, backend:
             raise RunDirError(f"{out} already holds a run (config {previous['config_hash']}); pass --resume to continue it or choose another --out")
         if previous["config_hash"] != cfg.config_hash():
             raise RunDirError(f"{out} holds a run with another configuration ({previous['config_hash']} != {cfg.config_hash()}); cannot resume it")
-    agent_name = load_agent(cfg.agent, cfg.agent_params).name()
-    split_dir = ensure_split(cfg.split)
-    existed = out.exists() and any(out.iterdir())
-    write_json(meta_path, {"config": cfg.to_json(), "config_hash": cfg.config_hash(), "metric_version": METRIC_VERSION})
-    probe = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=str(split_dir))
+    planner = planner_process(cfg)
+    try:
+        agent_name = planner.start().name  # AgentError, before anything is written, when it cannot be built or started
+        if cfg.workers > 1 or backend != "local":
+            planner.close()  # each worker starts its own
+            planner = None
+        split_dir = ensure_split(cfg.split)
+        existed = run_dir.holds_anything()
+        with run_dir.locked():
+            return _play(cfg, run_dir, str(split_dir), existed, agent_name, planner, progress, backend, address,
+                         summary_extra or {})
+    finally:
+        if planner is not None:
+            planner.close()
+
+
+class RunFailed(RuntimeError):
+    """A run stopped before its end for a reason outside any one scene (a worker that cannot start, a full disk);
+    the message says why and whether ``--resume`` continues it."""
+
+
+def _play(cfg: RunConfig, run_dir: RunDir, split_dir: str, existed: bool, agent_name: str, planner, progress,
+          backend: str, address: str | None, summary_extra: dict) -> dict:
+    out = run_dir.path
+    write_json(out / "run.json", {"config": cfg.to_json(), "config_hash": cfg.config_hash(), "metric_version": METRIC_VERSION})
+    probe = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir)
     ids = probe.group_ids()[: cfg.limit] if cfg.limit else probe.group_ids()
     done = {gid for gid in ids if run_dir.has_group(gid)}
     pending = [g for g in ids if g not in done]
@@ -87,7 +109,7 @@ def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None, backend:
         progress(len(done), len(ids))
     first: list[GroupResult] = []
     try:
-        for group in map_groups(cfg, str(split_dir), str(out), pending, backend, address):
+        for group in map_groups(cfg, split_dir, str(out), pending, backend, address, planner):
             run_dir.write_group(group)
             done.add(group.id)
             if progress:
@@ -100,8 +122,16 @@ def run(cfg: RunConfig, out: Path, resume: bool = False, progress=None, backend:
     except AllInvalid:
         _discard_fresh(out, existed)
         raise
+    except Exception as exc:  # a worker that died or could not start, a full disk: say so, keep what is finished
+        kept = len(done) - (len(ids) - len(pending))
+        if not existed and not kept:
+            _discard_fresh(out, existed)
+            raise RunFailed(f"{cfg.agent} on {cfg.split}: the run stopped before its first group finished "
+                            f"({type(exc).__name__}: {exc}); nothing was kept") from exc
+        raise RunFailed(f"{cfg.agent} on {cfg.split}: the run stopped after {len(done)} of {len(ids)} groups "
+                        f"({type(exc).__name__}: {exc}); the finished groups are kept: rerun with --resume to continue") from exc
     groups = run_dir.groups(ids)
-    return write_results(cfg, out, groups, time.perf_counter() - start, agent_name)
+    return write_results(cfg, out, groups, time.perf_counter() - start, agent_name, summary_extra)
 
 
 def reweighting_source(cfg: RunConfig, other: RunConfig) -> bool:
@@ -136,7 +166,13 @@ def reweight_run(cfg: RunConfig, source: Path, out: Path) -> dict:
     return write_results(cfg, out, groups, time.perf_counter() - start, source_summary["agent"])
 
 
-def write_results(cfg: RunConfig, out: Path, groups: list[GroupResult], wall_s: float, agent_name: str) -> dict:
+def write_results(cfg: RunConfig, out: Path, groups: list[GroupResult], wall_s: float, agent_name: str,
+                  summary_extra: dict | None = None) -> dict:
+    """Every result file of the finished ``groups``, ``summary.json`` last (its presence means complete). The budget
+    flags come from the stored latencies and this configuration's budget, so a resume may change the budget."""
+    budget = cfg.planner_budget_ms
+    groups = [g.with_records(replace(r, over_budget=None if r.latency_ms is None else bool(budget is not None and r.latency_ms > budget))
+                             for r in g.records) for g in groups]
     rows = scene_rows(groups)
     write_parquet(out / "scores.parquet", rows)
     atomic_write(out / "scores.csv", navsim_csv(groups).encode())
@@ -153,8 +189,8 @@ def write_results(cfg: RunConfig, out: Path, groups: list[GroupResult], wall_s: 
         "planner_latency_ms": {"p50": float(np.percentile(latency, 50)), "p95": float(np.percentile(latency, 95)),
                                "max": float(latency.max())} if len(latency) else {},
         "over_budget_calls": int(sum(r["over_budget"] for r in rows)),
+        **(summary_extra or {}),
     }
-    write_json(out / "summary.json", summary)
     from agents.submission import write_submission
 
     plans = {r.token: r.plan for g in groups for r in g.records if r.plan is not None}
@@ -163,4 +199,5 @@ def write_results(cfg: RunConfig, out: Path, groups: list[GroupResult], wall_s: 
     if means.get("score_exact") is not None:
         table += f"\nExact stage 2 (from where the agent's own plan went): EPDMS {100 * means['score_exact']:.1f}\n"
     atomic_write(out / "leaderboard.md", table.encode())
+    write_json(out / "summary.json", summary)
     return summary

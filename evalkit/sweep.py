@@ -62,6 +62,8 @@ TOP_KEYS = ("name", "base", "grid", "cells", "reference", "setup", "setup_worker
 RUN_FIELDS = tuple(f.name for f in fields(RunConfig))
 NOT_SWEEPABLE = ("record", "frame_cache")
 MAX_NAME = 80
+MAX_CELLS = 1000
+"""The most cells one sweep file may expand to (a typo in a grid once made 32,000, and a dry run that hung)."""
 NOT_SET = "-"
 """The level of an ``agent_params.NAME`` axis in a cell whose agent does not take that parameter."""
 
@@ -179,6 +181,13 @@ def load_sweep(path: Path, overrides: dict | None = None) -> Sweep:
         base_cfg = replace(base_cfg, **(overrides or {}))
     except (TypeError, ValueError) as exc:
         raise SweepError(f"{path}: base: {exc}") from None
+    count = len(explicit) * math.prod(len(v) for v in grid.values())
+    if count > MAX_CELLS:
+        raise SweepError(f"{path}: {count} cells ({len(explicit)} cell(s) x grid {' x '.join(str(len(v)) for v in grid.values())}); "
+                         f"at most {MAX_CELLS}: split it into several sweeps")
+    name = str(doc.get("name") or path.stem)
+    if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]*", name) or ".." in name:
+        raise SweepError(f"{path}: name: expected a folder name (letters, digits, '.', '_', '-'; no '/' or '..'), got {name!r}")
     cells, names = [], {}
     for k, c in enumerate(explicit):
         for combo in itertools.product(*grid.values()) if grid else [()]:
@@ -208,7 +217,7 @@ def load_sweep(path: Path, overrides: dict | None = None) -> Sweep:
     setup_workers = doc.get("setup_workers", 1)
     if not isinstance(setup_workers, int) or isinstance(setup_workers, bool) or setup_workers < 1:
         raise SweepError(f"{path}: setup_workers: expected an integer >= 1, got {setup_workers!r}")
-    return Sweep(str(path), str(doc.get("name") or path.stem), axes, tuple(cells), reference,
+    return Sweep(str(path), name, axes, tuple(cells), reference,
                  tuple(tuple(str(a) for a in s) for s in setup), setup_workers)
 
 

@@ -58,6 +58,7 @@ from evalkit.core.scene import (
     EgoLog,
     Lane,
     LaneDirection,
+    read_only,
     MapPolygon,
     PolygonKind,
     Scene,
@@ -66,10 +67,23 @@ from evalkit.core.scene import (
     SceneRole,
     TrafficLight,
 )
-from evalkit.core.types import AgentType, DrivingCommand, TrafficLightState
+from evalkit.core.types import PLAN_MAX_ABS_HEADING_RAD, PLAN_MAX_ABS_M, AgentType, DrivingCommand, TrafficLightState
 
 FORMAT_NAME = "evalkit.scene"
 FORMAT_VERSION = 1
+
+
+COORDINATE_MAX_ABS_M = 1.0e7
+"""World coordinates [m] (UTM-sized ones, x ~ 6.6e5, y ~ 4.0e6, fit)."""
+SPEED_MAX_MPS = 100.0
+"""Speeds and speed limits [m/s] (360 km/h)."""
+ACCELERATION_MAX_MPS2 = 50.0
+"""Ego accelerations [m/s^2] (about 5 g)."""
+SIZE_MAX_M = 50.0
+"""Object lengths and widths, lane widths [m]."""
+WORLD_POSE_MAX_ABS = (COORDINATE_MAX_ABS_M, COORDINATE_MAX_ABS_M, PLAN_MAX_ABS_HEADING_RAD)
+"""The physical ranges a scene must respect: a value outside them is a damaged file, not a world (a finite ego speed
+of 1e6 m/s once made PDM-Closed try to allocate 107 GiB)."""
 
 
 class SceneFormatError(ValueError):
@@ -226,13 +240,16 @@ class _Validator:
             raise self.fail(name, value, "a non-empty string" + (" or null" if optional else ""))
         return value
 
-    def number(self, obj: Any, key: str, where: str, unit: str, minimum: float | None = None, strict: bool = False) -> float:
+    def number(self, obj: Any, key: str, where: str, unit: str, minimum: float | None = None, strict: bool = False,
+               maximum: float | None = None) -> float:
         value = self.get(obj, key, where)
         name = f"{where}.{key}"
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
             raise self.fail(name, value, f"a finite number [{unit}]")
         if minimum is not None and (value <= minimum if strict else value < minimum):
             raise self.fail(name, value, f"a number {'>' if strict else '>='} {minimum} [{unit}]")
+        if maximum is not None and value > maximum:
+            raise self.fail(name, value, f"a number <= {maximum:g} [{unit}] (a physical range)")
         return float(value)
 
     def integer(self, obj: Any, key: str, where: str, minimum: int = 0) -> int:
@@ -261,8 +278,10 @@ class _Validator:
             allowed = ", ".join(repr(m.value) for m in enum_cls)
             raise self.fail(f"{where}.{key}", value, f"one of {allowed}") from None
 
-    def array(self, name: str, shape: tuple, dtype_kind: str, unit: str, finite: bool = True) -> np.ndarray:
-        """``shape`` uses None for a free dimension; ``dtype_kind`` is a numpy kind ('f', 'b', 'i')."""
+    def array(self, name: str, shape: tuple, dtype_kind: str, unit: str, finite: bool = True,
+              max_abs: float | tuple[float, ...] | None = None) -> np.ndarray:
+        """``shape`` uses None for a free dimension; ``dtype_kind`` is a numpy kind ('f', 'b', 'i'); ``max_abs`` the
+        physical range |value| <= max_abs (per column where a tuple)."""
         field = f"arrays[{name}]"
         if name not in self.arrays:
             raise self.fail(field, "<missing>", f"an array of shape {_shape_text(shape)} [{unit}]")
@@ -275,6 +294,13 @@ class _Validator:
         if finite and dtype_kind == "f" and not np.all(np.isfinite(arr)):
             where = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
             raise self.fail(field, f"non-finite value at index {where}", f"finite values [{unit}]")
+        if max_abs is not None and arr.size:
+            bound = np.broadcast_to(np.asarray(max_abs, dtype=np.float64), arr.shape)
+            outside = np.abs(arr) > bound
+            if np.any(outside):
+                where = tuple(int(i) for i in np.argwhere(outside)[0])
+                raise self.fail(field, f"{float(arr[where]):g} at index {where}",
+                                f"|value| <= {float(bound[where]):g} [{unit}] (a physical range: larger is a damaged file)")
         return arr
 
 
@@ -282,14 +308,46 @@ def _shape_text(shape: tuple) -> str:
     return "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
 
 
+SCENE_MAX_BYTES = 1 << 30
+"""The most a scene's arrays may hold once unpacked (1 GiB; the generated scenes hold under 1 MB): a larger NPZ is
+damaged or a zip bomb."""
+
+
+def _npz_arrays(npz_path: Path) -> dict[str, np.ndarray]:
+    """The arrays of an NPZ, each member's header checked before anything is allocated: it must declare no more data
+    than the member holds, and the archive unpack to at most :data:`SCENE_MAX_BYTES` (a header declaring a huge
+    shape once made the loader try to allocate it). No pickles: object dtypes are refused."""
+    arrays = {}
+    with zipfile.ZipFile(npz_path) as archive:
+        members = archive.infolist()
+        total = sum(m.file_size for m in members)
+        if total > SCENE_MAX_BYTES:
+            raise ValueError(f"unpacks to {total} bytes (at most {SCENE_MAX_BYTES})")
+        for member in members:
+            with archive.open(member) as fh:
+                version = np.lib.format.read_magic(fh)
+                shape, fortran, dtype = (np.lib.format.read_array_header_1_0(fh) if version == (1, 0)
+                                         else np.lib.format.read_array_header_2_0(fh))
+                if dtype.hasobject:
+                    raise ValueError(f"member {member.filename!r} holds objects (dtype {dtype}): not a plain array")
+                count = int(np.prod(shape, dtype=object))
+                if count * dtype.itemsize > member.file_size:
+                    raise ValueError(f"member {member.filename!r} declares shape {shape} ({count * dtype.itemsize} bytes) "
+                                     f"but holds {member.file_size} bytes")
+                data = fh.read(count * dtype.itemsize)
+            array = np.frombuffer(data, dtype=dtype, count=count).reshape(shape, order="F" if fortran else "C")
+            arrays[member.filename.removesuffix(".npy")] = array
+    return arrays
+
+
 def _read_npz(v: _Validator, npz_path: Path) -> dict[str, np.ndarray]:
     if not npz_path.is_file():
         raise SceneFormatError(v.path, "arrays", str(npz_path.name), "an existing NPZ file next to the JSON")
     try:
-        with np.load(npz_path, allow_pickle=False) as data:
-            return {k: data[k] for k in data.files}
-    except (ValueError, OSError, zipfile.BadZipFile) as exc:
-        raise SceneFormatError(npz_path, "arrays", str(exc), "an NPZ archive of plain (non-object) arrays") from None
+        return _npz_arrays(npz_path)
+    except Exception as exc:  # numpy and zipfile raise many types for a damaged archive: one error names the file
+        raise SceneFormatError(npz_path, "arrays", f"{type(exc).__name__}: {exc}",
+                               "an NPZ archive of plain (non-object) arrays") from None
 
 
 def load_scene(path: Path | str) -> Scene:
@@ -302,6 +360,10 @@ def load_scene(path: Path | str) -> Scene:
         raise SceneFormatError(path, "<file>", "<missing>", "an existing scene JSON file") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise SceneFormatError(path, "<file>", str(exc), "valid UTF-8 JSON") from None
+    except RecursionError:
+        raise SceneFormatError(path, "<file>", "JSON nested too deeply", "a scene JSON document") from None
+    except OSError as exc:  # a directory, no permission
+        raise SceneFormatError(path, "<file>", f"{type(exc).__name__}: {exc.strerror or exc}", "a readable scene JSON file") from None
     if not isinstance(doc, dict):
         raise v.fail("<root>", type(doc).__name__, "a JSON object")
     if doc.get("format") != FORMAT_NAME:
@@ -309,8 +371,15 @@ def load_scene(path: Path | str) -> Scene:
     if doc.get("format_version") != FORMAT_VERSION:
         raise v.fail("format_version", doc.get("format_version", "<missing>"), f"{FORMAT_VERSION} (this evalkit)")
     arrays_name = v.string(doc, "arrays", "")
+    if Path(arrays_name).name != arrays_name or arrays_name in (".", ".."):
+        raise v.fail("arrays", arrays_name, "a file name beside the JSON (no directories)")
     v.arrays = _read_npz(v, path.parent / arrays_name)
-    return _scene_from_records(v, doc)
+    try:
+        return read_only(_scene_from_records(v, doc))
+    except SceneFormatError:
+        raise
+    except Exception as exc:  # what the field checks did not foresee is still a damaged file, named as such
+        raise SceneFormatError(path, "<scene>", f"{type(exc).__name__}: {exc}", "a consistent scene") from None
 
 
 def _scene_from_records(v: _Validator, doc: dict[str, Any]) -> Scene:
@@ -345,10 +414,13 @@ def _scene_from_records(v: _Validator, doc: dict[str, Any]) -> Scene:
     history = v.arrays.get("ego.history_pose")
     samples = 1 if history is not None and history.ndim == 2 and len(history) == 1 else EGO_HISTORY_NUM_SAMPLES
     ego = EgoLog(
-        history_pose=v.array("ego.history_pose", (samples, 3), "f", "m, m, rad; world; rear axle; 16 samples, or 1 for no past"),
-        history_velocity=v.array("ego.history_velocity", (samples, 2), "f", "m/s; ego body frame"),
-        history_acceleration=v.array("ego.history_acceleration", (samples, 2), "f", "m/s^2; ego body frame"),
-        future_poses=(v.array("ego.future_poses", (TRAJECTORY_NUM_POSES, 3), "f", "m, m, rad; ego rear-axle frame")
+        history_pose=v.array("ego.history_pose", (samples, 3), "f", "m, m, rad; world; rear axle; 16 samples, or 1 for no past",
+                             max_abs=WORLD_POSE_MAX_ABS),
+        history_velocity=v.array("ego.history_velocity", (samples, 2), "f", "m/s; ego body frame", max_abs=SPEED_MAX_MPS),
+        history_acceleration=v.array("ego.history_acceleration", (samples, 2), "f", "m/s^2; ego body frame",
+                                     max_abs=ACCELERATION_MAX_MPS2),
+        future_poses=(v.array("ego.future_poses", (TRAJECTORY_NUM_POSES, 3), "f", "m, m, rad; ego rear-axle frame",
+                              max_abs=(PLAN_MAX_ABS_M, PLAN_MAX_ABS_M, PLAN_MAX_ABS_HEADING_RAD))
                       if v.get(ego_doc, "expert_future", "ego", optional=True, default=True) is not False else None),
         driving_command=v.enum(ego_doc, "driving_command", "ego", DrivingCommand),
     )
@@ -359,7 +431,7 @@ def _scene_from_records(v: _Validator, doc: dict[str, Any]) -> Scene:
 
 
 def _split_points(v: _Validator, name: str, counts: list[int], what: str) -> list[np.ndarray]:
-    points = v.array(name, (None, 2), "f", "m; world")
+    points = v.array(name, (None, 2), "f", "m; world", max_abs=COORDINATE_MAX_ABS_M)
     if sum(counts) != len(points):
         raise v.fail(f"arrays[{name}]", f"{len(points)} points", f"{sum(counts)} points (the sum of {what}.num_points)")
     out, start = [], 0
@@ -390,8 +462,8 @@ def _read_map(v: _Validator, map_doc: Any) -> SceneMap:
             Lane(
                 id=v.string(ld, "id", w),
                 centerline=line,
-                width_m=v.number(ld, "width_m", w, "m", minimum=0.0, strict=True),
-                speed_limit_mps=v.number(ld, "speed_limit_mps", w, "m/s", minimum=0.0, strict=True),
+                width_m=v.number(ld, "width_m", w, "m", minimum=0.0, strict=True, maximum=SIZE_MAX_M),
+                speed_limit_mps=v.number(ld, "speed_limit_mps", w, "m/s", minimum=0.0, strict=True, maximum=SPEED_MAX_MPS),
                 is_connector=v.boolean(ld, "is_connector", w),
                 roadblock_id=v.string(ld, "roadblock_id", w),
                 successors=v.string_list(ld, "successors", w),
@@ -473,8 +545,8 @@ def _read_agents(v: _Validator, agents_doc: Any) -> AgentTracks:
             raise v.fail(f"agents.types[{i}]", t, f"one of {allowed}") from None
     n = len(ids)
     track = (n, AGENT_NUM_SAMPLES)
-    length = v.array("agents.length_m", (n,), "f", "m")
-    width = v.array("agents.width_m", (n,), "f", "m")
+    length = v.array("agents.length_m", (n,), "f", "m", max_abs=SIZE_MAX_M)
+    width = v.array("agents.width_m", (n,), "f", "m", max_abs=SIZE_MAX_M)
     for name, arr in (("agents.length_m", length), ("agents.width_m", width)):
         if np.any(arr <= 0):
             raise v.fail(f"arrays[{name}]", float(arr[arr <= 0][0]), "positive sizes [m]")
@@ -483,9 +555,9 @@ def _read_agents(v: _Validator, agents_doc: Any) -> AgentTracks:
         types=tuple(types),
         length_m=length,
         width_m=width,
-        x=v.array("agents.x", track, "f", "m; world; box centre"),
-        y=v.array("agents.y", track, "f", "m; world; box centre"),
-        heading=v.array("agents.heading", track, "f", "rad; world"),
-        speed=v.array("agents.speed", track, "f", "m/s"),
+        x=v.array("agents.x", track, "f", "m; world; box centre", max_abs=COORDINATE_MAX_ABS_M),
+        y=v.array("agents.y", track, "f", "m; world; box centre", max_abs=COORDINATE_MAX_ABS_M),
+        heading=v.array("agents.heading", track, "f", "rad; world", max_abs=PLAN_MAX_ABS_HEADING_RAD),
+        speed=v.array("agents.speed", track, "f", "m/s", max_abs=SPEED_MAX_MPS),
         valid=v.array("agents.valid", track, "b", "observed flag"),
     )

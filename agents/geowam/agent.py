@@ -38,7 +38,14 @@ class GeoWAMAgent(Agent):
         if not meta.is_file():
             how = f"train it with `evalkit train geowam --variant {self.variant}`" if self.variant in VARIANTS and self.variant != "geowam" else HOW_TO_TRAIN
             raise CheckpointError(f"no GeoWAM checkpoint at {self.checkpoint}(.safetensors/.json); {how}")
-        return json.loads(meta.read_text()).get("model", {})
+        try:
+            doc = json.loads(meta.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            raise CheckpointError(f"{meta}: not a GeoWAM checkpoint's JSON ({type(exc).__name__}: {exc}); {HOW_TO_TRAIN}") from None
+        model = doc.get("model", {}) if isinstance(doc, dict) else None
+        if not isinstance(model, dict):
+            raise CheckpointError(f"{meta}: field 'model': expected a mapping of GeoWAMConfig fields; {HOW_TO_TRAIN}")
+        return model
 
     def name(self) -> str:
         return "geowam" if self.variant == "geowam" else f"geowam[{self.variant}]"

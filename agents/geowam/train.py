@@ -19,6 +19,7 @@ from agents.checkpoint_io import CheckpointError, checkpoint_stem, read_checkpoi
 from agents.geowam.data import HISTORY_STEPS
 from agents.geowam.losses import total_loss
 from agents.geowam.model import GeoWAM, GeoWAMConfig, flush_denormals
+from evalkit.core.checks import require_int, require_number
 
 CHECKPOINT_FORMAT = "evalkit.geowam-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -41,6 +42,21 @@ class TrainConfig:
     seed: int = 0
     model: dict = field(default_factory=dict)
     """Overrides of :class:`GeoWAMConfig` fields (variants: use_future_geometry, stop_gradient, ...)."""
+
+    def __post_init__(self):
+        """Every field checked before any work (a bad value once crashed only after the clips were rendered)."""
+        require_int("steps", self.steps, minimum=1)
+        require_int("batch", self.batch, minimum=1)
+        require_number("lr", self.lr, positive=True)
+        require_number("weight_decay", self.weight_decay, minimum=0.0)
+        require_number("warmup_fraction", self.warmup_fraction, minimum=0.0, maximum=1.0)
+        require_int("geometry_warmup_steps", self.geometry_warmup_steps, minimum=0)
+        require_number("lambda_distill", self.lambda_distill, minimum=0.0)
+        require_int("future_subset", self.future_subset, minimum=1, maximum=8)
+        require_number("grad_clip", self.grad_clip, positive=True)
+        require_int("seed", self.seed)
+        if not isinstance(self.model, dict):
+            raise ValueError(f"model: expected a mapping of GeoWAMConfig fields, got {self.model!r}")
 
 
 def _batch(data: dict, idx: np.ndarray, cfg: GeoWAMConfig) -> dict[str, torch.Tensor]:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from evalkit.commands.common import console, error, progress
+from evalkit.commands.common import console, error
 from evalkit.commands.run import add_backend_options
 from evalkit.config import add_run_options
 
@@ -23,7 +23,7 @@ def add_parser(sub) -> None:
 def main(args) -> int:
     from evalkit.config import RunConfig
     from evalkit.results import merged_leaderboard
-    from evalkit.runner import run
+    from evalkit.commands.run import run_with_progress
     from evalkit.rundir import RunDir
     from scenarios.splits import split_config
 
@@ -37,8 +37,9 @@ def main(args) -> int:
     dirs = []
     for cfg in configs:
         out = root / cfg.agent
-        with progress(f"{cfg.agent} on {cfg.split}") as update:
-            summary = run(cfg, out, resume=RunDir.is_run(out), progress=update, backend=args.backend, address=args.address)
+        summary = run_with_progress(cfg, out, RunDir.is_run(out), args.backend, args.address)
+        if isinstance(summary, int):
+            return summary
         console.print(f"{cfg.agent}: EPDMS {100 * summary['epdms']:.1f} ({summary['invalid_scenes']} invalid scenes, "
                       f"{summary['wall_time_s']:.0f} s)")
         dirs.append(out)

@@ -34,10 +34,10 @@ def main(args) -> int:
     try:
         result = compare_runs(Path(args.base), Path(args.new), seed=args.seed, resamples=args.resamples,
                               allow_mismatch=args.allow_mismatch)
+        if args.fail_if_drop is not None:
+            result = result.with_gate(args.fail_if_drop)
     except CompareError as exc:
         return error(str(exc))
-    if args.fail_if_drop is not None:
-        result = result.with_gate(args.fail_if_drop)
     for path, text in ((args.markdown, to_markdown), (args.json, lambda c: c.to_json()), (args.junit, to_junit)):
         if path:
             atomic_write(Path(path), text(result).encode())

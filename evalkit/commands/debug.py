@@ -32,7 +32,7 @@ def main(args) -> int:
     from evalkit.core.types import Trajectory, TrajectoryError
     from evalkit.records import scored_record
     from evalkit.snapshots import snapshot
-    from evalkit.worker import load_agent
+    from evalkit.planner_process import load_agent
     from metrics.api import ScoringOptions, score_plan
     from metrics.epdms import METRIC_NAMES, MULTIPLIERS
     from scenarios.schema import SceneFormatError, load_scene

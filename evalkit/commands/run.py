@@ -31,21 +31,32 @@ def default_out(cfg: RunConfig) -> Path:
     return Path("runs") / f"{cfg.agent.replace(':', '_').replace('/', '_')}-{cfg.split}-s{cfg.stages}-{cfg.config_hash()}"
 
 
-def execute(cfg: RunConfig, out: Path | None, resume: bool, backend: str, address: str | None) -> int:
-    """Run ``cfg`` with progress and print the outcome; the exit status."""
+def run_with_progress(cfg: RunConfig, out: Path, resume: bool, backend: str, address: str | None,
+                      summary_extra: dict | None = None) -> dict | int:
+    """The summary of running ``cfg`` into ``out`` with progress, or the exit status after printing why it failed
+    (one line: the agent could not start, the directory holds another run, the disk is full, ...)."""
     from agents.checkpoint_io import CheckpointError
     from agents.registry import AgentSpecError
     from evalkit.backends import RayUnavailable
-    from evalkit.runner import AllInvalid, RunDirError, run
+    from evalkit.planner_process import AgentError
+    from evalkit.runner import AllInvalid, RunDirError, RunFailed, run
 
-    out = out or default_out(cfg)
     try:
         with progress(f"{cfg.agent} on {cfg.split}") as update:
-            summary = run(cfg, out, resume=resume, progress=update, backend=backend, address=address)
-    except AllInvalid as exc:
+            return run(cfg, out, resume=resume, progress=update, backend=backend, address=address, summary_extra=summary_extra)
+    except (AllInvalid, AgentError, RunFailed, AgentSpecError, CheckpointError, RunDirError, RayUnavailable, ValueError) as exc:
         return error(str(exc))
-    except (AgentSpecError, CheckpointError, RunDirError, RayUnavailable, ValueError) as exc:
-        return error(str(exc))
+    except OSError as exc:  # a full disk, a read-only directory: the run stops; what finished is kept
+        return error(f"{out}: cannot write the run ({exc.strerror or exc}); free space or choose another --out, then rerun with --resume")
+
+
+def execute(cfg: RunConfig, out: Path | None, resume: bool, backend: str, address: str | None,
+            summary_extra: dict | None = None) -> int:
+    """Run ``cfg`` with progress and print the outcome; the exit status."""
+    out = out or default_out(cfg)
+    summary = run_with_progress(cfg, out, resume, backend, address, summary_extra)
+    if isinstance(summary, int):
+        return summary
     console.print((out / "leaderboard.md").read_text(), soft_wrap=True)
     lat = summary["planner_latency_ms"]
     console.print(f"EPDMS {100 * summary['epdms']:.1f} over {summary['groups']} groups; {summary['invalid_scenes']} invalid scenes; "

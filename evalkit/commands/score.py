@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from evalkit.commands.common import error
+from evalkit.commands.common import console, error
 from evalkit.commands.run import add_backend_options, execute
 from evalkit.config import add_run_options, config_from_args
 
@@ -23,12 +23,38 @@ def add_parser(sub) -> None:
     p.set_defaults(func=main)
 
 
+def planned_tokens(cfg) -> list[str]:
+    """Every scene a run of ``cfg`` plans, in order."""
+    from evalkit.commands.common import ensure_split
+    from evalkit.protocol import load_groups
+
+    groups = load_groups(ensure_split(cfg.split), cfg.stages)
+    return [t for g in groups[: cfg.limit] for t in g.order]
+
+
 def main(args) -> int:
+    from agents.submission import SubmissionError, coverage, read_submission
+
     params = {"path": str(Path(args.trajectories).resolve()), "trust_pickle": args.trust_pickle}
     if args.label:
         params["label"] = args.label
     try:
         cfg = config_from_args(args, agent="submission", agent_params=params)
-    except ValueError as exc:
+        submission = read_submission(params["path"], args.trust_pickle)
+    except (SubmissionError, ValueError) as exc:
         return error(str(exc))
-    return execute(cfg, Path(args.out) if args.out else None, args.resume, args.backend, args.address)
+    if submission.split is not None and submission.split != cfg.split:
+        return error(f"{args.trajectories}: made for split {submission.split!r}, not {cfg.split!r} "
+                     f"(score it with --split {submission.split})")
+    matched = coverage(submission, planned_tokens(cfg))
+    if not matched["matched"]:
+        return error(f"{args.trajectories}: none of its {matched['trajectories']} trajectories is for a scene this run "
+                     f"plans on {cfg.split} (e.g. {', '.join(matched['unknown_examples']) or 'none'}); wrong split?")
+    if matched["unknown"]:
+        console.print(f"[yellow]warning:[/yellow] {matched['unknown']} trajectories are for no scene this run plans "
+                      f"(ignored; e.g. {', '.join(matched['unknown_examples'])})", soft_wrap=True)
+    if matched["missing"]:
+        console.print(f"[yellow]warning:[/yellow] {matched['missing']} planned scenes have no trajectory (scored as invalid; "
+                      f"e.g. {', '.join(matched['missing_examples'])})", soft_wrap=True)
+    return execute(cfg, Path(args.out) if args.out else None, args.resume, args.backend, args.address,
+                   summary_extra={"submission": matched})

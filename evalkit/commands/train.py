@@ -32,7 +32,10 @@ def _ego_mlp(args) -> int:
 
     if args.config or args.variant:
         return error("ego-mlp takes --steps, --split, --num-logs and --out only")
-    cfg = EgoMLPTrainConfig(**({"steps": args.steps} if args.steps is not None else {}))
+    try:
+        cfg = EgoMLPTrainConfig(**({"steps": args.steps} if args.steps is not None else {}))
+    except ValueError as exc:
+        return error(f"ego-mlp training: {exc}")
     pairs = [scene_features(load_scene(p)) for p in scene_files(ensure_split(args.split, args.num_logs))]
     features, targets = np.stack([f for f, _ in pairs]), np.stack([t for _, t in pairs])
     out = Path(args.out or "runs/ego-mlp")

@@ -8,13 +8,27 @@ import threading
 from pathlib import Path
 
 
+TMP_MARK = ".tmp"
+
+
+def remove_temporaries(directory: Path | str) -> int:
+    """Remove what :func:`atomic_write` calls a temporary (``.NAME.tmpPID-TID``) under ``directory``, left by a
+    writer that was killed or ran out of disk; only safe while no one else writes there. Returns how many."""
+    removed = 0
+    for tmp in Path(directory).rglob(f".*{TMP_MARK}*"):
+        if tmp.is_file():
+            tmp.unlink()
+            removed += 1
+    return removed
+
+
 def atomic_write(path: Path | str, data: bytes) -> None:
     """Write ``data`` to ``path`` through a temporary file in the same directory and one rename: a killed process
     leaves the old file or the new one, never a truncated one. The temporary name is unique per process and thread,
     so concurrent writers of the same path do not collide (the last rename wins)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}-{threading.get_ident()}")
+    tmp = path.with_name(f".{path.name}{TMP_MARK}{os.getpid()}-{threading.get_ident()}")
     try:
         tmp.write_bytes(data)
         os.replace(tmp, path)

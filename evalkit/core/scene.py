@@ -15,6 +15,7 @@ The on-disk format (JSON + NPZ) lives in :mod:`scenarios.schema`.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from enum import Enum
 
@@ -228,3 +229,17 @@ class Scene:
     @property
     def token(self) -> str:
         return self.identity.token
+
+
+def read_only(value):
+    """``value`` (a scene or any part of one) with every array in it made read-only, in place, and returned: a
+    planner handed the scene can read it but not change what is then scored."""
+    if isinstance(value, np.ndarray):
+        value.setflags(write=False)
+    elif isinstance(value, (tuple, list)):
+        for item in value:
+            read_only(item)
+    elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+        for f in dataclasses.fields(value):
+            read_only(getattr(value, f.name))
+    return value

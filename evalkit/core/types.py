@@ -137,3 +137,60 @@ class Trajectory:
     @property
     def times_s(self) -> np.ndarray:
         return (np.arange(self.poses.shape[0]) + 1) * self.interval_s
+
+
+PLAN_MAX_ABS_M = 1.0e3
+"""The largest |x| or |y| [m] a plan may hold: 4 s at 250 m/s. Further is garbage, not a plan (and overflows the
+tracker's fit)."""
+PLAN_MAX_ABS_HEADING_RAD = 1.0e3
+"""The largest |heading| [rad] a plan may hold (headings need not be wrapped, but must be a number of turns)."""
+
+
+def _pose_number(value) -> bool:
+    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
+
+
+def plan_poses(plan) -> np.ndarray:
+    """The (8, 3) float64 poses (x [m], y [m], heading [rad], ego rear-axle frame, at 0.5 ... 4.0 s) of whatever a
+    planner returned, or :class:`TrajectoryError` saying what was expected.
+
+    Taken: a :class:`Trajectory` of 8 poses at 0.5 s, an object with ``.poses`` (NAVSIM's ``Trajectory``, whose
+    ``trajectory_sampling`` is checked where it has one), an array-like of real numbers (numpy, torch on CPU, nested
+    lists of numbers). Refused: other pose counts or intervals however declared, booleans, strings, complex or
+    object values, non-finite values and coordinates beyond :data:`PLAN_MAX_ABS_M`."""
+    expected = f"{TRAJECTORY_NUM_POSES} poses (x, y, heading) at {TRAJECTORY_INTERVAL_S} s"
+    if isinstance(plan, Trajectory):
+        if plan.interval_s != TRAJECTORY_INTERVAL_S:
+            raise TrajectoryError(f"expected {expected}, got a Trajectory at interval_s={plan.interval_s!r}")
+        plan = plan.poses
+    elif not isinstance(plan, (np.ndarray, list, tuple)) and hasattr(plan, "poses"):
+        sampling = getattr(plan, "trajectory_sampling", None)
+        for name, want in (("interval_length", TRAJECTORY_INTERVAL_S), ("num_poses", TRAJECTORY_NUM_POSES)):
+            got = getattr(sampling, name, want)
+            if got != want:
+                raise TrajectoryError(f"expected {expected}, got a trajectory whose sampling has {name}={got!r}")
+        plan = plan.poses
+    if isinstance(plan, (list, tuple)):
+        rows = list(plan)
+        if not all(isinstance(r, (list, tuple, np.ndarray)) for r in rows):
+            raise TrajectoryError(f"expected {expected} as a list of [x, y, heading] lists")
+        if not all(_pose_number(v) for r in rows if not isinstance(r, np.ndarray) for v in r):
+            raise TrajectoryError(f"expected {expected} of real numbers (not booleans or strings)")
+    elif not isinstance(plan, np.ndarray) and not hasattr(plan, "__array__"):
+        raise TrajectoryError(f"expected {expected} as an array, got {type(plan).__name__}")
+    try:
+        poses = np.asarray(plan)
+    except Exception as exc:  # ragged lists, tensors on a GPU or with grad: say what came back
+        raise TrajectoryError(f"expected {expected} as an array, got {type(plan).__name__} ({type(exc).__name__}: {exc})") from None
+    if poses.dtype.kind not in "iuf":
+        raise TrajectoryError(f"expected {expected} of real numbers, got dtype {poses.dtype}")
+    if poses.shape != (TRAJECTORY_NUM_POSES, 3):
+        raise TrajectoryError(f"expected {expected}, shape ({TRAJECTORY_NUM_POSES}, 3), got shape {poses.shape}")
+    poses = poses.astype(np.float64)
+    if not np.all(np.isfinite(poses)):
+        bad = np.argwhere(~np.isfinite(poses))[0]
+        raise TrajectoryError(f"non-finite value at pose {bad[0]}, column {'xyh'[bad[1]]}")
+    if np.abs(poses[:, :2]).max() > PLAN_MAX_ABS_M or np.abs(poses[:, 2]).max() > PLAN_MAX_ABS_HEADING_RAD:
+        raise TrajectoryError(f"a pose beyond {PLAN_MAX_ABS_M:g} m or {PLAN_MAX_ABS_HEADING_RAD:g} rad: not a plan")
+    poses.setflags(write=False)
+    return poses

@@ -85,16 +85,22 @@ class EgoStatusMLPAgent(AbstractAgent):
 
 
 class FrontCameraAgent(ConstantVelocityAgent):
-    """Asks for the front camera of the last two frames; plans straight for as many metres as red pixels it sees."""
+    """Asks for the front camera of the last two frames and appends, per call, which cameras it got to ``log`` (a
+    JSON-lines file: the planner runs in a process of its own)."""
 
-    seen: list = []
+    def __init__(self, log: str):
+        super().__init__()
+        self.log = log
 
     def get_sensor_config(self) -> SensorConfig:
         return SensorConfig(cam_f0=[2, 3])
 
     def compute_trajectory(self, agent_input: AgentInput) -> Trajectory:
-        type(self).seen.append([c.cam_f0 is not None and c.cam_f0.image is not None for c in agent_input.cameras]
-                               + [agent_input.cameras[-1].cam_l0 is None])
+        import json
+
+        seen = [c.cam_f0 is not None and c.cam_f0.image is not None for c in agent_input.cameras]
+        with open(self.log, "a") as fh:
+            fh.write(json.dumps(seen + [agent_input.cameras[-1].cam_l0 is None]) + "\n")
         return super().compute_trajectory(agent_input)
 
 

@@ -162,6 +162,10 @@ def test_regression_gate_workflow_through_the_cli(tiny_navhard, tmp_path, capsys
     assert code == (1 if suite.get("failures") == "1" else 0)  # the exit code follows the gate
     assert "EPDMS" in out and "regression gate" in out
     assert main(["compare", str(base), str(base), "--fail-if-drop", "0"]) == 0
+    for bad in ("nan", "-1"):  # a gate that could never trip, or one that trips on no change
+        capsys.readouterr()
+        assert main(["compare", str(base), str(new), "--fail-if-drop", bad]) == 2
+        assert "--fail-if-drop: expected a finite number of points >= 0" in capsys.readouterr().out
     one_stage = tmp_path / "runs" / "navtest"
     assert main(["run", "--agent", "constant-velocity", "--split", "navtest-mini", "--stages", "1", "--out", str(one_stage)]) == 0
     capsys.readouterr()

@@ -8,7 +8,7 @@ from agents.baselines import ConstantVelocityAgent as EvalkitConstantVelocity  #
 from evalkit.navsim_compat import SensorConfig, TrajectorySampling  # noqa: E402
 from evalkit.runner import run  # noqa: E402
 from evalkit.config import RunConfig  # noqa: E402
-from evalkit.worker import load_agent  # noqa: E402
+from evalkit.planner_process import load_agent  # noqa: E402
 
 
 def test_navsims_constant_velocity_agent_scores_exactly_what_ours_does(tiny_navhard, tmp_path):
@@ -45,15 +45,16 @@ def test_navsims_ego_status_mlp_loads_a_lightning_checkpoint_and_plans(tiny_navh
 
 
 def test_a_camera_agent_gets_the_cameras_its_sensor_config_names(tiny_navhard, tmp_path):
-    from tests.evalkit.navsim_agents import FrontCameraAgent
+    import json
 
     assert SensorConfig(cam_f0=[2, 3]).to_evalkit().history_frames == 2
     assert SensorConfig.build_all_sensors().to_evalkit().cameras == ("cam_f0", "cam_l1", "cam_b0", "cam_r1")
-    FrontCameraAgent.seen.clear()
-    summary = run(RunConfig(agent="tests.evalkit.navsim_agents:FrontCameraAgent", split="navhard-mini", stages=1, limit=1),
-                  tmp_path / "cam")
+    log = tmp_path / "seen.jsonl"
+    summary = run(RunConfig(agent="tests.evalkit.navsim_agents:FrontCameraAgent", agent_params={"log": str(log)},
+                            split="navhard-mini", stages=1, limit=1), tmp_path / "cam")
     assert summary["invalid_scenes"] == 0
-    assert FrontCameraAgent.seen and all(s == [False, False, True, True, True] for s in FrontCameraAgent.seen)
+    seen = [json.loads(line) for line in log.read_text().splitlines()]
+    assert len(seen) == summary["scenes"] and all(s == [False, False, True, True, True] for s in seen)
 
 
 def test_a_trajectory_of_another_sampling_is_refused_with_the_reason(tiny_navhard, tmp_path):

@@ -158,10 +158,10 @@ def test_a_run_whose_first_groups_all_fail_for_one_reason_stops_and_leaves_nothi
 
 
 def test_a_failed_start_names_the_problem_and_writes_no_run_directory(tiny_navhard, tmp_path):
-    from agents.registry import AgentSpecError
+    from evalkit.planner_process import AgentError
 
     out = tmp_path / "missing"
-    with pytest.raises(AgentSpecError, match="unknown GeoWAM variant 'nope'"):
+    with pytest.raises(AgentError, match="unknown GeoWAM variant 'nope'"):
         run(RunConfig(agent="geowam", agent_params={"variant": "nope"}, split="navhard-mini", limit=1), out)
     assert not (out / "run.json").exists()
     with pytest.raises(ValueError, match="traffic: expected one of 'reactive', 'log', got 'idm'"):

@@ -33,6 +33,10 @@ def _write(tmp_path, text, name="s.yaml"):
     ("grid: {seed: [0, 1]}\nreference: {seed: 5}", r"reference.seed: no cell has seed = 5"),
     ("grid: {seed: [0]}\nsetup: [train geowam]", r"setup: expected a list of evalkit command lines"),
     ("name: x", r"nothing to sweep"),
+    ("name: ../../x\ngrid: {seed: [0, 1]}", r"name: expected a folder name .*got '../../x'"),
+    ("name: /tmp/x\ngrid: {seed: [0, 1]}", r"name: expected a folder name"),
+    ("grid: {seed: " + str(list(range(40))) + ", limit: " + str(list(range(1, 41))) + ", kernel_sigma_squared_m2: [0.1, 0.2]}",
+     r"3200 cells \(1 cell\(s\) x grid 40 x 40 x 2\); at most 1000"),
     ("[1, 2]", r"expected a mapping"),
 ])
 def test_bad_sweep_files_name_the_file_and_key(tmp_path, text, message):

@@ -1,8 +1,10 @@
+import io
 import json
 import zipfile
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from evalkit.core.types import AgentType
 from scenarios.schema import SceneFormatError, _npz_bytes, load_scene, save_scene
@@ -206,3 +208,132 @@ def test_scenes_from_other_data_round_trip_lane_polygons_10hz_lights_no_past_no_
     (tmp_path / "scene.json").write_text(json.dumps(doc))
     with pytest.raises(SceneFormatError, match=r"arrays\[ego.future_poses\]"):
         load_scene(tmp_path / "scene.json")
+
+
+# --- damaged files: physical ranges, archives and documents that once gave tracebacks -------------
+def test_a_finite_but_absurd_ego_speed_is_refused_with_its_range(saved):
+    def speed(a):
+        a["ego.history_velocity"][-1, 0] = 1.0e6
+
+    edit_npz(saved, speed)
+    expect_error(saved, "arrays[ego.history_velocity]", "|value| <= 100 [m/s; ego body frame]")
+
+
+@pytest.mark.parametrize("name, index, value, fragment", [
+    ("agents.speed", (0, 3), -250.0, "|value| <= 100 [m/s]"),
+    ("agents.length_m", (1,), 400.0, "|value| <= 50 [m]"),
+    ("agents.x", (0, 0), 3.0e7, "|value| <= 1e+07 [m; world; box centre]"),
+    ("ego.history_acceleration", (2, 1), 80.0, "|value| <= 50 [m/s^2; ego body frame]"),
+    ("ego.future_poses", (7, 0), 5.0e3, "|value| <= 1000 [m, m, rad; ego rear-axle frame]"),
+])
+def test_values_outside_their_physical_range_are_refused(saved, name, index, value, fragment):
+    def poison(a):
+        a[name][index] = value
+
+    edit_npz(saved, poison)
+    expect_error(saved, f"arrays[{name}]", fragment)
+
+
+def test_utm_sized_world_coordinates_are_accepted(tmp_path):
+    scene = rich_scene()
+    shifted = save_scene(_shifted(scene, 6.6e5, 4.0e6), tmp_path)
+    assert load_scene(shifted).ego.current_pose[1] == pytest.approx(scene.ego.current_pose[1] + 4.0e6)
+
+
+def _shifted(scene, dx, dy):
+    from dataclasses import replace
+
+    shift = np.array([dx, dy])
+    lanes = tuple(replace(ln, centerline=ln.centerline + shift) for ln in scene.map.lanes)
+    polys = tuple(replace(p, ring=p.ring + shift) for p in scene.map.polygons)
+    agents = replace(scene.agents, x=scene.agents.x + dx, y=scene.agents.y + dy)
+    pose = scene.ego.history_pose + np.array([dx, dy, 0.0])
+    return replace(scene, map=replace(scene.map, lanes=lanes, polygons=polys), agents=agents,
+                   ego=replace(scene.ego, history_pose=pose))
+
+
+def test_a_zero_byte_npz_is_a_scene_format_error(saved):
+    saved.with_suffix(".npz").write_bytes(b"")
+    expect_error(saved, "arrays", "NPZ archive")
+
+
+def test_an_npz_header_declaring_a_huge_shape_is_refused_before_allocating(saved):
+    npz = saved.with_suffix(".npz")
+    with np.load(npz) as data:
+        arrays = {k: data[k] for k in data.files}
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        for key, arr in arrays.items():
+            member = io.BytesIO()
+            np.lib.format.write_array(member, arr)
+            raw = member.getvalue()
+            if key == "agents.x":  # the header claims 10^7 x 10^7 floats (800 TB); the data is what it was
+                header = np.lib.format.header_data_from_array_1_0(arr)
+                header["shape"] = (10**7, 10**7)
+                fake = io.BytesIO()
+                np.lib.format.write_array_header_1_0(fake, header)
+                raw = fake.getvalue() + raw[len(raw) - arr.nbytes:]
+            zf.writestr(f"{key}.npy", raw)
+    npz.write_bytes(buf.getvalue())
+    expect_error(saved, "arrays", "declares shape (10000000, 10000000)")
+
+
+def test_deeply_nested_json_is_a_scene_format_error(saved):
+    saved.write_text("[" * 100_000 + "]" * 100_000)
+    expect_error(saved, "<file>", "a scene JSON document")
+
+
+def test_an_arrays_name_with_a_directory_is_refused(saved):
+    edit_json(saved, lambda d: d.__setitem__("arrays", "../elsewhere.npz"))
+    expect_error(saved, "arrays", "a file name beside the JSON")
+
+
+def test_a_directory_in_place_of_the_json_is_a_scene_format_error(tmp_path):
+    (tmp_path / "scene.json").mkdir()
+    with pytest.raises(SceneFormatError, match="readable scene JSON"):
+        load_scene(tmp_path / "scene.json")
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.binary(max_size=4096))
+def test_arbitrary_json_bytes_give_only_a_scene_format_error(saved, data):
+    saved.write_bytes(data)
+    try:
+        load_scene(saved)
+    except SceneFormatError:
+        pass
+
+
+json_values = st.recursive(st.none() | st.booleans() | st.floats() | st.integers() | st.text(max_size=8),
+                           lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4),
+                           max_leaves=30)
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.sampled_from(["identity", "map", "traffic_lights", "agents", "ego", "extras", "arrays"]), json_values)
+def test_any_json_value_in_any_top_level_field_gives_only_a_scene_format_error(saved, key, value):
+    doc = json.loads(saved.read_text())
+    doc[key] = value
+    path = saved.with_name("edited.json")
+    path.write_text(json.dumps(doc))
+    try:
+        load_scene(path)
+    except SceneFormatError:
+        pass
+
+
+@pytest.fixture(scope="module")
+def pristine_npz(tmp_path_factory) -> bytes:
+    return save_scene(rich_scene(), tmp_path_factory.mktemp("pristine")).with_suffix(".npz").read_bytes()
+
+
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.integers(0, 10_000), st.binary(min_size=1, max_size=64))
+def test_corrupted_npz_bytes_give_only_a_scene_format_error(saved, pristine_npz, offset, garbage):
+    npz, original = saved.with_suffix(".npz"), pristine_npz
+    at = offset % len(original)
+    npz.write_bytes(original[:at] + garbage + original[at + len(garbage):])
+    try:
+        load_scene(saved)
+    except SceneFormatError:
+        pass
