@@ -43,8 +43,10 @@ def main() -> None:
     refs = np.stack([c[2] for c in cases])
     oracle = np.stack([plain.simulate(s, r) for _, s, r in cases])
     now = tracker.simulate_reference(states, refs)
+    tracker.velocity_fit_operator.cache_clear()  # the fit's operator is built from the penalty once and cached
     with mock.patch.object(tracker, "navsim_penalty_matrix", plain.textbook_difference_matrix):
         before = tracker.simulate_reference(states, refs)
+    tracker.velocity_fit_operator.cache_clear()
     names = [i.name.lower() for i in StateIndex]
     print(f"{len(cases)} references ({args.per_kind} of each of {len(plain.KINDS)} kinds)")
     print(f"{'column':22s} {'now vs plain':>14s} {'textbook fit vs plain':>22s}")

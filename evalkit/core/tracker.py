@@ -15,6 +15,8 @@ Public entry points:
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from evalkit.core import constants as C
@@ -62,11 +64,13 @@ def interpolate_plan(initial_pose_world: np.ndarray, poses_local: np.ndarray, in
 
 
 # --- reference profile fit (batch_lqr_utils) -----------------------------------------------------
-# Every product below is taken in the order NAVSIM takes it (pinv(A^T A + penalty) @ A^T, then @ y; the LQR gains
-# as -1 / (B^T Q B + R) times B^T Q x): the rollout is meant to equal NAVSIM's to the last bit, not just closely.
+# NAVSIM's fits, with its pinv, regrouped where that saves work (one velocity-fit operator for every reference, A^T y
+# before the pinv); the rollouts equal NAVSIM's plain tracker within 1e-9 (in practice ~1e-12).
 def _profile(initial: np.ndarray, derivatives: np.ndarray, dt: float) -> np.ndarray:
-    cumsum = np.cumsum(derivatives * dt, axis=-1)
-    return initial[..., None] + np.pad(cumsum, [(0, 0), (1, 0)])
+    out = np.empty(derivatives.shape[:-1] + (derivatives.shape[-1] + 1,))
+    out[..., 0] = initial
+    out[..., 1:] = initial[..., None] + np.cumsum(derivatives * dt, axis=-1)
+    return out
 
 
 def navsim_penalty_matrix(rows: int) -> np.ndarray:
@@ -84,10 +88,27 @@ def navsim_penalty_matrix(rows: int) -> np.ndarray:
 
 
 def _least_squares(lhs_matrix: np.ndarray, penalty: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """x = pinv(A^T A + penalty) A^T y per batch row, with NAVSIM's association of the products."""
+    """x = pinv(A^T A + penalty) A^T y per batch row (NAVSIM's pinv; A^T y first, which saves a matrix product)."""
     a_t = lhs_matrix.transpose(0, 2, 1)
-    normal = np.einsum("bij, bjk -> bik", a_t, lhs_matrix) + penalty
-    return np.einsum("bij, bj -> bi", np.einsum("bij, bjk -> bik", np.linalg.pinv(normal), a_t), target)
+    normal = a_t @ lhs_matrix + penalty
+    return (np.linalg.pinv(normal) @ (a_t @ target[..., None]))[..., 0]
+
+
+@functools.lru_cache(maxsize=4)
+def velocity_fit_operator(m: int, dt: float = C.SIM_DT_S) -> np.ndarray:
+    """pinv(A^T A + 1e-4 R^T R) (m, m) of the velocity fit, which is one matrix for every reference.
+
+    Pose i contributes two rows to A, cos(h_i) w_i and sin(h_i) w_i with w_i = [dt, dt^2 (i times), 0 ...], so
+    A^T A = sum_i (cos^2 + sin^2) w_i w_i^T = W^T W whatever the headings: NAVSIM inverts the same matrix (to
+    rounding) for every proposal. Its condition number is 4.5e3 at m = 40; the rollouts stay within 1e-9 of the plain
+    per-proposal pinv (``tests/core/test_tracker.py``)."""
+    w = dt**2 * np.tri(m)
+    w[:, 0] = dt
+    band = navsim_penalty_matrix(m - 2)
+    reg = np.block([np.zeros((len(band), 1)), band])
+    operator = np.linalg.pinv(w.T @ w + C.LQR_JERK_PENALTY * (reg.T @ reg))
+    operator.setflags(write=False)
+    return operator
 
 
 def fit_velocity_and_curvature_profiles(poses: np.ndarray, dt: float = C.SIM_DT_S) -> tuple[np.ndarray, np.ndarray]:
@@ -98,24 +119,14 @@ def fit_velocity_and_curvature_profiles(poses: np.ndarray, dt: float = C.SIM_DT_
     curvature-rate penalty 1e-2 (and 1e-10 on kappa0).
     """
     diffs = np.diff(poses, axis=1)
-    xy_disp = diffs[..., :2]
     heading_disp = normalize_angle(diffs[..., 2])
-    batch, m, _ = xy_disp.shape
+    batch, m, _ = diffs.shape
 
-    # velocity / acceleration: unknowns [v0, a_0 .. a_{m-2}]
-    y = xy_disp.reshape(batch, -1)
-    col = np.zeros_like(y)
-    col[:, 0::2] = np.cos(poses[:, :-1, 2])
-    col[:, 1::2] = np.sin(poses[:, :-1, 2])
-    a_mat = np.repeat(col[..., None] * dt**2, m, axis=2)
-    a_mat[..., 0] = col * dt
-    strictly_upper = np.repeat(np.triu(np.ones((m, m), dtype=bool), k=1), 2, axis=0)
-    a_mat[:, strictly_upper] = 0.0
-    band = navsim_penalty_matrix(m - 2)
-    reg = np.block([np.zeros((len(band), 1)), band])
-    # NAVSIM forms R^T R once per batch row; its entries are small integers, exact in any order, so once is enough.
-    penalty = C.LQR_JERK_PENALTY * (reg.T @ reg)
-    sol = _least_squares(a_mat, penalty, y)
+    # velocity / acceleration: unknowns [v0, a_0 .. a_{m-2}]; A^T y from each displacement along its heading
+    along = np.cos(poses[:, :-1, 2]) * diffs[..., 0] + np.sin(poses[:, :-1, 2]) * diffs[..., 1]
+    a_t_y = dt**2 * np.cumsum(along[:, ::-1], axis=1)[:, ::-1]  # column j >= 1 (a_{j-1}) sees poses i >= j
+    a_t_y[:, 0] = dt * along.sum(axis=1)
+    sol = a_t_y @ velocity_fit_operator(m, dt).T
     velocity = _profile(sol[:, 0], sol[:, 1:], dt)
 
     # curvature / curvature rate: unknowns [kappa0, kappa_rate_0 .. kappa_rate_{m-2}]
@@ -130,97 +141,109 @@ def fit_velocity_and_curvature_profiles(poses: np.ndarray, dt: float = C.SIM_DT_
 
 
 # --- tracker --------------------------------------------------------------------------------------
-def _lateral_composition(v_lin: np.ndarray, kappa: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The 10 Euler steps of the lateral error dynamics composed into x_N = A x_0 + B u + g: (A, B, g)."""
-    dt, horizon = C.SIM_DT_S, C.LQR_TRACKING_HORIZON
-    batch = v_lin.shape[0]
-    in_matrix = np.zeros((3, 1))
-    in_matrix[2] = dt
-    a_total = np.tile(np.eye(3), (batch, 1, 1))
-    b_total = np.zeros((batch, 3, 1))
-    g_total = np.zeros((batch, 3))
-    for step in range(horizon):
-        a_step = np.tile(np.eye(3), (batch, 1, 1))
-        a_step[:, 0, 1] = v_lin[:, step] * dt
-        a_step[:, 1, 2] = v_lin[:, step] * dt / C.EGO_WHEELBASE_M
-        affine = np.zeros((batch, 3))
-        affine[:, 1] = -v_lin[:, step] * kappa[:, step] * dt
-        a_total = np.einsum("bij, bjk -> bik", a_step, a_total)
-        b_total = np.einsum("bij, bjk -> bik", a_step, b_total) + in_matrix
-        g_total = np.einsum("bij, bj -> bi", a_step, g_total) + affine
-    return a_total, b_total, g_total
+# NAVSIM's LQR composes, at each of the 40 steps, 10 Euler steps of the lateral error dynamics
+# x <- M_j x + [0, 0, dt] u + [0, c_j, 0], M_j = I + a_j E01 + b_j E12, with a_j = v_j dt, b_j = v_j dt / L,
+# c_j = -v_j kappa_j dt and v_j = v + j alpha (the speed under the longitudinal command, alpha = accel dt). The
+# matrices are unit upper-triangular, so the composition x_10 = A x_0 + B u + g has a closed form: A01 = sum a_j,
+# A12 = sum b_j, A02 = sum_{i > j} a_i b_j, B = dt sum_j (suffix products) and g = sum_j c_j (suffix sums); every
+# term is a quadratic in (v, alpha) with coefficients that depend only on the horizon (and, for g, on the
+# reference curvature, precomputed for all steps). The plain 10-product loop is ``bench/tracker_baseline.py``;
+# both equal NAVSIM's plain tracker within 1e-9 (``tests/core/test_tracker.py``).
+def _horizon_sums(horizon: int) -> dict[str, np.ndarray | float]:
+    j = np.arange(horizon, dtype=np.float64)
+    after_v = horizon - 1 - j  # a_after_j = dt (after_v_j v + after_alpha_j alpha): sum_{i > j} (v + i alpha)
+    after_alpha = np.array([float(np.arange(k + 1, horizon).sum()) for k in range(horizon)])
+    return {"j": j, "after_v": after_v, "after_alpha": after_alpha,
+            "cross": after_v * j + after_alpha,  # coefficient of v alpha in (after_v v + after_alpha alpha)(v + j alpha)
+            "alpha2": after_alpha * j, "sum_j": float(j.sum()), "sum_j2": float((j * j).sum())}
 
 
-def _lqr_commands(
-    states: np.ndarray, reference: np.ndarray, velocity_profile: np.ndarray, curvature_profile: np.ndarray, k: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """Acceleration [m/s^2] and steering-rate [rad/s] commands (B,) at step k."""
-    dt, horizon = C.SIM_DT_S, C.LQR_TRACKING_HORIZON
-    batch, num_profile = velocity_profile.shape
-    ref_pose = reference[:, k]
-    dx = states[:, S.X] - ref_pose[:, 0]
-    dy = states[:, S.Y] - ref_pose[:, 1]
-    lateral_error = -dx * np.sin(ref_pose[:, 2]) + dy * np.cos(ref_pose[:, 2])
-    heading_error = normalize_angle(states[:, S.HEADING] - ref_pose[:, 2])
-    v_now = states[:, S.VELOCITY_X]
-    lateral_state = np.stack([lateral_error, heading_error, states[:, S.STEERING_ANGLE]], axis=-1)
+_SUMS = _horizon_sums(C.LQR_TRACKING_HORIZON)
 
-    ref_idx = min(k + horizon, num_profile - 1)
-    v_ref = velocity_profile[:, ref_idx]
-    kappa = np.zeros((batch, horizon))
-    n_ref = ref_idx - k
-    kappa[:, :n_ref] = curvature_profile[:, k:ref_idx]
-    if n_ref < horizon:
-        kappa[:, n_ref:] = curvature_profile[:, ref_idx, None]
 
-    accel = np.zeros(batch)
-    steer_rate = np.zeros(batch)
+class _Schedule:
+    """What the LQR needs of the reference at every step k, computed once per rollout: the reference pose's sin
+    and cos, the velocity target and the curvature sums of the 10-step window (``kappa_j = curvature[min(k + j,
+    M - 1)]``, as NAVSIM pads the window with the last profile value)."""
+
+    def __init__(self, reference: np.ndarray, velocity_profile: np.ndarray, curvature_profile: np.ndarray):
+        horizon, num_profile = C.LQR_TRACKING_HORIZON, velocity_profile.shape[1]
+        steps = np.arange(C.NUM_SIM_STEPS)
+        self.ref_x, self.ref_y, self.ref_heading = (reference[:, : C.NUM_SIM_STEPS, i].T.copy() for i in range(3))
+        self.ref_sin, self.ref_cos = np.sin(self.ref_heading), np.cos(self.ref_heading)
+        self.v_ref = velocity_profile[:, np.minimum(steps + horizon, num_profile - 1)].T.copy()
+        window = curvature_profile[:, np.minimum(steps[:, None] + _SUMS["j"][None, :], num_profile - 1).astype(int)]
+        self.kappa_v2 = (window @ _SUMS["after_v"]).T.copy()  # (steps, B)
+        self.kappa_cross = (window @ _SUMS["cross"]).T.copy()
+        self.kappa_alpha2 = (window @ _SUMS["alpha2"]).T.copy()
+        self.kappa_sum = window.sum(axis=-1).T.copy()
+        self.kappa_j = (window @ _SUMS["j"]).T.copy()
+
+
+_DT, _L, _H = C.SIM_DT_S, C.EGO_WHEELBASE_M, C.LQR_TRACKING_HORIZON
+_Q0, _Q1, _Q2 = C.LQR_Q_LATERAL
+_LON_GAIN = -1.0 / (_H * _DT * C.LQR_Q_LONGITUDINAL * _H * _DT + C.LQR_R_LONGITUDINAL) * (_H * _DT) * C.LQR_Q_LONGITUDINAL
+# the coefficients of (v^2, v alpha, alpha^2) in A02 and B0, and of (v, alpha) in A01 and B1
+_A02 = np.array([_SUMS["after_v"].sum(), _SUMS["cross"].sum(), _SUMS["alpha2"].sum()]) * _DT * _DT / _L
+_B0 = np.array([(_SUMS["j"] * _SUMS["after_v"]).sum(), (_SUMS["j"] * _SUMS["cross"]).sum(),
+                (_SUMS["j"] * _SUMS["alpha2"]).sum()]) * _DT * _DT * _DT / _L
+_A01 = np.array([_H, _SUMS["sum_j"]]) * _DT
+_B1 = np.array([_SUMS["sum_j"], _SUMS["sum_j2"]]) * _DT * _DT / _L
+_B2 = _DT * _H
+
+
+def _lqr_commands(x, y, heading, v_now, steering, plan: _Schedule, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Acceleration [m/s^2] and steering-rate [rad/s] commands (B,) at step k from the state's columns (B,)."""
+    dx, dy = x - plan.ref_x[k], y - plan.ref_y[k]
+    lateral_error = -dx * plan.ref_sin[k] + dy * plan.ref_cos[k]
+    heading_error = normalize_angle(heading - plan.ref_heading[k])
+    v_ref = plan.v_ref[k]
     stop = (v_ref <= C.LQR_STOPPING_VELOCITY_MPS) & (v_now <= C.LQR_STOPPING_VELOCITY_MPS)
-    accel[stop] = -C.LQR_STOPPING_GAIN * (v_now[stop] - v_ref[stop])
+    accel_go = _LON_GAIN * (v_now - v_ref)
+    accel = np.where(stop, -C.LQR_STOPPING_GAIN * (v_now - v_ref), accel_go)
 
-    go = ~stop
-    if np.any(go):
-        b_lon, q_lon = horizon * dt, C.LQR_Q_LONGITUDINAL
-        inverse = -1.0 / (b_lon * q_lon * b_lon + C.LQR_R_LONGITUDINAL)
-        accel[go] = inverse * b_lon * q_lon * (v_now[go] - v_ref[go])
+    alpha = accel_go * _DT
+    v2, va, a2 = v_now * v_now, v_now * alpha, alpha * alpha
+    a01 = _A01[0] * v_now + _A01[1] * alpha
+    a12 = a01 / _L
+    a02 = _A02[0] * v2 + _A02[1] * va + _A02[2] * a2
+    b0 = _B0[0] * v2 + _B0[1] * va + _B0[2] * a2
+    b1 = _B1[0] * v_now + _B1[1] * alpha
+    g0 = -_DT * _DT * (plan.kappa_v2[k] * v2 + plan.kappa_cross[k] * va + plan.kappa_alpha2[k] * a2)
+    g1 = -_DT * (plan.kappa_sum[k] * v_now + plan.kappa_j[k] * alpha)
+    z0 = lateral_error + a01 * heading_error + a02 * steering + g0
+    z1 = normalize_angle(heading_error + a12 * steering + g1)
+    z2 = normalize_angle(steering)
+    steer_rate = -(_Q0 * b0 * z0 + _Q1 * b1 * z1 + _Q2 * _B2 * z2) / (_Q0 * b0 * b0 + _Q1 * b1 * b1 + _Q2 * _B2 * _B2
+                                                                   + C.LQR_R_LATERAL)
+    return accel, np.where(stop, 0.0, steer_rate)
 
-        v_lin = _profile(v_now[go], np.repeat(accel[go, None], horizon, axis=1), dt)[:, :horizon]
-        a_total, b_total, g_total = _lateral_composition(v_lin, kappa[go])
-        zero_input_error = np.einsum("bij, bj -> bi", a_total, lateral_state[go]) + g_total
-        zero_input_error[:, 1:] = normalize_angle(zero_input_error[:, 1:])
-        bt_q = np.einsum("bij, jk -> bik", b_total.transpose(0, 2, 1), np.diag(C.LQR_Q_LATERAL))
-        inverse = -1.0 / (np.einsum("bij, bji -> bi", bt_q, b_total) + np.diag([C.LQR_R_LATERAL]))
-        steer_rate[go] = (inverse * np.einsum("bij, bj -> bi", bt_q, zero_input_error))[:, 0]
-    return accel, steer_rate
+
+_ACCEL_LAG = C.BICYCLE_DT_S / (C.BICYCLE_DT_S + C.BICYCLE_ACCEL_TIME_CONSTANT_S)
+_STEER_LAG = C.BICYCLE_DT_S / (C.BICYCLE_DT_S + C.BICYCLE_STEERING_TIME_CONSTANT_S)
 
 
-def _bicycle_step(states: np.ndarray, accel_cmd: np.ndarray, steer_rate_cmd: np.ndarray) -> np.ndarray:
+def _bicycle_step(x, y, heading, v, accel_prev, steer_prev, yaw_rate_prev, accel_cmd, steer_rate_cmd):
     """One Euler step (0.1 s, as NAVSIM's float :data:`~evalkit.core.constants.BICYCLE_DT_S`) of NAVSIM's kinematic
-    bicycle with first-order command lags."""
+    bicycle with first-order command lags, on the state's columns (B,); returns the next columns (x, y, heading,
+    velocity, acceleration, steering angle, yaw rate, yaw acceleration, steering rate)."""
     dt, wheelbase = C.BICYCLE_DT_S, C.EGO_WHEELBASE_M
-    accel_prev = states[:, S.ACCELERATION_X]
-    steer_prev = states[:, S.STEERING_ANGLE]
-    accel = dt / (dt + C.BICYCLE_ACCEL_TIME_CONSTANT_S) * (accel_cmd - accel_prev) + accel_prev
+    accel = _ACCEL_LAG * (accel_cmd - accel_prev) + accel_prev
     steer_ideal = dt * steer_rate_cmd + steer_prev
-    steer_lagged = dt / (dt + C.BICYCLE_STEERING_TIME_CONSTANT_S) * (steer_ideal - steer_prev) + steer_prev
+    steer_lagged = _STEER_LAG * (steer_ideal - steer_prev) + steer_prev
     steer_rate = (steer_lagged - steer_prev) / dt
+    x_next = x + v * np.cos(heading) * dt
+    y_next = y + v * np.sin(heading) * dt
+    heading_next = principal_value(heading + v * np.tan(steer_prev) / wheelbase * dt)
+    v_next = v + accel * dt
+    steer_next = np.clip(steer_prev + steer_rate * dt, -C.BICYCLE_MAX_STEERING_RAD, C.BICYCLE_MAX_STEERING_RAD)
+    yaw_rate = v_next * np.tan(steer_next) / wheelbase
+    return x_next, y_next, heading_next, v_next, accel, steer_next, yaw_rate, (yaw_rate - yaw_rate_prev) / dt, steer_rate
 
-    v, heading = states[:, S.VELOCITY_X], states[:, S.HEADING]
-    out = states.copy()
-    out[:, S.X] = states[:, S.X] + v * np.cos(heading) * dt
-    out[:, S.Y] = states[:, S.Y] + v * np.sin(heading) * dt
-    out[:, S.HEADING] = principal_value(heading + v * np.tan(steer_prev) / wheelbase * dt)
-    out[:, S.VELOCITY_X] = v + accel * dt
-    out[:, S.VELOCITY_Y] = 0.0
-    out[:, S.ACCELERATION_X] = accel
-    out[:, S.ACCELERATION_Y] = 0.0
-    out[:, S.STEERING_ANGLE] = np.clip(
-        steer_prev + steer_rate * dt, -C.BICYCLE_MAX_STEERING_RAD, C.BICYCLE_MAX_STEERING_RAD
-    )
-    out[:, S.ANGULAR_VELOCITY] = out[:, S.VELOCITY_X] * np.tan(out[:, S.STEERING_ANGLE]) / wheelbase
-    out[:, S.ANGULAR_ACCELERATION] = (out[:, S.ANGULAR_VELOCITY] - states[:, S.ANGULAR_VELOCITY]) / dt
-    out[:, S.STEERING_RATE] = steer_rate
-    return out
+
+_COLUMNS = (S.X, S.Y, S.HEADING, S.VELOCITY_X, S.ACCELERATION_X, S.STEERING_ANGLE, S.ANGULAR_VELOCITY,
+            S.ANGULAR_ACCELERATION, S.STEERING_RATE)
+"""The state columns the bicycle writes, in :func:`_bicycle_step`'s order (lateral velocity and acceleration are 0)."""
 
 
 def simulate_reference(initial_state: np.ndarray, reference_poses: np.ndarray) -> np.ndarray:
@@ -237,12 +260,18 @@ def simulate_reference(initial_state: np.ndarray, reference_poses: np.ndarray) -
         raise ValueError(f"reference poses: expected shape (B, {C.NUM_SIM_STATES}, 3), got {reference.shape}")
     batch = reference.shape[0]
     initial = np.broadcast_to(np.asarray(initial_state, dtype=np.float64), (batch, STATE_SIZE))
-    velocity_profile, curvature_profile = fit_velocity_and_curvature_profiles(reference)
-    states = np.zeros((batch, C.NUM_SIM_STATES, STATE_SIZE))
-    states[:, 0] = initial
+    plan = _Schedule(reference, *fit_velocity_and_curvature_profiles(reference))
+    columns = np.zeros((STATE_SIZE, C.NUM_SIM_STATES, batch))  # column-major while stepping: one row write per value
+    columns[:, 0] = initial.T
+    state = tuple(initial[:, c].copy() for c in _COLUMNS[:7])
     for k in range(C.NUM_SIM_STEPS):
-        accel, steer_rate = _lqr_commands(states[:, k], reference, velocity_profile, curvature_profile, k)
-        states[:, k + 1] = _bicycle_step(states[:, k], accel, steer_rate)
+        x, y, heading, v, accel, steering, yaw_rate = state
+        accel_cmd, steer_rate_cmd = _lqr_commands(x, y, heading, v, steering, plan, k)
+        step = _bicycle_step(x, y, heading, v, accel, steering, yaw_rate, accel_cmd, steer_rate_cmd)
+        for c, value in zip(_COLUMNS, step):
+            columns[c, k + 1] = value
+        state = step[:7]
+    states = np.ascontiguousarray(columns.transpose(2, 1, 0))
     return states[0] if squeeze else states
 
 

@@ -5,6 +5,7 @@ from evalkit.core import constants as C
 from evalkit.core.tracker import (
     _bicycle_step,
     _lqr_commands,
+    _Schedule,
     fit_velocity_and_curvature_profiles,
     initial_ego_state,
     interpolate_plan,
@@ -39,42 +40,48 @@ def test_stop_plan_comes_to_rest_after_a_first_order_lag():
     assert 4.5 < sim[-1, S.X] < 6.5
 
 
+def _one(value: float) -> np.ndarray:
+    return np.array([value])
+
+
 def test_longitudinal_gain_is_ten_elevenths_and_stopping_controller_is_half():
-    batch = np.zeros((1, 11))
-    batch[0, S.VELOCITY_X] = 5.0
     reference = np.zeros((1, 41, 3))
     velocity = np.full((1, 40), 7.0)
     curvature = np.zeros((1, 40))
-    accel, steer = _lqr_commands(batch, reference, velocity, curvature, 0)
+    zero = _one(0.0)
+    accel, steer = _lqr_commands(zero, zero, zero, _one(5.0), zero, _Schedule(reference, velocity, curvature), 0)
     assert accel[0] == pytest.approx(10.0 / 11.0 * 2.0)
     assert steer[0] == pytest.approx(0.0)
-    batch[0, S.VELOCITY_X] = 0.15
     velocity[:] = 0.1
-    accel, steer = _lqr_commands(batch, reference, velocity, curvature, 0)
-    assert accel[0] == pytest.approx(-0.5 * (0.15 - 0.1))
+    accel, steer = _lqr_commands(zero, zero, zero, _one(0.15), zero, _Schedule(reference, velocity, curvature), 0)
+    assert accel[0] == pytest.approx(-0.5 * (0.15 - 0.1)) and steer[0] == 0.0
+
+
+def _bicycle(v=0.0, steer=0.0, accel_cmd=0.0, steer_rate_cmd=0.0) -> dict:
+    zero = _one(0.0)
+    out = _bicycle_step(zero, zero, zero, _one(v), zero, _one(steer), zero, _one(accel_cmd), _one(steer_rate_cmd))
+    names = ("x", "y", "heading", "v", "accel", "steer", "yaw_rate", "yaw_accel", "steer_rate")
+    return {n: float(o[0]) for n, o in zip(names, out)}
 
 
 def test_bicycle_lags_are_the_specs():
-    state = np.zeros((1, 11))
-    state[0, S.VELOCITY_X] = 10.0
-    out = _bicycle_step(state, np.array([3.0]), np.array([1.0]))
-    assert out[0, S.ACCELERATION_X] == pytest.approx(0.1 / (0.1 + 0.2) * 3.0)
+    out = _bicycle(v=10.0, accel_cmd=3.0, steer_rate_cmd=1.0)
+    assert out["accel"] == pytest.approx(0.1 / (0.1 + 0.2) * 3.0)
     ideal_steer = 0.1 * 1.0
-    assert out[0, S.STEERING_RATE] == pytest.approx(0.1 / (0.1 + 0.05) * ideal_steer / 0.1)
-    assert out[0, S.STEERING_ANGLE] == pytest.approx(0.1 / 0.15 * ideal_steer)
+    assert out["steer_rate"] == pytest.approx(0.1 / (0.1 + 0.05) * ideal_steer / 0.1)
+    assert out["steer"] == pytest.approx(0.1 / 0.15 * ideal_steer)
     # position and heading integrate with the old speed and old steering angle
-    assert out[0, S.X] == pytest.approx(1.0)
-    assert out[0, S.HEADING] == pytest.approx(0.0)
-    assert out[0, S.VELOCITY_X] == pytest.approx(10.0 + 0.1 * 1.0)
-    assert out[0, S.ACCELERATION_Y] == 0.0 and out[0, S.VELOCITY_Y] == 0.0
-    assert out[0, S.ANGULAR_VELOCITY] == pytest.approx(out[0, S.VELOCITY_X] * np.tan(out[0, S.STEERING_ANGLE]) / C.EGO_WHEELBASE_M)
+    assert out["x"] == pytest.approx(1.0)
+    assert out["heading"] == pytest.approx(0.0)
+    assert out["v"] == pytest.approx(10.0 + 0.1 * 1.0)
+    assert out["yaw_rate"] == pytest.approx(out["v"] * np.tan(out["steer"]) / C.EGO_WHEELBASE_M)
+    states = simulate_reference(initial_ego_state(np.zeros(3), np.array([10.0, 0.3]), np.array([0.0, 0.2])),
+                                np.zeros((41, 3)))
+    assert np.all(states[1:, [S.VELOCITY_Y, S.ACCELERATION_Y]] == 0.0)  # the bicycle has no lateral slip
 
 
 def test_steering_is_clipped_to_sixty_degrees():
-    state = np.zeros((1, 11))
-    state[0, S.STEERING_ANGLE] = 1.04
-    out = _bicycle_step(state, np.array([0.0]), np.array([50.0]))
-    assert out[0, S.STEERING_ANGLE] == pytest.approx(np.pi / 3)
+    assert _bicycle(steer=1.04, steer_rate_cmd=50.0)["steer"] == pytest.approx(np.pi / 3)
 
 
 def test_initial_state_keeps_logged_lateral_values_and_zero_steering():
@@ -163,10 +170,7 @@ def test_the_penalty_matters_a_textbook_difference_matrix_gives_another_velocity
 
 def test_bicycle_integrates_with_navsims_float_step():
     assert C.BICYCLE_DT_S == 100_000 * 1e-6 and C.BICYCLE_DT_S < C.SIM_DT_S
-    state = np.zeros((1, 11))
-    state[0, S.VELOCITY_X] = 7.0
-    out = _bicycle_step(state, np.array([0.0]), np.array([0.0]))
-    assert out[0, S.X] == 7.0 * 0.09999999999999999
+    assert _bicycle(v=7.0)["x"] == 7.0 * 0.09999999999999999
 
 
 @pytest.mark.parametrize("kind", plain.KINDS)
