@@ -1,53 +1,17 @@
 """The ego tracker as it was before the speed issue (issue 16), kept unchanged as ``bench/tracker.py``'s baseline.
 
 Not imported by evalkit: it is the peer the optimised :mod:`evalkit.core.tracker` is timed against and compared to.
+Only what the speed issue replaced is here (the profile fit, the LQR, the bicycle step and the rollout loop); the
+interpolation and the penalty matrix are the tracker's own.
 """
 from __future__ import annotations
 
 import numpy as np
 
 from evalkit.core import constants as C
-from evalkit.core.frames import normalize_angle, principal_value, relative_to_absolute_poses
-from evalkit.core.types import STATE_SIZE, StateIndex as S, Trajectory
-
-
-def initial_ego_state(
-    pose_world: np.ndarray, velocity_body_mps: np.ndarray, acceleration_body_mps2: np.ndarray
-) -> np.ndarray:
-    """The 11-value state at t = 0 (rear axle). Steering angle and rate, yaw rate and yaw acceleration are 0,
-    as NAVSIM builds the state with nuPlan's defaults (``ego_status_to_ego_state``)."""
-    state = np.zeros(STATE_SIZE, dtype=np.float64)
-    state[[S.X, S.Y, S.HEADING]] = np.asarray(pose_world, dtype=np.float64)
-    state[[S.VELOCITY_X, S.VELOCITY_Y]] = np.asarray(velocity_body_mps, dtype=np.float64)
-    state[[S.ACCELERATION_X, S.ACCELERATION_Y]] = np.asarray(acceleration_body_mps2, dtype=np.float64)
-    return state
-
-
-def interpolate_plan(initial_pose_world: np.ndarray, poses_local: np.ndarray, interval_s: float) -> np.ndarray:
-    """Reference poses (B, 41, 3) in the world frame at t = 0.0, 0.1, ..., 4.0 s.
-
-    ``poses_local`` (B, N, 3) or (N, 3) are planned rear-axle poses in the ego frame of ``initial_pose_world``
-    at t = interval_s, 2 * interval_s, ... As nuPlan's ``InterpolatedTrajectory``: the initial pose is prepended,
-    x and y are linear in time, heading takes the shortest arc, and sample times past the plan's end hold its last
-    pose.
-    """
-    poses_local = np.asarray(poses_local, dtype=np.float64)
-    squeeze = poses_local.ndim == 2
-    if squeeze:
-        poses_local = poses_local[None]
-    batch, num_poses, _ = poses_local.shape
-    initial = np.asarray(initial_pose_world, dtype=np.float64)
-    poses_world = relative_to_absolute_poses(initial, poses_local)
-    knots = np.concatenate([np.broadcast_to(initial, (batch, 1, 3)), poses_world], axis=1)
-    knot_t = np.arange(num_poses + 1) * interval_s
-    sample_t = np.minimum(np.arange(C.NUM_SIM_STATES) * C.SIM_DT_S, knot_t[-1])
-    out = np.empty((batch, C.NUM_SIM_STATES, 3), dtype=np.float64)
-    headings = np.unwrap(knots[..., 2], axis=1)
-    for b in range(batch):
-        out[b, :, 0] = np.interp(sample_t, knot_t, knots[b, :, 0])
-        out[b, :, 1] = np.interp(sample_t, knot_t, knots[b, :, 1])
-        out[b, :, 2] = normalize_angle(np.interp(sample_t, knot_t, headings[b]))
-    return out[0] if squeeze else out
+from evalkit.core.frames import normalize_angle, principal_value
+from evalkit.core.tracker import navsim_penalty_matrix
+from evalkit.core.types import STATE_SIZE, StateIndex as S
 
 
 # --- reference profile fit (batch_lqr_utils) -----------------------------------------------------
@@ -56,20 +20,6 @@ def interpolate_plan(initial_pose_world: np.ndarray, poses_local: np.ndarray, in
 def _profile(initial: np.ndarray, derivatives: np.ndarray, dt: float) -> np.ndarray:
     cumsum = np.cumsum(derivatives * dt, axis=-1)
     return initial[..., None] + np.pad(cumsum, [(0, 0), (1, 0)])
-
-
-def navsim_penalty_matrix(rows: int) -> np.ndarray:
-    """The (rows, rows + 1) matrix NAVSIM's velocity fit penalises with (``_make_banded_difference_matrix``).
-
-    Its docstring promises a difference matrix, but the code writes the +1 band and then overwrites it with the -1
-    band: the result is -I with a single +1 at (rows - 1, rows). So the fit penalises the accelerations themselves
-    (a_0 ... a_{n-1}, and a_{n-1} - a_n in the last row), not their differences. ``shared/specs/epdms.md`` §1.3.
-    """
-    band = np.zeros((rows, rows + 1), dtype=np.float64)
-    eye = np.eye(rows, dtype=np.float64)
-    band[:, 1:] = eye
-    band[:, :-1] = -eye  # overwrites every +1 but the last row's, as NAVSIM does
-    return band
 
 
 def _least_squares(lhs_matrix: np.ndarray, penalty: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -235,16 +185,3 @@ def simulate_reference(initial_state: np.ndarray, reference_poses: np.ndarray) -
     return states[0] if squeeze else states
 
 
-def simulate_plan(initial_state: np.ndarray, plan: Trajectory | np.ndarray, interval_s: float | None = None) -> np.ndarray:
-    """Simulate one plan (a :class:`Trajectory`) or a batch of ego-frame poses (B, N, 3) from ``initial_state``.
-
-    Returns (41, 11) for a single plan and (B, 41, 11) for a batch.
-    """
-    if isinstance(plan, Trajectory):
-        poses, interval = plan.poses, plan.interval_s
-    else:
-        poses = np.asarray(plan, dtype=np.float64)
-        interval = C.TRAJECTORY_INTERVAL_S if interval_s is None else interval_s
-    state = np.asarray(initial_state, dtype=np.float64)
-    reference = interpolate_plan(state[[S.X, S.Y, S.HEADING]], poses, interval)
-    return simulate_reference(state, reference)
