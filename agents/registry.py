@@ -5,11 +5,12 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from agents.baselines import ConstantVelocityAgent, HumanAgent, PDMClosedAgent, StopAgent
-from agents.submission import SubmissionAgent
-
-BUILT_IN = {"constant-velocity": ConstantVelocityAgent, "human": HumanAgent, "stop": StopAgent, "pdm-closed": PDMClosedAgent,
-            "submission": SubmissionAgent}
+BUILT_IN = {"geowam": "agents.geowam.agent:GeoWAMAgent", "ego-mlp": "agents.ego_mlp:EgoMLPAgent",
+            "constant-velocity": "agents.baselines:ConstantVelocityAgent", "human": "agents.baselines:HumanAgent",
+            "stop": "agents.baselines:StopAgent", "pdm-closed": "agents.baselines:PDMClosedAgent",
+            "submission": "agents.submission:SubmissionAgent"}
+"""Built-in agents by name, imported on first use: listing the names (``evalkit --help``) imports none of them, and
+only the learned ones pull in torch."""
 ENTRY_POINT_GROUP = "evalkit.agents"
 """Installed packages register planners here (``[project.entry-points."evalkit.agents"] my-planner = "pkg.mod:Class"``)."""
 DEFAULT_AGENT = "geowam"
@@ -39,42 +40,35 @@ def parse_params(items: list[str]) -> dict[str, Any]:
     return params
 
 
-LAZY = {"geowam": "agents.geowam.agent:GeoWAMAgent", "ego-mlp": "agents.ego_mlp:EgoMLPAgent"}
-"""Built-ins imported on first use (they pull in torch)."""
-
-
 def plugin_agents() -> dict:
     """Entry points of the ``evalkit.agents`` group, by name (built-in names win over plug-ins)."""
     from importlib.metadata import entry_points
 
-    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name not in BUILT_IN and ep.name not in LAZY}
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP) if ep.name not in BUILT_IN}
 
 
 def agent_names() -> list[str]:
     """Every name ``--agent`` takes besides ``package.module:Class``: built-ins, then installed plug-ins."""
-    return [DEFAULT_AGENT] + sorted(n for n in [*BUILT_IN, *LAZY] if n != DEFAULT_AGENT) + sorted(plugin_agents())
+    return [DEFAULT_AGENT] + sorted(n for n in BUILT_IN if n != DEFAULT_AGENT) + sorted(plugin_agents())
 
 
 def resolve_agent(spec: str, params: dict[str, Any] | None = None):
     """An agent instance from a registry name or ``package.module:Class``."""
     params = params or {}
-    spec = LAZY.get(spec, spec)
     plugins = plugin_agents()
     if spec not in BUILT_IN and ":" not in spec and spec in plugins:
         try:
             cls = plugins[spec].load()
         except Exception as exc:  # a broken third-party package: name it, don't crash the CLI with its traceback
             raise AgentSpecError(f"agent {spec!r} (entry point {plugins[spec].value!r}): cannot load it ({exc})") from None
-    elif spec in BUILT_IN:
-        cls = BUILT_IN[spec]
-    elif ":" in spec:
-        module_name, _, attr = spec.partition(":")
+    elif spec in BUILT_IN or ":" in spec:
+        module_name, _, attr = BUILT_IN.get(spec, spec).partition(":")
         try:
             cls = getattr(importlib.import_module(module_name), attr)
         except (ImportError, AttributeError) as exc:
             raise AgentSpecError(f"agent {spec!r}: cannot import {attr!r} from {module_name!r} ({exc})") from None
     else:
-        raise AgentSpecError(f"agent {spec!r}: expected one of {', '.join([*BUILT_IN, *LAZY, *plugins])} or package.module:Class")
+        raise AgentSpecError(f"agent {spec!r}: expected one of {', '.join([*BUILT_IN, *plugins])} or package.module:Class")
     try:
         agent = cls(**params)
     except TypeError as exc:

@@ -25,7 +25,7 @@ from evalkit.records import GroupResult, SceneRecord
 from evalkit.results import side_average
 from evalkit.rundir import RunDir
 from evalkit.stats import DEFAULT_RESAMPLES, PairedTest, bootstrap_ci, paired_test, sign_test
-from metrics.epdms import METRIC_NAMES, MULTIPLIERS
+from metrics.definition import METRIC_NAMES, MULTIPLIERS
 
 MIN_UNITS_FOR_CI = 5
 """Fewer units than this get no interval: a bootstrap of 1-4 values only restates them."""

@@ -17,7 +17,7 @@ from dataclasses import MISSING, asdict, dataclass, field, fields
 from agents.registry import DEFAULT_AGENT
 from evalkit.core.checks import is_int, is_number
 from evalkit.core.types import Choice, TrafficPolicy
-from metrics.epdms import METRIC_VERSION
+from metrics.definition import METRIC_VERSION
 from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
 
 DEFAULT_SPLIT = "navhard-mini"

@@ -10,11 +10,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
-from typing import Iterable, Mapping
+from typing import TYPE_CHECKING, Iterable, Mapping
 
 from evalkit.core.frames import relative_to_absolute_poses
-from evalkit.core.scene import Scene
-from metrics.epdms import METRIC_NAMES, MULTIPLIERS, SceneScore
+from metrics.definition import METRIC_NAMES, MULTIPLIERS
+
+if TYPE_CHECKING:  # only annotations: reading results never imports the scorer
+    from evalkit.core.scene import Scene
+    from metrics.epdms import SceneScore
 
 STAGE_ONE_ROLES = ("original", "previous")
 """Two-stage groups: the real frames scored in stage 1."""

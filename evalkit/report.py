@@ -16,7 +16,7 @@ import numpy as np
 
 from evalkit.results import merged_leaderboard
 from evalkit.rundir import RunDir
-from metrics.epdms import METRIC_NAMES, MULTIPLIERS
+from metrics.definition import METRIC_NAMES, MULTIPLIERS
 
 WORST_SCENES = 6
 STYLE = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}

@@ -14,7 +14,7 @@ import pyarrow.parquet as pq
 from evalkit.core.files import atomic_write, points
 from evalkit.records import GroupResult, SceneRecord
 from evalkit.rundir import RunDir
-from metrics.epdms import METRIC_NAMES
+from metrics.definition import METRIC_NAMES
 
 NAVSIM_COLUMNS = {
     "nc": "no_at_fault_collisions", "dac": "drivable_area_compliance", "ddc": "driving_direction_compliance",

@@ -23,7 +23,7 @@ from evalkit.core.files import atomic_write
 from evalkit.records import GroupResult
 from evalkit.results import leaderboard_markdown, navsim_csv, scene_rows, stage_means, write_parquet
 from evalkit.rundir import RunDir, RunDirError, write_json
-from metrics.epdms import METRIC_VERSION
+from metrics.definition import METRIC_VERSION
 
 
 FAIL_FAST_GROUPS = 3

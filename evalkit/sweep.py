@@ -56,7 +56,7 @@ from evalkit.rundir import RunDir, write_json
 from evalkit.config import RunConfig, human_filter_text
 from evalkit.runner import reweight_run, reweighting_source, run
 from evalkit.stats import bootstrap_ci
-from metrics.epdms import METRIC_NAMES, METRIC_VERSION
+from metrics.definition import METRIC_NAMES, METRIC_VERSION
 
 TOP_KEYS = ("name", "base", "grid", "cells", "reference", "setup", "setup_workers")
 RUN_FIELDS = tuple(f.name for f in fields(RunConfig))

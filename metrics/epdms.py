@@ -14,15 +14,9 @@ from metrics.context import MapLayers, Observation
 from metrics.flags import ego_area_flags
 from metrics.shapes import ego_coords
 from metrics.progress import normalised_progress, raw_progress
+from metrics.definition import FILTERED, METRIC_NAMES, METRIC_VERSION, MULTIPLIERS, WEIGHTS
 from metrics.result import MetricResult
 
-METRIC_VERSION = "epdms-navsim-v2.2-r2"
-"""Bump with every change that can move a score; every result carries it."""
-MULTIPLIERS = ("nc", "dac", "ddc", "tlc")
-WEIGHTS = {"ep": 5.0, "ttc": 5.0, "lk": 2.0, "hc": 2.0, "ec": 2.0}
-METRIC_NAMES = MULTIPLIERS + tuple(WEIGHTS)
-FILTERED = ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc")
-"""The human filter's columns; EC is never filtered (§3.2)."""
 
 
 @dataclass(frozen=True)

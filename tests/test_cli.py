@@ -1,3 +1,5 @@
+from pathlib import Path
+
 import pytest
 
 import scenarios.splits as splits
@@ -118,3 +120,27 @@ def test_debug_plans_one_scene_and_prints_its_sub_metrics(tiny_splits, tmp_path,
     out = " ".join(capsys.readouterr().out.split())
     assert f"stop on {token}" in out and "EPDMS" in out and "TTC" in out and "plan (ego frame" in out
     assert main(["debug", "no-such-token", "--agent", "stop"]) == 2
+
+
+HEAVY = ("torch", "rerun", "highway_env", "trimesh", "gymnasium")
+"""What the commands that only read results, and the help, must not import (each costs a second or more)."""
+
+
+def test_help_and_the_result_readers_import_no_simulator_renderer_or_learner(tiny_navhard, tmp_path):
+    """(``report`` still imports highway-env and gymnasium through ``scenarios.splits`` when it redraws snapshots.)"""
+    import os
+    import subprocess
+    import sys
+
+    from evalkit.runner import RunConfig, run
+
+    out = tmp_path / "cv"
+    run(RunConfig(agent="constant-velocity", split="navhard-mini", limit=1), out)
+    root = Path(__file__).resolve().parents[1]
+    for argv in (["--help"], ["leaderboard", str(out)], ["compare", str(out), str(out)]):
+        code = ("import sys\nfrom evalkit.cli import main\ntry:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+                f"print('LOADED', sorted(m for m in {HEAVY!r} if m in sys.modules))")
+        done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, cwd=root,
+                              env={**os.environ, "PYTHONPATH": str(root)}, timeout=300)
+        loaded = [line for line in done.stdout.splitlines() if line.startswith("LOADED")]
+        assert loaded == ["LOADED []"], (argv, loaded, done.stderr[-2000:])
