@@ -1,6 +1,7 @@
 # The GeoWAM ablation table of the README in one command: `evalkit sweep sweeps/geowam_ablation.yaml`.
-# Setup trains every variant that is not trained yet at the shared ablation budget (800 steps, batch 4; about
-# 15-27 min each on one core, two side by side), then every cell plays the first 20 navhard groups (564 scenes).
+# Setup trains every variant that is not trained yet at the shared ablation budget (800 steps, batch 4; 7-34 min
+# each on one core, two side by side: 103 min for all eight on 2026-12-17), then every cell plays the first 20
+# navhard groups (564 scenes).
 # Deltas are paired per group against the shipped checkpoint (`reference`); `full` is the same model retrained at
 # the ablation budget, the like-for-like control of the variants. Cells share one camera-frame cache.
 name: geowam-ablation
