@@ -20,7 +20,8 @@ from evalkit.core.highway.world import run_world
 from evalkit.core.tracker import initial_ego_state, simulate_plan
 from evalkit.core.traffic import TrafficInput, log_replay, reactive_idm
 from scenarios.generators.families import FAMILIES
-from scenarios.splits import generate_log, split_config
+from scenarios.generation import generate_log
+from scenarios.splits import split_config
 
 
 def best_of(fn, repeat=5):

@@ -6,7 +6,8 @@ import scenarios.splits as splits
 @pytest.fixture(scope="session")
 def generated_dir(tmp_path_factory):
     """One log of every family (one-stage) plus one two-stage group, generated once per test session."""
-    from scenarios.splits import generate_log, split_config
+    from scenarios.generation import generate_log
+    from scenarios.splits import split_config
 
     out = tmp_path_factory.mktemp("generated") / "scenes"
     out.mkdir()

@@ -19,7 +19,9 @@ def tiny_splits(tmp_path, monkeypatch):
 def test_list_shows_every_family_with_counts(tiny_splits, capsys):
     assert main(["scenarios", "list"]) == 0
     out = capsys.readouterr().out
-    for family in splits.FAMILY_ORDER:
+    from scenarios.generation import FAMILY_ORDER
+
+    for family in FAMILY_ORDER:
         assert out.count(family) == 2  # once per split
     assert "navhard-mini  (two_stage; 40 scene files" in out
     assert "navtest-mini  (one_stage; 20 scene files: 10 previous, 10 single)" in out
@@ -127,7 +129,6 @@ HEAVY = ("torch", "rerun", "highway_env", "trimesh", "gymnasium")
 
 
 def test_help_and_the_result_readers_import_no_simulator_renderer_or_learner(tiny_navhard, tmp_path):
-    """(``report`` still imports highway-env and gymnasium through ``scenarios.splits`` when it redraws snapshots.)"""
     import os
     import subprocess
     import sys
@@ -137,8 +138,10 @@ def test_help_and_the_result_readers_import_no_simulator_renderer_or_learner(tin
     out = tmp_path / "cv"
     run(RunConfig(agent="constant-velocity", split="navhard-mini", limit=1), out)
     root = Path(__file__).resolve().parents[1]
-    for argv in (["--help"], ["leaderboard", str(out)], ["compare", str(out), str(out)]):
-        code = ("import sys\nfrom evalkit.cli import main\ntry:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+    for argv in (["--help"], ["leaderboard", str(out)], ["compare", str(out), str(out)], ["report", str(out)]):
+        code = ("import sys\nimport scenarios.splits\nfrom tests.conftest import TINY\n"
+                "scenarios.splits.SPLITS.update(TINY)  # the test's small splits, found in its cache\n"
+                "from evalkit.cli import main\ntry:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
                 f"print('LOADED', sorted(m for m in {HEAVY!r} if m in sys.modules))")
         done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, cwd=root,
                               env={**os.environ, "PYTHONPATH": str(root)}, timeout=300)

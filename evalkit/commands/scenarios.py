@@ -31,7 +31,8 @@ def add_parser(sub) -> None:
 
 
 def list_splits(args) -> int:
-    from scenarios.splits import FAMILY_ORDER, SPLITS, read_manifest, scored_rows
+    from scenarios.generation import FAMILY_ORDER
+    from scenarios.splits import SPLITS, read_manifest, scored_rows
 
     if args.split and args.split not in SPLITS:
         return error(f"unknown split {args.split!r}; built-in splits: {', '.join(SPLITS)}")

@@ -3,8 +3,10 @@ import json
 
 import pytest
 
+import scenarios.generation as generation
 import scenarios.splits as splits
-from scenarios.splits import SPLITS, ensure_split, generate_log, split_config
+from scenarios.generation import generate_log
+from scenarios.splits import SPLITS, ensure_split, split_config
 
 
 def _files(path):
@@ -39,7 +41,7 @@ def test_split_is_identical_whatever_the_worker_count_and_cached(tmp_path, monke
     def boom(*args, **kwargs):
         raise AssertionError("a cached split must not be regenerated")
 
-    monkeypatch.setattr(splits, "generate_log", boom)
+    monkeypatch.setattr(generation, "generate_log", boom)
     assert ensure_split("navtest-mini") == two
     manifest = json.loads((two / "manifest.json").read_text())
     assert len(manifest["scenes"]) == 6 and manifest["generator_version"] == splits.GENERATOR_VERSION
@@ -50,7 +52,7 @@ def test_built_in_split_sizes_meet_the_issue():
     assert SPLITS["navhard"].kind == "two_stage" and SPLITS["navhard"].num_logs >= 100
     assert SPLITS["navhard"].followups == (5, 20)
     for name in ("navtest", "navhard", "navtest-mini", "navhard-mini"):
-        assert SPLITS[name].num_logs >= len(splits.FAMILY_ORDER)  # every family is present
+        assert SPLITS[name].num_logs >= len(generation.FAMILY_ORDER)  # every family is present
 
 
 def test_unknown_split_is_named():
@@ -66,7 +68,7 @@ def test_an_interrupted_generation_resumes_without_redoing_finished_logs(tmp_pat
     small = {"navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=3, base_seed=4000)}
     monkeypatch.setattr(splits, "SPLITS", small)
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
-    real = splits.generate_log
+    real = generation.generate_log
     calls, died = [], []
 
     def flaky(cfg, index, out):
@@ -76,7 +78,7 @@ def test_an_interrupted_generation_resumes_without_redoing_finished_logs(tmp_pat
             raise Killed  # the process died during the last log
         return real(cfg, index, out)
 
-    monkeypatch.setattr(splits, "generate_log", flaky)
+    monkeypatch.setattr(generation, "generate_log", flaky)
     with pytest.raises(Killed):
         ensure_split("navtest-mini", workers=1)
     assert not (splits.split_dir(small["navtest-mini"]) / "manifest.json").exists()
@@ -89,6 +91,6 @@ def test_an_interrupted_generation_resumes_without_redoing_finished_logs(tmp_pat
 def test_a_failing_log_is_reported_with_split_log_family_and_seed(tmp_path, monkeypatch):
     monkeypatch.setattr(splits, "SPLITS", {"navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=1, base_seed=4000)})
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
-    monkeypatch.setattr(splits, "generate_log", lambda *a: (_ for _ in ()).throw(ValueError("degenerate lane")))
-    with pytest.raises(splits.GenerationError, match=r"split navtest-mini: log 0 \(highway_cruise, seed \d+\) failed: ValueError\('degenerate lane'\)"):
+    monkeypatch.setattr(generation, "generate_log", lambda *a: (_ for _ in ()).throw(ValueError("degenerate lane")))
+    with pytest.raises(generation.GenerationError, match=r"split navtest-mini: log 0 \(highway_cruise, seed \d+\) failed: ValueError\('degenerate lane'\)"):
         ensure_split("navtest-mini", workers=1)
