@@ -50,6 +50,7 @@ class AgentInfo:
     name: str
     cameras: tuple[str, ...]
     history_frames: int
+    """Camera history frames the agent reads; 0 when it names no cameras."""
     requires_scene: bool
     forecasts: bool
     """Whether the agent has a ``forecast(agent_input)`` (GeoWAM's geometry forecast, for recordings)."""

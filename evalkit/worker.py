@@ -33,7 +33,7 @@ class Worker:
             self.planner.start()
         info = self.planner.info
         self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir, mode=cfg.mode,
-                                cameras=info.history_frames if info.cameras else 0,
+                                cameras=info.history_frames,
                                 kernel_sigma_squared_m2=cfg.kernel_sigma_squared_m2, frame_cache=cfg.frame_cache)
 
     def close(self) -> None:
