@@ -3,8 +3,13 @@ import pytest
 
 from evalkit.core import constants as C
 from evalkit.core.tracker import (
+    CURVATURE_FIT_MAX_CONDITION,
     _bicycle_step,
+    _Columns,
+    _fit_curvature,
+    _fit_curvature_pinv,
     _lqr_commands,
+    _SCALAR_MAX_BATCH,
     _Schedule,
     fit_velocity_and_curvature_profiles,
     initial_ego_state,
@@ -12,6 +17,7 @@ from evalkit.core.tracker import (
     simulate_plan,
     simulate_reference,
 )
+from evalkit.core.frames import normalize_angle
 from evalkit.core.types import StateIndex as S, Trajectory
 
 
@@ -49,17 +55,17 @@ def test_longitudinal_gain_is_ten_elevenths_and_stopping_controller_is_half():
     velocity = np.full((1, 40), 7.0)
     curvature = np.zeros((1, 40))
     zero = _one(0.0)
-    accel, steer = _lqr_commands(zero, zero, zero, _one(5.0), zero, _Schedule(reference, velocity, curvature), 0)
+    accel, steer = _lqr_commands(_Columns, zero, zero, zero, _one(5.0), zero, _Schedule(reference, velocity, curvature), 0)
     assert accel[0] == pytest.approx(10.0 / 11.0 * 2.0)
     assert steer[0] == pytest.approx(0.0)
     velocity[:] = 0.1
-    accel, steer = _lqr_commands(zero, zero, zero, _one(0.15), zero, _Schedule(reference, velocity, curvature), 0)
+    accel, steer = _lqr_commands(_Columns, zero, zero, zero, _one(0.15), zero, _Schedule(reference, velocity, curvature), 0)
     assert accel[0] == pytest.approx(-0.5 * (0.15 - 0.1)) and steer[0] == 0.0
 
 
 def _bicycle(v=0.0, steer=0.0, accel_cmd=0.0, steer_rate_cmd=0.0) -> dict:
     zero = _one(0.0)
-    out = _bicycle_step(zero, zero, zero, _one(v), zero, _one(steer), zero, _one(accel_cmd), _one(steer_rate_cmd))
+    out = _bicycle_step(_Columns, zero, zero, zero, _one(v), zero, _one(steer), zero, _one(accel_cmd), _one(steer_rate_cmd))
     names = ("x", "y", "heading", "v", "accel", "steer", "yaw_rate", "yaw_accel", "steer_rate")
     return {n: float(o[0]) for n, o in zip(names, out)}
 
@@ -202,3 +208,52 @@ def test_the_comparison_can_fail_a_micrometre_shift_of_the_reference_is_caught()
     sim = simulate_reference(state, ref)
     detuned = plain.simulate(state, ref + np.array([0.0, 1e-6, 0.0]))
     assert _deviation(sim, detuned).max() > TOLERANCE
+
+
+def _curvature_inputs(cases):
+    refs = np.stack([c[2] for c in cases])
+    velocity, _ = fit_velocity_and_curvature_profiles(refs)
+    return velocity, normalize_angle(np.diff(refs[..., 2], axis=1))
+
+
+def test_the_tridiagonal_curvature_fit_is_navsims_pinv_fit_to_1e_12():
+    """NAVSIM fits [kappa0, kappa rates] with pinv of a dense normal matrix; evalkit solves the same minimiser in the
+    curvatures themselves (tridiagonal). Every reference kind, scalar rows and numpy columns alike."""
+    velocity, heading_disp = _curvature_inputs(_cases(seed=21, per_kind=8))
+    navsim = _fit_curvature_pinv(velocity, heading_disp, C.SIM_DT_S)
+    scale = np.maximum(np.abs(navsim).max(axis=1, keepdims=True), 1e-6)
+    for rows in (slice(0, 1), slice(0, _SCALAR_MAX_BATCH), slice(None)):
+        ours = _fit_curvature(velocity[rows], heading_disp[rows], C.SIM_DT_S)
+        assert (np.abs(ours - navsim[rows]) / scale[rows]).max() < 1e-12  # relative to each profile's size
+    # the comparison can fail: a curvature-rate penalty 1 % off moves the profile far beyond 1e-12
+    detuned = _fit_curvature_pinv(velocity * 1.01, heading_disp, C.SIM_DT_S)
+    assert (np.abs(detuned - navsim) / scale).max() > 1e-6
+
+
+def test_a_barely_moving_reference_is_fitted_with_navsims_pinv(monkeypatch):
+    calls = []
+    real = _fit_curvature_pinv
+
+    def spy(velocity, heading_disp, dt):
+        calls.append(len(velocity))
+        return real(velocity, heading_disp, dt)
+
+    monkeypatch.setattr("evalkit.core.tracker._fit_curvature_pinv", spy)
+    moving, _ = _curvature_inputs(_cases(seed=5, per_kind=1))
+    velocity = np.vstack([np.full((1, 40), 8.0), np.full((1, 40), 1e-7), moving[:6]])
+    heading_disp = np.full_like(velocity, 1e-4)
+    for rows in (slice(0, 2), slice(None)):  # scalar rows and numpy columns
+        calls.clear()
+        _fit_curvature(velocity[rows], heading_disp[rows], C.SIM_DT_S)
+        assert calls == [1], "only the 1e-7 m/s reference (condition number >> 1e8) goes to pinv"
+    assert CURVATURE_FIT_MAX_CONDITION == 1e8
+
+
+def test_small_batches_step_as_floats_and_equal_the_numpy_columns():
+    cases = _cases(seed=8, per_kind=1)
+    states, refs = np.stack([c[1] for c in cases]), np.stack([c[2] for c in cases])
+    columns = simulate_reference(states, refs)  # 16 references: numpy columns
+    for b in range(0, len(cases), _SCALAR_MAX_BATCH):
+        rows = simulate_reference(states[b : b + _SCALAR_MAX_BATCH], refs[b : b + _SCALAR_MAX_BATCH])
+        dev = _deviation(rows, columns[b : b + _SCALAR_MAX_BATCH])
+        assert dev[:2].max() < UTM_XY_TOLERANCE and dev[2:].max() < 1e-12, dev
