@@ -4,6 +4,12 @@ reference of the same checks (``bench/reference_scorer.py``), measured in the sa
 Per scene it scores the agent (constant velocity) together with PDM-Closed's rollout, plus the human's rollout for
 the filter, given every rollout already simulated (ego tracking, traffic and PDM-Closed planning are not timed).
 
+The **dense-map case** scores the same rollouts on the same scenes with every lane, connector, roadblock and
+intersection ring resampled to at least 520 vertices (points inserted along each edge, so the areas are unchanged):
+the vertex counts of nuPlan's arcs, where a scorer that tests every point against every edge slows ~10x. Its peer is
+the scorer with the ring tests as they were before the slab index (``bench/ring_baseline.py``); it also counts the
+sub-metrics on which the dense and the coarse maps disagree (0 expected: same areas).
+
 Run: ``python bench/scoring.py [--split navtest] [--limit 200]``.
 """
 
@@ -15,6 +21,7 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -35,6 +42,8 @@ from metrics.pdm_closed import pdm_closed
 from metrics.progress import raw_progress
 from metrics.comfort import extended_comfort
 from reference_scorer import reference_scores
+from ring_baseline import per_ring_layers
+from evalkit.core.scene import lane_ring
 from scenarios.schema import load_scene
 from scenarios.splits import ensure_split, scene_files
 
@@ -51,6 +60,38 @@ def prepare(scene):
     human_obs = observation_from_traffic(reactive_idm(TrafficInput.from_scene(scene), human), scene.traffic_lights, scene.map)
     history = history_series(scene.ego.history_pose, scene.ego.history_velocity, scene.ego.history_acceleration)
     return scene.token, layers, obs, np.stack([agent, pdm]), human, human_obs, history
+
+
+DENSE_MIN_VERTICES = 520
+
+
+def densify(ring: np.ndarray, min_vertices: int = DENSE_MIN_VERTICES) -> np.ndarray:
+    """The same polygon with points inserted evenly along every edge until it has at least ``min_vertices``."""
+    per_edge = -(-min_vertices // len(ring))
+    t = np.arange(per_edge) / per_edge
+    nxt = np.roll(ring, -1, axis=0)
+    return (ring[:, None, :] + t[None, :, None] * (nxt - ring)[:, None, :]).reshape(-1, 2)
+
+
+def dense_inputs(scene, inputs):
+    """``inputs`` of :func:`prepare` on the scene's map with every ring densified (the rollouts are reused)."""
+    token, _, obs, batch, human, human_obs, history = inputs
+    lanes = tuple(dataclasses.replace(ln, polygon=densify(lane_ring(ln))) for ln in scene.map.lanes)
+    polygons = tuple(dataclasses.replace(pg, ring=densify(pg.ring)) for pg in scene.map.polygons)
+    dense_map = dataclasses.replace(scene.map, lanes=lanes, polygons=polygons)
+    layers = map_layers(dense_map, scene.ego.current_pose)
+    obs, human_obs = (observation_from_traffic(o, scene.traffic_lights, dense_map) for o in (obs, human_obs))
+    return token, layers, obs, batch, human, human_obs, history
+
+
+def _same(a: float, b: float) -> bool:
+    return a == b or (np.isnan(a) and np.isnan(b))
+
+
+def _timed(fn, inputs) -> tuple[list, float]:
+    start = time.perf_counter()
+    out = [fn(*i) for i in inputs]
+    return out, time.perf_counter() - start
 
 
 def score_ours(token, layers, obs, batch, human, human_obs, history):
@@ -81,13 +122,8 @@ def main() -> None:
     inputs = [prepare(s) for s in scenes]
     print(f"{len(scenes)} scenes of {args.split}; rollouts prepared in {time.perf_counter() - t:.1f} s (not timed below)")
 
-    t = time.perf_counter()
-    ours = [score_ours(*i) for i in inputs]
-    t_ours = time.perf_counter() - t
-    t = time.perf_counter()
-    ref = [score_reference(*i) for i in inputs]
-    t_ref = time.perf_counter() - t
-
+    ours, t_ours = _timed(score_ours, inputs)
+    ref, t_ref = _timed(score_reference, inputs)
     mismatches = 0
     for mine, theirs in zip(ours, ref):
         for name, value in theirs[0][0].items():
@@ -96,6 +132,15 @@ def main() -> None:
     print(f"python reference: {len(inputs) / t_ref:8.1f} scenes/s  ({t_ref / len(inputs) * 1e3:.2f} ms/scene)")
     print(f"speed-up: {t_ref / t_ours:.1f}x; sub-metric disagreements between the two: {mismatches}")
 
+    dense = [dense_inputs(scene, i) for scene, i in zip(scenes, inputs)]
+    vertices = [len(r) for i in dense for r in i[1].lane_rings + i[1].drivable_rings]
+    dense_ours, t_dense = _timed(score_ours, dense)
+    _, t_per_ring = _timed(score_ours, [(i[0], per_ring_layers(i[1])) + i[2:] for i in dense])
+    moved = sum(not _same(a.metrics[name].value, b.metrics[name].value) for a, b in zip(dense_ours, ours) for name in a.metrics)
+    print(f"dense maps ({min(vertices)}-{max(vertices)} vertices per lane / drivable ring):")
+    print(f"  evalkit scorer:      {len(dense) / t_dense:8.1f} scenes/s  ({t_dense / len(dense) * 1e3:.2f} ms/scene)")
+    print(f"  per-ring ring tests: {len(dense) / t_per_ring:8.1f} scenes/s  ({t_per_ring / len(dense) * 1e3:.2f} ms/scene)")
+    print(f"  speed-up: {t_per_ring / t_dense:.1f}x; sub-metrics that differ from the coarse maps: {moved}")
 
 if __name__ == "__main__":
     main()

@@ -16,7 +16,7 @@ from evalkit.core.geometry import point_polyline_distance
 from evalkit.core.scene import PolygonKind, SceneMap, TrafficLight, lane_ring
 from evalkit.core.traffic import TrafficFrames
 from evalkit.core.types import TrafficLightState
-from metrics.shapes import points_in_ring
+from metrics.shapes import RingSet, points_in_ring
 
 CENTERLINE_MAX_LANES = 30
 
@@ -33,16 +33,16 @@ class MapLayers:
     centerline: np.ndarray
     """PDM-Closed's centreline (P, 2): from the starting lane along successors on the route; never changes lane."""
     centerline_speed_limit_mps: float
-    lane_boxes: np.ndarray = field(init=False, repr=False)
-    """(K, 2, 2) bounding boxes (min, max) of ``lane_rings``; likewise ``drivable_boxes``, ``intersection_boxes``."""
-    drivable_boxes: np.ndarray = field(init=False, repr=False)
-    intersection_boxes: np.ndarray = field(init=False, repr=False)
+    lane_set: RingSet = field(init=False, repr=False)
+    """``lane_rings`` indexed for point tests (:class:`~metrics.shapes.RingSet`); likewise ``drivable_set`` and
+    ``intersection_set``. Built here, once per scene's layers, from the rings the scene's map holds."""
+    drivable_set: RingSet = field(init=False, repr=False)
+    intersection_set: RingSet = field(init=False, repr=False)
 
     def __post_init__(self):
-        for rings, name in ((self.lane_rings, "lane_boxes"), (self.drivable_rings, "drivable_boxes"),
-                            (self.intersection_rings, "intersection_boxes")):
-            boxes = np.array([[r.min(axis=0), r.max(axis=0)] for r in rings]).reshape(len(rings), 2, 2)
-            object.__setattr__(self, name, boxes)
+        for rings, name in ((self.lane_rings, "lane_set"), (self.drivable_rings, "drivable_set"),
+                            (self.intersection_rings, "intersection_set")):
+            object.__setattr__(self, name, RingSet.of(rings))
 
 
 def _starting_lane(scene_map: SceneMap, rings: dict, rear_axle: np.ndarray, heading: float, center: np.ndarray):

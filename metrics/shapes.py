@@ -8,13 +8,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from dataclasses import dataclass
+
 from evalkit.core import constants as C
-from evalkit.core.geometry import box_corners, boxes_intersect
+from evalkit.core.geometry import box_corners, boxes_intersect, points_in_polygon
 from evalkit.core.types import StateIndex as S
 
 BOUNDARY_EPS_M = 1e-9
 
-__all__ = ["box_corners", "box_hits", "boxes_intersect", "ego_coords", "points_in_ring", "segments_intersect_boxes", "boxes_intersect_ring"]
+__all__ = ["box_corners", "box_hits", "boxes_intersect", "ego_coords", "points_in_ring", "RingSet", "segments_intersect_boxes",
+           "boxes_intersect_ring"]
 
 
 def ego_coords(states: np.ndarray) -> np.ndarray:
@@ -61,20 +64,121 @@ def points_in_ring(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
 
 
 def _points_in_ring_exact(pts: np.ndarray, ring: np.ndarray) -> np.ndarray:
-    px, py = pts[:, 0:1], pts[:, 1:2]
     x0, y0 = ring[None, :, 0], ring[None, :, 1]
     x1, y1 = np.roll(ring[:, 0], -1)[None], np.roll(ring[:, 1], -1)[None]
+    inside, on_edge = _edge_tests(pts[:, 0:1], pts[:, 1:2], x0, y0, x1, y1)
+    return (np.sum(inside, axis=1) % 2 == 1) & ~np.any(on_edge, axis=1)
+
+
+def _edge_tests(px, py, x0, y0, x1, y1) -> tuple[np.ndarray, np.ndarray]:
+    """Per (point, edge) pair, broadcast: whether the edge crosses the rightward ray from the point (even-odd rule,
+    half-open in y), and whether the point lies on the edge (collinear within 1e-9 m and within its extent)."""
     crosses = (y0 > py) != (y1 > py)
     with np.errstate(divide="ignore", invalid="ignore"):
         x_at = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
-    inside = np.sum(crosses & (px < x_at), axis=1) % 2 == 1
-    # on an edge: collinear with it and within its extent
     ex, ey = x1 - x0, y1 - y0
     cross = ex * (py - y0) - ey * (px - x0)
     length = np.hypot(ex, ey)
     dot = (px - x0) * ex + (py - y0) * ey
     on_edge = (np.abs(cross) <= BOUNDARY_EPS_M * np.maximum(length, 1.0)) & (dot >= -BOUNDARY_EPS_M) & (dot <= length**2 + BOUNDARY_EPS_M)
-    return inside & ~np.any(on_edge, axis=1)
+    return crosses & (px < x_at), on_edge
+
+
+EDGES_PER_SLAB = 8
+"""A ring of R vertices is cut into about R / 8 horizontal slabs of equal height (at least one)."""
+
+
+@dataclass(frozen=True, eq=False)
+class RingSet:
+    """Simple rings (K) with every edge filed under the horizontal slabs of its own ring that it spans, so that a
+    point is tested against the few edges of its slab instead of all of them: what makes the scorer's cost
+    independent of how finely a map's arcs are sampled. Build it once per set of rings (:meth:`of`); then
+    :meth:`contains` tests any number of points against every ring in one vectorised pass.
+
+    It gives exactly :func:`points_in_ring`'s answer (bit for bit): the same per-edge arithmetic
+    (:func:`_edge_tests`) on a superset of the edges that can matter. An edge crosses a point's ray only if the
+    point's y lies in the edge's y-range, and it holds the point within 1e-9 m only if y lies within
+    ``2e-9 max(1, 1 / length)`` of it; the slab bounds are padded by twice that, and the slab of a y is a monotone
+    function of it, so no such edge is ever filed elsewhere. A zero-length edge (which :func:`points_in_ring` finds
+    every point "on") is filed under every slab of its ring."""
+
+    boxes: np.ndarray
+    """(K, 2, 2) bounding boxes (min, max) [m]."""
+    slab_y0: np.ndarray
+    slab_height: np.ndarray
+    num_slabs: np.ndarray
+    first_slab: np.ndarray
+    """(K,) per ring: the y [m] its slabs start at, their height [m], how many, and the index of its first slab."""
+    slab_start: np.ndarray
+    """(total slabs + 1,) offsets into ``slab_edges`` (compressed rows)."""
+    slab_edges: np.ndarray
+    edges: np.ndarray
+    """(E, 4) every ring's edges x0, y0, x1, y1 [m], ring after ring; ``slab_edges`` indexes its rows."""
+
+    @classmethod
+    def of(cls, rings) -> "RingSet":
+        rings = [np.asarray(r, dtype=np.float64) for r in rings]
+        boxes = np.array([[r.min(axis=0), r.max(axis=0)] for r in rings]).reshape(len(rings), 2, 2)
+        num_slabs = np.array([max(1, len(r) // EDGES_PER_SLAB) for r in rings], dtype=np.int64)
+        span = boxes[:, 1, 1] - boxes[:, 0, 1]
+        height = np.where(span > 0, span / num_slabs, 1.0)
+        first_slab = np.concatenate([[0], np.cumsum(num_slabs)[:-1]]).astype(np.int64)
+        if rings:
+            start = np.vstack(rings)
+            end = np.vstack([np.roll(r, -1, axis=0) for r in rings])
+            ring_of = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+        else:
+            start = end = np.zeros((0, 2))
+            ring_of = np.zeros(0, dtype=np.int64)
+        length = np.hypot(end[:, 0] - start[:, 0], end[:, 1] - start[:, 1])
+        with np.errstate(divide="ignore"):
+            pad = np.where(length > 0, 4.0 * BOUNDARY_EPS_M * np.maximum(1.0, 1.0 / length), np.inf)
+        y_lo = np.minimum(start[:, 1], end[:, 1]) - pad
+        y_hi = np.maximum(start[:, 1], end[:, 1]) + pad
+        y0, h, n = boxes[ring_of, 0, 1], height[ring_of], num_slabs[ring_of]
+        with np.errstate(invalid="ignore"):
+            lo = np.clip(np.floor((y_lo - y0) / h), 0, n - 1).astype(np.int64)
+            hi = np.clip(np.floor((y_hi - y0) / h), 0, n - 1).astype(np.int64)
+        count = hi - lo + 1
+        edge_of_entry = np.repeat(np.arange(len(start)), count)
+        offset = np.arange(len(edge_of_entry)) - np.repeat(np.cumsum(count) - count, count)
+        slab_of_entry = first_slab[ring_of][edge_of_entry] + lo[edge_of_entry] + offset
+        order = np.argsort(slab_of_entry, kind="stable")
+        slab_start = np.searchsorted(slab_of_entry[order], np.arange(int(num_slabs.sum()) + 1))
+        return cls(boxes, boxes[:, 0, 1].copy(), height, num_slabs, first_slab, slab_start,
+                   edge_of_entry[order], np.column_stack([start, end]))
+
+    def __len__(self) -> int:
+        return len(self.boxes)
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """(K, ...) strict interior test of points (..., 2) in every ring (on the boundary counts as outside), as
+        :func:`points_in_ring` per ring; a point outside a ring's bounding box is not tested against its edges."""
+        shape = points.shape[:-1]
+        pts = points.reshape(-1, 2)
+        out = np.zeros((len(self), len(pts)), dtype=bool)
+        if not len(self) or not len(pts):
+            return out.reshape((len(self),) + shape)
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        near = np.flatnonzero(np.all(self.boxes[:, 1] > lo, axis=1) & np.all(self.boxes[:, 0] < hi, axis=1))
+        boxes = self.boxes[near]
+        candidate = ((pts[None, :, 0] > boxes[:, None, 0, 0]) & (pts[None, :, 0] < boxes[:, None, 1, 0])
+                     & (pts[None, :, 1] > boxes[:, None, 0, 1]) & (pts[None, :, 1] < boxes[:, None, 1, 1]))
+        ring, point = np.nonzero(candidate)
+        ring = near[ring]
+        if len(ring):
+            slab = np.clip(np.floor((pts[point, 1] - self.slab_y0[ring]) / self.slab_height[ring]), 0,
+                           self.num_slabs[ring] - 1).astype(np.int64) + self.first_slab[ring]
+            first, count = self.slab_start[slab], self.slab_start[slab + 1] - self.slab_start[slab]
+            pair = np.repeat(np.arange(len(ring)), count)
+            entry = np.repeat(first - (np.cumsum(count) - count), count) + np.arange(len(pair))
+            edge = self.edges[self.slab_edges[entry]]
+            p = pts[point[pair]]
+            crossing, on_edge = _edge_tests(p[:, 0], p[:, 1], edge[:, 0], edge[:, 1], edge[:, 2], edge[:, 3])
+            odd = np.bincount(pair, weights=crossing, minlength=len(ring)) % 2 == 1
+            touching = np.bincount(pair, weights=on_edge, minlength=len(ring)) > 0
+            out[ring, point] = odd & ~touching
+        return out.reshape((len(self),) + shape)
 
 
 def _orient(ax, ay, bx, by, cx, cy):
@@ -117,12 +221,19 @@ def segments_intersect_boxes(p0: np.ndarray, p1: np.ndarray, corners: np.ndarray
 def boxes_intersect_ring(corners: np.ndarray, ring: np.ndarray) -> np.ndarray:
     """Boxes (..., 4, 2) vs a simple polygon ring (R, 2), touching counts."""
     shape = corners.shape[:-2]
-    boxes = corners.reshape(-1, 4, 2)
-    ring_in_box = _in_convex_closed(ring[None, :, :], boxes[:, None, :, :]).any(axis=1)
-    from evalkit.core.geometry import points_in_polygon
+    flat = corners.reshape(-1, 4, 2)
+    # only boxes whose bounding box meets the ring's (touching included) can intersect it
+    near = np.all((flat.min(axis=1) <= ring.max(axis=0)) & (flat.max(axis=1) >= ring.min(axis=0)), axis=1)
+    out = np.zeros(len(flat), dtype=bool)
+    if near.any():
+        out[near] = _boxes_intersect_ring_exact(flat[near], ring)
+    return out.reshape(shape)
 
+
+def _boxes_intersect_ring_exact(boxes: np.ndarray, ring: np.ndarray) -> np.ndarray:
+    ring_in_box = _in_convex_closed(ring[None, :, :], boxes[:, None, :, :]).any(axis=1)
     box_in_ring = points_in_polygon(boxes.reshape(-1, 2), ring).reshape(-1, 4).any(axis=1)
     b0, b1 = boxes, np.roll(boxes, -1, axis=1)
     r0, r1 = ring, np.roll(ring, -1, axis=0)
     edges = _segments_touch(b0[:, :, None, :], b1[:, :, None, :], r0[None, None], r1[None, None]).any(axis=(1, 2))
-    return (ring_in_box | box_in_ring | edges).reshape(shape)
+    return ring_in_box | box_in_ring | edges

@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 
 from evalkit.core.geometry import box_corners, point_polyline_distance, project_to_polyline
-from metrics.shapes import boxes_intersect_ring, ego_coords, points_in_ring, segments_intersect_boxes
+from metrics.shapes import RingSet, boxes_intersect_ring, ego_coords, points_in_ring, segments_intersect_boxes
 
 coord = st.floats(-5, 5, allow_subnormal=False)
 size = st.floats(0.3, 4, allow_subnormal=False)
@@ -77,3 +77,33 @@ def test_ego_corners_follow_the_pacifica_footprint():
     assert np.allclose(c[4], [0.0, 1.461])  # centre 1.461 m ahead of the rear axle
     assert np.allclose(c[0], [-1.1485, 1.461 + 2.588])  # front-left
     assert np.allclose(c[2], [1.1485, 1.461 - 2.588])  # rear-right
+
+
+def _star(n, cx=0.0, cy=0.0, r=10.0, seed=0):
+    """A non-convex simple ring of n vertices (a wobbly star), counter-clockwise."""
+    t = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    radius = r * (1 + 0.3 * np.sin(7 * t) + 0.05 * np.random.default_rng(seed).random(n))
+    return np.column_stack([cx + radius * np.cos(t), cy + radius * np.sin(t)])
+
+
+def test_the_slab_index_answers_exactly_as_the_ring_by_ring_test():
+    """Random points, every vertex and every edge midpoint (boundary points, outside by the rule) against coarse,
+    dense (700-vertex), axis-aligned and overlapping rings, and a ring with a zero-length edge."""
+    square = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]])
+    repeated = np.array([[0.0, 0.0], [4.0, 0.0], [4.0, 0.0], [4.0, 4.0], [0.0, 4.0]])  # every point is "on" its 0 edge
+    rings = [_star(12), _star(700, 3.0, -2.0, seed=1), square, _star(40, 20.0, 5.0, 4.0, seed=2), repeated]
+    rng = np.random.default_rng(0)
+    points = np.vstack([rng.uniform(-15, 26, (3000, 2))] + [np.vstack([r, (r + np.roll(r, -1, 0)) / 2]) for r in rings])
+    got = RingSet.of(rings).contains(points[None])
+    assert got.shape == (len(rings), 1, len(points))
+    for k, ring in enumerate(rings):
+        assert np.array_equal(got[k].reshape(-1), points_in_ring(points, ring)), k
+    assert got[1].sum() > 500 and got[0].sum() > 500 and not got[4].any()
+    vertices_and_midpoints = got[1].reshape(-1)[3000 + 2 * sum(map(len, rings[:1])):][: 2 * 700]
+    assert not vertices_and_midpoints.any()  # on the boundary: outside
+    assert RingSet.of([square]).contains(np.array([[2.0, 2.0], [4.0, 2.0], [5.0, 2.0]])).tolist() == [[True, False, False]]
+
+
+def test_an_empty_ring_set_and_no_points():
+    assert RingSet.of([]).contains(np.zeros((3, 5, 2))).shape == (0, 3, 5)
+    assert RingSet.of([_star(12)]).contains(np.zeros((0, 2))).shape == (1, 0)
