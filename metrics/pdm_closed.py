@@ -13,7 +13,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from evalkit.core import constants as C
-from evalkit.core.geometry import interpolate_polyline, points_in_polygon, polyline_arclength, project_to_polyline
+from evalkit.core.geometry import (
+    interpolate_polyline,
+    points_in_polygon,
+    polyline_arclength,
+    project_to_polyline,
+    project_to_polyline_near,
+)
 from evalkit.core.tracker import simulate_reference
 from evalkit.core.types import StateIndex as S
 from evalkit.core.traffic import TrafficFrames
@@ -63,67 +69,107 @@ def _dense_path(centerline: np.ndarray, lateral_m: float, s_from: float, s_to: f
     return pts + lateral_m * np.column_stack([-np.sin(heading), np.cos(heading)])
 
 
+def _corridor_m(forecast: Observation) -> np.ndarray:
+    """(N,) how far [m] from a path an object's centre may be and still lead an ego on it."""
+    return forecast.width_m / 2.0 + C.EGO_HALF_WIDTH_M
+
+
 def _path_view(path: np.ndarray, forecast: Observation):
-    """Arc lengths and |lateral offsets| (T, N) of the forecast objects on ``path``, shared by all speed fractions."""
+    """Arc lengths and |lateral offsets| (41, N) of the forecast objects on ``path``, shared by all speed fractions.
+
+    Only an object within its corridor (:func:`_corridor_m`) can lead, so only those are projected exactly
+    (:func:`~evalkit.core.geometry.project_to_polyline_near`); the others get offset inf and never lead."""
     n, num = len(forecast.ids), forecast.x.shape[1]
     if n == 0:
         return np.zeros((num, 0)), np.zeros((num, 0))
-    s, d = project_to_polyline(np.column_stack([forecast.x.T.ravel(), forecast.y.T.ravel()]), path)
+    points = np.column_stack([forecast.x.T.ravel(), forecast.y.T.ravel()])
+    s, d = project_to_polyline_near(points, path, np.tile(_corridor_m(forecast), num))
     return s.reshape(num, n), np.abs(d).reshape(num, n)
 
 
-def _idm_rollout(path: np.ndarray, view, s0: float, v0: float, target: float, forecast: Observation) -> np.ndarray:
-    """Rear-axle arc lengths (41,) along ``path`` driven by IDM against the forecast objects and red lights."""
+def _stop_lines(path: np.ndarray, forecast: Observation) -> tuple[np.ndarray, np.ndarray]:
+    """Arc lengths (L,) [m] at which ``path`` first enters each red-light polygon (inf where it does not, or
+    already starts inside), with the polygons' red flags (L, 41)."""
     cum = polyline_arclength(path)
-    num = C.NUM_SIM_STATES
-    obj_s, obj_d = view
-    stop_s = []
-    for ring, active in zip(forecast.red_light_rings, forecast.red_light_active):
+    entries = []
+    for ring in forecast.red_light_rings:
         inside = points_in_polygon(path, ring)
         first = int(np.argmax(inside)) if inside.any() else 0
-        stop_s.append((cum[first] if first > 0 else np.inf, active))
-    s, v = np.empty(num), v0
-    s[0] = s0
+        entries.append(cum[first] if first > 0 else np.inf)
+    return np.array(entries, dtype=np.float64), forecast.red_light_active
+
+
+def _idm_rollouts(views, stops, s0: np.ndarray, v0: float, targets: np.ndarray, forecast: Observation) -> np.ndarray:
+    """Rear-axle arc lengths (R, 41) along each rollout's path, driven by IDM against the forecast objects and red
+    lights, all R rollouts stepped together.
+
+    ``views`` are the objects' arc lengths and |lateral offsets| (R, 41, N) on each rollout's path
+    (:func:`_path_view`), ``stops`` its stop-line arc lengths (R, L) and the red flags (L, 41) (:func:`_stop_lines`),
+    ``s0`` (R,) the start on the path, ``targets`` (R,) the desired speeds [m/s]. Per rollout and step the leader is
+    the nearest valid object ahead in the corridor, or an active red light's stop line when nearer (a stop line the
+    front bumper is more than 0.5 m past no longer counts)."""
+    obj_s, obj_d = views
+    entries, active = stops
+    num, rollouts = C.NUM_SIM_STATES, len(s0)
+    s = np.empty((rollouts, num))
+    s[:, 0] = s0
+    v = np.full(rollouts, float(v0))
     front = C.EGO_REAR_AXLE_TO_FRONT_M
     sqrt_ab = 2.0 * np.sqrt(IDM_ACCEL_MAX * IDM_DECEL_MAX)
+    corridor = _corridor_m(forecast)
+    half_length = forecast.length_m / 2.0
+    desired = np.maximum(targets, 0.1)
+    rows = np.arange(rollouts)
     for k in range(num - 1):
-        gap, v_lead = np.inf, 0.0
+        here = s[:, k]
+        gap, v_lead = np.full(rollouts, np.inf), np.zeros(rollouts)
         if len(forecast.ids):
-            corridor = forecast.width_m / 2.0 + C.EGO_HALF_WIDTH_M
-            ahead = forecast.valid[:, k] & (obj_d[k] < corridor) & (obj_s[k] > s[k])
-            if ahead.any():
-                gaps = obj_s[k][ahead] - s[k] - front - forecast.length_m[ahead] / 2.0
-                j = int(np.argmin(gaps))
-                gap, v_lead = gaps[j], forecast.speed[ahead, k][j]
-        for entry, active in stop_s:
-            if active[k] and s[k] + front <= entry + 0.5 and entry - s[k] - front < gap:
-                gap, v_lead = entry - s[k] - front, 0.0
-        s_star = max(IDM_MIN_GAP_M + v * IDM_HEADWAY_S + v * (v - v_lead) / sqrt_ab, 0.0)
-        interaction = (s_star / max(gap, 1e-3)) ** 2 if np.isfinite(gap) else 0.0
-        a = IDM_ACCEL_MAX * (1.0 - (v / max(target, 0.1)) ** IDM_EXPONENT - interaction)
-        a = float(np.clip(a, -IDM_DECEL_MAX, IDM_ACCEL_MAX))
-        s[k + 1] = s[k] + max(v * C.SIM_DT_S + 0.5 * a * C.SIM_DT_S**2, 0.0)
-        v = max(v + a * C.SIM_DT_S, 0.0)
+            ahead = forecast.valid[None, :, k] & (obj_d[:, k] < corridor) & (obj_s[:, k] > here[:, None])
+            gaps = np.where(ahead, obj_s[:, k] - here[:, None] - front - half_length, np.inf)
+            nearest = np.argmin(gaps, axis=1)
+            gap = gaps[rows, nearest]
+            v_lead = np.where(np.isfinite(gap), forecast.speed[nearest, k], 0.0)
+        if entries.shape[1]:
+            counts = active[None, :, k] & (here[:, None] + front <= entries + 0.5)
+            stop_gap = np.min(np.where(counts, entries - here[:, None] - front, np.inf), axis=1)
+            closer = stop_gap < gap
+            gap, v_lead = np.where(closer, stop_gap, gap), np.where(closer, 0.0, v_lead)
+        s_star = np.maximum(IDM_MIN_GAP_M + v * IDM_HEADWAY_S + v * (v - v_lead) / sqrt_ab, 0.0)
+        finite = np.isfinite(gap)
+        interaction = np.where(finite, (s_star / np.maximum(np.where(finite, gap, 1.0), 1e-3)) ** 2, 0.0)
+        a = np.clip(IDM_ACCEL_MAX * (1.0 - (v / desired) ** IDM_EXPONENT - interaction), -IDM_DECEL_MAX, IDM_ACCEL_MAX)
+        s[:, k + 1] = here + np.maximum(v * C.SIM_DT_S + 0.5 * a * C.SIM_DT_S**2, 0.0)
+        v = np.maximum(v + a * C.SIM_DT_S, 0.0)
     return s
 
 
 def pdm_closed(initial_state: np.ndarray, layers: MapLayers, obs: Observation) -> PDMClosedResult:
-    """Plan with PDM-Closed from ``initial_state`` (11,) in the scene described by ``layers`` and ``obs``."""
+    """Plan with PDM-Closed from ``initial_state`` (11,) in the scene described by ``layers`` and ``obs``.
+
+    The objects' projection onto an offset's path and its stop lines are computed once and shared by its five
+    speeds; the 15 IDM rollouts step together (:func:`_idm_rollouts`) and are tracked as one batch."""
     forecast = constant_velocity_observation(obs)
     limit = layers.centerline_speed_limit_mps or FALLBACK_SPEED_MPS
     v0 = float(np.hypot(initial_state[S.VELOCITY_X], initial_state[S.VELOCITY_Y]))
-    proposals = []
     s_ego = float(project_to_polyline(initial_state[None, [S.X, S.Y]], layers.centerline)[0][0])
     reach = max(limit, v0) * C.NUM_SIM_STEPS * C.SIM_DT_S + PATH_MARGIN_M
+    paths, views, entries, starts = [], [], [], []
     for lateral in LATERAL_OFFSETS_M:
         path = _dense_path(layers.centerline, lateral, max(0.0, s_ego - PATH_MARGIN_M), s_ego + reach)
-        s0 = float(project_to_polyline(initial_state[None, [S.X, S.Y]], path)[0][0])
-        view = _path_view(path, forecast)
-        for frac in SPEED_FRACTIONS:
-            s = _idm_rollout(path, view, s0, v0, frac * limit, forecast)
-            pts, heading = interpolate_polyline(path, s)
-            poses = np.column_stack([pts, heading])
-            proposals.append(poses)
+        paths.append(path)
+        starts.append(float(project_to_polyline(initial_state[None, [S.X, S.Y]], path)[0][0]))
+        views.append(_path_view(path, forecast))
+        entries.append(_stop_lines(path, forecast)[0])
+    per = len(SPEED_FRACTIONS)
+    offset_of = np.repeat(np.arange(len(LATERAL_OFFSETS_M)), per)  # rollout r drives offset r // 5 at speed r % 5
+    view = (np.stack([v[0] for v in views])[offset_of], np.stack([v[1] for v in views])[offset_of])
+    stops = (np.stack(entries).reshape(len(paths), -1)[offset_of], forecast.red_light_active)
+    targets = np.tile(np.array(SPEED_FRACTIONS) * limit, len(paths))
+    s = _idm_rollouts(view, stops, np.array(starts)[offset_of], v0, targets, forecast)
+    proposals = []
+    for r, o in enumerate(offset_of):
+        pts, heading = interpolate_polyline(paths[o], s[r])
+        proposals.append(np.column_stack([pts, heading]))
     proposals = np.stack(proposals)
     states = simulate_reference(initial_state, proposals)
     scored = score_proposals(states, layers, forecast, history=None)

@@ -115,3 +115,86 @@ def lane_polygon(centerline: np.ndarray, width_m: float) -> np.ndarray:
     left = centerline + n * width_m / 2.0
     right = centerline - n * width_m / 2.0
     return np.vstack([left, right[::-1]])
+
+
+SEGMENT_BLOCK = 8
+"""Consecutive segments grouped under one bounding circle by :func:`near_segments`."""
+
+
+def near_segments(points: np.ndarray, polylines: np.ndarray, bound_m: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Which segments of which polyline may lie within ``bound_m`` of which point: a superset, never missing one.
+
+    ``points`` (M, 2), ``polylines`` (A, P, 2), ``bound_m`` (A, M) [m] (inf: every segment; <= 0 or NaN: none).
+    Segments are grouped in blocks of :data:`SEGMENT_BLOCK` under a circle through their farthest endpoint; a block
+    whose circle is farther than the bound from a point is skipped whole (every segment of it is farther).
+    Returns flat (path, point, segment) index arrays sorted by path, point and then segment, and the
+    (path, point) groups: ``group_start`` into the flat arrays, and each group's path and point.
+    """
+    num_paths, num_vertices = polylines.shape[:2]
+    num_segments = num_vertices - 1
+    num_blocks = -(-num_segments // SEGMENT_BLOCK)
+    vertex = np.minimum(np.arange(num_blocks * SEGMENT_BLOCK + 1), num_vertices - 1)
+    corners = polylines[:, vertex]  # (A, blocks * 8 + 1, 2): a block's 9 endpoints
+    block_pts = np.stack([corners[:, i : i + num_blocks * SEGMENT_BLOCK : SEGMENT_BLOCK] for i in range(SEGMENT_BLOCK + 1)], axis=2)
+    centre = 0.5 * (block_pts.min(axis=2) + block_pts.max(axis=2))  # (A, blocks, 2)
+    radius = np.sqrt(np.max(np.sum((block_pts - centre[:, :, None]) ** 2, axis=-1), axis=2)) * (1 + 1e-12) + 1e-9
+    gap = np.hypot(points[None, :, None, 0] - centre[:, None, :, 0], points[None, :, None, 1] - centre[:, None, :, 1])
+    path, point, block = np.nonzero(gap - radius[:, None, :] <= bound_m[:, :, None])  # (A, M, blocks) row-major
+    first_seg = block * SEGMENT_BLOCK
+    count = np.minimum(first_seg + SEGMENT_BLOCK, num_segments) - first_seg
+    reps = np.repeat(np.arange(len(block)), count)
+    seg = np.repeat(first_seg - (np.cumsum(count) - count), count) + np.arange(len(reps))
+    pair_path, pair_point = path[reps], point[reps]
+    key = pair_path * len(points) + pair_point
+    new_group = np.ones(len(key), dtype=bool)
+    new_group[1:] = key[1:] != key[:-1]
+    group_start = np.flatnonzero(new_group)
+    return pair_path, pair_point, seg, group_start
+
+
+def group_first_argmin(values: np.ndarray, group_start: np.ndarray) -> np.ndarray:
+    """Per group of consecutive ``values`` (groups start at ``group_start``), the flat index of its smallest value,
+    the first one on ties (as ``np.argmin``)."""
+    mins = np.minimum.reduceat(values, group_start)
+    counts = np.diff(np.append(group_start, len(values)))
+    index = np.where(values == np.repeat(mins, counts), np.arange(len(values)), len(values))
+    return np.minimum.reduceat(index, group_start)
+
+
+def project_to_polyline_near(points: np.ndarray, polyline: np.ndarray, bound_m) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`project_to_polyline` for the points whose |offset| it gives is within ``bound_m`` [m] (scalar or
+    (M,)), bit for bit: the same arithmetic on the segments :func:`near_segments` keeps plus the first and the last
+    segment of the polyline; the other points get s = NaN and offset = inf. Far cheaper when most points are far
+    from a long polyline.
+
+    The end segments are there for a quirk of :func:`project_to_polyline` it keeps: a point exactly on the line of
+    its closest segment has offset 0 (the sign of a zero cross product), however far beyond the segment's end it
+    lies, which happens beyond the polyline's ends (e.g. an object on a straight lane's centre line behind a path
+    cut from it). At an inner vertex the same can only happen where the polyline turns by 90 degrees or more."""
+    points = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    bound = np.broadcast_to(np.asarray(bound_m, dtype=np.float64), (len(points),))
+    s_out, d_out = np.full(len(points), np.nan), np.full(len(points), np.inf)
+    num_segments = len(polyline) - 1
+    if not len(points):
+        return s_out, d_out
+    _, point, seg, _ = near_segments(points, polyline[None], bound[None])
+    everyone = np.arange(len(points))
+    point = np.concatenate([everyone, point, everyone])  # every point also tries the first and the last segment
+    seg = np.concatenate([np.zeros(len(points), dtype=seg.dtype), seg, np.full(len(points), num_segments - 1)])
+    order = np.argsort(point, kind="stable")  # segments stay ascending within a point (a repeat is harmless)
+    point, seg = point[order], seg[order]
+    group_start = np.flatnonzero(np.diff(point, prepend=-1) != 0)
+    a, ab = polyline[:-1], polyline[1:] - polyline[:-1]
+    seg_len = np.maximum(np.linalg.norm(ab, axis=1), 1e-12)
+    p, a_pair, ab_pair = points[point], a[seg], ab[seg]
+    t = np.clip(np.einsum("nk,nk->n", p - a_pair, ab_pair) / seg_len[seg] ** 2, 0.0, 1.0)
+    closest = a_pair + t[:, None] * ab_pair
+    dist = np.linalg.norm(p - closest, axis=-1)
+    best = group_first_argmin(dist, group_start)
+    who, sb = point[best], seg[best]
+    rel = points[who] - closest[best]
+    offset = np.sign(ab[sb, 0] * rel[:, 1] - ab[sb, 1] * rel[:, 0]) * dist[best]
+    near = np.abs(offset) <= bound[who]
+    s_out[who[near]] = (polyline_arclength(polyline)[sb] + t[best] * seg_len[sb])[near]
+    d_out[who[near]] = offset[near]
+    return s_out, d_out

@@ -8,6 +8,7 @@ from evalkit.core.geometry import (
     point_polyline_distance,
     points_in_polygon,
     project_to_polyline,
+    project_to_polyline_near,
 )
 
 coord = st.floats(-6, 6, allow_subnormal=False)
@@ -77,3 +78,30 @@ def test_analytic_obb_test_equals_the_corner_sat(x1, y1, h1, l1, w1, x2, y2, h2,
     if corner != analytic:  # only exact-touching cases may differ, by float rounding
         gap = np.min(np.abs(np.linalg.norm(a[:, None] - b[None], axis=-1)))
         assert gap < 1e-6 or abs(abs(x1 - x2) - (l1 + l2) / 2) < 1e-9
+
+
+def test_projection_near_a_polyline_is_the_full_projection_bit_for_bit():
+    """Within the bound, :func:`project_to_polyline_near` equals :func:`project_to_polyline` exactly, including its
+    quirk of offset 0 for a point on the line of an end segment far beyond it; beyond the bound it says (NaN, inf)."""
+    rng = np.random.default_rng(0)
+    zero_offsets = 0
+    for trial in range(60):
+        n = int(rng.integers(2, 200))
+        if trial % 3 == 0:  # a straight lane on y = -2 with objects on its centre line, behind and beyond it
+            line = np.column_stack([np.arange(n) + 5.0, np.full(n, -2.0)])
+        else:
+            heading = np.cumsum(rng.normal(0, 0.1, n))
+            line = np.column_stack([np.cumsum(np.cos(heading)), np.cumsum(np.sin(heading))]) * rng.uniform(0.5, 3)
+        points = np.vstack([rng.uniform(line.min(0) - 20, line.max(0) + 20, (300, 2)), line + rng.normal(0, 0.01, line.shape)])
+        if trial % 3 == 0:
+            points[:40, 1] = -2.0
+        s, d = project_to_polyline(points, line)
+        for bound in (np.inf, 3.0, rng.uniform(0, 5, len(points))):
+            s_near, d_near = project_to_polyline_near(points, line, bound)
+            keep = np.abs(d) <= np.broadcast_to(bound, len(points))
+            assert np.array_equal(s[keep], s_near[keep]) and np.array_equal(d[keep], d_near[keep])
+            assert np.all(np.isinf(d_near[~keep])) and np.all(np.isnan(s_near[~keep]))
+            zero_offsets += int(np.sum((d == 0) & keep & (point_polyline_distance(points, line) > 3.0)))
+    assert zero_offsets > 0  # the quirk case was exercised
+    # and the comparison can fail: a bound of 0 keeps almost nothing
+    assert np.isinf(project_to_polyline_near(points, line, 0.0)[1]).mean() > 0.5
