@@ -65,9 +65,17 @@ def ensure_split(name: str, num_logs: int | None = None, workers: int | None = N
     out = split_dir(cfg)
     if (out / MANIFEST).is_file():
         return out
+    import fcntl
+
     from scenarios.generation import generate_split
 
-    generate_split(cfg, out, workers, progress)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # one generator per split at a time (two runs, or test workers, starting on a cold cache): the others wait for
+    # its manifest instead of writing the same files; the lock file stays (unlinking a held lock races)
+    with open(out.parent / f".{out.name}.lock", "a+") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (out / MANIFEST).is_file():
+            generate_split(cfg, out, workers, progress)
     return out
 
 

@@ -47,3 +47,9 @@ def tiny_navhard(_tiny_cache, monkeypatch):
     monkeypatch.setenv("EVALKIT_CACHE", str(_tiny_cache))
     monkeypatch.setattr(splits, "SPLITS", dict(splits.SPLITS, **TINY))
     return _tiny_cache
+
+
+def pytest_collection_modifyitems(items):
+    """Slow-marked tests first: with ``-n auto --dist loadfile`` their files start at once on their own workers
+    instead of ending the run as its tail (each worker collects the same order, as xdist needs)."""
+    items.sort(key=lambda item: item.get_closest_marker("slow") is None)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -121,25 +123,43 @@ SEGMENT_BLOCK = 8
 """Consecutive segments grouped under one bounding circle by :func:`near_segments`."""
 
 
-def near_segments(points: np.ndarray, polylines: np.ndarray, bound_m: np.ndarray) -> tuple[np.ndarray, ...]:
+@dataclass(frozen=True)
+class SegmentBlocks:
+    """Polylines (A, P, 2) with their segments grouped in blocks of :data:`SEGMENT_BLOCK` consecutive ones, each
+    under a circle through its farthest endpoint (centres (A, blocks, 2), radii (A, blocks) [m]). Built once per
+    set of polylines; :func:`near_segments` queries it."""
+
+    polylines: np.ndarray
+    centres: np.ndarray
+    radii: np.ndarray
+    lengths: np.ndarray
+    """(A, P - 1) segment lengths [m] (``np.linalg.norm`` of each segment)."""
+
+    @classmethod
+    def of(cls, polylines: np.ndarray) -> "SegmentBlocks":
+        num_vertices = polylines.shape[1]
+        num_blocks = -(-(num_vertices - 1) // SEGMENT_BLOCK)
+        vertex = np.minimum(np.arange(num_blocks * SEGMENT_BLOCK + 1), num_vertices - 1)
+        ends = polylines[:, vertex]  # a block's 9 endpoints are ends[:, 8 b : 8 b + 9]
+        block_pts = np.stack([ends[:, i : i + num_blocks * SEGMENT_BLOCK : SEGMENT_BLOCK] for i in range(SEGMENT_BLOCK + 1)], axis=2)
+        centres = 0.5 * (block_pts.min(axis=2) + block_pts.max(axis=2))
+        radii = np.sqrt(np.max(np.sum((block_pts - centres[:, :, None]) ** 2, axis=-1), axis=2)) * (1 + 1e-12) + 1e-9
+        return cls(polylines, centres, radii, np.linalg.norm(np.diff(polylines, axis=1), axis=-1))
+
+
+def near_segments(points: np.ndarray, blocks: "SegmentBlocks | np.ndarray", bound_m: np.ndarray) -> tuple[np.ndarray, ...]:
     """Which segments of which polyline may lie within ``bound_m`` of which point: a superset, never missing one.
 
-    ``points`` (M, 2), ``polylines`` (A, P, 2), ``bound_m`` (A, M) [m] (inf: every segment; <= 0 or NaN: none).
-    Segments are grouped in blocks of :data:`SEGMENT_BLOCK` under a circle through their farthest endpoint; a block
-    whose circle is farther than the bound from a point is skipped whole (every segment of it is farther).
-    Returns flat (path, point, segment) index arrays sorted by path, point and then segment, and the
-    (path, point) groups: ``group_start`` into the flat arrays, and each group's path and point.
+    ``points`` (M, 2), ``blocks`` the :class:`SegmentBlocks` of polylines (A, P, 2) (or the polylines themselves),
+    ``bound_m`` (A, M) [m] (inf: every segment; NaN or negative: none). A block whose circle is farther than the
+    bound from a point is skipped whole (every segment of it is farther). Returns flat (path, point, segment) index
+    arrays sorted by path, point and then segment, and ``group_start``, where each (path, point) group starts.
     """
-    num_paths, num_vertices = polylines.shape[:2]
-    num_segments = num_vertices - 1
-    num_blocks = -(-num_segments // SEGMENT_BLOCK)
-    vertex = np.minimum(np.arange(num_blocks * SEGMENT_BLOCK + 1), num_vertices - 1)
-    corners = polylines[:, vertex]  # (A, blocks * 8 + 1, 2): a block's 9 endpoints
-    block_pts = np.stack([corners[:, i : i + num_blocks * SEGMENT_BLOCK : SEGMENT_BLOCK] for i in range(SEGMENT_BLOCK + 1)], axis=2)
-    centre = 0.5 * (block_pts.min(axis=2) + block_pts.max(axis=2))  # (A, blocks, 2)
-    radius = np.sqrt(np.max(np.sum((block_pts - centre[:, :, None]) ** 2, axis=-1), axis=2)) * (1 + 1e-12) + 1e-9
-    gap = np.hypot(points[None, :, None, 0] - centre[:, None, :, 0], points[None, :, None, 1] - centre[:, None, :, 1])
-    path, point, block = np.nonzero(gap - radius[:, None, :] <= bound_m[:, :, None])  # (A, M, blocks) row-major
+    if not isinstance(blocks, SegmentBlocks):
+        blocks = SegmentBlocks.of(blocks)
+    num_segments = blocks.polylines.shape[1] - 1
+    gap = np.hypot(points[None, :, None, 0] - blocks.centres[:, None, :, 0], points[None, :, None, 1] - blocks.centres[:, None, :, 1])
+    path, point, block = np.nonzero(gap - blocks.radii[:, None, :] <= bound_m[:, :, None])  # (A, M, blocks) row-major
     first_seg = block * SEGMENT_BLOCK
     count = np.minimum(first_seg + SEGMENT_BLOCK, num_segments) - first_seg
     reps = np.repeat(np.arange(len(block)), count)
@@ -148,8 +168,7 @@ def near_segments(points: np.ndarray, polylines: np.ndarray, bound_m: np.ndarray
     key = pair_path * len(points) + pair_point
     new_group = np.ones(len(key), dtype=bool)
     new_group[1:] = key[1:] != key[:-1]
-    group_start = np.flatnonzero(new_group)
-    return pair_path, pair_point, seg, group_start
+    return pair_path, pair_point, seg, np.flatnonzero(new_group)
 
 
 def group_first_argmin(values: np.ndarray, group_start: np.ndarray) -> np.ndarray:

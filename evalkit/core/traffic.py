@@ -9,6 +9,7 @@ included - and against red lights on connectors its path enters.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
@@ -17,8 +18,11 @@ import numpy as np
 from evalkit.core import constants as C
 from evalkit.core.frames import normalize_angle
 from evalkit.core.geometry import (
+    SegmentBlocks,
     box_corners,
     boxes_intersect,
+    group_first_argmin,
+    near_segments,
     point_polyline_distance,
     points_in_polygon,
     polyline_arclength,
@@ -127,9 +131,10 @@ def _extend(path: np.ndarray, heading: float) -> np.ndarray:
 
 def _vehicle_path(inp: TrafficInput, i: int) -> np.ndarray:
     pts = np.column_stack([inp.x[i], inp.y[i]])[inp.valid[i]]
-    keep = [0]
-    for k in range(1, len(pts)):
-        if np.linalg.norm(pts[k] - pts[keep[-1]]) >= PATH_POINT_SPACING_M:
+    keep, (xs, ys) = [0], pts.T.tolist()
+    for k in range(1, len(pts)):  # on floats: the distance as np.linalg.norm of the difference computes it
+        dx, dy = xs[k] - xs[keep[-1]], ys[k] - ys[keep[-1]]
+        if math.sqrt(dx * dx + dy * dy) >= PATH_POINT_SPACING_M:
             keep.append(k)
     pts = pts[keep]
     t0 = inp.t0_index
@@ -143,13 +148,46 @@ def _vehicle_path(inp: TrafficInput, i: int) -> np.ndarray:
     return _extend(pts, heading)
 
 
-def _desired_speed(inp: TrafficInput, xy: np.ndarray) -> float:
-    best, best_d = C.IDM_TARGET_VELOCITY_MPS, np.inf
-    for lane in inp.scene_map.lanes:
-        d = point_polyline_distance(xy[None], lane.centerline)[0]
-        if d < best_d:
-            best, best_d = lane.speed_limit_mps, d
-    return float(best) if best_d < 5.0 else C.IDM_TARGET_VELOCITY_MPS
+def _desired_speeds(inp: TrafficInput, xy: np.ndarray) -> np.ndarray:
+    """(A,) the speed limit [m/s] of the lane whose centreline is nearest each position (A, 2) (the first such lane
+    on ties), or IDM's default target when none is within 5 m. Every lane's segments at once, reduced per lane,
+    as :func:`~evalkit.core.geometry.point_polyline_distance` per lane computes them."""
+    lanes = inp.scene_map.lanes
+    if not lanes or not len(xy):
+        return np.full(len(xy), float(C.IDM_TARGET_VELOCITY_MPS))
+    a = np.vstack([lane.centerline[:-1] for lane in lanes])
+    ab = np.vstack([np.diff(lane.centerline, axis=0) for lane in lanes])
+    denom = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
+    t = np.clip(np.einsum("mpk,pk->mp", xy[:, None, :] - a[None], ab) / denom, 0.0, 1.0)
+    dist = np.linalg.norm(xy[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=-1)
+    first_segment = np.cumsum([0] + [len(lane.centerline) - 1 for lane in lanes])[:-1]
+    per_lane = np.minimum.reduceat(dist, first_segment, axis=1)  # (A, lanes)
+    best = np.argmin(per_lane, axis=1)
+    limits = np.array([lane.speed_limit_mps for lane in lanes], dtype=np.float64)[best]
+    return np.where(per_lane[np.arange(len(xy)), best] < 5.0, limits, float(C.IDM_TARGET_VELOCITY_MPS))
+
+
+def _light_entries(inp: TrafficInput, paths: np.ndarray, cums: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """(A, lights) arc length [m] at which each path, sampled every 0.5 m over its next 150 m, first enters each
+    light's connector polygon; inf if never, or if it starts inside."""
+    entry = np.full((len(paths), len(inp.light_polygons)), np.inf)
+    if not len(inp.light_polygons):
+        return entry
+    samples = [np.arange(0.0, min(cums[a, -1], s[a] + 150.0), 0.5) for a in range(len(paths))]
+    dense = np.vstack([_pose_on_paths(np.repeat(paths[a : a + 1], len(d), 0), np.repeat(cums[a : a + 1], len(d), 0), d)[0]
+                       for a, d in enumerate(samples)])
+    starts = np.cumsum([0] + [len(d) for d in samples])
+    for j, ring in enumerate(inp.light_polygons):
+        # every path's samples at once; outside the ring's bounding box the even-odd count is 0 or even anyway
+        inside = np.all((dense >= ring.min(axis=0)) & (dense <= ring.max(axis=0)), axis=1)
+        if inside.any():
+            inside[inside] = points_in_polygon(dense[inside], ring)
+        for a, d in enumerate(samples):
+            mine = inside[starts[a] : starts[a + 1]]
+            first = int(np.argmax(mine)) if mine.any() else 0
+            if first > 0:
+                entry[a, j] = d[first]
+    return entry
 
 
 def _pad_paths(paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
@@ -160,19 +198,33 @@ def _pad_paths(paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return stacked, np.concatenate([np.zeros((len(paths), 1)), np.cumsum(seg, axis=1)], axis=1)
 
 
-def _project_many(points: np.ndarray, paths: np.ndarray, cums: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Arc length and distance (A, M) of points (M, 2) projected onto each of the paths (A, P, 2)."""
-    a, ab = paths[:, :-1], np.diff(paths, axis=1)  # (A, P-1, 2)
-    seg = np.linalg.norm(ab, axis=-1)
-    rel = points[None, :, None, :] - a[:, None]  # (A, M, P-1, 2)
-    t = np.clip(np.einsum("amps,aps->amp", rel, ab) / np.maximum(seg, 1e-12)[:, None] ** 2, 0.0, 1.0)
-    t = np.where(seg[:, None] > 1e-9, t, 0.0)
-    off = rel - t[..., None] * ab[:, None]
-    dist_sq = off[..., 0] ** 2 + off[..., 1] ** 2
-    best = np.argmin(dist_sq, axis=-1)  # (A, M)
-    take = lambda arr: np.take_along_axis(arr, best[..., None], axis=-1)[..., 0]
-    s_best = take(np.broadcast_to(cums[:, None, :-1], t.shape)) + take(t) * take(np.broadcast_to(seg[:, None], t.shape))
-    return s_best, np.sqrt(take(dist_sq))
+def _project_many(points: np.ndarray, blocks: SegmentBlocks, cums: np.ndarray, bound_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Arc length and distance (A, M) of points (M, 2) projected onto each of the paths (A, P, 2) of ``blocks``, for the
+    (path, point) pairs whose distance is within ``bound_m`` (A, M) [m]; the others get (NaN, inf).
+
+    Only the segments :func:`~evalkit.core.geometry.near_segments` keeps are tried (every segment within the bound is
+    among them), with the arithmetic of trying all of them, so a kept pair's values are those of the full
+    projection to the last bit (``tests/core/test_traffic.py``)."""
+    paths = blocks.polylines
+    num_paths, num_points = len(paths), len(points)
+    s_out, d_out = np.full((num_paths, num_points), np.nan), np.full((num_paths, num_points), np.inf)
+    path, point, seg, group_start = near_segments(points, blocks, bound_m)
+    if not len(seg):
+        return s_out, d_out
+    a = paths[path, seg]
+    ab = paths[path, seg + 1] - a
+    length = blocks.lengths[path, seg]
+    rel = points[point] - a
+    t = np.clip(np.einsum("ns,ns->n", rel, ab) / np.maximum(length, 1e-12) ** 2, 0.0, 1.0)
+    t = np.where(length > 1e-9, t, 0.0)
+    off = rel - t[:, None] * ab
+    dist_sq = off[:, 0] ** 2 + off[:, 1] ** 2
+    best = group_first_argmin(dist_sq, group_start)
+    near = dist_sq[best] <= np.square(bound_m[path[best], point[best]])
+    rows, cols = path[best][near], point[best][near]
+    s_out[rows, cols] = (cums[path, seg] + t * length)[best][near]
+    d_out[rows, cols] = np.sqrt(dist_sq[best][near])
+    return s_out, d_out
 
 
 def _pose_on_paths(paths: np.ndarray, cums: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -209,21 +261,13 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
 
     paths, cums = _pad_paths([_vehicle_path(inp, i) for i in idm])
     xy0 = np.column_stack([inp.x[idm, t0], inp.y[idm, t0]])
-    s = np.diagonal(_project_many(xy0, paths, cums)[0]).copy()
+    own_path = np.where(np.eye(len(idm), dtype=bool), np.inf, np.nan)  # each vehicle on its own path only
+    blocks = SegmentBlocks.of(paths)
+    s = np.diagonal(_project_many(xy0, blocks, cums, own_path)[0]).copy()
     v = inp.speed[idm, t0].astype(np.float64).copy()
-    v0 = np.maximum(np.array([_desired_speed(inp, p) for p in xy0]), 0.1)
+    v0 = np.maximum(_desired_speeds(inp, xy0), 0.1)
     lengths, widths = inp.length_m[idm], inp.width_m[idm]
-
-    # where each path enters each light's connector polygon (arc length [m], inf if never or if it starts inside)
-    entry = np.full((len(idm), len(inp.light_polygons)), np.inf)
-    for a in range(len(idm)):
-        dense_s = np.arange(0.0, min(cums[a, -1], s[a] + 150.0), 0.5)
-        dense, _ = _pose_on_paths(np.repeat(paths[a : a + 1], len(dense_s), 0), np.repeat(cums[a : a + 1], len(dense_s), 0), dense_s)
-        for j, ring in enumerate(inp.light_polygons):
-            inside = points_in_polygon(dense, ring)
-            first = int(np.argmax(inside)) if inside.any() else 0
-            if first > 0:
-                entry[a, j] = dense_s[first]
+    entry = _light_entries(inp, paths, cums, s)
 
     sqrt_ab = 2.0 * np.sqrt(C.IDM_ACCEL_MAX_MPS2 * C.IDM_DECEL_MAX_MPS2)
     valid[idm, :] = True
@@ -243,9 +287,11 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
         obj_v = np.append(speed[:, k], np.hypot(ego[S.VELOCITY_X], ego[S.VELOCITY_Y]))
         obj_h = np.append(heading[:, k], ego[S.HEADING])
         obj_ok = np.append(valid[:, k], True)
-        s_obj, lat = _project_many(obj_xy, paths, cums)
         near = np.hypot(obj_xy[None, :, 0] - pos[:, None, 0], obj_xy[None, :, 1] - pos[:, None, 1]) < C.IDM_RADIUS_M
-        ahead = obj_ok[None] & ~self_mask & near & (s_obj > s[:, None]) & (lat < (widths[:, None] + obj_w[None]) / 2.0 + 0.2)
+        corridor = (widths[:, None] + obj_w[None]) / 2.0 + 0.2
+        candidate = obj_ok[None] & ~self_mask & near
+        s_obj, lat = _project_many(obj_xy, blocks, cums, np.where(candidate, corridor, np.nan))  # only these can lead
+        ahead = candidate & (s_obj > s[:, None]) & (lat < corridor)
         gaps = np.where(ahead, s_obj - s[:, None] - (lengths[:, None] + obj_len[None]) / 2.0, np.inf)
         lead = np.argmin(gaps, axis=1)
         rows = np.arange(len(idm))

@@ -111,3 +111,30 @@ def test_replayed_kinds_stay_on_their_log_in_reactive_mode():
 def test_unknown_policy_is_named():
     with pytest.raises(ValueError, match="traffic policy: expected one of 'reactive', 'log', got 'idm'"):
         simulate_traffic(TrafficInput.from_scene(make_scene()), ego_states(5.0), "idm")
+
+
+def test_windowed_reactive_idm_moves_every_vehicle_exactly_as_projecting_onto_every_segment(generated_dir, generated_rows):
+    """``bench/traffic_baseline.py`` is reactive IDM as it was: every object projected onto every segment of every
+    path at every step. The windowed one must give the same frames to the last bit, at the scenes' own traffic and
+    with three times as many vehicles (copies shifted along their lanes, as ``bench/traffic.py`` crowds a scene)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "bench"))
+    import traffic as crowding
+    import traffic_baseline
+
+    from metrics.api import scene_initial_state
+    from scenarios.schema import load_scene
+
+    checked = 0
+    for row in generated_rows[::3]:
+        scene = load_scene(generated_dir / f"{row['token']}.json")
+        ego = simulate_plan(scene_initial_state(scene), Trajectory(scene.ego.future_poses))
+        inp = TrafficInput.from_scene(scene)
+        for traffic_in in (inp, crowding.crowded(inp, 3 * inp.num_objects)):
+            a, b = traffic_baseline.reactive_idm(traffic_in, ego), reactive_idm(traffic_in, ego)
+            for f in ("x", "y", "heading", "speed", "valid", "reactive"):
+                assert np.array_equal(getattr(a, f), getattr(b, f)), (row["token"], f)
+            checked += int(b.reactive.any())
+    assert checked >= 10

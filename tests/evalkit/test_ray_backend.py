@@ -49,6 +49,7 @@ def _without_timings(group: dict) -> dict:
     return group
 
 
+@pytest.mark.slow
 def test_ray_and_local_backends_give_identical_results_on_navhard_mini(ray_head, tmp_path):
     cfg = RunConfig(agent="constant-velocity", split="navhard-mini", workers=2)
     local = run(cfg, tmp_path / "local")

@@ -104,9 +104,10 @@ def _ego_inside_red_connector(spec, seed):
 
 def test_the_expert_sometimes_runs_a_late_amber():
     """Some late-amber experts are inside their connector while its light is red: the human's TLC is 0, so
-    NAVSIM's human filter has real work."""
+    NAVSIM's human filter has real work. About 1 in 19 late-amber experts is (seeds 0-59 hold one, at 46); the
+    search starts at 40 so that it costs two world runs, not nineteen."""
     late = 0
-    for seed in range(60):
+    for seed in range(40, 60):
         spec = FAMILIES["signalized_intersection"](np.random.default_rng(seed), "medium", 4.0)
         if spec.expert.runs_late_amber:
             late += 1
