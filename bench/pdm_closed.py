@@ -15,7 +15,6 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -24,11 +23,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import pdm_closed_baseline  # noqa: E402
-from evalkit.core.tracker import simulate_plan  # noqa: E402
+from common import best_ms, constant_velocity_states  # noqa: E402
 from evalkit.core.traffic import TrafficInput, reactive_idm  # noqa: E402
-from evalkit.core.types import Trajectory  # noqa: E402
 from metrics import pdm_closed  # noqa: E402
-from metrics.api import scene_initial_state  # noqa: E402
 from metrics.context import map_layers, observation_from_traffic  # noqa: E402
 from scenarios.schema import load_scene  # noqa: E402
 from scenarios.splits import ensure_split, scene_files  # noqa: E402
@@ -36,21 +33,9 @@ from scenarios.splits import ensure_split, scene_files  # noqa: E402
 
 def _inputs(scene):
     """PDM-Closed's inputs for a scene whose traffic reacts to a constant-velocity ego."""
-    state0 = scene_initial_state(scene)
-    v = scene.ego.history_velocity[-1, 0]
-    agent = simulate_plan(state0, Trajectory(np.column_stack([v * 0.5 * np.arange(1, 9), np.zeros(8), np.zeros(8)])))
+    state0, agent = constant_velocity_states(scene)
     obs = observation_from_traffic(reactive_idm(TrafficInput.from_scene(scene), agent), scene.traffic_lights, scene.map)
     return state0, map_layers(scene.map, scene.ego.current_pose), obs
-
-
-def _best_ms(fn, inputs, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for i in inputs:
-            fn(*i)
-        best = min(best, time.perf_counter() - start)
-    return best / len(inputs) * 1e3
 
 
 def main() -> None:
@@ -65,8 +50,8 @@ def main() -> None:
         a, b = pdm_closed_baseline.pdm_closed(*i), pdm_closed.pdm_closed(*i)
         differ += not (np.array_equal(a.proposals, b.proposals) and a.index == b.index
                        and np.abs(a.states - b.states).max() <= 1e-9)
-    base = _best_ms(pdm_closed_baseline.pdm_closed, inputs, args.repeats)
-    now = _best_ms(pdm_closed.pdm_closed, inputs, args.repeats)
+    base = best_ms(pdm_closed_baseline.pdm_closed, inputs, args.repeats)
+    now = best_ms(pdm_closed.pdm_closed, inputs, args.repeats)
     print(f"{len(inputs)} scenes of {args.split}: baseline {base:.1f} ms/scene, now {now:.1f} ms/scene, "
           f"{base / now:.1f}x; scenes whose plan differs: {differ}")
 

@@ -17,7 +17,6 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 import argparse
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,18 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import tracker_baseline  # noqa: E402
+from common import best_ms  # noqa: E402
 from evalkit.core import tracker  # noqa: E402
 from tests.core import navsim_reference_tracker as plain  # noqa: E402
-
-
-def _best_ms(fn, batches, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for states, refs in batches:
-            fn(states, refs)
-        best = min(best, time.perf_counter() - start)
-    return best / len(batches) * 1e3
 
 
 def main() -> None:
@@ -53,8 +43,8 @@ def main() -> None:
         for _ in range(args.calls):
             cases = [plain.random_case(rng, plain.KINDS[int(rng.integers(len(plain.KINDS)))]) for _ in range(batch)]
             batches.append((np.stack([c[0] for c in cases]), np.stack([c[1] for c in cases])))
-        base = _best_ms(tracker_baseline.simulate_reference, batches, args.repeats)
-        now = _best_ms(tracker.simulate_reference, batches, args.repeats)
+        base = best_ms(tracker_baseline.simulate_reference, batches, args.repeats)
+        now = best_ms(tracker.simulate_reference, batches, args.repeats)
         diff = max(float(np.abs(tracker.simulate_reference(s, r) - tracker_baseline.simulate_reference(s, r)).max())
                    for s, r in batches[:5])
         print(f"{batch:>5} {base:>9.2f} ms {now:>7.2f} ms {base / now:>6.1f}x {diff:>11.2e}")

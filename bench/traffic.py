@@ -17,7 +17,6 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse
 import dataclasses
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -26,10 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import traffic_baseline  # noqa: E402
+from common import best_ms, constant_velocity_states  # noqa: E402
 from evalkit.core import traffic  # noqa: E402
-from evalkit.core.tracker import simulate_plan  # noqa: E402
-from evalkit.core.types import AgentType, Trajectory  # noqa: E402
-from metrics.api import scene_initial_state  # noqa: E402
+from evalkit.core.types import AgentType  # noqa: E402
 from scenarios.schema import load_scene  # noqa: E402
 from scenarios.splits import ensure_split, scene_files  # noqa: E402
 
@@ -58,16 +56,6 @@ def crowded(inp: traffic.TrafficInput, objects: int) -> traffic.TrafficInput:
     return dataclasses.replace(inp, ids=tuple(ids), types=tuple(types), **{f: np.array(v) for f, v in fields.items()})
 
 
-def _best_ms(fn, inputs, repeats: int) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for i in inputs:
-            fn(*i)
-        best = min(best, time.perf_counter() - start)
-    return best / len(inputs) * 1e3
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--split", default="navhard-mini")
@@ -77,9 +65,7 @@ def main() -> None:
     scenes = [load_scene(p) for p in scene_files(ensure_split(args.split))[: args.limit]]
     base_inputs = []
     for scene in scenes:
-        state0 = scene_initial_state(scene)
-        v = scene.ego.history_velocity[-1, 0]
-        ego = simulate_plan(state0, Trajectory(np.column_stack([v * 0.5 * np.arange(1, 9), np.zeros(8), np.zeros(8)])))
+        _, ego = constant_velocity_states(scene)
         base_inputs.append((traffic.TrafficInput.from_scene(scene), ego))
     for label, inputs in (("scene traffic", base_inputs), ("50 objects", [(crowded(i, 50), e) for i, e in base_inputs])):
         differ = 0
@@ -87,8 +73,8 @@ def main() -> None:
             a, b = traffic_baseline.reactive_idm(inp, ego), traffic.reactive_idm(inp, ego)
             differ += not all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("x", "y", "heading", "speed", "valid"))
         objects = np.mean([i.num_objects for i, _ in inputs])
-        base = _best_ms(traffic_baseline.reactive_idm, inputs, args.repeats)
-        now = _best_ms(traffic.reactive_idm, inputs, args.repeats)
+        base = best_ms(traffic_baseline.reactive_idm, inputs, args.repeats)
+        now = best_ms(traffic.reactive_idm, inputs, args.repeats)
         print(f"{label:>14} ({objects:4.1f} objects, {len(inputs)} rollouts of {args.split}): baseline {base:6.1f} ms, "
               f"now {now:5.1f} ms per rollout, {base / now:.1f}x; rollouts that differ: {differ}")
 
