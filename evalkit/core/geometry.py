@@ -36,18 +36,22 @@ def boxes_intersect(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:
 
 def oriented_boxes_overlap(ca, ha, la, wa, cb, hb, lb, wb) -> np.ndarray:
     """Separating-axis test of oriented rectangles given by centre (..., 2), heading, length and width (broadcast);
-    touching counts as overlapping. The same test as :func:`boxes_intersect` without building corners."""
+    touching counts as overlapping. The same test as :func:`boxes_intersect` without building corners.
+
+    Written on the vectors' components: each dot product is x1 x2 + y1 y2, which is what ``np.sum`` of the
+    products over a last axis of two gives, so the answer is the same to the bit as the stacked form."""
     d = np.asarray(cb, dtype=np.float64) - np.asarray(ca, dtype=np.float64)
-    ua = np.stack([np.cos(ha), np.sin(ha)], -1)
-    va = np.stack([-np.sin(ha), np.cos(ha)], -1)
-    ub = np.stack([np.cos(hb), np.sin(hb)], -1)
-    vb = np.stack([-np.sin(hb), np.cos(hb)], -1)
-    dot = lambda p, q: np.sum(p * q, axis=-1)
+    dx, dy = d[..., 0], d[..., 1]
+    ua = (np.cos(ha), np.sin(ha))
+    va = (-np.sin(ha), np.cos(ha))
+    ub = (np.cos(hb), np.sin(hb))
+    vb = (-np.sin(hb), np.cos(hb))
+    dot = lambda p, q: p[0] * q[0] + p[1] * q[1]
     overlap = np.ones(np.broadcast_shapes(d.shape[:-1], np.shape(ha), np.shape(hb)), dtype=bool)
     for axis in (ua, va, ub, vb):
         ra = la / 2 * np.abs(dot(axis, ua)) + wa / 2 * np.abs(dot(axis, va))
         rb = lb / 2 * np.abs(dot(axis, ub)) + wb / 2 * np.abs(dot(axis, vb))
-        overlap &= np.abs(dot(d, axis)) <= ra + rb
+        overlap &= np.abs(dot((dx, dy), axis)) <= ra + rb
     return overlap
 
 
