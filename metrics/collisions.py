@@ -66,10 +66,11 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAre
     ego_speed = np.hypot(states[..., S.VELOCITY_X], states[..., S.VELOCITY_Y])
     out = []
     for p in range(num_p):
-        ignore: set[int] = set()
+        ignore: set[int] = set()  # objects once in a contact that was not the ego's fault: later ones are ignored
+        counted: set[int] = set()  # objects already scored: a later contact with one cannot lower the value
         value, step, who, kind = 1.0, None, None, ""
         for t, n in np.argwhere(hits[p]):
-            if n in ignore:
+            if n in ignore or n in counted:
                 continue
             if ego_speed[p, t] <= STOPPED_SPEED_NC_MPS:
                 collision, at_fault = "stopped_ego", False
@@ -87,8 +88,11 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAre
                 ignore.add(int(n))
                 continue
             score = 0.0 if is_agent[n] else 0.5
+            counted.add(int(n))
             if score < value:
                 value, step, who, kind = score, int(t), obs.ids[n], collision
+            if value == 0.0:
+                break  # nothing scores lower
         out.append(MetricResult("nc", value, True, step, who, kind))
     return out
 

@@ -114,6 +114,11 @@ class RingSet:
     slab_edges: np.ndarray
     edges: np.ndarray
     """(E, 4) every ring's edges x0, y0, x1, y1 [m], ring after ring; ``slab_edges`` indexes its rows."""
+    edge_vectors: np.ndarray
+    """(E, 2) x1 - x0, y1 - y0; with ``edge_tolerance`` (E,) 1e-9 max(length, 1) and ``edge_length_sq`` (E,), what
+    :func:`_edge_tests` computes of an edge, computed once."""
+    edge_tolerance: np.ndarray
+    edge_length_sq: np.ndarray
 
     @classmethod
     def of(cls, rings) -> "RingSet":
@@ -130,7 +135,8 @@ class RingSet:
         else:
             start = end = np.zeros((0, 2))
             ring_of = np.zeros(0, dtype=np.int64)
-        length = np.hypot(end[:, 0] - start[:, 0], end[:, 1] - start[:, 1])
+        vectors = end - start
+        length = np.hypot(vectors[:, 0], vectors[:, 1])
         with np.errstate(divide="ignore"):
             pad = np.where(length > 0, 4.0 * BOUNDARY_EPS_M * np.maximum(1.0, 1.0 / length), np.inf)
         y_lo = np.minimum(start[:, 1], end[:, 1]) - pad
@@ -145,8 +151,8 @@ class RingSet:
         slab_of_entry = first_slab[ring_of][edge_of_entry] + lo[edge_of_entry] + offset
         order = np.argsort(slab_of_entry, kind="stable")
         slab_start = np.searchsorted(slab_of_entry[order], np.arange(int(num_slabs.sum()) + 1))
-        return cls(boxes, boxes[:, 0, 1].copy(), height, num_slabs, first_slab, slab_start,
-                   edge_of_entry[order], np.column_stack([start, end]))
+        return cls(boxes, boxes[:, 0, 1].copy(), height, num_slabs, first_slab, slab_start, edge_of_entry[order],
+                   np.column_stack([start, end]), vectors, BOUNDARY_EPS_M * np.maximum(length, 1.0), length**2)
 
     def __len__(self) -> int:
         return len(self.boxes)
@@ -172,11 +178,20 @@ class RingSet:
             first, count = self.slab_start[slab], self.slab_start[slab + 1] - self.slab_start[slab]
             pair = np.repeat(np.arange(len(ring)), count)
             entry = np.repeat(first - (np.cumsum(count) - count), count) + np.arange(len(pair))
-            edge = self.edges[self.slab_edges[entry]]
+            e = self.slab_edges[entry]
             p = pts[point[pair]]
-            crossing, on_edge = _edge_tests(p[:, 0], p[:, 1], edge[:, 0], edge[:, 1], edge[:, 2], edge[:, 3])
+            px, py = p[:, 0], p[:, 1]
+            x0, y0, x1, y1 = (self.edges[e, i] for i in range(4))
+            ex, ey = self.edge_vectors[e, 0], self.edge_vectors[e, 1]
+            rx, ry = px - x0, py - y0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                crossing = ((y0 > py) != (y1 > py)) & (px < x0 + ry * ex / ey)
+            # :func:`_edge_tests`' on-edge rule, its dot product only where the cross product already allows it
+            maybe = np.flatnonzero(np.abs(ex * ry - ey * rx) <= self.edge_tolerance[e])
+            dot = rx[maybe] * ex[maybe] + ry[maybe] * ey[maybe]
+            on_edge = (dot >= -BOUNDARY_EPS_M) & (dot <= self.edge_length_sq[e[maybe]] + BOUNDARY_EPS_M)
             odd = np.bincount(pair, weights=crossing, minlength=len(ring)) % 2 == 1
-            touching = np.bincount(pair, weights=on_edge, minlength=len(ring)) > 0
+            touching = np.bincount(pair[maybe], weights=on_edge, minlength=len(ring)) > 0
             out[ring, point] = odd & ~touching
         return out.reshape((len(self),) + shape)
 
