@@ -154,6 +154,11 @@ class RingSet:
         return cls(boxes, boxes[:, 0, 1].copy(), height, num_slabs, first_slab, slab_start, edge_of_entry[order],
                    np.column_stack([start, end]), vectors, BOUNDARY_EPS_M * np.maximum(length, 1.0), length**2)
 
+    def __post_init__(self):
+        # every per-edge value contains() reads, one row each, so that one gather fetches them all
+        rows = np.vstack([self.edges.T, self.edge_vectors.T, self.edge_tolerance, self.edge_length_sq])
+        object.__setattr__(self, "_edge_rows", np.ascontiguousarray(rows))
+
     def __len__(self) -> int:
         return len(self.boxes)
 
@@ -178,18 +183,15 @@ class RingSet:
             first, count = self.slab_start[slab], self.slab_start[slab + 1] - self.slab_start[slab]
             pair = np.repeat(np.arange(len(ring)), count)
             entry = np.repeat(first - (np.cumsum(count) - count), count) + np.arange(len(pair))
-            e = self.slab_edges[entry]
-            p = pts[point[pair]]
-            px, py = p[:, 0], p[:, 1]
-            x0, y0, x1, y1 = (self.edges[e, i] for i in range(4))
-            ex, ey = self.edge_vectors[e, 0], self.edge_vectors[e, 1]
+            x0, y0, x1, y1, ex, ey, tolerance, length_sq = self._edge_rows[:, self.slab_edges[entry]]
+            px, py = pts.T[:, point[pair]]
             rx, ry = px - x0, py - y0
             with np.errstate(divide="ignore", invalid="ignore"):
                 crossing = ((y0 > py) != (y1 > py)) & (px < x0 + ry * ex / ey)
             # :func:`_edge_tests`' on-edge rule, its dot product only where the cross product already allows it
-            maybe = np.flatnonzero(np.abs(ex * ry - ey * rx) <= self.edge_tolerance[e])
+            maybe = np.flatnonzero(np.abs(ex * ry - ey * rx) <= tolerance)
             dot = rx[maybe] * ex[maybe] + ry[maybe] * ey[maybe]
-            on_edge = (dot >= -BOUNDARY_EPS_M) & (dot <= self.edge_length_sq[e[maybe]] + BOUNDARY_EPS_M)
+            on_edge = (dot >= -BOUNDARY_EPS_M) & (dot <= length_sq[maybe] + BOUNDARY_EPS_M)
             odd = np.bincount(pair, weights=crossing, minlength=len(ring)) % 2 == 1
             touching = np.bincount(pair[maybe], weights=on_edge, minlength=len(ring)) > 0
             out[ring, point] = odd & ~touching
