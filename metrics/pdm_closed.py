@@ -87,16 +87,16 @@ def _path_view(path: np.ndarray, forecast: Observation):
     return s.reshape(num, n), np.abs(d).reshape(num, n)
 
 
-def _stop_lines(path: np.ndarray, forecast: Observation) -> tuple[np.ndarray, np.ndarray]:
+def _stop_lines(path: np.ndarray, forecast: Observation) -> np.ndarray:
     """Arc lengths (L,) [m] at which ``path`` first enters each red-light polygon (inf where it does not, or
-    already starts inside), with the polygons' red flags (L, 41)."""
+    already starts inside)."""
     cum = polyline_arclength(path)
     entries = []
     for ring in forecast.red_light_rings:
         inside = points_in_polygon(path, ring)
         first = int(np.argmax(inside)) if inside.any() else 0
         entries.append(cum[first] if first > 0 else np.inf)
-    return np.array(entries, dtype=np.float64), forecast.red_light_active
+    return np.array(entries, dtype=np.float64)
 
 
 def _idm_rollouts(views, stops, s0: np.ndarray, v0: float, targets: np.ndarray, forecast: Observation) -> np.ndarray:
@@ -104,7 +104,7 @@ def _idm_rollouts(views, stops, s0: np.ndarray, v0: float, targets: np.ndarray, 
     lights, all R rollouts stepped together.
 
     ``views`` are the objects' arc lengths and |lateral offsets| (R, 41, N) on each rollout's path
-    (:func:`_path_view`), ``stops`` its stop-line arc lengths (R, L) and the red flags (L, 41) (:func:`_stop_lines`),
+    (:func:`_path_view`), ``stops`` its stop-line arc lengths (R, L) (:func:`_stop_lines`) and the red flags (L, 41),
     ``s0`` (R,) the start on the path, ``targets`` (R,) the desired speeds [m/s]. Per rollout and step the leader is
     the nearest valid object ahead in the corridor, or an active red light's stop line when nearer (a stop line the
     front bumper is more than 0.5 m past no longer counts)."""
@@ -135,8 +135,7 @@ def _idm_rollouts(views, stops, s0: np.ndarray, v0: float, targets: np.ndarray, 
             closer = stop_gap < gap
             gap, v_lead = np.where(closer, stop_gap, gap), np.where(closer, 0.0, v_lead)
         s_star = np.maximum(IDM_MIN_GAP_M + v * IDM_HEADWAY_S + v * (v - v_lead) / sqrt_ab, 0.0)
-        finite = np.isfinite(gap)
-        interaction = np.where(finite, (s_star / np.maximum(np.where(finite, gap, 1.0), 1e-3)) ** 2, 0.0)
+        interaction = np.where(np.isfinite(gap), (s_star / np.maximum(gap, 1e-3)) ** 2, 0.0)
         a = np.clip(IDM_ACCEL_MAX * (1.0 - (v / desired) ** IDM_EXPONENT - interaction), -IDM_DECEL_MAX, IDM_ACCEL_MAX)
         s[:, k + 1] = here + np.maximum(v * C.SIM_DT_S + 0.5 * a * C.SIM_DT_S**2, 0.0)
         v = np.maximum(v + a * C.SIM_DT_S, 0.0)
@@ -159,7 +158,7 @@ def pdm_closed(initial_state: np.ndarray, layers: MapLayers, obs: Observation) -
         paths.append(path)
         starts.append(float(project_to_polyline(initial_state[None, [S.X, S.Y]], path)[0][0]))
         views.append(_path_view(path, forecast))
-        entries.append(_stop_lines(path, forecast)[0])
+        entries.append(_stop_lines(path, forecast))
     per = len(SPEED_FRACTIONS)
     offset_of = np.repeat(np.arange(len(LATERAL_OFFSETS_M)), per)  # rollout r drives offset r // 5 at speed r % 5
     view = (np.stack([v[0] for v in views])[offset_of], np.stack([v[1] for v in views])[offset_of])

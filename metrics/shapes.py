@@ -6,9 +6,9 @@ boundary as outside; box-vs-box, segment-vs-box and box-vs-polygon tests use "in
 
 from __future__ import annotations
 
-import numpy as np
-
 from dataclasses import dataclass
+
+import numpy as np
 
 from evalkit.core import constants as C
 from evalkit.core.geometry import box_corners, boxes_intersect, points_in_polygon
@@ -95,8 +95,8 @@ class RingSet:
     independent of how finely a map's arcs are sampled. Build it once per set of rings (:meth:`of`); then
     :meth:`contains` tests any number of points against every ring in one vectorised pass.
 
-    It gives exactly :func:`points_in_ring`'s answer (bit for bit): the same per-edge arithmetic
-    (:func:`_edge_tests`) on a superset of the edges that can matter. An edge crosses a point's ray only if the
+    It gives exactly :func:`points_in_ring`'s answer (bit for bit): :func:`_edge_tests`' per-edge arithmetic, in
+    the same order, on a superset of the edges that can matter. An edge crosses a point's ray only if the
     point's y lies in the edge's y-range, and it holds the point within 1e-9 m only if y lies within
     ``2e-9 max(1, 1 / length)`` of it; the slab bounds are padded by twice that, and the slab of a y is a monotone
     function of it, so no such edge is ever filed elsewhere. A zero-length edge (which :func:`points_in_ring` finds
@@ -112,13 +112,10 @@ class RingSet:
     slab_start: np.ndarray
     """(total slabs + 1,) offsets into ``slab_edges`` (compressed rows)."""
     slab_edges: np.ndarray
-    edges: np.ndarray
-    """(E, 4) every ring's edges x0, y0, x1, y1 [m], ring after ring; ``slab_edges`` indexes its rows."""
-    edge_vectors: np.ndarray
-    """(E, 2) x1 - x0, y1 - y0; with ``edge_tolerance`` (E,) 1e-9 max(length, 1) and ``edge_length_sq`` (E,), what
-    :func:`_edge_tests` computes of an edge, computed once."""
-    edge_tolerance: np.ndarray
-    edge_length_sq: np.ndarray
+    edge_rows: np.ndarray
+    """(8, E) per edge, ring after ring (``slab_edges`` indexes the columns): x0, y0, x1, y1 [m], the vector
+    x1 - x0, y1 - y0, the on-edge tolerance 1e-9 max(length, 1) and the squared length, as :func:`_edge_tests`
+    computes them, one row each so that one gather fetches all of them."""
 
     @classmethod
     def of(cls, rings) -> "RingSet":
@@ -151,13 +148,8 @@ class RingSet:
         slab_of_entry = first_slab[ring_of][edge_of_entry] + lo[edge_of_entry] + offset
         order = np.argsort(slab_of_entry, kind="stable")
         slab_start = np.searchsorted(slab_of_entry[order], np.arange(int(num_slabs.sum()) + 1))
-        return cls(boxes, boxes[:, 0, 1].copy(), height, num_slabs, first_slab, slab_start, edge_of_entry[order],
-                   np.column_stack([start, end]), vectors, BOUNDARY_EPS_M * np.maximum(length, 1.0), length**2)
-
-    def __post_init__(self):
-        # every per-edge value contains() reads, one row each, so that one gather fetches them all
-        rows = np.vstack([self.edges.T, self.edge_vectors.T, self.edge_tolerance, self.edge_length_sq])
-        object.__setattr__(self, "_edge_rows", np.ascontiguousarray(rows))
+        rows = np.vstack([start.T, end.T, vectors.T, BOUNDARY_EPS_M * np.maximum(length, 1.0), length**2])
+        return cls(boxes, boxes[:, 0, 1].copy(), height, num_slabs, first_slab, slab_start, edge_of_entry[order], rows)
 
     def __len__(self) -> int:
         return len(self.boxes)
@@ -183,7 +175,7 @@ class RingSet:
             first, count = self.slab_start[slab], self.slab_start[slab + 1] - self.slab_start[slab]
             pair = np.repeat(np.arange(len(ring)), count)
             entry = np.repeat(first - (np.cumsum(count) - count), count) + np.arange(len(pair))
-            x0, y0, x1, y1, ex, ey, tolerance, length_sq = self._edge_rows[:, self.slab_edges[entry]]
+            x0, y0, x1, y1, ex, ey, tolerance, length_sq = self.edge_rows[:, self.slab_edges[entry]]
             px, py = pts.T[:, point[pair]]
             rx, ry = px - x0, py - y0
             with np.errstate(divide="ignore", invalid="ignore"):

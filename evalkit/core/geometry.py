@@ -58,12 +58,16 @@ def oriented_boxes_overlap(ca, ha, la, wa, cb, hb, lb, wb) -> np.ndarray:
 def point_polyline_distance(points: np.ndarray, polyline: np.ndarray) -> np.ndarray:
     """Euclidean distance [m] from points (M, 2) to a polyline (P, 2)."""
     points = np.atleast_2d(np.asarray(points, dtype=np.float64))
-    a, b = polyline[:-1], polyline[1:]
-    ab = b - a
-    denom = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
-    t = np.clip(np.einsum("mpk,pk->mp", points[:, None, :] - a[None], ab) / denom, 0.0, 1.0)
-    closest = a[None] + t[..., None] * ab[None]
-    return np.min(np.linalg.norm(points[:, None, :] - closest, axis=-1), axis=1)
+    return np.min(segment_distances(points, polyline[:-1], polyline[1:] - polyline[:-1]), axis=1)
+
+
+def segment_distances(points: np.ndarray, starts: np.ndarray, vectors: np.ndarray) -> np.ndarray:
+    """(M, S) Euclidean distance [m] from each point (M, 2) to each segment from ``starts`` (S, 2) along
+    ``vectors`` (S, 2), e.g. the segments of several polylines at once."""
+    denom = np.maximum(np.sum(vectors * vectors, axis=1), 1e-12)
+    t = np.clip(np.einsum("mpk,pk->mp", points[:, None, :] - starts[None], vectors) / denom, 0.0, 1.0)
+    closest = starts[None] + t[..., None] * vectors[None]
+    return np.linalg.norm(points[:, None, :] - closest, axis=-1)
 
 
 def polyline_arclength(polyline: np.ndarray) -> np.ndarray:

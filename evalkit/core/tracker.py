@@ -65,8 +65,9 @@ def interpolate_plan(initial_pose_world: np.ndarray, poses_local: np.ndarray, in
 
 
 # --- reference profile fit (batch_lqr_utils) -----------------------------------------------------
-# NAVSIM's fits, with its pinv, regrouped where that saves work (one velocity-fit operator for every reference, A^T y
-# before the pinv); the rollouts equal NAVSIM's plain tracker within 1e-9 (in practice ~1e-12).
+# NAVSIM's two fits, regrouped where that saves work: one velocity-fit operator for every reference, and the curvature
+# fit as the tridiagonal system it is (NAVSIM's pinv form kept for nearly singular references); the rollouts equal
+# NAVSIM's plain tracker within 1e-9 (in practice ~1e-12).
 def _profile(initial: np.ndarray, derivatives: np.ndarray, dt: float) -> np.ndarray:
     out = np.empty(derivatives.shape[:-1] + (derivatives.shape[-1] + 1,))
     out[..., 0] = initial

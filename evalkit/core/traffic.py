@@ -26,6 +26,7 @@ from evalkit.core.geometry import (
     point_polyline_distance,
     points_in_polygon,
     polyline_arclength,
+    segment_distances,
 )
 from evalkit.core.scene import AGENT_T0_INDEX, Scene, SceneMap, lane_ring
 from evalkit.core.tracks import Tracks
@@ -150,16 +151,14 @@ def _vehicle_path(inp: TrafficInput, i: int) -> np.ndarray:
 
 def _desired_speeds(inp: TrafficInput, xy: np.ndarray) -> np.ndarray:
     """(A,) the speed limit [m/s] of the lane whose centreline is nearest each position (A, 2) (the first such lane
-    on ties), or IDM's default target when none is within 5 m. Every lane's segments at once, reduced per lane,
-    as :func:`~evalkit.core.geometry.point_polyline_distance` per lane computes them."""
+    on ties), or IDM's default target when none is within 5 m. Every lane's segments at once
+    (:func:`~evalkit.core.geometry.segment_distances`, what ``point_polyline_distance`` takes the minimum of), reduced
+    per lane."""
     lanes = inp.scene_map.lanes
     if not lanes or not len(xy):
         return np.full(len(xy), float(C.IDM_TARGET_VELOCITY_MPS))
-    a = np.vstack([lane.centerline[:-1] for lane in lanes])
-    ab = np.vstack([np.diff(lane.centerline, axis=0) for lane in lanes])
-    denom = np.maximum(np.sum(ab * ab, axis=1), 1e-12)
-    t = np.clip(np.einsum("mpk,pk->mp", xy[:, None, :] - a[None], ab) / denom, 0.0, 1.0)
-    dist = np.linalg.norm(xy[:, None, :] - (a[None] + t[..., None] * ab[None]), axis=-1)
+    dist = segment_distances(xy, np.vstack([lane.centerline[:-1] for lane in lanes]),
+                             np.vstack([np.diff(lane.centerline, axis=0) for lane in lanes]))
     first_segment = np.cumsum([0] + [len(lane.centerline) - 1 for lane in lanes])[:-1]
     per_lane = np.minimum.reduceat(dist, first_segment, axis=1)  # (A, lanes)
     best = np.argmin(per_lane, axis=1)
