@@ -1,4 +1,5 @@
-"""``evalkit report DIR [DIR...]``: one self-contained HTML page (figures inlined as PNG) about one or more runs.
+"""``evalkit report DIR [DIR...]``: one self-contained HTML page (charts inlined as SVG, snapshots as PNG) about one
+or more runs.
 
 Sections: the leaderboard; each sub-metric per agent and stage; the distribution of per-scene EPDMS; EPDMS by scene
 family; the worst scenes of each run with their failure snapshots (made from the run's results where the run had
@@ -9,19 +10,19 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 from pathlib import Path
 
 import numpy as np
 
 from evalkit.results import merged_leaderboard
 from evalkit.rundir import RunDir
+from evalkit.svgchart import grouped_bars, step_histograms
 from metrics.definition import METRIC_NAMES, MULTIPLIERS
 
 WORST_SCENES = 6
 STYLE = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}
 table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}
-th{background:#f0f0f4}td:first-child,th:first-child{text-align:left}img{max-width:100%}
+th{background:#f0f0f4}td:first-child,th:first-child{text-align:left}img,svg{max-width:100%;height:auto}
 .grid{display:grid;grid-template-columns:repeat(auto-fill,minmax(320px,1fr));gap:12px}
 .card{border:1px solid #ddd;padding:8px;border-radius:6px}code{background:#f4f4f4;padding:1px 4px}"""
 
@@ -31,59 +32,26 @@ def _load(run_dir: Path) -> dict:
     return {"dir": run_dir, "summary": run.summary(), "rows": run.rows()}
 
 
-def _png(fig) -> str:
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
-    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
-
-
 def _figures(runs: list[dict]) -> dict[str, str]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """The report's three charts as inline SVG: sub-metric means per stage, the per-scene EPDMS distribution, and
+    the mean scene EPDMS per family."""
     names = [r["summary"]["agent"] for r in runs]
     stages = [("stage_one", "stage 1")] + ([("stage_two", "stage 2")] if any(r["summary"].get("stage_two") for r in runs) else [])
-    out = {}
-    fig, axes = plt.subplots(len(stages), 1, figsize=(10, 3.2 * len(stages)), squeeze=False)
-    width = 0.8 / len(runs)
-    for ax, (key, label) in zip(axes[:, 0], stages):
-        for i, r in enumerate(runs):
+    submetrics = []
+    for key, label in stages:
+        series = {}
+        for name, r in zip(names, runs):
             means = r["summary"].get(key) or {}
-            ax.bar(np.arange(len(METRIC_NAMES)) + i * width, [100 * (means.get(m) if means.get(m) is not None else np.nan) for m in METRIC_NAMES],
-                   width, label=names[i])
-        ax.set_xticks(np.arange(len(METRIC_NAMES)) + 0.4 - width / 2, [m.upper() for m in METRIC_NAMES])
-        ax.set_ylim(0, 105)
-        ax.set_ylabel(f"{label} mean [%]")
-    axes[0, 0].legend(fontsize=8, ncol=min(4, len(runs)))
-    fig.tight_layout()
-    out["submetrics"] = _png(fig)
-    fig, ax = plt.subplots(figsize=(10, 3.2))
-    bins = np.linspace(0, 1, 21)
-    for r, name in zip(runs, names):
-        scores = [row["epdms"] for row in r["rows"] if row["valid"]]
-        ax.hist(scores, bins=bins, histtype="step", linewidth=1.5, label=name)
-    ax.set_xlabel("per-scene EPDMS")
-    ax.set_ylabel("scenes")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    out["distribution"] = _png(fig)
+            series[name] = [100 * means[m] if means.get(m) is not None else np.nan for m in METRIC_NAMES]
+        submetrics.append(grouped_bars([m.upper() for m in METRIC_NAMES], series, f"{label} mean [%]", f"{label} sub-metric means"))
+    scores = {name: np.array([row["epdms"] for row in r["rows"] if row["valid"]], float) for name, r in zip(names, runs)}
+    distribution = step_histograms(scores, np.linspace(0, 1, 21), "per-scene EPDMS", "scenes", "per-scene EPDMS")
     families = sorted({row["family"] for r in runs for row in r["rows"]})
-    fig, ax = plt.subplots(figsize=(10, 3.6))
-    for i, (r, name) in enumerate(zip(runs, names)):
-        means = [100 * np.mean([row["epdms"] for row in r["rows"] if row["family"] == f] or [np.nan]) for f in families]
-        ax.bar(np.arange(len(families)) + i * width, means, width, label=name)
-    ax.set_xticks(np.arange(len(families)) + 0.4 - width / 2, [f.replace("_", "\n") for f in families], fontsize=7)
-    ax.set_ylabel("mean scene EPDMS [%]")
-    ax.set_ylim(0, 105)
-    ax.legend(fontsize=8, ncol=min(4, len(runs)))
-    fig.tight_layout()
-    out["families"] = _png(fig)
-    return out
+    by_family = {name: [100 * np.mean([row["epdms"] for row in r["rows"] if row["family"] == f] or [np.nan]) for f in families]
+                 for name, r in zip(names, runs)}
+    family_chart = grouped_bars([f.replace("_", "\n") for f in families], by_family, "mean scene EPDMS [%]",
+                                "mean scene EPDMS by family", height=290)
+    return {"submetrics": "<br>".join(submetrics), "distribution": distribution, "families": family_chart}
 
 
 def _snapshot_uri(run: dict, row: dict) -> str | None:
@@ -148,9 +116,9 @@ def build_report(run_dirs: list[Path], warnings: list[str] = ()) -> str:
              "<h2>Leaderboard</h2>", _markdown_table(board),
              "<p>EPDMS = NC x DAC x DDC x TLC x (5 EP + 5 TTC + 2 LK + 2 HC + 2 EC) / 16, per scene; two-stage splits "
              "average stage 1 with the weighted stage 2 of each group.</p>",
-             "<h2>Sub-metrics per stage</h2>", f'<img alt="sub-metrics" src="{figures["submetrics"]}">',
-             "<h2>Per-scene EPDMS</h2>", f'<img alt="distribution" src="{figures["distribution"]}">',
-             "<h2>By scene family</h2>", f'<img alt="families" src="{figures["families"]}">', "<h2>Worst scenes</h2>"]
+             "<h2>Sub-metrics per stage</h2>", figures["submetrics"],
+             "<h2>Per-scene EPDMS</h2>", figures["distribution"],
+             "<h2>By scene family</h2>", figures["families"], "<h2>Worst scenes</h2>"]
     for run in runs:
         parts += [f"<h3>{html.escape(run['summary']['agent'])}</h3>", _worst(run)]
     parts.append("<h2>Provenance</h2>")

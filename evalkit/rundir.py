@@ -136,4 +136,5 @@ class RunDir:
         path = self.path / "scores.parquet"
         if not path.is_file():
             raise RunDirError(f"{self.path}: no scores.parquet (is it a finished evalkit run directory?)")
-        return pq.read_table(path).to_pylist()
+        # ParquetFile, not read_table: read_table goes through pyarrow.dataset, which imports pandas (~0.8 s)
+        return pq.ParquetFile(path).read().to_pylist()

@@ -1,21 +1,32 @@
 """Paired statistics over evaluation units (scenes, or groups for two-stage runs): seeded bootstrap intervals, the
-sign test and the sign-flip permutation test. Pure functions of numpy arrays; scipy does the resampling.
+sign test and the sign-flip permutation test. Pure functions of numpy arrays.
 
 The unit must be what the headline score averages: NAVSIM's two-stage EPDMS is the mean of group scores S_g, so a
 two-stage comparison resamples groups, never scenes (a group's stage-2 scenes are not independent of its stage 1).
+
+Written on numpy and the standard library rather than ``scipy.stats`` because importing ``scipy.stats`` takes 1.3-1.9 s,
+which was most of ``evalkit compare``'s start-up. Each function draws its random numbers exactly as ``scipy.stats``
+1.17 does (the same generator calls in the same order), so a seed gives the intervals and p-values scipy gives:
+``tests/evalkit/test_stats.py`` checks them against scipy to 1e-12.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
-import warnings
 from dataclasses import dataclass
+from statistics import NormalDist
 
 import numpy as np
-from scipy import stats
 
 DEFAULT_RESAMPLES = 10_000
 CONFIDENCE = 0.95
+_NORMAL = NormalDist()
+# A null statistic within this relative distance of the observed one counts as equal to it (scipy's rule): a
+# permuted mean can differ from the identical observed mean by rounding alone.
+_TIE_RELATIVE = 100 * float(np.finfo(np.float64).eps)
+# binomtest's tolerance for "as probable as the observed count" (scipy's rule)
+_BINOM_RELATIVE = 1 + 1e-7
 
 
 @dataclass(frozen=True)
@@ -32,47 +43,93 @@ class PairedTest:
     worsened: int
 
 
+def _ndtri(p: float) -> float:
+    """Standard normal quantile; NaN outside (0, 1) and +-inf at the ends, as scipy.special.ndtri."""
+    if p == 0.0:
+        return -math.inf
+    if p == 1.0:
+        return math.inf
+    if not 0.0 < p < 1.0:
+        return math.nan
+    return _NORMAL.inv_cdf(p)
+
+
+def _bca_levels(values: np.ndarray, boot_means: np.ndarray, alpha: float) -> tuple[float, float]:
+    """The bias-corrected and accelerated quantile levels (Efron & Tibshirani 14.3, 15.4 eq. 15.36) of the mean."""
+    n = len(values)
+    theta = values.mean()
+    z0 = _ndtri(float((np.count_nonzero(boot_means < theta) + np.count_nonzero(boot_means <= theta)) / (2 * len(boot_means))))
+    leave_one_out = np.broadcast_to(np.arange(n), (n, n))[~np.eye(n, dtype=bool)].reshape(n, n - 1)
+    jack = values[leave_one_out].mean(axis=-1)
+    u = (n - 1) * (jack.mean() - jack)
+    accel = 1 / 6 * (np.sum(u**3) / n**3) / (np.sum(u**2) / n**2) ** 1.5
+    levels = []
+    for z in (_ndtri(alpha), -_ndtri(alpha)):
+        num = z0 + z
+        level = z0 + num / (1 - accel * num)
+        levels.append(_NORMAL.cdf(level) if math.isfinite(level) else (math.nan if math.isnan(level) else float(level > 0)))
+    return levels[0], levels[1]
+
+
 def bootstrap_ci(values: np.ndarray, seed: int, n_resamples: int = DEFAULT_RESAMPLES,
                  confidence: float = CONFIDENCE) -> tuple[float, float]:
     """BCa bootstrap interval of the mean of ``values`` (NaN dropped); the same seed gives the same interval. A
-    constant sample has the zero-width interval at its value (BCa is undefined there); an empty one is NaN."""
+    constant sample has the zero-width interval at its value (BCa is undefined there); an empty one is NaN; where
+    BCa's levels are undefined (a degenerate jackknife) the percentile interval of the same resamples."""
     values = np.asarray(values, dtype=np.float64)
     values = values[np.isfinite(values)]
     if len(values) == 0:
         return math.nan, math.nan
     if np.ptp(values) == 0.0:
         return float(values[0]), float(values[0])
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # BCa's degenerate-jackknife warning: handled by the percentile fallback
-        res = stats.bootstrap((values,), np.mean, n_resamples=n_resamples, confidence_level=confidence,
-                              method="BCa", rng=np.random.default_rng(seed), vectorized=True)
-        low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
-        if not (math.isfinite(low) and math.isfinite(high)):
-            res = stats.bootstrap((values,), np.mean, n_resamples=n_resamples, confidence_level=confidence,
-                                  method="percentile", rng=np.random.default_rng(seed), vectorized=True)
-            low, high = float(res.confidence_interval.low), float(res.confidence_interval.high)
-    return low, high
+    alpha = (1 - confidence) / 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        boot_means = values[np.random.default_rng(seed).integers(0, len(values), (n_resamples, len(values)))].mean(axis=-1)
+        low, high = _bca_levels(values, boot_means, alpha)
+    if not (0.0 <= low <= 1.0 and 0.0 <= high <= 1.0):
+        # scipy redraws with the same seed for its percentile fallback: the same resamples
+        low, high = alpha, 1 - alpha
+    q = np.quantile(boot_means, [low, high])
+    return float(q[0]), float(q[1])
 
 
 def sign_test(deltas: np.ndarray) -> float:
-    """Two-sided exact sign test p-value of the median difference being zero (ties dropped; 1.0 with no non-ties)."""
+    """Two-sided exact sign test p-value of the median difference being zero (ties dropped; 1.0 with no non-ties):
+    the probability, under Binomial(n, 1/2), of every count no more probable than the observed one."""
     deltas = np.asarray(deltas, dtype=np.float64)
     deltas = deltas[np.isfinite(deltas) & (deltas != 0.0)]
-    if len(deltas) == 0:
+    n = len(deltas)
+    if n == 0:
         return 1.0
-    return float(stats.binomtest(int((deltas > 0).sum()), len(deltas), 0.5).pvalue)
+    k = int((deltas > 0).sum())
+    weights = [math.comb(n, j) for j in range(n + 1)]  # exact integers: no underflow for any n
+    observed = weights[k]
+    extreme = sum(w for w in weights if w * _BINOM_RELATIVE <= observed or w == observed)
+    return min(1.0, extreme / 2**n)
 
 
 def permutation_p(deltas: np.ndarray, seed: int, n_resamples: int = DEFAULT_RESAMPLES) -> float:
-    """Two-sided sign-flip permutation p-value of the mean paired difference (exact for up to ~13 units)."""
+    """Two-sided sign-flip permutation p-value of the mean paired difference: exact (every one of the 2^n sign
+    patterns) when 2^n <= ``n_resamples``, else ``n_resamples`` random patterns with the +1 correction."""
     deltas = np.asarray(deltas, dtype=np.float64)
     deltas = deltas[np.isfinite(deltas)]
-    if len(deltas) == 0 or not np.any(deltas):
+    n = len(deltas)
+    if n == 0 or not np.any(deltas):
         return 1.0
-    res = stats.permutation_test((deltas, np.zeros_like(deltas)), lambda a, b, axis: np.mean(a - b, axis=axis),
-                                 permutation_type="samples", n_resamples=n_resamples, vectorized=True,
-                                 rng=np.random.default_rng(seed))
-    return float(min(1.0, res.pvalue))
+    exact = n_resamples >= 2**n
+    if exact:
+        flipped = np.array(list(itertools.product((False, True), repeat=n)), dtype=bool).reshape(-1, n)
+    else:
+        # one random order of (unit's value, 0) per unit and resample, drawn as scipy's paired permutations are
+        pairs = np.random.default_rng(seed).permuted(np.tile(np.arange(2), (n_resamples, n, 1)), axis=-1)
+        flipped = pairs[..., 0] == 1
+    null = np.where(flipped, 0.0 - deltas, deltas - 0.0).mean(axis=-1)
+    observed = (deltas - 0.0).mean()
+    gamma = abs(_TIE_RELATIVE * observed)
+    extra = 0 if exact else 1
+    less = (np.count_nonzero(null <= observed + gamma) + extra) / (len(null) + extra)
+    greater = (np.count_nonzero(null >= observed - gamma) + extra) / (len(null) + extra)
+    return float(min(1.0, 2 * min(less, greater)))
 
 
 def paired_test(base: np.ndarray, new: np.ndarray, seed: int, n_resamples: int = DEFAULT_RESAMPLES) -> PairedTest:

@@ -124,8 +124,9 @@ def test_debug_plans_one_scene_and_prints_its_sub_metrics(tiny_splits, tmp_path,
     assert main(["debug", "no-such-token", "--agent", "stop"]) == 2
 
 
-HEAVY = ("torch", "rerun", "highway_env", "trimesh", "gymnasium")
-"""What the commands that only read results, and the help, must not import (each costs a second or more)."""
+HEAVY = ("torch", "rerun", "highway_env", "trimesh", "gymnasium", "scipy.stats", "matplotlib", "pandas")
+"""What the commands that only read results, and the help, must not import (each costs a second or more): the
+report's charts are inline SVG, and its snapshots come from the run's recording (drawing one would need matplotlib)."""
 
 
 def test_help_and_the_result_readers_import_no_simulator_renderer_or_learner(tiny_navhard, tmp_path):
@@ -136,7 +137,7 @@ def test_help_and_the_result_readers_import_no_simulator_renderer_or_learner(tin
     from evalkit.runner import RunConfig, run
 
     out = tmp_path / "cv"
-    run(RunConfig(agent="constant-velocity", split="navhard-mini", limit=1), out)
+    run(RunConfig(agent="constant-velocity", split="navhard-mini", limit=1, record="failures"), out)
     root = Path(__file__).resolve().parents[1]
     for argv in (["--help"], ["leaderboard", str(out)], ["compare", str(out), str(out)], ["report", str(out)]):
         code = ("import sys\nimport scenarios.splits\nfrom tests.conftest import TINY\n"

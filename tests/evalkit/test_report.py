@@ -2,6 +2,7 @@ import base64
 import re
 import shutil
 import subprocess
+import xml.etree.ElementTree as ET
 from html.parser import HTMLParser
 
 import pytest
@@ -43,8 +44,12 @@ def test_the_report_is_self_contained_and_holds_every_section(two_runs):
         assert heading in text
     assert "constant-velocity" in text and "stop" in text and "epdms-navsim" in text and "config hash" in text
     assert doc.tags.count("tr") >= 4 + 2 * 12  # leaderboard (2 agents x 2 stages) and two provenance tables
-    assert len(doc.images) >= 3
-    for src in doc.images:  # nothing is fetched from elsewhere
+    charts = re.findall(r"<svg .*?</svg>", page, flags=re.S)
+    assert len(charts) == 4  # sub-metrics of stage 1 and of stage 2, the distribution, the families
+    for chart in charts:  # well-formed, with one bar per (agent, sub-metric) drawn where the value exists
+        ET.fromstring(chart)
+    assert charts[0].count("<rect") > 2 * 5 and "<polyline" in charts[2]
+    for src in doc.images:  # the snapshots; nothing is fetched from elsewhere
         assert src.startswith("data:image/png;base64,")
         assert base64.b64decode(src.split(",", 1)[1])[:4] == b"\x89PNG"
     assert not re.search(r"(src|href)=\"(http|/|\.)", page)
