@@ -10,6 +10,7 @@ from highway_env.vehicle.kinematics import Vehicle
 from highway_env.vehicle.objects import Obstacle
 
 from evalkit.core.constants import EGO_LENGTH_M, EGO_WIDTH_M, SIM_DT_S
+from evalkit.core.highway.fast_road import FastRoad
 from evalkit.core.highway.spec import WorldSpec
 from evalkit.core.highway.vehicles import ExpertVehicle, Pedestrian, SignalAwareIDM
 from evalkit.core.tracks import Tracks
@@ -81,10 +82,11 @@ def _left_network(road: Road, vehicle) -> bool:
     return lane.local_coordinates(vehicle.position)[0] > lane.length + 2.0
 
 
-def run_world(spec: WorldSpec, duration_s: float, seed: int) -> WorldLog:
-    """Simulate ``spec`` for ``duration_s`` seconds at 10 Hz with highway-env's IDM/MOBIL; deterministic in ``seed``."""
+def run_world(spec: WorldSpec, duration_s: float, seed: int, road_class: type[Road] | None = None) -> WorldLog:
+    """Simulate ``spec`` for ``duration_s`` seconds at 10 Hz with highway-env's IDM/MOBIL; deterministic in ``seed``.
+    ``road_class``: None for :class:`FastRoad` (highway-env's decisions, cheaper), or highway-env's own ``Road``."""
     rng = np.random.default_rng(seed)
-    road = Road(network=spec.network, np_random=rng, record_history=False, neighbour_vehicles_connected_lanes=True)
+    road = (road_class or FastRoad)(network=spec.network, np_random=rng, record_history=False, neighbour_vehicles_connected_lanes=True)
     clock = _Clock()
 
     ex = spec.expert
