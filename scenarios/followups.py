@@ -31,9 +31,31 @@ def plan_grid(rng: np.random.Generator) -> list[tuple[float, float]]:
     return [grid[i] for i in rng.permutation(len(grid))]
 
 
+MAX_START_HEADING_ERROR_RAD = float(np.deg2rad(30.0))
+"""A follow-up start is a state a driver could be in only if the ego heads within this of the direction of travel
+of a lane it stands on (tracking an offset plan at walking speed can leave the ego turned 60 degrees across its
+lane: gen-5 had 4 such starts in 50 navhard-mini follow-ups)."""
+
+
+def lane_heading_error(full_map, pose: np.ndarray) -> float:
+    """The smallest |heading difference| [rad] between a world rear-axle pose (x, y, heading) and the direction of
+    travel of any lane or connector whose area holds its (x, y); ``inf`` when no lane holds it."""
+    from evalkit.core.geometry import interpolate_polyline, points_in_polygon, project_to_polyline
+
+    best = np.inf
+    xy = np.asarray(pose[:2], dtype=np.float64)[None]
+    for lane in full_map.lanes:
+        if points_in_polygon(xy, lane_ring(lane))[0]:
+            s, _ = project_to_polyline(xy, lane.centerline)
+            _, tangent = interpolate_polyline(lane.centerline, s)
+            best = min(best, abs(float(normalize_angle(pose[2] - tangent[0]))))
+    return best
+
+
 def usable_start(full_map, ego81: np.ndarray) -> bool:
-    """A follow-up is kept only if the ego box lies in the drivable area at both its frames (+3.5 s and +4.0 s):
-    otherwise every agent would fail DAC from t = 0 and the scene would only add noise. (An object overlapping the
+    """A follow-up is kept only if, at both its frames (+3.5 s and +4.0 s), the ego box lies in the drivable area
+    (otherwise every agent would fail DAC from t = 0 and the scene would only add noise) and the rear axle stands on
+    a lane heading within :data:`MAX_START_HEADING_ERROR_RAD` of its direction of travel. (An object overlapping the
     ego there is harmless: both traffic policies drop such objects at t = 0.)"""
     from evalkit.core.geometry import points_in_polygon
     from evalkit.core.scene import PolygonKind
@@ -46,6 +68,8 @@ def usable_start(full_map, ego81: np.ndarray) -> bool:
         for ring in drivable:
             inside |= points_in_polygon(corners, ring)
         if not inside.all():
+            return False
+        if lane_heading_error(full_map, ego81[step, [S.X, S.Y, S.HEADING]]) > MAX_START_HEADING_ERROR_RAD:
             return False
     return True
 

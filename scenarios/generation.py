@@ -1,6 +1,9 @@
-"""Generating a built-in split: log i gets the family ``FAMILY_ORDER[i % 10]``, difficulty
-``DIFFICULTIES[(i + i // 10) % 3]`` and a seed derived from the split's base seed; logs are spread over worker
-processes and the manifest is written last (:mod:`scenarios.splits` finds and reads what this writes).
+"""Generating a built-in split under the curation recipe (:mod:`scenarios.curation`): slot i gets the family
+``family_schedule(RECIPE, ...)[i]``, difficulty ``DIFFICULTIES[(i + i // 10) % 3]``; its worlds get seeds derived
+from the split's base seed, the slot and the world's number, and each world's candidate frames are scored and
+kept or dropped by the recipe. Slots are spread over worker processes and the manifest is written last
+(:mod:`scenarios.splits` finds and reads what this writes). A slot depends only on its own seeds, so the files are
+byte-identical whatever the number of workers.
 """
 
 from __future__ import annotations
@@ -10,15 +13,18 @@ import hashlib
 import json
 import os
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from evalkit.core.constants import SIM_DT_S
 from evalkit.core.files import atomic_write
-from evalkit.core.highway.export import export_map, export_tracks
+from evalkit.core.highway.export import WorldTracks, export_map, export_tracks
+from evalkit.core.highway.spec import WorldSpec
 from evalkit.core.highway.world import run_world
-from evalkit.core.scene import Scene, SceneIdentity, SceneRole
+from evalkit.core.scene import Scene, SceneIdentity, SceneMap, SceneRole
+from scenarios.curation import RECIPE, CandidateScore, CurationRecipe, family_schedule, fallback_frames, score_candidate
 from scenarios.cutting import crop_map, cut_lights, cut_scene, driving_command, make_token
 from scenarios.followups import NOW_STEP, PREV_STEP, expert_future, perturb_plan, plan_grid, rollout_followup, synthetic_parts, usable_start
 from scenarios.generators.families import DIFFICULTIES, FAMILIES
@@ -26,99 +32,183 @@ from scenarios.schema import FORMAT_VERSION, save_scene
 from scenarios.splits import GENERATOR_VERSION, MANIFEST, SplitConfig
 
 FAMILY_ORDER = tuple(FAMILIES)
-FIRST_T0_S = 4.0
+"""The families in display order (``evalkit scenarios list``)."""
+FUTURE_S = {"two_stage": 8.0, "one_stage": 4.0, "train": 4.0}
+"""Log time a frame needs after it [s]: its 4 s of expert future, and for two-stage follow-ups 4 s more."""
+EVENT_T_S = 4.0
+"""The families place their events (a cut-in, a light change, a pedestrian) around this log time [s]."""
 
 
-def _log_seed(cfg: SplitConfig, index: int) -> int:
-    return int.from_bytes(hashlib.sha256(f"{cfg.base_seed}:{cfg.name}:{index}".encode()).digest()[:4], "little")
+def _world_seed(cfg: SplitConfig, slot: int, world: int) -> int:
+    return int.from_bytes(hashlib.sha256(f"{cfg.base_seed}:{cfg.name}:{slot}:{world}".encode()).digest()[:4], "little")
 
 
-def _identity(cfg, log_id, family, difficulty, role, t_s, token, tags, **links) -> SceneIdentity:
-    return SceneIdentity(token=token, log_id=log_id, timestamp_us=int(round(t_s * 1e6)), family=family,
-                         difficulty=difficulty, split=cfg.name, role=role, tags=tags, **links)
+def slot_family(cfg: SplitConfig, slot: int) -> tuple[str, str]:
+    """The family and difficulty of slot ``slot`` (a weighted round robin is a prefix code: slot i's family does
+    not depend on how many slots the split has)."""
+    return family_schedule(RECIPE, slot + 1)[slot], DIFFICULTIES[(slot + slot // len(FAMILIES)) % len(DIFFICULTIES)]
 
 
-def _scene_times(cfg: SplitConfig) -> list[float]:
-    if cfg.kind == "two_stage":
-        return [FIRST_T0_S]
-    return [FIRST_T0_S + 6.0 * j for j in range(cfg.scenes_per_log)]
+def first_slot(family: str) -> int:
+    """The first slot of any split that the recipe gives ``family`` (tests generate one scene per family)."""
+    schedule = family_schedule(RECIPE, sum(w for _, w in RECIPE.family_weights))
+    return schedule.index(family)
 
 
-def generate_log(cfg: SplitConfig, index: int, out_dir: Path) -> list[dict]:
-    """Generate the scenes of log ``index`` into ``out_dir``; returns their manifest rows."""
-    family = FAMILY_ORDER[index % len(FAMILY_ORDER)]
-    difficulty = DIFFICULTIES[(index + index // len(FAMILY_ORDER)) % len(DIFFICULTIES)]
-    seed = _log_seed(cfg, index)
-    rng = np.random.default_rng(seed)
-    spec = FAMILIES[family](rng, difficulty, FIRST_T0_S)
-    times = _scene_times(cfg)
-    duration = times[-1] + (8.0 if cfg.kind == "two_stage" else 4.0) + 0.05
-    log = run_world(spec, duration, seed)
+def frames_per_slot(cfg: SplitConfig) -> int:
+    return 1 if cfg.kind == "two_stage" else cfg.scenes_per_log
+
+
+@dataclass(frozen=True)
+class _World:
+    """One simulated world of a slot and what its frames are cut from."""
+
+    index: int
+    seed: int
+    spec: WorldSpec
+    tracks: WorldTracks
+    full_map: SceneMap
+    log_id: str
+    tags: tuple[str, ...]
+    extras: dict
+    """What every scene of the world carries in its extras: generator, seed, slot, world."""
+
+
+def _uncurated_times(cfg: SplitConfig, recipe: CurationRecipe) -> list[float]:
+    return [EVENT_T_S + recipe.min_gap_s * k for k in range(frames_per_slot(cfg))]
+
+
+def _simulate(cfg: SplitConfig, slot: int, world: int, family: str, difficulty: str, recipe: CurationRecipe) -> _World:
+    seed = _world_seed(cfg, slot, world)
+    spec = FAMILIES[family](np.random.default_rng(seed), difficulty, EVENT_T_S)
+    last = max(recipe.candidate_times_s) if recipe.enabled else max(_uncurated_times(cfg, recipe))
+    log = run_world(spec, last + FUTURE_S[cfg.kind] + 0.05, seed)
     tracks = export_tracks(log)
-    full_map = export_map(spec)
-    log_id = f"{cfg.name}-{index:05d}-{family}"
     tags = tuple(spec.tags) + (("human_crashed",) if tracks.ego_crashed.any() else ())
-    extras = {"generator": GENERATOR_VERSION, "seed": seed, "log_index": index}
-    scenes: list[Scene] = []
+    return _World(world, seed, spec, tracks, export_map(spec), f"{cfg.name}-{slot:05d}-{world}-{family}", tags,
+                  {"generator": GENERATOR_VERSION, "seed": seed, "log_index": slot, "world": world})
 
-    def real(t_s, role, **links):
-        k = int(round(t_s / SIM_DT_S))
-        token = make_token(cfg.name, seed, index, "real", k)
-        return cut_scene(spec, tracks, full_map, k, _identity(cfg, log_id, family, difficulty, role, t_s, token, tags, **links), extras)
 
-    for t_s in times:
+def _identity(cfg, w: _World, role, t_s, token, **links) -> SceneIdentity:
+    return SceneIdentity(token=token, log_id=w.log_id, timestamp_us=int(round(t_s * 1e6)), family=w.spec.family,
+                         difficulty=w.spec.difficulty, split=cfg.name, role=role, tags=w.tags, **links)
+
+
+def _real(cfg, w: _World, slot: int, t_s: float, role, extras=None, **links) -> Scene:
+    k = int(round(t_s / SIM_DT_S))
+    token = make_token(cfg.name, w.seed, slot, "real", k)
+    return cut_scene(w.spec, w.tracks, w.full_map, k, _identity(cfg, w, role, t_s, token, **links), dict(w.extras, **(extras or {})))
+
+
+def _token(cfg, w: _World, slot: int, t_s: float) -> str:
+    return make_token(cfg.name, w.seed, slot, "real", int(round(t_s / SIM_DT_S)))
+
+
+def control_slot(cfg: SplitConfig, slot: int, recipe: CurationRecipe) -> bool:
+    """Whether slot ``slot`` is a control slot (:attr:`CurationRecipe.control_fraction`), from its own seeded draw."""
+    draw = int.from_bytes(hashlib.sha256(f"{cfg.base_seed}:{cfg.name}:{slot}:control".encode()).digest()[:4], "little")
+    return draw / 2**32 < recipe.control_fraction
+
+
+def _near(taken: list[tuple[int, float]], world: int, t_s: float, recipe: CurationRecipe) -> bool:
+    return any(w == world and abs(t - t_s) < recipe.min_gap_s - 1e-9 for w, t in taken)
+
+
+def curate_slot(cfg: SplitConfig, slot: int, recipe: CurationRecipe = RECIPE) -> tuple[dict[int, _World], list[tuple[int, float]], dict]:
+    """The worlds of slot ``slot`` and the frames ``(world, time_s)`` the recipe keeps, in order, with the score of
+    every candidate (``{(world, time_s): CandidateScore}``)."""
+    family, difficulty = slot_family(cfg, slot)
+    wanted = frames_per_slot(cfg)
+    if not recipe.enabled:
+        return {0: _simulate(cfg, slot, 0, family, difficulty, recipe)}, [(0, t) for t in _uncurated_times(cfg, recipe)], {}
+    control = control_slot(cfg, slot, recipe)
+    worlds: dict[int, _World] = {}
+    taken: list[tuple[int, float]] = []
+    scores: dict[tuple[int, float], CandidateScore] = {}
+    plan = [family] * recipe.max_worlds + [f for f in recipe.substitutes if f != family]
+    for j, world_family in enumerate(plan):
+        w = worlds[j] = _simulate(cfg, slot, j, world_family, difficulty, recipe)
+        for t_s in recipe.candidate_times_s:
+            if len(taken) == wanted:
+                break
+            if _near(taken, j, t_s, recipe):
+                continue
+            score = scores[(j, t_s)] = score_candidate(_real(cfg, w, slot, t_s, SceneRole.ORIGINAL))
+            if score.accepted(recipe, control):
+                taken.append((j, t_s))
+        if len(taken) == wanted:
+            break
+    if len(taken) < wanted:
+        pool = [(j, t, sc) for (j, t), sc in scores.items() if (j, t) not in taken]
+        taken += fallback_frames(pool, wanted - len(taken), recipe, taken)
+    return worlds, taken, scores
+
+
+def generate_log(cfg: SplitConfig, index: int, out_dir: Path, recipe: CurationRecipe = RECIPE) -> list[dict]:
+    """Generate the scenes of slot ``index`` into ``out_dir`` under ``recipe``; returns their manifest rows."""
+    worlds, taken, scores = curate_slot(cfg, index, recipe)
+    slot_fam, _ = slot_family(cfg, index)
+    scenes: list[tuple[Scene, dict]] = []
+    for j, t_s in taken:
+        w = worlds[j]
+        score = scores.get((j, t_s))
+        control = recipe.enabled and control_slot(cfg, index, recipe)
+        curation = {"recipe": recipe.version, "control": control, "fallback": False, "worlds": len(worlds), "substitute_for": None}
+        if score is not None:
+            curation.update(score.to_dict(), fallback=not score.accepted(recipe, control),
+                            substitute_for=slot_fam if w.spec.family != slot_fam else None)
+        extras = {"curation": curation}
         if cfg.kind == "train":
-            scenes.append(real(t_s, SceneRole.SINGLE))
+            scenes.append((_real(cfg, w, index, t_s, SceneRole.SINGLE, extras), curation))
         elif cfg.kind == "one_stage":
-            k = int(round(t_s / SIM_DT_S))
-            cur_token = make_token(cfg.name, seed, index, "real", k)
-            prev_token = make_token(cfg.name, seed, index, "real", k - 5)
-            scenes.append(real(t_s, SceneRole.SINGLE, previous_token=prev_token))
-            scenes.append(real(t_s - 0.5, SceneRole.PREVIOUS, original_token=cur_token))
+            cur, prev = _token(cfg, w, index, t_s), _token(cfg, w, index, t_s - 0.5)
+            scenes.append((_real(cfg, w, index, t_s, SceneRole.SINGLE, extras, previous_token=prev), curation))
+            scenes.append((_real(cfg, w, index, t_s - 0.5, SceneRole.PREVIOUS, extras, original_token=cur), curation))
         else:
-            scenes.extend(_two_stage_group(cfg, spec, tracks, full_map, seed, index, t_s, log_id, family, difficulty, tags, extras, rng))
+            scenes.extend((s, curation) for s in _two_stage_group(cfg, w, index, t_s, extras))
     rows = []
-    for scene in scenes:
+    for scene, curation in scenes:
         save_scene(scene, out_dir)
         ident = scene.identity
         rows.append({
-            "token": ident.token, "role": ident.role.value, "family": family, "difficulty": difficulty,
-            "log_id": log_id, "timestamp_us": ident.timestamp_us, "original_token": ident.original_token,
+            "token": ident.token, "role": ident.role.value, "family": ident.family, "difficulty": ident.difficulty,
+            "log_id": ident.log_id, "timestamp_us": ident.timestamp_us, "original_token": ident.original_token,
             "previous_token": ident.previous_token, "followups": [list(p) for p in ident.followup_tokens],
-            "command": scene.ego.driving_command.value, "num_agents": scene.agents.num_agents, "tags": list(ident.tags),
+            "command": scene.ego.driving_command.value, "num_agents": scene.agents.num_agents,
+            "tags": list(ident.tags) + (["curation_fallback"] if curation["fallback"] else []),
+            "curation": curation,
         })
     return rows
 
 
-def _two_stage_group(cfg, spec, tracks, full_map, seed, index, t_s, log_id, family, difficulty, tags, extras, rng) -> list[Scene]:
+def _two_stage_group(cfg, w: _World, index: int, t_s: float, extras: dict) -> list[Scene]:
     k0 = int(round(t_s / SIM_DT_S))
-    orig_token = make_token(cfg.name, seed, index, "real", k0)
-    prev_token = make_token(cfg.name, seed, index, "real", k0 - 5)
+    rng = np.random.default_rng([w.seed, k0])
+    orig_token, prev_token = _token(cfg, w, index, t_s), _token(cfg, w, index, t_s - 0.5)
     count = int(rng.integers(cfg.followups[0], cfg.followups[1] + 1))
-    base = cut_scene(spec, tracks, full_map, k0, _identity(cfg, log_id, family, difficulty, SceneRole.ORIGINAL, t_s, orig_token, tags), extras)
+    base = _real(cfg, w, index, t_s, SceneRole.ORIGINAL, extras)
     pairs, synthetic = [], []
     candidates = []
     for lateral, factor in plan_grid(rng):
         if len(candidates) == count:
             break
         plan = perturb_plan(base.ego.future_poses, lateral, factor)
-        ego81, frames = rollout_followup(tracks, full_map, k0, plan)
-        if usable_start(full_map, ego81):
+        ego81, frames = rollout_followup(w.tracks, w.full_map, k0, plan)
+        if usable_start(w.full_map, ego81):
             candidates.append((lateral, factor, ego81, frames))
     for j, (lateral, factor, ego81, frames) in enumerate(candidates):
-        now_tok = make_token(cfg.name, seed, index, "syn", k0, j, "now", synthetic=True)
-        prev_tok = make_token(cfg.name, seed, index, "syn", k0, j, "prev", synthetic=True)
+        now_tok = make_token(cfg.name, w.seed, index, "syn", k0, j, "now", synthetic=True)
+        prev_tok = make_token(cfg.name, w.seed, index, "syn", k0, j, "prev", synthetic=True)
         pairs.append((now_tok, prev_tok))
         for step, token, role, link in ((NOW_STEP, now_tok, SceneRole.SYNTHETIC_NOW, prev_tok), (PREV_STEP, prev_tok, SceneRole.SYNTHETIC_PREV, None)):
-            ego, agents, xy = synthetic_parts(ego81, frames, step, expert_future(tracks, k0, step))
-            ego = dataclasses.replace(ego, driving_command=driving_command(spec, full_map, xy))
-            scene_map = crop_map(full_map, xy)
-            ident = _identity(cfg, log_id, family, difficulty, role, t_s + step * SIM_DT_S, token, tags,
-                              original_token=orig_token, previous_token=link)
-            synthetic.append(Scene(ident, scene_map, cut_lights(tracks, k0 + step, scene_map), agents, ego,
-                                   dict(extras, plan_lateral_offset_m=lateral, plan_speed_factor=factor)))
+            ego, agents, xy = synthetic_parts(ego81, frames, step, expert_future(w.tracks, k0, step))
+            ego = dataclasses.replace(ego, driving_command=driving_command(w.spec, w.full_map, xy))
+            scene_map = crop_map(w.full_map, xy)
+            ident = _identity(cfg, w, role, t_s + step * SIM_DT_S, token, original_token=orig_token, previous_token=link)
+            synthetic.append(Scene(ident, scene_map, cut_lights(w.tracks, k0 + step, scene_map), agents, ego,
+                                   dict(w.extras, **extras, plan_lateral_offset_m=lateral, plan_speed_factor=factor)))
     original = dataclasses.replace(base, identity=dataclasses.replace(base.identity, previous_token=prev_token, followup_tokens=tuple(pairs)))
-    previous = cut_scene(spec, tracks, full_map, k0 - 5, _identity(cfg, log_id, family, difficulty, SceneRole.PREVIOUS, t_s - 0.5, prev_token, tags, original_token=orig_token), extras)
+    previous = _real(cfg, w, index, t_s - 0.5, SceneRole.PREVIOUS, extras, original_token=orig_token)
     return [original, previous] + synthetic
 
 
@@ -133,10 +223,11 @@ def _generate_one(args):
     if done.is_file():  # finished by an earlier, interrupted call
         return index, json.loads(done.read_text())
     try:
-        rows = generate_log(cfg, index, out)
+        rows = generate_log(cfg, index, out, cfg.recipe())
     except Exception as exc:
-        family = FAMILY_ORDER[index % len(FAMILY_ORDER)]
-        raise GenerationError(f"split {cfg.name}: log {index} ({family}, seed {_log_seed(cfg, index)}) failed: {exc!r}") from exc
+        family, difficulty = slot_family(cfg, index)
+        raise GenerationError(f"split {cfg.name}: slot {index} ({family}, {difficulty}, world seeds from "
+                              f"{_world_seed(cfg, index, 0)}) failed: {exc!r}") from exc
     done.parent.mkdir(exist_ok=True)
     atomic_write(done, json.dumps(rows).encode())
     return index, rows
@@ -162,7 +253,7 @@ def generate_split(cfg: SplitConfig, out: Path, workers: int | None = None, prog
                 progress(len(results), cfg.num_logs)
     doc = {
         "split": cfg.name, "config": dataclasses.asdict(cfg), "config_hash": cfg.config_hash(),
-        "generator_version": GENERATOR_VERSION, "format_version": FORMAT_VERSION,
+        "generator_version": GENERATOR_VERSION, "format_version": FORMAT_VERSION, "curation": cfg.recipe().to_dict(),
         "scenes": [row for i in sorted(results) for row in results[i]],
     }
     atomic_write(out / MANIFEST, (json.dumps(doc, indent=1) + "\n").encode())

@@ -18,7 +18,7 @@ from pathlib import Path
 from evalkit.core.paths import cache_root
 from scenarios.schema import FORMAT_VERSION
 
-GENERATOR_VERSION = "gen-5"
+GENERATOR_VERSION = "gen-6"
 
 
 @dataclass(frozen=True)
@@ -31,37 +31,50 @@ class SplitConfig:
     scenes_per_log: int = 1
     followups: tuple[int, int] = (5, 20)
     """Two-stage: the number of follow-up pairs per group is drawn from this closed range."""
+    curated: bool = True
+    """False: the generator's raw frames, without :mod:`scenarios.curation` (to see what curation does)."""
+
+    def recipe(self):
+        from scenarios.curation import RECIPE, UNCURATED
+
+        return RECIPE if self.curated else UNCURATED
 
     def config_hash(self) -> str:
-        blob = json.dumps([dataclasses.asdict(self), GENERATOR_VERSION, FORMAT_VERSION], sort_keys=True)
+        blob = json.dumps([dataclasses.asdict(self), GENERATOR_VERSION, FORMAT_VERSION, self.recipe().to_dict()], sort_keys=True)
         return hashlib.sha256(blob.encode()).hexdigest()[:10]
 
 
 SPLITS: dict[str, SplitConfig] = {
     "navtrain": SplitConfig("navtrain", "train", num_logs=200, base_seed=1000, scenes_per_log=3),
-    "navtest": SplitConfig("navtest", "one_stage", num_logs=250, base_seed=2000, scenes_per_log=2),
-    "navhard": SplitConfig("navhard", "two_stage", num_logs=100, base_seed=3000),
+    "navtest": SplitConfig("navtest", "one_stage", num_logs=500, base_seed=2000, scenes_per_log=2),
+    # NAVSIM's navhard_two_stage: 225 groups, i.e. 450 stage-1 scenes (an original and its previous frame each)
+    # and 5,462 stage-2 scenes (5 to 20 follow-up pairs per group); shared/specs/epdms.md 4.1
+    "navhard": SplitConfig("navhard", "two_stage", num_logs=225, base_seed=3000),
+    "navhard-mid": SplitConfig("navhard-mid", "two_stage", num_logs=100, base_seed=6000),
     "navtest-mini": SplitConfig("navtest-mini", "one_stage", num_logs=20, base_seed=4000),
     "navhard-mini": SplitConfig("navhard-mini", "two_stage", num_logs=10, base_seed=5000, followups=(5, 5)),
 }
 
 
-def split_config(name: str, num_logs: int | None = None) -> SplitConfig:
+def split_config(name: str, num_logs: int | None = None, curated: bool = True) -> SplitConfig:
     if name not in SPLITS:
         raise ValueError(f"unknown split {name!r}; built-in splits: {', '.join(SPLITS)}")
     cfg = SPLITS[name]
-    return cfg if num_logs is None else dataclasses.replace(cfg, num_logs=int(num_logs))
+    if num_logs is not None:
+        cfg = dataclasses.replace(cfg, num_logs=int(num_logs))
+    return cfg if curated else dataclasses.replace(cfg, curated=False)
 
 
 def split_dir(cfg: SplitConfig) -> Path:
-    return cache_root() / "scenarios" / f"{cfg.name}-{cfg.config_hash()}"
+    return cache_root() / "scenarios" / f"{cfg.name}{'' if cfg.curated else '-uncurated'}-{cfg.config_hash()}"
 
 
-def ensure_split(name: str, num_logs: int | None = None, workers: int | None = None, progress=None) -> Path:
+def ensure_split(name: str, num_logs: int | None = None, workers: int | None = None, progress=None,
+                 curated: bool = True) -> Path:
     """The directory of a built-in split, generating it first if it is not cached; returns its path.
 
     Each finished log leaves a marker in ``.logs/``, so an interrupted generation resumes where it stopped."""
-    cfg = split_config(name, num_logs)
+    cfg = split_config(name, num_logs, curated)
     out = split_dir(cfg)
     if (out / MANIFEST).is_file():
         return out

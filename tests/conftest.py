@@ -5,15 +5,17 @@ import scenarios.splits as splits
 
 @pytest.fixture(scope="session")
 def generated_dir(tmp_path_factory):
-    """One log of every family (one-stage) plus one two-stage group, generated once per test session."""
-    from scenarios.generation import generate_log
+    """One log of every family (one-stage) plus one two-stage group, generated once per test session without
+    curation (its frames at 4 s, where the families place their events: these are tests of the generator)."""
+    from scenarios.curation import UNCURATED
+    from scenarios.generation import FAMILY_ORDER, first_slot, generate_log
     from scenarios.splits import split_config
 
     out = tmp_path_factory.mktemp("generated") / "scenes"
     out.mkdir()
     cfg = split_config("navtest-mini")
-    rows = [row for i in range(10) for row in generate_log(cfg, i, out)]
-    rows += generate_log(split_config("navhard-mini"), 7, out)  # an intersection group
+    rows = [row for family in FAMILY_ORDER for row in generate_log(cfg, first_slot(family), out, UNCURATED)]
+    rows += generate_log(split_config("navhard-mini"), first_slot("signalized_intersection"), out, UNCURATED)  # an intersection group
     (out.parent / "rows.json").write_text(__import__("json").dumps(rows))
     return out
 

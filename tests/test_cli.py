@@ -1,3 +1,4 @@
+import json
 from pathlib import Path
 
 import pytest
@@ -34,7 +35,7 @@ def test_show_and_export(tiny_splits, capsys):
     capsys.readouterr()
     assert main(["scenarios", "show", token]) == 0
     out = capsys.readouterr().out
-    assert token in out and "family highway_cruise" in out and "expert endpoint" in out
+    assert token in out and f"family {manifest['scenes'][0]['family']}" in out and "expert endpoint" in out
     assert main(["scenarios", "export", "navtest-mini", str(tiny_splits / "exported")]) == 0
     exported = tiny_splits / "exported"
     assert (exported / "manifest.json").is_file()
@@ -69,7 +70,9 @@ def test_baselines_runs_each_agent_resumably_and_ranks_them(tiny_splits, capsys)
     text = capsys.readouterr().out
     assert (out / "stop" / "summary.json").is_file() and (out / "leaderboard.md").is_file()
     board = (out / "leaderboard.md").read_text()
-    assert board.index("constant-velocity") < board.index("stop")  # ranked by EPDMS
+    scores = {a: json.loads((out / a / "summary.json").read_text())["epdms"] for a in ("stop", "constant-velocity")}
+    first, second = sorted(scores, key=scores.get, reverse=True)
+    assert board.index(first) < board.index(second)  # ranked by EPDMS
     assert main(args) == 0  # the second call resumes the finished runs instead of refusing the directories
     assert main(["baselines", "--split", "nope"]) == 2 and "unknown split 'nope'" in capsys.readouterr().out
     assert "stop: EPDMS" in text

@@ -14,6 +14,9 @@ ALLOWED = {
     "agents": ("evalkit.core", "metrics", "agents"),
 }
 OURS = ("evalkit", "scenarios", "metrics", "agents")
+SIDEWAYS = {"scenarios/curation.py": ("metrics.api",)}
+"""The one sideways import besides agents' use of metrics: curation is scoring (CV and the human), and must score
+exactly as a run does."""
 
 
 def _imports(path: Path):
@@ -29,7 +32,8 @@ def test_imports_point_down(folder):
     bad = []
     for path in sorted((ROOT / folder).rglob("*.py")):
         for name in _imports(path):
-            if name.split(".")[0] in OURS and not any(name == a or name.startswith(a + ".") for a in ALLOWED[folder]):
+            allowed = ALLOWED[folder] + SIDEWAYS.get(str(path.relative_to(ROOT)), ())
+            if name.split(".")[0] in OURS and not any(name == a or name.startswith(a + ".") for a in allowed):
                 bad.append(f"{path.relative_to(ROOT)} imports {name}")
     assert not bad, "\n".join(bad)
 

@@ -63,6 +63,15 @@ def list_splits(args) -> int:
             cells.append(f"{cmds['left']}/{cmds['straight']}/{cmds['right']}")
             table.add_row(*cells)
         console.print(table)
+        curation = [r["curation"] for r in scored if r.get("curation") and "cv_epdms" in r["curation"]]
+        if curation:
+            recipe = doc.get("curation", {}).get("version", "?")
+            substituted = sum(c["substitute_for"] is not None for c in curation)
+            fallbacks = sum(c["fallback"] for c in curation)
+            cv = 100 * sum(c["cv_epdms"] for c in curation) / len(curation)
+            human = 100 * sum(c["human_epdms"] for c in curation) / len(curation)
+            console.print(f"  curation {recipe}: {len(curation)} scored frames kept, {substituted} from a substitute family, "
+                          f"{fallbacks} fallbacks; one-stage EPDMS of constant velocity {cv:.1f}, of the human {human:.1f}", soft_wrap=True)
         console.print(f"  cached in {ensure_split(name)}\n")
     return 0
 

@@ -16,6 +16,12 @@ from scenarios.generators.road_shapes import DASHED, NO_LINE, SOLID, annulus_rin
 
 DIFFICULTIES = ("easy", "medium", "hard")
 _DENSITY = {"easy": 0.6, "medium": 1.0, "hard": 1.5}
+_BRAKE_TO = {"easy": (0.6, 0.8), "medium": (0.4, 0.6), "hard": (0.15, 0.4)}
+"""Fraction of its speed a braking cut-in vehicle slows to, per difficulty."""
+_QUEUE_SPEED = {"easy": (6.0, 10.0), "medium": (3.0, 7.0), "hard": (0.0, 3.0)}
+"""Speed [m/s] of the slow queue ahead of a highway ego, per difficulty."""
+_QUEUE_HEADWAY_S = {"easy": (2.5, 3.5), "medium": (2.0, 3.0), "hard": (1.5, 2.5)}
+"""Time [s] at the ego's speed from the ego to the queue's tail at the scored frame, per difficulty."""
 LANE_W = 4.0
 
 
@@ -49,8 +55,14 @@ def highway_cruise(rng, difficulty, t0_s):
     ego_s = 250.0
     speed = float(rng.uniform(22, 28))
     traffic = _stream(rng, [("a", "b", k) for k in range(n)], (60.0, 620.0), (30.0, 60.0), (20.0, 29.0), _DENSITY[difficulty], "b", True, (ego_lane, ego_s))
+    # gen-6: the tail of a slow queue in the ego's lane, reached within a few seconds of the scored frame at the
+    # ego's speed, so the expert must brake or change lanes (the situations NAVSIM's curation keeps on highways)
+    slow = float(rng.uniform(*_QUEUE_SPEED[difficulty]))
+    tail_s = ego_s + speed * t0_s + speed * float(rng.uniform(*_QUEUE_HEADWAY_S[difficulty])) - slow * t0_s
+    queue = [VehicleSpec(ego_lane, tail_s + 9.0 * i, slow, slow, "b", False, length_m=4.8, width_m=1.9) for i in range(3)]
+    traffic = [v for v in traffic if not (v.lane == ego_lane and v.s_m > ego_s)]
     expert = ExpertSpec(ego_lane, ego_s, speed, float(rng.uniform(25, 30)), "b", lane_change=True)
-    return WorldSpec("highway_cruise", difficulty, net, {}, expert, traffic, route_edges=[("a", "b")])
+    return WorldSpec("highway_cruise", difficulty, net, {}, expert, queue + traffic, route_edges=[("a", "b")], tags=("queue_ahead",))
 
 
 def stop_and_go(rng, difficulty, t0_s):
@@ -85,8 +97,10 @@ def cut_in(rng, difficulty, t0_s):
     ahead = float(rng.uniform(4.0, 14.0)) if difficulty != "easy" else float(rng.uniform(14.0, 25.0))
     cutter_s = ego_s + ego_speed * t0_s + ahead - ego_speed * t0_s * 0.98
     cut_time = float(t0_s + rng.uniform(-0.5, 1.5))
+    # gen-6: once in the ego's lane the cutter brakes, so the ego has to as well
+    brake = ((cut_time + float(rng.uniform(0.5, 1.5)), ego_speed * float(rng.uniform(*_BRAKE_TO[difficulty]))),)
     cutter = VehicleSpec(("a", "b", side), cutter_s, ego_speed * 0.98, ego_speed * 0.98, "b", False,
-                         forced_lane_change=(cut_time, ego_lane), length_m=4.8, width_m=1.9)
+                         forced_lane_change=(cut_time, ego_lane), speed_schedule=brake, length_m=4.8, width_m=1.9)
     traffic = _stream(rng, [("a", "b", k) for k in range(3)], (80.0, 520.0), (35.0, 70.0), (15.0, 22.0), _DENSITY[difficulty], "b", True, (ego_lane, ego_s))
     traffic = [v for v in traffic if not (v.lane[2] == side and abs(v.s_m - cutter_s) < 20.0)]
     expert = ExpertSpec(ego_lane, ego_s, ego_speed, ego_speed * 1.05, "b", lane_change=False)
@@ -132,13 +146,14 @@ def on_ramp_merge(rng, difficulty, t0_s):
     _multilane(net, "c", "d", 420.0, 1200.0, 2, limit)
     net.add_lane("j", "b", straight([100, 8 + 20], [300, 8], LANE_W, 18.0, (SOLID, SOLID)))
     on_ramp = bool(rng.random() < 0.5)
-    if on_ramp:
+    speed = float(rng.uniform(14, 19))
+    if on_ramp:  # gen-6: at the scored frame the ego is near the ramp's end or in the acceleration lane, which ends
         lane, route = ("j", "b", 0), [("j", "b"), ("b", "c"), ("c", "d")]
-        s = float(rng.uniform(40, 90))
+        ramp = net.get_lane(lane).length
+        s = float(np.clip(ramp + float(rng.uniform(-20.0, 70.0)) - speed * t0_s, 5.0, ramp - 5.0))
     else:
         lane, route = ("a", "b", 1), [("a", "b"), ("b", "c"), ("c", "d")]
         s = float(rng.uniform(120, 220))
-    speed = float(rng.uniform(14, 19))
     d = _DENSITY[difficulty]
     traffic = _stream(rng, [("a", "b", 0), ("a", "b", 1)], (20.0, 290.0), (30.0, 55.0), (16.0, 21.0), d, "d", True, (lane, s) if not on_ramp else None)
     traffic += _stream(rng, [("j", "b", 0)], (0.0, 190.0), (35.0, 70.0), (13.0, 17.0), d, "d", True, (lane, s) if on_ramp else None)

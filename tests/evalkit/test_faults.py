@@ -50,17 +50,22 @@ def _faulty_run(tmp_path, fault: str, token: str, workers: int = 1):
     return summary, _rows(out)
 
 
-def _others(rows, target) -> dict:
-    """Every scene but ``target``, without EC: the target's pair partner has no EC when the target has no plan."""
-    return {t: {k: v for k, v in r.items() if k not in ("ec", "raw_ec")} for t, r in rows.items() if t != target}
+def _others(rows, target, partner=None) -> dict:
+    """Every scene but ``target``, without EC; for the target's pair ``partner`` also without its EPDMS: it has no
+    EC when the target has no plan, and EPDMS drops EC's weight with it."""
+    drop = lambda t: ("ec", "raw_ec") + (("epdms",) if t == partner else ())
+    return {t: {k: v for k, v in r.items() if k not in drop(t)} for t, r in rows.items() if t != target}
 
 
 def _assert_only_target_invalid(clean_rows, rows, target, *fragments: str):
     """The target is invalid with every one of ``fragments`` in its reason; every other scene as in the clean run."""
     assert rows.keys() == clean_rows.keys()
     assert not rows[target]["valid"] and all(f in rows[target]["reason"] for f in fragments), rows[target]["reason"]
-    assert _others(rows, target) == _others(clean_rows, target)  # every other scene scores exactly as in the clean run
-    assert sum(rows[t]["ec"] != clean_rows[t]["ec"] for t in rows if t != target) <= 1
+    moved_ec = [t for t in rows if t != target and rows[t]["ec"] != clean_rows[t]["ec"]]
+    assert len(moved_ec) <= 1
+    partner = moved_ec[0] if moved_ec else None
+    # every other scene scores exactly as in the clean run
+    assert _others(rows, target, partner) == _others(clean_rows, target, partner)
 
 
 HANGS = ("sleep", "swallow-hang", "c-deadlock", "own-timer-hang", "lazy-import-hang")
@@ -118,8 +123,7 @@ def test_other_shapes_of_a_good_plan_and_a_scene_written_into_score_as_the_clean
 def test_two_workers_survive_a_planner_that_hangs_or_dies(clean, tmp_path, fault):
     clean_rows, target = clean
     _, rows = _faulty_run(tmp_path, fault, target, workers=2)
-    assert not rows[target]["valid"]
-    assert _others(rows, target) == _others(clean_rows, target)
+    _assert_only_target_invalid(clean_rows, rows, target)
 
 
 @pytest.mark.parametrize("fault, message", [
@@ -229,7 +233,10 @@ def test_a_damaged_scene_file_is_an_invalid_row_and_the_run_goes_on(damaged_copy
     assert not rows[target]["valid"] and rows[target]["reason"].startswith("scene file unreadable: ")
     assert reason in rows[target]["reason"] and str(split_dir) in rows[target]["reason"]
     assert summary["invalid_scenes"] == 1
-    # a follow-up without a start point has no stage-2 weight; the other scenes' own scores do not move
-    strip = lambda r: {k: v for k, v in r.items() if k not in ("ec", "raw_ec", "weight")}
-    assert {t: strip(r) for t, r in rows.items() if t != target} == {t: strip(r) for t, r in clean_rows.items() if t != target}
+    # a follow-up without a start point has no stage-2 weight; the other scenes' own scores do not move (but the
+    # target's pair partner loses EC, and its EPDMS EC's weight)
+    moved_ec = [t for t in rows if t != target and rows[t]["ec"] != clean_rows[t]["ec"]]
+    assert len(moved_ec) <= 1
+    strip = lambda t, r: {k: v for k, v in r.items() if k not in ("ec", "raw_ec", "weight") + (("epdms",) if t in moved_ec else ())}
+    assert {t: strip(t, r) for t, r in rows.items() if t != target} == {t: strip(t, r) for t, r in clean_rows.items() if t != target}
     assert rows[target]["weight"] == 0.0

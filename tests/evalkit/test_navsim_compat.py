@@ -16,7 +16,9 @@ def test_navsims_constant_velocity_agent_scores_exactly_what_ours_does(tiny_navh
     ours = run(RunConfig(agent="constant-velocity", split="navhard-mini", limit=2), tmp_path / "ours")
     assert ported["invalid_scenes"] == 0 and ported["agent"] == "ConstantVelocityAgent"
     assert ported["epdms"] == pytest.approx(ours["epdms"], abs=1e-6)  # NAVSIM's float32 poses: equal to ~1e-6
-    assert ported["epdms"] > 0.2
+    # not a vacuous equality: the ported agent drives (the curated groups are ones CV mostly fails, so the
+    # sub-metrics, not the two-stage product, show it)
+    assert ported["stage_one"]["ep"] > 0.2
 
 
 def test_navsims_ego_status_mlp_loads_a_lightning_checkpoint_and_plans(tiny_navhard, tmp_path):

@@ -168,18 +168,19 @@ grid: {traffic: [reactive, log]}
 
 def test_a_kernel_variance_cell_is_reweighted_from_its_sibling(tiny_navhard, tmp_path):
     """Only the follow-ups' weights depend on sigma^2: the second cell simulates nothing, and its files are those
-    of a full run with that sigma^2."""
+    of a full run with that sigma^2. (The human's plans end among the follow-up starts, which are made around the
+    expert's endpoint; a plan ending > 2 m from all of them gets uniform weights under either sigma^2.)"""
     from evalkit.runner import RunConfig, run
 
     sweep = load_sweep(_write(tmp_path, """
-base: {agent: constant-velocity, split: navhard-mini}
+base: {agent: human, split: navhard-mini}
 grid: {kernel_sigma_squared_m2: [0.1, 1.0]}
 """))
     lines = []
     record = run_sweep(sweep, tmp_path / "sw", log=lines.append)
     assert "re-weighted from kernel-sigma-squared-m2-0.1" in lines[1]
     assert record["cells"][1]["reweighted_from"] == "kernel-sigma-squared-m2-0.1"
-    plain = run(RunConfig(agent="constant-velocity", split="navhard-mini", kernel_sigma_squared_m2=1.0), tmp_path / "plain")
+    plain = run(RunConfig(agent="human", split="navhard-mini", kernel_sigma_squared_m2=1.0), tmp_path / "plain")
     cell = tmp_path / "sw" / "cells" / "kernel-sigma-squared-m2-1.0"
     for name in ("scores.csv", "leaderboard.md", "trajectories.json"):
         assert (cell / name).read_bytes() == (tmp_path / "plain" / name).read_bytes(), name

@@ -48,11 +48,16 @@ def test_split_is_identical_whatever_the_worker_count_and_cached(tmp_path, monke
 
 
 def test_built_in_split_sizes_meet_the_issue():
-    assert SPLITS["navtest"].kind == "one_stage" and SPLITS["navtest"].num_logs * SPLITS["navtest"].scenes_per_log >= 500
-    assert SPLITS["navhard"].kind == "two_stage" and SPLITS["navhard"].num_logs >= 100
+    assert SPLITS["navtest"].kind == "one_stage" and SPLITS["navtest"].num_logs * SPLITS["navtest"].scenes_per_log >= 1000
+    # NAVSIM's navhard_two_stage: 225 groups (450 stage-1 scenes), 5 to 20 follow-up pairs each
+    assert SPLITS["navhard"].kind == "two_stage" and SPLITS["navhard"].num_logs == 225
     assert SPLITS["navhard"].followups == (5, 20)
-    for name in ("navtest", "navhard", "navtest-mini", "navhard-mini"):
-        assert SPLITS[name].num_logs >= len(generation.FAMILY_ORDER)  # every family is present
+    assert all(cfg.curated for cfg in SPLITS.values())
+    weights = sum(w for _, w in generation.RECIPE.family_weights)
+    for name in ("navtrain", "navtest", "navhard", "navhard-mid"):  # every family has its share of slots
+        assert SPLITS[name].num_logs >= weights
+        schedule = [generation.slot_family(SPLITS[name], i)[0] for i in range(SPLITS[name].num_logs)]
+        assert set(schedule) == set(generation.FAMILY_ORDER)
 
 
 def test_unknown_split_is_named():
@@ -71,12 +76,12 @@ def test_an_interrupted_generation_resumes_without_redoing_finished_logs(tmp_pat
     real = generation.generate_log
     calls, died = [], []
 
-    def flaky(cfg, index, out):
+    def flaky(cfg, index, out, recipe):
         calls.append(index)
         if index == 2 and not died:
             died.append(index)
             raise Killed  # the process died during the last log
-        return real(cfg, index, out)
+        return real(cfg, index, out, recipe)
 
     monkeypatch.setattr(generation, "generate_log", flaky)
     with pytest.raises(Killed):
@@ -92,5 +97,5 @@ def test_a_failing_log_is_reported_with_split_log_family_and_seed(tmp_path, monk
     monkeypatch.setattr(splits, "SPLITS", {"navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=1, base_seed=4000)})
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
     monkeypatch.setattr(generation, "generate_log", lambda *a: (_ for _ in ()).throw(ValueError("degenerate lane")))
-    with pytest.raises(generation.GenerationError, match=r"split navtest-mini: log 0 \(highway_cruise, seed \d+\) failed: ValueError\('degenerate lane'\)"):
+    with pytest.raises(generation.GenerationError, match=r"split navtest-mini: slot 0 \(signalized_intersection, easy, world seeds from \d+\) failed: ValueError\('degenerate lane'\)"):
         ensure_split("navtest-mini", workers=1)

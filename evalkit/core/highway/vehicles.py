@@ -13,6 +13,7 @@ from highway_env import utils
 from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
+from evalkit.core.constants import SIM_DT_S
 from evalkit.core.types import AgentType, TrafficLightState
 
 if TYPE_CHECKING:
@@ -55,6 +56,14 @@ class SignalAwareIDM(IDMVehicle):
             stop_accel = crosswalk_accel if stop_accel is None else min(stop_accel, crosswalk_accel)
         if stop_accel is not None:
             self.action["acceleration"] = float(np.clip(min(self.action["acceleration"], stop_accel), -self.ACC_MAX, self.ACC_MAX))
+        self._no_reverse()
+
+    def _no_reverse(self) -> None:
+        """Brake at most to a standstill within the step: highway-env lets an IDM vehicle's speed go negative (its
+        floor is -40 m/s), so a driver stopping behind a queue rolled backwards (gen-5 logged experts reversing
+        1.5 m in 4 s in stop-and-go traffic)."""
+        if self.action and self.speed >= 0.0:
+            self.action["acceleration"] = max(float(self.action["acceleration"]), -self.speed / SIM_DT_S)
 
     def _upcoming_edges(self):
         """(edge, distance [m] from the vehicle centre to the start of that edge) along the route ahead."""
@@ -151,7 +160,8 @@ class ExpertVehicle(SignalAwareIDM):
         step = EXPERT_JERK_MAX_MPS3 * 0.1
         accel = float(np.clip(self.action["acceleration"], self._last_accel - step, self._last_accel + step))
         self.action["acceleration"] = accel
-        self._last_accel = accel
+        self._no_reverse()  # the jerk limit must not carry a stopping driver backwards
+        self._last_accel = float(self.action["acceleration"])
 
     def steering_control(self, target_lane_index):
         lane = self.road.network.get_lane(target_lane_index)

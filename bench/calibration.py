@@ -1,0 +1,165 @@
+"""Calibration report: evalkit's baselines on the curated splits beside NAVSIM's published numbers.
+
+Runs (or reuses, resuming) constant velocity, ego-mlp, pdm-closed, human, stop and GeoWAM on full navhard (two
+stages) and navtest (one stage), and prints:
+
+1. per stage and sub-metric, constant velocity's and the Ego MLP's navhard numbers beside NAVSIM's (the GeoWAM
+   paper's Table "navhard leaderboard", ``shared/seed/geowam_paper.tex``: NAVSIM's own runs of NAVSIM's agents) and
+   the differences; each agent's two-stage EPDMS beside NAVSIM's;
+2. every agent's EPDMS on both splits, and whether the order CV < ego-mlp < GeoWAM < pdm-closed holds;
+3. per split and sub-metric, the share of scenes (over every agent) where it is below 1: a sub-metric that is 1
+   everywhere does no work;
+4. the resolution: half the width of the paired 95 % interval of EPDMS between CV and ego-mlp (and between GeoWAM
+   checkpoints given with ``--geowam-pair``), in points.
+
+The published numbers are references to compare against, not evalkit results. Run:
+``python bench/calibration.py [--workers 2] [--out runs/calibration] [--markdown runs/calibration/calibration.md]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from evalkit.compare import compare_runs
+from evalkit.config import RunConfig
+from evalkit.rundir import RunDir
+from evalkit.runner import run
+from metrics.definition import METRIC_NAMES
+
+# NAVSIM's navhard two-stage numbers for its constant-velocity and ego-status MLP agents, as the GeoWAM paper's
+# navhard table prints them (points of 100): per stage the nine sub-metrics, then the two-stage EPDMS.
+NAVSIM_NAVHARD = {
+    "constant-velocity": {"s1": dict(zip(METRIC_NAMES, (88.8, 42.8, 70.6, 99.3, 77.5, 87.3, 78.6, 97.1, 60.4))),
+                          "s2": dict(zip(METRIC_NAMES, (83.2, 59.1, 76.5, 98.0, 71.3, 81.1, 47.9, 97.1, 61.9))),
+                          "epdms": 11.4},
+    "ego-mlp": {"s1": dict(zip(METRIC_NAMES, (93.2, 55.7, 86.6, 99.3, 81.2, 92.2, 83.5, 97.5, 77.7))),
+                "s2": dict(zip(METRIC_NAMES, (77.2, 51.9, 74.4, 98.2, 77.1, 75.0, 40.8, 97.8, 79.8))),
+                "epdms": 14.1},
+}
+NAVSIM_GEOWAM_NAVHARD = 36.6
+"""The paper's own GeoWAM on navhard (a much larger model trained on nuPlan): a point of reference, not a target."""
+AGENTS = ("constant-velocity", "ego-mlp", "geowam", "pdm-closed", "human", "stop")
+ORDER = ("constant-velocity", "ego-mlp", "geowam", "pdm-closed")
+SPLITS = {"navhard": 2, "navtest": 1}
+
+
+def ensure_run(out: Path, agent: str, split: str, stages: int, workers: int) -> Path:
+    """The finished run of ``agent`` on ``split`` under ``out``: reused, resumed or made."""
+    directory = out / split / agent
+    if (directory / "summary.json").is_file():
+        return directory
+    print(f"running {agent} on {split} ({stages} stage{'s' if stages > 1 else ''}) into {directory}", flush=True)
+    run(RunConfig(agent=agent, split=split, stages=stages, workers=workers), directory, resume=directory.exists())
+    return directory
+
+
+def _pts(v) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{100 * v:.1f}"
+
+
+def navhard_cells(summary: dict, agent: str) -> tuple[list[str], list[float]]:
+    """Markdown rows of one agent's navhard cells beside NAVSIM's, and the absolute differences [points]."""
+    ref = NAVSIM_NAVHARD[agent]
+    rows, diffs = [], []
+    for stage, key in (("s1", "stage_one"), ("s2", "stage_two")):
+        ours = summary.get(key) or {}
+        cells = []
+        for m in METRIC_NAMES:
+            mine = ours.get(m)
+            if mine is None or not math.isfinite(mine):
+                cells.append(f"{ref[stage][m]:.1f} / - ")
+                continue
+            diff = 100 * mine - ref[stage][m]
+            diffs.append(abs(diff))
+            cells.append(f"{ref[stage][m]:.1f} / {100 * mine:.1f} ({diff:+.1f})")
+        rows.append(f"| {agent} | {stage.upper()} | " + " | ".join(cells) + " |")
+    return rows, diffs
+
+
+def share_below_one(run_dirs: list[Path]) -> dict[str, float]:
+    """Per sub-metric, the share of valid scored scenes (every run together) where its value is below 1."""
+    counts = {m: [0, 0] for m in METRIC_NAMES}
+    for d in run_dirs:
+        for row in RunDir(d).rows():
+            if not row["valid"]:
+                continue
+            for m in METRIC_NAMES:
+                v = row.get(m)
+                if v is not None and math.isfinite(v):
+                    counts[m][0] += v < 1.0
+                    counts[m][1] += 1
+    return {m: (below / n if n else math.nan) for m, (below, n) in counts.items()}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", default="runs/calibration", help="where the runs go (reused and resumed)")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--agents", nargs="+", default=list(AGENTS))
+    parser.add_argument("--splits", nargs="+", default=list(SPLITS), choices=list(SPLITS))
+    parser.add_argument("--geowam-pair", nargs=2, metavar=("RUN_A", "RUN_B"),
+                        help="two finished navhard runs of GeoWAM checkpoints, for their resolution")
+    parser.add_argument("--markdown", help="also write the report here")
+    args = parser.parse_args()
+    out = Path(args.out)
+    splits = {s: SPLITS[s] for s in args.splits}
+    runs = {(split, agent): ensure_run(out, agent, split, stages, args.workers) for split, stages in splits.items()
+            for agent in args.agents}
+    summaries = {key: RunDir(d).summary() for key, d in runs.items()}
+    lines = ["# Calibration: evalkit's curated splits beside NAVSIM's published numbers", "",
+             "## navhard, per stage and sub-metric: NAVSIM / evalkit (difference), points", "",
+             "| agent | stage | " + " | ".join(m.upper() for m in METRIC_NAMES) + " |",
+             "|---|---|" + "---|" * len(METRIC_NAMES)]
+    verdicts = []
+    for agent in NAVSIM_NAVHARD:
+        if ("navhard", agent) not in summaries:
+            continue
+        s = summaries[("navhard", agent)]
+        rows, diffs = navhard_cells(s, agent)
+        lines += rows
+        two = 100 * s["epdms"]
+        verdicts.append(f"- {agent}: two-stage EPDMS NAVSIM {NAVSIM_NAVHARD[agent]['epdms']:.1f}, evalkit {two:.1f} "
+                        f"({two - NAVSIM_NAVHARD[agent]['epdms']:+.1f}; goal within 5); mean |cell difference| "
+                        f"{np.mean(diffs):.1f} over {len(diffs)} cells (goal 10); cells more than 10 apart: "
+                        f"{sum(d > 10 for d in diffs)}")
+    lines += [""] + verdicts
+    lines += ["", "## Every agent", "", "| agent | navtest EPDMS | navhard EPDMS | navhard S1 / S2 |", "|---|---:|---:|---:|"]
+    for agent in args.agents:
+        nt, nh = summaries.get(("navtest", agent)), summaries.get(("navhard", agent))
+        lines.append(f"| {agent} | {_pts(nt and nt['epdms'])} | {_pts(nh and nh['epdms'])} | "
+                     f"{_pts(nh and nh['stage_one']['epdms'])} / {_pts(nh and (nh.get('stage_two') or {}).get('epdms'))} |")
+    for split in splits:
+        scores = [(summaries[(split, a)]["epdms"], a) for a in ORDER if (split, a) in summaries]
+        held = [a for _, a in sorted(scores)] == [a for a in ORDER if (split, a) in summaries]
+        lines.append(f"\n{split}: order {' < '.join(ORDER)} {'holds' if held else 'does NOT hold'} "
+                     f"({', '.join(f'{a} {100 * v:.1f}' for v, a in scores)})")
+    lines += ["", "## Sub-metrics doing work: share of scenes (all agents) below 1", "",
+              "| split | " + " | ".join(m.upper() for m in METRIC_NAMES) + " |", "|---|" + "---:|" * len(METRIC_NAMES)]
+    for split in splits:
+        share = share_below_one([d for (s, _), d in runs.items() if s == split])
+        lines.append(f"| {split} | " + " | ".join(_pts(share[m]) for m in METRIC_NAMES) + " |")
+    lines += ["", "## Resolution (half-width of the paired 95 % interval of EPDMS, points)", ""]
+    for split in splits:
+        if (split, "constant-velocity") in runs and (split, "ego-mlp") in runs:
+            c = compare_runs(runs[(split, "constant-velocity")], runs[(split, "ego-mlp")])
+            d = c.delta("epdms").test
+            lines.append(f"- {split}, constant velocity vs ego-mlp over {d.n} {c.unit}s: +-{c.resolution_points():.1f} "
+                         f"(ego-mlp - CV = {100 * d.mean_delta:+.1f}, 95 % CI {100 * d.ci_low:+.1f} .. {100 * d.ci_high:+.1f})")
+    if args.geowam_pair:
+        c = compare_runs(Path(args.geowam_pair[0]), Path(args.geowam_pair[1]))
+        lines.append(f"- navhard, {c.base_agent} vs {c.new_agent}: +-{c.resolution_points():.1f}")
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.markdown:
+        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.markdown).write_text(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

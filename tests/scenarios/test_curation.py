@@ -1,0 +1,114 @@
+"""The curation recipe: the family mix, the acceptance rule, the frame choice, and what it leaves in a split."""
+
+import json
+from collections import Counter
+
+import numpy as np
+import pytest
+
+from scenarios.curation import RECIPE, CandidateScore, constant_velocity_plan, fallback_frames, family_schedule
+from scenarios.schema import load_scene
+from scenarios.splits import ensure_split, read_manifest, scored_rows
+
+
+def test_the_family_mix_deals_each_family_its_weight_in_every_cycle():
+    total = sum(w for _, w in RECIPE.family_weights)
+    schedule = family_schedule(RECIPE, 3 * total)
+    for cycle in range(3):
+        counts = Counter(schedule[cycle * total : (cycle + 1) * total])
+        assert counts == dict(RECIPE.family_weights)
+    assert schedule[: total + 7] == family_schedule(RECIPE, total + 7)  # a prefix: slot i does not depend on the size
+    # spread out: a split's first 10 slots already hold 9 of the 10 families
+    assert len(set(schedule[:10])) == 9
+
+
+def test_acceptance_is_strict_below_the_cv_bound_and_inclusive_at_the_human_bound():
+    assert CandidateScore(0.79, 0.80).interesting(RECIPE)
+    assert not CandidateScore(0.80, 0.95).interesting(RECIPE)  # CV solves it
+    assert not CandidateScore(0.10, 0.79).interesting(RECIPE)  # the human does not
+
+
+def test_about_the_control_share_of_slots_are_controls():
+    from scenarios.generation import control_slot
+    from scenarios.splits import split_config
+
+    cfg = split_config("navhard")
+    share = np.mean([control_slot(cfg, i, RECIPE) for i in range(cfg.num_logs)])
+    assert abs(share - RECIPE.control_fraction) < 0.08  # a seeded draw per slot, 225 slots
+    assert CandidateScore(0.95, 0.9).accepted(RECIPE, control=True)
+    assert not CandidateScore(0.95, 0.9).accepted(RECIPE, control=False)
+    assert not CandidateScore(0.1, 0.5).accepted(RECIPE, control=True)
+
+
+def test_fallback_takes_the_least_solved_frames_the_human_solves_then_the_rest():
+    cands = [(0, 3.0, CandidateScore(0.95, 0.9)), (0, 4.0, CandidateScore(0.85, 0.9)), (0, 5.0, CandidateScore(0.82, 0.7)),
+             (1, 3.0, CandidateScore(0.90, 0.95)), (1, 6.0, CandidateScore(0.2, 0.1))]
+    # human-solved by CV score: (0, 4) 0.85, (1, 3) 0.90, (0, 3) 0.95 (too near (0, 4): min gap 2 s); then the rest by
+    # human score: (0, 5) 0.7 is near (0, 4), so (1, 6)
+    assert fallback_frames(cands, 3, RECIPE, []) == [(0, 4.0), (1, 3.0), (1, 6.0)]
+    assert fallback_frames(cands, 1, RECIPE, [(0, 4.0)]) == [(1, 3.0)]
+
+
+def test_the_constant_velocity_plan_is_the_baselines():
+    from agents.base import AgentInput, EgoStatus
+    from agents.baselines import ConstantVelocityAgent
+
+    status = EgoStatus(pose=np.zeros(3), velocity=np.array([7.5, 0.4]), acceleration=np.zeros(2), driving_command=np.array([0, 1, 0, 0]))
+    plan = ConstantVelocityAgent().compute_trajectory(AgentInput(ego_statuses=(status,), cameras=())).poses
+    np.testing.assert_array_equal(constant_velocity_plan(float(np.hypot(7.5, 0.4))), plan)
+
+
+def test_a_curated_split_keeps_interesting_frames_and_its_scores_can_be_audited(tiny_navhard):
+    """Every kept frame records constant velocity's and the human's scores; those that are not fallbacks meet the
+    rule; and the scores are reproduced from the scene file alone (curation used nothing but CV and the human)."""
+    from scenarios.curation import score_candidate
+
+    directory = ensure_split("navhard-mini")
+    manifest = read_manifest(directory)
+    assert manifest["curation"]["version"] == RECIPE.version
+    rows = scored_rows(manifest)
+    assert rows
+    for row in rows:
+        cur = row["curation"]
+        if not cur["fallback"]:
+            assert cur["human_epdms"] >= RECIPE.human_min_epdms
+            assert cur["control"] or cur["cv_epdms"] < RECIPE.cv_max_epdms
+        again = score_candidate(load_scene(directory / f"{row['token']}.json")).to_dict()
+        assert again == {k: cur[k] for k in again}, row["token"]
+        assert ("curation_fallback" in row["tags"]) == cur["fallback"]
+
+
+def test_every_follow_up_starts_on_a_lane_heading_along_it(tiny_navhard):
+    """Stage-2 starts are states a driver could be in: the rear axle on a lane or connector, heading within 30
+    degrees of its direction of travel, the box inside the drivable area (both frames of every pair)."""
+    from evalkit.core.geometry import points_in_polygon
+    from evalkit.core.scene import PolygonKind
+    from evalkit.core.traffic import ego_corners
+    from evalkit.core.types import StateIndex as S
+    from metrics.api import scene_initial_state
+    from scenarios.followups import MAX_START_HEADING_ERROR_RAD, lane_heading_error
+
+    directory = ensure_split("navhard-mini")
+    synthetic = [r for r in read_manifest(directory)["scenes"] if r["role"].startswith("synthetic")]
+    assert synthetic
+    for row in synthetic:
+        scene = load_scene(directory / f"{row['token']}.json")
+        pose = scene.ego.current_pose
+        assert lane_heading_error(scene.map, pose) <= MAX_START_HEADING_ERROR_RAD, row["token"]
+        state = scene_initial_state(scene)
+        corners = ego_corners(state[None])[0]
+        drivable = [p.ring for p in scene.map.polygons if p.kind in (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK)]
+        assert np.any([points_in_polygon(corners, ring) for ring in drivable], axis=0).all(), row["token"]
+        assert state[S.X] == pose[0]
+
+
+def test_the_start_rule_rejects_a_start_across_its_lane():
+    from evalkit.core.scene import Lane, SceneMap
+    from scenarios.followups import MAX_START_HEADING_ERROR_RAD, lane_heading_error
+
+    lane = Lane("l", np.array([[0.0, 0.0], [50.0, 0.0]]), 4.0, 10.0, False, "rb")
+    scene_map = SceneMap((lane,), (), ("l",))
+    assert lane_heading_error(scene_map, np.array([10.0, 0.5, 0.1])) == pytest.approx(0.1)
+    assert lane_heading_error(scene_map, np.array([10.0, 0.5, np.deg2rad(-66)])) > MAX_START_HEADING_ERROR_RAD
+    assert lane_heading_error(scene_map, np.array([10.0, 5.0, 0.0])) == np.inf  # beside the lane
+    assert json.dumps(RECIPE.to_dict())  # the recipe is plain data (it goes into every manifest)
