@@ -11,8 +11,10 @@ from evalkit.cli import main
 def tiny_splits(tmp_path, monkeypatch):
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(splits, "SPLITS", {
-        "navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=10, base_seed=4000),
-        "navhard-mini": splits.SplitConfig("navhard-mini", "two_stage", num_logs=10, base_seed=5000, followups=(1, 1)),
+        # uncurated (one world per slot, nothing scored): these tests are of the commands, and 20 curated slots
+        # cost minutes of CI; tests/scenarios/test_curation.py lists a curated split
+        "navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=10, base_seed=4000, curated=False),
+        "navhard-mini": splits.SplitConfig("navhard-mini", "two_stage", num_logs=10, base_seed=5000, followups=(1, 1), curated=False),
     })
     return tmp_path
 

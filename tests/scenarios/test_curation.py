@@ -78,6 +78,14 @@ def test_a_curated_split_keeps_interesting_frames_and_its_scores_can_be_audited(
         assert ("curation_fallback" in row["tags"]) == cur["fallback"]
 
 
+def test_the_split_listing_sums_up_the_curation(tiny_navhard, capsys):
+    from evalkit.cli import main
+
+    assert main(["scenarios", "list", "--split", "navhard-mini"]) == 0
+    out = capsys.readouterr().out
+    assert f"curation {RECIPE.version}: 3 scored frames kept" in out and "one-stage EPDMS of constant velocity" in out
+
+
 def test_every_follow_up_starts_on_a_lane_heading_along_it(tiny_navhard):
     """Stage-2 starts are states a driver could be in: the rear axle on a lane or connector, heading within 30
     degrees of its direction of travel, the box inside the drivable area (both frames of every pair)."""
