@@ -141,31 +141,22 @@ def score_candidate(scene) -> CandidateScore:
     return CandidateScore(float(cv.score), float(human.score))
 
 
-def choose_frames(candidates: list[tuple[int, float, CandidateScore]], wanted: int, recipe: CurationRecipe,
-                  taken: list[tuple[int, float]]) -> list[tuple[int, float]]:
-    """From one world's scored candidates ``(world, time_s, score)`` (in time order), the interesting ones to take,
-    in order, at least ``recipe.min_gap_s`` from each other and from ``taken`` of the same world, up to ``wanted``."""
-    out: list[tuple[int, float]] = []
-    for world, t_s, score in candidates:
-        if len(out) == wanted:
-            break
-        near = [t for w, t in taken + out if w == world and abs(t - t_s) < recipe.min_gap_s - 1e-9]
-        if score.interesting(recipe) and not near:
-            out.append((world, t_s))
-    return out
+def too_near(taken: list[tuple[int, float]], world: int, t_s: float, recipe: CurationRecipe) -> bool:
+    """Whether frame ``(world, t_s)`` lies within ``recipe.min_gap_s`` of a frame of the same world in ``taken``."""
+    return any(w == world and abs(t - t_s) < recipe.min_gap_s - 1e-9 for w, t in taken)
 
 
 def fallback_frames(candidates: list[tuple[int, float, CandidateScore]], wanted: int, recipe: CurationRecipe,
                     taken: list[tuple[int, float]]) -> list[tuple[int, float]]:
     """The ``wanted`` most interesting remaining frames: among those the human solves, lowest CV score first (then
     any, highest human score first), still ``min_gap_s`` apart within a world; ties keep candidate order."""
-    solved = [c for c in candidates if c[2].human_epdms >= recipe.human_min_epdms]
-    rest = [c for c in candidates if c[2].human_epdms < recipe.human_min_epdms]
+    solved = [c for c in candidates if c[2].solved_by_human(recipe)]
+    rest = [c for c in candidates if not c[2].solved_by_human(recipe)]
     order = sorted(solved, key=lambda c: c[2].cv_epdms) + sorted(rest, key=lambda c: -c[2].human_epdms)
     out: list[tuple[int, float]] = []
     for world, t_s, _ in order:
         if len(out) == wanted:
             break
-        if not [t for w, t in taken + out if w == world and abs(t - t_s) < recipe.min_gap_s - 1e-9]:
+        if not too_near(taken + out, world, t_s, recipe):
             out.append((world, t_s))
     return out

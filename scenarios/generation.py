@@ -24,7 +24,7 @@ from evalkit.core.highway.export import WorldTracks, export_map, export_tracks
 from evalkit.core.highway.spec import WorldSpec
 from evalkit.core.highway.world import run_world
 from evalkit.core.scene import Scene, SceneIdentity, SceneMap, SceneRole
-from scenarios.curation import RECIPE, CandidateScore, CurationRecipe, family_schedule, fallback_frames, score_candidate
+from scenarios.curation import RECIPE, CandidateScore, CurationRecipe, family_schedule, fallback_frames, score_candidate, too_near
 from scenarios.cutting import crop_map, cut_lights, cut_scene, driving_command, make_token
 from scenarios.followups import NOW_STEP, PREV_STEP, expert_future, perturb_plan, plan_grid, rollout_followup, synthetic_parts, usable_start
 from scenarios.generators.families import DIFFICULTIES, FAMILIES
@@ -63,7 +63,6 @@ def frames_per_slot(cfg: SplitConfig) -> int:
 class _World:
     """One simulated world of a slot and what its frames are cut from."""
 
-    index: int
     seed: int
     spec: WorldSpec
     tracks: WorldTracks
@@ -85,7 +84,7 @@ def _simulate(cfg: SplitConfig, slot: int, world: int, family: str, difficulty: 
     log = run_world(spec, last + FUTURE_S[cfg.kind] + 0.05, seed)
     tracks = export_tracks(log)
     tags = tuple(spec.tags) + (("human_crashed",) if tracks.ego_crashed.any() else ())
-    return _World(world, seed, spec, tracks, export_map(spec), f"{cfg.name}-{slot:05d}-{world}-{family}", tags,
+    return _World(seed, spec, tracks, export_map(spec), f"{cfg.name}-{slot:05d}-{world}-{family}", tags,
                   {"generator": GENERATOR_VERSION, "seed": seed, "log_index": slot, "world": world})
 
 
@@ -95,9 +94,8 @@ def _identity(cfg, w: _World, role, t_s, token, **links) -> SceneIdentity:
 
 
 def _real(cfg, w: _World, slot: int, t_s: float, role, extras=None, **links) -> Scene:
-    k = int(round(t_s / SIM_DT_S))
-    token = make_token(cfg.name, w.seed, slot, "real", k)
-    return cut_scene(w.spec, w.tracks, w.full_map, k, _identity(cfg, w, role, t_s, token, **links), dict(w.extras, **(extras or {})))
+    return cut_scene(w.spec, w.tracks, w.full_map, int(round(t_s / SIM_DT_S)), _identity(cfg, w, role, t_s, _token(cfg, w, slot, t_s), **links),
+                     dict(w.extras, **(extras or {})))
 
 
 def _token(cfg, w: _World, slot: int, t_s: float) -> str:
@@ -108,10 +106,6 @@ def control_slot(cfg: SplitConfig, slot: int, recipe: CurationRecipe) -> bool:
     """Whether slot ``slot`` is a control slot (:attr:`CurationRecipe.control_fraction`), from its own seeded draw."""
     draw = int.from_bytes(hashlib.sha256(f"{cfg.base_seed}:{cfg.name}:{slot}:control".encode()).digest()[:4], "little")
     return draw / 2**32 < recipe.control_fraction
-
-
-def _near(taken: list[tuple[int, float]], world: int, t_s: float, recipe: CurationRecipe) -> bool:
-    return any(w == world and abs(t - t_s) < recipe.min_gap_s - 1e-9 for w, t in taken)
 
 
 def curate_slot(cfg: SplitConfig, slot: int, recipe: CurationRecipe = RECIPE) -> tuple[dict[int, _World], list[tuple[int, float]], dict]:
@@ -131,7 +125,7 @@ def curate_slot(cfg: SplitConfig, slot: int, recipe: CurationRecipe = RECIPE) ->
         for t_s in recipe.candidate_times_s:
             if len(taken) == wanted:
                 break
-            if _near(taken, j, t_s, recipe):
+            if too_near(taken, j, t_s, recipe):
                 continue
             score = scores[(j, t_s)] = score_candidate(_real(cfg, w, slot, t_s, SceneRole.ORIGINAL))
             if score.accepted(recipe, control):
@@ -148,11 +142,11 @@ def generate_log(cfg: SplitConfig, index: int, out_dir: Path, recipe: CurationRe
     """Generate the scenes of slot ``index`` into ``out_dir`` under ``recipe``; returns their manifest rows."""
     worlds, taken, scores = curate_slot(cfg, index, recipe)
     slot_fam, _ = slot_family(cfg, index)
+    control = recipe.enabled and control_slot(cfg, index, recipe)
     scenes: list[tuple[Scene, dict]] = []
     for j, t_s in taken:
         w = worlds[j]
         score = scores.get((j, t_s))
-        control = recipe.enabled and control_slot(cfg, index, recipe)
         curation = {"recipe": recipe.version, "control": control, "fallback": False, "worlds": len(worlds), "substitute_for": None}
         if score is not None:
             curation.update(score.to_dict(), fallback=not score.accepted(recipe, control),
