@@ -33,6 +33,7 @@ class FastRoad(Road):
     def __init__(self, *args, **kwargs):
         super().__init__(*args, **kwargs)
         self._step_cache: dict = {}
+        self._chain_cache: dict = {}
 
     # -- the entities and their coordinates in one lane, once per step ------------------------------------------
     def _entities(self):
@@ -72,7 +73,7 @@ class FastRoad(Road):
         """The lanes highway-env searches for neighbours, with the offsets into the queried lane's s (cached: the
         network does not change during a run)."""
         key = ("chain", lane_index)
-        cache = self.__dict__.setdefault("_chain_cache", {})
+        cache = self._chain_cache
         if key not in cache:
             chain = [(lane, 0.0)]
             if self.neighbour_vehicles_connected_lanes:
