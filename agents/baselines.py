@@ -15,7 +15,8 @@ from evalkit.core.types import Trajectory, TrajectoryError
 
 class ConstantVelocityAgent(Agent):
     """NAVSIM's ConstantVelocityAgent: straight ahead at the current speed. Sees only the ego status (not
-    privileged). Expected band: EPDMS about 60-65 on navtest-mini, 30-40 on navhard (it cannot turn or stop)."""
+    privileged). Expected band on the curated gen-6 splits: EPDMS about 18 on navtest-mini, 7-12 on navhard (it
+    cannot turn or stop, and curation keeps mostly frames it fails)."""
 
     def name(self) -> str:
         return "constant-velocity"
@@ -28,7 +29,7 @@ class ConstantVelocityAgent(Agent):
 
 class HumanAgent(Agent):
     """The logged expert's future (privileged: it reads the scene). An upper reference, not a planner. Expected band:
-    EPDMS above 90 on navtest-mini, 55-60 on navhard (its stage-2 starts are not where it would have been)."""
+    EPDMS about 90 on navtest-mini, 55-60 on navhard (its stage-2 starts are not where it would have been)."""
 
     requires_scene = True
 
@@ -43,7 +44,8 @@ class HumanAgent(Agent):
 
 class StopAgent(Agent):
     """Stays where it is; sees nothing (not privileged). Every multiplier is 1 where nothing hits it and EP is near
-    0. Expected band: EPDMS 55-60 on navtest-mini, about 25 on navhard: the floor of every table."""
+    0. Expected band on the curated gen-6 splits: EPDMS about 60 on navtest-mini, about 38 on navhard-mini: above
+    constant velocity, because curation keeps many frames where the expert brakes."""
 
     def name(self) -> str:
         return "stop"
