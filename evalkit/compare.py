@@ -25,7 +25,7 @@ from evalkit.records import GroupResult, SceneRecord
 from evalkit.results import side_average
 from evalkit.rundir import RunDir
 from evalkit.stats import DEFAULT_RESAMPLES, PairedTest, bootstrap_ci, paired_test, sign_test
-from metrics.definition import METRIC_NAMES, MULTIPLIERS
+from metrics.definition import DEFINITIONS, EPDMS, MetricDefinition, definition
 
 MIN_UNITS_FOR_CI = 5
 """Fewer units than this get no interval: a bootstrap of 1-4 values only restates them."""
@@ -44,7 +44,8 @@ class CompareError(ValueError):
 @dataclass(frozen=True)
 class MetricDelta:
     metric: str
-    """``epdms`` (the headline), ``s1.epdms`` / ``s2.epdms`` (stage means), ``s1.nc`` ... ``s2.ec``."""
+    """``epdms`` (the headline; ``pdms`` in PDMS runs), ``s1.epdms`` / ``s2.epdms`` (stage means), ``s1.nc`` ...
+    ``s2.ec``."""
     base: float
     new: float
     test: PairedTest
@@ -85,27 +86,36 @@ class Comparison:
     """Per scene family (of the group's scored scene): units, BASE, NEW, paired EPDMS delta and its interval."""
     notes: tuple[str, ...] = ()
     gate: dict = field(default_factory=dict)
+    metric: str = "epdms"
+    """The score both runs were scored with (``epdms`` or ``pdms``)."""
 
     def delta(self, metric: str) -> MetricDelta:
         return next(d for d in self.deltas if d.metric == metric)
 
+    @property
+    def headline(self) -> MetricDelta:
+        """The delta of the runs' score (EPDMS or PDMS)."""
+        return self.delta(self.metric)
+
     def resolution_points(self) -> float:
-        """Half the width of the EPDMS interval in points: on these units, smaller changes are not told from noise
-        (a guide for choosing ``--fail-if-drop``)."""
-        d = self.delta("epdms").test
+        """Half the width of the score's interval in points: on these units, smaller changes are not told from
+        noise (a guide for choosing ``--fail-if-drop``)."""
+        d = self.headline.test
         return 50.0 * (d.ci_high - d.ci_low)
 
     def with_gate(self, drop_points: float) -> "Comparison":
-        """Trips when EPDMS fell by more than ``drop_points`` (EPDMS x 100) and the interval's upper bound is below 0."""
+        """Trips when the score fell by more than ``drop_points`` (score x 100) and the interval's upper bound is
+        below 0."""
         if isinstance(drop_points, bool) or not isinstance(drop_points, (int, float)) or not math.isfinite(drop_points) \
                 or drop_points < 0:
             raise CompareError(f"--fail-if-drop: expected a finite number of points >= 0, got {drop_points!r} "
                                "(a NaN gate could never trip; a negative one trips on no change)")
-        d = self.delta("epdms").test
+        d = self.headline.test
+        label = definition(self.metric).label
         tripped = bool(d.mean_delta * 100 < -drop_points and d.ci_high < 0)
-        why = (f"EPDMS dropped {-100 * d.mean_delta:.2f} points (95% CI {100 * d.ci_low:+.2f} .. {100 * d.ci_high:+.2f}) "
+        why = (f"{label} dropped {-100 * d.mean_delta:.2f} points (95% CI {100 * d.ci_low:+.2f} .. {100 * d.ci_high:+.2f}) "
                f"over {d.n} {self.unit}s, more than the allowed {drop_points:g}" if tripped else
-               f"EPDMS change {100 * d.mean_delta:+.2f} points (95% CI {100 * d.ci_low:+.2f} .. {100 * d.ci_high:+.2f}): "
+               f"{label} change {100 * d.mean_delta:+.2f} points (95% CI {100 * d.ci_low:+.2f} .. {100 * d.ci_high:+.2f}): "
                f"not a drop of more than {drop_points:g} points with an interval below zero")
         return replace(self, gate={"drop_points": drop_points, "tripped": tripped, "message": why})
 
@@ -114,10 +124,10 @@ class Comparison:
         return json.dumps(plain(doc), indent=1) + "\n"
 
 
-def group_values(group: GroupResult) -> dict[str, float]:
+def group_values(group: GroupResult, metric: MetricDefinition = EPDMS) -> dict[str, float]:
     """The per-unit values a comparison pairs: the group's headline score, and each sub-metric's stage mean."""
-    out = {"epdms": float(group.score)}
-    keys = METRIC_NAMES + ("epdms",)
+    out = {metric.name: float(group.score)}
+    keys = metric.names + (metric.name,)
     if group.two_stage:
         for m in keys:
             vals = np.array([r.value(m) for r in group.stage_one()], dtype=np.float64)
@@ -127,17 +137,17 @@ def group_values(group: GroupResult) -> dict[str, float]:
             if sides:
                 out[f"s2.{m}"] = float(np.mean([side_average(side, m) for side in sides]))
         if group.score_exact is not None:
-            out["epdms_exact"] = float(group.score_exact)
+            out[f"{metric.name}_exact"] = float(group.score_exact)
     else:
         for m in keys:
             out[f"s1.{m}"] = float(group.scored().value(m))
     return out
 
 
-def _metric_order(keys: set[str]) -> list[str]:
-    order = ["epdms", "epdms_exact"]
+def _metric_order(keys: set[str], metric: MetricDefinition) -> list[str]:
+    order = [metric.name, f"{metric.name}_exact"]
     for stage in ("s1", "s2"):
-        order += [f"{stage}.epdms"] + [f"{stage}.{m}" for m in METRIC_NAMES]
+        order += [f"{stage}.{metric.name}"] + [f"{stage}.{m}" for m in metric.names]
     return [k for k in order if k in keys]
 
 
@@ -157,6 +167,11 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
         new_summary, new_groups = RunDir(new_dir).summary(), RunDir(new_dir).groups()
     except ValueError as exc:
         raise CompareError(str(exc)) from None
+    base_metric, new_metric = base_summary.get("metric", "epdms"), new_summary.get("metric", "epdms")
+    if base_metric != new_metric:  # not the same quantity: no override
+        raise CompareError(f"metric differs: {base_dir} was scored with {base_metric}, {new_dir} with {new_metric}; "
+                           f"runs are compared on one metric only (rerun one of them with --metric {base_metric})")
+    metric = definition(base_metric)
     notes = []
     for key in MUST_MATCH:
         if base_summary.get(key) != new_summary.get(key):
@@ -183,14 +198,14 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
         notes.append(f"compared on the {len(shared)} {unit}s both runs scored; {len(only_base)} only in BASE, "
                      f"{len(only_new)} only in NEW are left out")
 
-    base_vals = [group_values(base_by_id[g]) for g in shared]
-    new_vals = [group_values(new_by_id[g]) for g in shared]
+    base_vals = [group_values(base_by_id[g], metric) for g in shared]
+    new_vals = [group_values(new_by_id[g], metric) for g in shared]
     keys = set(base_vals[0]) & set(new_vals[0])
     deltas = []
-    for k, metric in enumerate(_metric_order(keys)):
-        b = np.array([v.get(metric, math.nan) for v in base_vals])
-        n = np.array([v.get(metric, math.nan) for v in new_vals])
-        if metric.endswith("epdms") or metric == "epdms_exact":
+    for k, key in enumerate(_metric_order(keys, metric)):
+        b = np.array([v.get(key, math.nan) for v in base_vals])
+        n = np.array([v.get(key, math.nan) for v in new_vals])
+        if key.split(".")[-1] in (metric.name, f"{metric.name}_exact"):
             test = paired_test(b, n, seed + k, resamples)
         else:  # sub-metrics: interval and sign test; the slower permutation test only where the gate looks
             d = n - b
@@ -198,7 +213,7 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
             low, high = bootstrap_ci(d, seed + k, resamples)
             test = PairedTest(len(d), float(d.mean()) if len(d) else math.nan, low, high, sign_test(d), math.nan,
                               int((d > 0).sum()), int((d < 0).sum()))
-        deltas.append(MetricDelta(metric, float(np.nanmean(b)) if np.isfinite(b).any() else math.nan,
+        deltas.append(MetricDelta(key, float(np.nanmean(b)) if np.isfinite(b).any() else math.nan,
                                   float(np.nanmean(n)) if np.isfinite(n).any() else math.nan, test))
 
     base_scenes = _scene_index({g: base_by_id[g] for g in shared})
@@ -209,18 +224,18 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
         where = dict(token=token, group=b.group, role=b.role)
         if b.valid != n.valid:
             flips.append(SceneChange(**where, metric="valid", base=float(b.valid), new=float(n.valid)))
-        for m in MULTIPLIERS:
+        for m in metric.multipliers:
             if b.valid and n.valid and _is_one(b.value(m)) != _is_one(n.value(m)):
                 flips.append(SceneChange(**where, metric=m, base=b.value(m), new=n.value(m)))
         if b.epdms != n.epdms:
-            changed.append(SceneChange(**where, metric="epdms", base=float(b.epdms), new=float(n.epdms)))
+            changed.append(SceneChange(**where, metric=metric.name, base=float(b.epdms), new=float(n.epdms)))
     changed.sort(key=lambda c: (-abs(c.new - c.base), c.token))
     by_family = []
     families = [base_by_id[g].scored().family for g in shared]
     for k, fam in enumerate(sorted(set(families))):
         idx = [i for i, f in enumerate(families) if f == fam]
-        b = np.array([base_vals[i]["epdms"] for i in idx])
-        n = np.array([new_vals[i]["epdms"] for i in idx])
+        b = np.array([base_vals[i][metric.name] for i in idx])
+        n = np.array([new_vals[i][metric.name] for i in idx])
         low, high = bootstrap_ci(n - b, seed + 100 + k, resamples) if len(idx) >= MIN_UNITS_FOR_CI else (math.nan, math.nan)
         by_family.append({"family": fam, "units": len(idx), "base": float(b.mean()), "new": float(n.mean()),
                           "delta": float((n - b).mean()), "ci_low": low, "ci_high": high})
@@ -231,7 +246,7 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
                       {"base": {k: base_summary.get(k) for k in ("metric_version", "config_hash")},
                        "new": {k: new_summary.get(k) for k in ("metric_version", "config_hash")},
                        "environment": provenance.environment()},
-                      tuple(by_family), tuple(notes))
+                      tuple(by_family), tuple(notes), metric=metric.name)
 
 
 # --- presentation ------------------------------------------------------------------------------------------------
@@ -240,10 +255,9 @@ def _p(v: float) -> str:
 
 
 def _label(metric: str) -> str:
-    if metric == "epdms":
-        return "EPDMS"
-    if metric == "epdms_exact":
-        return "EPDMS (exact stage 2)"
+    if metric.removesuffix("_exact") in DEFINITIONS:
+        label = DEFINITIONS[metric.removesuffix("_exact")].label
+        return label + (" (exact stage 2)" if metric.endswith("_exact") else "")
     stage, name = metric.split(".")
     return f"{'S1' if stage == 's1' else 'S2'} {name.upper()}"
 
@@ -264,19 +278,20 @@ def _flip_text(f: SceneChange) -> str:
 
 
 def to_markdown(c: Comparison) -> str:
+    label = definition(c.metric).label
     lines = [f"# {c.new_agent} ({c.new_dir}) vs {c.base_agent} ({c.base_dir})", "",
-             f"Split {c.split}; paired over {c.shared} {c.unit}s; EPDMS and sub-metrics in points (x 100); bootstrap "
+             f"Split {c.split}; paired over {c.shared} {c.unit}s; {label} and sub-metrics in points (x 100); bootstrap "
              f"95% intervals resample {c.unit}s ({c.resamples} resamples, seed {c.seed}).", ""]
     lines += [f"- note: {n}" for n in c.notes] + ([""] if c.notes else [])
-    if c.delta("epdms").test.mean_delta != 0.0 or c.resolution_points() > 0:
-        lines += [f"Resolution: the EPDMS interval is ±{c.resolution_points():.1f} points wide at half; changes smaller than "
+    if c.headline.test.mean_delta != 0.0 or c.resolution_points() > 0:
+        lines += [f"Resolution: the {label} interval is ±{c.resolution_points():.1f} points wide at half; changes smaller than "
                   f"that are not told from noise on these {c.shared} {c.unit}s.", ""]
     if c.gate:
         lines += [f"**Regression gate: {'FAILED' if c.gate['tripped'] else 'passed'}** — {c.gate['message']}.", ""]
     lines += ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
     lines += ["| " + " | ".join(r) + " |" for r in table_rows(c)]
     if len(c.by_family) > 1:
-        lines += ["", "## EPDMS by scene family", "", "| family | " + c.unit + "s | BASE | NEW | NEW - BASE | 95% CI |",
+        lines += ["", f"## {label} by scene family", "", "| family | " + c.unit + "s | BASE | NEW | NEW - BASE | 95% CI |",
                   "|---|---|---|---|---|---|"]
         lines += [f"| {f['family']} | {f['units']} | {points(f['base'], 2)} | {points(f['new'], 2)} | {points(f['delta'], 2, True)} | "
                   + (f"{points(f['ci_low'], 2, True)} .. {points(f['ci_high'], 2, True)} |" if math.isfinite(f["ci_low"]) else f"(under {MIN_UNITS_FOR_CI} {c.unit}s) |")
@@ -288,28 +303,29 @@ def to_markdown(c: Comparison) -> str:
         lines += [f"| {f.token} | {f.group} | {f.role} | {_flip_text(f)} |" for f in c.flips[:FLIP_ROWS]]
         if len(c.flips) > FLIP_ROWS:
             lines.append(f"\n... and {len(c.flips) - FLIP_ROWS} more (see the JSON output)")
-    lines += ["", "## Scenes that changed most (scene EPDMS)", ""]
+    lines += ["", f"## Scenes that changed most (scene {label})", ""]
     if c.changed:
         lines += ["| scene | group | role | BASE | NEW |", "|---|---|---|---|---|"]
         lines += [f"| {s.token} | {s.group} | {s.role} | {points(s.base, 2)} | {points(s.new, 2)} |" for s in c.changed]
     else:
-        lines.append("No scene's EPDMS changed.")
+        lines.append(f"No scene's {label} changed.")
     return "\n".join(lines) + "\n"
 
 
 def to_junit(c: Comparison) -> str:
-    """One test case, the EPDMS regression gate (fails when it trips), with the markdown report as its output."""
+    """One test case, the score's regression gate (fails when it trips), with the markdown report as its output."""
+    label = definition(c.metric).label
     suite = ET.Element("testsuite", name="evalkit.compare", tests="1", failures=str(int(bool(c.gate.get("tripped")))),
                        errors="0", skipped="0")
     props = ET.SubElement(suite, "properties")
-    d = c.delta("epdms").test
+    d = c.headline.test
     for name, value in (("base", c.base_dir), ("new", c.new_dir), ("split", c.split), ("shared_units", c.shared),
-                        ("epdms_delta_points", f"{100 * d.mean_delta:.4f}"), ("ci_low_points", f"{100 * d.ci_low:.4f}"),
+                        (f"{c.metric}_delta_points", f"{100 * d.mean_delta:.4f}"), ("ci_low_points", f"{100 * d.ci_low:.4f}"),
                         ("ci_high_points", f"{100 * d.ci_high:.4f}"), ("seed", c.seed)):
         ET.SubElement(props, "property", name=name, value=str(value))
-    name = f"EPDMS drops by at most {c.gate['drop_points']:g} points" if c.gate else "EPDMS comparison (no gate set)"
+    name = f"{label} drops by at most {c.gate['drop_points']:g} points" if c.gate else f"{label} comparison (no gate set)"
     case = ET.SubElement(suite, "testcase", classname=f"evalkit.compare.{c.split}", name=name)
     if c.gate.get("tripped"):
-        ET.SubElement(case, "failure", message=c.gate["message"], type="EPDMSRegression").text = c.gate["message"]
+        ET.SubElement(case, "failure", message=c.gate["message"], type=f"{label}Regression").text = c.gate["message"]
     ET.SubElement(case, "system-out").text = to_markdown(c)
     return ET.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"

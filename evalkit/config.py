@@ -17,7 +17,7 @@ from dataclasses import MISSING, asdict, dataclass, field, fields
 from agents.registry import DEFAULT_AGENT
 from evalkit.core.checks import is_int, is_number
 from evalkit.core.types import Choice, TrafficPolicy
-from metrics.definition import METRIC_VERSION
+from metrics.definition import DEFINITIONS, definition
 from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
 
 DEFAULT_SPLIT = "navhard-mini"
@@ -55,8 +55,12 @@ class RunConfig:
     agent_params: dict = field(default_factory=dict, metadata=_help("agent constructor parameters", cli=False))
     split: str = field(default=DEFAULT_SPLIT, metadata=_help("built-in split name (see `evalkit scenarios list`)"))
     stages: int = field(default=2, metadata=_help("1: stage 1 only; 2: both stages (two-stage splits)", choices=(1, 2)))
-    traffic: TrafficPolicy = field(default=TrafficPolicy.REACTIVE, metadata=_help(
-        "reactive: IDM vehicles react to the ego (navhard); log: every object replays its log"))
+    metric: str = field(default="epdms", metadata=_help(
+        "epdms: NAVSIM v2's extended score; pdms: NAVSIM v1.1's PDMS (no human filter, no EC; log replay unless --traffic says)",
+        choices=tuple(DEFINITIONS)))
+    traffic: TrafficPolicy | None = field(default=None, metadata=_help(
+        "reactive: IDM vehicles react to the ego (navhard); log: every object replays its log "
+        "(default: reactive for epdms, log for pdms, as NAVSIM v1 replayed logs)"))
     mode: EvalMode = field(default=EvalMode.NAVSIM, metadata=_help(
         "exact: also score stage 2 from where the plan really went"))
     human_filter: bool | None = field(default=None, metadata=_help("auto: on real frames only, as NAVSIM"))
@@ -76,6 +80,9 @@ class RunConfig:
         "directory of rendered camera frames shared between runs (never changes a score)", cli=False))
 
     def __post_init__(self):
+        definition(self.metric)  # ValueError naming the field and the choices
+        if self.traffic is None:
+            object.__setattr__(self, "traffic", TrafficPolicy.REACTIVE if self.metric == "epdms" else TrafficPolicy.LOG)
         for name, cls in (("traffic", TrafficPolicy), ("mode", EvalMode)):
             object.__setattr__(self, name, cls.parse(getattr(self, name), name))
         if self.record is not None:
@@ -90,6 +97,8 @@ class RunConfig:
             raise ValueError(f"stages: expected 1 or 2, got {self.stages!r}")
         if self.human_filter not in (None, True, False) or not isinstance(self.human_filter, (bool, type(None))):
             raise ValueError(f"human_filter: expected None (auto), True (on) or False (off), got {self.human_filter!r}")
+        if self.human_filter and not definition(self.metric).filtered:
+            raise ValueError(f"human_filter: {self.metric} has no human filter (NAVSIM v1.1); expected auto or off")
         for name in ("workers", "limit"):
             value = getattr(self, name)
             if not (value is None and name == "limit") and not (is_int(value) and value >= 1):
@@ -107,7 +116,10 @@ class RunConfig:
         """Everything that can change a score (not the workers, recordings or frame cache, which must not)."""
         doc = {k: v for k, v in asdict(self).items() if k not in EXECUTION_ONLY}
         doc.update(HASH_PINNED)
-        doc["metric_version"] = METRIC_VERSION
+        for key, default in HASH_OMITTED_AT_DEFAULT.items():
+            if doc[key] == default:
+                del doc[key]
+        doc["metric_version"] = definition(self.metric).version
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
     def to_json(self) -> dict:
@@ -122,6 +134,9 @@ written)."""
 HASH_PINNED = {"planner_budget_ms": None}
 """Execution-only fields that were hashed once, hashed at their old default ever since: every earlier run's hash
 still matches (resume, sweeps' finished cells, comparisons)."""
+HASH_OMITTED_AT_DEFAULT = {"metric": "epdms"}
+"""Fields added after runs were hashed, left out of the hash at their default (the metric's version is hashed),
+so the same earlier hashes stay valid."""
 
 
 # --- the command line ---------------------------------------------------------------------------------------------

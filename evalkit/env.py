@@ -8,7 +8,7 @@ scene to plan; each ``step(trajectory)`` simulates and scores that scene and ret
 Agents read ``env.agent_input()`` (the ego statuses the observation encodes) and, when privileged,
 ``env.current_scene()``.
 
-The reward is the scene's EPDMS without EC (EC needs the pair's other member); ``info["scene_score"]`` carries every
+The reward is the scene's score (EPDMS without EC, which needs the pair's other member; or PDMS with ``metric="pdms"``); ``info["scene_score"]`` carries every
 sub-metric (None where not computable: invalid) with its evidence (``nc_step``: first failing step or -1,
 ``nc_object``: the object responsible, ``nc_detail``; ``raw_*`` before the human filter), and
 ``env.last_score()`` the full :class:`~metrics.epdms.SceneScore`. When the group is done, ``terminated`` is True,
@@ -36,7 +36,8 @@ from evalkit.core.types import Trajectory, TrajectoryError, plan_poses
 from evalkit.protocol import Group, complete_group, load_groups
 from evalkit.records import GroupResult, SceneRecord, invalid_record, scored_record, unreadable_record
 from metrics.api import ScoringOptions, score_plan
-from metrics.epdms import METRIC_NAMES, SceneScore
+from metrics.definition import ALL_NAMES
+from metrics.epdms import SceneScore
 from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
 from scenarios.schema import SceneFormatError, load_scene
 from scenarios.splits import read_manifest
@@ -63,8 +64,8 @@ class PseudoSimEnv(gym.Env):
     def __init__(self, split: str = DEFAULT_SPLIT, stages: int = 2, traffic: str = "reactive",
                  human_filter: bool | None = None, split_dir: str | None = None, mode: str = "navsim",
                  cameras: int = 0, rig=None, kernel_sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2,
-                 frame_cache: str | Path | None = None):
-        """``cameras``: how many 2 Hz history frames of multiview camera images to render per scene (0: none);
+                 frame_cache: str | Path | None = None, metric: str = "epdms"):
+        """``metric``: "epdms" or "pdms" (NAVSIM v1.1); ``cameras``: how many 2 Hz history frames of multiview camera images to render per scene (0: none);
         ``rig``: the :class:`~evalkit.core.sensors.camera.CameraRig` (default 4 views of 32 x 64);
         ``kernel_sigma_squared_m2``: the stage-2 weighting kernel's variance [m^2] (NAVSIM: 0.1);
         ``frame_cache``: a directory of rendered frames shared with other runs (:mod:`evalkit.core.sensors.cache`)."""
@@ -79,7 +80,7 @@ class PseudoSimEnv(gym.Env):
 
             split_dir = ensure_split(split)
         self.split, self.stages, self.split_dir = split, stages, Path(split_dir)
-        self.options = ScoringOptions(traffic=traffic, human_filter=human_filter)
+        self.options = ScoringOptions(traffic=traffic, human_filter=human_filter, metric=metric)
         self.groups = {g.id: g for g in load_groups(self.split_dir, stages)}
         self._rows = {row["token"]: row for row in read_manifest(self.split_dir)["scenes"]}
         if not self.groups:
@@ -199,7 +200,8 @@ class PseudoSimEnv(gym.Env):
             try:
                 return self.scene(token)
             except SceneFormatError as exc:
-                self._records[token] = unreadable_record(token, self._group.id, self._rows.get(token, {}), str(exc))
+                self._records[token] = unreadable_record(token, self._group.id, self._rows.get(token, {}), str(exc),
+                                                        self.options.metric)
                 self._index += 1
         return None
 
@@ -226,7 +228,7 @@ class PseudoSimEnv(gym.Env):
         self._last_score = score
         row = record.to_row()
         summary = plain({k: v for k, v in row.items()
-                          if k.split("_")[0] in METRIC_NAMES or k.startswith("raw_") or k in ("epdms", "valid", "reason", "token")})
+                          if k.split("_")[0] in ALL_NAMES or k.startswith("raw_") or k in (record.metric, "valid", "reason", "token")})
         if done:
             self._finished = self._complete()
             info = {"token": scene.token, "role": record.role, "scene_score": summary, "group": plain(self._finished.to_json())}
@@ -260,7 +262,7 @@ class PseudoSimEnv(gym.Env):
             trajectory = Trajectory(plan_poses(action))
             score, states = score_plan(scene, trajectory, self.options)
         except (TrajectoryError, ValueError) as exc:
-            return invalid_record(scene, self._group.id, str(exc), exact), None, None
+            return invalid_record(scene, self._group.id, str(exc), exact, self.options.metric), None, None
         return scored_record(scene, self._group.id, trajectory.poses, score, exact), states, score
 
 

@@ -102,13 +102,15 @@ def exact_tokens(group: Group) -> tuple[str, str]:
 def complete_group(group: Group, records: Mapping[str, SceneRecord], states: Mapping[str, np.ndarray],
                    order: Sequence[str], sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2,
                    exact: bool = False) -> GroupResult:
-    """The group's result from its scored scenes: EC of every pair from the two rollouts (``states``: token ->
+    """The group's result from its scored scenes: EC (EPDMS only) of every pair from the two rollouts (``states``: token ->
     (41, StateIndex) ego states, missing for an invalid plan, whose partner then gets no EC either), EPDMS
     recomputed with EC, stage-2 weights and S_g (two-stage) or the frame's EPDMS (one-stage); with ``exact``, also
     S_g with stage 2 scored from the exact-mode follow-ups (0 where the stage-1 plan was invalid)."""
     records = dict(records)
     exact_now, exact_prev = exact_tokens(group)
     pairs = list(group.ec_pairs) + ([(exact_now, exact_prev)] if exact_now in records else [])
+    if any("ec" not in r.definition.names for r in records.values()):
+        pairs = []  # PDMS has no EC
     for current, previous in pairs:
         a, b = states.get(current), states.get(previous)
         ec = extended_comfort(a, b, EC_OFFSET_S).value if a is not None and b is not None else math.nan

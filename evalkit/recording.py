@@ -35,7 +35,6 @@ from evalkit.core.types import StateIndex as S
 from evalkit.records import SceneRecord
 from metrics.api import human_rollout, scene_initial_state
 from metrics.context import map_layers, observation_from_traffic
-from metrics.epdms import METRIC_NAMES, MULTIPLIERS
 from metrics.pdm_closed import pdm_closed
 
 APPLICATION_ID = "evalkit"
@@ -143,7 +142,7 @@ def record_scene(path: Path | str, scene: Scene, record: SceneRecord, traffic: s
         human, _ = human_rollout(scene, traffic)
         rec.log("world/human", rr.LineStrips3D([_xyz(human[:, :2], 0.15)], colors=[[60, 220, 60]], radii=0.08, labels=["human"]),
                 static=True)
-        for name in METRIC_NAMES:
+        for name in record.definition.names:
             rec.log(f"metrics/{name}", rr.SeriesLines(names=[name]), static=True)
         owners, light_xy = _light_points(scene)
         for step in range(C.NUM_SIM_STATES):
@@ -171,14 +170,14 @@ def record_scene(path: Path | str, scene: Scene, record: SceneRecord, traffic: s
                                                 colors=[[0, 200, 255]], labels=["ego"]))
             if step == 0:
                 _log_cameras(rec, cameras, scene.ego.current_pose)
-                for name in METRIC_NAMES:
+                for name in record.definition.names:
                     if np.isfinite(record.value(name)):
                         rec.log(f"metrics/{name}", rr.Scalars(record.value(name)))
                 if not record.valid:
                     rec.log("events", rr.TextLog(f"invalid plan: {record.reason}", level="ERROR"))
             for name, ev in record.evidence.items():
                 if ev.step == step:
-                    level = "ERROR" if name in MULTIPLIERS else "WARN"
+                    level = "ERROR" if name in record.definition.multipliers else "WARN"
                     rec.log("events", rr.TextLog(f"{name} first fails at step {step}" + (f" ({ev.object_id})" if ev.object_id else "")
                                                  + (f": {ev.detail}" if ev.detail else ""), level=level))
     finally:

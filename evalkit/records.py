@@ -13,7 +13,7 @@ from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Iterable, Mapping
 
 from evalkit.core.frames import relative_to_absolute_poses
-from metrics.definition import METRIC_NAMES, MULTIPLIERS
+from metrics.definition import ALL_NAMES, SCORE_KEYS, MetricDefinition, definition
 
 if TYPE_CHECKING:  # only annotations: reading results never imports the scorer
     from evalkit.core.scene import Scene
@@ -37,7 +37,8 @@ class Evidence:
 @dataclass(frozen=True)
 class SceneRecord:
     """One scored scene. ``values`` are the sub-metrics after the human filter (NaN: not computable, e.g. EC before
-    the group completes it), ``raw`` before it; both empty for an invalid plan, whose EPDMS is 0."""
+    the group completes it), ``raw`` before it; both empty for an invalid plan, whose score is 0. ``epdms`` is the
+    scene's score under ``metric`` (EPDMS, or PDMS in a ``--metric pdms`` run), written under the metric's name."""
 
     token: str
     group: str
@@ -68,11 +69,17 @@ class SceneRecord:
     """Stage-2 kernel weight of this follow-up within its side; None outside stage 2."""
     latency_ms: float | None = None
     over_budget: bool | None = None
+    metric: str = "epdms"
+    """The name of the :class:`~metrics.definition.MetricDefinition` the scene was scored with."""
+
+    @property
+    def definition(self) -> MetricDefinition:
+        return definition(self.metric)
 
     def value(self, metric: str) -> float:
-        """The sub-metric after the filter (NaN where not computed: an invalid plan), or the scene's EPDMS for
-        ``"epdms"``."""
-        return float(self.epdms) if metric == "epdms" else float(self.values.get(metric, math.nan))
+        """The sub-metric after the filter (NaN where not computed: an invalid plan), or the scene's score for its
+        metric's name (``"epdms"``, ``"pdms"``)."""
+        return float(self.epdms) if metric == self.metric else float(self.values.get(metric, math.nan))
 
     @property
     def real(self) -> bool:
@@ -80,7 +87,7 @@ class SceneRecord:
 
     def failing_multipliers(self) -> list[str]:
         """Multiplier metrics (NC, DAC, DDC, TLC) below 1."""
-        return [m for m in MULTIPLIERS if math.isfinite(self.value(m)) and self.value(m) < 1.0]
+        return [m for m in self.definition.multipliers if math.isfinite(self.value(m)) and self.value(m) < 1.0]
 
     def first_failure(self) -> tuple[str, int] | None:
         """(metric, step) of the earliest failing multiplier with a known step, or None."""
@@ -92,12 +99,10 @@ class SceneRecord:
 
     def with_ec(self, ec: float) -> "SceneRecord":
         """This record with EC set (before and after the filter, which never touches EC) and EPDMS recomputed."""
-        from metrics.epdms import epdms
-
         if not self.valid:
             return self
         values = {**self.values, "ec": float(ec)}
-        return replace(self, values=values, raw={**self.raw, "ec": float(ec)}, epdms=float(epdms(values)))
+        return replace(self, values=values, raw={**self.raw, "ec": float(ec)}, epdms=float(self.definition.score(values)))
 
     # --- on disk ---------------------------------------------------------------------------------------------------
     def to_row(self, plan: bool = True) -> dict:
@@ -106,17 +111,18 @@ class SceneRecord:
                "family": self.family, "difficulty": self.difficulty, "log_id": self.log_id, "valid": self.valid,
                "reason": self.reason, "start_point": list(self.start_point),
                "endpoint": None if self.endpoint is None else list(self.endpoint)}
+        names = self.definition.names
         if not self.valid:
-            row.update(epdms=float(self.epdms), **{m: self.value(m) for m in METRIC_NAMES})
+            row.update({self.metric: float(self.epdms)}, **{m: self.value(m) for m in names})
         else:
             if plan and self.plan is not None:
                 row["plan"] = [list(p) for p in self.plan]
-            row.update({m: self.value(m) for m in METRIC_NAMES})
-            row.update({f"raw_{m}": float(self.raw.get(m, math.nan)) for m in METRIC_NAMES})
-            for m in METRIC_NAMES:
+            row.update({m: self.value(m) for m in names})
+            row.update({f"raw_{m}": float(self.raw.get(m, math.nan)) for m in names})
+            for m in names:
                 ev = self.evidence.get(m, Evidence())
                 row.update({f"{m}_step": ev.step, f"{m}_object": ev.object_id, f"{m}_detail": ev.detail})
-            row.update(filtered=list(self.filtered), human_filter=self.human_filter, epdms=float(self.epdms))
+            row.update({"filtered": list(self.filtered), "human_filter": self.human_filter, self.metric: float(self.epdms)})
         if self.weight is not None:
             row["weight"] = self.weight
         if self.latency_ms is not None:
@@ -127,14 +133,16 @@ class SceneRecord:
 
     @classmethod
     def from_json(cls, row: Mapping) -> "SceneRecord":
-        """A record from its row (a group file's or a table's); missing optional keys take their defaults."""
+        """A record from its row (a group file's or a table's); missing optional keys take their defaults. The score's
+        key names the metric (``epdms`` in every row written before PDMS existed)."""
         num = lambda v: math.nan if v is None else float(v)
+        metric = next((k for k in SCORE_KEYS if k in row), "epdms")
         valid = bool(row["valid"])
         point = lambda v: None if v is None else (float(v[0]), float(v[1]))
-        values = {m: num(row.get(m)) for m in METRIC_NAMES if m in row}
-        raw = {m: num(row[f"raw_{m}"]) for m in METRIC_NAMES if f"raw_{m}" in row}
+        values = {m: num(row.get(m)) for m in ALL_NAMES if m in row}
+        raw = {m: num(row[f"raw_{m}"]) for m in ALL_NAMES if f"raw_{m}" in row}
         evidence = {m: Evidence(int(row[f"{m}_step"]), row.get(f"{m}_object") or "", row.get(f"{m}_detail") or "")
-                    for m in METRIC_NAMES if f"{m}_step" in row}
+                    for m in ALL_NAMES if f"{m}_step" in row}
         filtered = row.get("filtered") or ()
         if isinstance(filtered, str):  # the table form joins them with commas
             filtered = tuple(f for f in filtered.split(",") if f)
@@ -145,7 +153,7 @@ class SceneRecord:
                    valid=valid, reason=row.get("reason") or "", endpoint=point(row.get("endpoint")),
                    plan=None if plan is None else tuple(tuple(float(v) for v in p) for p in plan),
                    values=values, raw=raw, evidence=evidence, filtered=tuple(filtered),
-                   human_filter=bool(row.get("human_filter", False)), epdms=num(row.get("epdms", 0.0)),
+                   human_filter=bool(row.get("human_filter", False)), epdms=num(row.get(metric, 0.0)), metric=metric,
                    weight=None if row.get("weight") is None else float(row["weight"]),
                    latency_ms=None if row.get("latency_ms") is None else float(row["latency_ms"]),
                    over_budget=None if row.get("over_budget") is None else bool(row["over_budget"]))
@@ -166,22 +174,23 @@ def scored_record(scene: Scene, group: str, plan_poses, score: SceneScore, exact
                 for m, r in score.metrics.items()}
     return SceneRecord(**_identity(scene, group, exact), endpoint=(float(end[0]), float(end[1])),
                        plan=tuple(tuple(float(v) for v in p) for p in plan_poses),
-                       values={m: float(score.values[m]) for m in METRIC_NAMES},
-                       raw={m: float(score.metrics[m].value) for m in METRIC_NAMES}, evidence=evidence,
-                       filtered=tuple(score.filtered), human_filter=score.human is not None, epdms=float(score.score))
+                       values={m: float(score.values[m]) for m in score.definition.names},
+                       raw={m: float(score.metrics[m].value) for m in score.definition.names}, evidence=evidence,
+                       filtered=tuple(score.filtered), human_filter=score.human is not None, epdms=float(score.score),
+                       metric=score.definition.name)
 
 
-def invalid_record(scene: Scene, group: str, reason: str, exact: bool = False) -> SceneRecord:
-    """The record of a scene whose plan was invalid: EPDMS 0, every sub-metric NaN."""
+def invalid_record(scene: Scene, group: str, reason: str, exact: bool = False, metric: str = "epdms") -> SceneRecord:
+    """The record of a scene whose plan was invalid: score 0, every sub-metric NaN."""
     return SceneRecord(**_identity(scene, group, exact), valid=False, reason=reason,
-                       values={m: math.nan for m in METRIC_NAMES}, epdms=0.0)
+                       values={m: math.nan for m in definition(metric).names}, epdms=0.0, metric=metric)
 
 
 UNREADABLE = "scene file unreadable"
 """How the reason of a scene whose file could not be read begins."""
 
 
-def unreadable_record(token: str, group: str, row: dict, error: str) -> SceneRecord:
+def unreadable_record(token: str, group: str, row: dict, error: str, metric: str = "epdms") -> SceneRecord:
     """The record of a scene whose file could not be read (identity from its manifest ``row``; ``error`` the
     loader's message): invalid like a failed plan (EPDMS 0), with no start point (a follow-up without one gets no
     stage-2 weight)."""
@@ -190,7 +199,7 @@ def unreadable_record(token: str, group: str, row: dict, error: str) -> SceneRec
     return SceneRecord(token=token, group=group, role=role, stage=2 if role.startswith("synthetic") else 1,
                        family=str(row.get("family", "")), difficulty=str(row.get("difficulty", "")),
                        log_id=str(row.get("log_id", "")), start_point=(math.nan, math.nan), valid=False, reason=reason,
-                       values={m: math.nan for m in METRIC_NAMES}, epdms=0.0)
+                       values={m: math.nan for m in definition(metric).names}, epdms=0.0, metric=metric)
 
 
 @dataclass(frozen=True)

@@ -17,9 +17,11 @@ import numpy as np
 from evalkit.results import merged_leaderboard
 from evalkit.rundir import RunDir
 from evalkit.svgchart import grouped_bars, step_histograms
-from metrics.definition import METRIC_NAMES, MULTIPLIERS
+from metrics.definition import definition
 
 WORST_SCENES = 6
+FORMULAS = {"epdms": "EPDMS = NC x DAC x DDC x TLC x (5 EP + 5 TTC + 2 LK + 2 HC + 2 EC) / 16",
+            "pdms": "PDMS (NAVSIM v1.1) = NC x DAC x (5 EP + 5 TTC + 2 C) / 12 (DDC reported, weight 0)"}
 STYLE = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}
 table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}
 th{background:#f0f0f4}td:first-child,th:first-child{text-align:left}img,svg{max-width:100%;height:auto}
@@ -29,28 +31,32 @@ th{background:#f0f0f4}td:first-child,th:first-child{text-align:left}img,svg{max-
 
 def _load(run_dir: Path) -> dict:
     run = RunDir(run_dir)
-    return {"dir": run_dir, "summary": run.summary(), "rows": run.rows()}
+    summary = run.summary()
+    return {"dir": run_dir, "summary": summary, "rows": run.rows(), "metric": definition(summary.get("metric"))}
 
 
 def _figures(runs: list[dict]) -> dict[str, str]:
-    """The report's three charts as inline SVG: sub-metric means per stage, the per-scene EPDMS distribution, and
-    the mean scene EPDMS per family."""
+    """The report's three charts as inline SVG: sub-metric means per stage, the per-scene score distribution, and
+    the mean scene score per family."""
     names = [r["summary"]["agent"] for r in runs]
+    metric = runs[0]["metric"]
+    key, label = metric.name, metric.label
     stages = [("stage_one", "stage 1")] + ([("stage_two", "stage 2")] if any(r["summary"].get("stage_two") for r in runs) else [])
     submetrics = []
-    for key, label in stages:
+    for stage, stage_label in stages:
         series = {}
         for name, r in zip(names, runs):
-            means = r["summary"].get(key) or {}
-            series[name] = [100 * means[m] if means.get(m) is not None else np.nan for m in METRIC_NAMES]
-        submetrics.append(grouped_bars([m.upper() for m in METRIC_NAMES], series, f"{label} mean [%]", f"{label} sub-metric means"))
-    scores = {name: np.array([row["epdms"] for row in r["rows"] if row["valid"]], float) for name, r in zip(names, runs)}
-    distribution = step_histograms(scores, np.linspace(0, 1, 21), "per-scene EPDMS", "scenes", "per-scene EPDMS")
+            means = r["summary"].get(stage) or {}
+            series[name] = [100 * means[m] if means.get(m) is not None else np.nan for m in metric.names]
+        submetrics.append(grouped_bars([m.upper() for m in metric.names], series, f"{stage_label} mean [%]",
+                                       f"{stage_label} sub-metric means"))
+    scores = {name: np.array([row[key] for row in r["rows"] if row["valid"]], float) for name, r in zip(names, runs)}
+    distribution = step_histograms(scores, np.linspace(0, 1, 21), f"per-scene {label}", "scenes", f"per-scene {label}")
     families = sorted({row["family"] for r in runs for row in r["rows"]})
-    by_family = {name: [100 * np.mean([row["epdms"] for row in r["rows"] if row["family"] == f] or [np.nan]) for f in families]
+    by_family = {name: [100 * np.mean([row[key] for row in r["rows"] if row["family"] == f] or [np.nan]) for f in families]
                  for name, r in zip(names, runs)}
-    family_chart = grouped_bars([f.replace("_", "\n") for f in families], by_family, "mean scene EPDMS [%]",
-                                "mean scene EPDMS by family", height=290)
+    family_chart = grouped_bars([f.replace("_", "\n") for f in families], by_family, f"mean scene {label} [%]",
+                                f"mean scene {label} by family", height=290)
     return {"submetrics": "<br>".join(submetrics), "distribution": distribution, "families": family_chart}
 
 
@@ -80,15 +86,16 @@ def _markdown_table(md: str) -> str:
 
 
 def _worst(run: dict) -> str:
-    rows = sorted(run["rows"], key=lambda r: (r["valid"], r["epdms"]))[:WORST_SCENES]
+    metric = run["metric"]
+    rows = sorted(run["rows"], key=lambda r: (r["valid"], r[metric.name]))[:WORST_SCENES]
     cards = []
     for row in rows:
-        fails = [m.upper() for m in MULTIPLIERS if row.get(m) is not None and np.isfinite(row[m]) and row[m] < 1]
+        fails = [m.upper() for m in metric.multipliers if row.get(m) is not None and np.isfinite(row[m]) and row[m] < 1]
         uri = _snapshot_uri(run, row) if fails else None
         what = html.escape(row["reason"]) if not row["valid"] else ("fails " + ", ".join(fails) if fails else "no multiplier failure")
         img = f'<img alt="snapshot of {row["token"]}" src="{uri}">' if uri else ""
         cards.append(f'<div class="card"><b>{html.escape(row["token"])}</b> ({html.escape(row["family"])}, {html.escape(row["role"])}): '
-                     f'EPDMS {100 * row["epdms"]:.1f}, {what}<br>{img}<br><code>evalkit view {html.escape(str(run["dir"]))} '
+                     f'{metric.label} {100 * row[metric.name]:.1f}, {what}<br>{img}<br><code>evalkit view {html.escape(str(run["dir"]))} '
                      f'{html.escape(row["token"])}</code></div>')
     return '<div class="grid">' + "".join(cards) + "</div>"
 
@@ -108,16 +115,17 @@ def build_report(run_dirs: list[Path], warnings: list[str] = ()) -> str:
     """The HTML page (a string) of ``run_dirs``; they must be comparable (the leaderboard's rule). ``warnings``
     (e.g. runs over different scenes, from :func:`evalkit.results.scene_coverage`) head the page."""
     runs = [_load(Path(d)) for d in run_dirs]
+    metric = runs[0]["metric"]
     board = merged_leaderboard([r["dir"] for r in runs], "md")
     figures = _figures(runs)
     title = "evalkit report: " + ", ".join(r["summary"]["agent"] for r in runs) + f" on {runs[0]['summary']['split']}"
     parts = [f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>{STYLE}</style></head><body>",
              f"<h1>{html.escape(title)}</h1>"] + [f"<p><b>Warning:</b> {html.escape(w)}</p>" for w in warnings] + [
              "<h2>Leaderboard</h2>", _markdown_table(board),
-             "<p>EPDMS = NC x DAC x DDC x TLC x (5 EP + 5 TTC + 2 LK + 2 HC + 2 EC) / 16, per scene; two-stage splits "
-             "average stage 1 with the weighted stage 2 of each group.</p>",
+             f"<p>{FORMULAS[metric.name]}, per scene; two-stage splits average stage 1 with the weighted stage 2 of each "
+             "group.</p>",
              "<h2>Sub-metrics per stage</h2>", figures["submetrics"],
-             "<h2>Per-scene EPDMS</h2>", figures["distribution"],
+             f"<h2>Per-scene {metric.label}</h2>", figures["distribution"],
              "<h2>By scene family</h2>", figures["families"], "<h2>Worst scenes</h2>"]
     for run in runs:
         parts += [f"<h3>{html.escape(run['summary']['agent'])}</h3>", _worst(run)]

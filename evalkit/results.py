@@ -14,13 +14,23 @@ import pyarrow.parquet as pq
 from evalkit.core.files import atomic_write, points
 from evalkit.records import GroupResult, SceneRecord
 from evalkit.rundir import RunDir
-from metrics.definition import METRIC_NAMES
+from metrics.definition import EPDMS, MetricDefinition, definition
 
 NAVSIM_COLUMNS = {
     "nc": "no_at_fault_collisions", "dac": "drivable_area_compliance", "ddc": "driving_direction_compliance",
     "tlc": "traffic_light_compliance", "ep": "ego_progress", "ttc": "time_to_collision_within_bound",
-    "lk": "lane_keeping", "hc": "history_comfort", "ec": "two_frame_extended_comfort",
+    "lk": "lane_keeping", "hc": "history_comfort", "ec": "two_frame_extended_comfort", "c": "comfort",
 }
+
+
+def groups_definition(groups: list[GroupResult]) -> MetricDefinition:
+    """The metric the groups were scored with (every record of a run shares it)."""
+    return groups[0].records[0].definition if groups and groups[0].records else EPDMS
+
+
+def summary_definition(summary: dict) -> MetricDefinition:
+    """The metric of a run's summary (runs written before PDMS existed have no ``metric``: EPDMS)."""
+    return definition(summary.get("metric"))
 
 
 def _nanmean(values) -> float:
@@ -59,8 +69,10 @@ def side_average(side: list[SceneRecord], metric: str) -> float:
 
 def stage_means(groups: list[GroupResult]) -> dict:
     """Per-stage means of every sub-metric (stage 1: original and previous frames; stage 2: each group side's
-    weighted average), the stage EPDMS means, and the headline score, as NAVSIM's summary rows compute them."""
-    keys = METRIC_NAMES + ("epdms",)
+    weighted average), the stage score means (keyed by the metric's name), and the headline score, as NAVSIM's
+    summary rows compute them."""
+    d = groups_definition(groups)
+    keys = d.names + (d.name,)
     stage_one = [r for g in groups for r in g.stage_one()]
     out = {"stage_one": {m: _nanmean(r.value(m) for r in stage_one) for m in keys}}
     if groups and groups[0].two_stage:
@@ -73,52 +85,56 @@ def stage_means(groups: list[GroupResult]) -> dict:
 
 
 def navsim_csv(groups: list[GroupResult]) -> str:
-    """The per-scene CSV of NAVSIM's ``run_pdm_score`` (two-stage) or ``run_pdm_score_one_stage`` (§5.4)."""
+    """The per-scene CSV of NAVSIM's ``run_pdm_score`` (two-stage) or ``run_pdm_score_one_stage`` (§5.4); a PDMS
+    run has v1.1's columns (with ``comfort``)."""
+    d = groups_definition(groups)
+    subs, score_key = d.names, d.name
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     means = stage_means(groups)
     fmt = lambda v: "" if v is None or (isinstance(v, float) and math.isnan(v)) else repr(float(v))
     if groups and groups[0].two_stage:
-        names = [NAVSIM_COLUMNS[m] for m in METRIC_NAMES]
-        writer.writerow([""] + ["token", "valid"] + [f"{n}_stage_one" for n in names] + [f"{n}_stage_two" for n in names] + ["score"])
+        columns = [NAVSIM_COLUMNS[m] for m in subs]
+        writer.writerow([""] + ["token", "valid"] + [f"{n}_stage_one" for n in columns] + [f"{n}_stage_two" for n in columns] + ["score"])
         i = 0
         for g in groups:
             for r in g.real_records():  # NAVSIM has no exact-mode rows
-                one = [fmt(r.value(m)) if r.stage == 1 else "" for m in METRIC_NAMES]
-                two = [fmt(r.value(m)) if r.stage == 2 else "" for m in METRIC_NAMES]
+                one = [fmt(r.value(m)) if r.stage == 1 else "" for m in subs]
+                two = [fmt(r.value(m)) if r.stage == 2 else "" for m in subs]
                 writer.writerow([i, r.token, r.valid] + one + two + [fmt(r.epdms)])
                 i += 1
         s1, s2 = means["stage_one"], means.get("stage_two", {})
-        blank = [""] * len(METRIC_NAMES)
-        writer.writerow([i, "extended_pdm_score_stage_one", True] + [fmt(s1[m]) for m in METRIC_NAMES] + blank + [fmt(s1["epdms"])])
-        writer.writerow([i + 1, "extended_pdm_score_stage_two", True] + blank + [fmt(s2.get(m)) for m in METRIC_NAMES] + [fmt(s2.get("epdms"))])
-        writer.writerow([i + 2, "extended_pdm_score_combined", True] + [fmt(s1[m]) for m in METRIC_NAMES]
-                        + [fmt(s2.get(m)) for m in METRIC_NAMES] + [fmt(means["score"])])
+        blank = [""] * len(subs)
+        writer.writerow([i, "extended_pdm_score_stage_one", True] + [fmt(s1[m]) for m in subs] + blank + [fmt(s1[score_key])])
+        writer.writerow([i + 1, "extended_pdm_score_stage_two", True] + blank + [fmt(s2.get(m)) for m in subs] + [fmt(s2.get(score_key))])
+        writer.writerow([i + 2, "extended_pdm_score_combined", True] + [fmt(s1[m]) for m in subs]
+                        + [fmt(s2.get(m)) for m in subs] + [fmt(means["score"])])
     else:
-        writer.writerow([""] + ["token", "valid"] + [NAVSIM_COLUMNS[m] for m in METRIC_NAMES] + ["score"])
+        writer.writerow([""] + ["token", "valid"] + [NAVSIM_COLUMNS[m] for m in subs] + ["score"])
         rows = [g.scored() for g in groups]
         for i, r in enumerate(rows):
-            writer.writerow([i, r.token, r.valid] + [fmt(r.value(m)) for m in METRIC_NAMES] + [fmt(r.epdms)])
+            writer.writerow([i, r.token, r.valid] + [fmt(r.value(m)) for m in subs] + [fmt(r.epdms)])
         s1 = means["stage_one"]
-        writer.writerow([len(rows), "average_all_frames", True] + [fmt(s1[m]) for m in METRIC_NAMES] + [fmt(s1["epdms"])])
+        writer.writerow([len(rows), "average_all_frames", True] + [fmt(s1[m]) for m in subs] + [fmt(s1[score_key])])
     return buf.getvalue()
 
 
-def leaderboard_markdown(rows: list[tuple[str, dict]], two_stage: bool) -> str:
+def leaderboard_markdown(rows: list[tuple[str, dict]], two_stage: bool, metric: MetricDefinition = EPDMS) -> str:
     """The GeoWAM paper's layouts: navhard (rows S1 / S2 per method) or navtest (one row per method), in percent."""
     pct = points
-    head = [m.upper() for m in METRIC_NAMES]
+    names = metric.names
+    head = [m.upper() for m in names]
     if two_stage:
-        lines = ["| Method | Stage | " + " | ".join(head) + " | EPDMS |", "|---|---|" + "---|" * (len(head) + 1)]
+        lines = ["| Method | Stage | " + " | ".join(head) + f" | {metric.label} |", "|---|---|" + "---|" * (len(head) + 1)]
         for name, means in rows:
             s1, s2 = means["stage_one"], means.get("stage_two", {})
-            lines.append(f"| {name} | S1 | " + " | ".join(pct(s1[m]) for m in METRIC_NAMES) + f" | {pct(means['score'])} |")
-            lines.append("|  | S2 | " + " | ".join(pct(s2.get(m)) for m in METRIC_NAMES) + " |  |")
+            lines.append(f"| {name} | S1 | " + " | ".join(pct(s1[m]) for m in names) + f" | {pct(means['score'])} |")
+            lines.append("|  | S2 | " + " | ".join(pct(s2.get(m)) for m in names) + " |  |")
     else:
-        lines = ["| Method | " + " | ".join(head) + " | EPDMS |", "|---|" + "---|" * (len(head) + 1)]
+        lines = ["| Method | " + " | ".join(head) + f" | {metric.label} |", "|---|" + "---|" * (len(head) + 1)]
         for name, means in rows:
             s1 = means["stage_one"]
-            lines.append(f"| {name} | " + " | ".join(pct(s1[m]) for m in METRIC_NAMES) + f" | {pct(means['score'])} |")
+            lines.append(f"| {name} | " + " | ".join(pct(s1[m]) for m in names) + f" | {pct(means['score'])} |")
     return "\n".join(lines) + "\n"
 
 
@@ -151,19 +167,22 @@ def merged_leaderboard(run_dirs: list[Path], fmt: str = "md") -> str:
         for key in ("metric_version", "split", "stages"):
             if s[key] != first[key]:
                 raise ValueError(f"{d}: {key} {s[key]!r} differs from {runs[0][0]}'s {first[key]!r}; runs must be comparable")
-    runs.sort(key=lambda r: -(r[1]["epdms"] if r[1]["epdms"] == r[1]["epdms"] else -1))
+    metric = summary_definition(first)
+    key = metric.name
+    runs.sort(key=lambda r: -(r[1][key] if r[1][key] == r[1][key] else -1))
     two_stage = first.get("stage_two") is not None
     rows = [(s["agent"] if list(x[1]["agent"] for x in runs).count(s["agent"]) == 1 else f"{s['agent']} ({d.name})",
-             {"stage_one": s["stage_one"], "stage_two": s.get("stage_two") or {}, "score": s["epdms"]}) for d, s in runs]
+             {"stage_one": s["stage_one"], "stage_two": s.get("stage_two") or {}, "score": s[key]}) for d, s in runs]
     if fmt == "md":
-        return leaderboard_markdown(rows, two_stage)
-    cols = [m.upper() for m in METRIC_NAMES] + ["EPDMS"]
+        return leaderboard_markdown(rows, two_stage, metric)
+    names = metric.names
+    cols = [m.upper() for m in names] + [metric.label]
     pct = lambda v: points(v, missing="")
     lines = []
     for name, means in rows:
         stages = [("S1", means["stage_one"]), ("S2", means["stage_two"])] if two_stage else [("", means["stage_one"])]
         for k, (label, vals) in enumerate(stages):
-            cells = [pct(vals.get(m)) for m in METRIC_NAMES] + [pct(means["score"]) if k == 0 else ""]
+            cells = [pct(vals.get(m)) for m in names] + [pct(means["score"]) if k == 0 else ""]
             lines.append(([name if k == 0 else ""] + ([label] if two_stage else []), cells))
     if fmt == "csv":
         buf = io.StringIO()
@@ -173,7 +192,7 @@ def merged_leaderboard(run_dirs: list[Path], fmt: str = "md") -> str:
             w.writerow(head + cells)
         return buf.getvalue()
     if fmt == "latex":
-        spec = "l" + ("c" if two_stage else "") + "|" + "c" * len(METRIC_NAMES) + "|c"
+        spec = "l" + ("c" if two_stage else "") + "|" + "c" * len(names) + "|c"
         out = [f"\\begin{{tabular}}{{{spec}}}", "\\toprule",
                " & ".join(["Method"] + (["Stage"] if two_stage else []) + cols) + " \\\\", "\\midrule"]
         out += [" & ".join(head + cells) + " \\\\" for head, cells in lines]

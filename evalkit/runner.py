@@ -23,7 +23,7 @@ from evalkit.core.files import atomic_write
 from evalkit.records import GroupResult
 from evalkit.results import leaderboard_markdown, navsim_csv, scene_rows, stage_means, write_parquet
 from evalkit.rundir import RunDir, RunDirError, write_json
-from metrics.definition import METRIC_VERSION
+from metrics.definition import definition
 
 
 FAIL_FAST_GROUPS = 3
@@ -99,8 +99,9 @@ class RunFailed(RuntimeError):
 def _play(cfg: RunConfig, run_dir: RunDir, split_dir: str, existed: bool, agent_name: str, planner, progress,
           backend: str, address: str | None, summary_extra: dict) -> dict:
     out = run_dir.path
-    write_json(out / "run.json", {"config": cfg.to_json(), "config_hash": cfg.config_hash(), "metric_version": METRIC_VERSION})
-    probe = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir)
+    write_json(out / "run.json", {"config": cfg.to_json(), "config_hash": cfg.config_hash(),
+                                  "metric_version": definition(cfg.metric).version})
+    probe = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir, metric=cfg.metric)
     ids = probe.group_ids()[: cfg.limit] if cfg.limit else probe.group_ids()
     done = {gid for gid in ids if run_dir.has_group(gid)}
     pending = [g for g in ids if g not in done]
@@ -155,7 +156,8 @@ def reweight_run(cfg: RunConfig, source: Path, out: Path) -> dict:
     start = time.perf_counter()
     out = Path(out)
     protocol_groups = {g.id: g for g in load_groups(ensure_split(cfg.split), cfg.stages)}
-    write_json(out / "run.json", {"config": cfg.to_json(), "config_hash": cfg.config_hash(), "metric_version": METRIC_VERSION,
+    write_json(out / "run.json", {"config": cfg.to_json(), "config_hash": cfg.config_hash(),
+                                  "metric_version": definition(cfg.metric).version,
                                   "reweighted_from": str(source)})
     groups = []
     by_id = {g.id: g for g in source_groups}
@@ -177,14 +179,16 @@ def write_results(cfg: RunConfig, out: Path, groups: list[GroupResult], wall_s: 
     write_parquet(out / "scores.parquet", rows)
     atomic_write(out / "scores.csv", navsim_csv(groups).encode())
     means = stage_means(groups)
+    metric = definition(cfg.metric)
     latency = np.array([r["latency_ms"] for r in rows])
     valid = [r["valid"] for r in rows]
     summary = {
         "agent": agent_name, "split": cfg.split, "stages": cfg.stages, "traffic": cfg.traffic,
-        "epdms": means["score"], "epdms_exact": means.get("score_exact"), "stage_one": means["stage_one"], "stage_two": means.get("stage_two"),
+        "metric": metric.name, metric.name: means["score"], f"{metric.name}_exact": means.get("score_exact"),
+        "stage_one": means["stage_one"], "stage_two": means.get("stage_two"),
         "groups": len(groups), "scenes": len(rows), "valid_scenes": int(sum(valid)), "invalid_scenes": int(len(valid) - sum(valid)),
         "invalid_reasons": sorted({r["reason"] for r in rows if not r["valid"]}),
-        "metric_version": METRIC_VERSION, "config": cfg.to_json(), "config_hash": cfg.config_hash(),
+        "metric_version": metric.version, "config": cfg.to_json(), "config_hash": cfg.config_hash(),
         "environment": provenance.environment(), "wall_time_s": wall_s,
         "planner_latency_ms": {"p50": float(np.percentile(latency, 50)), "p95": float(np.percentile(latency, 95)),
                                "max": float(latency.max())} if len(latency) else {},
@@ -195,9 +199,9 @@ def write_results(cfg: RunConfig, out: Path, groups: list[GroupResult], wall_s: 
 
     plans = {r.token: r.plan for g in groups for r in g.records if r.plan is not None}
     write_submission(out / "trajectories.json", plans, cfg.agent, cfg.split)
-    table = leaderboard_markdown([(agent_name, means)], groups[0].two_stage if groups else False)
+    table = leaderboard_markdown([(agent_name, means)], groups[0].two_stage if groups else False, metric)
     if means.get("score_exact") is not None:
-        table += f"\nExact stage 2 (from where the agent's own plan went): EPDMS {100 * means['score_exact']:.1f}\n"
+        table += f"\nExact stage 2 (from where the agent's own plan went): {metric.label} {100 * means['score_exact']:.1f}\n"
     atomic_write(out / "leaderboard.md", table.encode())
     write_json(out / "summary.json", summary)
     return summary

@@ -196,6 +196,9 @@ def load_sweep(path: Path, overrides: dict | None = None) -> Sweep:
                 cfg = _apply(base_cfg, params)
             except (TypeError, ValueError) as exc:
                 raise SweepError(f"{path}: cells[{k}] {params}: {exc}") from None
+            if cfg.metric != "epdms":  # a sweep's tables, marginals and gates are EPDMS's
+                raise SweepError(f"{path}: cells[{k}] {params}: metric {cfg.metric!r}: a sweep scores EPDMS only; "
+                                 "score a PDMS table with evalkit run --metric pdms per cell")
             name = cell_name(params)
             if name in names:
                 raise SweepError(f"{path}: two cells with the same parameters {params} ({name})")

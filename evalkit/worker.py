@@ -34,7 +34,8 @@ class Worker:
         info = self.planner.info
         self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir, mode=cfg.mode,
                                 cameras=info.history_frames,
-                                kernel_sigma_squared_m2=cfg.kernel_sigma_squared_m2, frame_cache=cfg.frame_cache)
+                                kernel_sigma_squared_m2=cfg.kernel_sigma_squared_m2, frame_cache=cfg.frame_cache,
+                                metric=cfg.metric)
 
     def close(self) -> None:
         self.planner.close()

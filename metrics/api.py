@@ -58,7 +58,8 @@ from evalkit.core.traffic import TrafficFrames, TrafficInput, simulate_traffic
 from evalkit.core.types import STATE_SIZE, AgentType, DrivingCommand, TrafficPolicy, Trajectory, TrajectoryError
 from metrics.comfort import extended_comfort, history_series
 from metrics.context import map_layers, observation_from_traffic
-from metrics.epdms import ProposalScore, SceneScore, assemble, score_proposals
+from metrics.definition import EPDMS, MetricDefinition, definition
+from metrics.epdms import ProposalScore, SceneScore, assemble, assemble_pdms, score_proposals
 from metrics.pdm_closed import pdm_closed
 from metrics.progress import normalised_progress
 
@@ -75,11 +76,19 @@ class ScoringOptions:
     """NAVSIM's false-positive filter; None applies it to real (logged) scenes only, as NAVSIM does."""
     reference: bool = True
     """Score PDM-Closed for EP's normaliser; without it EP is normalised by the agent alone."""
+    metric: str = "epdms"
+    """"epdms" (NAVSIM v2) or "pdms" (NAVSIM v1.1: no human filter, no history, no EC)."""
 
     def __post_init__(self):
         object.__setattr__(self, "traffic", TrafficPolicy.parse(self.traffic, "traffic"))
         if self.human_filter not in (None, True, False) or not isinstance(self.human_filter, (bool, type(None))):
             raise ValueError(f"human_filter: expected None (auto), True or False, got {self.human_filter!r}")
+        if self.definition is not EPDMS and self.human_filter:
+            raise ValueError(f"human_filter: {self.metric} has no human filter (NAVSIM v1.1); expected None or False")
+
+    @property
+    def definition(self) -> MetricDefinition:
+        return definition(self.metric)
 
 
 def scene_initial_state(scene: Scene) -> np.ndarray:
@@ -130,6 +139,8 @@ def _history(scene: Scene, history) -> np.ndarray | None:
 
 
 def _use_filter(scene: Scene, options: ScoringOptions, human_states) -> bool:
+    if not options.definition.filtered:
+        return False
     if options.human_filter is not None:
         return options.human_filter
     return scene.identity.role in REAL_ROLES and (human_states is not None or scene.ego.future_poses is not None)
@@ -151,6 +162,8 @@ def score_rollout(scene: Scene, ego_states: np.ndarray, frames: TrafficFrames, o
       the objects around the human (its own traffic rollout); without ``human_frames`` evalkit simulates the traffic
       reacting to ``human_states`` (``options.traffic``). Without ``human_states`` evalkit simulates the scene's
       expert future. The human is scored with no past (HC 1) and its EP normalised by itself, as in NAVSIM.
+    - ``options.metric``: "pdms" scores NAVSIM v1.1's PDMS instead (no human filter, no history, no EC: the
+      ``human_*``, ``history`` and ``previous_*`` inputs are not read).
     - ``history``: the past states HC prepends, (H, 11) at 0.1 s steps ending 0.1 s before t = 0 (NAVSIM uses 14,
       -1.5 ... -0.2 s, and treats them as evenly spaced); ``None`` for no past (HC = 1, NAVSIM's rule without a past
       trajectory); by default built from the scene's 16-sample ego log (no past if the scene has only t = 0).
@@ -161,7 +174,8 @@ def score_rollout(scene: Scene, ego_states: np.ndarray, frames: TrafficFrames, o
     frames = _check_frames(frames, "frames")
     layers = map_layers(scene.map, scene.ego.current_pose, centerline)
     obs = observation_from_traffic(frames, scene.traffic_lights, scene.map)
-    rows, observations, histories = [ego_states], [obs], [_history(scene, history)]
+    pdms = options.definition is not EPDMS
+    rows, observations, histories = [ego_states], [obs], [None if pdms else _history(scene, history)]
     if reference_states is not None:
         rows.append(_check_states(reference_states, "reference_states"))
     elif options.reference:  # PDM-Closed plans in the traffic that reacted to the agent (a NAVSIM quirk)
@@ -182,8 +196,10 @@ def score_rollout(scene: Scene, ego_states: np.ndarray, frames: TrafficFrames, o
         rows.append(states)
         observations.append(human_obs)
         histories.append(None)
-    scored = score_proposals(np.stack(rows), layers, observations, histories)
+    scored = score_proposals(np.stack(rows), layers, observations, histories, options.definition)
     reference = scored[1] if has_reference else None
+    if pdms:
+        return assemble_pdms(scene.token, scored[0], reference)
     human = human_metrics(scored[-1]) if use_filter else None
     ec = extended_comfort(ego_states, previous_states, previous_offset_s)
     return assemble(scene.token, scored[0], reference, ec, human)

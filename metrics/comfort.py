@@ -1,4 +1,5 @@
-"""HC: history comfort (§2.8) and EC: two-frame extended comfort (§2.9), with scipy's Savitzky-Golay filters."""
+"""HC: history comfort (§2.8), EC: two-frame extended comfort (§2.9) and PDMS's comfort C on the simulated states
+alone (NAVSIM v1.1), with scipy's Savitzky-Golay filters."""
 
 from __future__ import annotations
 
@@ -100,20 +101,30 @@ def _comfort_signals(states: np.ndarray) -> dict[str, np.ndarray]:
             "yaw_rate": yaw_rate}
 
 
+def _comfort_checks(name: str, series: np.ndarray, evidence: dict) -> list[MetricResult]:
+    """Per proposal of ``series`` (P, n, 11): 1 when each of the six filtered signals stays within HC_BOUNDS."""
+    signals = _comfort_signals(series)
+    checks = {signal: np.all((v > HC_BOUNDS[signal][0]) & (v < HC_BOUNDS[signal][1]), axis=-1) for signal, v in signals.items()}
+    out = []
+    for p in range(series.shape[0]):
+        failed = [signal for signal, ok in checks.items() if not ok[p]]
+        ev = {"signals": {signal: v[p] for signal, v in signals.items()}, "bounds": dict(HC_BOUNDS), **evidence}
+        out.append(MetricResult(name, 0.0 if failed else 1.0, True, None, None, ", ".join(failed), evidence=ev))
+    return out
+
+
 def history_comfort(states: np.ndarray, history: np.ndarray | None) -> list[MetricResult]:
     """HC per proposal on the 14 history states followed by the 41 simulated ones; 1 without a history."""
     if history is None:
         return [MetricResult("hc", 1.0, detail="no history") for _ in range(states.shape[0])]
     series = np.concatenate([np.broadcast_to(history, (states.shape[0],) + history.shape), states], axis=1)
-    signals = _comfort_signals(series)
-    checks = {name: np.all((v > HC_BOUNDS[name][0]) & (v < HC_BOUNDS[name][1]), axis=-1) for name, v in signals.items()}
-    out = []
-    for p in range(states.shape[0]):
-        failed = [name for name, ok in checks.items() if not ok[p]]
-        evidence = {"signals": {name: v[p] for name, v in signals.items()}, "bounds": dict(HC_BOUNDS),
-                    "history_samples": history.shape[0]}
-        out.append(MetricResult("hc", 0.0 if failed else 1.0, True, None, None, ", ".join(failed), evidence=evidence))
-    return out
+    return _comfort_checks("hc", series, {"history_samples": history.shape[0]})
+
+
+def simulated_comfort(states: np.ndarray) -> list[MetricResult]:
+    """PDMS's comfort C (NAVSIM v1.1 ``_calculate_is_comfortable``): HC's six checks on the 41 simulated states
+    (P, 41, 11) alone, no history prepended."""
+    return _comfort_checks("c", states, {})
 
 
 def _ec_features(states: np.ndarray) -> dict[str, np.ndarray]:

@@ -24,7 +24,8 @@ from evalkit.core.tracker import simulate_reference
 from evalkit.core.types import StateIndex as S
 from evalkit.core.traffic import TrafficFrames
 from metrics.context import MapLayers, Observation, with_red_lights
-from metrics.epdms import MULTIPLIERS, score_proposals
+from metrics.definition import MULTIPLIERS
+from metrics.epdms import score_proposals
 from metrics.progress import normalised_progress
 
 LATERAL_OFFSETS_M = (-1.0, 0.0, 1.0)

@@ -25,3 +25,14 @@ def normalised_progress(progress_m: float, reference: list[tuple[float, float]])
     if normaliser > PROGRESS_DISTANCE_THRESHOLD_M:
         return MetricResult("ep", float(np.clip(progress_m / normaliser, 0.0, 1.0)), detail=f"{progress_m:.2f} m of {normaliser:.2f} m")
     return MetricResult("ep", 1.0, detail=f"normaliser {normaliser:.2f} m <= {PROGRESS_DISTANCE_THRESHOLD_M} m")
+
+
+def masked_progress(progress_m: float, product: float, pool: list[tuple[float, float]]) -> MetricResult:
+    """NAVSIM v1.1's EP (PDMS): each proposal's progress counts only at its own multiplier product (NC x DAC), so an
+    agent with an infraction gets EP 0 (navsim #56, changed in v2); the normaliser is the best masked progress of
+    ``pool`` (the agent and the reference), and at or below 5 m EP is 1, or 0 for a proposal whose product is 0."""
+    normaliser = max(p * m for p, m in pool)
+    if normaliser > PROGRESS_DISTANCE_THRESHOLD_M:
+        return MetricResult("ep", float(progress_m * product / normaliser), detail=f"{progress_m * product:.2f} m of {normaliser:.2f} m")
+    return MetricResult("ep", 0.0 if product == 0.0 else 1.0,
+                        detail=f"normaliser {normaliser:.2f} m <= {PROGRESS_DISTANCE_THRESHOLD_M} m")

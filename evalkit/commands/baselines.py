@@ -7,6 +7,7 @@ from pathlib import Path
 from evalkit.commands.common import console, error
 from evalkit.commands.run import add_backend_options
 from evalkit.config import add_run_options
+from metrics.definition import definition
 
 BASELINES = ("human", "pdm-closed", "geowam", "ego-mlp", "constant-velocity", "stop")
 
@@ -40,7 +41,8 @@ def main(args) -> int:
         summary = run_with_progress(cfg, out, RunDir.is_run(out), args.backend, args.address)
         if isinstance(summary, int):
             return summary
-        console.print(f"{cfg.agent}: EPDMS {100 * summary['epdms']:.1f} ({summary['invalid_scenes']} invalid scenes, "
+        metric = definition(summary.get("metric"))
+        console.print(f"{cfg.agent}: {metric.label} {100 * summary[metric.name]:.1f} ({summary['invalid_scenes']} invalid scenes, "
                       f"{summary['wall_time_s']:.0f} s)")
         dirs.append(out)
     text = merged_leaderboard(dirs, "md")

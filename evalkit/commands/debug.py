@@ -34,7 +34,7 @@ def main(args) -> int:
     from evalkit.snapshots import snapshot
     from evalkit.planner_process import load_agent
     from metrics.api import ScoringOptions, score_plan
-    from metrics.epdms import METRIC_NAMES, MULTIPLIERS
+    from metrics.definition import METRIC_NAMES, MULTIPLIERS
     from scenarios.schema import SceneFormatError, load_scene
 
     path = find_scene_file(args.token)

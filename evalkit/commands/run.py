@@ -6,6 +6,7 @@ from pathlib import Path
 
 from evalkit.commands.common import console, error, progress
 from evalkit.config import RunConfig, add_run_options, config_from_args
+from metrics.definition import definition
 
 
 def add_parser(sub) -> None:
@@ -59,7 +60,8 @@ def execute(cfg: RunConfig, out: Path | None, resume: bool, backend: str, addres
         return summary
     console.print((out / "leaderboard.md").read_text(), soft_wrap=True)
     lat = summary["planner_latency_ms"]
-    console.print(f"EPDMS {100 * summary['epdms']:.1f} over {summary['groups']} groups; {summary['invalid_scenes']} invalid scenes; "
+    metric = definition(summary.get("metric"))
+    console.print(f"{metric.label} {100 * summary[metric.name]:.1f} over {summary['groups']} groups; {summary['invalid_scenes']} invalid scenes; "
                   f"planner latency p50 {lat.get('p50', 0):.1f} ms, p95 {lat.get('p95', 0):.1f} ms, max {lat.get('max', 0):.1f} ms"
                   + (f" ({summary['over_budget_calls']} calls over the {cfg.planner_budget_ms:g} ms budget)" if cfg.planner_budget_ms else "")
                   + f"; wall {summary['wall_time_s']:.0f} s", soft_wrap=True)

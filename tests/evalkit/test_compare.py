@@ -8,7 +8,8 @@ import pytest
 
 from evalkit.cli import main
 from evalkit.compare import CompareError, compare_runs, to_junit, to_markdown
-from metrics.epdms import METRIC_NAMES, METRIC_VERSION, epdms
+from metrics.definition import METRIC_NAMES, METRIC_VERSION
+from metrics.epdms import epdms
 from metrics.two_stage import group_score
 
 PERFECT = {m: 1.0 for m in METRIC_NAMES}
@@ -34,12 +35,14 @@ def _group(gid, original=None, followup_ep=1.0, family="cruise"):
     return {"id": gid, "kind": "two_stage", "records": records, "score": score}
 
 
-def _write_run(path, groups, agent="planner", split="navhard-mini", metric_version=METRIC_VERSION):
+def _write_run(path, groups, agent="planner", split="navhard-mini", metric_version=METRIC_VERSION, metric=None):
     (path / "groups").mkdir(parents=True)
     for g in groups:
         (path / "groups" / f"{g['id']}.json").write_text(json.dumps(g))
     summary = {"agent": agent, "split": split, "stages": 2, "metric_version": metric_version,
                "epdms": float(np.mean([g["score"] for g in groups])), "config": {"traffic": "reactive", "mode": "navsim"}}
+    if metric is not None:
+        summary["metric"] = metric
     (path / "summary.json").write_text(json.dumps(summary))
     return path
 
@@ -210,3 +213,12 @@ def test_runs_scored_under_the_previous_metric_version_still_load_but_compare_on
     assert "| planner |" in capsys.readouterr().out
     assert main(["leaderboard", str(old), str(base)]) == 2  # but is not ranked beside a new one
     assert "metric_version" in capsys.readouterr().out
+
+
+def test_runs_scored_with_different_metrics_are_never_compared(tmp_path):
+    base = _write_run(tmp_path / "base", [_group(f"g{i}") for i in range(6)])
+    pdms = _write_run(tmp_path / "pdms", [_group(f"g{i}") for i in range(6)], metric="pdms",
+                      metric_version="pdms-navsim-v1.1-r1")
+    for allow in (False, True):  # not the same quantity: --allow-mismatch does not override it
+        with pytest.raises(CompareError, match="metric differs: .* epdms, .* pdms"):
+            compare_runs(base, pdms, allow_mismatch=allow)

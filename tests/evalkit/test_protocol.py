@@ -58,7 +58,7 @@ def _states(speed_mps, accel_mps2=0.0):
 
 
 def test_completing_a_group_gives_both_members_of_a_pair_one_ec_and_recomputes_epdms():
-    from metrics.epdms import METRIC_NAMES
+    from metrics.definition import METRIC_NAMES
 
     ones = {m: 1.0 for m in METRIC_NAMES} | {"ec": math.nan}
     rec = lambda t, start, end=None: _record(t, 1.0, start, end, values=ones)

@@ -5,7 +5,7 @@ import pytest
 
 from evalkit.records import Evidence, GroupResult, SceneRecord
 from evalkit.rundir import RunDir, RunDirError
-from metrics.epdms import METRIC_NAMES
+from metrics.definition import METRIC_NAMES
 
 VALID = SceneRecord(token="t1", group="t1", role="original", stage=1, family="merge", difficulty="hard", log_id="log-3",
                     start_point=(1.5, -2.0), endpoint=(30.0, 1.0), plan=tuple((4.0 * k, 0.0, 0.0) for k in range(1, 9)),

@@ -6,7 +6,7 @@ import pytest
 
 from evalkit.results import NAVSIM_COLUMNS
 from evalkit.runner import RunConfig, RunDirError, run
-from metrics.epdms import METRIC_NAMES, METRIC_VERSION
+from metrics.definition import METRIC_NAMES, METRIC_VERSION
 
 
 def _run(tmp_path, name, **kw):
@@ -178,3 +178,23 @@ def test_an_all_invalid_two_stage_run_reports_unknown_sub_metrics_in_both_stages
     assert math.isnan(summary["stage_one"]["nc"]) and math.isnan(summary["stage_two"]["nc"])  # "-" in both, not 0.0 in one
     table = (tmp_path / "boom" / "leaderboard.md").read_text().splitlines()
     assert table[2].split("|")[3].strip() == "-" and table[3].split("|")[3].strip() == "-"
+
+
+def test_a_pdms_run_names_its_metric_in_every_output(tiny_navhard, tmp_path):
+    summary, out = _run(tmp_path, "pdms", split="navtest-mini", stages=1, metric="pdms")
+    from metrics.definition import PDMS
+
+    assert summary["metric"] == "pdms" and summary["metric_version"] == PDMS.version and "epdms" not in summary
+    assert summary["traffic"] == "log"  # NAVSIM v1 replayed the logs
+    assert 0.0 <= summary["pdms"] <= 1.0 and set(summary["stage_one"]) == set(PDMS.names) | {"pdms"}
+    rows = list(csv.reader(io.StringIO((out / "scores.csv").read_text())))
+    assert rows[0] == ["", "token", "valid"] + [NAVSIM_COLUMNS[m] for m in PDMS.names] + ["score"]
+    assert "comfort" in rows[0] and "history_comfort" not in rows[0]
+    assert "| PDMS |" in (out / "leaderboard.md").read_text()
+    assert json.loads((out / "run.json").read_text())["metric_version"] == PDMS.version
+    from evalkit.rundir import RunDir
+
+    record = RunDir(out).groups()[0].records[0]
+    assert record.metric == "pdms" and set(record.values) == set(PDMS.names)
+    epdms_summary, _ = _run(tmp_path, "epdms", split="navtest-mini", stages=1, traffic="log")
+    assert epdms_summary["config_hash"] != summary["config_hash"]

@@ -22,7 +22,7 @@ change of the metric or the scenes moves a mini split's mean by 1e-3 or more (on
 
 
 def versions() -> dict:
-    from metrics.epdms import METRIC_VERSION
+    from metrics.definition import METRIC_VERSION
     from scenarios.splits import GENERATOR_VERSION
 
     return {"metric_version": METRIC_VERSION, "generator_version": GENERATOR_VERSION}

@@ -4,7 +4,8 @@ import pytest
 from evalkit.core.types import AgentType, TrajectoryError
 from metrics.api import ScoringOptions, score_plan, score_rollout
 from metrics.context import map_layers
-from metrics.epdms import METRIC_NAMES, epdms
+from metrics.definition import METRIC_NAMES
+from metrics.epdms import epdms
 from metrics.pdm_closed import pdm_closed
 from scenarios.schema import load_scene
 from tests.helpers import agents_from, constant_speed_track, line_states, make_scene, observe

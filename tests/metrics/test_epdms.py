@@ -2,7 +2,8 @@ import math
 
 import pytest
 
-from metrics.epdms import METRIC_VERSION, SceneScore, epdms, human_filter
+from metrics.definition import METRIC_VERSION
+from metrics.epdms import SceneScore, epdms, human_filter
 from metrics.progress import normalised_progress
 
 
