@@ -10,7 +10,7 @@ stages) and navtest (one stage), and prints:
 3. per split and sub-metric, the share of scenes (over every agent) where it is below 1: a sub-metric that is 1
    everywhere does no work;
 4. the resolution: half the width of the paired 95 % interval of EPDMS between CV and ego-mlp (and between GeoWAM
-   checkpoints given with ``--geowam-pair``), in points.
+   checkpoints given with ``--geowam-pair``: two finished runs on one split), in points.
 
 The published numbers are references to compare against, not evalkit results. Run:
 ``python bench/calibration.py [--workers 2] [--out runs/calibration] [--markdown runs/calibration/calibration.md]``.
@@ -30,6 +30,7 @@ from evalkit.config import RunConfig
 from evalkit.rundir import RunDir
 from evalkit.runner import run
 from metrics.definition import METRIC_NAMES
+from scenarios.splits import split_version
 
 # NAVSIM's navhard two-stage numbers for its constant-velocity and ego-status MLP agents, as the GeoWAM paper's
 # navhard table prints them (points of 100): per stage the nine sub-metrics, then the two-stage EPDMS.
@@ -52,6 +53,10 @@ def ensure_run(out: Path, agent: str, split: str, stages: int, workers: int) -> 
     """The finished run of ``agent`` on ``split`` under ``out``: reused, resumed or made."""
     directory = out / split / agent
     if (directory / "summary.json").is_file():
+        scored_on = RunDir(directory).summary().get("split_version")
+        if scored_on != split_version(split):
+            raise SystemExit(f"{directory} was scored on {scored_on or 'an older split'}, not on the current "
+                             f"{split_version(split)}: move it away (or pass another --out) and rerun")
         return directory
     print(f"running {agent} on {split} ({stages} stage{'s' if stages > 1 else ''}) into {directory}", flush=True)
     run(RunConfig(agent=agent, split=split, stages=stages, workers=workers), directory, resume=directory.exists())
@@ -96,6 +101,24 @@ def share_below_one(run_dirs: list[Path]) -> dict[str, float]:
     return {m: (below / n if n else math.nan) for m, (below, n) in counts.items()}
 
 
+def family_rows(run_dir: Path, agent: str) -> list[str]:
+    """Markdown rows per scene family (of each group's original) of one two-stage run: groups, stage-1 NC and DAC,
+    stage-2 DAC and LK (scene means) and the two-stage EPDMS (mean S_g) [points]: where an agent's score comes from."""
+    run = RunDir(run_dir)
+    groups = run.groups()
+    by_family: dict[str, list] = {}
+    for g in groups:
+        by_family.setdefault(g.scored().family, []).append(g)
+    rows = []
+    for family, members in sorted(by_family.items()):
+        s1 = [r for g in members for r in g.stage_one() if r.valid]
+        s2 = [r for g in members for side in g.stage_two_sides() for r in side if r.valid]
+        mean = lambda recs, m: _pts(np.mean([r.value(m) for r in recs])) if recs else "-"
+        rows.append(f"| {agent} | {family} | {len(members)} | {mean(s1, 'nc')} | {mean(s1, 'dac')} | {mean(s2, 'dac')} | "
+                    f"{mean(s2, 'lk')} | {_pts(np.mean([g.score for g in members]))} |")
+    return rows
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", default="runs/calibration", help="where the runs go (reused and resumed)")
@@ -103,7 +126,7 @@ def main() -> int:
     parser.add_argument("--agents", nargs="+", default=list(AGENTS))
     parser.add_argument("--splits", nargs="+", default=list(SPLITS), choices=list(SPLITS))
     parser.add_argument("--geowam-pair", nargs=2, metavar=("RUN_A", "RUN_B"),
-                        help="two finished navhard runs of GeoWAM checkpoints, for their resolution")
+                        help="two finished runs of GeoWAM checkpoints on one split, for their resolution")
     parser.add_argument("--markdown", help="also write the report here")
     args = parser.parse_args()
     out = Path(args.out)
@@ -128,6 +151,11 @@ def main() -> int:
                         f"{np.mean(diffs):.1f} over {len(diffs)} cells (goal 10); cells more than 10 apart: "
                         f"{sum(d > 10 for d in diffs)}")
     lines += [""] + verdicts
+    lines += ["", "## navhard by scene family (where each score comes from), points", "",
+              "| agent | family | groups | S1 NC | S1 DAC | S2 DAC | S2 LK | two-stage EPDMS |", "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for agent in NAVSIM_NAVHARD:
+        if ("navhard", agent) in runs:
+            lines += family_rows(runs[("navhard", agent)], agent)
     lines += ["", "## Every agent", "", "| agent | navtest EPDMS | navhard EPDMS | navhard S1 / S2 |", "|---|---:|---:|---:|"]
     for agent in args.agents:
         nt, nh = summaries.get(("navtest", agent)), summaries.get(("navhard", agent))
@@ -147,12 +175,15 @@ def main() -> int:
     for split in splits:
         if (split, "constant-velocity") in runs and (split, "ego-mlp") in runs:
             c = compare_runs(runs[(split, "constant-velocity")], runs[(split, "ego-mlp")])
-            d = c.delta("epdms").test
+            d = c.headline.test
             lines.append(f"- {split}, constant velocity vs ego-mlp over {d.n} {c.unit}s: +-{c.resolution_points():.1f} "
                          f"(ego-mlp - CV = {100 * d.mean_delta:+.1f}, 95 % CI {100 * d.ci_low:+.1f} .. {100 * d.ci_high:+.1f})")
     if args.geowam_pair:
         c = compare_runs(Path(args.geowam_pair[0]), Path(args.geowam_pair[1]))
-        lines.append(f"- navhard, {c.base_agent} vs {c.new_agent}: +-{c.resolution_points():.1f}")
+        d = c.headline.test
+        lines.append(f"- {c.split}, {Path(args.geowam_pair[0]).name} vs {Path(args.geowam_pair[1]).name} over {d.n} {c.unit}s: "
+                     f"+-{c.resolution_points():.1f} (difference {100 * d.mean_delta:+.1f}, 95 % CI {100 * d.ci_low:+.1f} .. "
+                     f"{100 * d.ci_high:+.1f})")
     text = "\n".join(lines) + "\n"
     print(text)
     if args.markdown:

@@ -173,6 +173,13 @@ def compare_runs(base_dir: Path, new_dir: Path, seed: int = 0, resamples: int = 
                            f"runs are compared on one metric only (rerun one of them with --metric {base_metric})")
     metric = definition(base_metric)
     notes = []
+    base_split, new_split = base_summary.get("split_version"), new_summary.get("split_version")
+    same_name = base_summary.get("split") == new_summary.get("split")  # else MUST_MATCH says so, more plainly
+    if base_split and new_split and same_name and base_split != new_split:
+        why = f"split_version differs: {base_dir} was scored on {base_split}, {new_dir} on {new_split}"
+        if not allow_mismatch:
+            raise CompareError(why + ": not the same scenes (pass --allow-mismatch to compare them anyway)")
+        notes.append(why + " (compared anyway: --allow-mismatch)")
     for key in MUST_MATCH:
         if base_summary.get(key) != new_summary.get(key):
             why = (f"{key} differs: {base_dir} has {base_summary.get(key)!r}, {new_dir} has {new_summary.get(key)!r}")

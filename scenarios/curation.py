@@ -23,9 +23,9 @@ with evalkit's own scorer:
    navhard is hard, not impossible for CV). Accepted frames are taken in time order, at least
    :attr:`CurationRecipe.min_gap_s` apart in a world, until the slot has its frames.
    A slot that finds too few in :attr:`CurationRecipe.max_worlds` worlds of its family tries one world of each
-   :attr:`CurationRecipe.substitutes` family (junctions and stop-and-go: constant velocity can neither turn nor
-   stop), and only then fills up with its most interesting frames that the human solves (lowest CV score first;
-   tagged ``curation_fallback``), so a split's size is fixed.
+   :attr:`CurationRecipe.substitutes` family (curves and junctions: constant velocity cannot turn), and only
+   then fills up with its most interesting frames that the human solves (lowest CV score first; tagged
+   ``curation_fallback``), so a split's size is fixed.
 
 Curation must not leak: acceptance uses only constant velocity and the human, never an agent being compared, and
 the two scores are written into each scene's manifest row (``curation``) so anyone can audit the recipe.
@@ -37,7 +37,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-CURATION_VERSION = "cur-1"
+CURATION_VERSION = "cur-2"
 
 
 @dataclass(frozen=True)
@@ -62,22 +62,26 @@ class CurationRecipe:
     """Frames taken from one world are at least this far apart [s], so a split holds no near-duplicates."""
     max_worlds: int = 3
     """Worlds of the slot's own family tried before it substitutes."""
-    substitutes: tuple[str, ...] = ("signalized_intersection", "roundabout", "stop_and_go")
+    substitutes: tuple[str, ...] = ("curved_road", "roundabout", "signalized_intersection")
     """Families tried next, one world each, by a slot whose own family gave too few interesting frames (some worlds
     of straight-road families are solved by constant velocity at every frame); only after them does a slot fall
     back to its best uninteresting frames."""
     family_weights: tuple[tuple[str, int], ...] = (
-        ("signalized_intersection", 4),  # junction, left / right turns, red lights
-        ("roundabout", 3),  # junction, turns
+        # cur-2: re-weighted from the first calibration (gen-6 navhard, per-family scores of CV and the ego MLP):
+        # NAVSIM's navhard fails blind planners mostly on leaving the road (CV's stage-1 DAC 42.8), which only
+        # curves and junction turns do here; cur-1's braking families made CV collide instead (NC 60.7 vs 88.8)
+        ("curved_road", 7),  # curvature: CV and the ego MLP leave the road
+        ("roundabout", 6),  # junction, turns
+        ("signalized_intersection", 3),  # junction, left / right turns, red lights
         ("on_ramp_merge", 2),  # merge
-        ("cut_in", 3),  # interaction, braking
-        ("blocked_lane", 3),  # obstacle, lane change
-        ("stop_and_go", 2),  # lead-vehicle braking
-        ("pedestrian_crossing", 2),  # braking for a vulnerable road user
-        ("two_way_road", 1),  # oncoming traffic
-        ("curved_road", 2),  # curvature
-        ("highway_cruise", 2),  # a slow queue ahead at speed: brake or change lanes
+        ("cut_in", 2),  # interaction, braking
+        ("blocked_lane", 2),  # obstacle, lane change
+        ("pedestrian_crossing", 1),  # braking for a vulnerable road user
+        ("stop_and_go", 1),  # lead-vehicle braking
+        ("highway_cruise", 1),  # a slow queue ahead at speed: brake or change lanes
+        ("two_way_road", 1),  # oncoming traffic; CV solves its frames (cur-1: all 9 navhard slots substituted)
     )
+    """(family, weight): slots dealt per round of sum(weights) slots."""
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -18,7 +18,7 @@ from pathlib import Path
 from evalkit.core.paths import cache_root
 from scenarios.schema import FORMAT_VERSION
 
-GENERATOR_VERSION = "gen-6"
+GENERATOR_VERSION = "gen-7"
 
 
 @dataclass(frozen=True)
@@ -63,6 +63,13 @@ def split_config(name: str, num_logs: int | None = None, curated: bool = True) -
     if num_logs is not None:
         cfg = dataclasses.replace(cfg, num_logs=int(num_logs))
     return cfg if curated else dataclasses.replace(cfg, curated=False)
+
+
+def split_version(name: str) -> str:
+    """What a built-in split's scenes are: its name and config hash (generator, recipe, format versions and sizes
+    are in it). Runs record it, so a run scored on an older generation of the split is never resumed, reused or
+    compared as if it were of the current one."""
+    return f"{name}-{split_config(name).config_hash()}"
 
 
 def split_dir(cfg: SplitConfig) -> Path:

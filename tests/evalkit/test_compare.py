@@ -222,3 +222,14 @@ def test_runs_scored_with_different_metrics_are_never_compared(tmp_path):
     for allow in (False, True):  # not the same quantity: --allow-mismatch does not override it
         with pytest.raises(CompareError, match="metric differs: .* epdms, .* pdms"):
             compare_runs(base, pdms, allow_mismatch=allow)
+
+
+def test_runs_of_different_generations_of_a_split_are_not_compared_without_allow_mismatch(tmp_path):
+    base = _write_run(tmp_path / "base", [_group(f"g{i}") for i in range(6)])
+    new = _write_run(tmp_path / "new", [_group(f"g{i}") for i in range(6)])
+    for path, version in ((base, "navhard-mini-aaaa"), (new, "navhard-mini-bbbb")):  # same split name
+        doc = json.loads((path / "summary.json").read_text())
+        (path / "summary.json").write_text(json.dumps(dict(doc, split_version=version)))
+    with pytest.raises(CompareError, match="split_version differs"):
+        compare_runs(base, new)
+    assert any("split_version differs" in n for n in compare_runs(base, new, allow_mismatch=True).notes)

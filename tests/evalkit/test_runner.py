@@ -198,3 +198,15 @@ def test_a_pdms_run_names_its_metric_in_every_output(tiny_navhard, tmp_path):
     assert record.metric == "pdms" and set(record.values) == set(PDMS.names)
     epdms_summary, _ = _run(tmp_path, "epdms", split="navtest-mini", stages=1, traffic="log")
     assert epdms_summary["config_hash"] != summary["config_hash"]
+
+
+def test_a_run_of_an_older_generation_of_its_split_is_never_resumed(tiny_navhard, tmp_path):
+    from scenarios.splits import split_version
+
+    summary, out = _run(tmp_path, "old", split="navtest-mini", stages=1)
+    assert summary["split_version"] == split_version("navtest-mini")
+    meta = json.loads((out / "run.json").read_text())
+    (out / "run.json").write_text(json.dumps(dict(meta, split_version="navtest-mini-0000000000")))
+    cfg = RunConfig(split="navtest-mini", stages=1, agent="constant-velocity")
+    with pytest.raises(RunDirError, match="was scored on navtest-mini-0000000000, but navtest-mini is now"):
+        run(cfg, out, resume=True)

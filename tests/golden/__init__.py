@@ -1,7 +1,7 @@
 """Pinned ("golden") scores of the baselines on the mini splits.
 
 ``python -m tests.golden.update`` reruns them and rewrites ``scores.json``. Do that only together with a bump of
-``metrics.epdms.METRIC_VERSION`` or ``scenarios.splits.GENERATOR_VERSION`` and a CHANGELOG.md entry that says why
+``metrics.definition.METRIC_VERSION`` (or PDMS's version) or ``scenarios.splits.GENERATOR_VERSION`` and a CHANGELOG.md entry that says why
 the numbers moved; ``tests/test_golden.py`` enforces all three.
 """
 
@@ -12,8 +12,9 @@ from pathlib import Path
 
 GOLDEN_FILE = Path(__file__).resolve().parent / "scores.json"
 AGENTS = ("constant-velocity", "human", "pdm-closed", "ego-mlp", "stop")
-SPLITS = {"navtest-mini": 1, "navhard-mini": 2}
-"""Split -> stages."""
+SPLITS = {"navtest-mini": ("navtest-mini", 1, "epdms"), "navhard-mini": ("navhard-mini", 2, "epdms"),
+          "navtest-mini-pdms": ("navtest-mini", 1, "pdms")}
+"""Pinned entry -> (split, stages, metric); PDMS is pinned where NAVSIM v1 reported it, one stage."""
 TOLERANCE = 1e-5
 """Scores are in [0, 1]. This absorbs float drift across machines and numeric libraries: last-bit BLAS differences
 (the ego-mlp), and a 3.8e-6 move of navhard-mini's stage-2 EP, the same for every agent (so in PDM-Closed's reference
@@ -22,15 +23,16 @@ change of the metric or the scenes moves a mini split's mean by 1e-3 or more (on
 
 
 def versions() -> dict:
-    from metrics.definition import METRIC_VERSION
+    from metrics.definition import METRIC_VERSION, PDMS
     from scenarios.splits import GENERATOR_VERSION
 
-    return {"metric_version": METRIC_VERSION, "generator_version": GENERATOR_VERSION}
+    return {"metric_version": METRIC_VERSION, "pdms_metric_version": PDMS.version, "generator_version": GENERATOR_VERSION}
 
 
 def pinned_numbers(summary: dict) -> dict:
-    """What is pinned of one run: the EPDMS, and every sub-metric of each stage."""
-    doc = {"epdms": summary["epdms"], "invalid_scenes": summary["invalid_scenes"], "stage_one": summary["stage_one"]}
+    """What is pinned of one run: its score (EPDMS or PDMS), and every sub-metric of each stage."""
+    metric = summary.get("metric", "epdms")
+    doc = {metric: summary[metric], "invalid_scenes": summary["invalid_scenes"], "stage_one": summary["stage_one"]}
     if summary.get("stage_two"):
         doc["stage_two"] = summary["stage_two"]
     return doc
@@ -41,6 +43,7 @@ def run_baselines(out: Path | None = None) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(out or tmp)
-        return {split: {agent: pinned_numbers(run(RunConfig(agent=agent, split=split, stages=stages), root / f"{split}-{agent}"))
-                        for agent in AGENTS}
-                for split, stages in SPLITS.items()}
+        return {key: {agent: pinned_numbers(run(RunConfig(agent=agent, split=split, stages=stages, metric=metric),
+                                                root / f"{key}-{agent}"))
+                      for agent in AGENTS}
+                for key, (split, stages, metric) in SPLITS.items()}

@@ -18,8 +18,12 @@ def test_the_family_mix_deals_each_family_its_weight_in_every_cycle():
         counts = Counter(schedule[cycle * total : (cycle + 1) * total])
         assert counts == dict(RECIPE.family_weights)
     assert schedule[: total + 7] == family_schedule(RECIPE, total + 7)  # a prefix: slot i does not depend on the size
-    # spread out: a split's first 10 slots already hold 9 of the 10 families
-    assert len(set(schedule[:10])) == 9
+    # spread out: every prefix of the schedule holds each family within one slot of its share (no bunching, so a
+    # split of any size, a --limit or a mini gets the mix)
+    for n in range(1, 3 * total + 1):
+        counts = Counter(schedule[:n])
+        for family, weight in RECIPE.family_weights:
+            assert abs(counts.get(family, 0) - n * weight / total) < 1.0
 
 
 def test_acceptance_is_strict_below_the_cv_bound_and_inclusive_at_the_human_bound():

@@ -97,5 +97,5 @@ def test_a_failing_log_is_reported_with_split_log_family_and_seed(tmp_path, monk
     monkeypatch.setattr(splits, "SPLITS", {"navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=1, base_seed=4000)})
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
     monkeypatch.setattr(generation, "generate_log", lambda *a: (_ for _ in ()).throw(ValueError("degenerate lane")))
-    with pytest.raises(generation.GenerationError, match=r"split navtest-mini: slot 0 \(signalized_intersection, easy, world seeds from \d+\) failed: ValueError\('degenerate lane'\)"):
+    with pytest.raises(generation.GenerationError, match=r"split navtest-mini: slot 0 \(curved_road, easy, world seeds from \d+\) failed: ValueError\('degenerate lane'\)"):
         ensure_split("navtest-mini", workers=1)
