@@ -15,8 +15,8 @@ from evalkit.core.types import Trajectory, TrajectoryError
 
 class ConstantVelocityAgent(Agent):
     """NAVSIM's ConstantVelocityAgent: straight ahead at the current speed. Sees only the ego status (not
-    privileged). Expected band on the curated gen-6 splits: EPDMS about 18 on navtest-mini, 7-12 on navhard (it
-    cannot turn or stop, and curation keeps mostly frames it fails)."""
+    privileged). Expected band on the curated gen-7 splits: EPDMS about 12 on navtest-mini, 17 on navtest, 9 on
+    navhard (it cannot turn or stop, and curation keeps mostly frames it fails)."""
 
     def name(self) -> str:
         return "constant-velocity"
@@ -28,8 +28,9 @@ class ConstantVelocityAgent(Agent):
 
 
 class HumanAgent(Agent):
-    """The logged expert's future (privileged: it reads the scene). An upper reference, not a planner. Expected band:
-    EPDMS about 90 on navtest-mini, 55-60 on navhard (its stage-2 starts are not where it would have been)."""
+    """The logged expert's future (privileged: it reads the scene). An upper reference, not a planner. Expected band
+    (gen-7): EPDMS about 92 on navtest-mini and navtest, 54 on navhard (its stage-2 starts are not where it would
+    have been)."""
 
     requires_scene = True
 
@@ -44,8 +45,8 @@ class HumanAgent(Agent):
 
 class StopAgent(Agent):
     """Stays where it is; sees nothing (not privileged). Every multiplier is 1 where nothing hits it and EP is near
-    0. Expected band on the curated gen-6 splits: EPDMS about 60 on navtest-mini, about 38 on navhard-mini: above
-    constant velocity, because curation keeps many frames where the expert brakes."""
+    0. Expected band on the curated gen-7 splits: EPDMS about 55 on navtest-mini, 52 on navtest, 22 on navhard:
+    above constant velocity, which curation's kept frames fail by design."""
 
     def name(self) -> str:
         return "stop"
