@@ -8,6 +8,7 @@ from rich.console import Console
 from rich.table import Table
 
 from evalkit.commands.common import console, error
+from metrics.definition import definition
 
 
 def add_parser(sub) -> None:
@@ -15,7 +16,7 @@ def add_parser(sub) -> None:
     p.add_argument("base", help="run directory of the reference (e.g. the main branch's planner)")
     p.add_argument("new", help="run directory of the candidate")
     p.add_argument("--fail-if-drop", type=float, metavar="POINTS",
-                   help="exit 1 when EPDMS fell by more than POINTS (x 100) and the 95%% interval lies below zero")
+                   help="exit 1 when the score (EPDMS or PDMS) fell by more than POINTS (x 100) and the 95%% interval lies below zero")
     p.add_argument("--format", choices=("table", "md", "json"), default="table", help="what to print")
     p.add_argument("--markdown", metavar="FILE", help="also write the markdown report")
     p.add_argument("--json", metavar="FILE", help="also write every number as JSON")
@@ -58,7 +59,8 @@ def main(args) -> int:
         for row in table_rows(result):
             table.add_row(*row)
         Console(width=max(console.width, 110)).print(table)  # 80 columns would truncate the intervals
-        console.print(f"resolution: EPDMS interval ±{result.resolution_points():.1f} points; smaller changes are noise "
+        label = definition(result.metric).label
+        console.print(f"resolution: {label} interval ±{result.resolution_points():.1f} points; smaller changes are noise "
                       f"on these {result.shared} {result.unit}s", soft_wrap=True)
         worse = [f for f in result.flips if f.new < f.base]
         console.print(f"{len(result.flips)} multiplier flips ({len(worse)} for the worse)"
