@@ -53,10 +53,10 @@ def ensure_run(out: Path, agent: str, split: str, stages: int, workers: int) -> 
     """The finished run of ``agent`` on ``split`` under ``out``: reused, resumed or made."""
     directory = out / split / agent
     if (directory / "summary.json").is_file():
-        scored_on = RunDir(directory).summary().get("split_version")
-        if scored_on != split_version(split):
-            raise SystemExit(f"{directory} was scored on {scored_on or 'an older split'}, not on the current "
-                             f"{split_version(split)}: move it away (or pass another --out) and rerun")
+        scored_on = RunDir(directory).stale_split(split)
+        if scored_on is not None:
+            raise SystemExit(f"{directory} was scored on {scored_on}, not on the current {split_version(split)}: "
+                             "move it away (or pass another --out) and rerun")
         return directory
     print(f"running {agent} on {split} ({stages} stage{'s' if stages > 1 else ''}) into {directory}", flush=True)
     run(RunConfig(agent=agent, split=split, stages=stages, workers=workers), directory, resume=directory.exists())

@@ -28,11 +28,6 @@ def groups_definition(groups: list[GroupResult]) -> MetricDefinition:
     return groups[0].records[0].definition if groups and groups[0].records else EPDMS
 
 
-def summary_definition(summary: dict) -> MetricDefinition:
-    """The metric of a run's summary (runs written before PDMS existed have no ``metric``: EPDMS)."""
-    return definition(summary.get("metric"))
-
-
 def _nanmean(values) -> float:
     arr = np.array([v for v in values], dtype=np.float64)
     arr = arr[np.isfinite(arr)]
@@ -167,7 +162,7 @@ def merged_leaderboard(run_dirs: list[Path], fmt: str = "md") -> str:
         for key in ("metric_version", "split", "stages"):
             if s[key] != first[key]:
                 raise ValueError(f"{d}: {key} {s[key]!r} differs from {runs[0][0]}'s {first[key]!r}; runs must be comparable")
-    metric = summary_definition(first)
+    metric = definition(first.get("metric"))  # runs written before PDMS existed have none: EPDMS
     key = metric.name
     runs.sort(key=lambda r: -(r[1][key] if r[1][key] == r[1][key] else -1))
     two_stage = first.get("stage_two") is not None

@@ -88,6 +88,15 @@ class RunDir:
     def summary(self) -> dict:
         return self._json("summary.json", "a finished evalkit run directory")
 
+    def stale_split(self, split: str) -> str | None:
+        """The split version this run was scored on when it is not ``split``'s current one (``"an unrecorded split
+        version"`` for a run from before runs recorded it), None when it is current: such a run's groups are not the
+        current split's, so it is never resumed, reused or taken as finished."""
+        from scenarios.splits import split_version
+
+        old = self.meta().get("split_version", "an unrecorded split version")
+        return None if old == split_version(split) else old
+
     def config(self) -> dict:
         """The run's configuration as written (a finished run's summary has it too)."""
         return self.meta()["config"]

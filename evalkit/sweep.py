@@ -250,23 +250,9 @@ def _run_setup(sweep: Sweep, log) -> None:
 
 def _cell_done(cell_dir: Path, cfg: RunConfig) -> bool:
     """A finished run of ``cfg`` on the current generation of its split (an older one is played again)."""
-    from scenarios.splits import split_version
-
     run_dir = RunDir(cell_dir)
-    if not run_dir.finished:
-        return False
-    summary = run_dir.summary()
-    return summary.get("config_hash") == cfg.config_hash() and summary.get("split_version") == split_version(cfg.split)
-
-
-def _stale_split(cell_dir: Path, cfg: RunConfig) -> str | None:
-    """The split version a run in ``cell_dir`` was scored on, when it is not the split's current one."""
-    from scenarios.splits import split_version
-
-    if not RunDir.is_run(cell_dir):
-        return None
-    old = RunDir(cell_dir).meta().get("split_version")
-    return old if old is not None and old != split_version(cfg.split) else None
+    return (run_dir.finished and run_dir.summary().get("config_hash") == cfg.config_hash()
+            and run_dir.stale_split(cfg.split) is None)
 
 
 def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | None = None, log=print) -> dict:
@@ -295,10 +281,11 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | No
                 status[cell.name] = {"status": "done", "resumed": True}
                 log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: finished earlier")
                 continue
-            old = _stale_split(cell_dir, cfg)
+            old = RunDir(cell_dir).stale_split(cfg.split) if RunDir.is_run(cell_dir) else None
             if old is not None:  # scored on an older generation of the split: kept aside, played again
-                cell_dir.rename(cell_dir.with_name(f"{cell.name}.{old}"))
-                log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: was scored on {old}; moved to cells/{cell.name}.{old}")
+                aside = cell_dir.with_name(f"{cell.name}.stale-{time.strftime('%Y%m%dT%H%M%S')}")
+                cell_dir.rename(aside)
+                log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: was scored on {old}; moved to cells/{aside.name}")
             start = time.perf_counter()
             source = next((out / "cells" / c.name for c in sweep.cells[:k] if status.get(c.name, {}).get("status") == "done"
                            and reweighting_source(cfg, c.config)), None)

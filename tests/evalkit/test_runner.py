@@ -210,3 +210,6 @@ def test_a_run_of_an_older_generation_of_its_split_is_never_resumed(tiny_navhard
     cfg = RunConfig(split="navtest-mini", stages=1, agent="constant-velocity")
     with pytest.raises(RunDirError, match="was scored on navtest-mini-0000000000, but navtest-mini is now"):
         run(cfg, out, resume=True)
+    (out / "run.json").write_text(json.dumps({k: v for k, v in meta.items() if k != "split_version"}))
+    with pytest.raises(RunDirError, match="was scored on an unrecorded split version"):  # from before runs recorded it
+        run(cfg, out, resume=True)
