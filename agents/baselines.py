@@ -6,11 +6,15 @@ import numpy as np
 
 from agents.base import Agent, AgentInput
 from evalkit.core import constants as C
-from evalkit.core.frames import absolute_to_relative_poses
+from evalkit.core.frames import absolute_to_relative_poses, normalize_angle
 from evalkit.core.scene import Scene
 from evalkit.core.traffic import TrafficInput, log_replay
 from evalkit.core.types import StateIndex as S
 from evalkit.core.types import Trajectory, TrajectoryError
+
+
+MIN_STEERING_SPEED_MPS = 0.5
+"""Below this speed the history's heading change says nothing about the steering angle."""
 
 
 class ConstantVelocityAgent(Agent):
@@ -63,17 +67,35 @@ class PDMClosedAgent(Agent):
 
     requires_scene = True
 
+    def __init__(self, steering_from_history: bool = True):
+        self.steering_from_history = bool(steering_from_history)
+
     def name(self) -> str:
         return "pdm-closed"
 
-    def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
+    def initial_state(self, scene: Scene) -> np.ndarray:
+        """NAVSIM's initial state (steering 0) with, when ``steering_from_history``, the steering angle and yaw rate
+        the last 0.1 s of the ego's history shows: planned from steering 0 in a curve, its own rollouts drift
+        outward off a narrow lane, all 15 proposals then score 0 and the slowest one on the outer offset wins,
+        which a closed-loop drive repeats every 0.5 s until the ego crawls off the road."""
         from metrics.api import scene_initial_state
+
+        state = scene_initial_state(scene)
+        pose, velocity = scene.ego.history_pose, scene.ego.history_velocity
+        speed = float(np.hypot(*velocity[-1]))
+        if self.steering_from_history and len(pose) >= 2 and speed > MIN_STEERING_SPEED_MPS:
+            yaw_rate = float(normalize_angle(pose[-1, 2] - pose[-2, 2])) / C.SIM_DT_S
+            state[S.STEERING_ANGLE] = np.arctan(C.EGO_WHEELBASE_M * yaw_rate / speed)
+            state[S.ANGULAR_VELOCITY] = yaw_rate
+        return state
+
+    def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
         from metrics.context import map_layers, observation_from_traffic
         from metrics.pdm_closed import pdm_closed
 
         if scene is None:
             raise TrajectoryError("the pdm-closed agent needs the scene (requires_scene = True)")
-        state0 = scene_initial_state(scene)
+        state0 = self.initial_state(scene)
         frames = log_replay(TrafficInput.from_scene(scene), np.repeat(state0[None], C.NUM_SIM_STATES, axis=0))
         obs = observation_from_traffic(frames, scene.traffic_lights, scene.map)
         states = pdm_closed(state0, map_layers(scene.map, scene.ego.current_pose), obs).states

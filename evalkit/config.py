@@ -17,7 +17,7 @@ from dataclasses import MISSING, asdict, dataclass, field, fields
 from agents.registry import DEFAULT_AGENT
 from evalkit.core.checks import is_int, is_number
 from evalkit.core.types import Choice, TrafficPolicy
-from metrics.definition import DEFINITIONS, definition
+from metrics.definition import CLS, RUN_METRICS, definition
 from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
 
 DEFAULT_SPLIT = "navhard-mini"
@@ -28,6 +28,8 @@ class EvalMode(Choice):
     """Stage 2 from the pre-computed follow-ups, weighted by the stage-1 endpoint (NAVSIM's protocol)."""
     EXACT = "exact"
     """Also stage 2 from where the agent's own stage-1 plan went."""
+    CLOSED_LOOP = "closed-loop"
+    """One closed-loop drive per stage-1 scene (``evalkit.closed_loop``), scored with CLS."""
 
 
 class RecordMode(Choice):
@@ -57,12 +59,16 @@ class RunConfig:
     stages: int = field(default=2, metadata=_help("1: stage 1 only; 2: both stages (two-stage splits)", choices=(1, 2)))
     metric: str = field(default="epdms", metadata=_help(
         "epdms: NAVSIM v2's extended score; pdms: NAVSIM v1.1's PDMS (no human filter, no EC; log replay unless --traffic says)",
-        choices=tuple(DEFINITIONS)))
+        choices=RUN_METRICS))
     traffic: TrafficPolicy | None = field(default=None, metadata=_help(
         "reactive: IDM vehicles react to the ego (navhard); log: every object replays its log "
         "(default: reactive for epdms, log for pdms, as NAVSIM v1 replayed logs)"))
     mode: EvalMode = field(default=EvalMode.NAVSIM, metadata=_help(
-        "exact: also score stage 2 from where the plan really went"))
+        "exact: also score stage 2 from where the plan really went; closed-loop: drive each stage-1 scene closed-loop, "
+        "re-planning every 1/--replan-hz s for --horizon-s s, scored with CLS"))
+    horizon_s: float = field(default=15.0, metadata=_help("closed-loop: length of each drive [s] (>= 4, on the 0.1 s grid)"))
+    replan_hz: float = field(default=2.0, metadata=_help(
+        "closed-loop: re-planning rate [Hz] (interval a multiple of 0.1 s, 0.1 ... 4 s; 0.25 executes each plan for 4 s)"))
     human_filter: bool | None = field(default=None, metadata=_help("auto: on real frames only, as NAVSIM"))
     workers: int = field(default=1, metadata=_help("worker processes (or Ray actors)", minimum=1))
     limit: int | None = field(default=None, metadata=_help("only the first N groups", minimum=1))
@@ -80,11 +86,16 @@ class RunConfig:
         "directory of rendered camera frames shared between runs (never changes a score)", cli=False))
 
     def __post_init__(self):
-        definition(self.metric)  # ValueError naming the field and the choices
+        if self.metric not in RUN_METRICS:
+            raise ValueError(f"metric: expected one of {', '.join(RUN_METRICS)}, got {self.metric!r}")
         if self.traffic is None:
             object.__setattr__(self, "traffic", TrafficPolicy.REACTIVE if self.metric == "epdms" else TrafficPolicy.LOG)
         for name, cls in (("traffic", TrafficPolicy), ("mode", EvalMode)):
             object.__setattr__(self, name, cls.parse(getattr(self, name), name))
+        if self.mode is EvalMode.CLOSED_LOOP:
+            if self.metric != "epdms":
+                raise ValueError(f"metric: a closed-loop run scores its windows with EPDMS; expected epdms, got {self.metric!r}")
+            self.drive_settings()  # ValueError naming horizon_s or replan_hz
         if self.record is not None:
             object.__setattr__(self, "record", RecordMode.parse(self.record, "record"))
         if not isinstance(self.agent, str) or not self.agent:
@@ -112,6 +123,17 @@ class RunConfig:
             if not (value is None and optional) and not (is_number(value) and value > 0):
                 raise ValueError(f"{name}: expected a positive {what}, got {value!r}")
 
+    def drive_settings(self):
+        """Closed loop: the drive's :class:`~evalkit.closed_loop.DriveSettings`."""
+        from evalkit.closed_loop import DriveSettings
+
+        return DriveSettings(self.horizon_s, self.replan_hz, self.traffic)
+
+    @property
+    def score_definition(self):
+        """What the run's headline score is: CLS for a closed-loop run, else the ``metric``'s definition."""
+        return CLS if self.mode is EvalMode.CLOSED_LOOP else definition(self.metric)
+
     def config_hash(self) -> str:
         """Everything that can change a score (not the workers, recordings or frame cache, which must not)."""
         doc = {k: v for k, v in asdict(self).items() if k not in EXECUTION_ONLY}
@@ -120,6 +142,8 @@ class RunConfig:
             if doc[key] == default:
                 del doc[key]
         doc["metric_version"] = definition(self.metric).version
+        if self.mode is EvalMode.CLOSED_LOOP:
+            doc["closed_loop_version"] = CLS.version
         return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()[:12]
 
     def to_json(self) -> dict:
@@ -134,7 +158,7 @@ written)."""
 HASH_PINNED = {"planner_budget_ms": None}
 """Execution-only fields that were hashed once, hashed at their old default ever since: every earlier run's hash
 still matches (resume, sweeps' finished cells, comparisons)."""
-HASH_OMITTED_AT_DEFAULT = {"metric": "epdms"}
+HASH_OMITTED_AT_DEFAULT = {"metric": "epdms", "horizon_s": 15.0, "replan_hz": 2.0}
 """Fields added after runs were hashed, left out of the hash at their default (the metric's version is hashed),
 so the same earlier hashes stay valid."""
 

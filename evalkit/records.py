@@ -208,7 +208,7 @@ class GroupResult:
 
     id: str
     kind: str
-    """"two_stage" or "one_stage"."""
+    """"two_stage", "one_stage" or "closed_loop" (one drive: its "drive" record, then one "window" record per 4 s)."""
     records: tuple[SceneRecord, ...]
     score: float
     stage_two_now: float | None = None
@@ -216,6 +216,10 @@ class GroupResult:
     stage_two_prev: float | None = None
     score_exact: float | None = None
     """Exact mode: S_g with stage 2 scored from where the agent's own stage-1 plans went."""
+    score_windowed: float | None = None
+    """Closed loop: the mean EPDMS of the drive's 4 s windows (``score`` is its CLS)."""
+    drive: Mapping | None = None
+    """Closed loop: the drive as plain data (world source, settings, executed poses at 10 Hz, every plan, progress)."""
 
     @property
     def two_stage(self) -> bool:
@@ -230,8 +234,16 @@ class GroupResult:
 
     def scored(self) -> SceneRecord:
         """The scene the group is named after: the original (two-stage) or the one-stage frame."""
-        role = "original" if self.two_stage else "single"
+        role = "original" if self.two_stage else "drive" if self.closed_loop else "single"
         return next(r for r in self.real_records() if r.role == role)
+
+    @property
+    def closed_loop(self) -> bool:
+        return self.kind == "closed_loop"
+
+    def windows(self) -> list[SceneRecord]:
+        """Closed loop: the records of the drive's 4 s windows, in drive order."""
+        return [r for r in self.records if r.role == "window"]
 
     def stage_one(self) -> list[SceneRecord]:
         """Two-stage: the original and previous frames; one-stage: the scored frame."""
@@ -252,7 +264,7 @@ class GroupResult:
     def to_json(self) -> dict:
         doc = {"id": self.id, "kind": self.kind, "records": [r.to_row() for r in self.records], "group": self.id,
                "score": self.score}
-        for key in ("stage_two_now", "stage_two_prev", "score_exact"):
+        for key in ("stage_two_now", "stage_two_prev", "score_exact", "score_windowed", "drive"):
             if getattr(self, key) is not None:
                 doc[key] = getattr(self, key)
         return doc
@@ -261,4 +273,4 @@ class GroupResult:
     def from_json(cls, doc: Mapping) -> "GroupResult":
         opt = lambda k: None if doc.get(k) is None else float(doc[k])
         return cls(doc["id"], doc["kind"], tuple(SceneRecord.from_json(r) for r in doc["records"]), float(doc["score"]),
-                   opt("stage_two_now"), opt("stage_two_prev"), opt("score_exact"))
+                   opt("stage_two_now"), opt("stage_two_prev"), opt("score_exact"), opt("score_windowed"), doc.get("drive"))

@@ -103,7 +103,7 @@ def _play(cfg: RunConfig, run_dir: RunDir, split_dir: str, existed: bool, agent_
           backend: str, address: str | None, summary_extra: dict) -> dict:
     out = run_dir.path
     write_json(out / "run.json", {"config": cfg.to_json(), "config_hash": cfg.config_hash(),
-                                  "metric_version": definition(cfg.metric).version, "split_version": split_version(cfg.split)})
+                                  "metric_version": cfg.score_definition.version, "split_version": split_version(cfg.split)})
     probe = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir, metric=cfg.metric)
     ids = probe.group_ids()[: cfg.limit] if cfg.limit else probe.group_ids()
     done = {gid for gid in ids if run_dir.has_group(gid)}
@@ -170,6 +170,21 @@ def reweight_run(cfg: RunConfig, source: Path, out: Path) -> dict:
     return write_results(cfg, out, groups, time.perf_counter() - start, source_summary["agent"])
 
 
+def closed_loop_summary(cfg: RunConfig, groups: list[GroupResult]) -> dict:
+    """What a closed-loop run's summary adds: the windowed EPDMS, the drive settings and where the worlds came from."""
+    from metrics.definition import CLS
+
+    windowed = [g.score_windowed for g in groups if g.score_windowed is not None]
+    sources: dict[str, int] = {}
+    for g in groups:
+        source = (g.drive or {}).get("world", "none")
+        sources[source] = sources.get(source, 0) + 1
+    return {"epdms_windowed": float(np.mean(windowed)) if windowed else None,
+            "closed_loop": {"version": CLS.version, "horizon_s": cfg.horizon_s, "replan_hz": cfg.replan_hz,
+                            "window_metric_version": definition(cfg.metric).version, "worlds": sources,
+                            "planner_calls": int(sum((g.drive or {}).get("planner_calls", 0) for g in groups))}}
+
+
 def write_results(cfg: RunConfig, out: Path, groups: list[GroupResult], wall_s: float, agent_name: str,
                   summary_extra: dict | None = None) -> dict:
     """Every result file of the finished ``groups``, ``summary.json`` last (its presence means complete). The budget
@@ -181,8 +196,8 @@ def write_results(cfg: RunConfig, out: Path, groups: list[GroupResult], wall_s: 
     write_parquet(out / "scores.parquet", rows)
     atomic_write(out / "scores.csv", navsim_csv(groups).encode())
     means = stage_means(groups)
-    metric = definition(cfg.metric)
-    latency = np.array([r["latency_ms"] for r in rows])
+    metric = cfg.score_definition
+    latency = np.array([r["latency_ms"] for r in rows if "latency_ms" in r])
     valid = [r["valid"] for r in rows]
     summary = {
         "agent": agent_name, "split": cfg.split, "stages": cfg.stages, "traffic": cfg.traffic,
@@ -194,13 +209,16 @@ def write_results(cfg: RunConfig, out: Path, groups: list[GroupResult], wall_s: 
         "environment": provenance.environment(), "wall_time_s": wall_s,
         "planner_latency_ms": {"p50": float(np.percentile(latency, 50)), "p95": float(np.percentile(latency, 95)),
                                "max": float(latency.max())} if len(latency) else {},
-        "over_budget_calls": int(sum(r["over_budget"] for r in rows)),
+        "over_budget_calls": int(sum(r.get("over_budget", False) for r in rows)),
         **(summary_extra or {}),
     }
-    from agents.submission import write_submission
+    if cfg.mode is EvalMode.CLOSED_LOOP:
+        summary.update(closed_loop_summary(cfg, groups))
+    if cfg.mode is not EvalMode.CLOSED_LOOP:  # a drive's plans are not a submission of one plan per scene
+        from agents.submission import write_submission
 
-    plans = {r.token: r.plan for g in groups for r in g.records if r.plan is not None}
-    write_submission(out / "trajectories.json", plans, cfg.agent, cfg.split)
+        plans = {r.token: r.plan for g in groups for r in g.records if r.plan is not None}
+        write_submission(out / "trajectories.json", plans, cfg.agent, cfg.split)
     table = leaderboard_markdown([(agent_name, means)], groups[0].two_stage if groups else False, metric)
     if means.get("score_exact") is not None:
         table += f"\nExact stage 2 (from where the agent's own plan went): {metric.label} {100 * means['score_exact']:.1f}\n"

@@ -11,6 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from agents.base import agent_input_from_scene
+from evalkit.config import EvalMode
 from evalkit.env import PlanFailure, PseudoSimEnv
 from evalkit.planner_process import PlannerProcess
 from evalkit.records import UNREADABLE, GroupResult
@@ -32,6 +33,12 @@ class Worker:
         if self.planner.info is None:
             self.planner.start()
         info = self.planner.info
+        if cfg.mode is EvalMode.CLOSED_LOOP:
+            from evalkit.closed_loop_env import ClosedLoopEnv
+
+            self.env = ClosedLoopEnv(cfg.split, cfg.traffic, cfg.human_filter, split_dir=split_dir, cameras=info.history_frames,
+                                     frame_cache=cfg.frame_cache, horizon_s=cfg.horizon_s, replan_hz=cfg.replan_hz)
+            return
         self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir, mode=cfg.mode,
                                 cameras=info.history_frames,
                                 kernel_sigma_squared_m2=cfg.kernel_sigma_squared_m2, frame_cache=cfg.frame_cache,
@@ -55,7 +62,11 @@ class Worker:
             plan, latencies[token] = self._plan()
             obs, reward, done, truncated, info = self.env.step(plan)
         group = self.env.finished_group()
-        group = group.with_records(replace(r, latency_ms=latencies.get(r.token, 0.0)) for r in group.records)
+        if group.closed_loop:  # one drive, many calls: the drive record carries their mean
+            mean = sum(latencies.values()) / len(latencies) if latencies else 0.0
+            group = group.with_records(replace(r, latency_ms=mean) if r.role == "drive" else r for r in group.records)
+        else:
+            group = group.with_records(replace(r, latency_ms=latencies.get(r.token, 0.0)) for r in group.records)
         if self.cfg.record and self.out:
             self._record(group)
         return group

@@ -52,7 +52,15 @@ PDMS = MetricDefinition(
 """NAVSIM v1.1's score: NC x DAC x (5 EP + 5 TTC + 2 C) / 12. DDC is reported with weight 0 (v1.1 zeroed it after
 navsim #14); C is nuPlan's comfort on the 41 simulated states alone (no history); EP is masked by the agent's own
 multipliers (v1.1's quirk, navsim #56); no human filter and no EC."""
-DEFINITIONS = {d.name: d for d in (EPDMS, PDMS)}
+CLS = MetricDefinition(
+    "cls", "CLS", "cls-evalkit-r1", ("nc", "dac", "ddc", "tlc"), {"ep": 5.0, "ttc": 5.0, "lk": 2.0, "hc": 2.0}, ())
+"""evalkit's closed-loop score of one whole drive (``evalkit run --mode closed-loop``, :mod:`metrics.closed_loop`):
+EPDMS's multipliers over the whole drive, EP against PDM-Closed driven closed-loop, TTC / LK / HC averaged over
+the drive's 4 s windows; no EC (a drive has one rollout, not two frames' plans) and no filter of its own (its
+first window keeps the stage-1 human filter)."""
+DEFINITIONS = {d.name: d for d in (EPDMS, PDMS, CLS)}
+RUN_METRICS = ("epdms", "pdms")
+"""The ``--metric`` choices: what each scored scene (and each closed-loop window) is scored with."""
 ALL_NAMES = tuple(dict.fromkeys(n for d in DEFINITIONS.values() for n in d.names))
 """Every sub-metric any definition has (what a results reader looks for)."""
 SCORE_KEYS = tuple(DEFINITIONS)

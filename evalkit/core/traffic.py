@@ -239,45 +239,59 @@ def _pose_on_paths(paths: np.ndarray, cums: np.ndarray, s: np.ndarray) -> tuple[
     return pos, np.arctan2(seg[:, 1], seg[:, 0])
 
 
-def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
-    """IDM traffic reacting to the simulated ego ``ego_states`` (T, 11); returns T frames from t = 0.
+class ReactiveTraffic:
+    """Reactive IDM traffic stepped one simulation step at a time, for a rollout whose ego is not known in advance
+    (a closed-loop drive re-plans every 0.5 s): :func:`reactive_idm` is this stepped over a whole rollout, so both
+    give the same frames to the last bit.
 
-    Objects overlapping the ego at t = 0 are dropped here too, as in log replay (NAVSIM's IDM path is not traced
-    that far, ``shared/specs/epdms.md`` §1.5; dropping keeps both policies comparable).
-    """
-    num_states = len(ego_states)
-    t0 = inp.t0_index
-    kept = ~overlapping_ego_at_start(inp, ego_states[0])
-    inp = inp.subset(kept)
-    n = len(inp.ids)
-    moving = np.array([np.any(inp.speed[i][inp.valid[i]] > PARKED_SPEED_MPS) for i in range(n)], dtype=bool)
-    is_idm = np.array([t == AgentType.VEHICLE for t in inp.types], bool) & inp.valid[:, t0] & moving
-    frames = _replay(inp, num_states, np.ones(n, bool))
-    x, y, heading, speed, valid = frames.x, frames.y, frames.heading, frames.speed, frames.valid
-    idm = np.where(is_idm)[0]
-    if len(idm) == 0:
-        return frames
+    ``num_states``: the rollout's length (the log must hold that many states after ``inp.t0_index`` for the objects
+    that replay it). Frame k depends on the ego states before k only: :meth:`advance` with the ego state at step k
+    computes frame k + 1."""
 
-    paths, cums = _pad_paths([_vehicle_path(inp, i) for i in idm])
-    xy0 = np.column_stack([inp.x[idm, t0], inp.y[idm, t0]])
-    own_path = np.where(np.eye(len(idm), dtype=bool), np.inf, np.nan)  # each vehicle on its own path only
-    blocks = SegmentBlocks.of(paths)
-    s = np.diagonal(_project_many(xy0, blocks, cums, own_path)[0]).copy()
-    v = inp.speed[idm, t0].astype(np.float64).copy()
-    v0 = np.maximum(_desired_speeds(inp, xy0), 0.1)
-    lengths, widths = inp.length_m[idm], inp.width_m[idm]
-    entry = _light_entries(inp, paths, cums, s)
+    def __init__(self, inp: TrafficInput, ego_state0: np.ndarray, num_states: int):
+        t0 = inp.t0_index
+        kept = ~overlapping_ego_at_start(inp, ego_state0)
+        inp = self.inp = inp.subset(kept)
+        n = len(inp.ids)
+        self.num_states, self.step = num_states, 0
+        moving = np.array([np.any(inp.speed[i][inp.valid[i]] > PARKED_SPEED_MPS) for i in range(n)], dtype=bool)
+        is_idm = np.array([t == AgentType.VEHICLE for t in inp.types], bool) & inp.valid[:, t0] & moving
+        self._frames = _replay(inp, num_states, np.ones(n, bool))
+        idm = self.idm = np.where(is_idm)[0]
+        if len(idm) == 0:
+            return
+        self.paths, self.cums = _pad_paths([_vehicle_path(inp, i) for i in idm])
+        xy0 = np.column_stack([inp.x[idm, t0], inp.y[idm, t0]])
+        own_path = np.where(np.eye(len(idm), dtype=bool), np.inf, np.nan)  # each vehicle on its own path only
+        self.blocks = SegmentBlocks.of(self.paths)
+        self.s = np.diagonal(_project_many(xy0, self.blocks, self.cums, own_path)[0]).copy()
+        self.v = inp.speed[idm, t0].astype(np.float64).copy()
+        self.v0 = np.maximum(_desired_speeds(inp, xy0), 0.1)
+        self.entry = _light_entries(inp, self.paths, self.cums, self.s)
+        self._frames.valid[idm, :] = True
+        self.self_mask = np.zeros((len(idm), n + 1), bool)
+        self.self_mask[np.arange(len(idm)), idm] = True
+        self._place(0)
 
-    sqrt_ab = 2.0 * np.sqrt(C.IDM_ACCEL_MAX_MPS2 * C.IDM_DECEL_MAX_MPS2)
-    valid[idm, :] = True
-    self_mask = np.zeros((len(idm), n + 1), bool)
-    self_mask[np.arange(len(idm)), idm] = True
-    for k in range(num_states):
-        pos, hdg = _pose_on_paths(paths, cums, s)
-        x[idm, k], y[idm, k], heading[idm, k], speed[idm, k] = pos[:, 0], pos[:, 1], hdg, v
-        if k == num_states - 1:
-            break
-        ego = ego_states[k]
+    def _place(self, k: int) -> None:
+        pos, self.hdg = _pose_on_paths(self.paths, self.cums, self.s)
+        f, idm = self._frames, self.idm
+        f.x[idm, k], f.y[idm, k], f.heading[idm, k], f.speed[idm, k] = pos[:, 0], pos[:, 1], self.hdg, self.v
+        self.pos = pos
+
+    def advance(self, ego: np.ndarray) -> None:
+        """Frame ``step + 1`` from the ego state (11,) at the current step."""
+        k = self.step
+        if k >= self.num_states - 1:
+            raise ValueError(f"the traffic was made for {self.num_states} states and already holds them all")
+        self.step = k + 1
+        if len(self.idm) == 0:
+            return
+        inp, f = self.inp, self._frames
+        x, y, heading, speed, valid = f.x, f.y, f.heading, f.speed, f.valid
+        s, v, pos, hdg = self.s, self.v, self.pos, self.hdg
+        lengths, widths = inp.length_m[self.idm], inp.width_m[self.idm]
+        sqrt_ab = 2.0 * np.sqrt(C.IDM_ACCEL_MAX_MPS2 * C.IDM_DECEL_MAX_MPS2)
         ego_c = ego[[S.X, S.Y]] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego[S.HEADING]), np.sin(ego[S.HEADING])])
         # candidates: every object (index n is the ego); invalid ones are masked out
         obj_xy = np.vstack([np.column_stack([x[:, k], y[:, k]]), ego_c[None]])
@@ -288,30 +302,49 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
         obj_ok = np.append(valid[:, k], True)
         near = np.hypot(obj_xy[None, :, 0] - pos[:, None, 0], obj_xy[None, :, 1] - pos[:, None, 1]) < C.IDM_RADIUS_M
         corridor = (widths[:, None] + obj_w[None]) / 2.0 + 0.2
-        candidate = obj_ok[None] & ~self_mask & near
-        s_obj, lat = _project_many(obj_xy, blocks, cums, np.where(candidate, corridor, np.nan))  # only these can lead
+        candidate = obj_ok[None] & ~self.self_mask & near
+        s_obj, lat = _project_many(obj_xy, self.blocks, self.cums, np.where(candidate, corridor, np.nan))  # only these can lead
         ahead = candidate & (s_obj > s[:, None]) & (lat < corridor)
         gaps = np.where(ahead, s_obj - s[:, None] - (lengths[:, None] + obj_len[None]) / 2.0, np.inf)
         lead = np.argmin(gaps, axis=1)
-        rows = np.arange(len(idm))
+        rows = np.arange(len(self.idm))
         gap = gaps[rows, lead]
         v_lead = np.where(np.isfinite(gap), obj_v[lead] * np.cos(obj_h[lead] - hdg), 0.0)
         if len(inp.light_polygons):
             red = (inp.light_states[:, k] == TrafficLightState.RED)[None]
             front = (s + lengths / 2.0)[:, None]
-            stop_gap = np.where(red & (front <= entry + 0.5), entry - front - STOP_LINE_MARGIN_M, np.inf).min(axis=1)
+            stop_gap = np.where(red & (front <= self.entry + 0.5), self.entry - front - STOP_LINE_MARGIN_M, np.inf).min(axis=1)
             use_stop = stop_gap < gap
             gap = np.where(use_stop, stop_gap, gap)
             v_lead = np.where(use_stop, 0.0, v_lead)
-        free = 1.0 - (v / v0) ** C.IDM_EXPONENT
+        free = 1.0 - (v / self.v0) ** C.IDM_EXPONENT
         s_star = np.maximum(C.IDM_MIN_GAP_M + v * C.IDM_HEADWAY_S + v * (v - v_lead) / sqrt_ab, 0.0)
         interaction = np.where(np.isfinite(gap), (s_star / np.maximum(gap, 1e-3)) ** 2, 0.0)
         accel = np.clip(C.IDM_ACCEL_MAX_MPS2 * (free - interaction), -C.IDM_DECEL_MAX_MPS2, C.IDM_ACCEL_MAX_MPS2)
-        s = s + np.maximum(v * C.SIM_DT_S + 0.5 * accel * C.SIM_DT_S**2, 0.0)
-        v = np.maximum(v + accel * C.SIM_DT_S, 0.0)
-    reactive = np.zeros(n, bool)
-    reactive[idm] = True
-    return replace(frames, x=x, y=y, heading=heading, speed=speed, valid=valid, reactive=reactive)
+        self.s = s + np.maximum(v * C.SIM_DT_S + 0.5 * accel * C.SIM_DT_S**2, 0.0)
+        self.v = np.maximum(v + accel * C.SIM_DT_S, 0.0)
+        self._place(k + 1)
+
+    def frames(self, stop: int | None = None) -> TrafficFrames:
+        """The frames from t = 0 up to (not including) step ``stop`` (default: every step computed so far)."""
+        stop = self.step + 1 if stop is None else stop
+        if stop > self.step + 1:
+            raise ValueError(f"frames up to step {stop} asked for, {self.step + 1} computed")
+        reactive = np.zeros(len(self.inp.ids), bool)
+        reactive[self.idm] = True
+        return replace(self._frames.subset(np.ones(len(self.inp.ids), bool), slice(0, stop)), reactive=reactive)
+
+
+def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
+    """IDM traffic reacting to the simulated ego ``ego_states`` (T, 11); returns T frames from t = 0.
+
+    Objects overlapping the ego at t = 0 are dropped here too, as in log replay (NAVSIM's IDM path is not traced
+    that far, ``shared/specs/epdms.md`` §1.5; dropping keeps both policies comparable).
+    """
+    traffic = ReactiveTraffic(inp, ego_states[0], len(ego_states))
+    for k in range(len(ego_states) - 1):
+        traffic.advance(ego_states[k])
+    return traffic.frames()
 
 
 def simulate_traffic(inp: TrafficInput, ego_states: np.ndarray, policy: TrafficPolicy | str) -> TrafficFrames:
