@@ -8,7 +8,8 @@ from typing import Any
 BUILT_IN = {"geowam": "agents.geowam.agent:GeoWAMAgent", "ego-mlp": "agents.ego_mlp:EgoMLPAgent",
             "constant-velocity": "agents.baselines:ConstantVelocityAgent", "human": "agents.baselines:HumanAgent",
             "stop": "agents.baselines:StopAgent", "pdm-closed": "agents.baselines:PDMClosedAgent",
-            "submission": "agents.submission:SubmissionAgent"}
+            "submission": "agents.submission:SubmissionAgent", "ignore-lights": "agents.baselines:IgnoreLightsAgent",
+            "never-brakes": "agents.baselines:NeverBrakesAgent"}
 """Built-in agents by name, imported on first use: listing the names (``evalkit --help``) imports none of them, and
 only the learned ones pull in torch."""
 ENTRY_POINT_GROUP = "evalkit.agents"

@@ -94,8 +94,10 @@ def drive_traffic_input(world: DriveWorld, num_states: int) -> TrafficInput:
             if lid in lanes:
                 polygons.append(lane_ring(lanes[lid]))
                 states.append(world.tracks.light_states[j, steps])
+    path_samples = None if world.logged_until is None else world.logged_until - (k0 - AGENT_T0_INDEX)
     return TrafficInput(**tracks.track_fields(), t0_index=AGENT_T0_INDEX, scene_map=world.full_map, light_polygons=tuple(polygons),
-                        light_states=np.array(states, dtype=np.int8).reshape(len(polygons), num_states))
+                        light_states=np.array(states, dtype=np.int8).reshape(len(polygons), num_states),
+                        path_samples=path_samples)
 
 
 class _Replay:

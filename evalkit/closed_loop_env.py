@@ -37,6 +37,11 @@ from scenarios.schema import SceneFormatError
 from scenarios.worlds import WorldError, scene_world
 
 
+def _with_ec(score, ec: float) -> float:
+    """A window's EPDMS with its EC (NaN: EC drops out with its weight), as its record has it."""
+    return float(score.definition.score(dict(score.values, ec=ec)))
+
+
 class ClosedLoopEnv(PseudoSimEnv):
     def __init__(self, split: str = "navhard-mini", traffic: str = "reactive", human_filter: bool | None = None,
                  split_dir: str | None = None, cameras: int = 0, rig=None, frame_cache=None, horizon_s: float = 15.0,
@@ -102,9 +107,9 @@ class ClosedLoopEnv(PseudoSimEnv):
             drive.execute(poses)
         self._index += 1
         completed = self._score_completed_windows() if drive.failure is None else []
-        reward = sum(score.score for _, _, score, _ in completed) / len(drive.windows())
+        reward = sum(_with_ec(score, ec) for _, _, score, ec in completed) / len(drive.windows())
         info = {"token": self._scene.token, "time_s": drive.time_s,
-                "window_score": [{"start_s": w * C.SIM_DT_S, "epdms": score.score} for w, _, score, _ in completed]}
+                "window_score": [{"start_s": w * C.SIM_DT_S, "epdms": _with_ec(score, ec)} for w, _, score, ec in completed]}
         if drive.done:
             self._finished = self._complete()
             info["group"] = plain(self._finished.to_json())

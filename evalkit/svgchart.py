@@ -1,4 +1,4 @@
-"""Inline SVG charts for the HTML report: grouped bars and step histograms, as strings.
+"""Inline SVG charts for the HTML report and the agreement study: grouped bars, step histograms and scatter plots, as strings.
 
 Hand-written rather than drawn with matplotlib because importing matplotlib costs ~1-1.7 s, which made
 ``evalkit report`` slow to start, and because an inline SVG is vector, searchable and a few KB. Data coordinates go
@@ -117,4 +117,24 @@ def step_histograms(series: dict[str, np.ndarray], bins: np.ndarray, xlabel: str
         pts.append((f.x(bins[-1]), f.y(0)))
         path = " ".join(f"{x:.1f},{y:.1f}" for x, y in pts)
         body.append(f"<polyline points='{path}' fill='none' stroke='{PALETTE[s % len(PALETTE)]}' stroke-width='1.8'/>")
+    return _svg(width, height, body, title)
+
+
+def scatter(series: dict[str, tuple[np.ndarray, np.ndarray]], xlabel: str, ylabel: str, title: str,
+            lim: tuple[float, float] = (0.0, 100.0), width: float = 560.0, height: float = 520.0) -> str:
+    """One point per (x, y) of every series (legend in series order) on square axes ``lim``, with the diagonal."""
+    f = _Frame(60, 46, width - 80, height - 100, lim[0], lim[1], lim[0], lim[1])
+    body = _axes(f, ylabel, xlabel)
+    names = list(series)
+    for row in range(0, len(names), 4):
+        body += _legend(names[row : row + 4], f.left + 4, 6 + 13 * (row // 4))
+    for t in _nice_ticks(f.x0, f.x1):
+        body.append(_text(f.x(t), f.top + f.height + 15, f"{t:g}", 10))
+    body.append(f"<line x1='{f.x(lim[0]):.1f}' y1='{f.y(lim[0]):.1f}' x2='{f.x(lim[1]):.1f}' y2='{f.y(lim[1]):.1f}' "
+                "stroke='#999' stroke-dasharray='4 3'/>")
+    for s, (xs, ys) in enumerate(series.values()):
+        colour = PALETTE[s % len(PALETTE)]
+        for x, y in zip(np.asarray(xs, float), np.asarray(ys, float)):
+            if math.isfinite(x) and math.isfinite(y):
+                body.append(f"<circle cx='{f.x(x):.1f}' cy='{f.y(y):.1f}' r='2.6' fill='{colour}' fill-opacity='0.55'/>")
     return _svg(width, height, body, title)

@@ -56,6 +56,9 @@ class DriveWorld:
     """The generator's :class:`~evalkit.core.highway.spec.WorldSpec` (route and commands); None when extrapolated."""
     command: DrivingCommand = DrivingCommand.UNKNOWN
     """An extrapolated world's command (the scene's own), everywhere."""
+    logged_until: int | None = None
+    """Log index where an extrapolated world's logged samples end (the constant-velocity forecast begins); None: all
+    logged."""
 
     @property
     def num_steps_after_t0(self) -> int:
@@ -217,4 +220,5 @@ def extrapolated_world(scene: Scene, horizon_s: float) -> DriveWorld:
         ego_pose=ego_pose, ego_velocity=np.column_stack([ego_speed, np.zeros_like(ego_speed)]),
         ego_acceleration=np.zeros((len(ego_pose), 2)), ego_crashed=np.zeros(len(ego_pose), bool),
         light_ids=tuple(l.id for l in lights), light_lane_ids=tuple(l.lane_ids for l in lights), light_states=light_states)
-    return DriveWorld(EXTRAPOLATED, tracks, AGENT_T0_INDEX, scene.map, None, scene.ego.driving_command)
+    return DriveWorld(EXTRAPOLATED, tracks, AGENT_T0_INDEX, scene.map, None, scene.ego.driving_command,
+                      logged_until=agents.x.shape[1])

@@ -60,6 +60,9 @@ class TrafficInput(Tracks):
     light_polygons: tuple[np.ndarray, ...]
     light_states: np.ndarray
     """(num light polygons, num steps) TrafficLightState at each rollout step."""
+    path_samples: int | None = None
+    """IDM vehicles' paths are made from the samples before this index only (None: all); the samples after it are a
+    forecast that replayed objects follow but that is no path (a world extrapolated from one scene)."""
 
     @staticmethod
     def from_scene(scene: Scene) -> TrafficInput:
@@ -131,7 +134,8 @@ def _extend(path: np.ndarray, heading: float) -> np.ndarray:
 
 
 def _vehicle_path(inp: TrafficInput, i: int) -> np.ndarray:
-    pts = np.column_stack([inp.x[i], inp.y[i]])[inp.valid[i]]
+    logged = slice(0, inp.path_samples)
+    pts = np.column_stack([inp.x[i, logged], inp.y[i, logged]])[inp.valid[i, logged]]
     keep, (xs, ys) = [0], pts.T.tolist()
     for k in range(1, len(pts)):  # on floats: the distance as np.linalg.norm of the difference computes it
         dx, dy = xs[k] - xs[keep[-1]], ys[k] - ys[keep[-1]]
