@@ -6,10 +6,10 @@ import argparse
 import sys
 
 from evalkit import __version__
-from evalkit.commands import (agreement, baselines, compare, debug, geometry_eval, leaderboard, report, run, scenarios, score, sweep,
+from evalkit.commands import (agreement, baselines, stability, compare, debug, geometry_eval, leaderboard, report, run, scenarios, score, sweep,
                               train, view)
 
-COMMANDS = (run, score, baselines, train, geometry_eval, report, view, debug, compare, sweep, leaderboard, scenarios, agreement)
+COMMANDS = (run, score, baselines, train, geometry_eval, report, view, debug, compare, sweep, leaderboard, scenarios, agreement, stability)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -21,7 +21,9 @@ from metrics.definition import definition
 
 WORST_SCENES = 6
 FORMULAS = {"epdms": "EPDMS = NC x DAC x DDC x TLC x (5 EP + 5 TTC + 2 LK + 2 HC + 2 EC) / 16",
-            "pdms": "PDMS (NAVSIM v1.1) = NC x DAC x (5 EP + 5 TTC + 2 C) / 12 (DDC reported, weight 0)"}
+            "pdms": "PDMS (NAVSIM v1.1) = NC x DAC x (5 EP + 5 TTC + 2 C) / 12 (DDC reported, weight 0)",
+            "cls": "CLS (closed loop, one drive) = NC x DAC x DDC x TLC (worst 4 s window) x (5 EP + 5 TTC + 2 LK + 2 HC) / 14, "
+                   "EP against PDM-Closed driven closed-loop, TTC / LK / HC averaged over the windows"}
 STYLE = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}
 table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}
 th{background:#f0f0f4}td:first-child,th:first-child{text-align:left}img,svg{max-width:100%;height:auto}
@@ -32,7 +34,11 @@ th{background:#f0f0f4}td:first-child,th:first-child{text-align:left}img,svg{max-
 def _load(run_dir: Path) -> dict:
     run = RunDir(run_dir)
     summary = run.summary()
-    return {"dir": run_dir, "summary": summary, "rows": run.rows(), "metric": definition(summary.get("metric"))}
+    metric = definition(summary.get("metric"))
+    rows = run.rows()
+    if metric.name == "cls":  # a drive's windows are scored with EPDMS: the report is about the drives
+        rows = [row for row in rows if row["role"] == "drive"]
+    return {"dir": run_dir, "summary": summary, "rows": rows, "metric": metric}
 
 
 def _figures(runs: list[dict]) -> dict[str, str]:
@@ -111,9 +117,16 @@ def _provenance(run: dict) -> str:
     return "<table>" + "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in items.items()) + "</table>"
 
 
-def build_report(run_dirs: list[Path], warnings: list[str] = ()) -> str:
+def _markdown_blocks(md: str) -> str:
+    """Markdown of tables and paragraphs (blank-line separated) as HTML."""
+    return "\n".join(_markdown_table(block) if block.lstrip().startswith("|") else f"<p>{html.escape(block.strip())}</p>"
+                     for block in md.strip().split("\n\n"))
+
+
+def build_report(run_dirs: list[Path], warnings: list[str] = (), stability: dict | None = None) -> str:
     """The HTML page (a string) of ``run_dirs``; they must be comparable (the leaderboard's rule). ``warnings``
-    (e.g. runs over different scenes, from :func:`evalkit.results.scene_coverage`) head the page."""
+    (e.g. runs over different scenes, from :func:`evalkit.results.scene_coverage`) head the page; ``stability``
+    (:func:`evalkit.stability.stability` of the runs) adds the ranking-stability section."""
     runs = [_load(Path(d)) for d in run_dirs]
     metric = runs[0]["metric"]
     board = merged_leaderboard([r["dir"] for r in runs], "md")
@@ -129,6 +142,10 @@ def build_report(run_dirs: list[Path], warnings: list[str] = ()) -> str:
              "<h2>By scene family</h2>", figures["families"], "<h2>Worst scenes</h2>"]
     for run in runs:
         parts += [f"<h3>{html.escape(run['summary']['agent'])}</h3>", _worst(run)]
+    if stability is not None:
+        from evalkit.stability import to_markdown
+
+        parts += ["<h2>Ranking stability</h2>", _markdown_blocks(to_markdown(stability))]
     parts.append("<h2>Provenance</h2>")
     parts += [_provenance(run) for run in runs]
     parts.append("</body></html>")

@@ -62,6 +62,7 @@ from metrics.definition import EPDMS, MetricDefinition, definition
 from metrics.epdms import ProposalScore, SceneScore, assemble, assemble_pdms, score_proposals
 from metrics.pdm_closed import pdm_closed
 from metrics.progress import normalised_progress
+from metrics.settings import NOMINAL, MetricSettings
 
 REAL_ROLES = (SceneRole.SINGLE, SceneRole.ORIGINAL, SceneRole.PREVIOUS)
 FROM_SCENE = "from-scene"
@@ -78,6 +79,9 @@ class ScoringOptions:
     """Score PDM-Closed for EP's normaliser; without it EP is normalised by the agent alone."""
     metric: str = "epdms"
     """"epdms" (NAVSIM v2) or "pdms" (NAVSIM v1.1: no human filter, no history, no EC)."""
+    settings: MetricSettings = NOMINAL
+    """The sub-metrics' knobs (TTC horizon, LK deviation, EP's 5 m rule): NAVSIM's unless a sensitivity study turns
+    them (EPDMS; the reference planner keeps NAVSIM's)."""
 
     def __post_init__(self):
         object.__setattr__(self, "traffic", TrafficPolicy.parse(self.traffic, "traffic"))
@@ -120,9 +124,10 @@ def human_rollout(scene: Scene, policy: str):
     return states, observation_from_traffic(frames, scene.traffic_lights, scene.map)
 
 
-def human_metrics(human: ProposalScore) -> dict:
+def human_metrics(human: ProposalScore, settings: MetricSettings = NOMINAL) -> dict:
     """The human is scored alone, without history: its EP is normalised by itself (so 1) and its HC is 1."""
-    return dict(human.metrics, ep=normalised_progress(human.progress_m, [(human.progress_m, human.multiplier_product)]))
+    return dict(human.metrics, ep=normalised_progress(human.progress_m, [(human.progress_m, human.multiplier_product)],
+                                                      settings.ep_min_progress_m))
 
 
 def _history(scene: Scene, history) -> np.ndarray | None:
@@ -196,13 +201,13 @@ def score_rollout(scene: Scene, ego_states: np.ndarray, frames: TrafficFrames, o
         rows.append(states)
         observations.append(human_obs)
         histories.append(None)
-    scored = score_proposals(np.stack(rows), layers, observations, histories, options.definition)
+    scored = score_proposals(np.stack(rows), layers, observations, histories, options.definition, options.settings)
     reference = scored[1] if has_reference else None
     if pdms:
         return assemble_pdms(scene.token, scored[0], reference)
-    human = human_metrics(scored[-1]) if use_filter else None
+    human = human_metrics(scored[-1], options.settings) if use_filter else None
     ec = extended_comfort(ego_states, previous_states, previous_offset_s)
-    return assemble(scene.token, scored[0], reference, ec, human)
+    return assemble(scene.token, scored[0], reference, ec, human, options.settings)
 
 
 def score_plan(scene: Scene, plan: Trajectory | np.ndarray, options: ScoringOptions = ScoringOptions(),

@@ -19,7 +19,6 @@ STOPPED_SPEED_TTC_MPS = 5e-3
 BEHIND_ANGLE_RAD = np.deg2rad(150.0)
 AHEAD_ANGLE_RAD = np.deg2rad(30.0)
 TTC_OFFSETS = tuple(range(0, int(1.0 / C.SIM_DT_S), 3))  # (0, 3, 6, 9) steps = 0, 0.3, 0.6, 0.9 s
-TTC_LAST_STEP = C.NUM_SIM_STEPS - TTC_OFFSETS[-1]  # 31
 
 
 EGO_RADIUS_M = float(np.hypot(C.EGO_HALF_LENGTH_M, C.EGO_HALF_WIDTH_M))
@@ -97,21 +96,24 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAre
     return out
 
 
-def time_to_collision(states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlags, obs: Observation) -> list[MetricResult]:
-    """TTC per proposal: 0 if the ego box, projected 0 / 0.3 / 0.6 / 0.9 s ahead at constant velocity from any
-    step 0 ... 31, overlaps an object that is ahead (or not behind while the ego straddles lanes, is off-road or has
-    its rear axle in an intersection)."""
+def time_to_collision(states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlags, obs: Observation,
+                      offsets_steps: tuple[int, ...] = TTC_OFFSETS) -> list[MetricResult]:
+    """TTC per proposal: 0 if the ego box, projected 0 / 0.3 / 0.6 / 0.9 s ahead (``offsets_steps``) at constant
+    velocity from any step 0 ... 31 (the last that keeps the farthest projection inside the 4 s), overlaps an object
+    that is ahead (or not behind while the ego straddles lanes, is off-road or has its rear axle in an
+    intersection)."""
     num_p = states.shape[0]
     if len(obs.ids) == 0:
         return [MetricResult("ttc", 1.0) for _ in range(num_p)]
-    steps = np.arange(TTC_LAST_STEP + 1)
+    last_step = C.NUM_SIM_STEPS - offsets_steps[-1]
+    steps = np.arange(last_step + 1)
     speed = np.hypot(states[:, steps, S.VELOCITY_X], states[:, steps, S.VELOCITY_Y])  # (P, 32)
     heading = states[:, steps, S.HEADING]
     direction = np.stack([np.cos(heading), np.sin(heading)], -1)  # (P, 32, 2)
-    offsets = np.array(TTC_OFFSETS)
+    offsets = np.array(offsets_steps)
     shift = speed[..., None, None] * direction[:, :, None, :] * (offsets[None, None, :, None] * C.SIM_DT_S)  # (P, 32, K, 2)
     future = steps[:, None] + offsets[None, :]  # (32, K)
-    center = coords[:, : TTC_LAST_STEP + 1, 4, :][:, :, None, :] + shift  # (P, 32, K, 2) projected box centres
+    center = coords[:, : last_step + 1, 4, :][:, :, None, :] + shift  # (P, 32, K, 2) projected box centres
 
     fx, fy, fh = (a[:, future].transpose(1, 2, 0)[None] for a in (obs.x, obs.y, obs.heading))  # (1, 32, K, N)
     hits = _contacts(center[..., None, :], heading[:, :, None, None], fx, fy, fh, obs)

@@ -72,21 +72,22 @@ def traffic_light_compliance(coords: np.ndarray, obs: Observation) -> list[Metri
     return out
 
 
-def lane_keeping(coords: np.ndarray, flags: EgoAreaFlags, centerline: np.ndarray) -> list[MetricResult]:
-    """LK: 0 once the centre has been more than 0.5 m from the centreline for 20 consecutive samples;
+def lane_keeping(coords: np.ndarray, flags: EgoAreaFlags, centerline: np.ndarray,
+                 deviation_m: float = LK_DEVIATION_M) -> list[MetricResult]:
+    """LK: 0 once the centre has been more than ``deviation_m`` (0.5 m) from the centreline for 20 consecutive samples;
     samples inside an intersection are skipped (neither counted nor resetting the run)."""
     num_p, num_t = coords.shape[:2]
     dev = point_polyline_distance(coords[:, :, 4, :].reshape(-1, 2), centerline).reshape(num_p, num_t)
     out = []
     for p in range(num_p):
         kept = np.flatnonzero(~flags.center_in_intersection[p])  # steps that count, in order
-        beyond = (dev[p, kept] > LK_DEVIATION_M).astype(np.int64)
+        beyond = (dev[p, kept] > deviation_m).astype(np.int64)
         result = MetricResult("lk", 1.0, detail=f"max deviation {dev[p].max():.2f} m")
         if len(beyond) >= LK_RUN_STEPS:
             runs = np.convolve(beyond, np.ones(LK_RUN_STEPS, dtype=np.int64), mode="valid")
             full = np.flatnonzero(runs == LK_RUN_STEPS)
             if len(full):
                 step = int(kept[full[0] + LK_RUN_STEPS - 1])
-                result = MetricResult("lk", 0.0, True, step, None, f"{LK_RUN_STEPS} samples beyond {LK_DEVIATION_M} m")
+                result = MetricResult("lk", 0.0, True, step, None, f"{LK_RUN_STEPS} samples beyond {deviation_m} m")
         out.append(result)
     return out

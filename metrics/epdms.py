@@ -15,6 +15,7 @@ from metrics.context import MapLayers, Observation
 from metrics.flags import ego_area_flags
 from metrics.shapes import ego_coords
 from metrics.progress import masked_progress, normalised_progress, raw_progress
+from metrics.settings import NOMINAL, MetricSettings
 from metrics.definition import EPDMS, PDMS, MetricDefinition
 from metrics.result import MetricResult
 
@@ -44,7 +45,8 @@ def _groups(items: list) -> list[tuple[object, np.ndarray]]:
 
 
 def score_proposals(states: np.ndarray, layers: MapLayers, obs: Observation | list[Observation],
-                    history: np.ndarray | None | list, definition: MetricDefinition = EPDMS) -> list[ProposalScore]:
+                    history: np.ndarray | None | list, definition: MetricDefinition = EPDMS,
+                    settings: MetricSettings = NOMINAL) -> list[ProposalScore]:
     """Score simulated proposals (P, 41, 11) on one map. ``obs`` is one observation for all proposals or one per
     proposal (the human is scored in the traffic that reacted to it); ``history`` likewise: the 14 HC history
     states, or None for HC = 1 (PDMS reads none: its comfort C is on the simulated states alone). Map-only checks
@@ -57,7 +59,7 @@ def score_proposals(states: np.ndarray, layers: MapLayers, obs: Observation | li
     per_metric = {
         "dac": drivable_area_compliance(flags),
         "ddc": driving_direction_compliance(coords, flags),
-        "lk": lane_keeping(coords, flags, layers.centerline),
+        "lk": lane_keeping(coords, flags, layers.centerline, settings.lk_deviation_m),
     }
     for name in ("nc", "tlc", "ttc"):
         per_metric[name] = [None] * num_p
@@ -66,7 +68,7 @@ def score_proposals(states: np.ndarray, layers: MapLayers, obs: Observation | li
         for name, results in (
             ("nc", no_at_fault_collisions(states[idx], coords[idx], sub_flags, group_obs)),
             ("tlc", traffic_light_compliance(coords[idx], group_obs)),
-            ("ttc", time_to_collision(states[idx], coords[idx], sub_flags, group_obs)),
+            ("ttc", time_to_collision(states[idx], coords[idx], sub_flags, group_obs, settings.ttc_offsets)),
         ):
             for i, r in zip(idx, results):
                 per_metric[name][i] = r
@@ -127,13 +129,13 @@ class SceneScore:
 
 
 def assemble(token: str, agent: ProposalScore, reference: ProposalScore | None, ec: MetricResult,
-             human: dict[str, MetricResult] | None) -> SceneScore:
+             human: dict[str, MetricResult] | None, settings: MetricSettings = NOMINAL) -> SceneScore:
     """EPDMS: EP normalisation against the reference (before any filter), EC, the human filter, and the score."""
     pool = [(agent.progress_m, agent.multiplier_product)]
     if reference is not None:
         pool.append((reference.progress_m, reference.multiplier_product))
     metrics = dict(agent.metrics)
-    metrics["ep"] = normalised_progress(agent.progress_m, pool)
+    metrics["ep"] = normalised_progress(agent.progress_m, pool, settings.ep_min_progress_m)
     metrics["ec"] = ec
     raw = {m: metrics[m].value for m in EPDMS.names}
     values = raw if human is None else human_filter(raw, {m: r.value for m, r in human.items()})

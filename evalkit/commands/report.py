@@ -12,6 +12,9 @@ def add_parser(sub) -> None:
     p.add_argument("dirs", nargs="+", help="run directories (comparable: same split kind and metric version)")
     p.add_argument("--out", help="HTML file (default DIR/report.html of the first run)")
     p.add_argument("--allow-mismatch", action="store_true", help="report runs over different scenes anyway (with a warning)")
+    p.add_argument("--stability", action="store_true",
+                   help="add the ranking-stability study (`evalkit stability`; re-scores each run once, then reads RUN/stability.json)")
+    p.add_argument("--workers", type=int, default=None, help="processes for --stability's re-scoring")
     p.set_defaults(func=main)
 
 
@@ -23,7 +26,12 @@ def main(args) -> int:
     dirs = [Path(d) for d in args.dirs]
     try:
         notes = scene_coverage(dirs, allow_mismatch=args.allow_mismatch)
-        page = build_report(dirs, notes)
+        study = None
+        if args.stability:
+            from evalkit.stability import stability
+
+            study = stability(dirs, args.workers)
+        page = build_report(dirs, notes, study)
     except ValueError as exc:
         return error(str(exc))
     for note in notes:
