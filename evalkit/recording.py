@@ -229,3 +229,77 @@ def _log_cameras(rec, cameras: tuple, pose: np.ndarray) -> None:
 def wants_recording(mode: str, record: SceneRecord) -> bool:
     """``mode`` "all" records every scene; "failures" those with an invalid plan or a multiplier below 1."""
     return mode == "all" or not record.valid or bool(record.failing_multipliers())
+
+
+def record_drive(path: Path | str, drive, group) -> Path:
+    """The recording of one closed-loop drive (:class:`evalkit.closed_loop.Drive`) and its result ``group``: the
+    world's map, the lights' programme, every object and the ego at every 10 Hz step of the whole drive, each plan
+    from the step it was made (``world/plan``), the logged expert's path, the drive's CLS sub-metrics, each window's
+    EPDMS at its start and each multiplier's first infraction."""
+    import rerun as rr
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rec = rr.RecordingStream(APPLICATION_ID, recording_id=f"{group.id}-closed-loop")
+    partial = path.with_name(path.name + ".partial")
+    rec.save(str(partial))
+    world, record = drive.world, group.scored()
+    try:
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        _log_map(rec, Scene(drive.scene.identity, world.full_map, (), drive.scene.agents, drive.scene.ego))
+        k0, n = world.k0, drive.step
+        expert = world.tracks.ego_pose[k0 : k0 + n + 1]
+        rec.log("world/human", rr.LineStrips3D([_xyz(expert[:, :2], 0.15)], colors=[[60, 220, 60]], radii=0.08,
+                                               labels=["logged expert"]), static=True)
+        rec.log("world/rollout", rr.LineStrips3D([_xyz(drive.states[: n + 1, :2], 0.25)], colors=[[255, 140, 0]],
+                                                 radii=0.1, labels=["drive"]), static=True)
+        lanes = {lane.id: lane for lane in world.full_map.lanes}
+        light_rows = [(j, lanes[lid].centerline[0]) for j, ids in enumerate(world.tracks.light_lane_ids) for lid in ids if lid in lanes]
+        frames, calls = drive.frames(), {c.step: c for c in drive.calls}
+        windows = {int(round(w / C.SIM_DT_S)): r for w, r in zip((group.drive or {}).get("window_starts_s", []), group.windows())}
+        for name in record.definition.names:
+            rec.log(f"metrics/{name}", rr.SeriesLines(names=[name]), static=True)
+        for step in range(n + 1):
+            rec.set_time("step", sequence=step)
+            rec.set_time("sim_time", duration=step * C.SIM_DT_S)
+            if light_rows:
+                states = world.tracks.light_states[[j for j, _ in light_rows], min(k0 + step, world.tracks.light_states.shape[1] - 1)]
+                rec.log("world/lights", rr.Points3D(_xyz(np.array([p for _, p in light_rows]), 3.0),
+                                                    colors=[LIGHT_COLOURS[TrafficLightState(int(s))] for s in states], radii=0.6))
+            alive = frames.valid[:, step]
+            if alive.any():
+                centers, half, rotations = _boxes(frames.x[alive, step], frames.y[alive, step], frames.heading[alive, step],
+                                                  frames.length_m[alive], frames.width_m[alive])
+                types = [t for t, a in zip(frames.types, alive) if a]
+                rec.log("world/agents", rr.Boxes3D(centers=centers, half_sizes=half, rotation_axis_angles=rotations,
+                                                   labels=[f"{i} {t.value}" for i, t in zip([i for i, a in zip(frames.ids, alive) if a], types)],
+                                                   class_ids=[AGENT_CLASS_IDS[t] for t in types]))
+            else:
+                rec.log("world/agents", rr.Clear(recursive=False))
+            cx, cy = _ego_centres(drive.states[step : step + 1])
+            centers, half, rotations = _boxes(cx, cy, drive.states[step : step + 1, S.HEADING], [C.EGO_LENGTH_M], [C.EGO_WIDTH_M])
+            rec.log("world/ego", rr.Boxes3D(centers=centers, half_sizes=half, rotation_axis_angles=rotations,
+                                            colors=[[0, 200, 255]], labels=["ego"]))
+            if step in calls:
+                pose = drive.states[step, [S.X, S.Y, S.HEADING]]
+                planned = relative_to_absolute_poses(pose, calls[step].poses)
+                rec.log("world/plan", rr.LineStrips3D([_xyz(np.vstack([pose[None, :2], planned[:, :2]]), 0.3)],
+                                                      colors=[[0, 200, 255]], radii=0.12, labels=[f"plan at {step * C.SIM_DT_S:.1f} s"]))
+            if step in windows:
+                rec.log("metrics/window_epdms", rr.Scalars(windows[step].epdms))
+            if step == 0:
+                for name in record.definition.names:
+                    if np.isfinite(record.value(name)):
+                        rec.log(f"metrics/{name}", rr.Scalars(record.value(name)))
+                if not record.valid:
+                    rec.log("events", rr.TextLog(f"invalid drive: {record.reason}", level="ERROR"))
+            for name, ev in record.evidence.items():
+                if ev.step == step:
+                    level = "ERROR" if name in record.definition.multipliers else "WARN"
+                    rec.log("events", rr.TextLog(f"{name} first fails at {step * C.SIM_DT_S:.1f} s of the drive"
+                                                 + (f" ({ev.object_id})" if ev.object_id else "") + (f": {ev.detail}" if ev.detail else ""),
+                                                 level=level))
+    finally:
+        rec.disconnect()
+    partial.replace(path)
+    return path

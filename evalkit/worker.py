@@ -72,8 +72,14 @@ class Worker:
         return group
 
     def _record(self, group: GroupResult) -> None:
-        from evalkit.recording import record_scene, wants_recording
+        from evalkit.recording import record_drive, record_scene, wants_recording
         from evalkit.snapshots import snapshot
+
+        if group.closed_loop:  # one recording of the whole drive
+            drive = getattr(self.env, "_drive", None)
+            if drive is not None and wants_recording(self.cfg.record, group.scored()):
+                record_drive(Path(self.out) / "recordings" / f"{group.id}.rrd", drive, group)
+            return
 
         stage_two = {"original": "synthetic_now", "previous": "synthetic_prev"}
         for rec in group.records:

@@ -146,3 +146,34 @@ def test_drive_settings_name_what_is_wrong():
     with pytest.raises(ValueError, match="replan_hz"):
         DriveSettings(15.0, 3.0)  # 0.333 s is not on the 0.1 s grid
     assert DriveSettings(15.0, 0.25).replan_steps == 40 and DriveSettings().num_steps == 150
+
+
+def test_the_gym_environment_passes_check_env(tiny_navhard):
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    env = gym.make("evalkit/ClosedLoop-v0", split="navhard-mini", horizon_s=4.0, reference_cache=False)
+    check_env(env.unwrapped, skip_render_check=True)
+
+
+@pytest.mark.slow
+def test_a_closed_loop_run_writes_results_and_a_recording_of_the_whole_drive(tiny_navhard, tmp_path):
+    from evalkit.config import RunConfig
+    from evalkit.rundir import RunDir
+    from evalkit.runner import run
+
+    out = tmp_path / "cl"
+    summary = run(RunConfig(agent="constant-velocity", split="navhard-mini", mode="closed-loop", limit=2, record="all"), out)
+    assert summary["metric"] == "cls" and summary["metric_version"] == "cls-evalkit-r1"
+    assert summary["closed_loop"]["planner_calls"] == 60 and summary["closed_loop"]["worlds"] == {GENERATOR: 2}
+    groups = RunDir(out).groups()
+    assert [g.kind for g in groups] == ["closed_loop"] * 2 and summary["cls"] == pytest.approx(np.mean([g.score for g in groups]))
+    assert summary["epdms_windowed"] == pytest.approx(np.mean([g.score_windowed for g in groups]))
+    for g in groups:
+        assert (out / "recordings" / f"{g.id}.rrd").stat().st_size > 10_000
+    assert not (out / "trajectories.json").exists()  # a drive's 30 plans are no one-plan-per-scene submission
+    # a second run with another horizon is another configuration: it is not resumed into this directory
+    from evalkit.rundir import RunDirError
+
+    with pytest.raises(RunDirError, match="another configuration"):
+        run(RunConfig(agent="constant-velocity", split="navhard-mini", mode="closed-loop", limit=2, horizon_s=8.0), out, resume=True)
