@@ -65,13 +65,8 @@ class ClosedLoopEnv(PseudoSimEnv):
     # --- gymnasium API ---------------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         gym.Env.reset(self, seed=seed)
-        token = (options or {}).get("token")
-        if token is None:
-            ids = self.group_ids()
-            token = ids[int(self.np_random.integers(len(ids)))]
-        if token not in self.groups:
-            raise KeyError(f"group {token!r} is not in split {self.split!r}")
-        self._group = self.groups[token]
+        self._group = self._pick_group(options)
+        token = self._group.id
         self._index, self._extra, self._windows, self._drive = 0, {}, [], None
         self._start = None
         try:

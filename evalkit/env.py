@@ -169,15 +169,19 @@ class PseudoSimEnv(gym.Env):
         return self._scene
 
     # --- gymnasium API --------------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+    def _pick_group(self, options: dict | None) -> Group:
+        """The group ``options["token"]`` names, or one drawn with the episode's seed."""
         token = (options or {}).get("token")
         if token is None:
             ids = self.group_ids()
             token = ids[int(self.np_random.integers(len(ids)))]
         if token not in self.groups:
             raise KeyError(f"group {token!r} is not in split {self.split!r}")
-        self._group = self.groups[token]
+        return self.groups[token]
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._group = self._pick_group(options)
         self._order = list(self._group.order)
         self._extra: dict[str, Scene] = {}
         self._index = 0

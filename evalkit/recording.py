@@ -164,26 +164,42 @@ def record_scene(path: Path | str, scene: Scene, record: SceneRecord, traffic: s
                 else:
                     rec.log("world/agents", rr.Clear(recursive=False))
             if states is not None:
-                cx, cy = _ego_centres(states[step : step + 1])
-                centers, half, rotations = _boxes(cx, cy, states[step : step + 1, S.HEADING], [C.EGO_LENGTH_M], [C.EGO_WIDTH_M])
-                rec.log("world/ego", rr.Boxes3D(centers=centers, half_sizes=half, rotation_axis_angles=rotations,
-                                                colors=[[0, 200, 255]], labels=["ego"]))
+                _log_ego(rec, states[step])
             if step == 0:
                 _log_cameras(rec, cameras, scene.ego.current_pose)
-                for name in record.definition.names:
-                    if np.isfinite(record.value(name)):
-                        rec.log(f"metrics/{name}", rr.Scalars(record.value(name)))
-                if not record.valid:
-                    rec.log("events", rr.TextLog(f"invalid plan: {record.reason}", level="ERROR"))
-            for name, ev in record.evidence.items():
-                if ev.step == step:
-                    level = "ERROR" if name in record.definition.multipliers else "WARN"
-                    rec.log("events", rr.TextLog(f"{name} first fails at step {step}" + (f" ({ev.object_id})" if ev.object_id else "")
-                                                 + (f": {ev.detail}" if ev.detail else ""), level=level))
+            _log_record(rec, record, step, "plan", f"step {step}")
     finally:
         rec.disconnect()
     partial.replace(path)
     return path
+
+
+def _log_ego(rec, state: np.ndarray) -> None:
+    """The ego's box at one rear-axle state (11,)."""
+    import rerun as rr
+
+    cx, cy = _ego_centres(state[None])
+    centers, half, rotations = _boxes(cx, cy, state[None, S.HEADING], [C.EGO_LENGTH_M], [C.EGO_WIDTH_M])
+    rec.log("world/ego", rr.Boxes3D(centers=centers, half_sizes=half, rotation_axis_angles=rotations, colors=[[0, 200, 255]],
+                                    labels=["ego"]))
+
+
+def _log_record(rec, record: SceneRecord, step: int, what: str, when: str) -> None:
+    """At step 0 the record's sub-metrics (and why it is invalid); at every step the first infractions that happen
+    there (``when`` says where that is on the time line)."""
+    import rerun as rr
+
+    if step == 0:
+        for name in record.definition.names:
+            if np.isfinite(record.value(name)):
+                rec.log(f"metrics/{name}", rr.Scalars(record.value(name)))
+        if not record.valid:
+            rec.log("events", rr.TextLog(f"invalid {what}: {record.reason}", level="ERROR"))
+    for name, ev in record.evidence.items():
+        if ev.step == step:
+            level = "ERROR" if name in record.definition.multipliers else "WARN"
+            rec.log("events", rr.TextLog(f"{name} first fails at {when}" + (f" ({ev.object_id})" if ev.object_id else "")
+                                         + (f": {ev.detail}" if ev.detail else ""), level=level))
 
 
 def _to_world(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
@@ -276,10 +292,7 @@ def record_drive(path: Path | str, drive, group) -> Path:
                                                    class_ids=[AGENT_CLASS_IDS[t] for t in types]))
             else:
                 rec.log("world/agents", rr.Clear(recursive=False))
-            cx, cy = _ego_centres(drive.states[step : step + 1])
-            centers, half, rotations = _boxes(cx, cy, drive.states[step : step + 1, S.HEADING], [C.EGO_LENGTH_M], [C.EGO_WIDTH_M])
-            rec.log("world/ego", rr.Boxes3D(centers=centers, half_sizes=half, rotation_axis_angles=rotations,
-                                            colors=[[0, 200, 255]], labels=["ego"]))
+            _log_ego(rec, drive.states[step])
             if step in calls:
                 pose = drive.states[step, [S.X, S.Y, S.HEADING]]
                 planned = relative_to_absolute_poses(pose, calls[step].poses)
@@ -287,18 +300,7 @@ def record_drive(path: Path | str, drive, group) -> Path:
                                                       colors=[[0, 200, 255]], radii=0.12, labels=[f"plan at {step * C.SIM_DT_S:.1f} s"]))
             if step in windows:
                 rec.log("metrics/window_epdms", rr.Scalars(windows[step].epdms))
-            if step == 0:
-                for name in record.definition.names:
-                    if np.isfinite(record.value(name)):
-                        rec.log(f"metrics/{name}", rr.Scalars(record.value(name)))
-                if not record.valid:
-                    rec.log("events", rr.TextLog(f"invalid drive: {record.reason}", level="ERROR"))
-            for name, ev in record.evidence.items():
-                if ev.step == step:
-                    level = "ERROR" if name in record.definition.multipliers else "WARN"
-                    rec.log("events", rr.TextLog(f"{name} first fails at {step * C.SIM_DT_S:.1f} s of the drive"
-                                                 + (f" ({ev.object_id})" if ev.object_id else "") + (f": {ev.detail}" if ev.detail else ""),
-                                                 level=level))
+            _log_record(rec, record, step, "drive", f"{step * C.SIM_DT_S:.1f} s of the drive")
     finally:
         rec.disconnect()
     partial.replace(path)

@@ -128,3 +128,15 @@ def two_lane_map() -> SceneMap:
     )
     polys = (MapPolygon("rb", PolygonKind.ROADBLOCK, np.array([[-100.0, -2.0], [300.0, -2.0], [300.0, 6.0], [-100.0, 6.0]])),)
     return SceneMap(lanes, polys, ("r",))
+
+
+def make_runs(tmp_path, agents, split="navhard-mini", **config) -> dict:
+    """A finished run of each agent on ``split`` (in the tests' private cache), by agent name."""
+    from evalkit.config import RunConfig
+    from evalkit.runner import run
+
+    out = {}
+    for agent in agents:
+        out[agent] = tmp_path / agent
+        run(RunConfig(agent=agent, split=split, **config), out[agent])
+    return out

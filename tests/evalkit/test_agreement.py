@@ -7,8 +7,7 @@ import pytest
 
 from evalkit.agreement import agreement, kendall_tau_b, pearson, ranks, spearman, to_markdown, write
 from evalkit.cli import main
-from evalkit.config import RunConfig
-from evalkit.runner import run
+from tests.helpers import make_runs
 
 
 def test_the_statistics_by_hand():
@@ -24,14 +23,9 @@ def test_the_statistics_by_hand():
 
 @pytest.fixture()
 def runs(tiny_navhard, tmp_path):
-    out = {}
-    for agent in ("human", "stop", "constant-velocity"):
-        out[agent] = tmp_path / agent
-        run(RunConfig(agent=agent, split="navhard-mini"), out[agent])
-    for agent in ("human", "stop"):
-        out[f"{agent}-cl"] = tmp_path / f"{agent}-cl"
-        run(RunConfig(agent=agent, split="navhard-mini", mode="closed-loop"), out[f"{agent}-cl"])
-    return out
+    out = make_runs(tmp_path, ("human", "stop", "constant-velocity"))
+    closed = make_runs(tmp_path / "closed", ("human", "stop"), mode="closed-loop")
+    return dict(out, **{f"{a}-cl": d for a, d in closed.items()})
 
 
 @pytest.mark.slow

@@ -8,16 +8,13 @@ import evalkit.stability as stability_module
 from evalkit.cli import main
 from evalkit.config import RunConfig
 from evalkit.runner import run
+from tests.helpers import make_runs
 from evalkit.stability import PERTURBATIONS, StabilityError, group_scores, stability, to_markdown
 
 
 @pytest.fixture()
 def runs(tiny_navhard, tmp_path):
-    out = {}
-    for agent in ("human", "stop", "constant-velocity"):
-        out[agent] = tmp_path / agent
-        run(RunConfig(agent=agent, split="navhard-mini"), out[agent])
-    return out
+    return make_runs(tmp_path, ("human", "stop", "constant-velocity"))
 
 
 @pytest.mark.slow
