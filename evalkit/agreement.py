@@ -163,7 +163,9 @@ def agreement(pairs: list[tuple[Path, Path]], seed: int = 0, resamples: int = 10
             vals = vals[np.isfinite(vals)]
             nominal[f"{stat}_ci"] = [float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))] if len(vals) else None
         out["predictors"][key] = nominal
-    out["means"] = {p.agent: {k: float(np.nanmean(p.values[k])) for k in PREDICTORS + ("closed", "closed_windowed")}
+    out["means"] = {p.agent: {**{k: float(np.nanmean(p.values[k])) for k in PREDICTORS + ("closed", "closed_windowed")},
+                              "pearson_r": pearson(p.values["two_stage"], p.values["closed"]),
+                              "spearman_rho": spearman(p.values["two_stage"], p.values["closed"])}
                     for p in planners}
     families = np.array(planners[0].families)
     out["families"] = {}
@@ -204,10 +206,11 @@ def to_markdown(study: dict) -> str:
     for key, s in study["predictors"].items():
         lines.append(f"| {LABELS[key]} | {_fmt(s['pearson_r'], s['pearson_r_ci'])} | {_fmt(s['r2'], s['r2_ci'])} | "
                      f"{_fmt(s['spearman_rho'], s['spearman_rho_ci'])} | {_fmt(s['kendall_tau'], s['kendall_tau_ci'])} |")
-    lines += ["", "| planner | two-stage EPDMS | one-stage EPDMS | ADE [m] | CLS | windowed EPDMS |", "|---|---|---|---|---|---|"]
+    lines += ["", "| planner | two-stage EPDMS | one-stage EPDMS | ADE [m] | CLS | windowed EPDMS | r / rho within the planner |",
+              "|---|---|---|---|---|---|---|"]
     for agent, m in sorted(study["means"].items(), key=lambda kv: -kv[1]["closed"]):
         lines.append(f"| {agent} | {100 * m['two_stage']:.1f} | {100 * m['one_stage']:.1f} | {-m['neg_ade']:.2f} | "
-                     f"{100 * m['closed']:.1f} | {100 * m['closed_windowed']:.1f} |")
+                     f"{100 * m['closed']:.1f} | {100 * m['closed_windowed']:.1f} | {_fmt(m['pearson_r'])} / {_fmt(m['spearman_rho'])} |")
     lines += ["", "| family | scenes | r (two-stage) | rho (two-stage) | r (one-stage) | rho (one-stage) |", "|---|---|---|---|---|---|"]
     for fam, f in study["families"].items():
         lines.append(f"| {fam} | {f['scenes']} | {_fmt(f['two_stage']['pearson_r'])} | {_fmt(f['two_stage']['spearman_rho'])} | "

@@ -22,8 +22,8 @@ from metrics.definition import definition
 WORST_SCENES = 6
 FORMULAS = {"epdms": "EPDMS = NC x DAC x DDC x TLC x (5 EP + 5 TTC + 2 LK + 2 HC + 2 EC) / 16",
             "pdms": "PDMS (NAVSIM v1.1) = NC x DAC x (5 EP + 5 TTC + 2 C) / 12 (DDC reported, weight 0)",
-            "cls": "CLS (closed loop, one drive) = NC x DAC x DDC x TLC (worst 4 s window) x (5 EP + 5 TTC + 2 LK + 2 HC) / 14, "
-                   "EP against PDM-Closed driven closed-loop, TTC / LK / HC averaged over the windows"}
+            "cls": "CLS (closed loop, one drive) = NC x DAC x DDC x TLC (worst 4 s window) x MP (EP >= 0.2) x (5 EP + 5 TTC + 2 LK "
+                   "+ 2 HC) / 14, EP against PDM-Closed driven closed-loop, TTC / LK / HC averaged over the windows"}
 STYLE = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}
 table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}
 th{background:#f0f0f4}td:first-child,th:first-child{text-align:left}img,svg{max-width:100%;height:auto}

@@ -20,6 +20,7 @@ NAVSIM_COLUMNS = {
     "nc": "no_at_fault_collisions", "dac": "drivable_area_compliance", "ddc": "driving_direction_compliance",
     "tlc": "traffic_light_compliance", "ep": "ego_progress", "ttc": "time_to_collision_within_bound",
     "lk": "lane_keeping", "hc": "history_comfort", "ec": "two_frame_extended_comfort", "c": "comfort",
+    "mp": "ego_is_making_progress",
 }
 
 

@@ -8,11 +8,13 @@ EP's normaliser. The drive's score is built from those windows in the spirit of 
 
 * NC, DAC, DDC, TLC - the lowest value of any window: one at-fault collision, one excursion off the drivable area,
   one stretch against the traffic, one red light anywhere in the drive sets the multiplier;
+* MP - nuPlan's "ego is making progress" multiplier: 1 when EP is at least :data:`MIN_PROGRESS_RATIO` (0.2), else
+  0 (a drive that stands still while PDM-Closed drives on scores 0, however safe);
 * EP - the drive's progress along the route centreline [m] (box centre, from the start to the end of the drive)
   over that of PDM-Closed driven closed-loop from the same start in its own reacting world, clipped to [0, 1]; 1
   when the larger of the two is at most 5 m (EPDMS's rule);
 * TTC, LK, HC - the mean over the windows;
-* CLS = NC x DAC x DDC x TLC x (5 EP + 5 TTC + 2 LK + 2 HC) / 14.
+* CLS = NC x DAC x DDC x TLC x MP x (5 EP + 5 TTC + 2 LK + 2 HC) / 14.
 
 The drive's *windowed EPDMS* is the plain mean of the windows' EPDMS (with EC between the plans made at a window's
 start and 0.5 s before it, where the drive re-planned at both).
@@ -32,6 +34,8 @@ from metrics.definition import CLS
 from metrics.progress import PROGRESS_DISTANCE_THRESHOLD_M
 
 WINDOW_STEPS = C.NUM_SIM_STEPS
+MIN_PROGRESS_RATIO = 0.2
+"""nuPlan's ``ego_is_making_progress`` threshold on the progress ratio."""
 
 
 def window_starts(num_steps: int) -> tuple[int, ...]:
@@ -66,10 +70,11 @@ def drive_values(windows: Sequence[Mapping[str, float]], progress_m: float, refe
     if not windows:
         raise ValueError("a drive's score needs at least one scored window")
     out = {}
-    for m in CLS.multipliers:
+    for m in CLS.multipliers[:-1]:
         vals = [w[m] for w in windows if math.isfinite(w[m])]
         out[m] = float(min(vals)) if vals else math.nan
     out["ep"] = drive_ep(progress_m, reference_progress_m)
+    out["mp"] = 1.0 if out["ep"] >= MIN_PROGRESS_RATIO else 0.0
     for m in ("ttc", "lk", "hc"):
         vals = [w[m] for w in windows if math.isfinite(w[m])]
         out[m] = float(np.mean(vals)) if vals else math.nan

@@ -164,7 +164,7 @@ def test_a_closed_loop_run_writes_results_and_a_recording_of_the_whole_drive(tin
 
     out = tmp_path / "cl"
     summary = run(RunConfig(agent="constant-velocity", split="navhard-mini", mode="closed-loop", limit=2, record="all"), out)
-    assert summary["metric"] == "cls" and summary["metric_version"] == "cls-evalkit-r1"
+    assert summary["metric"] == "cls" and summary["metric_version"] == "cls-evalkit-r2"
     assert summary["closed_loop"]["planner_calls"] == 60 and summary["closed_loop"]["worlds"] == {GENERATOR: 2}
     groups = RunDir(out).groups()
     assert [g.kind for g in groups] == ["closed_loop"] * 2 and summary["cls"] == pytest.approx(np.mean([g.score for g in groups]))

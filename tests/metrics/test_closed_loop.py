@@ -25,10 +25,18 @@ def test_cls_by_hand_multipliers_take_the_worst_window_and_the_rest_average():
     windows = [window(), window(ttc=0.0, lk=0.0), window(nc=0.5), window(hc=0.0)]
     values = drive_values(windows, progress_m=80.0, reference_progress_m=100.0)
     # NC: min(1, 1, 0.5, 1); EP: 80 / 100; TTC: (1 + 0 + 1 + 1) / 4; LK: 3 / 4; HC: 3 / 4
-    assert values == {"nc": 0.5, "dac": 1.0, "ddc": 1.0, "tlc": 1.0, "ep": 0.8, "ttc": 0.75, "lk": 0.75, "hc": 0.75}
+    assert values == {"nc": 0.5, "dac": 1.0, "ddc": 1.0, "tlc": 1.0, "mp": 1.0, "ep": 0.8, "ttc": 0.75, "lk": 0.75, "hc": 0.75}
     # 0.5 x (5 x 0.8 + 5 x 0.75 + 2 x 0.75 + 2 x 0.75) / 14 = 0.5 x 10.75 / 14
     assert drive_score(values) == pytest.approx(0.5 * 10.75 / 14)
-    assert CLS.names == ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc")
+    assert CLS.names == ("nc", "dac", "ddc", "tlc", "mp", "ep", "ttc", "lk", "hc")
+
+
+def test_a_drive_that_stands_still_scores_0_however_safe():
+    """nuPlan's making-progress multiplier: EP 0.19 (below 0.2) zeroes a drive that fails nothing else."""
+    values = drive_values([window()] * 4, progress_m=19.0, reference_progress_m=100.0)
+    assert values["ep"] == 0.19 and values["mp"] == 0.0 and drive_score(values) == 0.0
+    values = drive_values([window()] * 4, progress_m=20.0, reference_progress_m=100.0)
+    assert values["mp"] == 1.0 and drive_score(values) == pytest.approx((5 * 0.2 + 5 + 2 + 2) / 14)
 
 
 def test_one_red_light_anywhere_fails_the_whole_drive():
