@@ -16,6 +16,8 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed (same seed, same intervals)")
     p.add_argument("--resamples", type=int, default=1000)
     p.add_argument("--format", choices=("md", "json"), default="md")
+    p.add_argument("--record-worst", type=int, default=0, metavar="N",
+                   help="drive the N largest disagreements again with recordings (into each closed-loop run) and link them")
     p.set_defaults(func=main)
 
 
@@ -23,6 +25,7 @@ def main(args) -> int:
     import json
 
     from evalkit.agreement import AgreementError, agreement, to_markdown, write
+    from evalkit.planner_process import AgentError
     from evalkit.rundir import RunDirError
 
     if len(args.runs) % 2:
@@ -30,7 +33,11 @@ def main(args) -> int:
     pairs = [(Path(a), Path(b)) for a, b in zip(args.runs[::2], args.runs[1::2])]
     try:
         study = agreement(pairs, seed=args.seed, resamples=args.resamples)
-    except (AgreementError, RunDirError) as exc:
+        if args.record_worst:
+            from evalkit.agreement import record_disagreements
+
+            study = record_disagreements(study, pairs, args.record_worst)
+    except (AgreementError, RunDirError, AgentError) as exc:
         return error(str(exc))
     if args.out:
         write(study, Path(args.out))

@@ -47,8 +47,12 @@ def test_a_run_against_itself_agrees_exactly_and_a_real_pairing_is_reported(runs
     assert "| predictor of CLS |" in to_markdown(study)
 
     assert main(["agreement", str(runs["human"]), str(runs["human-cl"]), str(runs["stop"]), str(runs["stop-cl"]),
-                 "--resamples", "20"]) == 0
-    assert "two-stage EPDMS" in capsys.readouterr().out
+                 "--resamples", "20", "--record-worst", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "two-stage EPDMS" in out
+    worst = study["disagreements"][0]
+    recording = runs[f"{worst['agent']}-cl"] / "recordings" / f"{worst['group']}.rrd"
+    assert recording.stat().st_size > 10_000 and str(recording) in out
     assert main(["agreement", str(runs["human"])]) == 2
     assert "expected pairs of runs" in capsys.readouterr().out
     assert main(["agreement", str(runs["human-cl"]), str(runs["human"])]) == 2  # a closed-loop run is no pseudo run
