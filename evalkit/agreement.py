@@ -189,23 +189,11 @@ def agreement(pairs: list[tuple[Path, Path]], seed: int = 0, resamples: int = 10
 def record_disagreements(study: dict, pairs: list[tuple[Path, Path]], count: int) -> dict:
     """Drive the ``count`` largest disagreements again with ``--record all`` (the same drive: every step is
     deterministic) into their closed-loop run's ``recordings/``, and link them in ``study``."""
-    from evalkit.config import RunConfig
-    from evalkit.worker import Worker
-    from scenarios.splits import ensure_split
+    from evalkit.worker import record_drive_again
 
     closed_of = {load_agent(a): Path(b) for a, b in pairs}
     for row in study["disagreements"][:count]:
-        closed = closed_of[row["agent"]]
-        path = closed / "recordings" / f"{row['group']}.rrd"
-        if not path.is_file():
-            summary = RunDir(closed).summary()
-            cfg = RunConfig(**{**summary["config"], "record": "all", "workers": 1})
-            worker = Worker(cfg, str(ensure_split(cfg.split)), str(closed))
-            try:
-                worker.run_group(row["group"])
-            finally:
-                worker.close()
-        row["recording"] = str(path)
+        row["recording"] = str(record_drive_again(closed_of[row["agent"]], row["group"]))
     return study
 
 

@@ -94,3 +94,22 @@ class Worker:
                 if rec.first_failure() is not None:
                     snapshot(Path(self.out) / "snapshots" / f"{rec.token}.png", scene, rec, self.cfg.traffic)
 
+
+
+def record_drive_again(run_dir, group_id: str) -> Path:
+    """The recording of one drive of the closed-loop run in ``run_dir``, made by driving it again with
+    ``--record all`` (every step is deterministic, so it is the drive that was scored); the path of the .rrd."""
+    from evalkit.config import RunConfig
+    from evalkit.rundir import RunDir
+    from scenarios.splits import ensure_split
+
+    run_dir = Path(run_dir)
+    path = run_dir / "recordings" / f"{group_id}.rrd"
+    if not path.is_file():
+        cfg = RunConfig(**{**RunDir(run_dir).config(), "record": "all", "workers": 1})
+        worker = Worker(cfg, str(ensure_split(cfg.split)), str(run_dir))
+        try:
+            worker.run_group(group_id)
+        finally:
+            worker.close()
+    return path

@@ -34,11 +34,15 @@ def main(args) -> int:
         from scenarios.schema import load_scene
 
         cfg = RunDir(run_dir).config()
-        directory = ensure_split(cfg["split"])
-        scene_file = directory / f"{args.token}.json"
-        if not scene_file.is_file():
-            return error(f"{scene_file}: scene not found (exact-mode follow-ups are recorded only during the run: --record)")
-        record_scene(path, load_scene(scene_file), record, cfg.get("traffic", "reactive"))
+        if cfg.get("mode") == "closed-loop":  # a drive is driven again, not replayed from one plan
+            from evalkit.worker import record_drive_again
+
+            path = record_drive_again(run_dir, record.group)
+        else:
+            scene_file = ensure_split(cfg["split"]) / f"{args.token}.json"
+            if not scene_file.is_file():
+                return error(f"{scene_file}: scene not found (exact-mode follow-ups are recorded only during the run: --record)")
+            record_scene(path, load_scene(scene_file), record, cfg.get("traffic", "reactive"))
     display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     viewer = shutil.which("rerun")
     if display and viewer and not args.no_viewer:

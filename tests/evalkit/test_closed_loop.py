@@ -177,3 +177,12 @@ def test_a_closed_loop_run_writes_results_and_a_recording_of_the_whole_drive(tin
 
     with pytest.raises(RunDirError, match="another configuration"):
         run(RunConfig(agent="constant-velocity", split="navhard-mini", mode="closed-loop", limit=2, horizon_s=8.0), out, resume=True)
+    # without --record, `evalkit view` drives it again to record it (the same drive: every step is deterministic)
+    from evalkit.cli import main
+
+    plain_run = tmp_path / "plain"
+    run(RunConfig(agent="constant-velocity", split="navhard-mini", mode="closed-loop", limit=1), plain_run)
+    gid = RunDir(plain_run).group_ids()[0]
+    assert main(["view", str(plain_run), gid, "--no-viewer"]) == 0
+    assert (plain_run / "recordings" / f"{gid}.rrd").stat().st_size > 10_000
+    assert RunDir(plain_run).groups()[0].score == groups[0].score
