@@ -45,7 +45,7 @@ def _with_ec(score, ec: float) -> float:
 class ClosedLoopEnv(PseudoSimEnv):
     def __init__(self, split: str = "navhard-mini", traffic: str = "reactive", human_filter: bool | None = None,
                  split_dir: str | None = None, cameras: int = 0, rig=None, frame_cache=None, horizon_s: float = 15.0,
-                 replan_hz: float = 2.0, reference_cache: bool = True, **_ignored):
+                 replan_hz: float = 2.0, reference_cache: bool = True):
         """``horizon_s``: the drive's length [s]; ``replan_hz``: how often the agent re-plans [Hz];
         ``reference_cache``: keep PDM-Closed's closed-loop progress (EP's normaliser) in ``$EVALKIT_CACHE``. The
         other parameters are :class:`~evalkit.env.PseudoSimEnv`'s (one-stage groups: a drive starts at one scene)."""
