@@ -89,7 +89,7 @@ def _ade(plan, future) -> float:
 def load_planner(pseudo: Path, closed: Path) -> PlannerRuns:
     """One planner's pseudo-simulation and closed-loop runs, paired by group (the stage-1 scene's token). The second
     run's group score is the target whatever it is (a pseudo-simulation run against itself must agree exactly)."""
-    from scenarios.schema import load_scene
+    from scenarios.schema import SceneFormatError, load_scene
     from scenarios.splits import ensure_split
 
     ps, cs = RunDir(pseudo).summary(), RunDir(closed).summary()
@@ -113,7 +113,7 @@ def load_planner(pseudo: Path, closed: Path) -> PlannerRuns:
         values["one_stage"].append(first.epdms)
         try:
             future = load_scene(split_dir / f"{gid}.json").ego.future_poses
-        except Exception:  # an unreadable scene has no expert to compare with
+        except (SceneFormatError, OSError):  # an unreadable scene has no expert to compare with
             future = None
         values["neg_ade"].append(-_ade(first.plan, future))
         values["closed"].append(c.score)

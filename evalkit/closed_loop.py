@@ -26,7 +26,7 @@ from evalkit.core import constants as C
 from evalkit.core.files import atomic_write
 from evalkit.core.frames import absolute_to_relative_poses
 from evalkit.core.paths import cache_root
-from evalkit.core.scene import AGENT_NUM_SAMPLES, AGENT_T0_INDEX, AgentTracks, EgoLog, Scene, SceneIdentity, SceneRole, lane_ring
+from evalkit.core.scene import AGENT_NUM_SAMPLES, AGENT_T0_INDEX, AgentTracks, EgoLog, Scene, SceneIdentity, SceneRole
 from evalkit.core.tracker import simulate_plan
 from evalkit.core.traffic import ReactiveTraffic, TrafficFrames, TrafficInput, log_replay
 from evalkit.core.types import StateIndex as S
@@ -38,6 +38,7 @@ from metrics.context import route_centerline, starting_lane
 from metrics.definition import CLS
 from metrics.epdms import SceneScore
 from scenarios.cutting import crop_map, cut_lights
+from scenarios.followups import light_programme
 from scenarios.worlds import DriveWorld
 
 EC_OFFSET_S = 0.5
@@ -86,18 +87,10 @@ def drive_traffic_input(world: DriveWorld, num_states: int) -> TrafficInput:
     programme at each drive step."""
     k0 = world.k0
     tracks = world.tracks.subset(None, slice(k0 - AGENT_T0_INDEX, None))
-    lanes = {ln.id: ln for ln in world.full_map.lanes}
-    polygons, states = [], []
-    steps = np.minimum(k0 + np.arange(num_states), world.tracks.light_states.shape[1] - 1)
-    for j, lane_ids in enumerate(tracks.light_lane_ids):
-        for lid in lane_ids:
-            if lid in lanes:
-                polygons.append(lane_ring(lanes[lid]))
-                states.append(world.tracks.light_states[j, steps])
+    polygons, states = light_programme(world.tracks, world.full_map, k0, num_states)
     path_samples = None if world.logged_until is None else world.logged_until - (k0 - AGENT_T0_INDEX)
-    return TrafficInput(**tracks.track_fields(), t0_index=AGENT_T0_INDEX, scene_map=world.full_map, light_polygons=tuple(polygons),
-                        light_states=np.array(states, dtype=np.int8).reshape(len(polygons), num_states),
-                        path_samples=path_samples)
+    return TrafficInput(**tracks.track_fields(), t0_index=AGENT_T0_INDEX, scene_map=world.full_map, light_polygons=polygons,
+                        light_states=states, path_samples=path_samples)
 
 
 class _Replay:
@@ -126,8 +119,9 @@ class Drive:
                              f"of {settings.horizon_s} s needs {settings.num_steps + C.NUM_SIM_STEPS}")
         self.scene, self.world, self.settings = scene, world, settings
         n = settings.num_steps
-        self.states = np.zeros((n + 1, len(scene_initial_state(scene))))
-        self.states[0] = scene_initial_state(scene)
+        state0 = scene_initial_state(scene)
+        self.states = np.zeros((n + 1, len(state0)))
+        self.states[0] = state0
         self.step = 0
         inp = drive_traffic_input(world, n + 1)
         cls = ReactiveTraffic if settings.traffic is TrafficPolicy.REACTIVE else _Replay
@@ -188,9 +182,12 @@ class Drive:
 
     def _ego_log(self, j: int) -> EgoLog:
         past = self.scene.ego
-        pose = np.vstack([past.history_pose[:-1], self.states[: j + 1][:, [S.X, S.Y, S.HEADING]]])[-AGENT_T0_INDEX - 1 :]
-        vel = np.vstack([past.history_velocity[:-1], self.states[: j + 1][:, [S.VELOCITY_X, S.VELOCITY_Y]]])[-AGENT_T0_INDEX - 1 :]
-        acc = np.vstack([past.history_acceleration[:-1], self.states[: j + 1][:, [S.ACCELERATION_X, S.ACCELERATION_Y]]])[-AGENT_T0_INDEX - 1 :]
+        driven = self.states[: j + 1]
+        # the logged past before the drive's t = 0, then the drive's own states; the last 1.5 s of that
+        history = lambda logged, cols: np.vstack([logged[:-1], driven[:, cols]])[-AGENT_T0_INDEX - 1 :]
+        pose = history(past.history_pose, [S.X, S.Y, S.HEADING])
+        vel = history(past.history_velocity, [S.VELOCITY_X, S.VELOCITY_Y])
+        acc = history(past.history_acceleration, [S.ACCELERATION_X, S.ACCELERATION_Y])
         tracks, k = self.world.tracks, self.world.k0 + j
         future_idx = np.minimum(k + 5 * (np.arange(C.TRAJECTORY_NUM_POSES) + 1), len(tracks.times_s) - 1)
         future = absolute_to_relative_poses(pose[-1], tracks.ego_pose[future_idx])

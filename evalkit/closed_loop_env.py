@@ -54,6 +54,11 @@ class ClosedLoopEnv(PseudoSimEnv):
         self.reference_cache = reference_cache
         self._drive: Drive | None = None
 
+    @property
+    def drive(self) -> Drive | None:
+        """The drive of the current (or last) episode; None when it could not start."""
+        return self._drive
+
     # --- what the agent sees ---------------------------------------------------------------------------------------
     def current_scene(self):
         return self._scene
@@ -135,13 +140,14 @@ class ClosedLoopEnv(PseudoSimEnv):
         if drive.failure is not None:
             record = replace(invalid_record(start, gid, drive.failure, metric=CLS.name), role="drive")
             return GroupResult(gid, "closed_loop", (record,), 0.0, drive=base)
-        windows = [self._window_record(i, w, scene, score, ec) for i, (w, scene, score, ec) in enumerate(sorted(self._windows, key=lambda x: x[0]))]
+        scored = sorted(self._windows, key=lambda x: x[0])
+        windows = [self._window_record(i, w, scene, score, ec) for i, (w, scene, score, ec) in enumerate(scored)]
         progress = drive.progress_m()
         reference = reference_progress_m(start, drive.world, self.settings, cache=self.reference_cache)
         values = drive_values([r.values for r in windows], progress, reference)
         evidence = {}
         for m in CLS.names:
-            hits = [(w + r.evidence[m].step, r.evidence[m]) for (w, *_), r in zip(sorted(self._windows, key=lambda x: x[0]), windows)
+            hits = [(w + r.evidence[m].step, r.evidence[m]) for (w, *_), r in zip(scored, windows)
                     if m in r.evidence and r.evidence[m].step >= 0 and r.value(m) < 1.0]
             if hits:
                 step, ev = min(hits, key=lambda h: h[0])

@@ -212,9 +212,9 @@ def write_results(cfg: RunConfig, out: Path, groups: list[GroupResult], wall_s: 
         "over_budget_calls": int(sum(r.get("over_budget", False) for r in rows)),
         **(summary_extra or {}),
     }
-    if cfg.mode is EvalMode.CLOSED_LOOP:
+    if cfg.mode is EvalMode.CLOSED_LOOP:  # a drive's 30 plans are no submission of one plan per scene
         summary.update(closed_loop_summary(cfg, groups))
-    if cfg.mode is not EvalMode.CLOSED_LOOP:  # a drive's plans are not a submission of one plan per scene
+    else:
         from agents.submission import write_submission
 
         plans = {r.token: r.plan for g in groups for r in g.records if r.plan is not None}

@@ -74,7 +74,7 @@ def _rescore_group(args) -> dict:
     from evalkit.core.types import Trajectory
     from evalkit.protocol import two_stage_score
     from evalkit.records import GroupResult, scored_record
-    from metrics.api import REAL_ROLES, ScoringOptions, scene_initial_state, score_rollout
+    from metrics.api import REAL_ROLES, ScoringOptions, human_simulation, scene_initial_state, score_rollout
     from metrics.context import map_layers, observation_from_traffic
     from metrics.pdm_closed import pdm_closed
     from scenarios.schema import load_scene
@@ -88,15 +88,14 @@ def _rescore_group(args) -> dict:
             continue
         scene = load_scene(Path(split_dir) / f"{rec.token}.json")
         plan = np.array(rec.plan)
-        states = simulate_plan(scene_initial_state(scene), Trajectory(plan))
+        state0 = scene_initial_state(scene)
+        states = simulate_plan(state0, Trajectory(plan))
         frames = simulate_traffic(TrafficInput.from_scene(scene), states, cfg.traffic)
         obs = observation_from_traffic(frames, scene.traffic_lights, scene.map)
-        reference = pdm_closed(scene_initial_state(scene), map_layers(scene.map, scene.ego.current_pose), obs).states
+        reference = pdm_closed(state0, map_layers(scene.map, scene.ego.current_pose), obs).states
         human = {}
         if scene.identity.role in REAL_ROLES and scene.ego.future_poses is not None:
-            human_states = simulate_plan(scene_initial_state(scene), Trajectory(scene.ego.future_poses))
-            human = {"human_states": human_states,
-                     "human_frames": simulate_traffic(TrafficInput.from_scene(scene), human_states, cfg.traffic)}
+            human = dict(zip(("human_states", "human_frames"), human_simulation(scene, cfg.traffic)))
         prepared[rec.token] = (scene, plan, states, frames, reference, human)
     out = {}
     for label, settings, human_filter in labels:

@@ -76,7 +76,7 @@ class Worker:
         from evalkit.snapshots import snapshot
 
         if group.closed_loop:  # one recording of the whole drive
-            drive = getattr(self.env, "_drive", None)
+            drive = self.env.drive
             if drive is not None and wants_recording(self.cfg.record, group.scored()):
                 record_drive(Path(self.out) / "recordings" / f"{group.id}.rrd", drive, group)
             return

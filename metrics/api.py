@@ -115,12 +115,17 @@ def _check_frames(frames: TrafficFrames, what: str) -> TrafficFrames:
     return frames
 
 
-def human_rollout(scene: Scene, policy: str):
-    """The logged expert's 8 poses simulated like any plan, and the observation of the traffic reacting to it."""
+def human_simulation(scene: Scene, policy: str) -> tuple[np.ndarray, TrafficFrames]:
+    """The logged expert's 8 poses simulated like any plan (41, 11), and the traffic reacting to them (``policy``)."""
     if scene.ego.future_poses is None:
         raise ValueError(f"{scene.token}: the scene has no expert future; give the human's states to score_rollout")
     states = simulate_plan(scene_initial_state(scene), Trajectory(scene.ego.future_poses))
-    frames = simulate_traffic(TrafficInput.from_scene(scene), states, policy)
+    return states, simulate_traffic(TrafficInput.from_scene(scene), states, policy)
+
+
+def human_rollout(scene: Scene, policy: str):
+    """The logged expert's simulated states and the observation of the traffic reacting to them."""
+    states, frames = human_simulation(scene, policy)
     return states, observation_from_traffic(frames, scene.traffic_lights, scene.map)
 
 

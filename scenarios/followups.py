@@ -109,20 +109,27 @@ RELEVANT_RADIUS_M = 150.0
 """Only objects that come this close to the expert during the 8 s rollout window take part in it."""
 
 
-def traffic_input_from_log(tracks: WorldTracks, full_map, k0: int) -> TrafficInput:
+def light_programme(tracks: WorldTracks, full_map, k0: int, num_states: int) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+    """The governed connectors' polygons and their logged light state (polygons, num_states) at each rollout step
+    from log index ``k0`` (the last logged state held past the log's end)."""
     lanes = {ln.id: ln for ln in full_map.lanes}
-    win = slice(k0, k0 + ROLLOUT_STATES)
-    ego_xy = tracks.ego_pose[win, :2]
-    near = np.hypot(tracks.x[:, win] - ego_xy[None, :, 0], tracks.y[:, win] - ego_xy[None, :, 1]) < RELEVANT_RADIUS_M
-    idx = np.where(np.any(near & tracks.valid[:, win], axis=1))[0]
     polygons, states = [], []
-    steps = np.minimum(k0 + np.arange(ROLLOUT_STATES), tracks.light_states.shape[1] - 1)
+    steps = np.minimum(k0 + np.arange(num_states), tracks.light_states.shape[1] - 1)
     for j, lane_ids in enumerate(tracks.light_lane_ids):
         for lid in lane_ids:
             polygons.append(lane_ring(lanes[lid]))
             states.append(tracks.light_states[j, steps])
-    return TrafficInput(**tracks.subset(idx).track_fields(), t0_index=k0, scene_map=full_map, light_polygons=tuple(polygons),
-                        light_states=np.array(states, dtype=np.int8).reshape(len(polygons), ROLLOUT_STATES))
+    return tuple(polygons), np.array(states, dtype=np.int8).reshape(len(polygons), num_states)
+
+
+def traffic_input_from_log(tracks: WorldTracks, full_map, k0: int) -> TrafficInput:
+    win = slice(k0, k0 + ROLLOUT_STATES)
+    ego_xy = tracks.ego_pose[win, :2]
+    near = np.hypot(tracks.x[:, win] - ego_xy[None, :, 0], tracks.y[:, win] - ego_xy[None, :, 1]) < RELEVANT_RADIUS_M
+    idx = np.where(np.any(near & tracks.valid[:, win], axis=1))[0]
+    polygons, states = light_programme(tracks, full_map, k0, ROLLOUT_STATES)
+    return TrafficInput(**tracks.subset(idx).track_fields(), t0_index=k0, scene_map=full_map, light_polygons=polygons,
+                        light_states=states)
 
 
 def rollout_followup(tracks: WorldTracks, full_map, k0: int, plan_local: np.ndarray) -> tuple[np.ndarray, TrafficFrames]:
