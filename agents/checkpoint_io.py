@@ -5,6 +5,7 @@ missing or incompatible checkpoint."""
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 
@@ -20,14 +21,20 @@ def checkpoint_stem(path: Path | str) -> Path:
 def save_checkpoint(out: Path | str, tensors: dict, meta: dict) -> None:
     from safetensors.torch import save_file
 
+    from evalkit.core.files import atomic_write
+
     out = checkpoint_stem(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    save_file({k: v.contiguous() for k, v in tensors.items()}, str(out) + ".safetensors")
-    Path(str(out) + ".json").write_text(json.dumps(meta, indent=1) + "\n")
+    tmp = Path(f"{out}.safetensors.tmp{os.getpid()}")
+    save_file({k: v.contiguous() for k, v in tensors.items()}, str(tmp))
+    tmp.replace(str(out) + ".safetensors")  # a kill mid-write never leaves a torn checkpoint
+    atomic_write(str(out) + ".json", (json.dumps(meta, indent=1) + "\n").encode())
 
 
-def read_checkpoint(path: Path | str, fmt: str, version: int, what: str, how_to_train: str) -> tuple[dict, dict]:
-    """(tensors, metadata) of checkpoint ``path``; :class:`CheckpointError` naming the file and ``how_to_train``."""
+def read_checkpoint(path: Path | str, fmt: str, version: int | tuple[int, ...], what: str, how_to_train: str) -> tuple[dict, dict]:
+    """(tensors, metadata) of checkpoint ``path`` of format ``fmt`` and ``version`` (or one of several);
+    :class:`CheckpointError` naming the file and ``how_to_train``."""
+    versions = (version,) if isinstance(version, int) else tuple(version)
     from safetensors.torch import load_file
 
     stem = checkpoint_stem(path)
@@ -40,8 +47,9 @@ def read_checkpoint(path: Path | str, fmt: str, version: int, what: str, how_to_
         raise CheckpointError(f"{meta_path}: not JSON ({type(exc).__name__}: {exc}); {how_to_train}") from None
     if not isinstance(meta, dict):
         raise CheckpointError(f"{meta_path}: expected a JSON object, found {type(meta).__name__}; {how_to_train}")
-    if meta.get("format") != fmt or meta.get("version") != version:
-        raise CheckpointError(f"{meta_path}: format {meta.get('format')!r} v{meta.get('version')!r}, expected {fmt!r} v{version}; "
+    if meta.get("format") != fmt or meta.get("version") not in versions:
+        raise CheckpointError(f"{meta_path}: format {meta.get('format')!r} v{meta.get('version')!r}, expected {fmt!r} "
+                              f"v{' or v'.join(map(str, versions))}; "
                               f"{how_to_train}")
     try:
         return load_file(str(weights)), meta

@@ -95,8 +95,61 @@ def ensure_split(name: str, num_logs: int | None = None, workers: int | None = N
     with open(out.parent / f".{out.name}.lock", "a+") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not (out / MANIFEST).is_file():
+            seed_from_smaller(cfg, out)
             generate_split(cfg, out, workers, progress)
     return out
+
+
+def seed_from_smaller(cfg: SplitConfig, out: Path) -> int:
+    """Link into ``out`` the finished logs of a cached, smaller generation of the same split (same config but
+    ``num_logs``, same generator, format and recipe): slot i does not depend on the split's size (the family schedule
+    is a prefix code, seeds and tokens are per slot), so a 1,000-log navtrain starts from the 200-log one's 200 logs
+    instead of simulating them again. Returns the number of logs linked (the generator skips them by their markers)."""
+    mine = dataclasses.asdict(cfg)
+    best: tuple[int, Path] | None = None
+    for other in out.parent.glob(f"{out.name.rsplit('-', 1)[0]}-*"):
+        if other == out or not (other / MANIFEST).is_file():
+            continue
+        try:
+            doc = json.loads((other / MANIFEST).read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        theirs = doc.get("config", {})
+        n = theirs.get("num_logs")
+        same = (_without_size(theirs) == _without_size(mine) and doc.get("generator_version") == GENERATOR_VERSION
+                and doc.get("format_version") == FORMAT_VERSION and doc.get("curation") == json.loads(json.dumps(cfg.recipe().to_dict())))
+        if same and isinstance(n, int) and n < cfg.num_logs and (best is None or n > best[0]):
+            best = (n, other)
+    if best is None:
+        return 0
+    linked = 0
+    (out / ".logs").mkdir(parents=True, exist_ok=True)
+    for marker in sorted((best[1] / ".logs").glob("*.json")):
+        if (out / ".logs" / marker.name).is_file():
+            continue
+        for row in json.loads(marker.read_text()):
+            for f in best[1].glob(f"{row['token']}.*"):
+                _link(f, out / f.name)
+        _link(marker, out / ".logs" / marker.name)  # the marker last: a log counts as done once its files are there
+        linked += 1
+    return linked
+
+
+def _without_size(config: dict) -> dict:
+    """A split config as JSON holds it (tuples as lists), less its number of logs."""
+    return json.loads(json.dumps({k: v for k, v in config.items() if k != "num_logs"}))
+
+
+def _link(src: Path, dst: Path) -> None:
+    import os
+    import shutil
+
+    if dst.exists():
+        return
+    try:
+        os.link(src, dst)
+    except OSError:  # another file system
+        shutil.copy2(src, dst)
 
 
 MANIFEST = "manifest.json"

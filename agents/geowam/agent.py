@@ -20,12 +20,14 @@ class GeoWAMAgent(Agent):
     PDM-Closed.
 
     ``checkpoint``: a path (without extension); ``variant``: a name of :data:`agents.geowam.variants.VARIANTS`
-    trained with ``evalkit train geowam --variant NAME``; neither: the shipped checkpoint."""
+    (shipped, or trained with ``evalkit train geowam --variant NAME``) and ``seed`` which of its retrained
+    checkpoints; neither: the shipped checkpoint."""
 
-    def __init__(self, checkpoint: str | None = None, variant: str | None = None, threads: int = 1):
+    def __init__(self, checkpoint: str | None = None, variant: str | None = None, threads: int = 1, seed: int | None = None):
         from agents.geowam.variants import resolve_checkpoint
 
-        self.checkpoint = resolve_checkpoint(checkpoint, variant)
+        self.seed = None if seed is None else int(seed)
+        self.checkpoint = resolve_checkpoint(checkpoint, variant, self.seed)
         self.variant = variant or ("geowam" if not checkpoint else Path(checkpoint).name)
         self.threads = int(threads)
         self.model = None
@@ -37,7 +39,9 @@ class GeoWAMAgent(Agent):
 
         meta = Path(str(self.checkpoint).removesuffix(".safetensors").removesuffix(".json") + ".json")
         if not meta.is_file():
-            how = f"train it with `evalkit train geowam --variant {self.variant}`" if self.variant in VARIANTS and self.variant != "geowam" else HOW_TO_TRAIN
+            seed = "" if self.seed is None else f" --seed {self.seed}"
+            how = (f"train it with `evalkit train geowam --variant {self.variant}{seed}`"
+                   if self.variant in VARIANTS and (self.variant != "geowam" or seed) else HOW_TO_TRAIN)
             raise CheckpointError(f"no GeoWAM checkpoint at {self.checkpoint}(.safetensors/.json); {how}")
         try:
             doc = json.loads(meta.read_text())
@@ -49,7 +53,8 @@ class GeoWAMAgent(Agent):
         return model
 
     def name(self) -> str:
-        return "geowam" if self.variant == "geowam" else f"geowam[{self.variant}]"
+        seed = "" if self.seed is None else f",seed={self.seed}"
+        return "geowam" if self.variant == "geowam" and not seed else f"geowam[{self.variant}{seed}]"
 
     def sensor_config(self) -> SensorConfig:
         views, history = int(self._model_cfg.get("views", 4)), int(self._model_cfg.get("history", 3))

@@ -10,6 +10,7 @@ from typing import Callable
 
 import numpy as np
 
+from agents.geowam.augment import with_moving_objects
 from agents.geowam.data import FUTURE_STEPS, HISTORY_STEPS, SCALE, Clip, ego_status_vector
 from evalkit.core.frames import absolute_to_relative_poses, relative_to_absolute_poses
 from evalkit.core.scene import Scene
@@ -42,15 +43,17 @@ def scene_clip(scene: Scene, rig: CameraRig | None = None) -> Clip:
 
 
 def build_dataset(scene_paths: list[Path], load_scene: Callable[[Path], Scene], cache: Path | None = None,
-                  rig: CameraRig | None = None, progress=None) -> dict[str, np.ndarray]:
+                  rig: CameraRig | None = None, progress=None, moving_objects: bool = False) -> dict[str, np.ndarray]:
     """Stacked clips of every scene (arrays with a leading N), cached as one NPZ (no pickle) when ``cache`` is set.
-    ``load_scene`` reads a scene file (``scenarios.schema.load_scene``; the agents layer does not import it)."""
+    ``load_scene`` reads a scene file (``scenarios.schema.load_scene``; the agents layer does not import it);
+    ``moving_objects`` adds moving vehicles to scenes with few (:mod:`agents.geowam.augment`; training clips)."""
     if cache is not None and Path(cache).is_file():
         with np.load(cache, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
     clips = []
     for i, path in enumerate(scene_paths):
-        clips.append(scene_clip(load_scene(path), rig))
+        scene = load_scene(path)
+        clips.append(scene_clip(with_moving_objects(scene) if moving_objects else scene, rig))
         if progress:
             progress(i + 1, len(scene_paths))
     data = {name: np.stack([getattr(c, name) for c in clips]) for name in Clip.__dataclass_fields__}

@@ -25,9 +25,10 @@ def config_path(config: str) -> Path:
     raise ValueError(f"--config {config}: no such file (shipped configs: {names})")
 
 
-def train_config(config: str | None = None, steps: int | None = None, variant: str | None = None) -> TrainConfig:
-    """The TrainConfig of a YAML file of its fields (``config``), with ``steps`` and a variant's model overrides on
-    top; every error names the file and the key."""
+def train_config(config: str | None = None, steps: int | None = None, variant: str | None = None,
+                 seed: int | None = None) -> TrainConfig:
+    """The TrainConfig of a YAML file of its fields (``config``), with ``steps``, ``seed`` and a variant's model
+    overrides on top; every error names the file and the key."""
     overrides: dict = {}
     where = "training config"
     if config:
@@ -46,6 +47,8 @@ def train_config(config: str | None = None, steps: int | None = None, variant: s
         overrides.update(doc)
     if steps is not None:
         overrides["steps"] = steps
+    if seed is not None:
+        overrides["seed"] = seed
     if variant:
         overrides["model"] = {**overrides.get("model", {}), **variant_overrides(variant)}
     try:
@@ -56,9 +59,9 @@ def train_config(config: str | None = None, steps: int | None = None, variant: s
     return cfg
 
 
-def output_path(out: str | None = None, variant: str | None = None) -> Path:
-    """Where a training run writes its checkpoint (without extension): ``out``, else the variant's place (where
-    ``--param variant=NAME`` finds it), else ``runs/geowam-m64``."""
+def output_path(out: str | None = None, variant: str | None = None, seed: int | None = None) -> Path:
+    """Where a training run writes its checkpoint (without extension): ``out``, else the variant's place of that
+    seed (where ``--param variant=NAME --param seed=K`` finds it), else ``runs/geowam-m64``."""
     if out:
         return Path(out)
-    return variant_checkpoint(variant) if variant else DEFAULT_OUTPUT
+    return variant_checkpoint(variant, seed or 0) if variant else DEFAULT_OUTPUT

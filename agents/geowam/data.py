@@ -15,9 +15,23 @@ import numpy as np
 
 SCALE = 0.1
 CLIPS_VERSION = 2
-"""Bump when :class:`Clip` changes: the cache file is named after it (``geowam-clips-v2.npz``)."""
+"""Bump when :class:`Clip` changes: the cache file is named after it (:func:`clips_cache_name`)."""
+
+
+def clips_cache_name(moving_objects: bool = False) -> str:
+    """The NPZ a split's clips are cached in beside its scenes: ``geowam-clips-v2.npz``, or, for training clips
+    with moving objects added (:mod:`agents.geowam.augment`), ``geowam-clips-v2-moving-m1.npz``."""
+    return f"geowam-clips-v{CLIPS_VERSION}" + (f"-moving-m{MOVING_OBJECTS_VERSION}" if moving_objects else "") + ".npz"
+
+
+MOVING_OBJECTS_VERSION = 1
+"""Bump when :mod:`agents.geowam.augment` changes what it adds."""
 HISTORY_STEPS = (-10, -5, 0)  # 10 Hz samples of the 2 Hz history frames
 FUTURE_STEPS = tuple(5 * (k + 1) for k in range(8))
+OBJECT_MIN_HEIGHT_M = 0.3
+"""Pixels whose true point is higher than this above the ground are "object" pixels (vehicles, pedestrians, static
+objects, light heads): on the flat textured ground a static forecast is nearly exact, so the object pixels show where
+forecasting has work to do (the geometry table's object rows, the training's object weight)."""
 
 
 @dataclass(frozen=True)

@@ -1,26 +1,27 @@
-"""``evalkit geometry-eval``: the GeoWAM paper's Table 1 in miniature, on held-out scenes.
+"""``evalkit geometry-eval``: GeoWAM's future-geometry table on held-out scenes.
 
 For every clip (3 history frames, 8 future frames at 2 Hz; see :mod:`agents.geowam.data`) the model forecasts the
 point maps of the 8 future frames, each in the ego frame of its own time; ray depth Abs Rel and delta1 per step
 (``metrics.geometry_forecast``) are set beside two baselines built from the model's own current-frame prediction:
 *static* (the current points reused for every step) and *ego-warp* (the current points moved by the true future
-ego motion and re-projected into the future cameras). Step 0 is the current frame (the encoder's quality). Planning
-errors (ADE, FDE, L2 at 1 / 2 / 3 / 4 s) against the logged expert come with it.
+ego motion and re-projected into the future cameras). A model that forecasts the correction to the ego-motion warp
+(``future_residual``) is shown given the true future ego motion, as the ego-warp baseline is (``geowam``: an
+action-conditioned forecast), and given its own plan (``geowam (own plan)``: what the agent itself would foresee).
+Planning errors (ADE, FDE, L2 at 1 / 2 / 3 / 4 s) against the logged expert come with it.
+
+This is evalkit's own table on its own rendered scenes; the GeoWAM paper's Table 1 is nuScenes at 1-4 s against
+other world models, not comparable number for number.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from agents.geowam.data import HISTORY_STEPS, SCALE
+from agents.geowam.data import HISTORY_STEPS, OBJECT_MIN_HEIGHT_M, SCALE
 from evalkit.core.sensors.camera import CameraRig
 from metrics.geometry_forecast import depth_errors, ego_warp_baseline, step_errors, summarize
 
 L2_STEPS = {"1s": 1, "2s": 3, "3s": 5, "4s": 7}
-OBJECT_MIN_HEIGHT_M = 0.3
-"""Pixels whose true point is higher than this above the ground are "object" pixels (vehicles, pedestrians, static
-objects, light heads): on the flat textured ground a static forecast is nearly exact, so the object rows show where
-forecasting has work to do."""
 """Future indices of the L2 errors at 1 .. 4 s (0.5 s steps), as DVGT reports them."""
 
 
@@ -42,7 +43,10 @@ def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) ->
     h = len(HISTORY_STEPS)
     rots, origins = rig.extrinsics()
     rots, origins = rots[: cfg.views], origins[: cfg.views]
+    conditioned = getattr(cfg, "future_residual", False) and cfg.use_future_geometry and cfg.future_target == "geometry"
     errors = {"geowam": [], "static": [], "ego-warp": []}
+    if conditioned:
+        errors["geowam (own plan)"] = []
     object_errors = {name: [] for name in errors}
     current, plan_err = [], []
     n = len(data["images"])
@@ -50,10 +54,13 @@ def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) ->
         idx = np.arange(start, min(n, start + batch))
         images = torch.from_numpy(data["images"][idx][:, h - cfg.history : h, : cfg.views]).float().div_(255.0).permute(0, 1, 2, 5, 3, 4)
         status = torch.from_numpy(data["ego_status"][idx])
+        status = status if cfg.use_ego_status else None
         with torch.no_grad(), flush_denormals():
-            out = model(images, status if cfg.use_ego_status else None)
+            out = model(images, status)
+            given = model(images, status, future_poses=torch.from_numpy(data["trajectory"][idx])) if conditioned else out
         now = _to_hw3(out["points"][:, -1])  # (B, V, H, W, 3)
-        future_pred = _to_hw3(out["future_points"]) if "future_points" in out else None
+        future_pred = _to_hw3(given["future_points"]) if "future_points" in given else None
+        own_plan = _to_hw3(out["future_points"]) if conditioned else None
         for j, i in enumerate(idx):
             true = data["points"][i, h:, : cfg.views].astype(np.float64) / SCALE
             valid = data["valid"][i, h:, : cfg.views]
@@ -66,6 +73,8 @@ def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) ->
             forecasts = {"static": np.repeat(now[j][None], len(poses), axis=0), "ego-warp": warped}
             if future_pred is not None:
                 forecasts["geowam"] = future_pred[j]
+            if own_plan is not None:
+                forecasts["geowam (own plan)"] = own_plan[j]
             for name, forecast in forecasts.items():
                 errors[name].append(step_errors(forecast, true, valid))
                 object_errors[name].append(step_errors(forecast, true, objects))

@@ -10,6 +10,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from agents.geowam.data import OBJECT_MIN_HEIGHT_M, SCALE
+
 GAMMA = 1.0
 ALPHA = 0.2
 QUANTILE = 0.98
@@ -18,13 +20,19 @@ TRAJ_WEIGHT = 5.0
 POSE_WEIGHT = 5.0
 
 
-def _filter_quantile(values: torch.Tensor) -> torch.Tensor:
+def _filtered_mean(values: torch.Tensor, weights: torch.Tensor | None = None) -> torch.Tensor:
+    """Mean (weighted by ``weights``) of the values below their 98 % quantile (all of them when that would keep
+    1,000 or fewer)."""
     values = values.clamp(max=100.0)
+    keep = torch.ones_like(values, dtype=torch.bool)
     if values.numel() > 1000:
-        keep = values < torch.quantile(values.detach(), QUANTILE)
-        if keep.sum() > 1000:
-            values = values[keep]
-    return values
+        below = values < torch.quantile(values.detach(), QUANTILE)
+        if below.sum() > 1000:
+            keep = below
+    if weights is None:
+        return values[keep].mean()
+    w = weights[keep]
+    return (values[keep] * w).sum() / w.sum()
 
 
 def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -71,16 +79,28 @@ def normal_loss(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) ->
     return torch.stack(losses).mean()
 
 
-def point_loss(pred: torch.Tensor, conf: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) -> dict[str, torch.Tensor]:
-    """Point-map loss on (N, 3, H, W) predictions, confidence (N, H, W), targets and masks; zero when fewer than
-    100 pixels are valid. Returns the three terms and their sum."""
+def object_weights(target: torch.Tensor, mask: torch.Tensor, object_weight: float) -> torch.Tensor | None:
+    """Per-pixel weights (N, H, W): ``object_weight`` where the true point (N, 3, H, W) [x0.1 m, ego frame] is more
+    than :data:`~agents.geowam.data.OBJECT_MIN_HEIGHT_M` above the ground (vehicles, pedestrians, static objects, light heads), 1 elsewhere;
+    None for weight 1. A few percent of the pixels are objects, and the plain mean lets the flat ground drown them."""
+    if object_weight == 1.0:
+        return None
+    return torch.where((target[:, 2] > OBJECT_MIN_HEIGHT_M * SCALE) & mask, object_weight, 1.0).to(target.dtype)
+
+
+def point_loss(pred: torch.Tensor, conf: torch.Tensor, target: torch.Tensor, mask: torch.Tensor,
+               weights: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    """Point-map loss on (N, 3, H, W) predictions, confidence (N, H, W), targets and masks, the regression and
+    confidence terms weighted per pixel by ``weights`` (N, H, W) when given; zero when fewer than 100 pixels are
+    valid. Returns the three terms and their sum."""
     zero = pred.sum() * 0.0
     if mask.sum() < MIN_VALID:
         return {"reg": zero, "conf": zero, "normal": zero, "total": zero}
     err = (pred - target).norm(dim=1)[mask]
     c = conf[mask]
-    reg = _filter_quantile(err).mean()
-    conf_term = _filter_quantile(GAMMA * err * c - ALPHA * torch.log(c)).mean()
+    w = None if weights is None else weights[mask]
+    reg = _filtered_mean(err, w)
+    conf_term = _filtered_mean(GAMMA * err * c - ALPHA * torch.log(c), w)
     normal = normal_loss(pred, target, mask)
     return {"reg": reg, "conf": conf_term, "normal": normal, "total": reg + conf_term + normal}
 
@@ -110,21 +130,24 @@ def pose_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return trajectory_loss(pred, target)
 
 
-def total_loss(out: dict, batch: dict, distill_targets: list[torch.Tensor] | None, lambda_distill: float = 1.0) -> dict[str, torch.Tensor]:
+def total_loss(out: dict, batch: dict, distill_targets: list[torch.Tensor] | None, lambda_distill: float = 1.0,
+               object_weight: float = 1.0) -> dict[str, torch.Tensor]:
     """All terms. ``batch``: points (B, K, V, 3, H, W), valid (B, K, V, H, W), future_points / future_valid
     (B, F, V, 3, H, W), future_images (same, RGB in [0, 1], image-space variant), trajectory (B, F, 3),
     relative_pose (B, K-1, 3). The dense future terms cover the steps the model decoded (``out["future_decoded"]``,
-    a subset of the F steps to save CPU)."""
+    a subset of the F steps to save CPU); object pixels weigh ``object_weight`` in both point terms."""
     b, k, v = batch["points"].shape[:3]
     h, w = batch["points"].shape[-2:]
-    cur = point_loss(out["points"].reshape(-1, 3, h, w), out["conf"].reshape(-1, h, w),
-                     batch["points"].reshape(-1, 3, h, w), batch["valid"].reshape(-1, h, w))
+    target, mask = batch["points"].reshape(-1, 3, h, w), batch["valid"].reshape(-1, h, w)
+    cur = point_loss(out["points"].reshape(-1, 3, h, w), out["conf"].reshape(-1, h, w), target, mask,
+                     object_weights(target, mask, object_weight))
     terms = {"pt_current": cur["total"]}
     if "future_points" in out:
         steps = out["future_decoded"]
         fp, fc = out["future_points"], out["future_conf"]
-        fut = point_loss(fp.reshape(-1, 3, h, w), fc.reshape(-1, h, w), batch["future_points"][:, steps].reshape(-1, 3, h, w),
-                         batch["future_valid"][:, steps].reshape(-1, h, w))
+        target = batch["future_points"][:, steps].reshape(-1, 3, h, w)
+        mask = batch["future_valid"][:, steps].reshape(-1, h, w)
+        fut = point_loss(fp.reshape(-1, 3, h, w), fc.reshape(-1, h, w), target, mask, object_weights(target, mask, object_weight))
         terms["pt_future"] = fut["total"]
         if distill_targets is not None:
             terms["distill"] = lambda_distill * distillation_loss(out["future_tokens"], distill_targets)

@@ -14,6 +14,10 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from agents.geowam.data import SCALE
+from agents.geowam.warp import ego_warp
+from evalkit.core.sensors.camera import CameraRig
+
 
 @dataclass(frozen=True)
 class GeoWAMConfig:
@@ -39,6 +43,11 @@ class GeoWAMConfig:
     use_ego_status: bool = True
     """Condition the action branch and the trajectory head on the current ego status (speed, acceleration,
     driving command), as every NAVSIM camera agent is; the paper's model sees images only (set False)."""
+    future_residual: bool = True
+    """Forecast each future point map as a correction to the ego-motion warp of the current prediction (a learned
+    per-pixel blend of the warp, "the world holds still", and the static copy, "the view holds still", plus a
+    residual; zero-initialised, so the untrained forecast is the warp). False: the decoder's tokens are decoded
+    into future points outright, as the first design did."""
 
     def __post_init__(self):
         if self.future_target not in ("geometry", "rgb"):
@@ -220,8 +229,8 @@ class PointHead(nn.Module):
         self.fuse = nn.ModuleList(nn.Sequential(nn.Conv2d(c, c, 3, 1, 1), nn.GELU()) for _ in range(cfg.encoder_groups))
         self.out = nn.Sequential(nn.Conv2d(c, 16, 3, 1, 1), nn.GELU(), nn.Conv2d(16, self.out_channels, 1))
 
-    def decode(self, levels: list[torch.Tensor]) -> torch.Tensor:
-        """L levels (N, P, D) -> raw output maps (N, out_channels, H, W)."""
+    def features(self, levels: list[torch.Tensor]) -> torch.Tensor:
+        """L levels (N, P, D) -> the fused full-resolution trunk features (N, dpt_channels, H, W)."""
         gh, gw = self.cfg.grid
         feats = []
         for lvl, norm, proj, up in zip(levels, self.norms, self.proj, self.up):
@@ -230,14 +239,48 @@ class PointHead(nn.Module):
         x = self.fuse[-1](feats[-1])  # coarse to fine
         for feat, fuse in zip(reversed(feats[:-1]), reversed(self.fuse[:-1])):
             x = fuse(F.interpolate(x, size=feat.shape[-2:], mode="bilinear", align_corners=False) + feat)
-        x = F.interpolate(x, size=(self.cfg.height, self.cfg.width), mode="bilinear", align_corners=False)
-        return self.out(x)
+        return F.interpolate(x, size=(self.cfg.height, self.cfg.width), mode="bilinear", align_corners=False)
+
+    def decode(self, levels: list[torch.Tensor]) -> torch.Tensor:
+        """L levels (N, P, D) -> raw output maps (N, out_channels, H, W)."""
+        return self.out(self.features(levels))
 
     def forward(self, levels: list[torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
         out = self.decode(levels)
-        xyz = torch.sign(out[:, :3]) * torch.expm1(out[:, :3].abs())  # inv_log
-        conf = 1.0 + torch.exp(out[:, 3])
-        return xyz, conf
+        return inv_log(out[:, :3]), 1.0 + torch.exp(out[:, 3])
+
+
+def inv_log(x: torch.Tensor) -> torch.Tensor:
+    return torch.sign(x) * torch.expm1(x.abs())
+
+
+def log_compress(x: torch.Tensor) -> torch.Tensor:
+    return torch.sign(x) * torch.log1p(x.abs())
+
+
+class FutureResidualHead(nn.Module):
+    """The future point maps as a correction to the ego-motion warp: from the shared trunk's features of a future
+    step and that step's warp, static copy and warp coverage, a blend weight between warp and static copy per pixel,
+    a residual (in the head's log-compressed space) and the confidence. The output convolution starts at zero and
+    the blend at the warp (sigmoid(8) = 0.9997), so capacity goes to what the warp gets wrong: what moves."""
+
+    GATE_BIAS = 8.0
+
+    def __init__(self, cfg: GeoWAMConfig):
+        super().__init__()
+        self.net = nn.Sequential(nn.Conv2d(cfg.dpt_channels + 7, 16, 3, 1, 1), nn.GELU())
+        self.out = nn.Conv2d(16, 5, 1)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+        with torch.no_grad():
+            self.out.bias[4] = self.GATE_BIAS
+
+    def forward(self, features: torch.Tensor, warp: torch.Tensor, static: torch.Tensor, covered: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """features (N, C, H, W); warp, static (N, 3, H, W) points [x0.1 m]; covered (N, H, W) -> xyz, conf."""
+        lw, ls = log_compress(warp), log_compress(static)
+        raw = self.out(self.net(torch.cat([features, lw, ls, covered[:, None].to(features.dtype)], dim=1)))
+        gate = torch.sigmoid(raw[:, 4:5])
+        return inv_log(gate * lw + (1.0 - gate) * ls + raw[:, :3]), 1.0 + torch.exp(raw[:, 3])
 
 
 class RGBHead(PointHead):
@@ -313,6 +356,12 @@ class GeoWAM(nn.Module):
         self.decoder = FutureGeometryDecoder(cfg) if cfg.use_future_geometry else None
         self.point_head = PointHead(cfg)
         self.rgb_head = RGBHead(cfg) if cfg.use_future_geometry and cfg.future_target == "rgb" else None
+        self.future_head = (FutureResidualHead(cfg) if cfg.use_future_geometry and cfg.future_target == "geometry"
+                            and cfg.future_residual else None)
+        rots, origins = CameraRig().extrinsics()  # the core rig's first `views` cameras render GeoWAM's inputs
+        self.register_buffer("cam_rotations", torch.from_numpy(rots[: cfg.views]).float(), persistent=False)
+        self.register_buffer("cam_origins", torch.from_numpy(origins[: cfg.views]).float(), persistent=False)
+        self.focal_px = CameraRig(width=cfg.width, height=cfg.height).focal_px()
         self.status = (nn.Sequential(nn.Linear(EGO_STATUS_DIM, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, cfg.dim))
                        if cfg.use_ego_status else None)
         self.action = ActionBranch(cfg)
@@ -320,12 +369,15 @@ class GeoWAM(nn.Module):
         self.pose_head = nn.Sequential(nn.LayerNorm(cfg.dim), nn.Linear(cfg.dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, 3))
 
     def forward(self, images: torch.Tensor, ego_status: torch.Tensor | None = None, decode_points: bool = True,
-                future_steps: list[int] | None = None) -> dict[str, torch.Tensor]:
+                future_steps: list[int] | None = None, future_poses: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """images (B, K, V, 3, H, W) in [0, 1]; ego_status (B, 8) (see ``EGO_STATUS_DIM``), required when
         ``cfg.use_ego_status``. Returns trajectory (B, F, 3) [x0.1 m, rad], relative poses (B, K-1, 3), current
         point maps (B, K, V, 3, H, W) + confidence, future tokens per level (B, F, V, P, D) and future point maps
         (B, F', V, 3, H, W) + confidence (or, for ``future_target="rgb"``, future images (B, F', V, 3, H, W)) of the
-        ``future_steps`` (default all F; indices 0 .. F-1, listed in ``out["future_decoded"]``)."""
+        ``future_steps`` (default all F; indices 0 .. F-1, listed in ``out["future_decoded"]``). With
+        ``cfg.future_residual`` the future points correct the ego-motion warp of the current prediction by
+        ``future_poses`` (B, F, 3) (the ego poses at t + k in the ego frame at t, x0.1 m and rad, as the trajectory):
+        the true motion in training, by default the model's own plan; the warp is ``out["future_warp"]``."""
         cfg = self.cfg
         b, k, v = images.shape[:3]
         if (k, v) != (cfg.history, cfg.views) or images.shape[-2:] != (cfg.height, cfg.width):
@@ -350,16 +402,6 @@ class GeoWAM(nn.Module):
         if self.decoder is not None:
             future = self.decoder(memory, b, v)
             out["future_tokens"] = future
-            if decode_points:
-                steps = list(range(cfg.future)) if future_steps is None else list(future_steps)
-                out["future_decoded"] = steps
-                fl = [lvl[:, steps].reshape(b * len(steps) * v, cfg.patches, cfg.dim) for lvl in future]
-                if self.rgb_head is not None:
-                    out["future_rgb"] = self.rgb_head(fl).reshape(b, len(steps), v, 3, cfg.height, cfg.width)
-                else:
-                    xyz, conf = self.point_head(fl)
-                    out["future_points"] = xyz.reshape(b, len(steps), v, 3, cfg.height, cfg.width)
-                    out["future_conf"] = conf.reshape(b, len(steps), v, cfg.height, cfg.width)
             predicted = future[-1].reshape(b, -1, cfg.dim)
             if cfg.stop_gradient:
                 predicted = predicted.detach()
@@ -370,7 +412,34 @@ class GeoWAM(nn.Module):
         out["trajectory"] = self.trajectory(deepest[:, :, :, :e], future_ego, status)
         pose_tokens = deepest[:, 1:, :, 0].mean(dim=2)  # view-averaged `pose` token of frames 1 .. K-1
         out["relative_pose"] = self.pose_head(pose_tokens)
+        if self.decoder is not None and decode_points:
+            self._decode_future(out, future_steps, future_poses)
         return out
+
+    def _decode_future(self, out: dict, future_steps: list[int] | None, future_poses: torch.Tensor | None) -> None:
+        cfg = self.cfg
+        future = out["future_tokens"]
+        b, v = future[0].shape[0], future[0].shape[2]
+        steps = list(range(cfg.future)) if future_steps is None else list(future_steps)
+        out["future_decoded"] = steps
+        fl = [lvl[:, steps].reshape(b * len(steps) * v, cfg.patches, cfg.dim) for lvl in future]
+        shape = (b, len(steps), v, 3, cfg.height, cfg.width)
+        if self.rgb_head is not None:
+            out["future_rgb"] = self.rgb_head(fl).reshape(shape)
+            return
+        if self.future_head is None:
+            xyz, conf = self.point_head(fl)
+        else:
+            poses = (out["trajectory"] if future_poses is None else future_poses).detach()[:, steps].float()
+            metric = torch.cat([poses[..., :2] / SCALE, poses[..., 2:]], dim=-1)
+            now = out["points"][:, -1].detach().permute(0, 1, 3, 4, 2) / SCALE  # (B, V, H, W, 3) [m]
+            warp, covered = ego_warp(now, metric, self.cam_rotations, self.cam_origins, self.focal_px)
+            warp = (warp * SCALE).permute(0, 1, 2, 5, 3, 4).reshape(-1, 3, cfg.height, cfg.width)
+            static = out["points"][:, -1].detach()[:, None].expand(shape).reshape(-1, 3, cfg.height, cfg.width)
+            out["future_warp"] = warp.reshape(shape)
+            xyz, conf = self.future_head(self.point_head.features(fl), warp, static, covered.reshape(-1, cfg.height, cfg.width))
+        out["future_points"] = xyz.reshape(shape)
+        out["future_conf"] = conf.reshape(b, len(steps), v, cfg.height, cfg.width)
 
     def encode_targets(self, windows: torch.Tensor) -> list[torch.Tensor]:
         """Distillation targets: the encoder's patch tokens of the last frame of each K-frame window, without

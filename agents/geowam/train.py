@@ -22,7 +22,9 @@ from agents.geowam.model import GeoWAM, GeoWAMConfig, flush_denormals
 from evalkit.core.checks import require_int, require_number
 
 CHECKPOINT_FORMAT = "evalkit.geowam-checkpoint"
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
+"""2: the future forecast corrects the ego-motion warp (``future_residual``); v1 checkpoints decode it outright."""
+STATE_FORMAT = "evalkit.geowam-training-state"
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "geowam-m64"
 
 
@@ -39,6 +41,12 @@ class TrainConfig:
     future_subset: int = 2
     """Future steps with the dense point loss per iteration (distillation uses all 8)."""
     grad_clip: float = 1.0
+    object_weight: float = 4.0
+    """Weight of object pixels (true point above 0.3 m) in the point-map losses (1: every pixel alike)."""
+    moving_objects: bool = True
+    """Train on clips with moving vehicles added where navtrain has few (:mod:`agents.geowam.augment`)."""
+    checkpoint_every: int = 100
+    """Steps between the resumable training states (``OUT.state.*``); an interrupted training resumes from the last."""
     seed: int = 0
     model: dict = field(default_factory=dict)
     """Overrides of :class:`GeoWAMConfig` fields (variants: use_future_geometry, stop_gradient, ...)."""
@@ -54,6 +62,8 @@ class TrainConfig:
         require_number("lambda_distill", self.lambda_distill, minimum=0.0)
         require_int("future_subset", self.future_subset, minimum=1, maximum=8)
         require_number("grad_clip", self.grad_clip, positive=True)
+        require_number("object_weight", self.object_weight, minimum=1.0)
+        require_int("checkpoint_every", self.checkpoint_every, minimum=1)
         require_int("seed", self.seed)
         if not isinstance(self.model, dict):
             raise ValueError(f"model: expected a mapping of GeoWAMConfig fields, got {self.model!r}")
@@ -96,35 +106,111 @@ def _train(data: dict, cfg: TrainConfig, out: Path, progress=None) -> dict:
     model = GeoWAM(model_cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
     n = len(data["images"])
-    log, start = [], time.perf_counter()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
+    fingerprint = data_fingerprint(data)
+    first, log, seconds = resume_state(out, cfg, fingerprint, model, opt, rng)
+    start = time.perf_counter() - seconds
+    step = first
     with open(str(out) + ".loss.jsonl", "w") as loss_log:  # written as training goes, to follow a long run
-        for step in range(cfg.steps):
-            for group in opt.param_groups:
-                group["lr"] = _lr(step, cfg)
-            idx = rng.choice(n, size=min(cfg.batch, n), replace=False)
-            batch = _batch(data, idx, model_cfg)
-            warm = step < cfg.geometry_warmup_steps
-            subset = sorted(rng.choice(model_cfg.future, size=cfg.future_subset, replace=False).tolist())
-            out_m = model(batch["images"], batch["ego_status"], future_steps=subset)
-            distill = model_cfg.use_future_geometry and model_cfg.future_target == "geometry"
-            targets = model.encode_targets(batch["windows"]) if distill and not warm else None
-            terms = total_loss(out_m, batch, targets, cfg.lambda_distill)
-            loss = terms["pt_current"] + terms.get("pose", 0.0) if warm else terms["total"]
-            opt.zero_grad()
-            loss.backward()
-            torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
-            opt.step()
-            log.append({"step": step, "loss": float(loss.detach()), **{k: float(v.detach()) for k, v in terms.items()}})
-            loss_log.write(json.dumps(log[-1]) + "\n")
-            loss_log.flush()
-            if progress:
-                progress(step + 1, cfg.steps, log[-1])
-    metrics = {"train_seconds": time.perf_counter() - start, "final": log[-1] if log else {},
+        for row in log:
+            loss_log.write(json.dumps(row) + "\n")
+        try:
+            for step in range(first, cfg.steps):
+                log.append(_step(model, opt, data, cfg, model_cfg, rng, step, n))
+                loss_log.write(json.dumps(log[-1]) + "\n")
+                loss_log.flush()
+                if (step + 1) % cfg.checkpoint_every == 0 and step + 1 < cfg.steps:
+                    save_state(out, cfg, fingerprint, model, opt, rng, step + 1, log, time.perf_counter() - start)
+                if progress:
+                    progress(step + 1, cfg.steps, log[-1])
+        except KeyboardInterrupt:  # Ctrl-C: keep every finished step
+            save_state(out, cfg, fingerprint, model, opt, rng, len(log), log, time.perf_counter() - start)
+            raise
+    metrics = {"train_seconds": time.perf_counter() - start, "resumed_at": first or None, "final": log[-1] if log else {},
                "mean_last_50": {k: float(np.mean([r[k] for r in log[-50:] if k in r])) for k in (log[-1] if log else {})}}
     save_geowam(model, cfg, metrics, out)
+    for path in state_paths(out):
+        path.unlink(missing_ok=True)
     return metrics
+
+
+def _step(model: GeoWAM, opt, data: dict, cfg: TrainConfig, model_cfg: GeoWAMConfig, rng, step: int, n: int) -> dict:
+    """One optimiser step; the loss row of the log."""
+    for group in opt.param_groups:
+        group["lr"] = _lr(step, cfg)
+    idx = rng.choice(n, size=min(cfg.batch, n), replace=False)
+    batch = _batch(data, idx, model_cfg)
+    warm = step < cfg.geometry_warmup_steps
+    subset = sorted(rng.choice(model_cfg.future, size=cfg.future_subset, replace=False).tolist())
+    out_m = model(batch["images"], batch["ego_status"], future_steps=subset, future_poses=batch["trajectory"])
+    distill = model_cfg.use_future_geometry and model_cfg.future_target == "geometry"
+    targets = model.encode_targets(batch["windows"]) if distill and not warm else None
+    terms = total_loss(out_m, batch, targets, cfg.lambda_distill, cfg.object_weight)
+    loss = terms["pt_current"] + terms.get("pose", 0.0) if warm else terms["total"]
+    opt.zero_grad()
+    loss.backward()
+    torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+    opt.step()
+    return {"step": step, "loss": float(loss.detach()), **{k: float(v.detach()) for k, v in terms.items()}}
+
+
+def data_fingerprint(data: dict) -> str:
+    """A short hash of the clips' shapes and a sample of their bytes: a resumed training must see the same data."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for key in sorted(data):
+        arr = data[key]
+        h.update(f"{key}{arr.shape}{arr.dtype}".encode())
+        h.update(np.ascontiguousarray(arr[:: max(1, len(arr) // 16)]).tobytes()[:1 << 20])
+    return h.hexdigest()[:16]
+
+
+def state_paths(out: Path) -> tuple[Path, Path]:
+    return Path(f"{out}.state.safetensors"), Path(f"{out}.state.json")
+
+
+def save_state(out: Path, cfg: TrainConfig, fingerprint: str, model: GeoWAM, opt, rng, step: int, log: list[dict],
+               seconds: float) -> None:
+    """The resumable state after ``step`` steps: weights, optimiser moments, both random generators, the loss log."""
+    tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
+    opt_state = opt.state_dict()
+    for i, slot in opt_state["state"].items():
+        tensors.update({f"opt.{i}.{k}": torch.as_tensor(v) for k, v in slot.items()})
+    tensors["torch_rng"] = torch.get_rng_state()
+    meta = {"format": STATE_FORMAT, "version": CHECKPOINT_VERSION, "train": asdict(cfg), "data": fingerprint,
+            "step": step, "seconds": seconds, "numpy_rng": rng.bit_generator.state, "log": log,
+            "param_groups": opt_state["param_groups"]}
+    tensor_path, meta_path = state_paths(out)
+    save_checkpoint(tensor_path.with_name(tensor_path.name.removesuffix(".safetensors")), tensors, meta)
+
+
+def resume_state(out: Path, cfg: TrainConfig, fingerprint: str, model: GeoWAM, opt, rng) -> tuple[int, list[dict], float]:
+    """Load ``OUT.state.*`` into the model, optimiser and generator when it is there: (first step, log so far,
+    seconds so far); (0, [], 0.0) without one. A state of another configuration or other clips is refused."""
+    tensor_path, meta_path = state_paths(out)
+    if not meta_path.is_file():
+        return 0, [], 0.0
+    stem = tensor_path.with_name(tensor_path.name.removesuffix(".safetensors"))
+    how = f"delete {out}.state.* to start again"
+    tensors, meta = read_checkpoint(stem, STATE_FORMAT, CHECKPOINT_VERSION, "GeoWAM training state", how)
+    if meta["train"] != json.loads(json.dumps(asdict(cfg))):
+        changed = sorted(k for k in meta["train"] if meta["train"][k] != json.loads(json.dumps(asdict(cfg))).get(k))
+        raise CheckpointError(f"{meta_path}: a training of another configuration (differs in {', '.join(changed)}) stopped "
+                              f"at step {meta['step']}; resume it with the same config or {how}")
+    if meta["data"] != fingerprint:
+        raise CheckpointError(f"{meta_path}: a training on other clips stopped at step {meta['step']}; {how}")
+    model.load_state_dict({k.removeprefix("model."): v for k, v in tensors.items() if k.startswith("model.")})
+    slots: dict = {}
+    for key, value in tensors.items():
+        if key.startswith("opt."):
+            _, i, name = key.split(".", 2)
+            slots.setdefault(int(i), {})[name] = value
+    opt.load_state_dict({"state": slots, "param_groups": meta["param_groups"]})
+    torch.set_rng_state(tensors["torch_rng"])
+    rng.bit_generator.state = meta["numpy_rng"]
+    return int(meta["step"]), list(meta["log"]), float(meta["seconds"])
 
 
 def save_geowam(model: GeoWAM, cfg: TrainConfig, metrics: dict, out: Path) -> None:
@@ -138,9 +224,12 @@ HOW_TO_TRAIN = "train one with `evalkit train geowam` (see the README) or pass c
 
 def load_checkpoint(path: Path | str = DEFAULT_CHECKPOINT) -> GeoWAM:
     """The model of ``path``(.safetensors + .json). Tensors only: nothing is unpickled."""
-    weights, meta = read_checkpoint(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, "GeoWAM", HOW_TO_TRAIN)
+    weights, meta = read_checkpoint(path, CHECKPOINT_FORMAT, (1, CHECKPOINT_VERSION), "GeoWAM", HOW_TO_TRAIN)
     try:
-        model = GeoWAM(GeoWAMConfig(**meta["model"]))
+        model_cfg = dict(meta["model"])
+        if meta["version"] == 1:  # before the warp correction: the decoder's tokens decoded outright
+            model_cfg.setdefault("future_residual", False)
+        model = GeoWAM(GeoWAMConfig(**model_cfg))
         model.load_state_dict(weights)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
         raise CheckpointError(f"{checkpoint_stem(path)}: incompatible with this GeoWAM ({exc}); {HOW_TO_TRAIN}") from None

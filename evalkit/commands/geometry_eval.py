@@ -21,7 +21,7 @@ def add_parser(sub) -> None:
 def main(args) -> int:
     from agents.checkpoint_io import CheckpointError
     from agents.geowam.clips import build_dataset
-    from agents.geowam.data import CLIPS_VERSION
+    from agents.geowam.data import clips_cache_name
     from agents.geowam.geometry_eval import evaluate, format_geometry_table
     from agents.geowam.train import load_checkpoint
     from agents.geowam.variants import resolve_checkpoint
@@ -35,7 +35,7 @@ def main(args) -> int:
     directory = ensure_split(args.split)
     paths = [directory / f"{r['token']}.json" for r in scored_rows(read_manifest(directory))]
     with progress("rendering clips", "scenes") as update:
-        data = build_dataset(paths, load_scene, directory / f"geowam-clips-v{CLIPS_VERSION}.npz", progress=update)
+        data = build_dataset(paths, load_scene, directory / clips_cache_name(), progress=update)
     if args.limit:
         data = {k: v[: args.limit] for k, v in data.items()}
     result = evaluate(model, data)

@@ -17,6 +17,7 @@ def add_parser(sub) -> None:
     p.add_argument("--num-logs", type=int, help="a bigger or smaller navtrain")
     p.add_argument("--variant", help="an ablation variant (agents/geowam/variants.py): no-future, no-stop-grad, rgb-forecast, "
                    "history-1, history-2, front-view, no-ego-status; written where `--param variant=NAME` finds it")
+    p.add_argument("--seed", type=int, help="training seed (default the config's, 0); with --variant, written as NAME-seedK")
     p.add_argument("--out", help="checkpoint path without extension (default runs/geowam-m64, or the variant's place)")
     p.add_argument("--threads", type=int, help="torch CPU threads (two 1-thread runs side by side beat one 2-thread run)")
     p.add_argument("--if-missing", action="store_true", help="do nothing when the checkpoint already exists (sweep setup)")
@@ -30,7 +31,7 @@ def _ego_mlp(args) -> int:
     from scenarios.schema import load_scene
     from scenarios.splits import scene_files
 
-    if args.config or args.variant:
+    if args.config or args.variant or args.seed is not None:
         return error("ego-mlp takes --steps, --split, --num-logs and --out only")
     try:
         cfg = EgoMLPTrainConfig(**({"steps": args.steps} if args.steps is not None else {}))
@@ -50,28 +51,34 @@ def main(args) -> int:
         return _ego_mlp(args)
     from agents.geowam.clips import build_dataset
     from agents.geowam.configs import output_path, train_config
-    from agents.geowam.data import CLIPS_VERSION
-    from agents.geowam.train import train
+    from agents.geowam.data import clips_cache_name
+    from agents.geowam.train import CheckpointError, train
+    from agents.geowam.variants import resolve_checkpoint
     from scenarios.schema import load_scene
     from scenarios.splits import scene_files
 
     try:
-        cfg = train_config(args.config, args.steps, args.variant)
-        out = output_path(args.out, args.variant)
+        cfg = train_config(args.config, args.steps, args.variant, args.seed)
+        out = output_path(args.out, args.variant, args.seed)
+        present = resolve_checkpoint(None, args.variant, args.seed) if args.variant and not args.out else out
     except ValueError as exc:
         return error(str(exc))
-    if args.if_missing and out.with_suffix(".safetensors").is_file():
-        console.print(f"{out}.safetensors exists; not training again (--if-missing)")
+    if args.if_missing and Path(f"{present}.safetensors").is_file():
+        console.print(f"{present}.safetensors exists; not training again (--if-missing)")
         return 0
     directory = ensure_split(args.split, args.num_logs)
     paths = scene_files(directory)
     with progress("rendering clips", "scenes") as update:
-        data = build_dataset(paths, load_scene, directory / f"geowam-clips-v{CLIPS_VERSION}.npz", progress=update)
+        data = build_dataset(paths, load_scene, directory / clips_cache_name(cfg.moving_objects), progress=update,
+                             moving_objects=cfg.moving_objects)
     if args.threads:
         import torch
 
         torch.set_num_threads(args.threads)
     with progress("training", "steps") as update:
-        metrics = train(data, cfg, out, progress=lambda i, n, row: update(i, n, loss=row["loss"]))
+        try:
+            metrics = train(data, cfg, out, progress=lambda i, n, row: update(i, n, loss=row["loss"]))
+        except CheckpointError as exc:  # a stopped training of another config or other clips is in the way
+            return error(str(exc))
     console.print(f"checkpoint {out}.safetensors (+ .json, .loss.jsonl); last-50 mean losses {json.dumps(metrics['mean_last_50'])}")
     return 0

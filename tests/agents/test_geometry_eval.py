@@ -18,7 +18,12 @@ def clips(generated_dir, generated_rows):
 def test_the_table_has_the_model_and_both_baselines_per_horizon(clips):
     torch.manual_seed(0)
     result = evaluate(GeoWAM(GeoWAMConfig()).eval(), clips)
-    assert result["samples"] == 2 and set(result["rows"]) == set(result["object_rows"]) == {"geowam", "static", "ego-warp"}
+    names = {"geowam", "geowam (own plan)", "static", "ego-warp"}
+    assert result["samples"] == 2 and set(result["rows"]) == set(result["object_rows"]) == names
+    # untrained, the forecast given the true motion is the ego-warp baseline (to the blend's 3e-4)
+    rows = result["rows"]
+    assert np.allclose(rows["geowam"]["abs_rel"], rows["ego-warp"]["abs_rel"], atol=2e-3)
+    assert np.allclose(rows["geowam"]["delta1"], rows["ego-warp"]["delta1"], atol=2e-3)
     for row in result["rows"].values():
         assert len(row["abs_rel"]) == 8 and len(row["delta1"]) == 8
         assert all(0.0 <= d <= 1.0 for d in row["delta1"]) and all(a >= 0.0 for a in row["abs_rel"])
@@ -31,3 +36,8 @@ def test_the_table_has_the_model_and_both_baselines_per_horizon(clips):
 def test_an_image_space_model_has_no_geometry_row(clips):
     result = evaluate(GeoWAM(GeoWAMConfig(future_target="rgb", views=1, history=2)).eval(), clips)
     assert set(result["rows"]) == {"static", "ego-warp"}
+
+
+def test_a_model_that_decodes_the_future_outright_has_one_row(clips):
+    result = evaluate(GeoWAM(GeoWAMConfig(future_residual=False)).eval(), clips)
+    assert set(result["rows"]) == {"geowam", "static", "ego-warp"}

@@ -144,3 +144,60 @@ def test_too_few_valid_pixels_skip_the_point_loss():
     few[0, :5, :5] = True
     out = point_loss(target + 1.0, torch.full(mask.shape, 2.0), target, few)
     assert float(out["total"]) == 0.0
+
+
+def test_an_untrained_forecast_is_the_ego_motion_warp_of_its_current_prediction(model):
+    from agents.geowam.model import FutureResidualHead
+
+    images, status = torch.rand(1, 3, 4, 3, 32, 64), _status()
+    poses = torch.tensor([[[0.1 * (k + 1), 0.0, 0.0] for k in range(8)]])  # 1 m per step straight on, x0.1
+    with torch.no_grad():
+        out = model(images, status, future_poses=poses)
+    warp, static = out["future_warp"], out["points"][:, -1:].expand_as(out["future_warp"])
+    gate = torch.sigmoid(torch.tensor(FutureResidualHead.GATE_BIAS))
+    assert float(gate) > 0.999
+    # zero-initialised residual: the forecast is the warp, blended with the static copy by 1 - sigmoid(8) only
+    from agents.geowam.model import inv_log, log_compress
+
+    expected = inv_log(gate * log_compress(warp) + (1 - gate) * log_compress(static))
+    assert torch.allclose(out["future_points"], expected, atol=1e-6)
+    assert float((out["future_points"] - warp).abs().max()) < 1e-3 * float(warp.abs().max().detach())
+    # the motion given is the motion warped: another motion, another forecast
+    still = model(images, status, future_poses=torch.zeros(1, 8, 3))
+    assert not torch.allclose(out["future_points"], still["future_points"])
+    # by default the warp follows the model's own plan
+    own = model(images, status)
+    from agents.geowam.warp import ego_warp
+    from agents.geowam.data import SCALE
+
+    plan = own["trajectory"].detach()
+    metric = torch.cat([plan[..., :2] / SCALE, plan[..., 2:]], -1)
+    mine, _ = ego_warp(own["points"][:, -1].permute(0, 1, 3, 4, 2) / SCALE, metric, model.cam_rotations, model.cam_origins, model.focal_px)
+    assert torch.allclose(own["future_warp"], (mine * SCALE).permute(0, 1, 2, 5, 3, 4), atol=1e-6)
+
+
+def test_the_absolute_forecast_variant_decodes_future_points_outright():
+    torch.manual_seed(0)
+    m = GeoWAM(GeoWAMConfig(future_residual=False)).eval()
+    out = m(torch.rand(1, 3, 4, 3, 32, 64), _status(), future_poses=torch.zeros(1, 8, 3))
+    assert "future_warp" not in out and out["future_points"].shape == (1, 8, 4, 3, 32, 64)
+    assert m.future_head is None and not any(k.startswith("future_head") for k in m.state_dict())
+
+
+def test_object_pixels_weigh_more_in_the_point_loss():
+    from agents.geowam.losses import object_weights
+
+    target = torch.zeros(1, 3, 10, 20)
+    target[:, 2, :, :5] = 0.05  # a quarter of the pixels are 0.5 m up: objects (threshold 0.3 m = 0.03 x0.1)
+    mask = torch.ones(1, 10, 20, dtype=torch.bool)
+    pred = target.clone()
+    pred[:, 0, :, :5] += 0.2  # error 0.2 on the objects only
+    w = object_weights(target, mask, 4.0)
+    assert float(w[0, 0, 0]) == 4.0 and float(w[0, 0, 10]) == 1.0
+    assert object_weights(target, mask, 1.0) is None
+    sure = torch.full(mask.shape, 1.0 + 1e-12)
+    plain = point_loss(pred, sure, target, mask)["reg"]
+    weighted = point_loss(pred, sure, target, mask, w)["reg"]
+    # by hand: 50 of 200 pixels err by 0.2 -> plain mean 0.05; weighted (50 * 4 * 0.2) / (50 * 4 + 150) = 40 / 350
+    assert float(plain) == pytest.approx(0.05, rel=1e-5)
+    assert float(weighted) == pytest.approx(40 / 350, rel=1e-5)

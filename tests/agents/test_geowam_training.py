@@ -30,7 +30,8 @@ def test_clips_hold_every_target(tiny_data):
 
 
 @pytest.mark.parametrize("model", [{"future_target": "rgb"}, {"history": 1, "views": 1, "use_ego_status": False},
-                                   {"use_future_geometry": False}, {"stop_gradient": False, "history": 2}])
+                                   {"use_future_geometry": False}, {"stop_gradient": False, "history": 2},
+                                   {"future_residual": False}])
 def test_every_variant_trains(tiny_data, tmp_path, model):
     cfg = TrainConfig(steps=2, batch=2, geometry_warmup_steps=1, model=model)
     metrics = train(tiny_data, cfg, tmp_path / "ckpt")
@@ -70,11 +71,16 @@ def test_variants_resolve_to_their_own_checkpoint_and_say_how_to_train_a_missing
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
     assert resolve_checkpoint() == DEFAULT_CHECKPOINT
     assert resolve_checkpoint(variant="no-future") == tmp_path / "geowam" / "no-future"
+    assert resolve_checkpoint(variant="no-future", seed=2) == tmp_path / "geowam" / "no-future-seed2"
+    with pytest.raises(ValueError, match="pass variant=NAME with it"):
+        resolve_checkpoint(seed=1)
     assert variant_overrides("front-view") == {"views": 1}
     with pytest.raises(ValueError, match="unknown GeoWAM variant 'bogus'"):
         resolve_checkpoint(variant="bogus")
-    with pytest.raises(CheckpointError, match="evalkit train geowam --variant no-future"):
+    with pytest.raises(CheckpointError, match="evalkit train geowam --variant no-future`"):
         GeoWAMAgent(variant="no-future")
+    with pytest.raises(CheckpointError, match="evalkit train geowam --variant no-future --seed 1`"):
+        GeoWAMAgent(variant="no-future", seed=1)
     agent = GeoWAMAgent()
     assert agent.name() == "geowam" and agent.sensor_config().history_frames == 3
 
@@ -85,3 +91,53 @@ def test_a_variant_checkpoint_sets_what_the_agent_asks_the_environment_for(tiny_
     train(tiny_data, TrainConfig(steps=1, batch=2, model={"views": 1, "history": 2}), tmp_path / "front")
     agent = GeoWAMAgent(checkpoint=str(tmp_path / "front"))
     assert agent.sensor_config().cameras == ("cam0",) and agent.sensor_config().history_frames == 2
+
+
+def test_a_shipped_variant_checkpoint_is_preferred_to_training_one(tmp_path, monkeypatch, tiny_data):
+    import agents.geowam.variants as variants
+
+    monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(variants, "SHIPPED_VARIANTS", tmp_path / "shipped")
+    assert variants.resolve_checkpoint(variant="full", seed=1) == tmp_path / "cache" / "geowam" / "full-seed1"
+    train(tiny_data, TrainConfig(steps=1, batch=2), tmp_path / "shipped" / "full-seed1")
+    assert variants.resolve_checkpoint(variant="full", seed=1) == tmp_path / "shipped" / "full-seed1"
+    assert variants.resolve_checkpoint(variant="full", seed=2) == tmp_path / "cache" / "geowam" / "full-seed2"
+
+
+def test_an_interrupted_training_resumes_to_the_same_weights_as_an_uninterrupted_one(tiny_data, tmp_path):
+    cfg = TrainConfig(steps=5, batch=2, geometry_warmup_steps=2, checkpoint_every=2)
+    train(tiny_data, cfg, tmp_path / "straight")
+
+    def killed_after_three(step, total, row):
+        if step == 3:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(tiny_data, cfg, tmp_path / "stopped", progress=killed_after_three)
+    assert (tmp_path / "stopped.state.json").is_file() and not (tmp_path / "stopped.safetensors").exists()
+    assert json.loads((tmp_path / "stopped.state.json").read_text())["step"] == 3
+    metrics = train(tiny_data, cfg, tmp_path / "stopped")
+    assert metrics["resumed_at"] == 3 and not (tmp_path / "stopped.state.json").exists()
+    a, b = load_checkpoint(tmp_path / "straight").state_dict(), load_checkpoint(tmp_path / "stopped").state_dict()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    rows = [json.loads(line) for line in (tmp_path / "stopped.loss.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows] == [0, 1, 2, 3, 4]
+    assert rows == [json.loads(line) for line in (tmp_path / "straight.loss.jsonl").read_text().splitlines()]
+
+
+def test_a_killed_training_resumes_from_its_last_state_and_refuses_another_config(tiny_data, tmp_path):
+    cfg = TrainConfig(steps=4, batch=2, geometry_warmup_steps=1, checkpoint_every=2)
+
+    def killed(step, total, row):  # a kill: no Ctrl-C handler runs, the state of step 2 is what is left
+        if step == 3:
+            raise SystemExit(9)
+
+    with pytest.raises(SystemExit):
+        train(tiny_data, cfg, tmp_path / "ckpt", progress=killed)
+    assert json.loads((tmp_path / "ckpt.state.json").read_text())["step"] == 2
+    with pytest.raises(CheckpointError, match=r"another configuration \(differs in lr\).*delete .*ckpt\.state\.\*"):
+        train(tiny_data, TrainConfig(steps=4, batch=2, geometry_warmup_steps=1, checkpoint_every=2, lr=1e-3), tmp_path / "ckpt")
+    other = {k: v[:2] for k, v in tiny_data.items()}
+    with pytest.raises(CheckpointError, match="on other clips"):
+        train(other, cfg, tmp_path / "ckpt")
+    assert train(tiny_data, cfg, tmp_path / "ckpt")["resumed_at"] == 2
