@@ -6,10 +6,10 @@ import argparse
 import sys
 
 from evalkit import __version__
-from evalkit.commands import (agreement, baselines, stability, compare, debug, geometry_eval, leaderboard, report, run, scenarios, score, sweep,
+from evalkit.commands import (agreement, baselines, power, stability, compare, debug, geometry_eval, leaderboard, report, run, scenarios, score, sweep,
                               train, view)
 
-COMMANDS = (run, score, baselines, train, geometry_eval, report, view, debug, compare, sweep, leaderboard, scenarios, agreement, stability)
+COMMANDS = (run, score, baselines, train, geometry_eval, report, view, debug, compare, sweep, leaderboard, scenarios, agreement, stability, power)
 
 
 def build_parser() -> argparse.ArgumentParser:
