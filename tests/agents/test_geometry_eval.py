@@ -1,3 +1,5 @@
+import json
+
 import numpy as np
 import pytest
 
@@ -41,3 +43,19 @@ def test_an_image_space_model_has_no_geometry_row(clips):
 def test_a_model_that_decodes_the_future_outright_has_one_row(clips):
     result = evaluate(GeoWAM(GeoWAMConfig(future_residual=False)).eval(), clips)
     assert set(result["rows"]) == {"geowam", "static", "ego-warp"}
+
+
+def test_the_command_renders_only_the_clips_asked_for_and_writes_the_table(tiny_navhard, tmp_path, capsys):
+    from agents.geowam.train import TrainConfig, train
+    from evalkit.cli import main
+    from scenarios.splits import ensure_split
+
+    paths = [p for p in sorted(ensure_split("navtest-mini").glob("*.json")) if p.name != "manifest.json"][:2]
+    train(build_dataset(paths, load_scene), TrainConfig(steps=1, batch=2), tmp_path / "ckpt")
+    out = tmp_path / "table.json"
+    assert main(["geometry-eval", "--checkpoint", str(tmp_path / "ckpt"), "--limit", "2", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "| geowam (own plan) | Abs Rel |" in text and "| ego-warp | Abs Rel |" in text
+    assert json.loads(out.read_text())["samples"] == 2
+    directory = ensure_split("navtest-mini")
+    assert (directory / "geowam-clips-v2-first2.npz").is_file() and not (directory / "geowam-clips-v2.npz").exists()
