@@ -199,11 +199,11 @@ def load_sweep(path: Path, overrides: dict | None = None) -> Sweep:
             if cfg.metric != "epdms":  # a sweep's tables, marginals and gates are EPDMS's
                 raise SweepError(f"{path}: cells[{k}] {params}: metric {cfg.metric!r}: a sweep scores EPDMS only; "
                                  "score a PDMS table with evalkit run --metric pdms per cell")
-            name = cell_name(params)
-            if name in names:
-                raise SweepError(f"{path}: two cells with the same parameters {params} ({name})")
-            names[name] = params
-            cells.append(Cell(name, params, cfg))
+            cell_id = cell_name(params)
+            if cell_id in names:
+                raise SweepError(f"{path}: two cells with the same parameters {params} ({cell_id})")
+            names[cell_id] = params
+            cells.append(Cell(cell_id, params, cfg))
     axes = tuple(dict.fromkeys(k for c in cells for k in c.params))
     reference = doc.get("reference") or {}
     if not isinstance(reference, dict):
@@ -380,7 +380,8 @@ def write_sweep_outputs(sweep: Sweep, out: Path, status: dict | None = None) -> 
 
 def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str]) -> dict:
     """Per axis with more than one level: each level's mean EPDMS over the cells at that level, as a per-group
-    average bootstrapped over groups, and its paired per-group difference against the reference level."""
+    average bootstrapped over groups, its paired per-group difference against the reference level, and the spread
+    of the level's cells (on a variant axis whose cells differ in a seed axis: the mean and SD over seeds)."""
     out = {}
     for a, axis in enumerate(sweep.axes):
         levels = list(dict.fromkeys(_cell_level(sweep, c, axis) for c in done))
@@ -399,9 +400,14 @@ def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str
             low, high = bootstrap_ci(v, seed=1000 * a + i)
             d = v - by_level[reference]
             dlow, dhigh = bootstrap_ci(d, seed=1000 * a + i + 500)
-            entries.append({"level": _value_text(level, axis), "cells": sum(_cell_level(sweep, c, axis) == level for c in done),
+            # the spread between the level's cells on the shared groups (for a variant axis: over its seeds)
+            cell_means = [float(np.mean([per_group[c.name][g]["epdms"] for g in shared])) for c in done
+                          if _cell_level(sweep, c, axis) == level]
+            entries.append({"level": _value_text(level, axis), "cells": len(cell_means),
                             "epdms": float(v.mean()), "ci_low": low, "ci_high": high,
-                            "delta": float(d.mean()), "delta_ci_low": dlow, "delta_ci_high": dhigh})
+                            "delta": float(d.mean()), "delta_ci_low": dlow, "delta_ci_high": dhigh,
+                            "cell_epdms": cell_means,
+                            "cell_sd": float(np.std(cell_means, ddof=1)) if len(cell_means) > 1 else math.nan})
         out[axis] = {"reference": _value_text(reference, axis), "levels": entries, "few_groups": len(shared) < MIN_UNITS_FOR_CI}
     return out
 
@@ -440,10 +446,12 @@ def _summary_md(sweep: Sweep, rows: list[dict], marginals: dict, ref: Cell | Non
                                         points(r.get("s2_epdms")), delta, state]) + " |")
     for axis, m in marginals.items():
         lines += ["", f"## {axis} (marginal over the other axes; reference {m['reference']})", "",
-                  "| level | cells | EPDMS (95% CI) | vs reference (95% CI) |", "|---|---|---|---|"]
+                  "| level | cells | EPDMS (95% CI) | vs reference (95% CI) | cells' EPDMS (SD) |", "|---|---|---|---|---|"]
         for e in m["levels"]:
+            spread = ("-" if e["cells"] < 2 else " / ".join(points(x) for x in e["cell_epdms"]) +
+                      f" ({100 * e['cell_sd']:.1f})")
             lines.append(f"| {e['level']} | {e['cells']} | {points(e['epdms'])} ({points(e['ci_low'])} .. {points(e['ci_high'])}) | "
-                         f"{100 * e['delta']:+.1f} ({100 * e['delta_ci_low']:+.1f} .. {100 * e['delta_ci_high']:+.1f}) |")
+                         f"{100 * e['delta']:+.1f} ({100 * e['delta_ci_low']:+.1f} .. {100 * e['delta_ci_high']:+.1f}) | {spread} |")
     return "\n".join(lines) + "\n"
 
 

@@ -1,37 +1,58 @@
-# The GeoWAM ablation table of the README in one command: `evalkit sweep sweeps/geowam_ablation.yaml`.
-# Setup trains every variant that is not trained yet at the shared ablation budget (800 steps, batch 4; 7-34 min
-# each on one core, two side by side: 103 min for all eight on 2026-12-17), then every cell plays the first 20
-# navhard groups (564 scenes).
-# Deltas are paired per group against the shipped checkpoint (`reference`); `full` is the same model retrained at
-# the ablation budget, the like-for-like control of the variants. Cells share one camera-frame cache.
+# GeoWAM's ablation in one command: `evalkit sweep sweeps/geowam_ablation.yaml`.
+# Six variants x three training seeds, every one trained alike (agents/geowam/configs/ablation.yaml: 1,200 steps,
+# batch 4, on the curated 1,000-log navtrain), against the shipped model and the baselines, on the full navhard
+# (225 groups, two stages, reactive traffic). The variant checkpoints are shipped
+# (agents/geowam/checkpoints/ablation/NAME-seedK), so setup trains nothing unless one is missing; training them all
+# again takes hours (the README's GeoWAM section has the measured cost).
+# The variant axis's marginal in summary.md is the table: per variant the mean over its seeds, their spread (SD),
+# and the paired difference against `full` (the like-for-like control) with a bootstrap interval over groups.
 name: geowam-ablation
 base:
   split: navhard
-  limit: 20
   workers: 2
 setup_workers: 2
 setup:
-  - [train, geowam, --variant, full, --config, ablation, --threads, "1", --if-missing]
-  - [train, geowam, --variant, no-future, --config, ablation, --threads, "1", --if-missing]
-  - [train, geowam, --variant, no-stop-grad, --config, ablation, --threads, "1", --if-missing]
-  - [train, geowam, --variant, rgb-forecast, --config, ablation, --threads, "1", --if-missing]
-  - [train, geowam, --variant, history-1, --config, ablation, --threads, "1", --if-missing]
-  - [train, geowam, --variant, history-2, --config, ablation, --threads, "1", --if-missing]
-  - [train, geowam, --variant, front-view, --config, ablation, --threads, "1", --if-missing]
-  - [train, geowam, --variant, no-ego-status, --config, ablation, --threads, "1", --if-missing]
+  - [train, geowam, --variant, full, --seed, "0", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, full, --seed, "1", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, full, --seed, "2", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, no-future, --seed, "0", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, no-future, --seed, "1", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, no-future, --seed, "2", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, no-stop-grad, --seed, "0", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, no-stop-grad, --seed, "1", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, no-stop-grad, --seed, "2", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, rgb-forecast, --seed, "0", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, rgb-forecast, --seed, "1", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, rgb-forecast, --seed, "2", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, absolute-forecast, --seed, "0", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, absolute-forecast, --seed, "1", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, absolute-forecast, --seed, "2", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, no-ego-status, --seed, "0", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, no-ego-status, --seed, "1", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
+  - [train, geowam, --variant, no-ego-status, --seed, "2", --config, ablation, --num-logs, "1000", --threads, "1", --if-missing]
 cells:
   - {agent: geowam, agent_params.variant: geowam}
-  - {agent: geowam, agent_params.variant: full}
-  - {agent: geowam, agent_params.variant: no-future}
-  - {agent: geowam, agent_params.variant: no-stop-grad}
-  - {agent: geowam, agent_params.variant: rgb-forecast}
-  - {agent: geowam, agent_params.variant: history-1}
-  - {agent: geowam, agent_params.variant: history-2}
-  - {agent: geowam, agent_params.variant: front-view}
-  - {agent: geowam, agent_params.variant: no-ego-status}
+  - {agent: geowam, agent_params.variant: full, agent_params.seed: 0}
+  - {agent: geowam, agent_params.variant: full, agent_params.seed: 1}
+  - {agent: geowam, agent_params.variant: full, agent_params.seed: 2}
+  - {agent: geowam, agent_params.variant: no-future, agent_params.seed: 0}
+  - {agent: geowam, agent_params.variant: no-future, agent_params.seed: 1}
+  - {agent: geowam, agent_params.variant: no-future, agent_params.seed: 2}
+  - {agent: geowam, agent_params.variant: no-stop-grad, agent_params.seed: 0}
+  - {agent: geowam, agent_params.variant: no-stop-grad, agent_params.seed: 1}
+  - {agent: geowam, agent_params.variant: no-stop-grad, agent_params.seed: 2}
+  - {agent: geowam, agent_params.variant: rgb-forecast, agent_params.seed: 0}
+  - {agent: geowam, agent_params.variant: rgb-forecast, agent_params.seed: 1}
+  - {agent: geowam, agent_params.variant: rgb-forecast, agent_params.seed: 2}
+  - {agent: geowam, agent_params.variant: absolute-forecast, agent_params.seed: 0}
+  - {agent: geowam, agent_params.variant: absolute-forecast, agent_params.seed: 1}
+  - {agent: geowam, agent_params.variant: absolute-forecast, agent_params.seed: 2}
+  - {agent: geowam, agent_params.variant: no-ego-status, agent_params.seed: 0}
+  - {agent: geowam, agent_params.variant: no-ego-status, agent_params.seed: 1}
+  - {agent: geowam, agent_params.variant: no-ego-status, agent_params.seed: 2}
   - {agent: human}
   - {agent: pdm-closed}
   - {agent: ego-mlp}
   - {agent: constant-velocity}
   - {agent: stop}
-reference: {agent_params.variant: geowam}
+reference: {agent_params.variant: full, agent_params.seed: 0}

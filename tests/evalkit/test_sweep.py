@@ -192,18 +192,23 @@ grid: {kernel_sigma_squared_m2: [0.1, 1.0]}
 
 def test_shipped_sweeps_load_and_the_ablation_reproduces_the_readme_table():
     for path in sorted((ROOT / "sweeps").glob("*.yaml")):
-        load_sweep(path)
+        assert load_sweep(path).name == __import__("yaml").safe_load(path.read_text())["name"]  # not a cell's name
     from agents.geowam.variants import VARIANTS
 
     sweep = load_sweep(ROOT / "sweeps" / "geowam_ablation.yaml")
-    variants = [c.params["agent_params.variant"] for c in sweep.cells if c.config.agent == "geowam"]
-    assert variants[0] == "geowam" and set(variants) == set(VARIANTS)
-    trained = {cmd[cmd.index("--variant") + 1] for cmd in sweep.setup if cmd[:2] == ("train", "geowam")}
-    assert trained == set(VARIANTS) - {"geowam"}  # every variant but the shipped one is trained by setup
-    assert all("--if-missing" in cmd and "ablation" in cmd for cmd in sweep.setup)
+    assert sweep.name == "geowam-ablation"
+    geowam = [c.params for c in sweep.cells if c.config.agent == "geowam"]
+    assert geowam[0] == {"agent": "geowam", "agent_params.variant": "geowam"}
+    seeded = {(p["agent_params.variant"], p["agent_params.seed"]) for p in geowam[1:]}
+    variants = {v for v, _ in seeded}
+    assert variants <= set(VARIANTS) and {"full", "no-future", "rgb-forecast", "no-stop-grad"} <= variants
+    assert seeded == {(v, s) for v in variants for s in (0, 1, 2)}  # three training seeds of every variant
+    trained = {(cmd[cmd.index("--variant") + 1], int(cmd[cmd.index("--seed") + 1])) for cmd in sweep.setup if cmd[:2] == ("train", "geowam")}
+    assert trained == seeded  # setup trains (if missing) exactly the checkpoints the cells play
+    assert all("--if-missing" in cmd and "ablation" in cmd and "1000" in cmd for cmd in sweep.setup)
     assert {c.config.agent for c in sweep.cells} >= {"human", "pdm-closed", "ego-mlp", "constant-velocity", "stop"}
-    assert all(c.config.split == "navhard" and c.config.limit == 20 for c in sweep.cells)
-    assert sweep.reference == {"agent_params.variant": "geowam"}
+    assert all(c.config.split == "navhard" and c.config.limit is None for c in sweep.cells)  # the full navhard
+    assert sweep.reference == {"agent_params.variant": "full", "agent_params.seed": 0}
 
 
 def test_readme_sweep_workflow(tiny_navhard, tmp_path, capsys):
@@ -226,3 +231,24 @@ setup_workers: 2
         run_sweep(load_sweep(path), tmp_path / "out", log=lines.append)
     assert "setup: evalkit --version: exit 0" in " ".join(lines)
     assert not list((tmp_path / "out" / "cells").iterdir())  # no cell ran
+
+
+def test_a_variant_axis_reports_the_mean_and_spread_over_its_seeds():
+    from evalkit.config import RunConfig
+    from evalkit.sweep import Cell, Sweep, _marginals
+
+    cfg = RunConfig()
+    cells = tuple(Cell(f"{v}-{s}", {"agent_params.variant": v, "agent_params.seed": s}, cfg) for v in ("full", "no-future") for s in (0, 1))
+    sweep = Sweep("x.yaml", "x", ("agent_params.variant", "agent_params.seed"), cells,
+                  reference={"agent_params.variant": "full", "agent_params.seed": 0})
+    # per-group EPDMS: full seeds 0.5 / 0.7 everywhere; no-future 0.4 / 0.4 on group 0 and 0.6 / 0.8 on group 1
+    scores = {"full-0": [0.5, 0.5], "full-1": [0.7, 0.7], "no-future-0": [0.4, 0.6], "no-future-1": [0.4, 0.8]}
+    per_group = {name: {f"g{i}": {"epdms": v} for i, v in enumerate(vals)} for name, vals in scores.items()}
+    m = _marginals(sweep, list(cells), per_group, ["g0", "g1"])["agent_params.variant"]
+    full, other = m["levels"]
+    assert m["reference"] == "full" and full["cells"] == 2
+    assert full["epdms"] == pytest.approx(0.6) and full["cell_epdms"] == pytest.approx([0.5, 0.7])
+    assert full["cell_sd"] == pytest.approx(0.1414213562, rel=1e-9)  # SD of (0.5, 0.7)
+    # no-future: seed means 0.5 and 0.6 -> mean 0.55, SD 0.0707; paired delta vs full: (0.4 - 0.6, 0.7 - 0.6) -> -0.05
+    assert other["epdms"] == pytest.approx(0.55) and other["cell_sd"] == pytest.approx(0.0707106781, rel=1e-9)
+    assert other["delta"] == pytest.approx(-0.05)

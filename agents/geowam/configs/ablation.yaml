@@ -1,5 +1,8 @@
-# The ablation budget: every variant (and the full model) trained alike, e.g.
-# `evalkit train geowam --config agents/geowam/configs/ablation.yaml --variant no-future --out runs/ablation/no-future`
-steps: 800
+# The ablation budget: every variant (and the full model) trained alike, three seeds each, e.g.
+# `evalkit train geowam --config ablation --num-logs 1000 --variant no-future --seed 1`
+steps: 1200
 batch: 4
-geometry_warmup_steps: 115
+geometry_warmup_steps: 150
+object_weight: 4.0
+moving_objects: true
+checkpoint_every: 100
