@@ -42,20 +42,37 @@ def scene_clip(scene: Scene, rig: CameraRig | None = None) -> Clip:
     )
 
 
+def _clip_job(job) -> Clip:
+    path, load_scene, rig, moving_objects = job
+    scene = load_scene(path)
+    return scene_clip(with_moving_objects(scene) if moving_objects else scene, rig)
+
+
 def build_dataset(scene_paths: list[Path], load_scene: Callable[[Path], Scene], cache: Path | None = None,
-                  rig: CameraRig | None = None, progress=None, moving_objects: bool = False) -> dict[str, np.ndarray]:
+                  rig: CameraRig | None = None, progress=None, moving_objects: bool = False,
+                  workers: int = 1) -> dict[str, np.ndarray]:
     """Stacked clips of every scene (arrays with a leading N), cached as one NPZ (no pickle) when ``cache`` is set.
     ``load_scene`` reads a scene file (``scenarios.schema.load_scene``; the agents layer does not import it);
-    ``moving_objects`` adds moving vehicles to scenes with few (:mod:`agents.geowam.augment`; training clips)."""
+    ``moving_objects`` adds moving vehicles to scenes with few (:mod:`agents.geowam.augment`; training clips);
+    ``workers`` processes render side by side."""
     if cache is not None and Path(cache).is_file():
         with np.load(cache, allow_pickle=False) as data:
             return {k: data[k] for k in data.files}
+    jobs = [(path, load_scene, rig, moving_objects) for path in scene_paths]
     clips = []
-    for i, path in enumerate(scene_paths):
-        scene = load_scene(path)
-        clips.append(scene_clip(with_moving_objects(scene) if moving_objects else scene, rig))
-        if progress:
-            progress(i + 1, len(scene_paths))
+    if workers > 1 and len(jobs) > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=workers) as pool:  # map keeps the order: the same file either way
+            for clip in pool.map(_clip_job, jobs, chunksize=8):
+                clips.append(clip)
+                if progress:
+                    progress(len(clips), len(jobs))
+    else:
+        for job in jobs:
+            clips.append(_clip_job(job))
+            if progress:
+                progress(len(clips), len(jobs))
     data = {name: np.stack([getattr(c, name) for c in clips]) for name in Clip.__dataclass_fields__}
     if cache is not None:
         Path(cache).parent.mkdir(parents=True, exist_ok=True)

@@ -20,6 +20,7 @@ def add_parser(sub) -> None:
     p.add_argument("--seed", type=int, help="training seed (default the config's, 0); with --variant, written as NAME-seedK")
     p.add_argument("--out", help="checkpoint path without extension (default runs/geowam-m64, or the variant's place)")
     p.add_argument("--threads", type=int, help="torch CPU threads (two 1-thread runs side by side beat one 2-thread run)")
+    p.add_argument("--workers", type=int, default=1, help="processes rendering the clips the first time (default 1)")
     p.add_argument("--if-missing", action="store_true", help="do nothing when the checkpoint already exists (sweep setup)")
     p.set_defaults(func=main)
 
@@ -70,7 +71,7 @@ def main(args) -> int:
     paths = scene_files(directory)
     with progress("rendering clips", "scenes") as update:
         data = build_dataset(paths, load_scene, directory / clips_cache_name(cfg.moving_objects), progress=update,
-                             moving_objects=cfg.moving_objects)
+                             moving_objects=cfg.moving_objects, workers=args.workers)
     if args.threads:
         import torch
 

@@ -20,6 +20,20 @@ def tiny_data(generated_dir, generated_rows, tmp_path_factory):
     return data
 
 
+def test_clips_render_the_same_in_parallel_and_with_moving_objects_only_where_asked(generated_dir, generated_rows, tiny_data):
+    paths = [generated_dir / f"{r['token']}.json" for r in generated_rows if r["role"] == "single"][:3]
+    parallel = build_dataset(paths, load_scene, workers=2)
+    assert all(np.array_equal(parallel[k], tiny_data[k]) for k in tiny_data)
+    from agents.geowam.augment import with_moving_objects
+
+    singles = [generated_dir / f"{r['token']}.json" for r in generated_rows if r["role"] == "single"]
+    sparse = [p for p in singles if with_moving_objects(load_scene(p)).agents.num_agents > load_scene(p).agents.num_agents][:2]
+    plain, moving = build_dataset(sparse, load_scene), build_dataset(sparse, load_scene, moving_objects=True, workers=2)
+    assert np.array_equal(moving["trajectory"], plain["trajectory"])  # the planning targets are the log's
+    objects = lambda d: float(((d["points"][..., 2] > 0.03) & d["valid"]).mean())
+    assert objects(moving) > objects(plain)  # the added vehicles are in view
+
+
 def test_clips_hold_every_target(tiny_data):
     assert tiny_data["images"].shape == (3, 11, 4, 32, 64, 3)
     assert tiny_data["points"].shape == (3, 11, 4, 32, 64, 3) and tiny_data["valid"].mean() > 0.3
