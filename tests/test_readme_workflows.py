@@ -54,7 +54,7 @@ def test_ablation_sweep_workflow(in_project_copy, capsys):
     capsys.readouterr()
     assert main(ablation + ["--dry-run"]) == 0  # the full ablation trains for hours; its expansion is checked here
     out = capsys.readouterr().out
-    assert "14 cells" in out and out.count("setup: evalkit train geowam") == 8
+    assert "24 cells" in out and out.count("setup: evalkit train geowam") == 18  # 6 variants x 3 seeds
 
 
 def test_scene_from_arrays_example_runs_and_says_what_the_readme_says(capsys):

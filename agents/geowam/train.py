@@ -219,6 +219,15 @@ def save_geowam(model: GeoWAM, cfg: TrainConfig, metrics: dict, out: Path) -> No
     save_checkpoint(out, model.state_dict(), meta)
 
 
+def ship_checkpoint(src: Path | str, dst: Path | str) -> None:
+    """A copy of checkpoint ``src`` at ``dst`` with float16 weights (half the bytes: the ablation ships 18 of them);
+    loading casts them back to float32, so the copy plans within float16 rounding of the original. The JSON records
+    where it came from."""
+    weights, meta = read_checkpoint(src, CHECKPOINT_FORMAT, (1, CHECKPOINT_VERSION), "GeoWAM", HOW_TO_TRAIN)
+    half = {k: v.half() if v.is_floating_point() else v for k, v in weights.items()}
+    save_checkpoint(dst, half, {**meta, "weights_dtype": "float16", "shipped_from": str(src)})
+
+
 HOW_TO_TRAIN = "train one with `evalkit train geowam` (see the README) or pass checkpoint=PATH"
 
 

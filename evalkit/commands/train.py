@@ -21,6 +21,8 @@ def add_parser(sub) -> None:
     p.add_argument("--out", help="checkpoint path without extension (default runs/geowam-m64, or the variant's place)")
     p.add_argument("--threads", type=int, help="torch CPU threads (two 1-thread runs side by side beat one 2-thread run)")
     p.add_argument("--workers", type=int, default=1, help="processes rendering the clips the first time (default 1)")
+    p.add_argument("--ship", action="store_true", help="also write the variant's checkpoint into the package "
+                   "(agents/geowam/checkpoints/ablation/NAME-seedK, float16 weights), where the agent prefers it")
     p.add_argument("--if-missing", action="store_true", help="do nothing when the checkpoint already exists (sweep setup)")
     p.set_defaults(func=main)
 
@@ -64,9 +66,11 @@ def main(args) -> int:
         present = resolve_checkpoint(None, args.variant, args.seed) if args.variant and not args.out else out
     except ValueError as exc:
         return error(str(exc))
+    if args.ship and not args.variant:
+        return error("--ship writes a variant's checkpoint into the package; pass --variant NAME (and --seed K)")
     if args.if_missing and Path(f"{present}.safetensors").is_file():
         console.print(f"{present}.safetensors exists; not training again (--if-missing)")
-        return 0
+        return _ship(present, args) if args.ship else 0
     directory = ensure_split(args.split, args.num_logs)
     paths = scene_files(directory)
     with progress("rendering clips", "scenes") as update:
@@ -82,4 +86,15 @@ def main(args) -> int:
         except CheckpointError as exc:  # a stopped training of another config or other clips is in the way
             return error(str(exc))
     console.print(f"checkpoint {out}.safetensors (+ .json, .loss.jsonl); last-50 mean losses {json.dumps(metrics['mean_last_50'])}")
+    return _ship(out, args) if args.ship else 0
+
+
+def _ship(checkpoint: Path, args) -> int:
+    from agents.geowam.train import ship_checkpoint
+    from agents.geowam.variants import shipped_variant
+
+    target = shipped_variant(args.variant, args.seed or 0)
+    if Path(checkpoint) != target:
+        ship_checkpoint(checkpoint, target)
+    console.print(f"shipped {target}.safetensors (float16 weights, {Path(f'{target}.safetensors').stat().st_size / 1e6:.1f} MB)")
     return 0

@@ -155,3 +155,20 @@ def test_a_killed_training_resumes_from_its_last_state_and_refuses_another_confi
     with pytest.raises(CheckpointError, match="on other clips"):
         train(other, cfg, tmp_path / "ckpt")
     assert train(tiny_data, cfg, tmp_path / "ckpt")["resumed_at"] == 2
+
+
+def test_a_shipped_float16_copy_loads_as_float32_and_plans_within_rounding(tiny_data, tmp_path):
+    from agents.geowam.train import ship_checkpoint
+
+    train(tiny_data, TrainConfig(steps=1, batch=2), tmp_path / "full")
+    ship_checkpoint(tmp_path / "full", tmp_path / "shipped")
+    size = lambda name: (tmp_path / f"{name}.safetensors").stat().st_size
+    assert size("shipped") < 0.55 * size("full")
+    a, b = load_checkpoint(tmp_path / "full"), load_checkpoint(tmp_path / "shipped")
+    assert all(p.dtype == torch.float32 for p in b.parameters())
+    assert json.loads((tmp_path / "shipped.json").read_text())["weights_dtype"] == "float16"
+    images = torch.from_numpy(tiny_data["images"][:1, :3]).float().div(255).permute(0, 1, 2, 5, 3, 4)
+    status = torch.from_numpy(tiny_data["ego_status"][:1])
+    with torch.no_grad():
+        ta, tb = (m(images, status, decode_points=False)["trajectory"] for m in (a, b))
+    assert torch.allclose(ta, tb, atol=1e-2) and not torch.equal(ta, tb)
