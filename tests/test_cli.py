@@ -153,3 +153,26 @@ def test_help_and_the_result_readers_import_no_simulator_renderer_or_learner(tin
                               env={**os.environ, "PYTHONPATH": str(root)}, timeout=300)
         loaded = [line for line in done.stdout.splitlines() if line.startswith("LOADED")]
         assert loaded == ["LOADED []"], (argv, loaded, done.stderr[-2000:])
+
+
+def test_train_a_seeded_variant_ship_it_and_skip_it_when_present(tiny_navhard, tmp_path, monkeypatch, capsys):
+    import agents.geowam.variants as variants
+    from evalkit.cli import main
+
+    monkeypatch.setattr(variants, "SHIPPED_VARIANTS", tmp_path / "shipped")
+    args = ["train", "geowam", "--variant", "no-future", "--seed", "1", "--steps", "1", "--split", "navtest-mini",
+            "--if-missing", "--ship"]
+    assert main(args) == 0
+    cached = tiny_navhard / "geowam" / "no-future-seed1"
+    shipped = tmp_path / "shipped" / "no-future-seed1"
+    assert cached.with_suffix(".safetensors").is_file() and shipped.with_suffix(".safetensors").is_file()
+    assert json.loads(shipped.with_suffix(".json").read_text())["train"]["seed"] == 1
+    capsys.readouterr()
+    assert main(args) == 0  # the shipped copy is the variant now: nothing to train
+    assert "exists; not training again" in capsys.readouterr().out
+    # a checkpoint of another training in the variant's place is refused, not silently taken for this one
+    other = ["train", "geowam", "--variant", "no-future", "--seed", "1", "--steps", "2", "--split", "navtest-mini", "--if-missing"]
+    assert main(other) == 2
+    assert "another training is in the way (trained with other steps)" in capsys.readouterr().out
+    assert main(["train", "geowam", "--steps", "1", "--ship"]) == 2
+    assert "pass --variant NAME" in capsys.readouterr().out

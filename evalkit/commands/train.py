@@ -69,6 +69,10 @@ def main(args) -> int:
     if args.ship and not args.variant:
         return error("--ship writes a variant's checkpoint into the package; pass --variant NAME (and --seed K)")
     if args.if_missing and Path(f"{present}.safetensors").is_file():
+        why = _other_training(present, cfg)
+        if why:
+            return error(f"{present}: a checkpoint of another training is in the way ({why}); delete it, or drop --if-missing "
+                         "to train over it")
         console.print(f"{present}.safetensors exists; not training again (--if-missing)")
         return _ship(present, args) if args.ship else 0
     directory = ensure_split(args.split, args.num_logs)
@@ -87,6 +91,24 @@ def main(args) -> int:
             return error(str(exc))
     console.print(f"checkpoint {out}.safetensors (+ .json, .loss.jsonl); last-50 mean losses {json.dumps(metrics['mean_last_50'])}")
     return _ship(out, args) if args.ship else 0
+
+
+def _other_training(checkpoint: Path, cfg) -> str:
+    """Why the checkpoint at ``checkpoint`` is not what ``cfg`` would train ('' when it is): another format
+    version or other training fields (a variant's place may hold one trained before the config changed)."""
+    from dataclasses import asdict
+
+    from agents.geowam.train import CHECKPOINT_VERSION
+
+    try:
+        meta = json.loads(Path(f"{checkpoint}.json").read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        return f"its JSON is unreadable: {exc}"
+    if meta.get("version") != CHECKPOINT_VERSION:
+        return f"format v{meta.get('version')}, this code trains v{CHECKPOINT_VERSION}"
+    wanted = json.loads(json.dumps(asdict(cfg)))
+    changed = sorted(k for k in set(wanted) | set(meta.get("train", {})) if meta.get("train", {}).get(k) != wanted.get(k))
+    return f"trained with other {', '.join(changed)}" if changed else ""
 
 
 def _ship(checkpoint: Path, args) -> int:
