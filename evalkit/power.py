@@ -51,9 +51,11 @@ def paired_group_deltas(a: Path, b: Path) -> np.ndarray:
     return d[np.isfinite(d)]
 
 
-def estimate(pairs: list[tuple[Path, Path]], retrains: list[tuple[Path, Path]], deltas: list[RetrainDelta]) -> dict:
+def estimate(pairs: list[tuple[Path, Path]], retrains: list[tuple[Path, Path]], deltas: list[RetrainDelta],
+             sigma_seed: float | None = None) -> dict:
     """sigma_pair [points] pooled over every pair of runs (``pairs`` and ``retrains``), sigma_seed [points] from the
-    retrain pairs and recorded deltas. Each input's numbers are in the result, so the estimate can be checked."""
+    retrain pairs and recorded deltas, or ``sigma_seed`` as given (then marked ``assumed``). Each input's numbers are
+    in the result, so the estimate can be checked."""
     rows, pooled = [], []
     for kind, items in (("pair", pairs), ("retrain", retrains)):
         for a, b in items:
@@ -68,12 +70,15 @@ def estimate(pairs: list[tuple[Path, Path]], retrains: list[tuple[Path, Path]], 
     sigma_pair = math.sqrt(sum(df * v for df, v in pooled) / sum(df for df, _ in pooled))
     seed_terms = [(r["mean_delta"], r["groups"], f"{r['a']} vs {r['b']}") for r in rows if r["kind"] == "retrain"]
     seed_terms += [(d.delta, d.groups, d.source) for d in deltas]
+    if sigma_seed is not None:
+        return {"sigma_pair": sigma_pair, "sigma_seed": float(sigma_seed), "sigma_seed_assumed": True, "runs": rows,
+                "retrain_deltas": [{"delta": m, "groups": g, "source": s} for m, g, s in seed_terms]}
     if not seed_terms:
         raise PowerError("no retraining difference to measure sigma_seed from (pass --retrain A B or --retrain-delta D@G)")
     # E[m^2] = 2 sigma_seed^2 + sigma_pair^2 / G, averaged over the retrain differences
     parts = [(m * m - sigma_pair**2 / g) / 2.0 for m, g, _ in seed_terms]
     sigma_seed = math.sqrt(max(0.0, float(np.mean(parts))))
-    return {"sigma_pair": sigma_pair, "sigma_seed": sigma_seed, "runs": rows,
+    return {"sigma_pair": sigma_pair, "sigma_seed": sigma_seed, "sigma_seed_assumed": False, "runs": rows,
             "retrain_deltas": [{"delta": m, "groups": g, "source": s} for m, g, s in seed_terms]}
 
 
@@ -93,8 +98,8 @@ def power_table(est: dict, groups: list[int], seeds: list[int], effect: float, a
 
 
 def to_markdown(est: dict, table: dict) -> str:
-    lines = [f"sigma_pair (per-group paired SD) {est['sigma_pair']:.1f} points; sigma_seed (retraining) "
-             f"{est['sigma_seed']:.2f} points", ""]
+    seed = f"{est['sigma_seed']:.2f} points" + (" (assumed)" if est.get("sigma_seed_assumed") else "")
+    lines = [f"sigma_pair (per-group paired SD) {est['sigma_pair']:.1f} points; sigma_seed (retraining) {seed}", ""]
     for r in est["runs"]:
         lines.append(f"- {r['kind']}: {r['b']} - {r['a']}: {r['mean_delta']:+.2f} over {r['groups']} groups "
                      f"(per-group SD {r['sd_per_group']:.1f})")

@@ -36,6 +36,8 @@ def add_parser(sub) -> None:
                    help="two runs of one variant trained twice (both spreads)")
     p.add_argument("--retrain-delta", action="append", default=[], metavar="DELTA@GROUPS",
                    help="a recorded mean difference [points] between two trainings of one variant over GROUPS groups")
+    p.add_argument("--sigma-seed", type=float, help="assume this retraining SD [points] instead of the estimate "
+                   "(a sensitivity check: a handful of retrain differences pins it down poorly)")
     p.add_argument("--effect", type=float, default=3.0, help="the difference to resolve [EPDMS points] (default 3)")
     p.add_argument("--groups", default="20,100,225")
     p.add_argument("--seeds", default="1,2,3,5")
@@ -57,7 +59,10 @@ def main(args) -> int:
         deltas = [_delta(t) for t in args.retrain_delta]
         if not 0 < args.power < 1 or not 0 < args.alpha < 1:
             raise ValueError(f"--power {args.power} / --alpha {args.alpha}: expected numbers between 0 and 1")
-        est = estimate([tuple(map(Path, p)) for p in args.pair], [tuple(map(Path, p)) for p in args.retrain], deltas)
+        if args.sigma_seed is not None and args.sigma_seed < 0:
+            raise ValueError(f"--sigma-seed {args.sigma_seed}: expected a standard deviation >= 0")
+        est = estimate([tuple(map(Path, p)) for p in args.pair], [tuple(map(Path, p)) for p in args.retrain], deltas,
+                       sigma_seed=args.sigma_seed)
     except (PowerError, RunDirError, ValueError) as exc:
         return error(f"power: {exc}")
     table = power_table(est, groups, seeds, args.effect, args.alpha, args.power)

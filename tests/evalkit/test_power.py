@@ -45,6 +45,8 @@ def test_the_spreads_come_from_the_runs(tmp_path):
     # gives (sd^2 / 4 = 6.25 / 4 = 1.25^2), so no retraining spread is left
     both = estimate([], [(a, b)], [])
     assert sd**2 / 4 == pytest.approx(1.25**2) and both["sigma_seed"] == pytest.approx(0.0, abs=1e-6)
+    assumed = estimate([(a, b)], [], [], sigma_seed=1.5)
+    assert assumed["sigma_seed"] == 1.5 and assumed["sigma_seed_assumed"] and not est["sigma_seed_assumed"]
     with pytest.raises(PowerError, match="no retraining difference"):
         estimate([(a, b)], [], [])
     with pytest.raises(PowerError, match="no pair of runs"):
@@ -66,3 +68,5 @@ def test_the_cli_prints_the_table_and_names_bad_input(tmp_path, capsys):
     assert main(["power", "--pair", str(a), str(tmp_path / "nope"), "--retrain-delta", "1@5"]) == 2
     assert "nope" in capsys.readouterr().out
     assert main(["power", "--pair", str(a), str(b), "--retrain-delta", "1@5", "--seeds", "0"]) == 2
+    assert main(["power", "--pair", str(a), str(b), "--sigma-seed", "1.0"]) == 0
+    assert "1.00 points (assumed)" in capsys.readouterr().out
