@@ -1,6 +1,6 @@
 """GeoWAM's planning latency on one CPU core, beside what the environment spends producing its input (rendering the
 3 history frames x 4 views) and beside the constant-velocity baseline, measured in the same run on the same
-scenes (navhard-mini originals). The issue's budget is "well under 100 ms per plan on one core".
+scenes (navhard-mini originals). The target is 30 ms per plan on one core (issue 19; before it, "well under 100 ms").
 
 Run: ``python bench/geowam.py [--checkpoint PATH]``.
 """
@@ -21,7 +21,7 @@ from evalkit.core.sensors.world import ground_texture
 from scenarios.schema import load_scene
 from scenarios.splits import ensure_split, read_manifest
 
-BUDGET_MS = 100.0
+BUDGET_MS = 30.0
 
 
 def _timed(fn, repeats: int) -> np.ndarray:
@@ -58,7 +58,7 @@ def main() -> None:
     plan, render, base = np.array(plan_ms), np.array(render_ms), np.array(cv_ms)
     print(f"{len(scenes)} scenes x {args.repeats}, torch {torch.__version__}, 1 thread")
     print(f"geowam plan          : p50 {np.median(plan):6.1f} ms  p95 {np.percentile(plan, 95):6.1f} ms  "
-          f"({BUDGET_MS / np.median(plan):.1f}x under the {BUDGET_MS:.0f} ms budget)")
+          f"({np.median(plan) / BUDGET_MS:.2f}x the {BUDGET_MS:.0f} ms target: {'met' if np.median(plan) <= BUDGET_MS else 'not met'})")
     print(f"rendering its input  : p50 {np.median(render):6.1f} ms  (3 frames x 4 views, excluding the ground texture)")
     print(f"constant-velocity    : p50 {np.median(base) * 1e3:6.1f} us  (geowam is {np.median(plan) / np.median(base):.0f}x slower)")
 
