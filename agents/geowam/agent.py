@@ -15,9 +15,8 @@ from evalkit.core.types import Trajectory
 
 class GeoWAMAgent(Agent):
     """Sees its cameras (by default 3 frames at 2 Hz, 4 views of 32 x 64) and the current ego status; not
-    privileged. Expected band (shipped checkpoint, trained on gen-5's uncurated navtrain, on the curated gen-7
-    splits): EPDMS about 13 on navhard-mini and 40 on navtest, above constant velocity, below the ego MLP and
-    PDM-Closed.
+    privileged. Expected band (shipped checkpoint v2, on the curated gen-7 splits): EPDMS about 24 on navhard-mini,
+    23 on navhard and 46 on navtest: above constant velocity, level with the ego MLP, below PDM-Closed.
 
     ``checkpoint``: a path (without extension); ``variant``: a name of :data:`agents.geowam.variants.VARIANTS`
     (shipped, or trained with ``evalkit train geowam --variant NAME``) and ``seed`` which of its retrained
