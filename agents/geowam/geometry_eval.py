@@ -43,7 +43,7 @@ def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) ->
     h = len(HISTORY_STEPS)
     rots, origins = rig.extrinsics()
     rots, origins = rots[: cfg.views], origins[: cfg.views]
-    conditioned = getattr(cfg, "future_residual", False) and cfg.use_future_geometry and cfg.future_target == "geometry"
+    conditioned = cfg.future_residual and cfg.use_future_geometry and cfg.future_target == "geometry"
     errors = {"geowam": [], "static": [], "ego-warp": []}
     if conditioned:
         errors["geowam (own plan)"] = []

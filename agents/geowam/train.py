@@ -111,7 +111,6 @@ def _train(data: dict, cfg: TrainConfig, out: Path, progress=None) -> dict:
     fingerprint = data_fingerprint(data)
     first, log, seconds = resume_state(out, cfg, fingerprint, model, opt, rng)
     start = time.perf_counter() - seconds
-    step = first
     with open(str(out) + ".loss.jsonl", "w") as loss_log:  # written as training goes, to follow a long run
         for row in log:
             loss_log.write(json.dumps(row) + "\n")
@@ -167,6 +166,12 @@ def data_fingerprint(data: dict) -> str:
     return h.hexdigest()[:16]
 
 
+def changed_fields(recorded: dict, cfg: TrainConfig) -> list[str]:
+    """The TrainConfig fields in which a recorded training config (a checkpoint's or state's JSON) differs from ``cfg``."""
+    wanted = json.loads(json.dumps(asdict(cfg)))
+    return sorted(k for k in set(wanted) | set(recorded) if recorded.get(k) != wanted.get(k))
+
+
 def state_paths(out: Path) -> tuple[Path, Path]:
     return Path(f"{out}.state.safetensors"), Path(f"{out}.state.json")
 
@@ -195,8 +200,8 @@ def resume_state(out: Path, cfg: TrainConfig, fingerprint: str, model: GeoWAM, o
     stem = tensor_path.with_name(tensor_path.name.removesuffix(".safetensors"))
     how = f"delete {out}.state.* to start again"
     tensors, meta = read_checkpoint(stem, STATE_FORMAT, CHECKPOINT_VERSION, "GeoWAM training state", how)
-    if meta["train"] != json.loads(json.dumps(asdict(cfg))):
-        changed = sorted(k for k in meta["train"] if meta["train"][k] != json.loads(json.dumps(asdict(cfg))).get(k))
+    changed = changed_fields(meta["train"], cfg)
+    if changed:
         raise CheckpointError(f"{meta_path}: a training of another configuration (differs in {', '.join(changed)}) stopped "
                               f"at step {meta['step']}; resume it with the same config or {how}")
     if meta["data"] != fingerprint:

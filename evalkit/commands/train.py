@@ -96,9 +96,7 @@ def main(args) -> int:
 def _other_training(checkpoint: Path, cfg) -> str:
     """Why the checkpoint at ``checkpoint`` is not what ``cfg`` would train ('' when it is): another format
     version or other training fields (a variant's place may hold one trained before the config changed)."""
-    from dataclasses import asdict
-
-    from agents.geowam.train import CHECKPOINT_VERSION
+    from agents.geowam.train import CHECKPOINT_VERSION, changed_fields
 
     try:
         meta = json.loads(Path(f"{checkpoint}.json").read_text())
@@ -106,8 +104,7 @@ def _other_training(checkpoint: Path, cfg) -> str:
         return f"its JSON is unreadable: {exc}"
     if meta.get("version") != CHECKPOINT_VERSION:
         return f"format v{meta.get('version')}, this code trains v{CHECKPOINT_VERSION}"
-    wanted = json.loads(json.dumps(asdict(cfg)))
-    changed = sorted(k for k in set(wanted) | set(meta.get("train", {})) if meta.get("train", {}).get(k) != wanted.get(k))
+    changed = changed_fields(meta.get("train", {}), cfg)
     return f"trained with other {', '.join(changed)}" if changed else ""
 
 
