@@ -57,7 +57,10 @@ def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) ->
         status = status if cfg.use_ego_status else None
         with torch.no_grad(), flush_denormals():
             out = model(images, status)
-            given = model(images, status, future_poses=torch.from_numpy(data["trajectory"][idx])) if conditioned else out
+            given = out
+            if conditioned:
+                given = dict(out)
+                model.decode_future(given, future_poses=torch.from_numpy(data["trajectory"][idx]))
         now = _to_hw3(out["points"][:, -1])  # (B, V, H, W, 3)
         future_pred = _to_hw3(given["future_points"]) if "future_points" in given else None
         own_plan = _to_hw3(out["future_points"]) if conditioned else None

@@ -413,10 +413,13 @@ class GeoWAM(nn.Module):
         pose_tokens = deepest[:, 1:, :, 0].mean(dim=2)  # view-averaged `pose` token of frames 1 .. K-1
         out["relative_pose"] = self.pose_head(pose_tokens)
         if self.decoder is not None and decode_points:
-            self._decode_future(out, future_steps, future_poses)
+            self.decode_future(out, future_steps, future_poses)
         return out
 
-    def _decode_future(self, out: dict, future_steps: list[int] | None, future_poses: torch.Tensor | None) -> None:
+    def decode_future(self, out: dict, future_steps: list[int] | None = None, future_poses: torch.Tensor | None = None) -> None:
+        """Adds the future maps of ``future_steps`` to ``out`` (a forward's result, points decoded), warped by
+        ``future_poses`` where the checkpoint forecasts a warp correction: decoding again by other poses costs the
+        decoder, not the encoder and action branch."""
         cfg = self.cfg
         future = out["future_tokens"]
         b, v = future[0].shape[0], future[0].shape[2]

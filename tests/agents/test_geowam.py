@@ -165,6 +165,12 @@ def test_an_untrained_forecast_is_the_ego_motion_warp_of_its_current_prediction(
     # the motion given is the motion warped: another motion, another forecast
     still = model(images, status, future_poses=torch.zeros(1, 8, 3))
     assert not torch.allclose(out["future_points"], still["future_points"])
+    # decoding again by other poses (geometry-eval's logged motion) equals a forward given them
+    again = dict(still)
+    with torch.no_grad():
+        model.decode_future(again, future_poses=poses)
+    assert torch.allclose(again["future_points"], out["future_points"], atol=1e-6)  # still's forward kept grad: 1e-8 apart
+    assert not torch.allclose(again["future_points"], still["future_points"])
     # by default the warp follows the model's own plan
     own = model(images, status)
     from agents.geowam.warp import ego_warp
