@@ -80,9 +80,11 @@ def test_missing_or_incompatible_checkpoints_say_how_to_train(tmp_path):
 def test_variants_resolve_to_their_own_checkpoint_and_say_how_to_train_a_missing_one(tmp_path, monkeypatch):
     from agents.geowam.agent import GeoWAMAgent
     from agents.geowam.train import DEFAULT_CHECKPOINT
+    from agents.geowam import variants
     from agents.geowam.variants import resolve_checkpoint, variant_overrides
 
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
+    monkeypatch.setattr(variants, "SHIPPED_VARIANTS", tmp_path / "shipped")  # the package ships the ablation's
     assert resolve_checkpoint() == DEFAULT_CHECKPOINT
     assert resolve_checkpoint(variant="no-future") == tmp_path / "geowam" / "no-future"
     assert resolve_checkpoint(variant="no-future", seed=2) == tmp_path / "geowam" / "no-future-seed2"
