@@ -381,10 +381,12 @@ def write_sweep_outputs(sweep: Sweep, out: Path, status: dict | None = None) -> 
 def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str]) -> dict:
     """Per axis with more than one level: each level's mean EPDMS over the cells at that level, as a per-group
     average bootstrapped over groups, its paired per-group difference against the reference level, and the spread
-    of the level's cells (on a variant axis whose cells differ in a seed axis: the mean and SD over seeds)."""
+    of the level's cells (on a variant axis whose cells differ in a seed axis: the mean and SD over seeds). Cells
+    that do not set an agent parameter (other agents, beside the variants) are not on that parameter's axis."""
     out = {}
     for a, axis in enumerate(sweep.axes):
-        levels = list(dict.fromkeys(_cell_level(sweep, c, axis) for c in done))
+        on_axis = [c for c in done if not (axis.startswith("agent_params.") and _cell_level(sweep, c, axis) == NOT_SET)]
+        levels = list(dict.fromkeys(_cell_level(sweep, c, axis) for c in on_axis))
         if len(levels) < 2 or not shared:
             continue
         reference = sweep.reference.get(axis, levels[0])
@@ -392,7 +394,7 @@ def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str
             reference = levels[0]
         by_level = {}
         for level in levels:
-            members = [c.name for c in done if _cell_level(sweep, c, axis) == level]
+            members = [c.name for c in on_axis if _cell_level(sweep, c, axis) == level]
             by_level[level] = np.array([np.mean([per_group[m][g]["epdms"] for m in members]) for g in shared])
         entries = []
         for i, level in enumerate(levels):
@@ -401,7 +403,7 @@ def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str
             d = v - by_level[reference]
             dlow, dhigh = bootstrap_ci(d, seed=1000 * a + i + 500)
             # the spread between the level's cells on the shared groups (for a variant axis: over its seeds)
-            cell_means = [float(np.mean([per_group[c.name][g]["epdms"] for g in shared])) for c in done
+            cell_means = [float(np.mean([per_group[c.name][g]["epdms"] for g in shared])) for c in on_axis
                           if _cell_level(sweep, c, axis) == level]
             entries.append({"level": _value_text(level, axis), "cells": len(cell_means),
                             "epdms": float(v.mean()), "ci_low": low, "ci_high": high,

@@ -239,13 +239,14 @@ def test_a_variant_axis_reports_the_mean_and_spread_over_its_seeds():
 
     cfg = RunConfig()
     cells = tuple(Cell(f"{v}-{s}", {"agent_params.variant": v, "agent_params.seed": s}, cfg) for v in ("full", "no-future") for s in (0, 1))
+    cells += (Cell("human", {}, cfg),)  # a baseline beside the variants: on neither parameter's axis
     sweep = Sweep("x.yaml", "x", ("agent_params.variant", "agent_params.seed"), cells,
                   reference={"agent_params.variant": "full", "agent_params.seed": 0})
     # per-group EPDMS: full seeds 0.5 / 0.7 everywhere; no-future 0.4 / 0.4 on group 0 and 0.6 / 0.8 on group 1
-    scores = {"full-0": [0.5, 0.5], "full-1": [0.7, 0.7], "no-future-0": [0.4, 0.6], "no-future-1": [0.4, 0.8]}
+    scores = {"full-0": [0.5, 0.5], "full-1": [0.7, 0.7], "no-future-0": [0.4, 0.6], "no-future-1": [0.4, 0.8], "human": [0.9, 0.9]}
     per_group = {name: {f"g{i}": {"epdms": v} for i, v in enumerate(vals)} for name, vals in scores.items()}
     m = _marginals(sweep, list(cells), per_group, ["g0", "g1"])["agent_params.variant"]
-    full, other = m["levels"]
+    full, other = m["levels"]  # no "-" level for the human cell
     assert m["reference"] == "full" and full["cells"] == 2
     assert full["epdms"] == pytest.approx(0.6) and full["cell_epdms"] == pytest.approx([0.5, 0.7])
     assert full["cell_sd"] == pytest.approx(0.1414213562, rel=1e-9)  # SD of (0.5, 0.7)
