@@ -51,6 +51,30 @@ def paired_group_deltas(a: Path, b: Path) -> np.ndarray:
     return d[np.isfinite(d)]
 
 
+def retrain_pairs_from_sweep(sweep_dir: Path, seed_axis: str = "agent_params.seed") -> list[tuple[Path, Path]]:
+    """Every pair of finished cells of ``sweep_dir`` (an ``evalkit sweep`` output) that differ only in ``seed_axis``:
+    the retrains of each variant. Unbiased together: each pair's squared mean difference has the same expectation."""
+    import json
+
+    record_path = Path(sweep_dir) / "sweep.json"
+    try:
+        record = json.loads(record_path.read_text())
+        cells = [c for c in record["cells"] if c.get("status") == "done"]
+        by_rest: dict[str, list[str]] = {}
+        for c in cells:
+            if seed_axis in c["params"]:
+                rest = json.dumps({k: v for k, v in c["params"].items() if k != seed_axis}, sort_keys=True)
+                by_rest.setdefault(rest, []).append(c["name"])
+    except (OSError, json.JSONDecodeError, KeyError, TypeError, AttributeError) as exc:
+        raise PowerError(f"{record_path}: not a finished sweep's record ({exc})") from None
+    cells_dir = Path(sweep_dir) / "cells"
+    pairs = [(cells_dir / names[i], cells_dir / names[j]) for names in by_rest.values()
+             for i in range(len(names)) for j in range(i + 1, len(names))]
+    if not pairs:
+        raise PowerError(f"{sweep_dir}: no two finished cells differ only in {seed_axis}")
+    return pairs
+
+
 def estimate(pairs: list[tuple[Path, Path]], retrains: list[tuple[Path, Path]], deltas: list[RetrainDelta],
              sigma_seed: float | None = None) -> dict:
     """sigma_pair [points] pooled over every pair of runs (``pairs`` and ``retrains``), sigma_seed [points] from the

@@ -34,6 +34,8 @@ def add_parser(sub) -> None:
                    help="two runs of any two checkpoints on the same groups (the per-group paired spread)")
     p.add_argument("--retrain", nargs=2, action="append", default=[], metavar=("A", "B"),
                    help="two runs of one variant trained twice (both spreads)")
+    p.add_argument("--sweep", action="append", default=[], metavar="DIR",
+                   help="a finished sweep: every two of its cells that differ only in agent_params.seed count as --retrain")
     p.add_argument("--retrain-delta", action="append", default=[], metavar="DELTA@GROUPS",
                    help="a recorded mean difference [points] between two trainings of one variant over GROUPS groups")
     p.add_argument("--sigma-seed", type=float, help="assume this retraining SD [points] instead of the estimate "
@@ -51,7 +53,7 @@ def main(args) -> int:
     import json
 
     from evalkit.core.files import atomic_write
-    from evalkit.power import PowerError, estimate, power_table, to_markdown
+    from evalkit.power import PowerError, estimate, power_table, retrain_pairs_from_sweep, to_markdown
     from evalkit.rundir import RunDirError
 
     try:
@@ -61,7 +63,10 @@ def main(args) -> int:
             raise ValueError(f"--power {args.power} / --alpha {args.alpha}: expected numbers between 0 and 1")
         if args.sigma_seed is not None and args.sigma_seed < 0:
             raise ValueError(f"--sigma-seed {args.sigma_seed}: expected a standard deviation >= 0")
-        est = estimate([tuple(map(Path, p)) for p in args.pair], [tuple(map(Path, p)) for p in args.retrain], deltas,
+        retrains = [tuple(map(Path, p)) for p in args.retrain]
+        for sweep_dir in args.sweep:
+            retrains += retrain_pairs_from_sweep(Path(sweep_dir))
+        est = estimate([tuple(map(Path, p)) for p in args.pair], retrains, deltas,
                        sigma_seed=args.sigma_seed)
     except (PowerError, RunDirError, ValueError) as exc:
         return error(f"power: {exc}")

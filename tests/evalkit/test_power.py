@@ -70,3 +70,29 @@ def test_the_cli_prints_the_table_and_names_bad_input(tmp_path, capsys):
     assert main(["power", "--pair", str(a), str(b), "--retrain-delta", "1@5", "--seeds", "0"]) == 2
     assert main(["power", "--pair", str(a), str(b), "--sigma-seed", "1.0"]) == 0
     assert "1.00 points (assumed)" in capsys.readouterr().out
+
+
+def test_a_sweeps_seeds_are_its_retrain_pairs(tmp_path, capsys):
+    from evalkit.power import retrain_pairs_from_sweep
+
+    sweep = tmp_path / "sweep"
+    scores = {"full-s0": [1.0, 1.0, 1.0], "full-s1": [0.68, 1.0, 1.0], "full-s2": [1.0, 0.68, 1.0], "nf-s0": [1.0, 1.0, 0.68]}
+    for name, eps in scores.items():
+        _runs(sweep / "cells", name, eps)
+    cells = [{"name": n, "params": {"agent_params.variant": n.split("-")[0], "agent_params.seed": int(n[-1])}, "status": "done"}
+             for n in scores]
+    cells += [{"name": "human", "params": {"agent": "human"}, "status": "done"},
+              {"name": "full-s3", "params": {"agent_params.variant": "full", "agent_params.seed": 3}, "status": "failed"}]
+    (sweep / "sweep.json").write_text(json.dumps({"cells": cells}))
+    pairs = retrain_pairs_from_sweep(sweep)
+    # full's three finished seeds give three pairs; no-future's one seed, the baseline and the failed cell none
+    assert [(a.name, b.name) for a, b in pairs] == [("full-s0", "full-s1"), ("full-s0", "full-s2"), ("full-s1", "full-s2")]
+    # per pair the mean differences (points, 3 groups): -5/3, -5/3, 0; each pair's per-group SD from (-5, 0, 0) etc.
+    est = estimate([], pairs, [])
+    assert [r["mean_delta"] for r in est["runs"]] == pytest.approx([-5 / 3, -5 / 3, 0.0])
+    assert main(["power", "--sweep", str(sweep)]) == 0 and "full-s1 - " in capsys.readouterr().out
+    (sweep / "sweep.json").write_text(json.dumps({"cells": cells[3:4]}))
+    with pytest.raises(PowerError, match="no two finished cells differ only in agent_params.seed"):
+        retrain_pairs_from_sweep(sweep)
+    assert main(["power", "--sweep", str(tmp_path / "nowhere")]) == 2
+    assert "sweep.json: not a finished sweep" in capsys.readouterr().out
