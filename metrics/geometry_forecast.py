@@ -7,6 +7,8 @@ with max(d_hat / d, d / d_hat) < 1.25, pooled over the views of the sample, then
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 MIN_PRED_DEPTH_M = 1e-3
@@ -35,6 +37,28 @@ def summarize(abs_rel: np.ndarray, delta1: np.ndarray) -> dict:
     per_step_abs, per_step_delta = np.nanmean(abs_rel, axis=0), np.nanmean(delta1, axis=0)
     return {"abs_rel": per_step_abs, "delta1": per_step_delta,
             "abs_rel_mean": float(np.nanmean(per_step_abs)), "delta1_mean": float(np.nanmean(per_step_delta))}
+
+
+def paired_step_difference(a: np.ndarray, b: np.ndarray, seed: int = 0, resamples: int = 2000,
+                           confidence: float = 0.95) -> dict:
+    """Forecast A against forecast B on the same samples: per step the mean of the per-sample difference A - B of
+    (N, F) errors (samples where either is NaN dropped, per step) and its percentile bootstrap interval over samples
+    (the same ``seed``, the same interval), plus the same for the mean over steps. An interval wholly below 0 on
+    Abs Rel (above 0 on delta1) says A beats B at that step beyond the sampling of clips."""
+    d = np.asarray(a, dtype=np.float64) - np.asarray(b, dtype=np.float64)
+    n = len(d)
+    if n == 0:
+        raise ValueError("paired_step_difference: no samples")
+    alpha = (1.0 - confidence) / 2.0
+    idx = np.random.default_rng(seed).integers(0, n, (resamples, n))
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # a step no sample has: NaN, as summarize gives
+        boot = np.nanmean(d[idx], axis=1)  # (R, F)
+        mean_over_steps = np.nanmean(d, axis=1)  # (N,)
+        boot_mean = np.nanmean(mean_over_steps[idx], axis=1)
+        return {"delta": np.nanmean(d, axis=0), "low": np.nanquantile(boot, alpha, axis=0),
+                "high": np.nanquantile(boot, 1.0 - alpha, axis=0), "delta_mean": float(np.nanmean(mean_over_steps)),
+                "low_mean": float(np.nanquantile(boot_mean, alpha)), "high_mean": float(np.nanquantile(boot_mean, 1.0 - alpha))}
 
 
 def forecast_table(pred: np.ndarray, true: np.ndarray, valid: np.ndarray) -> dict[str, np.ndarray]:

@@ -19,7 +19,7 @@ import numpy as np
 
 from agents.geowam.data import HISTORY_STEPS, OBJECT_MIN_HEIGHT_M, SCALE
 from evalkit.core.sensors.camera import CameraRig
-from metrics.geometry_forecast import depth_errors, ego_warp_baseline, step_errors, summarize
+from metrics.geometry_forecast import depth_errors, ego_warp_baseline, paired_step_difference, step_errors, summarize
 
 L2_STEPS = {"1s": 1, "2s": 3, "3s": 5, "4s": 7}
 """Future indices of the L2 errors at 1 .. 4 s (0.5 s steps), as DVGT reports them."""
@@ -84,11 +84,12 @@ def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) ->
             plan = out["trajectory"][j].numpy().astype(np.float64)
             plan_err.append(np.linalg.norm(plan[:, :2] / SCALE - poses[:, :2], axis=-1))
     rows, object_rows = _tables(errors), _tables(object_errors)
+    paired = _paired(errors, object_errors)
     cur = np.array(current, dtype=float)
     l2 = np.array(plan_err)
     planning = {"ade_m": float(l2.mean()), "fde_m": float(l2[:, -1].mean()),
                 **{f"l2_{k}_m": float(l2[:, i].mean()) for k, i in L2_STEPS.items()}}
-    return {"samples": n, "rows": rows, "object_rows": object_rows, "current": {"abs_rel": float(np.nanmean(cur[:, 0])), "delta1": float(np.nanmean(cur[:, 1]))},
+    return {"samples": n, "rows": rows, "object_rows": object_rows, "paired": paired, "current": {"abs_rel": float(np.nanmean(cur[:, 0])), "delta1": float(np.nanmean(cur[:, 1]))},
             "planning": planning}
 
 
@@ -99,6 +100,32 @@ def _tables(errors: dict) -> dict:
             table = summarize(np.array([a for a, _ in rows]), np.array([d for _, d in rows]))
             out[name] = {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in table.items()}
     return out
+
+
+BASELINES = ("static", "ego-warp")
+
+
+def _paired(errors: dict, object_errors: dict) -> dict:
+    """Each model row against each baseline on the same clips: ``{"MODEL - BASELINE": {"all" | "objects": {"abs_rel" |
+    "delta1": paired_step_difference}}}`` (lists), so "beats the static copy" is read off an interval, not two means."""
+    out = {}
+    for k, name in enumerate(n for n in errors if n not in BASELINES and errors[n]):
+        for j, base in enumerate(BASELINES):
+            entry = {}
+            for pixels, table in (("all", errors), ("objects", object_errors)):
+                entry[pixels] = {}
+                for m, metric in enumerate(("abs_rel", "delta1")):
+                    a = np.array([pair[m] for pair in table[name]])
+                    b = np.array([pair[m] for pair in table[base]])
+                    diff = paired_step_difference(a, b, seed=100 * k + 10 * j + 2 * (pixels == "objects") + m)
+                    entry[pixels][metric] = {key: (v.tolist() if isinstance(v, np.ndarray) else v) for key, v in diff.items()}
+            out[f"{name} - {base}"] = entry
+    return out
+
+
+def beats_at_every_step(diff: dict, metric: str) -> bool:
+    """Whether the interval of a paired difference excludes 0 in the model's favour at every step."""
+    return all(h < 0 for h in diff["high"]) if metric == "abs_rel" else all(low > 0 for low in diff["low"])
 
 
 def format_geometry_table(result: dict, split: str) -> str:
@@ -113,6 +140,20 @@ def format_geometry_table(result: dict, split: str) -> str:
         for name, row in table.items():
             for key, label in (("abs_rel", "Abs Rel"), ("delta1", "delta<1.25")):
                 lines.append(f"| {name}{suffix} | {label} | " + " | ".join(f"{x:.3f}" for x in row[key]) + f" | {row[key + '_mean']:.3f} |")
+    if result.get("paired"):
+        lines += ["", "Paired per clip against the baselines: mean difference (model - baseline) and 95% bootstrap "
+                  "interval over clips; 'every step' says whether the interval excludes 0 in the model's favour at "
+                  "every horizon", "",
+                  "| comparison | pixels | metric | " + " | ".join(f"{0.5 * (k + 1):.1f} s" for k in range(steps)) +
+                  " | mean | every step |", "|---|---|---|" + "---:|" * (steps + 1) + "---|"]
+        for comparison, entry in result["paired"].items():
+            for pixels, metrics in entry.items():
+                for key, label in (("abs_rel", "Abs Rel"), ("delta1", "delta<1.25")):
+                    d = metrics[key]
+                    cells = [f"{x:+.4f} ({lo:+.4f}..{hi:+.4f})" for x, lo, hi in zip(d["delta"], d["low"], d["high"])]
+                    lines.append(f"| {comparison} | {pixels} | {label} | " + " | ".join(cells) +
+                                 f" | {d['delta_mean']:+.4f} ({d['low_mean']:+.4f}..{d['high_mean']:+.4f}) | "
+                                 f"{'yes' if beats_at_every_step(d, key) else 'no'} |")
     p = result["planning"]
     lines += ["", "Planning vs the logged expert: " + ", ".join(f"{k.removesuffix('_m').replace('_', ' ')} {v:.2f} m" for k, v in p.items())]
     return "\n".join(lines) + "\n"

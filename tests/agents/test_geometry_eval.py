@@ -31,7 +31,13 @@ def test_the_table_has_the_model_and_both_baselines_per_horizon(clips):
         assert all(0.0 <= d <= 1.0 for d in row["delta1"]) and all(a >= 0.0 for a in row["abs_rel"])
         assert row["abs_rel_mean"] == pytest.approx(np.mean(row["abs_rel"]))
     assert result["planning"]["fde_m"] == pytest.approx(result["planning"]["l2_4s_m"])
+    paired = result["paired"]
+    assert set(paired) == {f"{m} - {b}" for m in ("geowam", "geowam (own plan)") for b in ("static", "ego-warp")}
+    d = paired["geowam - ego-warp"]["all"]["abs_rel"]
+    assert d["delta"] == pytest.approx(np.subtract(rows["geowam"]["abs_rel"], rows["ego-warp"]["abs_rel"]), abs=1e-12)
+    assert all(lo <= x <= hi for x, lo, hi in zip(d["delta"], d["low"], d["high"]))
     text = format_geometry_table(result, "tiny")
+    assert "| geowam - static | objects | Abs Rel |" in text and "every step" in text
     assert text.count("| ego-warp |") == 2 and text.count("| ego-warp (objects") == 2 and "4.0 s" in text and "ade" in text
 
 
@@ -59,3 +65,12 @@ def test_the_command_renders_only_the_clips_asked_for_and_writes_the_table(tiny_
     assert json.loads(out.read_text())["samples"] == 2
     directory = ensure_split("navtest-mini")
     assert (directory / "geowam-clips-v2-first2.npz").is_file() and not (directory / "geowam-clips-v2.npz").exists()
+
+
+def test_beating_a_baseline_at_every_step_is_read_off_the_intervals():
+    from agents.geowam.geometry_eval import beats_at_every_step
+
+    assert beats_at_every_step({"low": [-0.3, -0.2], "high": [-0.1, -0.01]}, "abs_rel")
+    assert not beats_at_every_step({"low": [-0.3, -0.2], "high": [-0.1, 0.01]}, "abs_rel")  # one step straddles 0
+    assert beats_at_every_step({"low": [0.01, 0.02], "high": [0.1, 0.2]}, "delta1")
+    assert not beats_at_every_step({"low": [0.01, -0.02], "high": [0.1, 0.2]}, "delta1")

@@ -79,3 +79,22 @@ def test_ego_warp_keeps_a_left_turn_a_left_turn():
     assert np.all(turned[0, right][centre][..., 1] < -8.0)  # y < 0: the right side
     ahead = turned[0, front][centre][covered[0, front][centre]]
     assert len(ahead) > 10 and np.all(np.abs(ahead[..., 1]) < 8.0)  # ahead: ground once seen on the left, no wall
+
+
+def test_a_paired_difference_and_its_interval_over_samples():
+    from metrics.geometry_forecast import paired_step_difference
+
+    # 4 samples x 2 steps: A beats B by exactly 0.01 on step 0 in every sample; on step 1 by 0.02 in two samples,
+    # loses by 0.02 in one, and the fourth has no valid pixel there (NaN: dropped)
+    b = np.array([[0.10, 0.20], [0.10, 0.20], [0.10, 0.20], [0.10, 0.20]])
+    a = np.array([[0.09, 0.18], [0.09, 0.22], [0.09, 0.18], [0.09, np.nan]])
+    out = paired_step_difference(a, b, seed=3)
+    assert out["delta"] == pytest.approx([-0.01, (-0.02 + 0.02 - 0.02) / 3])
+    # a constant difference has the zero-width interval at it; a mixed one straddles its mean
+    assert out["low"][0] == pytest.approx(-0.01) and out["high"][0] == pytest.approx(-0.01)
+    assert out["low"][1] < out["delta"][1] < out["high"][1] and out["high"][1] > 0  # not beaten on step 1
+    # per-sample mean over steps: -0.015, +0.005, -0.015, -0.01 (sample 4's only finite step)
+    assert out["delta_mean"] == pytest.approx(np.mean([-0.015, 0.005, -0.015, -0.01]))
+    assert paired_step_difference(a, b, seed=3)["low"][1] == out["low"][1]  # seeded
+    with pytest.raises(ValueError, match="no samples"):
+        paired_step_difference(np.zeros((0, 2)), np.zeros((0, 2)))
