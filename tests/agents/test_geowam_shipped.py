@@ -17,3 +17,29 @@ def test_shipped_checkpoint_loads_and_plans():
     with torch.no_grad():
         out = model(torch.rand(1, 3, 4, 3, 32, 64), torch.zeros(1, EGO_STATUS_DIM), decode_points=False)
     assert out["trajectory"].shape == (1, 8, 3) and torch.isfinite(out["trajectory"]).all()
+
+
+def _shipped_variants():
+    from agents.geowam.variants import SHIPPED_VARIANTS
+
+    return sorted(p.with_suffix("") for p in SHIPPED_VARIANTS.glob("*.safetensors"))
+
+
+@pytest.mark.parametrize("stem", _shipped_variants(), ids=lambda p: p.name)
+def test_each_shipped_ablation_checkpoint_is_the_training_its_name_says(stem):
+    import json
+    from dataclasses import asdict
+
+    from agents.geowam.configs import train_config
+
+    name, _, seed = stem.name.rpartition("-seed")
+    meta = json.loads(stem.with_suffix(".json").read_text())
+    # what `evalkit train geowam --variant NAME --seed K --config ablation` trains, field for field
+    assert meta["train"] == json.loads(json.dumps(asdict(train_config("ablation", variant=name, seed=int(seed)))))
+    assert meta["weights_dtype"] == "float16" and stem.with_suffix(".safetensors").stat().st_size < 20e6
+    model = load_checkpoint(stem)
+    assert all(getattr(model.cfg, k) == v for k, v in meta["train"]["model"].items())
+    status = torch.zeros(1, EGO_STATUS_DIM) if model.cfg.use_ego_status else None
+    with torch.no_grad():
+        out = model(torch.rand(1, model.cfg.history, model.cfg.views, 3, 32, 64), status, decode_points=False)
+    assert torch.isfinite(out["trajectory"]).all()
