@@ -392,10 +392,9 @@ def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str
         reference = sweep.reference.get(axis, levels[0])
         if reference not in levels:
             reference = levels[0]
-        by_level = {}
-        for level in levels:
-            members = [c.name for c in on_axis if _cell_level(sweep, c, axis) == level]
-            by_level[level] = np.array([np.mean([per_group[m][g]["epdms"] for m in members]) for g in shared])
+        members = {level: [c.name for c in on_axis if _cell_level(sweep, c, axis) == level] for level in levels}
+        by_level = {level: np.array([np.mean([per_group[m][g]["epdms"] for m in names]) for g in shared])
+                    for level, names in members.items()}
         entries = []
         for i, level in enumerate(levels):
             v = by_level[level]
@@ -403,8 +402,7 @@ def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str
             d = v - by_level[reference]
             dlow, dhigh = bootstrap_ci(d, seed=1000 * a + i + 500)
             # the spread between the level's cells on the shared groups (for a variant axis: over its seeds)
-            cell_means = [float(np.mean([per_group[c.name][g]["epdms"] for g in shared])) for c in on_axis
-                          if _cell_level(sweep, c, axis) == level]
+            cell_means = [float(np.mean([per_group[m][g]["epdms"] for g in shared])) for m in members[level]]
             entries.append({"level": _value_text(level, axis), "cells": len(cell_means),
                             "epdms": float(v.mean()), "ci_low": low, "ci_high": high,
                             "delta": float(d.mean()), "delta_ci_low": dlow, "delta_ci_high": dhigh,
