@@ -103,6 +103,7 @@ def _tables(errors: dict) -> dict:
 
 
 BASELINES = ("static", "ego-warp")
+METRIC_LABELS = (("abs_rel", "Abs Rel"), ("delta1", "delta<1.25"))  # the table's metrics, in its order
 
 
 def _paired(errors: dict, object_errors: dict) -> dict:
@@ -138,7 +139,7 @@ def format_geometry_table(result: dict, split: str) -> str:
              "|---|---|" + "---:|" * (steps + 1)]
     for table, suffix in ((result["rows"], ""), (result.get("object_rows", {}), f" (objects, z > {OBJECT_MIN_HEIGHT_M} m)")):
         for name, row in table.items():
-            for key, label in (("abs_rel", "Abs Rel"), ("delta1", "delta<1.25")):
+            for key, label in METRIC_LABELS:
                 lines.append(f"| {name}{suffix} | {label} | " + " | ".join(f"{x:.3f}" for x in row[key]) + f" | {row[key + '_mean']:.3f} |")
     if result.get("paired"):
         lines += ["", "Paired per clip against the baselines: mean difference (model - baseline) and 95% bootstrap "
@@ -148,7 +149,7 @@ def format_geometry_table(result: dict, split: str) -> str:
                   " | mean | every step |", "|---|---|---|" + "---:|" * (steps + 1) + "---|"]
         for comparison, entry in result["paired"].items():
             for pixels, metrics in entry.items():
-                for key, label in (("abs_rel", "Abs Rel"), ("delta1", "delta<1.25")):
+                for key, label in METRIC_LABELS:
                     d = metrics[key]
                     cells = [f"{x:+.4f} ({lo:+.4f}..{hi:+.4f})" for x, lo, hi in zip(d["delta"], d["low"], d["high"])]
                     lines.append(f"| {comparison} | {pixels} | {label} | " + " | ".join(cells) +
