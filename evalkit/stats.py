@@ -143,3 +143,22 @@ def paired_test(base: np.ndarray, new: np.ndarray, seed: int, n_resamples: int =
     return PairedTest(n=len(deltas), mean_delta=float(deltas.mean()) if len(deltas) else math.nan, ci_low=low,
                       ci_high=high, sign_p=sign_test(deltas), permutation_p=permutation_p(deltas, seed, n_resamples),
                       improved=int((deltas > 0).sum()), worsened=int((deltas < 0).sum()))
+
+
+def welch_ci(new: np.ndarray, base: np.ndarray, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Welch's t interval of mean(new) - mean(base) for two small independent samples (a variant's seeds against the
+    reference's: retrained checkpoints are not paired across variants), with the Welch-Satterthwaite degrees of
+    freedom. NaN when either sample has fewer than 2 values; a zero-width interval when neither varies."""
+    new, base = (np.asarray(x, dtype=np.float64) for x in (new, base))
+    new, base = new[np.isfinite(new)], base[np.isfinite(base)]
+    if len(new) < 2 or len(base) < 2:
+        return math.nan, math.nan
+    delta = float(new.mean() - base.mean())
+    va, vb = new.var(ddof=1) / len(new), base.var(ddof=1) / len(base)
+    if va + vb == 0.0:
+        return delta, delta
+    df = (va + vb) ** 2 / (va ** 2 / (len(new) - 1) + vb ** 2 / (len(base) - 1))
+    from scipy.special import stdtrit  # lazily: only sweep outputs need it (see the module docstring)
+
+    half = float(stdtrit(df, 1 - (1 - confidence) / 2)) * math.sqrt(va + vb)
+    return delta - half, delta + half

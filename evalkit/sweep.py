@@ -26,7 +26,8 @@ simulating anything (:func:`evalkit.runner.reweight_run`).
 Outputs: ``cells.parquet`` / ``cells.csv`` (one row per cell keyed by the swept parameters), ``scenes.parquet``
 (every scene of every cell), ``summary.md`` (cells with paired deltas against the reference cell; per axis the
 marginal mean EPDMS of each level with a bootstrap interval over groups and its paired delta against the reference
-level), ``sweep.png`` (EPDMS against each axis) and ``sweep.json`` (the expanded cells, their status, provenance).
+level; where a level has several cells, e.g. a variant's seeds, their spread and Welch's interval of the delta over
+the cells, which also counts how far a retrained checkpoint moves), ``sweep.png`` (EPDMS against each axis) and ``sweep.json`` (the expanded cells, their status, provenance).
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ from evalkit.results import scene_rows, write_parquet
 from evalkit.rundir import RunDir, write_json
 from evalkit.config import RunConfig, human_filter_text
 from evalkit.runner import reweight_run, reweighting_source, run
-from evalkit.stats import bootstrap_ci
+from evalkit.stats import bootstrap_ci, welch_ci
 from metrics.definition import METRIC_NAMES, METRIC_VERSION
 
 TOP_KEYS = ("name", "base", "grid", "cells", "reference", "setup", "setup_workers")
@@ -408,6 +409,13 @@ def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str
                             "delta": float(d.mean()), "delta_ci_low": dlow, "delta_ci_high": dhigh,
                             "cell_epdms": cell_means,
                             "cell_sd": float(np.std(cell_means, ddof=1)) if len(cell_means) > 1 else math.nan})
+        # the group interval holds each cell fixed; over the cells (seeds) themselves a difference must also clear
+        # how far a retrained checkpoint moves, which no number of groups averages away
+        ref_means = next(e["cell_epdms"] for e in entries if e["level"] == _value_text(reference, axis))
+        for e in entries:
+            is_ref = e["level"] == _value_text(reference, axis)
+            e["delta_cells_ci_low"], e["delta_cells_ci_high"] = ((0.0, 0.0) if is_ref else
+                                                                 welch_ci(np.array(e["cell_epdms"]), np.array(ref_means)))
         out[axis] = {"reference": _value_text(reference, axis), "levels": entries, "few_groups": len(shared) < MIN_UNITS_FOR_CI}
     return out
 
@@ -446,12 +454,16 @@ def _summary_md(sweep: Sweep, rows: list[dict], marginals: dict, ref: Cell | Non
                                         points(r.get("s2_epdms")), delta, state]) + " |")
     for axis, m in marginals.items():
         lines += ["", f"## {axis} (marginal over the other axes; reference {m['reference']})", "",
-                  "| level | cells | EPDMS (95% CI) | vs reference (95% CI) | cells' EPDMS (SD) |", "|---|---|---|---|---|"]
+                  "| level | cells | EPDMS (95% CI) | vs reference (95% CI over groups) | cells' EPDMS (SD) | "
+                  "vs reference (Welch 95% CI over cells) |", "|---|---|---|---|---|---|"]
         for e in m["levels"]:
             spread = ("-" if e["cells"] < 2 else " / ".join(points(x) for x in e["cell_epdms"]) +
                       f" ({100 * e['cell_sd']:.1f})")
+            over_cells = ("-" if math.isnan(e["delta_cells_ci_low"]) else
+                          f"{100 * e['delta_cells_ci_low']:+.1f} .. {100 * e['delta_cells_ci_high']:+.1f}")
             lines.append(f"| {e['level']} | {e['cells']} | {points(e['epdms'])} ({points(e['ci_low'])} .. {points(e['ci_high'])}) | "
-                         f"{100 * e['delta']:+.1f} ({100 * e['delta_ci_low']:+.1f} .. {100 * e['delta_ci_high']:+.1f}) | {spread} |")
+                         f"{100 * e['delta']:+.1f} ({100 * e['delta_ci_low']:+.1f} .. {100 * e['delta_ci_high']:+.1f}) | {spread} | "
+                         f"{over_cells} |")
     return "\n".join(lines) + "\n"
 
 

@@ -1,7 +1,9 @@
+import math
+
 import numpy as np
 import pytest
 
-from evalkit.stats import bootstrap_ci, paired_test, permutation_p, sign_test
+from evalkit.stats import bootstrap_ci, paired_test, permutation_p, sign_test, welch_ci
 
 
 def test_bootstrap_is_reproducible_by_seed_and_moves_with_it():
@@ -108,3 +110,17 @@ def test_permutation_test_gives_scipys_sign_flip_test(n_resamples):
                                      permutation_type="samples", n_resamples=n_resamples, vectorized=True,
                                      rng=np.random.default_rng(3))
         assert permutation_p(values, seed=3, n_resamples=n_resamples) == pytest.approx(min(1.0, res.pvalue), rel=1e-12)
+
+
+def test_welch_interval_by_hand():
+    # new 1, 2, 3 (mean 2, variance 1) against a constant base: se = sqrt(1/3), df = 2, t(0.975, 2) = 4.3027
+    low, high = welch_ci(np.array([1.0, 2.0, 3.0]), np.zeros(3))
+    assert low == pytest.approx(2 - 4.302653 * math.sqrt(1 / 3), abs=1e-5)
+    assert high == pytest.approx(2 + 4.302653 * math.sqrt(1 / 3), abs=1e-5)
+    assert low < 0 < high  # three seeds spread this much do not resolve a 2-point gain
+    # equal variances and sizes: df = 2 (n - 1) = 4, se = sqrt(2 / 3), t(0.975, 4) = 2.7764
+    low, high = welch_ci(np.array([4.0, 5.0, 6.0]), np.array([1.0, 2.0, 3.0]))
+    assert (low, high) == pytest.approx((3 - 2.776445 * math.sqrt(2 / 3), 3 + 2.776445 * math.sqrt(2 / 3)), abs=1e-5)
+    assert low > 0
+    assert welch_ci(np.array([1.0, 1.0]), np.array([0.0, 0.0])) == (1.0, 1.0)
+    assert all(math.isnan(x) for x in welch_ci(np.array([1.0]), np.array([0.0, 1.0])))

@@ -253,3 +253,7 @@ def test_a_variant_axis_reports_the_mean_and_spread_over_its_seeds():
     # no-future: seed means 0.5 and 0.6 -> mean 0.55, SD 0.0707; paired delta vs full: (0.4 - 0.6, 0.7 - 0.6) -> -0.05
     assert other["epdms"] == pytest.approx(0.55) and other["cell_sd"] == pytest.approx(0.0707106781, rel=1e-9)
     assert other["delta"] == pytest.approx(-0.05)
+    # over the seeds, Welch: se = sqrt(0.0707^2 / 2 + 0.1414^2 / 2) = 0.1118, df = 0.0125^2 / (0.0025^2 + 0.01^2) = 1.47
+    # t(0.975, 1.47) = 6.188 (scipy.special.stdtrit), half width 0.6919: two seeds resolve nothing here
+    assert (other["delta_cells_ci_low"], other["delta_cells_ci_high"]) == pytest.approx((-0.7419, 0.6419), abs=2e-4)
+    assert full["delta_cells_ci_low"] == full["delta_cells_ci_high"] == 0.0  # the reference against itself
