@@ -14,11 +14,16 @@ A sweep file::
     setup:                            # evalkit commands run once before the cells (e.g. training variants)
       - [train, geowam, --variant, no-future, --config, ablation, --if-missing]
     setup_workers: 2                  # setup commands run side by side
+    results: results/traffic-and-filter   # shipped results (relative to this file): one archive per finished cell
 
 Axis names are :class:`~evalkit.config.RunConfig` fields (agent, split, stages, traffic, mode, human_filter,
 kernel_sigma_squared_m2, seed, limit, ...) or ``agent_params.NAME``. Every cell is a normal run directory
 ``OUT/cells/NAME`` named by its parameters, so ``evalkit compare`` and ``evalkit report`` work on cells; a finished
 cell is never redone, an interrupted one resumes; a failing cell is recorded with its reason and the sweep goes on.
+A sweep with ``results`` takes a cell it has not finished from that folder's ``CELL.tar.xz`` (a finished cell
+packed by ``evalkit sweep FILE --pack``) when the archive is of the same configuration hash and split generation,
+so a shipped table is read back in seconds and a sweep too long for one machine's session is carried across
+sessions cell by cell; ``--no-shipped`` plays every cell again (to check that the shipped scores reproduce).
 Cells share one camera-frame cache (``OUT/frames``): what one cell rendered, the next reads. A cell that differs
 from a finished one only in ``kernel_sigma_squared_m2`` is made by re-weighting that cell's follow-ups, without
 simulating anything (:func:`evalkit.runner.reweight_run`).
@@ -39,6 +44,7 @@ import itertools
 import json
 import math
 import re
+import shutil
 import subprocess
 import sys
 import time
@@ -49,7 +55,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from evalkit import provenance
+from evalkit import cell_archive, provenance
 from evalkit.compare import MIN_UNITS_FOR_CI, group_values
 from evalkit.core.files import atomic_write, points
 from evalkit.results import scene_rows, write_parquet
@@ -59,7 +65,7 @@ from evalkit.runner import reweight_run, reweighting_source, run
 from evalkit.stats import bootstrap_ci, welch_ci
 from metrics.definition import METRIC_NAMES, METRIC_VERSION
 
-TOP_KEYS = ("name", "base", "grid", "cells", "reference", "setup", "setup_workers")
+TOP_KEYS = ("name", "base", "grid", "cells", "reference", "setup", "setup_workers", "results")
 RUN_FIELDS = tuple(f.name for f in fields(RunConfig))
 NOT_SWEEPABLE = ("record", "frame_cache")
 MAX_NAME = 80
@@ -91,6 +97,8 @@ class Sweep:
     reference: dict = field(default_factory=dict)
     setup: tuple[tuple[str, ...], ...] = ()
     setup_workers: int = 1
+    results: str | None = None
+    """The folder of this sweep's shipped results (``CELL.tar.xz`` per finished cell), None when it has none."""
 
 
 def _check_axis(where: str, key: str) -> None:
@@ -221,8 +229,13 @@ def load_sweep(path: Path, overrides: dict | None = None) -> Sweep:
     setup_workers = doc.get("setup_workers", 1)
     if not isinstance(setup_workers, int) or isinstance(setup_workers, bool) or setup_workers < 1:
         raise SweepError(f"{path}: setup_workers: expected an integer >= 1, got {setup_workers!r}")
+    results = doc.get("results")
+    if results is not None:
+        if not isinstance(results, str) or not results.strip():
+            raise SweepError(f"{path}: results: expected a folder path relative to the sweep file, got {results!r}")
+        results = str(path.parent / results)
     return Sweep(str(path), name, axes, tuple(cells), reference,
-                 tuple(tuple(str(a) for a in s) for s in setup), setup_workers)
+                 tuple(tuple(str(a) for a in s) for s in setup), setup_workers, results)
 
 
 # --- running -----------------------------------------------------------------------------------------------------
@@ -256,9 +269,37 @@ def _cell_done(cell_dir: Path, cfg: RunConfig) -> bool:
             and run_dir.stale_split(cfg.split) is None)
 
 
-def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | None = None, log=print) -> dict:
-    """Run every cell not yet finished in ``out`` and write the joined outputs; returns the sweep record."""
+def _from_shipped(sweep: Sweep, cell: Cell, cell_dir: Path, cfg: RunConfig, log) -> str | None:
+    """Unpack the cell's shipped archive into ``cell_dir`` when there is one of this very configuration and split
+    generation and the cell has no run of its own there; returns the archive's path, None when nothing was taken."""
+    archive = Path(sweep.results) / f"{cell.name}{cell_archive.SUFFIX}" if sweep.results else None
+    if archive is None or not archive.is_file() or RunDir(cell_dir).holds_anything():
+        return None
+    shutil.rmtree(cell_dir, ignore_errors=True)  # at most a lock left by a killed writer
+    try:
+        run_dir = cell_archive.unpack(archive, cell_dir)
+    except cell_archive.ArchiveError as exc:
+        log(f"{cell.name}: shipped result ignored: {exc}")
+        return None
+    if not _cell_done(cell_dir, cfg):
+        why = (f"of configuration {run_dir.summary().get('config_hash')}, not {cfg.config_hash()}"
+               if run_dir.summary().get("config_hash") != cfg.config_hash() else f"scored on {run_dir.stale_split(cfg.split)}")
+        shutil.rmtree(cell_dir)
+        log(f"{cell.name}: shipped result {archive} is {why}: ignored, the cell is played")
+        return None
+    return str(archive)
+
+
+def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | None = None, log=print,
+              shipped: bool = True, pack: bool = False) -> dict:
+    """Run every cell not yet finished in ``out`` and write the joined outputs; returns the sweep record.
+
+    ``shipped``: take a cell not finished in ``out`` from the sweep's shipped results when they hold it. ``pack``:
+    write every finished cell into the shipped results (as each finishes, so an interrupted sweep keeps what it
+    did)."""
     out = Path(out)
+    if pack and not sweep.results:
+        raise SweepError(f"{sweep.path}: --pack: the sweep file names no results folder (add `results: FOLDER`)")
     (out / "cells").mkdir(parents=True, exist_ok=True)
     _run_setup(sweep, log)
     stop = lambda: None
@@ -267,6 +308,12 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | No
 
         stop = ray_session(address, max(c.config.workers for c in sweep.cells))  # one Ray for every cell
     status = {}
+
+    def packed(cell, cell_dir):
+        if pack:
+            archive = Path(sweep.results) / f"{cell.name}{cell_archive.SUFFIX}"
+            if cell_archive.pack(cell_dir, archive):
+                log(f"{cell.name}: packed into {archive}")
 
     def progress():  # a long sweep can be watched: sweep.json says what is done while it runs
         write_json(out / "sweep.json", {"name": sweep.name, "file": sweep.path, "running": True,
@@ -281,6 +328,13 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | No
             if _cell_done(cell_dir, cfg):
                 status[cell.name] = {"status": "done", "resumed": True}
                 log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: finished earlier")
+                packed(cell, cell_dir)
+                continue
+            archive = _from_shipped(sweep, cell, cell_dir, cfg, log) if shipped else None
+            if archive is not None:
+                status[cell.name] = {"status": "done", "shipped": archive}
+                log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: EPDMS {100 * RunDir(cell_dir).summary()['epdms']:.1f} "
+                    f"(shipped result, {archive})")
                 continue
             old = RunDir(cell_dir).stale_split(cfg.split) if RunDir.is_run(cell_dir) else None
             if old is not None:  # scored on an older generation of the split: kept aside, played again
@@ -295,6 +349,7 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | No
                     summary = reweight_run(cfg, source, cell_dir)
                     status[cell.name] = {"status": "done", "reweighted_from": source.name}
                     log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: EPDMS {100 * summary['epdms']:.1f} (re-weighted from {source.name})")
+                    packed(cell, cell_dir)
                     continue
                 summary = run(cfg, cell_dir, resume=RunDir.is_run(cell_dir), backend=backend, address=address)
             except Exception as exc:  # one failing cell (a missing checkpoint, a broken agent) never stops the sweep
@@ -303,6 +358,7 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | No
                 continue
             status[cell.name] = {"status": "done", "wall_s": time.perf_counter() - start}
             log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: EPDMS {100 * summary['epdms']:.1f} ({time.perf_counter() - start:.0f} s)")
+            packed(cell, cell_dir)
     finally:
         stop()
     record = write_sweep_outputs(sweep, out, status)

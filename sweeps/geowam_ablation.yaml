@@ -7,6 +7,9 @@
 # The variant axis's marginal in summary.md is the table: per variant the mean over its seeds, their spread (SD),
 # and the paired difference against `full` (the like-for-like control) with a bootstrap interval over groups.
 name: geowam-ablation
+# The cells' results as run for the README's table (one archive per cell, `evalkit sweep ... --pack`): a cell of the
+# same configuration is read back from here instead of played; `--no-shipped` plays every cell again.
+results: results/geowam-ablation
 base:
   split: navhard
   workers: 2

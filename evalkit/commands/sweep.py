@@ -14,6 +14,10 @@ def add_parser(sub) -> None:
     p.add_argument("--out", help="sweep directory (default runs/sweeps/NAME)")
     p.add_argument("--workers", type=int, help="override every cell's worker count")
     p.add_argument("--limit", type=int, help="override every cell's group limit (a quick look; other cells than the full sweep)")
+    p.add_argument("--pack", action="store_true",
+                   help="write every finished cell into the sweep file's results folder (CELL.tar.xz), as each finishes")
+    p.add_argument("--no-shipped", action="store_true",
+                   help="play every cell, taking none from the sweep file's shipped results (to check they reproduce)")
     add_backend_options(p)
     p.add_argument("--dry-run", action="store_true", help="print the setup commands and cells, run nothing")
     p.set_defaults(func=main)
@@ -22,6 +26,7 @@ def add_parser(sub) -> None:
 def main(args) -> int:
     """A grid of runs from a YAML file, resumable, joined into one table with per-axis intervals."""
     from evalkit.backends import RayUnavailable
+    from evalkit.cell_archive import SUFFIX
     from evalkit.sweep import SweepError, load_sweep, run_sweep
 
     overrides = {k: v for k, v in (("limit", args.limit), ("workers", args.workers)) if v is not None}
@@ -34,13 +39,15 @@ def main(args) -> int:
         for cmd in sweep.setup:
             console.print(f"setup: evalkit {' '.join(cmd)}", soft_wrap=True)
         for cell in sweep.cells:
+            archive = Path(sweep.results or ".") / f"{cell.name}{SUFFIX}"
+            shipped = f"; shipped: {archive}" if sweep.results and archive.is_file() and not args.no_shipped else ""
             console.print(f"{out / 'cells' / cell.name}: " + ", ".join(f"{k}={v!r}" for k, v in cell.params.items())
-                          + f"  (config {cell.config.config_hash()})", soft_wrap=True)
+                          + f"  (config {cell.config.config_hash()}{shipped})", soft_wrap=True)
         console.print(f"{len(sweep.cells)} cells; axes: {', '.join(sweep.axes)}")
         return 0
     try:
         record = run_sweep(sweep, out, backend=args.backend, address=args.address,
-                           log=lambda line: console.print(line, soft_wrap=True))
+                           log=lambda line: console.print(line, soft_wrap=True), shipped=not args.no_shipped, pack=args.pack)
     except (SweepError, RayUnavailable) as exc:
         return error(str(exc))
     print((out / "summary.md").read_text(), end="")

@@ -257,3 +257,56 @@ def test_a_variant_axis_reports_the_mean_and_spread_over_its_seeds():
     # t(0.975, 1.47) = 6.188 (scipy.special.stdtrit), half width 0.6919: two seeds resolve nothing here
     assert (other["delta_cells_ci_low"], other["delta_cells_ci_high"]) == pytest.approx((-0.7419, 0.6419), abs=2e-4)
     assert full["delta_cells_ci_low"] == full["delta_cells_ci_high"] == 0.0  # the reference against itself
+
+
+def test_shipped_results_are_read_back_without_playing_and_checked_against_the_config(tiny_navhard, tmp_path, monkeypatch):
+    path = _write(tmp_path, TWO_CELLS + "results: shipped\n")
+    lines = []
+    run_sweep(load_sweep(path), tmp_path / "first", log=lines.append, pack=True)
+    archives = sorted(p.name for p in (tmp_path / "shipped").iterdir())
+    assert archives == ["traffic-log.tar.xz", "traffic-reactive.tar.xz"]
+    assert sum("packed into" in line for line in lines) == 2
+    before = {a: (tmp_path / "shipped" / a).read_bytes() for a in archives}
+    lines.clear()
+    run_sweep(load_sweep(path), tmp_path / "first", log=lines.append, pack=True)
+    assert not any("packed into" in line for line in lines)  # packing the same runs again gives the same bytes
+    assert before == {a: (tmp_path / "shipped" / a).read_bytes() for a in archives}
+
+    from evalkit.worker import Worker
+
+    original, calls = Worker.run_group, {"n": 0}
+
+    def counted(self, gid):
+        calls["n"] += 1
+        return original(self, gid)
+
+    monkeypatch.setattr(Worker, "run_group", counted)
+    record = run_sweep(load_sweep(path), tmp_path / "fresh", log=lambda line: None)
+    assert calls["n"] == 0 and all(c["status"] == "done" and c["shipped"].endswith(".tar.xz") for c in record["cells"])
+    assert (tmp_path / "fresh" / "cells.csv").read_text() == (tmp_path / "first" / "cells.csv").read_text()
+    assert (tmp_path / "fresh" / "cells" / "traffic-log" / "scores.csv").read_bytes() == \
+        (tmp_path / "first" / "cells" / "traffic-log" / "scores.csv").read_bytes()
+
+    run_sweep(load_sweep(path), tmp_path / "replayed", log=lambda line: None, shipped=False)
+    assert calls["n"] == 2 * 3  # --no-shipped plays every group of both cells, and they reproduce the shipped scores
+    assert (tmp_path / "replayed" / "cells" / "traffic-log" / "scores.csv").read_bytes() == \
+        (tmp_path / "first" / "cells" / "traffic-log" / "scores.csv").read_bytes()
+
+    # an archive of another configuration under a cell's name, and one that is not an archive: both ignored, played
+    shipped = tmp_path / "shipped"
+    (shipped / "traffic-reactive.tar.xz").write_bytes(before["traffic-log.tar.xz"])
+    (shipped / "traffic-log.tar.xz").write_bytes(b"not an archive")
+    lines.clear()
+    calls["n"] = 0
+    record = run_sweep(load_sweep(path), tmp_path / "checked", log=lines.append)
+    assert calls["n"] == 2 * 3 and not any("shipped" in c for c in record["cells"])
+    text = "\n".join(lines)
+    assert "traffic-reactive: shipped result" in text and "of configuration" in text and "the cell is played" in text
+    assert "traffic-log: shipped result ignored" in text and "not a readable run archive" in text
+
+
+def test_packing_needs_a_results_folder(tmp_path):
+    with pytest.raises(SweepError, match=r"--pack: the sweep file names no results folder"):
+        run_sweep(load_sweep(_write(tmp_path, TWO_CELLS)), tmp_path / "out", log=lambda line: None, pack=True)
+    with pytest.raises(SweepError, match=r"results: expected a folder path"):
+        load_sweep(_write(tmp_path, TWO_CELLS + "results: [a]\n", "bad.yaml"))
