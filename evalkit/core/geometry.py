@@ -117,6 +117,24 @@ def points_in_polygon(points: np.ndarray, ring: np.ndarray) -> np.ndarray:
     return np.sum(crosses & (x < x_at), axis=1) % 2 == 1
 
 
+def points_in_polygon_grid(xs: np.ndarray, ys: np.ndarray, ring: np.ndarray) -> np.ndarray:
+    """:func:`points_in_polygon` of every grid point ``(xs[j], ys[i])`` as an (len(ys), len(xs)) mask, the same
+    answer bit for bit (the same crossing abscissae, computed by the same operations), by scanlines: a grid row shares
+    its edge crossings, so each row sorts its crossings once and counts those right of each x by binary search,
+    O(rows x edges + points x log edges) instead of O(points x edges)."""
+    xs, ys = np.asarray(xs, dtype=np.float64), np.asarray(ys, dtype=np.float64)
+    x0, y0 = ring[:, 0][None], ring[:, 1][None]
+    x1, y1 = np.roll(ring[:, 0], -1)[None], np.roll(ring[:, 1], -1)[None]
+    y = ys[:, None]
+    crosses = (y0 > y) != (y1 > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+    x_at = np.sort(np.where(crosses, x_at, -np.inf), axis=1)  # an edge the row does not cross is never right of x
+    edges = x_at.shape[1]
+    right_of = edges - np.stack([np.searchsorted(row, xs, side="right") for row in x_at]) if len(ys) else np.zeros((0, len(xs)), int)
+    return right_of % 2 == 1
+
+
 def lane_polygon(centerline: np.ndarray, width_m: float) -> np.ndarray:
     """A lane's ring (2P, 2) from its centreline and width: the left edge forward, the right edge backward."""
     d = np.gradient(centerline, axis=0)

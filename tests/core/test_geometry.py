@@ -7,6 +7,7 @@ from evalkit.core.geometry import (
     lane_polygon,
     point_polyline_distance,
     points_in_polygon,
+    points_in_polygon_grid,
     project_to_polyline,
     project_to_polyline_near,
 )
@@ -105,3 +106,25 @@ def test_projection_near_a_polyline_is_the_full_projection_bit_for_bit():
     assert zero_offsets > 0  # the quirk case was exercised
     # and the comparison can fail: a bound of 0 keeps almost nothing
     assert np.isinf(project_to_polyline_near(points, line, 0.0)[1]).mean() > 0.5
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.integers(3, 40), st.booleans())
+def test_the_scanline_grid_fill_is_the_point_test_bit_for_bit(seed, vertices, on_the_grid):
+    rng = np.random.default_rng(seed)
+    xs, ys = (np.arange(24) + 0.5) * 0.25 - 3.0, (np.arange(17) + 0.5) * 0.25 - 2.0
+    if on_the_grid:  # vertices on grid points and edges along grid rows: every tie the crossing rule has to break
+        ring = np.column_stack([rng.choice(xs, vertices), rng.choice(ys, vertices)])
+    else:  # a star-shaped, strongly concave ring
+        angle = np.sort(rng.uniform(0, 2 * np.pi, vertices))
+        ring = np.column_stack([np.cos(angle), np.sin(angle)]) * rng.uniform(0.3, 3.5, (vertices, 1))
+    gx, gy = np.meshgrid(xs, ys)
+    expected = points_in_polygon(np.column_stack([gx.ravel(), gy.ravel()]), ring).reshape(len(ys), len(xs))
+    assert np.array_equal(points_in_polygon_grid(xs, ys, ring), expected)
+
+
+def test_the_scanline_grid_fill_by_hand():
+    square = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0]])
+    inside = points_in_polygon_grid(np.array([-0.5, 0.5, 1.5, 2.5]), np.array([1.0, 3.0]), square)
+    assert inside.tolist() == [[False, True, True, False], [False, False, False, False]]
+    assert points_in_polygon_grid(np.array([1.0]), np.zeros(0), square).shape == (0, 1)

@@ -64,3 +64,30 @@ def test_rendering_is_deterministic_and_follows_the_ego_pose():
     turned = render_scene_frame(scene, ego_pose=np.array([0.0, 0.0, np.pi]))
     back = turned.valid[2] & (turned.points[2][..., 2] > 0.2)
     assert back.any() and not (turned.valid[0] & (turned.points[0][..., 2] > 0.2)).any()
+
+
+def test_the_ground_texture_is_the_per_point_rasterisation_it_replaced():
+    """The texture fills road polygons by scanlines; the pixels must be those of the point-by-point test it replaced
+    (frames feed GeoWAM, so one pixel's difference would move its plans)."""
+    from evalkit.core.geometry import points_in_polygon
+    from evalkit.core.scene import PolygonKind
+    from evalkit.core.sensors import world
+    from tests.helpers import corridor_map
+
+    for scene_map in (two_lane_map(), corridor_map()):
+        scene = make_scene(scene_map=scene_map)
+        n = int(2 * world.TEXTURE_HALF_EXTENT_M / world.TEXTURE_RESOLUTION_M)
+        origin = scene.ego.current_pose[:2] - world.TEXTURE_HALF_EXTENT_M
+        cells = (np.arange(n) + 0.5) * world.TEXTURE_RESOLUTION_M
+        gx, gy = np.meshgrid(origin[0] + cells, origin[1] + cells)
+        pts = np.column_stack([gx.ravel(), gy.ravel()])
+        road = np.zeros(len(pts), bool)
+        for pg in scene.map.polygons:
+            if pg.kind in (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK):
+                near = np.all((pts >= pg.ring.min(axis=0)) & (pts <= pg.ring.max(axis=0)), axis=1)
+                road[near] |= points_in_polygon(pts[near], pg.ring)
+        texture = ground_texture(scene).rgb.reshape(-1, 3)
+        assert road.any() and not road.all()
+        # road pixels are grey (R == G == B) unless a lane marking (white) is stamped on them; grass is green
+        grey = (texture[:, 0] == texture[:, 1]) & (texture[:, 1] == texture[:, 2])
+        assert np.array_equal(grey, road | np.all(texture == 235, axis=1))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from evalkit.core.geometry import points_in_polygon
+from evalkit.core.geometry import points_in_polygon_grid
 from evalkit.core.scene import AGENT_T0_INDEX, PolygonKind, Scene
 from evalkit.core.types import AgentType, TrafficLightState
 
@@ -76,15 +76,19 @@ def ground_texture(scene: Scene) -> GroundTexture:
     n = int(2 * TEXTURE_HALF_EXTENT_M / TEXTURE_RESOLUTION_M)
     origin = center - TEXTURE_HALF_EXTENT_M
     cells = (np.arange(n) + 0.5) * TEXTURE_RESOLUTION_M
-    gx, gy = np.meshgrid(origin[0] + cells, origin[1] + cells)
+    xs, ys = origin[0] + cells, origin[1] + cells
+    gx, gy = np.meshgrid(xs, ys)
     pts = np.column_stack([gx.ravel(), gy.ravel()])
-    road = np.zeros(len(pts), bool)
+    road = np.zeros((n, n), bool)  # [row (y), column (x)]
     for pg in scene.map.polygons:
         if pg.kind in (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK):
             lo, hi = pg.ring.min(axis=0), pg.ring.max(axis=0)
-            near = np.all((pts >= lo) & (pts <= hi), axis=1)
-            if near.any():
-                road[near] |= points_in_polygon(pts[near], pg.ring)
+            cols = np.flatnonzero((xs >= lo[0]) & (xs <= hi[0]))
+            rows = np.flatnonzero((ys >= lo[1]) & (ys <= hi[1]))
+            if len(cols) and len(rows):  # the grid points in the ring's bounding box: one block, filled by scanlines
+                c, r = slice(cols[0], cols[-1] + 1), slice(rows[0], rows[-1] + 1)
+                road[r, c] |= points_in_polygon_grid(xs[c], ys[r], pg.ring)
+    road = road.ravel()
     checker = ((np.floor(pts[:, 0] / 2.0) + np.floor(pts[:, 1] / 2.0)) % 2).astype(np.uint8)
     rgb = np.where(road[:, None], np.stack([60 + 10 * checker] * 3, -1), np.stack([70 + 12 * checker, 110 + 12 * checker, 60 + 10 * checker], -1))
     rgb = rgb.reshape(n, n, 3).astype(np.uint8)
