@@ -43,3 +43,18 @@ def test_each_shipped_ablation_checkpoint_is_the_training_its_name_says(stem):
     with torch.no_grad():
         out = model(torch.rand(1, model.cfg.history, model.cfg.views, 3, 32, 64), status, decode_points=False)
     assert torch.isfinite(out["trajectory"]).all()
+
+
+def test_every_cell_of_the_ablation_sweep_has_its_checkpoint_shipped():
+    # `evalkit sweep sweeps/geowam_ablation.yaml` should reproduce the table without training anything
+    from pathlib import Path
+
+    import yaml
+
+    from agents.geowam.variants import SHIPPED_VARIANTS
+
+    sweep = yaml.safe_load((Path(__file__).parents[2] / "sweeps" / "geowam_ablation.yaml").read_text())
+    cells = [(c["agent_params.variant"], c["agent_params.seed"]) for c in sweep["cells"] if "agent_params.seed" in c]
+    assert len(cells) == 18 and len({v for v, _ in cells}) == 6
+    missing = [f"{v}-seed{s}" for v, s in cells if not (SHIPPED_VARIANTS / f"{v}-seed{s}.safetensors").is_file()]
+    assert not missing, f"not shipped: {missing}"
