@@ -269,10 +269,15 @@ def _cell_done(cell_dir: Path, cfg: RunConfig) -> bool:
             and run_dir.stale_split(cfg.split) is None)
 
 
+def shipped_archive(sweep: Sweep, cell: Cell) -> Path | None:
+    """Where the sweep ships ``cell``'s finished run (None for a sweep without a results folder)."""
+    return Path(sweep.results) / f"{cell.name}{cell_archive.SUFFIX}" if sweep.results else None
+
+
 def _from_shipped(sweep: Sweep, cell: Cell, cell_dir: Path, cfg: RunConfig, log) -> str | None:
     """Unpack the cell's shipped archive into ``cell_dir`` when there is one of this very configuration and split
     generation and the cell has no run of its own there; returns the archive's path, None when nothing was taken."""
-    archive = Path(sweep.results) / f"{cell.name}{cell_archive.SUFFIX}" if sweep.results else None
+    archive = shipped_archive(sweep, cell)
     if archive is None or not archive.is_file() or RunDir(cell_dir).holds_anything():
         return None
     shutil.rmtree(cell_dir, ignore_errors=True)  # at most a lock left by a killed writer
@@ -311,7 +316,7 @@ def run_sweep(sweep: Sweep, out: Path, backend: str = "local", address: str | No
 
     def packed(cell, cell_dir):
         if pack:
-            archive = Path(sweep.results) / f"{cell.name}{cell_archive.SUFFIX}"
+            archive = shipped_archive(sweep, cell)
             if cell_archive.pack(cell_dir, archive):
                 log(f"{cell.name}: packed into {archive}")
 

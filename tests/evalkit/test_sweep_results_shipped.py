@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from evalkit.sweep import load_sweep
+from evalkit.sweep import load_sweep, shipped_archive
 from scenarios.splits import split_version
 
 SWEEP = Path(__file__).parents[2] / "sweeps" / "geowam_ablation.yaml"
@@ -21,13 +21,13 @@ def _summary(archive: Path) -> dict:
 
 def _shipped():
     sweep = load_sweep(SWEEP)
-    return [(cell, Path(sweep.results) / f"{cell.name}.tar.xz") for cell in sweep.cells]
+    return [(cell, shipped_archive(sweep, cell)) for cell in sweep.cells]
 
 
 @pytest.mark.parametrize("cell,archive", [(c, a) for c, a in _shipped() if a.is_file()], ids=lambda x: getattr(x, "name", ""))
 def test_each_shipped_cell_result_is_the_run_its_cell_would_play(cell, archive):
     summary = _summary(archive)
     assert summary["config_hash"] == cell.config.config_hash(), f"{archive.name}: stale configuration"
-    assert summary["split_version"] == split_version("navhard"), f"{archive.name}: scored on an older navhard"
+    assert summary["split_version"] == split_version(cell.config.split), f"{archive.name}: scored on an older navhard"
     assert summary["groups"] == 225 and summary["invalid_scenes"] == 0  # the full split, every scene scored
 
