@@ -40,18 +40,31 @@ def pack(run_dir: Path | str, archive: Path | str) -> bool:
     run_dir, archive = Path(run_dir), Path(archive)
     if not RunDir(run_dir).finished:
         raise ArchiveError(f"{run_dir}: not a finished run (no summary.json): only finished cells are packed")
+    files = {path.relative_to(run_dir).as_posix(): path.read_bytes() for path in _members(run_dir)}
+    if _holds(archive, files):  # reading an archive back takes a tenth of a second, compressing it again ~20 s
+        return False
     buf = io.BytesIO()
     with tarfile.open(fileobj=buf, mode="w:xz", preset=9) as tar:
-        for path in _members(run_dir):
-            data = path.read_bytes()
-            info = tarfile.TarInfo(path.relative_to(run_dir).as_posix())
+        for name, data in files.items():
+            info = tarfile.TarInfo(name)
             info.size, info.mtime, info.mode = len(data), 0, 0o644
             tar.addfile(info, io.BytesIO(data))
-    data = buf.getvalue()
-    if archive.is_file() and archive.read_bytes() == data:
-        return False
-    atomic_write(archive, data)
+    atomic_write(archive, buf.getvalue())
     return True
+
+
+def _holds(archive: Path, files: dict[str, bytes]) -> bool:
+    """Whether ``archive`` is a readable archive of exactly ``files`` (name -> bytes), in that order."""
+    if not archive.is_file():
+        return False
+    try:
+        with tarfile.open(archive, mode="r:xz") as tar:
+            members = tar.getmembers()
+            if [m.name for m in members] != list(files):
+                return False
+            return all(m.isfile() and tar.extractfile(m).read() == files[m.name] for m in members)
+    except (OSError, tarfile.TarError, EOFError):
+        return False  # a damaged archive is written again
 
 
 def unpack(archive: Path | str, run_dir: Path | str) -> RunDir:

@@ -32,6 +32,11 @@ def test_pack_is_reproducible_and_leaves_out_the_submission_and_the_lock(tmp_pat
     assert back.summary() == {"epdms": 0.5} and [g.name for g in (tmp_path / "back" / "groups").iterdir()] == ["g0.json"]
     (run / "summary.json").write_text(json.dumps({"epdms": 0.6}))
     assert pack(run, tmp_path / "a.tar.xz")  # a changed score is a changed archive
+    (run / "groups" / "g1.json").write_text(json.dumps({"id": "g1"}))
+    assert pack(run, tmp_path / "a.tar.xz")  # so is one more group
+    (tmp_path / "a.tar.xz").write_bytes((tmp_path / "a.tar.xz").read_bytes()[:40])
+    assert pack(run, tmp_path / "a.tar.xz") and not pack(run, tmp_path / "a.tar.xz")  # a damaged one is rewritten
+    assert unpack(tmp_path / "a.tar.xz", tmp_path / "again").summary() == {"epdms": 0.6}
 
 
 def test_unfinished_runs_and_bad_archives_are_refused_by_name(tmp_path):
