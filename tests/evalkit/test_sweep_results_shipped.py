@@ -3,6 +3,8 @@ would play today: a change to a run's configuration hash or to navhard's generat
 `evalkit sweep sweeps/geowam_ablation.yaml` would then silently spend hours playing it again instead of reading it."""
 
 import json
+import re
+import statistics
 import tarfile
 from pathlib import Path
 
@@ -11,7 +13,8 @@ import pytest
 from evalkit.sweep import load_sweep, shipped_archive
 from scenarios.splits import split_version
 
-SWEEP = Path(__file__).parents[2] / "sweeps" / "geowam_ablation.yaml"
+ROOT = Path(__file__).parents[2]
+SWEEP = ROOT / "sweeps" / "geowam_ablation.yaml"
 
 
 def _summary(archive: Path) -> dict:
@@ -31,3 +34,28 @@ def test_each_shipped_cell_result_is_the_run_its_cell_would_play(cell, archive):
     assert summary["split_version"] == split_version(cell.config.split), f"{archive.name}: scored on an older navhard"
     assert summary["groups"] == 225 and summary["invalid_scenes"] == 0  # the full split, every scene scored
 
+
+
+def test_every_cell_of_the_ablation_sweep_has_its_results_shipped():
+    missing = [cell.name for cell, archive in _shipped() if not archive.is_file()]
+    assert not missing, f"not shipped (run `evalkit sweep {SWEEP.name} --pack`): {missing}"
+
+
+def test_the_readme_ablation_table_is_what_the_shipped_cells_hold():
+    """Each variant's row of the README's ablation table (EPDMS per seed, mean and SD over the seeds) and the shipped
+    model's row, against the summaries in the archives: a re-run that moves a cell must also move the README."""
+    readme = (ROOT / "README.md").read_text()
+    per_variant = {}
+    for cell, archive in _shipped():
+        variant = cell.config.agent_params.get("variant")
+        if variant is not None and archive.is_file():
+            per_variant.setdefault(variant, {})[cell.config.agent_params.get("seed")] = 100 * _summary(archive)["epdms"]
+    assert len(per_variant) == 7, sorted(per_variant)  # six variants and the shipped model
+    shipped = re.search(r"^\| shipped `geowam`[^|]*\| ([\d.]+) \|", readme, re.M)
+    assert shipped and shipped.group(1) == f"{per_variant.pop('geowam')[None]:.1f}"
+    for variant, by_seed in per_variant.items():
+        row = re.search(rf"^\| `{re.escape(variant)}`[^|]*\| ([\d. /]+) \| ([\d.]+) \(([\d.]+)\) \|", readme, re.M)
+        assert row, f"README.md: no ablation row for `{variant}`"
+        scores = [by_seed[k] for k in sorted(by_seed)]
+        assert row.group(1) == " / ".join(f"{x:.1f}" for x in scores), variant
+        assert (row.group(2), row.group(3)) == (f"{statistics.mean(scores):.1f}", f"{statistics.stdev(scores):.1f}"), variant
