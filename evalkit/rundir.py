@@ -130,6 +130,20 @@ class RunDir:
             raise RunDirError(f"{self.path}: no group files in {self.path / 'groups'}")
         return [self.group(g) for g in ids]
 
+    def group_scores(self) -> dict[str, float]:
+        """Every group's headline score by id, read without building its scene records (a sweep's tables and
+        marginals need only these: a tenth of the time of :meth:`groups`)."""
+        scores = {}
+        for gid in self.group_ids():
+            path = self.group_path(gid)
+            try:
+                scores[gid] = float(json.loads(path.read_text())["score"])
+            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
+                raise RunDirError(f"{path}: not a group result ({type(exc).__name__}: {exc})") from None
+        if not scores:
+            raise RunDirError(f"{self.path}: no group files in {self.path / 'groups'}")
+        return scores
+
     def record(self, token: str) -> SceneRecord | None:
         """The record of scene ``token``, None when no group of this run has it."""
         for gid in self.group_ids():

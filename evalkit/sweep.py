@@ -56,9 +56,9 @@ import numpy as np
 import yaml
 
 from evalkit import cell_archive, provenance
-from evalkit.compare import MIN_UNITS_FOR_CI, group_values
+from evalkit.compare import MIN_UNITS_FOR_CI
 from evalkit.core.files import atomic_write, points
-from evalkit.results import scene_rows, write_parquet
+from evalkit.results import write_parquet
 from evalkit.rundir import RunDir, write_json
 from evalkit.config import RunConfig, human_filter_text
 from evalkit.runner import reweight_run, reweighting_source, run
@@ -395,39 +395,37 @@ def write_sweep_outputs(sweep: Sweep, out: Path, status: dict | None = None) -> 
     for cell in sweep.cells:
         cell_dir = out / "cells" / cell.name
         if _cell_done(cell_dir, cell.config):
-            summary, groups = RunDir(cell_dir).summary(), RunDir(cell_dir).groups()
-            loaded[cell.name] = (summary, groups)
+            loaded[cell.name] = RunDir(cell_dir).summary()
             status.setdefault(cell.name, {"status": "done"})
         else:
             status.setdefault(cell.name, {"status": "not run"})
     done = [c for c in sweep.cells if c.name in loaded]
     ref = _reference_cell(sweep, done)
-    per_group = {c.name: {g.id: group_values(g) for g in loaded[c.name][1]} for c in done}
+    per_group = {c.name: RunDir(out / "cells" / c.name).group_scores() for c in done}  # EPDMS per group
     shared = sorted(set.intersection(*(set(v) for v in per_group.values()))) if per_group else []
-    rows, scene_table = [], []
+    rows, scene_parts = [], []
     for k, cell in enumerate(sweep.cells):
         row = {a: _value_text(_cell_level(sweep, cell, a), a) for a in sweep.axes}
         row.update(cell=cell.name, status=status[cell.name]["status"], reason=status[cell.name].get("reason", ""),
                    agent=cell.config.agent, config_hash=cell.config.config_hash())
         if cell.name in loaded:
-            summary, groups = loaded[cell.name]
+            summary = loaded[cell.name]
             row.update(epdms=summary["epdms"], groups=summary["groups"], scenes=summary["scenes"],
                        invalid_scenes=summary["invalid_scenes"], wall_time_s=summary["wall_time_s"])
             for stage, means in (("s1", summary["stage_one"]), ("s2", summary.get("stage_two") or {})):
                 for m in METRIC_NAMES + ("epdms",):
                     row[f"{stage}_{m}"] = means.get(m, math.nan)
             if ref is not None and shared:
-                d = np.array([per_group[cell.name][g]["epdms"] - per_group[ref.name][g]["epdms"] for g in shared])
+                d = np.array([per_group[cell.name][g] - per_group[ref.name][g] for g in shared])
                 low, high = bootstrap_ci(d, seed=k)
                 row.update(delta_vs_reference=float(d.mean()), delta_ci_low=low, delta_ci_high=high)
-            for r in scene_rows(groups):
-                scene_table.append({**{a: row[a] for a in sweep.axes}, "cell": cell.name, **r})
+            scene_parts.append(({**{a: row[a] for a in sweep.axes}, "cell": cell.name}, out / "cells" / cell.name))
         rows.append(row)
     marginals = _marginals(sweep, done, per_group, shared)
     write_parquet(out / "cells.parquet", rows)
     atomic_write(out / "cells.csv", _csv(rows).encode())
-    if scene_table:
-        write_parquet(out / "scenes.parquet", scene_table)
+    if scene_parts:
+        _write_scenes(out / "scenes.parquet", scene_parts)
     atomic_write(out / "summary.md", _summary_md(sweep, rows, marginals, ref, len(shared)).encode())
     if done:
         _plot(sweep, marginals, out / "sweep.png")
@@ -455,7 +453,7 @@ def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str
         if reference not in levels:
             reference = levels[0]
         members = {level: [c.name for c in on_axis if _cell_level(sweep, c, axis) == level] for level in levels}
-        by_level = {level: np.array([np.mean([per_group[m][g]["epdms"] for m in names]) for g in shared])
+        by_level = {level: np.array([np.mean([per_group[m][g] for m in names]) for g in shared])
                     for level, names in members.items()}
         entries = []
         for i, level in enumerate(levels):
@@ -464,7 +462,7 @@ def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str
             d = v - by_level[reference]
             dlow, dhigh = bootstrap_ci(d, seed=1000 * a + i + 500)
             # the spread between the level's cells on the shared groups (for a variant axis: over its seeds)
-            cell_means = [float(np.mean([per_group[m][g]["epdms"] for g in shared])) for m in members[level]]
+            cell_means = [float(np.mean([per_group[m][g] for g in shared])) for m in members[level]]
             entries.append({"level": _value_text(level, axis), "cells": len(cell_means),
                             "epdms": float(v.mean()), "ci_low": low, "ci_high": high,
                             "delta": float(d.mean()), "delta_ci_low": dlow, "delta_ci_high": dhigh,
@@ -479,6 +477,25 @@ def _marginals(sweep: Sweep, done: list[Cell], per_group: dict, shared: list[str
                                                                  welch_ci(np.array(e["cell_epdms"]), np.array(ref_means)))
         out[axis] = {"reference": _value_text(reference, axis), "levels": entries, "few_groups": len(shared) < MIN_UNITS_FOR_CI}
     return out
+
+
+def _write_scenes(path: Path, parts: list[tuple[dict, Path]]) -> None:
+    """Every finished cell's ``scores.parquet`` in one table, each row keyed by its cell's swept parameters and name
+    (a column the run's own rows have keeps the run's value); columns missing from a cell's rows are null there."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tables = []
+    for keys, run_dir in parts:
+        table = pq.ParquetFile(run_dir / "scores.parquet").read()
+        for name, value in keys.items():
+            if name not in table.column_names:
+                table = table.append_column(name, pa.array([value] * table.num_rows, pa.string()))
+        tables.append(table)
+    table = pa.concat_tables(tables, promote_options="default")
+    buf = pa.BufferOutputStream()
+    pq.write_table(table.select(sorted(table.column_names)), buf)
+    atomic_write(path, buf.getvalue().to_pybytes())
 
 
 def _csv(rows: list[dict]) -> str:

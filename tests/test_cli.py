@@ -155,6 +155,22 @@ def test_help_and_the_result_readers_import_no_simulator_renderer_or_learner(tin
         assert loaded == ["LOADED []"], (argv, loaded, done.stderr[-2000:])
 
 
+def test_a_sweep_setup_train_of_a_shipped_variant_returns_without_importing_torch():
+    """The ablation sweep's setup runs 18 of these; each once imported torch and the model for a file check (3 s)."""
+    import os
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    argv = ["train", "geowam", "--variant", "full", "--seed", "0", "--config", "ablation", "--num-logs", "1000", "--if-missing"]
+    code = ("import sys\nfrom evalkit.cli import main\ncode = main(sys.argv[1:])\n"
+            "print('EXIT', code, 'torch' in sys.modules)")
+    done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, cwd=root,
+                          env={**os.environ, "PYTHONPATH": str(root)}, timeout=300)
+    assert "not training again" in " ".join(done.stdout.split()), done.stderr[-2000:]
+    assert done.stdout.splitlines()[-1] == "EXIT 0 False"
+
+
 def test_train_a_seeded_variant_ship_it_and_skip_it_when_present(tiny_navhard, tmp_path, monkeypatch, capsys):
     import agents.geowam.variants as variants
     from evalkit.cli import main

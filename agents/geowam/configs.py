@@ -6,8 +6,7 @@ from pathlib import Path
 
 import yaml
 
-from agents.geowam.model import GeoWAMConfig
-from agents.geowam.train import TrainConfig
+from agents.geowam.settings import GeoWAMConfig, TrainConfig
 from agents.geowam.variants import variant_checkpoint, variant_overrides
 
 SHIPPED = Path(__file__).resolve().parent / "configs"

@@ -8,65 +8,14 @@ Point maps are in the ego frame of their own timestamp, x forward, y left, z up,
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
-
 import torch
 import torch.nn.functional as F
 from torch import nn
 
 from agents.geowam.data import SCALE
+from agents.geowam.settings import GeoWAMConfig
 from agents.geowam.warp import ego_warp
 from evalkit.core.sensors.camera import CameraRig
-
-
-@dataclass(frozen=True)
-class GeoWAMConfig:
-    dim: int = 64
-    heads: int = 4
-    views: int = 4
-    history: int = 3
-    future: int = 8
-    height: int = 32
-    width: int = 64
-    ego_tokens: int = 2
-    encoder_groups: int = 3
-    decoder_layers: int = 3
-    action_layers: int = 2
-    dpt_channels: int = 32
-    use_future_geometry: bool = True
-    """Variant switch: False plans from history tokens only (no future-geometry branch)."""
-    stop_gradient: bool = True
-    """Variant switch: False lets planning losses reshape the predicted future tokens."""
-    future_target: str = "geometry"
-    """Variant switch: "geometry" (point maps + feature distillation) or "rgb" (image-space forecasting: the
-    decoder's tokens are trained to render the future RGB frames instead)."""
-    use_ego_status: bool = True
-    """Condition the action branch and the trajectory head on the current ego status (speed, acceleration,
-    driving command), as every NAVSIM camera agent is; the paper's model sees images only (set False)."""
-    future_residual: bool = True
-    """Forecast each future point map as a correction to the ego-motion warp of the current prediction (a learned
-    per-pixel blend of the warp, "the world holds still", and the static copy, "the view holds still", plus a
-    residual; zero-initialised, so the untrained forecast is the warp). False: the decoder's tokens are decoded
-    into future points outright, as the first design did."""
-
-    def __post_init__(self):
-        if self.future_target not in ("geometry", "rgb"):
-            raise ValueError(f"GeoWAMConfig.future_target: expected 'geometry' or 'rgb', found {self.future_target!r}")
-        if not 1 <= self.history <= 3:
-            raise ValueError(f"GeoWAMConfig.history: expected 1..3 frames, found {self.history}")
-        if not 1 <= self.views <= 4:
-            raise ValueError(f"GeoWAMConfig.views: expected 1..4 cameras, found {self.views}")
-
-    @property
-    def grid(self) -> tuple[int, int]:
-        return self.height // 8, self.width // 8
-
-    @property
-    def patches(self) -> int:
-        return self.grid[0] * self.grid[1]
-
-    def to_dict(self) -> dict:
-        return asdict(self)
 
 
 class flush_denormals:

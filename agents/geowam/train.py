@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
@@ -18,55 +18,11 @@ import torch
 from agents.checkpoint_io import CheckpointError, checkpoint_stem, read_checkpoint, save_checkpoint
 from agents.geowam.data import HISTORY_STEPS
 from agents.geowam.losses import total_loss
-from agents.geowam.model import GeoWAM, GeoWAMConfig, flush_denormals
-from evalkit.core.checks import require_int, require_number
+from agents.geowam.model import GeoWAM, flush_denormals
+from agents.geowam.settings import CHECKPOINT_VERSION, DEFAULT_CHECKPOINT, GeoWAMConfig, TrainConfig, changed_fields
 
 CHECKPOINT_FORMAT = "evalkit.geowam-checkpoint"
-CHECKPOINT_VERSION = 2
-"""2: the future forecast corrects the ego-motion warp (``future_residual``); v1 checkpoints decode it outright."""
 STATE_FORMAT = "evalkit.geowam-training-state"
-DEFAULT_CHECKPOINT = Path(__file__).resolve().parent / "checkpoints" / "geowam-m64"
-
-
-@dataclass(frozen=True)
-class TrainConfig:
-    steps: int = 2100
-    batch: int = 4
-    lr: float = 5e-4
-    weight_decay: float = 0.05
-    warmup_fraction: float = 0.05
-    geometry_warmup_steps: int = 300
-    """Only the current-frame point loss and the pose loss before this step (the encoder's anchor)."""
-    lambda_distill: float = 1.0
-    future_subset: int = 2
-    """Future steps with the dense point loss per iteration (distillation uses all 8)."""
-    grad_clip: float = 1.0
-    object_weight: float = 4.0
-    """Weight of object pixels (true point above 0.3 m) in the point-map losses (1: every pixel alike)."""
-    moving_objects: bool = True
-    """Train on clips with moving vehicles added where navtrain has few (:mod:`agents.geowam.augment`)."""
-    checkpoint_every: int = 100
-    """Steps between the resumable training states (``OUT.state.*``); an interrupted training resumes from the last."""
-    seed: int = 0
-    model: dict = field(default_factory=dict)
-    """Overrides of :class:`GeoWAMConfig` fields (variants: use_future_geometry, stop_gradient, ...)."""
-
-    def __post_init__(self):
-        """Every field checked before any work (a bad value once crashed only after the clips were rendered)."""
-        require_int("steps", self.steps, minimum=1)
-        require_int("batch", self.batch, minimum=1)
-        require_number("lr", self.lr, positive=True)
-        require_number("weight_decay", self.weight_decay, minimum=0.0)
-        require_number("warmup_fraction", self.warmup_fraction, minimum=0.0, maximum=1.0)
-        require_int("geometry_warmup_steps", self.geometry_warmup_steps, minimum=0)
-        require_number("lambda_distill", self.lambda_distill, minimum=0.0)
-        require_int("future_subset", self.future_subset, minimum=1, maximum=8)
-        require_number("grad_clip", self.grad_clip, positive=True)
-        require_number("object_weight", self.object_weight, minimum=1.0)
-        require_int("checkpoint_every", self.checkpoint_every, minimum=1)
-        require_int("seed", self.seed)
-        if not isinstance(self.model, dict):
-            raise ValueError(f"model: expected a mapping of GeoWAMConfig fields, got {self.model!r}")
 
 
 def _batch(data: dict, idx: np.ndarray, cfg: GeoWAMConfig) -> dict[str, torch.Tensor]:
@@ -164,12 +120,6 @@ def data_fingerprint(data: dict) -> str:
         h.update(f"{key}{arr.shape}{arr.dtype}".encode())
         h.update(np.ascontiguousarray(arr[:: max(1, len(arr) // 16)]).tobytes()[:1 << 20])
     return h.hexdigest()[:16]
-
-
-def changed_fields(recorded: dict, cfg: TrainConfig) -> list[str]:
-    """The TrainConfig fields in which a recorded training config (a checkpoint's or state's JSON) differs from ``cfg``."""
-    wanted = json.loads(json.dumps(asdict(cfg)))
-    return sorted(k for k in set(wanted) | set(recorded) if recorded.get(k) != wanted.get(k))
 
 
 def state_paths(out: Path) -> tuple[Path, Path]:

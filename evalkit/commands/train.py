@@ -52,13 +52,8 @@ def _ego_mlp(args) -> int:
 def main(args) -> int:
     if args.model == "ego-mlp":
         return _ego_mlp(args)
-    from agents.geowam.clips import build_dataset
     from agents.geowam.configs import output_path, train_config
-    from agents.geowam.data import clips_cache_name
-    from agents.geowam.train import CheckpointError, train
     from agents.geowam.variants import resolve_checkpoint
-    from scenarios.schema import load_scene
-    from scenarios.splits import scene_files
 
     try:
         cfg = train_config(args.config, args.steps, args.variant, args.seed)
@@ -75,6 +70,12 @@ def main(args) -> int:
                          "to train over it")
         console.print(f"{present}.safetensors exists; not training again (--if-missing)")
         return _ship(present, args) if args.ship else 0
+    from agents.geowam.clips import build_dataset  # only now: the check above must stay cheap for a sweep's setup
+    from agents.geowam.data import clips_cache_name
+    from agents.geowam.train import CheckpointError, train
+    from scenarios.schema import load_scene
+    from scenarios.splits import scene_files
+
     directory = ensure_split(args.split, args.num_logs)
     paths = scene_files(directory)
     with progress("rendering clips", "scenes") as update:
@@ -96,7 +97,7 @@ def main(args) -> int:
 def _other_training(checkpoint: Path, cfg) -> str:
     """Why the checkpoint at ``checkpoint`` is not what ``cfg`` would train ('' when it is): another format
     version or other training fields (a variant's place may hold one trained before the config changed)."""
-    from agents.geowam.train import CHECKPOINT_VERSION, changed_fields
+    from agents.geowam.settings import CHECKPOINT_VERSION, changed_fields
 
     try:
         meta = json.loads(Path(f"{checkpoint}.json").read_text())

@@ -66,3 +66,16 @@ def test_the_run_directory_reader_names_what_is_missing(tmp_path):
     (tmp_path / "groups" / "g.json").write_text('{"id": "g"}')
     with pytest.raises(RunDirError, match="g.json: not a group result"):
         RunDir(tmp_path).groups()
+
+
+def test_group_scores_are_the_groups_headline_scores_and_name_a_bad_file(tmp_path):
+    run = RunDir(tmp_path)
+    (tmp_path / "groups").mkdir()
+    with pytest.raises(RunDirError, match="no group files"):
+        run.group_scores()
+    for gid, score in (("g1", 0.25), ("g0", 0.75)):
+        run.write_group(GroupResult(gid, "one_stage", (VALID,), score))
+    assert run.group_scores() == {g.id: g.score for g in run.groups()} == {"g0": 0.75, "g1": 0.25}
+    (tmp_path / "groups" / "g2.json").write_text('{"id": "g2"}')
+    with pytest.raises(RunDirError, match="g2.json: not a group result"):
+        run.group_scores()

@@ -244,7 +244,7 @@ def test_a_variant_axis_reports_the_mean_and_spread_over_its_seeds():
                   reference={"agent_params.variant": "full", "agent_params.seed": 0})
     # per-group EPDMS: full seeds 0.5 / 0.7 everywhere; no-future 0.4 / 0.4 on group 0 and 0.6 / 0.8 on group 1
     scores = {"full-0": [0.5, 0.5], "full-1": [0.7, 0.7], "no-future-0": [0.4, 0.6], "no-future-1": [0.4, 0.8], "human": [0.9, 0.9]}
-    per_group = {name: {f"g{i}": {"epdms": v} for i, v in enumerate(vals)} for name, vals in scores.items()}
+    per_group = {name: {f"g{i}": v for i, v in enumerate(vals)} for name, vals in scores.items()}
     m = _marginals(sweep, list(cells), per_group, ["g0", "g1"])["agent_params.variant"]
     full, other = m["levels"]  # no "-" level for the human cell
     assert m["reference"] == "full" and full["cells"] == 2
