@@ -8,6 +8,7 @@ Point maps are in the ego frame of their own timestamp, x forward, y left, z up,
 from __future__ import annotations
 
 import math
+
 import torch
 import torch.nn.functional as F
 from torch import nn
