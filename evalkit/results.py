@@ -50,8 +50,13 @@ def write_parquet(path: Path, rows: list[dict]) -> None:
             table[f"{c}_y"] = [None if v is None else v[1] for v in values]
         else:
             table[c] = values
+    write_table(path, pa.table(table))
+
+
+def write_table(path: Path, table: pa.Table) -> None:
+    """``table`` as a parquet file at ``path``, written atomically."""
     buf = pa.BufferOutputStream()
-    pq.write_table(pa.table(table), buf)
+    pq.write_table(table, buf)
     atomic_write(path, buf.getvalue().to_pybytes())
 
 

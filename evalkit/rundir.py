@@ -110,39 +110,37 @@ class RunDir:
     def write_group(self, group: GroupResult) -> None:
         write_json(self.group_path(group.id), group.to_json())
 
-    def group(self, group_id: str) -> GroupResult:
+    def _read_group(self, group_id: str, build):
+        """``build`` of the group file's JSON; a missing or malformed file is a RunDirError naming it."""
         path = self.group_path(group_id)
         try:
-            return GroupResult.from_json(json.loads(path.read_text()))
+            return build(json.loads(path.read_text()))
         except FileNotFoundError:
             raise RunDirError(f"{self.path}: no group {group_id!r} (expected {path})") from None
         except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
             raise RunDirError(f"{path}: not a group result ({type(exc).__name__}: {exc})") from None
 
+    def group(self, group_id: str) -> GroupResult:
+        return self._read_group(group_id, GroupResult.from_json)
+
     def group_ids(self) -> list[str]:
         """The groups on disk, sorted by id."""
         return sorted(p.stem for p in (self.path / "groups").glob("*.json"))
 
-    def groups(self, ids: list[str] | None = None) -> list[GroupResult]:
-        """The group results in ``ids``' order (default: every group on disk, by id); at least one."""
+    def _some_ids(self, ids: list[str] | None) -> list[str]:
         ids = self.group_ids() if ids is None else ids
         if not ids:
             raise RunDirError(f"{self.path}: no group files in {self.path / 'groups'}")
-        return [self.group(g) for g in ids]
+        return ids
+
+    def groups(self, ids: list[str] | None = None) -> list[GroupResult]:
+        """The group results in ``ids``' order (default: every group on disk, by id); at least one."""
+        return [self.group(g) for g in self._some_ids(ids)]
 
     def group_scores(self) -> dict[str, float]:
         """Every group's headline score by id, read without building its scene records (a sweep's tables and
         marginals need only these: a tenth of the time of :meth:`groups`)."""
-        scores = {}
-        for gid in self.group_ids():
-            path = self.group_path(gid)
-            try:
-                scores[gid] = float(json.loads(path.read_text())["score"])
-            except (json.JSONDecodeError, KeyError, TypeError, ValueError) as exc:
-                raise RunDirError(f"{path}: not a group result ({type(exc).__name__}: {exc})") from None
-        if not scores:
-            raise RunDirError(f"{self.path}: no group files in {self.path / 'groups'}")
-        return scores
+        return {g: self._read_group(g, lambda doc: float(doc["score"])) for g in self._some_ids(None)}
 
     def record(self, token: str) -> SceneRecord | None:
         """The record of scene ``token``, None when no group of this run has it."""

@@ -58,7 +58,7 @@ import yaml
 from evalkit import cell_archive, provenance
 from evalkit.compare import MIN_UNITS_FOR_CI
 from evalkit.core.files import atomic_write, points
-from evalkit.results import write_parquet
+from evalkit.results import write_parquet, write_table
 from evalkit.rundir import RunDir, write_json
 from evalkit.config import RunConfig, human_filter_text
 from evalkit.runner import reweight_run, reweighting_source, run
@@ -391,17 +391,16 @@ def _reference_cell(sweep: Sweep, done: list[Cell]) -> Cell | None:
 
 def write_sweep_outputs(sweep: Sweep, out: Path, status: dict | None = None) -> dict:
     status = dict(status or {})
-    loaded = {}
+    loaded, per_group = {}, {}  # per finished cell: its summary, and its EPDMS per group
     for cell in sweep.cells:
         cell_dir = out / "cells" / cell.name
         if _cell_done(cell_dir, cell.config):
-            loaded[cell.name] = RunDir(cell_dir).summary()
+            loaded[cell.name], per_group[cell.name] = RunDir(cell_dir).summary(), RunDir(cell_dir).group_scores()
             status.setdefault(cell.name, {"status": "done"})
         else:
             status.setdefault(cell.name, {"status": "not run"})
     done = [c for c in sweep.cells if c.name in loaded]
     ref = _reference_cell(sweep, done)
-    per_group = {c.name: RunDir(out / "cells" / c.name).group_scores() for c in done}  # EPDMS per group
     shared = sorted(set.intersection(*(set(v) for v in per_group.values()))) if per_group else []
     rows, scene_parts = [], []
     for k, cell in enumerate(sweep.cells):
@@ -493,9 +492,7 @@ def _write_scenes(path: Path, parts: list[tuple[dict, Path]]) -> None:
                 table = table.append_column(name, pa.array([value] * table.num_rows, pa.string()))
         tables.append(table)
     table = pa.concat_tables(tables, promote_options="default")
-    buf = pa.BufferOutputStream()
-    pq.write_table(table.select(sorted(table.column_names)), buf)
-    atomic_write(path, buf.getvalue().to_pybytes())
+    write_table(path, table.select(sorted(table.column_names)))
 
 
 def _csv(rows: list[dict]) -> str:
