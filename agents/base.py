@@ -2,12 +2,14 @@
 
 An agent has a name, declares the sensors it needs, is initialised once per worker (load weights there) and maps an
 :class:`AgentInput` to a :class:`~evalkit.core.types.Trajectory`: 8 rear-axle poses at 0.5 s in the ego frame of
-the current pose (x forward [m], y left [m], heading [rad]). Privileged agents (``requires_scene = True``) also get
-the full :class:`~evalkit.core.scene.Scene`.
+the current pose (x forward [m], y left [m], heading [rad]). As in NAVSIM, a plain agent is called
+``compute_trajectory(agent_input)`` and only a privileged one (``requires_scene = True``)
+``compute_trajectory(agent_input, scene)`` with the full :class:`~evalkit.core.scene.Scene` (:func:`call_agent`).
 """
 
 from __future__ import annotations
 
+import inspect
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -91,7 +93,31 @@ class Agent(ABC):
         """Called once per worker before the first scene: load weights here."""
 
     @abstractmethod
-    def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory: ...
+    def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
+        """The plan from ``agent_input``; ``scene`` is given only to a privileged agent (``requires_scene``)."""
 
 
-__all__ = ["Agent", "AgentInput", "EgoStatus", "SensorConfig", "agent_input_from_scene", "rotate_to_body"]
+def _required_positional(method) -> int:
+    """How many positional arguments a bound method cannot do without (``*args`` takes any number: 0)."""
+    try:
+        params = inspect.signature(method).parameters.values()
+    except (TypeError, ValueError):  # a C callable with no signature: call it as NAVSIM would
+        return 1
+    kinds = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    return sum(1 for p in params if p.kind in kinds and p.default is inspect.Parameter.empty)
+
+
+def call_agent(agent, agent_input: AgentInput, scene: Scene | None = None):
+    """``agent.compute_trajectory`` called as NAVSIM calls it: ``(agent_input, scene)`` for a privileged agent
+    (``requires_scene = True``), ``(agent_input)`` for every other one, so an agent written with NAVSIM's
+    one-argument signature works. A plain agent whose signature still requires a second argument (evalkit's form
+    before 0.2, ``def compute_trajectory(self, agent_input, scene)``) gets ``None`` there."""
+    if getattr(agent, "requires_scene", False):
+        return agent.compute_trajectory(agent_input, scene)
+    method = agent.compute_trajectory
+    if _required_positional(method) >= 2:
+        return method(agent_input, None)
+    return method(agent_input)
+
+
+__all__ = ["Agent", "AgentInput", "EgoStatus", "SensorConfig", "agent_input_from_scene", "call_agent", "rotate_to_body"]

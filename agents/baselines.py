@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.base import Agent, AgentInput
+from evalkit.agents.base import Agent, AgentInput
 from evalkit.core import constants as C
 from evalkit.core.frames import absolute_to_relative_poses, normalize_angle
 from evalkit.core.scene import Scene
@@ -86,7 +86,7 @@ class PDMClosedAgent(Agent):
         (or past it, its rear axle not yet in): a tracked IDM stop re-planned every 0.5 s overshoots the line by a
         metre, PDM-Closed's stop line is then behind its bumper and it would drive on through the red light; it
         holds instead."""
-        from agents.planning import light_ahead
+        from evalkit.agents.planning import light_ahead
 
         light = light_ahead(scene)
         speed = float(np.hypot(*agent_input.current.velocity))
@@ -98,7 +98,7 @@ class PDMClosedAgent(Agent):
         the last 0.1 s of the ego's history shows: planned from steering 0 in a curve, its own rollouts drift
         outward off a narrow lane, all 15 proposals then score 0 and the slowest one on the outer offset wins,
         which a closed-loop drive repeats every 0.5 s until the ego crawls off the road."""
-        from metrics.api import scene_initial_state
+        from evalkit.metrics.api import scene_initial_state
 
         state = scene_initial_state(scene)
         pose, velocity = scene.ego.history_pose, scene.ego.history_velocity
@@ -110,8 +110,8 @@ class PDMClosedAgent(Agent):
         return state
 
     def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
-        from metrics.context import map_layers, observation_from_traffic
-        from metrics.pdm_closed import pdm_closed
+        from evalkit.metrics.context import map_layers, observation_from_traffic
+        from evalkit.metrics.pdm_closed import pdm_closed
 
         if scene is None:
             raise TrajectoryError("the pdm-closed agent needs the scene (requires_scene = True)")
@@ -152,7 +152,7 @@ class NeverBrakesAgent(Agent):
         return "never-brakes"
 
     def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
-        from agents.planning import route_ahead
+        from evalkit.agents.planning import route_ahead
 
         if scene is None:
             raise TrajectoryError("the never-brakes agent needs the scene (requires_scene = True)")

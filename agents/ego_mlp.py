@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.base import Agent, AgentInput
-from agents.checkpoint_io import CheckpointError, checkpoint_stem, read_checkpoint, save_checkpoint
+from evalkit.agents.base import Agent, AgentInput
+from evalkit.agents.checkpoint_io import CheckpointError, checkpoint_stem, read_checkpoint, save_checkpoint
 from evalkit.core.checks import require_int, require_number
 from evalkit.core.scene import Scene
 from evalkit.core.types import Trajectory

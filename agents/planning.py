@@ -16,7 +16,7 @@ from evalkit.core import constants as C
 from evalkit.core.geometry import interpolate_polyline, polyline_arclength, project_to_polyline
 from evalkit.core.scene import AGENT_T0_INDEX, Lane, Scene
 from evalkit.core.types import AgentType, TrafficLightState
-from metrics.context import route_centerline, route_lanes, starting_lane
+from evalkit.metrics.context import route_centerline, route_lanes, starting_lane
 
 PATH_HALF_WIDTH_M = 1.6
 """An object whose box centre is within this (plus half its width) of the path is on it."""

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.base import Agent, AgentInput
+from evalkit.agents.base import Agent, AgentInput
 from evalkit.core.files import atomic_write
 from evalkit.core.scene import Scene
 from evalkit.core.types import Trajectory, TrajectoryError, plan_poses

@@ -25,12 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from evalkit.compare import compare_runs
+from evalkit.analysis.compare import compare_runs
 from evalkit.config import RunConfig
-from evalkit.rundir import RunDir
-from evalkit.runner import run
-from metrics.definition import METRIC_NAMES
-from scenarios.splits import split_version
+from evalkit.results.rundir import RunDir
+from evalkit.run.runner import run
+from evalkit.metrics.definition import METRIC_NAMES
+from evalkit.scenarios.splits import split_version
 
 # NAVSIM's navhard two-stage numbers for its constant-velocity and ego-status MLP agents, as the GeoWAM paper's
 # navhard table prints them (points of 100): per stage the nine sub-metrics, then the two-stage EPDMS.
@@ -67,12 +67,12 @@ def _pts(v) -> str:
     return "-" if v is None or not math.isfinite(v) else f"{100 * v:.1f}"
 
 
-def navhard_cells(summary: dict, agent: str) -> tuple[list[str], list[float]]:
+def navhard_cells(summary, agent: str) -> tuple[list[str], list[float]]:
     """Markdown rows of one agent's navhard cells beside NAVSIM's, and the absolute differences [points]."""
     ref = NAVSIM_NAVHARD[agent]
     rows, diffs = [], []
     for stage, key in (("s1", "stage_one"), ("s2", "stage_two")):
-        ours = summary.get(key) or {}
+        ours = getattr(summary, key) or {}
         cells = []
         for m in METRIC_NAMES:
             mine = ours.get(m)
@@ -145,7 +145,7 @@ def main() -> int:
         s = summaries[("navhard", agent)]
         rows, diffs = navhard_cells(s, agent)
         lines += rows
-        two = 100 * s["epdms"]
+        two = 100 * s.score
         verdicts.append(f"- {agent}: two-stage EPDMS NAVSIM {NAVSIM_NAVHARD[agent]['epdms']:.1f}, evalkit {two:.1f} "
                         f"({two - NAVSIM_NAVHARD[agent]['epdms']:+.1f}; goal within 5); mean |cell difference| "
                         f"{np.mean(diffs):.1f} over {len(diffs)} cells (goal 10); cells more than 10 apart: "
@@ -159,10 +159,10 @@ def main() -> int:
     lines += ["", "## Every agent", "", "| agent | navtest EPDMS | navhard EPDMS | navhard S1 / S2 |", "|---|---:|---:|---:|"]
     for agent in args.agents:
         nt, nh = summaries.get(("navtest", agent)), summaries.get(("navhard", agent))
-        lines.append(f"| {agent} | {_pts(nt and nt['epdms'])} | {_pts(nh and nh['epdms'])} | "
-                     f"{_pts(nh and nh['stage_one']['epdms'])} / {_pts(nh and (nh.get('stage_two') or {}).get('epdms'))} |")
+        lines.append(f"| {agent} | {_pts(nt and nt.score)} | {_pts(nh and nh.score)} | "
+                     f"{_pts(nh and nh.stage_one['epdms'])} / {_pts(nh and (nh.stage_two or {}).get('epdms'))} |")
     for split in splits:
-        scores = [(summaries[(split, a)]["epdms"], a) for a in ORDER if (split, a) in summaries]
+        scores = [(summaries[(split, a)].score, a) for a in ORDER if (split, a) in summaries]
         held = [a for _, a in sorted(scores)] == [a for a in ORDER if (split, a) in summaries]
         lines.append(f"\n{split}: order {' < '.join(ORDER)} {'holds' if held else 'does NOT hold'} "
                      f"({', '.join(f'{a} {100 * v:.1f}' for v, a in scores)})")

@@ -16,7 +16,8 @@ import os
 import tempfile
 import time
 
-from agents.registry import resolve_agent
+from evalkit.agents.base import call_agent
+from evalkit.agents.registry import resolve_agent
 
 
 def play(env, agent, gid: str) -> int:
@@ -25,7 +26,7 @@ def play(env, agent, gid: str) -> int:
     done, calls = bool(info.get("terminated")), 0
     while not done:
         scene = env.current_scene()
-        obs, _, done, _, info = env.step(agent.compute_trajectory(env.agent_input(), scene if agent.requires_scene else None).poses)
+        obs, _, done, _, info = env.step(call_agent(agent, env.agent_input(), scene).poses)
         calls += 1
     return calls
 
@@ -36,9 +37,9 @@ def main() -> None:
     parser.add_argument("--groups", type=int, default=10)
     parser.add_argument("--agents", nargs="+", default=["constant-velocity", "pdm-closed"])
     args = parser.parse_args()
-    from evalkit.closed_loop_env import ClosedLoopEnv
-    from evalkit.env import PseudoSimEnv
-    from scenarios.splits import ensure_split
+    from evalkit.sim.closed_loop_env import ClosedLoopEnv
+    from evalkit.sim.env import PseudoSimEnv
+    from evalkit.scenarios.splits import ensure_split
 
     split_dir = ensure_split(args.split)
     pseudo = PseudoSimEnv(args.split, 2, split_dir=str(split_dir))

@@ -9,7 +9,7 @@ import numpy as np
 
 from evalkit.core.tracker import simulate_plan
 from evalkit.core.types import Trajectory
-from metrics.api import scene_initial_state
+from evalkit.metrics.api import scene_initial_state
 
 
 def best_ms(fn, inputs, repeats: int) -> float:

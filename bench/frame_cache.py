@@ -12,7 +12,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from evalkit.runner import RunConfig, run
+from evalkit.run.runner import RunConfig, run
 
 
 def main() -> None:
@@ -32,7 +32,7 @@ def main() -> None:
             start = time.perf_counter()
             summary = run(config, root / label.replace(" ", "-"))
             timings[label] = time.perf_counter() - start
-            print(f"{label:30s} {timings[label]:6.1f} s  ({summary['scenes']} scenes, EPDMS {100 * summary['epdms']:.1f})")
+            print(f"{label:30s} {timings[label]:6.1f} s  ({summary.scenes} scenes, EPDMS {100 * summary.score:.1f})")
         same = (root / "no-cache-(peer)" / "scores.csv").read_bytes() == (root / "cold-cache" / "scores.csv").read_bytes()
         files = list((root / "frames").glob("*.npz"))
         size_mb = sum(f.stat().st_size for f in files) / 1e6

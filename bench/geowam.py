@@ -13,13 +13,13 @@ import time
 import numpy as np
 import torch
 
-from agents.base import agent_input_from_scene
-from agents.baselines import ConstantVelocityAgent
-from agents.geowam.agent import GeoWAMAgent
+from evalkit.agents.base import agent_input_from_scene
+from evalkit.agents.baselines import ConstantVelocityAgent
+from evalkit.agents.geowam.agent import GeoWAMAgent
 from evalkit.core.sensors.camera import CameraRig, render_scene_frame
 from evalkit.core.sensors.world import ground_texture
-from scenarios.schema import load_scene
-from scenarios.splits import ensure_split, read_manifest
+from evalkit.scenarios.schema import load_scene
+from evalkit.scenarios.splits import ensure_split, read_manifest
 
 BUDGET_MS = 30.0
 

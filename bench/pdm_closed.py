@@ -1,4 +1,4 @@
-"""PDM-Closed speed per scene: :func:`metrics.pdm_closed.pdm_closed` against the code as it was before its 15 IDM
+"""PDM-Closed speed per scene: :func:`evalkit.metrics.pdm_closed.pdm_closed` against the code as it was before its 15 IDM
 rollouts were batched and its projections windowed (``bench/pdm_closed_baseline.py``, with the old tracker), on the
 same scenes and observations in the same run. Prints ms per scene for both, the ratio (``N.Nx``), and how many
 scenes' plans differ in any bit (0 expected).
@@ -25,10 +25,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import pdm_closed_baseline  # noqa: E402
 from common import best_ms, constant_velocity_states  # noqa: E402
 from evalkit.core.traffic import TrafficInput, reactive_idm  # noqa: E402
-from metrics import pdm_closed  # noqa: E402
-from metrics.context import map_layers, observation_from_traffic  # noqa: E402
-from scenarios.schema import load_scene  # noqa: E402
-from scenarios.splits import ensure_split, scene_files  # noqa: E402
+from evalkit.metrics import pdm_closed  # noqa: E402
+from evalkit.metrics.context import map_layers, observation_from_traffic  # noqa: E402
+from evalkit.scenarios.schema import load_scene  # noqa: E402
+from evalkit.scenarios.splits import ensure_split, scene_files  # noqa: E402
 
 
 def _inputs(scene):

@@ -10,11 +10,11 @@ import tracker_baseline
 from evalkit.core import constants as C
 from evalkit.core.geometry import interpolate_polyline, points_in_polygon, polyline_arclength, project_to_polyline
 from evalkit.core.types import StateIndex as S
-from metrics.pdm_closed import (IDM_ACCEL_MAX, IDM_DECEL_MAX, IDM_EXPONENT, IDM_HEADWAY_S, IDM_MIN_GAP_M, LATERAL_OFFSETS_M,
+from evalkit.metrics.pdm_closed import (IDM_ACCEL_MAX, IDM_DECEL_MAX, IDM_EXPONENT, IDM_HEADWAY_S, IDM_MIN_GAP_M, LATERAL_OFFSETS_M,
                                 PATH_MARGIN_M, SPEED_FRACTIONS, FALLBACK_SPEED_MPS, PDMClosedResult, _dense_path,
                                 constant_velocity_observation)
-from metrics.epdms import score_proposals
-from metrics.progress import normalised_progress
+from evalkit.metrics.epdms import score_proposals
+from evalkit.metrics.progress import normalised_progress
 
 
 def _path_view(path, forecast):

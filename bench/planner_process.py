@@ -1,5 +1,5 @@
 """What the supervised planner process costs per call: the same agent called in this process vs through
-:class:`evalkit.planner_process.PlannerProcess` (pickled input over a pipe, the plan checked and sent back), on the
+:class:`evalkit.run.planner_process.PlannerProcess` (pickled input over a pipe, the plan checked and sent back), on the
 same scenes in the same run.
 
 Two agents: constant velocity (ego status only: the smallest message) and the human (privileged: the whole scene
@@ -16,11 +16,11 @@ import time
 
 import numpy as np
 
-from agents.base import agent_input_from_scene
+from evalkit.agents.base import agent_input_from_scene, call_agent
 from evalkit.core.types import plan_poses
-from evalkit.planner_process import PlannerProcess, load_agent, seed_everything
-from scenarios.schema import load_scene
-from scenarios.splits import ensure_split, scene_files
+from evalkit.run.planner_process import PlannerProcess, load_agent, seed_everything
+from evalkit.scenarios.schema import load_scene
+from evalkit.scenarios.splits import ensure_split, scene_files
 
 
 def _in_process(agent, scenes, repeats: int) -> float:
@@ -29,7 +29,7 @@ def _in_process(agent, scenes, repeats: int) -> float:
         start = time.perf_counter()
         for scene, agent_input in scenes:
             seed_everything(0, scene.token)
-            plan_poses(agent.compute_trajectory(agent_input, scene if agent.requires_scene else None))
+            plan_poses(call_agent(agent, agent_input, scene))
         best = min(best, time.perf_counter() - start)
     return best / len(scenes) * 1e3
 

@@ -20,10 +20,10 @@ import psutil
 import ray
 from ray.util import ActorPool
 
-from evalkit.backends import _RayWorker
-from evalkit.env import PseudoSimEnv
-from evalkit.runner import RunConfig
-from scenarios.splits import ensure_split
+from evalkit.run.backends import _RayWorker
+from evalkit.sim.env import PseudoSimEnv
+from evalkit.run.runner import RunConfig
+from evalkit.scenarios.splits import ensure_split
 
 
 def _rss_mb() -> float:

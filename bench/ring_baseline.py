@@ -1,4 +1,4 @@
-"""The ring tests as they were before the slab index (:class:`metrics.shapes.RingSet`): one Python call per ring
+"""The ring tests as they were before the slab index (:class:`evalkit.metrics.shapes.RingSet`): one Python call per ring
 whose bounding box meets the points, every point against every edge of that ring. The peer of the dense-map case in
 ``bench/scoring.py``: :func:`per_ring_layers` gives a scene's layers with these tests in place of the index."""
 
@@ -8,12 +8,12 @@ import copy
 
 import numpy as np
 
-from metrics.context import MapLayers
-from metrics.shapes import points_in_ring
+from evalkit.metrics.context import MapLayers
+from evalkit.metrics.shapes import points_in_ring
 
 
 class _PerRing:
-    """Stands in for a :class:`~metrics.shapes.RingSet`: the same ``contains``, ring by ring."""
+    """Stands in for a :class:`~evalkit.metrics.shapes.RingSet`: the same ``contains``, ring by ring."""
 
     def __init__(self, rings):
         self.rings = rings

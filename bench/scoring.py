@@ -33,19 +33,19 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from evalkit.core.tracker import simulate_plan
 from evalkit.core.traffic import TrafficInput, reactive_idm
 from evalkit.core.types import Trajectory
-from metrics.api import human_metrics, scene_initial_state
-from metrics.comfort import history_comfort, history_series
-from metrics.context import map_layers, observation_from_traffic
-from metrics.epdms import assemble, score_proposals
-from metrics.shapes import ego_coords
-from metrics.pdm_closed import pdm_closed
-from metrics.progress import raw_progress
-from metrics.comfort import extended_comfort
+from evalkit.metrics.api import human_metrics, scene_initial_state
+from evalkit.metrics.comfort import history_comfort, history_series
+from evalkit.metrics.context import map_layers, observation_from_traffic
+from evalkit.metrics.epdms import assemble, score_proposals
+from evalkit.metrics.shapes import ego_coords
+from evalkit.metrics.pdm_closed import pdm_closed
+from evalkit.metrics.progress import raw_progress
+from evalkit.metrics.comfort import extended_comfort
 from reference_scorer import reference_scores
 from ring_baseline import per_ring_layers
 from evalkit.core.scene import lane_ring
-from scenarios.schema import load_scene
-from scenarios.splits import ensure_split, scene_files
+from evalkit.scenarios.schema import load_scene
+from evalkit.scenarios.splits import ensure_split, scene_files
 
 
 def prepare(scene):

@@ -17,8 +17,8 @@ from evalkit.core.scene import PolygonKind
 from evalkit.core.sensors import world
 from evalkit.core.sensors.camera import CameraRig, default_engine, render_scene_frame
 from evalkit.core.sensors.world import ground_texture
-from scenarios.schema import load_scene
-from scenarios.splits import ensure_split, read_manifest
+from evalkit.scenarios.schema import load_scene
+from evalkit.scenarios.splits import ensure_split, read_manifest
 
 
 def road_mask_point_by_point(scene) -> np.ndarray:

@@ -19,9 +19,9 @@ import numpy as np
 from evalkit.core.highway.world import run_world
 from evalkit.core.tracker import initial_ego_state, simulate_plan
 from evalkit.core.traffic import TrafficInput, log_replay, reactive_idm
-from scenarios.generators.families import FAMILIES
-from scenarios.generation import generate_log
-from scenarios.splits import split_config
+from evalkit.scenarios.generators.families import FAMILIES
+from evalkit.scenarios.generation import generate_log
+from evalkit.scenarios.splits import split_config
 
 
 def best_of(fn, repeat=5):
@@ -62,7 +62,7 @@ def bench_world():
 
 def bench_traffic(tmp):
     from pathlib import Path
-    from scenarios.schema import load_scene
+    from evalkit.scenarios.schema import load_scene
 
     out = Path(tmp)
     rows = [r for i in range(10) for r in generate_log(split_config("navtest-mini"), i, out)]

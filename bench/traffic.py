@@ -28,8 +28,8 @@ import traffic_baseline  # noqa: E402
 from common import best_ms, constant_velocity_states  # noqa: E402
 from evalkit.core import traffic  # noqa: E402
 from evalkit.core.types import AgentType  # noqa: E402
-from scenarios.schema import load_scene  # noqa: E402
-from scenarios.splits import ensure_split, scene_files  # noqa: E402
+from evalkit.scenarios.schema import load_scene  # noqa: E402
+from evalkit.scenarios.splits import ensure_split, scene_files  # noqa: E402
 
 SHIFT_M = 12.0
 

@@ -5,4 +5,4 @@ environment ``evalkit/PseudoSim-v0`` is registered by :mod:`evalkit.env` (``impo
 ``gym.make("evalkit.env:evalkit/PseudoSim-v0")``, which imports it).
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -11,14 +11,16 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
+import math
 import typing
 from dataclasses import MISSING, asdict, dataclass, field, fields
 
-from agents.registry import DEFAULT_AGENT
+from evalkit.agents.registry import DEFAULT_AGENT
+from evalkit.core import constants as C
 from evalkit.core.checks import is_int, is_number
 from evalkit.core.types import Choice, TrafficPolicy
-from metrics.definition import CLS, RUN_METRICS, definition
-from metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
+from evalkit.metrics.definition import CLS, RUN_METRICS, definition
+from evalkit.metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
 
 DEFAULT_SPLIT = "navhard-mini"
 
@@ -29,7 +31,7 @@ class EvalMode(Choice):
     EXACT = "exact"
     """Also stage 2 from where the agent's own stage-1 plan went."""
     CLOSED_LOOP = "closed-loop"
-    """One closed-loop drive per stage-1 scene (``evalkit.closed_loop``), scored with CLS."""
+    """One closed-loop drive per stage-1 scene (``evalkit.sim.closed_loop``), scored with CLS."""
 
 
 class RecordMode(Choice):
@@ -44,6 +46,34 @@ HUMAN_FILTER = {"auto": None, "on": True, "off": False}
 
 def human_filter_text(value: bool | None) -> str:
     return next(k for k, v in HUMAN_FILTER.items() if v is value)
+
+
+@dataclass(frozen=True)
+class DriveSettings:
+    """How long a drive lasts and how often the agent re-plans."""
+
+    horizon_s: float = 15.0
+    replan_hz: float = 2.0
+    traffic: TrafficPolicy = TrafficPolicy.REACTIVE
+
+    def __post_init__(self):
+        object.__setattr__(self, "traffic", TrafficPolicy.parse(self.traffic, "traffic"))
+        steps = self.horizon_s / C.SIM_DT_S
+        if not (isinstance(self.horizon_s, (int, float)) and self.horizon_s >= 4.0 and abs(steps - round(steps)) < 1e-9):
+            raise ValueError(f"horizon_s: expected a number of seconds >= 4 on the 0.1 s grid, got {self.horizon_s!r}")
+        interval = 1.0 / self.replan_hz if isinstance(self.replan_hz, (int, float)) and self.replan_hz > 0 else math.nan
+        if not (0.1 - 1e-9 <= interval <= 4.0 + 1e-9 and abs(interval / C.SIM_DT_S - round(interval / C.SIM_DT_S)) < 1e-6):
+            raise ValueError(f"replan_hz: expected a rate whose interval is a multiple of 0.1 s between 0.1 and 4 s "
+                             f"(0.25 ... 10 Hz), got {self.replan_hz!r}")
+
+    @property
+    def num_steps(self) -> int:
+        return int(round(self.horizon_s / C.SIM_DT_S))
+
+    @property
+    def replan_steps(self) -> int:
+        return int(round(1.0 / (self.replan_hz * C.SIM_DT_S)))
+
 
 
 def _help(text: str, **extra) -> dict:
@@ -123,10 +153,8 @@ class RunConfig:
             if not (value is None and optional) and not (is_number(value) and value > 0):
                 raise ValueError(f"{name}: expected a positive {what}, got {value!r}")
 
-    def drive_settings(self):
-        """Closed loop: the drive's :class:`~evalkit.closed_loop.DriveSettings`."""
-        from evalkit.closed_loop import DriveSettings
-
+    def drive_settings(self) -> DriveSettings:
+        """Closed loop: the drive's :class:`DriveSettings`."""
         return DriveSettings(self.horizon_s, self.replan_hz, self.traffic)
 
     @property

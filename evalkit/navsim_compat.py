@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from agents.base import AgentInput as EvalkitAgentInput
-from agents.base import SensorConfig as EvalkitSensorConfig
+from evalkit.agents.base import AgentInput as EvalkitAgentInput
+from evalkit.agents.base import SensorConfig as EvalkitSensorConfig
 from evalkit.core import constants as C
 from evalkit.core.types import Trajectory as EvalkitTrajectory
 from evalkit.core.types import TrajectoryError

@@ -56,13 +56,13 @@ from evalkit.core.scene import (
 from evalkit.core.tracker import initial_ego_state, simulate_plan
 from evalkit.core.traffic import TrafficFrames, TrafficInput, simulate_traffic
 from evalkit.core.types import STATE_SIZE, AgentType, DrivingCommand, TrafficPolicy, Trajectory, TrajectoryError
-from metrics.comfort import extended_comfort, history_series
-from metrics.context import map_layers, observation_from_traffic
-from metrics.definition import EPDMS, MetricDefinition, definition
-from metrics.epdms import ProposalScore, SceneScore, assemble, assemble_pdms, score_proposals
-from metrics.pdm_closed import pdm_closed
-from metrics.progress import normalised_progress
-from metrics.settings import NOMINAL, MetricSettings
+from evalkit.metrics.comfort import extended_comfort, history_series
+from evalkit.metrics.context import map_layers, observation_from_traffic
+from evalkit.metrics.definition import EPDMS, MetricDefinition, definition
+from evalkit.metrics.epdms import ProposalScore, SceneScore, assemble, assemble_pdms, score_proposals
+from evalkit.metrics.pdm_closed import pdm_closed
+from evalkit.metrics.progress import normalised_progress
+from evalkit.metrics.settings import NOMINAL, MetricSettings
 
 REAL_ROLES = (SceneRole.SINGLE, SceneRole.ORIGINAL, SceneRole.PREVIOUS)
 FROM_SCENE = "from-scene"

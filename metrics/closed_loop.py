@@ -1,4 +1,4 @@
-"""The closed-loop score (CLS, :data:`metrics.definition.CLS`) of one whole drive, from its 4 s windows.
+"""The closed-loop score (CLS, :data:`evalkit.metrics.definition.CLS`) of one whole drive, from its 4 s windows.
 
 A drive of ``H`` seconds is cut into consecutive 4 s windows starting at 0, 4, 8, ... s, and, when ``H`` is not a
 multiple of 4, one more window ending at ``H`` (so every simulated step lies in a window; that last window overlaps
@@ -30,8 +30,8 @@ import numpy as np
 from evalkit.core import constants as C
 from evalkit.core.geometry import project_to_polyline
 from evalkit.core.types import StateIndex as S
-from metrics.definition import CLS
-from metrics.progress import PROGRESS_DISTANCE_THRESHOLD_M
+from evalkit.metrics.definition import CLS
+from evalkit.metrics.progress import PROGRESS_DISTANCE_THRESHOLD_M
 
 WINDOW_STEPS = C.NUM_SIM_STEPS
 MIN_PROGRESS_RATIO = 0.2

@@ -7,11 +7,11 @@ import numpy as np
 from evalkit.core import constants as C
 from evalkit.core.frames import normalize_angle
 from evalkit.core.types import StateIndex as S
-from metrics.context import Observation
-from metrics.flags import EgoAreaFlags
+from evalkit.metrics.context import Observation
+from evalkit.metrics.flags import EgoAreaFlags
 from evalkit.core.geometry import oriented_boxes_overlap
-from metrics.shapes import box_corners, segments_intersect_boxes
-from metrics.result import MetricResult
+from evalkit.metrics.shapes import box_corners, segments_intersect_boxes
+from evalkit.metrics.result import MetricResult
 
 STOPPED_SPEED_NC_MPS = 0.05
 """nuPlan's 'stopped' threshold for the ego and for tracks in the collision classification."""

@@ -10,7 +10,7 @@ from scipy.signal import savgol_filter
 
 from evalkit.core import constants as C
 from evalkit.core.types import STATE_SIZE, StateIndex as S
-from metrics.result import MetricResult, invalid
+from evalkit.metrics.result import MetricResult, invalid
 
 DT = C.SIM_DT_S
 DECIMALS = 8

@@ -8,10 +8,10 @@ import numpy as np
 
 from evalkit.core import constants as C
 from evalkit.core.geometry import point_polyline_distance
-from metrics.context import Observation
-from metrics.flags import EgoAreaFlags
-from metrics.shapes import boxes_intersect_ring
-from metrics.result import MetricResult
+from evalkit.metrics.context import Observation
+from evalkit.metrics.flags import EgoAreaFlags
+from evalkit.metrics.shapes import boxes_intersect_ring
+from evalkit.metrics.result import MetricResult
 
 DDC_HORIZON_STEPS = int(1.0 / C.SIM_DT_S)  # 10: the window holds 11 displacement terms (a NAVSIM quirk)
 DDC_COMPLIANCE_M = 2.0

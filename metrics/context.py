@@ -16,7 +16,7 @@ from evalkit.core.geometry import point_polyline_distance
 from evalkit.core.scene import PolygonKind, SceneMap, TrafficLight, lane_ring
 from evalkit.core.traffic import TrafficFrames
 from evalkit.core.types import TrafficLightState
-from metrics.shapes import RingSet, points_in_ring
+from evalkit.metrics.shapes import RingSet, points_in_ring
 
 CENTERLINE_MAX_LANES = 30
 
@@ -34,7 +34,7 @@ class MapLayers:
     """PDM-Closed's centreline (P, 2): from the starting lane along successors on the route; never changes lane."""
     centerline_speed_limit_mps: float
     lane_set: RingSet = field(init=False, repr=False)
-    """``lane_rings`` indexed for point tests (:class:`~metrics.shapes.RingSet`); likewise ``drivable_set`` and
+    """``lane_rings`` indexed for point tests (:class:`~evalkit.metrics.shapes.RingSet`); likewise ``drivable_set`` and
     ``intersection_set``. Built here, once per scene's layers, from the rings the scene's map holds."""
     drivable_set: RingSet = field(init=False, repr=False)
     intersection_set: RingSet = field(init=False, repr=False)

@@ -54,7 +54,7 @@ navsim #14); C is nuPlan's comfort on the 41 simulated states alone (no history)
 multipliers (v1.1's quirk, navsim #56); no human filter and no EC."""
 CLS = MetricDefinition(
     "cls", "CLS", "cls-evalkit-r2", ("nc", "dac", "ddc", "tlc", "mp"), {"ep": 5.0, "ttc": 5.0, "lk": 2.0, "hc": 2.0}, ())
-"""evalkit's closed-loop score of one whole drive (``evalkit run --mode closed-loop``, :mod:`metrics.closed_loop`):
+"""evalkit's closed-loop score of one whole drive (``evalkit run --mode closed-loop``, :mod:`evalkit.metrics.closed_loop`):
 EPDMS's multipliers over the whole drive and nuPlan's "ego is making progress" (MP: EP of at least 0.2), EP against
 PDM-Closed driven closed-loop, TTC / LK / HC averaged over the drive's 4 s windows; no EC (a drive has one rollout,
 not two frames' plans) and no filter of its own (its first window keeps the stage-1 human filter). r1 had no MP, so

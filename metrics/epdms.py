@@ -8,16 +8,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from evalkit.core.types import StateIndex as S
-from metrics.collisions import no_at_fault_collisions, time_to_collision
-from metrics.comfort import history_comfort, simulated_comfort
-from metrics.compliance import drivable_area_compliance, driving_direction_compliance, lane_keeping, traffic_light_compliance
-from metrics.context import MapLayers, Observation
-from metrics.flags import ego_area_flags
-from metrics.shapes import ego_coords
-from metrics.progress import masked_progress, normalised_progress, raw_progress
-from metrics.settings import NOMINAL, MetricSettings
-from metrics.definition import EPDMS, PDMS, MetricDefinition
-from metrics.result import MetricResult
+from evalkit.metrics.collisions import no_at_fault_collisions, time_to_collision
+from evalkit.metrics.comfort import history_comfort, simulated_comfort
+from evalkit.metrics.compliance import drivable_area_compliance, driving_direction_compliance, lane_keeping, traffic_light_compliance
+from evalkit.metrics.context import MapLayers, Observation
+from evalkit.metrics.flags import ego_area_flags
+from evalkit.metrics.shapes import ego_coords
+from evalkit.metrics.progress import masked_progress, normalised_progress, raw_progress
+from evalkit.metrics.settings import NOMINAL, MetricSettings
+from evalkit.metrics.definition import EPDMS, PDMS, MetricDefinition
+from evalkit.metrics.result import MetricResult
 
 
 @dataclass(frozen=True)

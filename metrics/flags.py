@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from metrics.context import MapLayers
+from evalkit.metrics.context import MapLayers
 
 
 @dataclass(frozen=True)

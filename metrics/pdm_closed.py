@@ -23,10 +23,10 @@ from evalkit.core.geometry import (
 from evalkit.core.tracker import simulate_reference
 from evalkit.core.types import StateIndex as S
 from evalkit.core.traffic import TrafficFrames
-from metrics.context import MapLayers, Observation, with_red_lights
-from metrics.definition import MULTIPLIERS
-from metrics.epdms import score_proposals
-from metrics.progress import normalised_progress
+from evalkit.metrics.context import MapLayers, Observation, with_red_lights
+from evalkit.metrics.definition import MULTIPLIERS
+from evalkit.metrics.epdms import score_proposals
+from evalkit.metrics.progress import normalised_progress
 
 LATERAL_OFFSETS_M = (-1.0, 0.0, 1.0)
 SPEED_FRACTIONS = (0.2, 0.4, 0.6, 0.8, 1.0)

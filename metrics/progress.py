@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from evalkit.core.geometry import project_to_polyline
-from metrics.result import MetricResult
+from evalkit.metrics.result import MetricResult
 
 PROGRESS_DISTANCE_THRESHOLD_M = 5.0
 

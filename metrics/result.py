@@ -18,7 +18,7 @@ class MetricResult:
     detail: str = ""
     evidence: dict = field(default_factory=dict, compare=False)
     """The numbers behind the verdict, where a metric has them: HC's six filtered signals and EC's four RMS values
-    with their limits (see :mod:`metrics.comfort`). Kept in memory for the API; not written to result files."""
+    with their limits (see :mod:`evalkit.metrics.comfort`). Kept in memory for the API; not written to result files."""
 
 
 def invalid(name: str, reason: str) -> MetricResult:

@@ -1,5 +1,5 @@
 """The curation recipe of the built-in splits: which generated frames a split keeps, in one place with every
-parameter. Its version is part of the generator's (:data:`scenarios.splits.GENERATOR_VERSION`), so changing a
+parameter. Its version is part of the generator's (:data:`evalkit.scenarios.splits.GENERATOR_VERSION`), so changing a
 parameter changes every split's cache key.
 
 NAVSIM gets its difficulty by curation: navtrain / navtest / navhard are filtered "to increase interesting samples"
@@ -137,7 +137,7 @@ def score_candidate(scene) -> CandidateScore:
     """Constant velocity's and the human's one-stage EPDMS on a real frame (reactive traffic, PDM-Closed as EP's
     reference). The one place ``scenarios`` uses ``metrics``: curation is scoring, and it must score exactly as a
     run does."""
-    from metrics.api import ScoringOptions, score_plan
+    from evalkit.metrics.api import ScoringOptions, score_plan
 
     cv, _ = score_plan(scene, constant_velocity_plan(float(np.hypot(*scene.ego.history_velocity[-1]))),
                        ScoringOptions(traffic="reactive", human_filter=True))

@@ -20,7 +20,7 @@ from evalkit.core import constants as C
 from evalkit.core.scene import AGENT_T0_INDEX, LIGHT_NUM_SAMPLES, Scene, SceneIdentity, SceneRole, TrafficLight
 from evalkit.core.traffic import TrafficInput, reactive_idm
 from evalkit.core.types import StateIndex as S
-from scenarios.followups import NOW_STEP, PREV_STEP, ROLLOUT_STATES, synthetic_parts
+from evalkit.scenarios.followups import NOW_STEP, PREV_STEP, ROLLOUT_STATES, synthetic_parts
 
 EXTRA_STEPS = ROLLOUT_STATES - C.NUM_SIM_STATES  # 40 steps beyond the scene's 4 s
 

@@ -1,8 +1,8 @@
-"""Generating a built-in split under the curation recipe (:mod:`scenarios.curation`): slot i gets the family
+"""Generating a built-in split under the curation recipe (:mod:`evalkit.scenarios.curation`): slot i gets the family
 ``family_schedule(RECIPE, ...)[i]``, difficulty ``DIFFICULTIES[(i + i // 10) % 3]``; its worlds get seeds derived
 from the split's base seed, the slot and the world's number, and each world's candidate frames are scored and
 kept or dropped by the recipe. Slots are spread over worker processes and the manifest is written last
-(:mod:`scenarios.splits` finds and reads what this writes). A slot depends only on its own seeds, so the files are
+(:mod:`evalkit.scenarios.splits` finds and reads what this writes). A slot depends only on its own seeds, so the files are
 byte-identical whatever the number of workers.
 """
 
@@ -24,12 +24,12 @@ from evalkit.core.highway.export import WorldTracks, export_map, export_tracks
 from evalkit.core.highway.spec import WorldSpec
 from evalkit.core.highway.world import run_world
 from evalkit.core.scene import Scene, SceneIdentity, SceneMap, SceneRole
-from scenarios.curation import RECIPE, CandidateScore, CurationRecipe, family_schedule, fallback_frames, score_candidate, too_near
-from scenarios.cutting import crop_map, cut_lights, cut_scene, driving_command, make_token
-from scenarios.followups import NOW_STEP, PREV_STEP, expert_future, perturb_plan, plan_grid, rollout_followup, synthetic_parts, usable_start
-from scenarios.generators.families import DIFFICULTIES, FAMILIES
-from scenarios.schema import FORMAT_VERSION, save_scene
-from scenarios.splits import GENERATOR_VERSION, MANIFEST, SplitConfig
+from evalkit.scenarios.curation import RECIPE, CandidateScore, CurationRecipe, family_schedule, fallback_frames, score_candidate, too_near
+from evalkit.scenarios.cutting import crop_map, cut_lights, cut_scene, driving_command, make_token
+from evalkit.scenarios.followups import NOW_STEP, PREV_STEP, expert_future, perturb_plan, plan_grid, rollout_followup, synthetic_parts, usable_start
+from evalkit.scenarios.generators.families import DIFFICULTIES, FAMILIES
+from evalkit.scenarios.schema import FORMAT_VERSION, save_scene
+from evalkit.scenarios.splits import GENERATOR_VERSION, MANIFEST, SplitConfig
 
 FAMILY_ORDER = tuple(FAMILIES)
 """The families in display order (``evalkit scenarios list``)."""

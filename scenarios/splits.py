@@ -1,5 +1,5 @@
 """Built-in splits: their configurations, where they are cached, their manifests (generated on first use by
-:mod:`scenarios.generation`, which this module imports only then: finding a cached split imports no simulator).
+:mod:`evalkit.scenarios.generation`, which this module imports only then: finding a cached split imports no simulator).
 
 Each split is a list of logs generated deterministically from pinned seeds, so regenerating gives byte-identical
 files whatever the number of worker processes. The cache lives in ``$EVALKIT_CACHE`` (default
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from evalkit.core.paths import cache_root
-from scenarios.schema import FORMAT_VERSION
+from evalkit.scenarios.schema import FORMAT_VERSION
 
 GENERATOR_VERSION = "gen-7"
 
@@ -32,10 +32,10 @@ class SplitConfig:
     followups: tuple[int, int] = (5, 20)
     """Two-stage: the number of follow-up pairs per group is drawn from this closed range."""
     curated: bool = True
-    """False: the generator's raw frames, without :mod:`scenarios.curation` (to see what curation does)."""
+    """False: the generator's raw frames, without :mod:`evalkit.scenarios.curation` (to see what curation does)."""
 
     def recipe(self):
-        from scenarios.curation import RECIPE, UNCURATED
+        from evalkit.scenarios.curation import RECIPE, UNCURATED
 
         return RECIPE if self.curated else UNCURATED
 
@@ -87,7 +87,7 @@ def ensure_split(name: str, num_logs: int | None = None, workers: int | None = N
         return out
     import fcntl
 
-    from scenarios.generation import generate_split
+    from evalkit.scenarios.generation import generate_split
 
     out.parent.mkdir(parents=True, exist_ok=True)
     # one generator per split at a time (two runs, or test workers, starting on a cold cache): the others wait for
@@ -168,7 +168,7 @@ def read_manifest(directory: Path | str) -> dict:
         raise ValueError(f"{path}: not valid JSON ({exc})") from None
     for key in ("config", "scenes"):
         if key not in doc:
-            raise ValueError(f"{path}: field {key!r} missing; expected a manifest written by scenarios.splits")
+            raise ValueError(f"{path}: field {key!r} missing; expected a manifest written by evalkit.scenarios.splits")
     return doc
 
 

@@ -67,7 +67,7 @@ class DriveWorld:
     def driving_command(self, ego_xy: np.ndarray) -> DrivingCommand:
         if self.spec is None:
             return self.command
-        from scenarios.cutting import driving_command
+        from evalkit.scenarios.cutting import driving_command
 
         return driving_command(self.spec, self.full_map, np.asarray(ego_xy, dtype=np.float64))
 
@@ -80,7 +80,7 @@ def world_steps(horizon_s: float) -> int:
 def scene_world(scene: Scene, horizon_s: float, cache: bool = True) -> DriveWorld:
     """The world of ``scene`` for a drive of ``horizon_s`` seconds: regenerated when the scene says from which world
     of the current generator it was cut, extrapolated otherwise (see the module)."""
-    from scenarios.splits import GENERATOR_VERSION
+    from evalkit.scenarios.splits import GENERATOR_VERSION
 
     extras = scene.extras or {}
     if extras.get("generator") == GENERATOR_VERSION and "seed" in extras:
@@ -91,8 +91,8 @@ def scene_world(scene: Scene, horizon_s: float, cache: bool = True) -> DriveWorl
 # --- the generator's world ----------------------------------------------------------------------------------------
 def _regenerated(scene: Scene, horizon_s: float, cache: bool) -> DriveWorld:
     from evalkit.core.highway.export import export_map
-    from scenarios.generation import EVENT_T_S
-    from scenarios.generators.families import FAMILIES
+    from evalkit.scenarios.generation import EVENT_T_S
+    from evalkit.scenarios.generators.families import FAMILIES
 
     ident, seed = scene.identity, int(scene.extras["seed"])
     if ident.family not in FAMILIES:
@@ -107,7 +107,7 @@ def _regenerated(scene: Scene, horizon_s: float, cache: bool) -> DriveWorld:
 
 
 def _cache_key(ident, seed: int, duration_s: float) -> str:
-    from scenarios.splits import GENERATOR_VERSION
+    from evalkit.scenarios.splits import GENERATOR_VERSION
 
     text = f"{GENERATOR_VERSION}|{ident.family}|{ident.difficulty}|{seed}|{duration_s:.1f}"
     return hashlib.sha256(text.encode()).hexdigest()[:20]

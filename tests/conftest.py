@@ -1,15 +1,15 @@
 import pytest
 
-import scenarios.splits as splits
+import evalkit.scenarios.splits as splits
 
 
 @pytest.fixture(scope="session")
 def generated_dir(tmp_path_factory):
     """One log of every family (one-stage) plus one two-stage group, generated once per test session without
     curation (its frames at 4 s, where the families place their events: these are tests of the generator)."""
-    from scenarios.curation import UNCURATED
-    from scenarios.generation import FAMILY_ORDER, first_slot, generate_log
-    from scenarios.splits import split_config
+    from evalkit.scenarios.curation import UNCURATED
+    from evalkit.scenarios.generation import FAMILY_ORDER, first_slot, generate_log
+    from evalkit.scenarios.splits import split_config
 
     out = tmp_path_factory.mktemp("generated") / "scenes"
     out.mkdir()

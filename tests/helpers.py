@@ -103,7 +103,7 @@ def line_states(x0: float, speed: float, y: float = 0.0, heading: float = 0.0, a
 def observe(scene, states=None):
     """The scorer's observation of a hand-built scene under log replay (agents as logged from t = 0)."""
     from evalkit.core.traffic import TrafficInput, log_replay
-    from metrics.context import observation_from_traffic
+    from evalkit.metrics.context import observation_from_traffic
 
     if states is None:
         states = line_states(0.0, 0.0)
@@ -113,8 +113,8 @@ def observe(scene, states=None):
 
 def score(scene, states, history=None):
     """ProposalScore of one (41, 11) rollout on a hand-built scene (log replay, layers from the rollout start)."""
-    from metrics.context import map_layers
-    from metrics.epdms import score_proposals
+    from evalkit.metrics.context import map_layers
+    from evalkit.metrics.epdms import score_proposals
 
     layers = map_layers(scene.map, states[0, :3])
     return score_proposals(states[None], layers, observe(scene, states), history)[0]
@@ -133,7 +133,7 @@ def two_lane_map() -> SceneMap:
 def make_runs(tmp_path, agents, split="navhard-mini", **config) -> dict:
     """A finished run of each agent on ``split`` (in the tests' private cache), by agent name."""
     from evalkit.config import RunConfig
-    from evalkit.runner import run
+    from evalkit.run.runner import run
 
     out = {}
     for agent in agents:

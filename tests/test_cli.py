@@ -3,7 +3,7 @@ from pathlib import Path
 
 import pytest
 
-import scenarios.splits as splits
+import evalkit.scenarios.splits as splits
 from evalkit.cli import main
 
 
@@ -22,7 +22,7 @@ def tiny_splits(tmp_path, monkeypatch):
 def test_list_shows_every_family_with_counts(tiny_splits, capsys):
     assert main(["scenarios", "list"]) == 0
     out = capsys.readouterr().out
-    from scenarios.generation import FAMILY_ORDER
+    from evalkit.scenarios.generation import FAMILY_ORDER
 
     for family in FAMILY_ORDER:
         assert out.count(family) == 2  # once per split
@@ -110,7 +110,7 @@ def test_progress_outside_a_terminal_prints_plain_lines():
 
 def test_leaderboard_refuses_runs_over_different_groups_unless_told(tiny_splits, tmp_path, capsys):
     from evalkit.config import RunConfig
-    from evalkit.runner import run
+    from evalkit.run.runner import run
 
     run(RunConfig(agent="stop", split="navhard-mini", stages=1, limit=1), tmp_path / "one")
     run(RunConfig(agent="constant-velocity", split="navhard-mini", stages=1, limit=2), tmp_path / "two")
@@ -139,14 +139,14 @@ def test_help_and_the_result_readers_import_no_simulator_renderer_or_learner(tin
     import subprocess
     import sys
 
-    from evalkit.runner import RunConfig, run
+    from evalkit.run.runner import RunConfig, run
 
     out = tmp_path / "cv"
     run(RunConfig(agent="constant-velocity", split="navhard-mini", limit=1, record="failures"), out)
     root = Path(__file__).resolve().parents[1]
     for argv in (["--help"], ["leaderboard", str(out)], ["compare", str(out), str(out)], ["report", str(out)]):
-        code = ("import sys\nimport scenarios.splits\nfrom tests.conftest import TINY\n"
-                "scenarios.splits.SPLITS.update(TINY)  # the test's small splits, found in its cache\n"
+        code = ("import sys\nimport evalkit.scenarios.splits\nfrom tests.conftest import TINY\n"
+                "evalkit.scenarios.splits.SPLITS.update(TINY)  # the test's small splits, found in its cache\n"
                 "from evalkit.cli import main\ntry:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
                 f"print('LOADED', sorted(m for m in {HEAVY!r} if m in sys.modules))")
         done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, cwd=root,
@@ -172,7 +172,7 @@ def test_a_sweep_setup_train_of_a_shipped_variant_returns_without_importing_torc
 
 
 def test_train_a_seeded_variant_ship_it_and_skip_it_when_present(tiny_navhard, tmp_path, monkeypatch, capsys):
-    import agents.geowam.variants as variants
+    import evalkit.agents.geowam.variants as variants
     from evalkit.cli import main
 
     monkeypatch.setattr(variants, "SHIPPED_VARIANTS", tmp_path / "shipped")

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.base import Agent, AgentInput, SensorConfig
-from agents.geowam.data import SCALE, ego_status_vector
+from evalkit.agents.base import Agent, AgentInput, SensorConfig
+from evalkit.agents.geowam.data import SCALE, ego_status_vector
 from evalkit.core.scene import Scene
 from evalkit.core.types import Trajectory
 
@@ -18,12 +18,12 @@ class GeoWAMAgent(Agent):
     privileged. Expected band (shipped checkpoint v2, on the curated gen-7 splits): EPDMS about 24 on navhard-mini,
     23 on navhard and 46 on navtest: above constant velocity, level with the ego MLP, below PDM-Closed.
 
-    ``checkpoint``: a path (without extension); ``variant``: a name of :data:`agents.geowam.variants.VARIANTS`
+    ``checkpoint``: a path (without extension); ``variant``: a name of :data:`evalkit.agents.geowam.variants.VARIANTS`
     (shipped, or trained with ``evalkit train geowam --variant NAME``) and ``seed`` which of its retrained
     checkpoints; neither: the shipped checkpoint."""
 
     def __init__(self, checkpoint: str | None = None, variant: str | None = None, threads: int = 1, seed: int | None = None):
-        from agents.geowam.variants import resolve_checkpoint
+        from evalkit.agents.geowam.variants import resolve_checkpoint
 
         self.seed = None if seed is None else int(seed)
         self.checkpoint = resolve_checkpoint(checkpoint, variant, self.seed)
@@ -33,8 +33,8 @@ class GeoWAMAgent(Agent):
         self._model_cfg = self._read_config()
 
     def _read_config(self) -> dict:
-        from agents.geowam.train import CheckpointError, HOW_TO_TRAIN
-        from agents.geowam.variants import VARIANTS
+        from evalkit.agents.geowam.train import CheckpointError, HOW_TO_TRAIN
+        from evalkit.agents.geowam.variants import VARIANTS
 
         meta = Path(str(self.checkpoint).removesuffix(".safetensors").removesuffix(".json") + ".json")
         if not meta.is_file():
@@ -62,7 +62,7 @@ class GeoWAMAgent(Agent):
     def initialize(self) -> None:
         import torch
 
-        from agents.geowam.train import load_checkpoint
+        from evalkit.agents.geowam.train import load_checkpoint
 
         torch.set_num_threads(self.threads)
         self.model = load_checkpoint(self.checkpoint)
@@ -85,7 +85,7 @@ class GeoWAMAgent(Agent):
         0.5 s step (for recordings); None for a model without a geometry forecast."""
         import torch
 
-        from agents.geowam.model import flush_denormals
+        from evalkit.agents.geowam.model import flush_denormals
 
         if self.model is None:
             self.initialize()
@@ -98,7 +98,7 @@ class GeoWAMAgent(Agent):
     def compute_trajectory(self, agent_input: AgentInput, scene: Scene | None = None) -> Trajectory:
         import torch
 
-        from agents.geowam.model import flush_denormals
+        from evalkit.agents.geowam.model import flush_denormals
 
         if self.model is None:
             self.initialize()

@@ -1,5 +1,5 @@
 """Rendering GeoWAM's training and evaluation clips from scenes, once, into a cached NPZ (the layout of
-:class:`agents.geowam.data.Clip`).
+:class:`evalkit.agents.geowam.data.Clip`).
 """
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ from typing import Callable
 
 import numpy as np
 
-from agents.geowam.augment import with_moving_objects
-from agents.geowam.data import FUTURE_STEPS, HISTORY_STEPS, SCALE, Clip, ego_status_vector
+from evalkit.agents.geowam.augment import with_moving_objects
+from evalkit.agents.geowam.data import FUTURE_STEPS, HISTORY_STEPS, SCALE, Clip, ego_status_vector
 from evalkit.core.frames import absolute_to_relative_poses, relative_to_absolute_poses
 from evalkit.core.scene import Scene
 from evalkit.core.sensors.camera import CameraRig, render_scene_frame
@@ -52,8 +52,8 @@ def build_dataset(scene_paths: list[Path], load_scene: Callable[[Path], Scene], 
                   rig: CameraRig | None = None, progress=None, moving_objects: bool = False,
                   workers: int = 1) -> dict[str, np.ndarray]:
     """Stacked clips of every scene (arrays with a leading N), cached as one NPZ (no pickle) when ``cache`` is set.
-    ``load_scene`` reads a scene file (``scenarios.schema.load_scene``; the agents layer does not import it);
-    ``moving_objects`` adds moving vehicles to scenes with few (:mod:`agents.geowam.augment`; training clips);
+    ``load_scene`` reads a scene file (``evalkit.scenarios.schema.load_scene``; the agents layer does not import it);
+    ``moving_objects`` adds moving vehicles to scenes with few (:mod:`evalkit.agents.geowam.augment`; training clips);
     ``workers`` processes render side by side."""
     if cache is not None and Path(cache).is_file():
         with np.load(cache, allow_pickle=False) as data:

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import yaml
 
-from agents.geowam.settings import GeoWAMConfig, TrainConfig
-from agents.geowam.variants import variant_checkpoint, variant_overrides
+from evalkit.agents.geowam.settings import GeoWAMConfig, TrainConfig
+from evalkit.agents.geowam.variants import variant_checkpoint, variant_overrides
 
 SHIPPED = Path(__file__).resolve().parent / "configs"
 DEFAULT_OUTPUT = Path("runs/geowam-m64")

@@ -1,5 +1,5 @@
 """GeoWAM's training clips: K = 3 history frames and F = 8 future frames at 2 Hz (rendered by
-:mod:`agents.geowam.clips` with the core's cameras).
+:mod:`evalkit.agents.geowam.clips` with the core's cameras).
 
 For a scene at t = 0: frames at -1.0, -0.5, 0 s (the logged ego poses) and +0.5 ... +4.0 s (the logged expert
 future), each rendered with the multiview rig from that frame's own ego pose, with the objects where the log has
@@ -20,12 +20,12 @@ CLIPS_VERSION = 2
 
 def clips_cache_name(moving_objects: bool = False) -> str:
     """The NPZ a split's clips are cached in beside its scenes: ``geowam-clips-v2.npz``, or, for training clips
-    with moving objects added (:mod:`agents.geowam.augment`), ``geowam-clips-v2-moving-m1.npz``."""
+    with moving objects added (:mod:`evalkit.agents.geowam.augment`), ``geowam-clips-v2-moving-m1.npz``."""
     return f"geowam-clips-v{CLIPS_VERSION}" + (f"-moving-m{MOVING_OBJECTS_VERSION}" if moving_objects else "") + ".npz"
 
 
 MOVING_OBJECTS_VERSION = 1
-"""Bump when :mod:`agents.geowam.augment` changes what it adds."""
+"""Bump when :mod:`evalkit.agents.geowam.augment` changes what it adds."""
 HISTORY_STEPS = (-10, -5, 0)  # 10 Hz samples of the 2 Hz history frames
 FUTURE_STEPS = tuple(5 * (k + 1) for k in range(8))
 OBJECT_MIN_HEIGHT_M = 0.3

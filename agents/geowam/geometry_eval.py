@@ -1,8 +1,8 @@
 """``evalkit geometry-eval``: GeoWAM's future-geometry table on held-out scenes.
 
-For every clip (3 history frames, 8 future frames at 2 Hz; see :mod:`agents.geowam.data`) the model forecasts the
+For every clip (3 history frames, 8 future frames at 2 Hz; see :mod:`evalkit.agents.geowam.data`) the model forecasts the
 point maps of the 8 future frames, each in the ego frame of its own time; ray depth Abs Rel and delta1 per step
-(``metrics.geometry_forecast``) are set beside two baselines built from the model's own current-frame prediction:
+(``evalkit.metrics.geometry_forecast``) are set beside two baselines built from the model's own current-frame prediction:
 *static* (the current points reused for every step) and *ego-warp* (the current points moved by the true future
 ego motion and re-projected into the future cameras). A model that forecasts the correction to the ego-motion warp
 (``future_residual``) is shown given the true future ego motion, as the ego-warp baseline is (``geowam``: an
@@ -17,9 +17,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.geowam.data import HISTORY_STEPS, OBJECT_MIN_HEIGHT_M, SCALE
+from evalkit.agents.geowam.data import HISTORY_STEPS, OBJECT_MIN_HEIGHT_M, SCALE
 from evalkit.core.sensors.camera import CameraRig
-from metrics.geometry_forecast import depth_errors, ego_warp_baseline, paired_step_difference, step_errors, summarize
+from evalkit.metrics.geometry_forecast import depth_errors, ego_warp_baseline, paired_step_difference, step_errors, summarize
 
 L2_STEPS = {"1s": 1, "2s": 3, "3s": 5, "4s": 7}
 """Future indices of the L2 errors at 1 .. 4 s (0.5 s steps), as DVGT reports them."""
@@ -31,13 +31,13 @@ def _to_hw3(points) -> np.ndarray:
 
 
 def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) -> dict:
-    """The table for ``model`` (a :class:`agents.geowam.model.GeoWAM`) on clips ``data``. Returns
+    """The table for ``model`` (a :class:`evalkit.agents.geowam.model.GeoWAM`) on clips ``data``. Returns
     ``{"samples", "rows": {name: {"abs_rel": [F], "delta1": [F], "abs_rel_mean", "delta1_mean"}},
     "current": {"abs_rel", "delta1"}, "planning": {...}}``; the model's row is missing for a model that forecasts
     images (the ``rgb-forecast`` variant)."""
     import torch
 
-    from agents.geowam.model import flush_denormals
+    from evalkit.agents.geowam.model import flush_denormals
 
     cfg = model.cfg
     h = len(HISTORY_STEPS)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from agents.geowam.data import OBJECT_MIN_HEIGHT_M, SCALE
+from evalkit.agents.geowam.data import OBJECT_MIN_HEIGHT_M, SCALE
 
 GAMMA = 1.0
 ALPHA = 0.2
@@ -81,7 +81,7 @@ def normal_loss(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) ->
 
 def object_weights(target: torch.Tensor, mask: torch.Tensor, object_weight: float) -> torch.Tensor | None:
     """Per-pixel weights (N, H, W): ``object_weight`` where the true point (N, 3, H, W) [x0.1 m, ego frame] is more
-    than :data:`~agents.geowam.data.OBJECT_MIN_HEIGHT_M` above the ground (vehicles, pedestrians, static objects, light heads), 1 elsewhere;
+    than :data:`~evalkit.agents.geowam.data.OBJECT_MIN_HEIGHT_M` above the ground (vehicles, pedestrians, static objects, light heads), 1 elsewhere;
     None for weight 1. A few percent of the pixels are objects, and the plain mean lets the flat ground drown them."""
     if object_weight == 1.0:
         return None

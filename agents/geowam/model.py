@@ -13,9 +13,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from agents.geowam.data import SCALE
-from agents.geowam.settings import GeoWAMConfig
-from agents.geowam.warp import ego_warp
+from evalkit.agents.geowam.data import SCALE
+from evalkit.agents.geowam.settings import GeoWAMConfig
+from evalkit.agents.geowam.warp import ego_warp
 from evalkit.core.sensors.camera import CameraRig
 
 

@@ -81,7 +81,7 @@ class TrainConfig:
     object_weight: float = 4.0
     """Weight of object pixels (true point above 0.3 m) in the point-map losses (1: every pixel alike)."""
     moving_objects: bool = True
-    """Train on clips with moving vehicles added where navtrain has few (:mod:`agents.geowam.augment`)."""
+    """Train on clips with moving vehicles added where navtrain has few (:mod:`evalkit.agents.geowam.augment`)."""
     checkpoint_every: int = 100
     """Steps between the resumable training states (``OUT.state.*``); an interrupted training resumes from the last."""
     seed: int = 0

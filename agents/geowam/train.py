@@ -1,6 +1,6 @@
 """Training GeoWAM on navtrain (``shared/specs/geowam.md`` §7.3-7.4) and writing a safetensors checkpoint.
 
-The checkpoint is ``NAME.safetensors`` beside ``NAME.json`` (:mod:`agents.checkpoint_io`); :func:`load_checkpoint`
+The checkpoint is ``NAME.safetensors`` beside ``NAME.json`` (:mod:`evalkit.agents.checkpoint_io`); :func:`load_checkpoint`
 rebuilds the model from both and refuses mismatched files with a message that says how to train one.
 """
 
@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from agents.checkpoint_io import CheckpointError, checkpoint_stem, read_checkpoint, save_checkpoint
-from agents.geowam.data import HISTORY_STEPS
-from agents.geowam.losses import total_loss
-from agents.geowam.model import GeoWAM, flush_denormals
-from agents.geowam.settings import CHECKPOINT_VERSION, DEFAULT_CHECKPOINT, GeoWAMConfig, TrainConfig, changed_fields
+from evalkit.agents.checkpoint_io import CheckpointError, checkpoint_stem, read_checkpoint, save_checkpoint
+from evalkit.agents.geowam.data import HISTORY_STEPS
+from evalkit.agents.geowam.losses import total_loss
+from evalkit.agents.geowam.model import GeoWAM, flush_denormals
+from evalkit.agents.geowam.settings import CHECKPOINT_VERSION, DEFAULT_CHECKPOINT, GeoWAMConfig, TrainConfig, changed_fields
 
 CHECKPOINT_FORMAT = "evalkit.geowam-checkpoint"
 STATE_FORMAT = "evalkit.geowam-training-state"
@@ -50,7 +50,7 @@ def _lr(step: int, cfg: TrainConfig) -> float:
 
 
 def train(data: dict, cfg: TrainConfig, out: Path, progress=None) -> dict:
-    """Train from clips ``data`` (see :mod:`agents.geowam.data`) and write ``out``.safetensors / .json."""
+    """Train from clips ``data`` (see :mod:`evalkit.agents.geowam.data`) and write ``out``.safetensors / .json."""
     with flush_denormals():
         return _train(data, cfg, out, progress)
 

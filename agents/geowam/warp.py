@@ -1,6 +1,6 @@
 """The ego-motion warp of a point map in torch: the base GeoWAM's future geometry is a correction to.
 
-The same operation as :func:`metrics.geometry_forecast.ego_warp_baseline` (the world held still, the ego moved by
+The same operation as :func:`evalkit.metrics.geometry_forecast.ego_warp_baseline` (the world held still, the ego moved by
 its motion: every current point moved into the ego frame of the future time and splatted into each view with a
 z-buffer, pixels no point reaches keeping the static copy), batched over samples, steps and views so training can
 build it for every batch. Without gradient: the model learns the correction, not the warp.

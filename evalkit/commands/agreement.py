@@ -24,9 +24,9 @@ def add_parser(sub) -> None:
 def main(args) -> int:
     import json
 
-    from evalkit.agreement import AgreementError, agreement, to_markdown, write
-    from evalkit.planner_process import AgentError
-    from evalkit.rundir import RunDirError
+    from evalkit.analysis.agreement import AgreementError, agreement, to_markdown, write
+    from evalkit.run.planner_process import AgentError
+    from evalkit.results.rundir import RunDirError
 
     if len(args.runs) % 2:
         return error(f"agreement: expected pairs of runs (pseudo-simulation, closed-loop), got {len(args.runs)} directories")
@@ -34,7 +34,7 @@ def main(args) -> int:
     try:
         study = agreement(pairs, seed=args.seed, resamples=args.resamples)
         if args.record_worst:
-            from evalkit.agreement import record_disagreements
+            from evalkit.analysis.agreement import record_disagreements
 
             study = record_disagreements(study, pairs, args.record_worst)
     except (AgreementError, RunDirError, AgentError) as exc:

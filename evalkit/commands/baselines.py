@@ -7,7 +7,7 @@ from pathlib import Path
 from evalkit.commands.common import console, error
 from evalkit.commands.run import add_backend_options
 from evalkit.config import add_run_options
-from metrics.definition import definition
+from evalkit.metrics.definition import definition
 
 BASELINES = ("human", "pdm-closed", "geowam", "ego-mlp", "constant-velocity", "stop")
 
@@ -23,10 +23,10 @@ def add_parser(sub) -> None:
 
 def main(args) -> int:
     from evalkit.config import RunConfig
-    from evalkit.results import merged_leaderboard
+    from evalkit.results.tables import merged_leaderboard
     from evalkit.commands.run import run_with_progress
-    from evalkit.rundir import RunDir
-    from scenarios.splits import split_config
+    from evalkit.results.rundir import RunDir
+    from evalkit.scenarios.splits import split_config
 
     try:
         stages = 2 if split_config(args.split).kind == "two_stage" else 1
@@ -41,9 +41,8 @@ def main(args) -> int:
         summary = run_with_progress(cfg, out, RunDir.is_run(out), args.backend, args.address)
         if isinstance(summary, int):
             return summary
-        metric = definition(summary.get("metric"))
-        console.print(f"{cfg.agent}: {metric.label} {100 * summary[metric.name]:.1f} ({summary['invalid_scenes']} invalid scenes, "
-                      f"{summary['wall_time_s']:.0f} s)")
+        console.print(f"{cfg.agent}: {summary.definition.label} {100 * summary.score:.1f} ({summary.invalid_scenes} invalid scenes, "
+                      f"{summary.wall_time_s:.0f} s)")
         dirs.append(out)
     text = merged_leaderboard(dirs, "md")
     (root / "leaderboard.md").write_text(text)

@@ -79,7 +79,7 @@ def progress(label: str, unit: str = "groups"):
 
 def ensure_split(name: str, num_logs: int | None = None, workers: int | None = None) -> Path:
     """A built-in split's directory, generated (with progress) if it is not cached yet."""
-    from scenarios.splits import MANIFEST, ensure_split as generate, split_config, split_dir
+    from evalkit.scenarios.splits import MANIFEST, ensure_split as generate, split_config, split_dir
 
     cfg = split_config(name, num_logs)
     if (split_dir(cfg) / MANIFEST).is_file():

@@ -8,7 +8,7 @@ from rich.console import Console
 from rich.table import Table
 
 from evalkit.commands.common import console, error
-from metrics.definition import definition
+from evalkit.metrics.definition import definition
 
 
 def add_parser(sub) -> None:
@@ -29,7 +29,7 @@ def add_parser(sub) -> None:
 
 def main(args) -> int:
     """Paired comparison of two runs; exit 1 when the --fail-if-drop gate trips (a planner's CI check)."""
-    from evalkit.compare import CompareError, compare_runs, table_rows, to_junit, to_markdown
+    from evalkit.analysis.compare import CompareError, compare_runs, table_rows, to_junit, to_markdown
     from evalkit.core.files import atomic_write
 
     try:

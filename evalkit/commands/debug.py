@@ -10,7 +10,7 @@ from evalkit.commands.common import console, error
 
 
 def add_parser(sub) -> None:
-    from agents.registry import DEFAULT_AGENT
+    from evalkit.agents.registry import DEFAULT_AGENT
 
     p = sub.add_parser("debug", help="plan one scene with an agent and print its sub-metrics, first infractions and snapshot")
     p.add_argument("token", help="scene token (searched in cached splits) or path to a scene JSON")
@@ -24,18 +24,18 @@ def add_parser(sub) -> None:
 def main(args) -> int:
     from rich.table import Table
 
-    from agents.base import agent_input_from_scene
-    from agents.checkpoint_io import CheckpointError
-    from agents.registry import AgentSpecError, parse_params
+    from evalkit.agents.base import agent_input_from_scene, call_agent
+    from evalkit.agents.checkpoint_io import CheckpointError
+    from evalkit.agents.registry import AgentSpecError, parse_params
     from evalkit.commands.scenarios import find_scene_file
     from evalkit.core.constants import SIM_DT_S
     from evalkit.core.types import Trajectory, TrajectoryError
-    from evalkit.records import scored_record
-    from evalkit.snapshots import snapshot
-    from evalkit.planner_process import load_agent
-    from metrics.api import ScoringOptions, score_plan
-    from metrics.definition import METRIC_NAMES, MULTIPLIERS
-    from scenarios.schema import SceneFormatError, load_scene
+    from evalkit.results.records import scored_record
+    from evalkit.viz.snapshots import snapshot
+    from evalkit.run.planner_process import load_agent
+    from evalkit.metrics.api import ScoringOptions, score_plan
+    from evalkit.metrics.definition import METRIC_NAMES, MULTIPLIERS
+    from evalkit.scenarios.schema import SceneFormatError, load_scene
 
     path = find_scene_file(args.token)
     if path is None:
@@ -54,7 +54,7 @@ def main(args) -> int:
 
         cameras = render_frames(scene, history_steps(sensors.history_frames))
     try:
-        plan = agent.compute_trajectory(agent_input_from_scene(scene, cameras=cameras), scene if getattr(agent, "requires_scene", False) else None)
+        plan = call_agent(agent, agent_input_from_scene(scene, cameras=cameras), scene)
         trajectory = plan if isinstance(plan, Trajectory) else Trajectory(plan)
         score, _ = score_plan(scene, trajectory, ScoringOptions(traffic=args.traffic))
     except TrajectoryError as exc:

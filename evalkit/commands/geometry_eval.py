@@ -20,14 +20,14 @@ def add_parser(sub) -> None:
 
 
 def main(args) -> int:
-    from agents.checkpoint_io import CheckpointError
-    from agents.geowam.clips import build_dataset
-    from agents.geowam.data import clips_cache_name
-    from agents.geowam.geometry_eval import evaluate, format_geometry_table
-    from agents.geowam.train import load_checkpoint
-    from agents.geowam.variants import resolve_checkpoint
-    from scenarios.schema import load_scene
-    from scenarios.splits import read_manifest, scored_rows
+    from evalkit.agents.checkpoint_io import CheckpointError
+    from evalkit.agents.geowam.clips import build_dataset
+    from evalkit.agents.geowam.data import clips_cache_name
+    from evalkit.agents.geowam.geometry_eval import evaluate, format_geometry_table
+    from evalkit.agents.geowam.train import load_checkpoint
+    from evalkit.agents.geowam.variants import resolve_checkpoint
+    from evalkit.scenarios.schema import load_scene
+    from evalkit.scenarios.splits import read_manifest, scored_rows
 
     try:
         model = load_checkpoint(resolve_checkpoint(args.checkpoint, args.variant, args.seed))

@@ -18,7 +18,7 @@ def add_parser(sub) -> None:
 
 
 def main(args) -> int:
-    from evalkit.results import merged_leaderboard, scene_coverage
+    from evalkit.results.tables import merged_leaderboard, scene_coverage
 
     dirs = [Path(d) for d in args.dirs]
     try:

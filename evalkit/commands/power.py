@@ -18,7 +18,7 @@ def _ints(text: str) -> list[int]:
 
 
 def _delta(text: str):
-    from evalkit.power import RetrainDelta
+    from evalkit.analysis.power import RetrainDelta
 
     try:
         delta, groups = text.split("@")
@@ -53,8 +53,8 @@ def main(args) -> int:
     import json
 
     from evalkit.core.files import atomic_write
-    from evalkit.power import PowerError, estimate, power_table, retrain_pairs_from_sweep, to_markdown
-    from evalkit.rundir import RunDirError
+    from evalkit.analysis.power import PowerError, estimate, power_table, retrain_pairs_from_sweep, to_markdown
+    from evalkit.results.rundir import RunDirError
 
     try:
         groups, seeds = _ints(args.groups), _ints(args.seeds)

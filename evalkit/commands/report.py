@@ -20,15 +20,15 @@ def add_parser(sub) -> None:
 
 def main(args) -> int:
     from evalkit.core.files import atomic_write
-    from evalkit.report import build_report
-    from evalkit.results import scene_coverage
+    from evalkit.analysis.report import build_report
+    from evalkit.results.tables import scene_coverage
 
     dirs = [Path(d) for d in args.dirs]
     try:
         notes = scene_coverage(dirs, allow_mismatch=args.allow_mismatch)
         study = None
         if args.stability:
-            from evalkit.stability import stability
+            from evalkit.analysis.stability import stability
 
             study = stability(dirs, args.workers)
         page = build_report(dirs, notes, study)

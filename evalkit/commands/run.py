@@ -6,11 +6,11 @@ from pathlib import Path
 
 from evalkit.commands.common import console, error, progress
 from evalkit.config import RunConfig, add_run_options, config_from_args
-from metrics.definition import definition
+from evalkit.metrics.definition import definition
 
 
 def add_parser(sub) -> None:
-    from agents.registry import DEFAULT_AGENT, agent_names
+    from evalkit.agents.registry import DEFAULT_AGENT, agent_names
 
     p = sub.add_parser("run", help=f"evaluate an agent on a split (default: {DEFAULT_AGENT} on navhard-mini)")
     add_run_options(p)
@@ -36,11 +36,11 @@ def run_with_progress(cfg: RunConfig, out: Path, resume: bool, backend: str, add
                       summary_extra: dict | None = None) -> dict | int:
     """The summary of running ``cfg`` into ``out`` with progress, or the exit status after printing why it failed
     (one line: the agent could not start, the directory holds another run, the disk is full, ...)."""
-    from agents.checkpoint_io import CheckpointError
-    from agents.registry import AgentSpecError
-    from evalkit.backends import RayUnavailable
-    from evalkit.planner_process import AgentError
-    from evalkit.runner import AllInvalid, RunDirError, RunFailed, run
+    from evalkit.agents.checkpoint_io import CheckpointError
+    from evalkit.agents.registry import AgentSpecError
+    from evalkit.run.backends import RayUnavailable
+    from evalkit.run.planner_process import AgentError
+    from evalkit.run.runner import AllInvalid, RunDirError, RunFailed, run
 
     try:
         with progress(f"{cfg.agent} on {cfg.split}") as update:
@@ -59,18 +59,17 @@ def execute(cfg: RunConfig, out: Path | None, resume: bool, backend: str, addres
     if isinstance(summary, int):
         return summary
     console.print((out / "leaderboard.md").read_text(), soft_wrap=True)
-    lat = summary["planner_latency_ms"]
-    metric = definition(summary.get("metric"))
-    console.print(f"{metric.label} {100 * summary[metric.name]:.1f} over {summary['groups']} groups; {summary['invalid_scenes']} invalid scenes; "
+    lat = summary.planner_latency_ms
+    console.print(f"{summary.definition.label} {100 * summary.score:.1f} over {summary.groups} groups; {summary.invalid_scenes} invalid scenes; "
                   f"planner latency p50 {lat.get('p50', 0):.1f} ms, p95 {lat.get('p95', 0):.1f} ms, max {lat.get('max', 0):.1f} ms"
-                  + (f" ({summary['over_budget_calls']} calls over the {cfg.planner_budget_ms:g} ms budget)" if cfg.planner_budget_ms else "")
-                  + f"; wall {summary['wall_time_s']:.0f} s", soft_wrap=True)
+                  + (f" ({summary.over_budget_calls} calls over the {cfg.planner_budget_ms:g} ms budget)" if cfg.planner_budget_ms else "")
+                  + f"; wall {summary.wall_time_s:.0f} s", soft_wrap=True)
     console.print(f"results in {out}/ (scores.parquet, scores.csv, summary.json, leaderboard.md)")
     return 0
 
 
 def main(args) -> int:
-    from agents.registry import AgentSpecError, parse_params
+    from evalkit.agents.registry import AgentSpecError, parse_params
 
     try:
         cfg = config_from_args(args, agent_params=parse_params(args.param))

@@ -31,8 +31,8 @@ def add_parser(sub) -> None:
 
 
 def list_splits(args) -> int:
-    from scenarios.generation import FAMILY_ORDER
-    from scenarios.splits import SPLITS, read_manifest, scored_rows
+    from evalkit.scenarios.generation import FAMILY_ORDER
+    from evalkit.scenarios.splits import SPLITS, read_manifest, scored_rows
 
     if args.split and args.split not in SPLITS:
         return error(f"unknown split {args.split!r}; built-in splits: {', '.join(SPLITS)}")
@@ -91,7 +91,7 @@ def show(args) -> int:
 
     from evalkit.core.scene import AGENT_T0_INDEX, agent_times_s, light_times_s
     from evalkit.core.types import TrafficLightState
-    from scenarios.schema import load_scene
+    from evalkit.scenarios.schema import load_scene
 
     path = find_scene_file(args.token)
     if path is None:

@@ -26,14 +26,14 @@ def add_parser(sub) -> None:
 def planned_tokens(cfg) -> list[str]:
     """Every scene a run of ``cfg`` plans, in order."""
     from evalkit.commands.common import ensure_split
-    from evalkit.protocol import load_groups
+    from evalkit.sim.protocol import load_groups
 
     groups = load_groups(ensure_split(cfg.split), cfg.stages)
     return [t for g in groups[: cfg.limit] for t in g.order]
 
 
 def main(args) -> int:
-    from agents.submission import SubmissionError, coverage, read_submission
+    from evalkit.agents.submission import SubmissionError, coverage, read_submission
 
     params = {"path": str(Path(args.trajectories).resolve()), "trust_pickle": args.trust_pickle}
     if args.label:

@@ -23,8 +23,8 @@ def main(args) -> int:
     import json
 
     from evalkit.core.files import atomic_write
-    from evalkit.rundir import RunDirError
-    from evalkit.stability import StabilityError, stability, to_markdown
+    from evalkit.results.rundir import RunDirError
+    from evalkit.analysis.stability import StabilityError, stability, to_markdown
 
     if len(args.dirs) < 2:
         return error("stability: expected at least two runs to rank")

@@ -25,9 +25,9 @@ def add_parser(sub) -> None:
 
 def main(args) -> int:
     """A grid of runs from a YAML file, resumable, joined into one table with per-axis intervals."""
-    from evalkit.backends import RayUnavailable
-    from evalkit.cell_archive import SUFFIX
-    from evalkit.sweep import SweepError, load_sweep, run_sweep
+    from evalkit.run.backends import RayUnavailable
+    from evalkit.results.archive import SUFFIX
+    from evalkit.analysis.sweep import SweepError, load_sweep, run_sweep
 
     overrides = {k: v for k, v in (("limit", args.limit), ("workers", args.workers)) if v is not None}
     try:

@@ -30,9 +30,9 @@ def add_parser(sub) -> None:
 def _ego_mlp(args) -> int:
     import numpy as np
 
-    from agents.ego_mlp import EgoMLPTrainConfig, scene_features, train_ego_mlp
-    from scenarios.schema import load_scene
-    from scenarios.splits import scene_files
+    from evalkit.agents.ego_mlp import EgoMLPTrainConfig, scene_features, train_ego_mlp
+    from evalkit.scenarios.schema import load_scene
+    from evalkit.scenarios.splits import scene_files
 
     if args.config or args.variant or args.seed is not None:
         return error("ego-mlp takes --steps, --split, --num-logs and --out only")
@@ -52,8 +52,8 @@ def _ego_mlp(args) -> int:
 def main(args) -> int:
     if args.model == "ego-mlp":
         return _ego_mlp(args)
-    from agents.geowam.configs import output_path, train_config
-    from agents.geowam.variants import resolve_checkpoint
+    from evalkit.agents.geowam.configs import output_path, train_config
+    from evalkit.agents.geowam.variants import resolve_checkpoint
 
     try:
         cfg = train_config(args.config, args.steps, args.variant, args.seed)
@@ -70,11 +70,11 @@ def main(args) -> int:
                          "to train over it")
         console.print(f"{present}.safetensors exists; not training again (--if-missing)")
         return _ship(present, args) if args.ship else 0
-    from agents.geowam.clips import build_dataset  # only now: the check above must stay cheap for a sweep's setup
-    from agents.geowam.data import clips_cache_name
-    from agents.geowam.train import CheckpointError, train
-    from scenarios.schema import load_scene
-    from scenarios.splits import scene_files
+    from evalkit.agents.geowam.clips import build_dataset  # only now: the check above must stay cheap for a sweep's setup
+    from evalkit.agents.geowam.data import clips_cache_name
+    from evalkit.agents.geowam.train import CheckpointError, train
+    from evalkit.scenarios.schema import load_scene
+    from evalkit.scenarios.splits import scene_files
 
     directory = ensure_split(args.split, args.num_logs)
     paths = scene_files(directory)
@@ -97,7 +97,7 @@ def main(args) -> int:
 def _other_training(checkpoint: Path, cfg) -> str:
     """Why the checkpoint at ``checkpoint`` is not what ``cfg`` would train ('' when it is): another format
     version or other training fields (a variant's place may hold one trained before the config changed)."""
-    from agents.geowam.settings import CHECKPOINT_VERSION, changed_fields
+    from evalkit.agents.geowam.settings import CHECKPOINT_VERSION, changed_fields
 
     try:
         meta = json.loads(Path(f"{checkpoint}.json").read_text())
@@ -110,8 +110,8 @@ def _other_training(checkpoint: Path, cfg) -> str:
 
 
 def _ship(checkpoint: Path, args) -> int:
-    from agents.geowam.train import ship_checkpoint
-    from agents.geowam.variants import shipped_variant
+    from evalkit.agents.geowam.train import ship_checkpoint
+    from evalkit.agents.geowam.variants import shipped_variant
 
     target = shipped_variant(args.variant, args.seed or 0)
     if Path(checkpoint) != target:

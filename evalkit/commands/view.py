@@ -6,7 +6,7 @@ import shutil
 from pathlib import Path
 
 from evalkit.commands.common import console, ensure_split, error
-from evalkit.rundir import RunDir
+from evalkit.results.rundir import RunDir
 
 
 def add_parser(sub) -> None:
@@ -30,12 +30,12 @@ def main(args) -> int:
         record = RunDir(run_dir).record(args.token)
         if record is None:
             return error(f"{run_dir}: no scene {args.token!r} in this run (see {run_dir / 'scores.csv'})")
-        from evalkit.recording import record_scene
-        from scenarios.schema import load_scene
+        from evalkit.viz.recording import record_scene
+        from evalkit.scenarios.schema import load_scene
 
         cfg = RunDir(run_dir).config()
         if cfg.get("mode") == "closed-loop":  # a drive is driven again, not replayed from one plan
-            from evalkit.worker import record_drive_again
+            from evalkit.run.worker import record_drive_again
 
             path = record_drive_again(run_dir, record.group)
         else:

@@ -10,7 +10,7 @@ radians, speeds in m/s. Time axes are fixed:
   metric cache holds them), or 10 Hz on the agent tracks' 56 samples for logs that have them;
 * the logged expert future: 8 rear-axle poses at 0.5 s in the ego frame of the current pose.
 
-The on-disk format (JSON + NPZ) lives in :mod:`scenarios.schema`.
+The on-disk format (JSON + NPZ) lives in :mod:`evalkit.scenarios.schema`.
 """
 
 from __future__ import annotations
@@ -184,7 +184,7 @@ class EgoLog:
     future_poses: np.ndarray | None
     """(8, 3) logged expert poses at 0.5 ... 4.0 s in the ego rear-axle frame of the current pose; None only in a
     scene built for scoring whose log has no expert future (the human filter then needs the human's states given,
-    :func:`metrics.api.score_rollout`)."""
+    :func:`evalkit.metrics.api.score_rollout`)."""
     driving_command: DrivingCommand
 
     @property

@@ -12,7 +12,7 @@ from highway_env.road.road import RoadNetwork
 
 from evalkit.core.highway.spec import EdgeInfo, ExpertSpec, LightSpec, PedestrianSpec, StaticSpec, VehicleSpec, WorldSpec
 from evalkit.core.types import AgentType
-from scenarios.generators.road_shapes import DASHED, NO_LINE, SOLID, annulus_ring, arc, rectangle, right_of, straight, unit
+from evalkit.scenarios.generators.road_shapes import DASHED, NO_LINE, SOLID, annulus_ring, arc, rectangle, right_of, straight, unit
 
 DIFFICULTIES = ("easy", "medium", "hard")
 _DENSITY = {"easy": 0.6, "medium": 1.0, "hard": 1.5}

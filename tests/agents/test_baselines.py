@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
 
-from agents.base import agent_input_from_scene
-from agents.baselines import ConstantVelocityAgent, HumanAgent, PDMClosedAgent, StopAgent
+from evalkit.agents.base import agent_input_from_scene
+from evalkit.agents.baselines import ConstantVelocityAgent, HumanAgent, PDMClosedAgent, StopAgent
 from evalkit.core.types import TrajectoryError
-from metrics.api import ScoringOptions, score_plan
-from scenarios.schema import load_scene
+from evalkit.metrics.api import ScoringOptions, score_plan
+from evalkit.scenarios.schema import load_scene
 
 
 @pytest.fixture(scope="module")

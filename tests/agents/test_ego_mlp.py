@@ -3,10 +3,10 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from agents.base import agent_input_from_scene  # noqa: E402
-from agents.checkpoint_io import CheckpointError  # noqa: E402
-from agents.ego_mlp import DEFAULT_CHECKPOINT, EgoMLPAgent, EgoMLPTrainConfig, load_ego_mlp, scene_features, train_ego_mlp  # noqa: E402
-from scenarios.schema import load_scene  # noqa: E402
+from evalkit.agents.base import agent_input_from_scene  # noqa: E402
+from evalkit.agents.checkpoint_io import CheckpointError  # noqa: E402
+from evalkit.agents.ego_mlp import DEFAULT_CHECKPOINT, EgoMLPAgent, EgoMLPTrainConfig, load_ego_mlp, scene_features, train_ego_mlp  # noqa: E402
+from evalkit.scenarios.schema import load_scene  # noqa: E402
 
 
 def _synthetic(n=256, seed=0):

@@ -5,10 +5,10 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from agents.geowam.clips import build_dataset  # noqa: E402
-from scenarios.schema import load_scene  # noqa: E402
-from agents.geowam.model import GeoWAM, GeoWAMConfig  # noqa: E402
-from agents.geowam.geometry_eval import evaluate, format_geometry_table  # noqa: E402
+from evalkit.agents.geowam.clips import build_dataset  # noqa: E402
+from evalkit.scenarios.schema import load_scene  # noqa: E402
+from evalkit.agents.geowam.model import GeoWAM, GeoWAMConfig  # noqa: E402
+from evalkit.agents.geowam.geometry_eval import evaluate, format_geometry_table  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -52,9 +52,9 @@ def test_a_model_that_decodes_the_future_outright_has_one_row(clips):
 
 
 def test_the_command_renders_only_the_clips_asked_for_and_writes_the_table(tiny_navhard, tmp_path, capsys):
-    from agents.geowam.train import TrainConfig, train
+    from evalkit.agents.geowam.train import TrainConfig, train
     from evalkit.cli import main
-    from scenarios.splits import ensure_split
+    from evalkit.scenarios.splits import ensure_split
 
     paths = [p for p in sorted(ensure_split("navtest-mini").glob("*.json")) if p.name != "manifest.json"][:2]
     train(build_dataset(paths, load_scene), TrainConfig(steps=1, batch=2), tmp_path / "ckpt")
@@ -68,7 +68,7 @@ def test_the_command_renders_only_the_clips_asked_for_and_writes_the_table(tiny_
 
 
 def test_beating_a_baseline_at_every_step_is_read_off_the_intervals():
-    from agents.geowam.geometry_eval import beats_at_every_step
+    from evalkit.agents.geowam.geometry_eval import beats_at_every_step
 
     assert beats_at_every_step({"low": [-0.3, -0.2], "high": [-0.1, -0.01]}, "abs_rel")
     assert not beats_at_every_step({"low": [-0.3, -0.2], "high": [-0.1, 0.01]}, "abs_rel")  # one step straddles 0

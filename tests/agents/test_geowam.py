@@ -2,8 +2,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from agents.geowam.losses import distillation_loss, normal_loss, point_loss, pose_loss, rgb_loss, trajectory_loss  # noqa: E402
-from agents.geowam.model import EGO_STATUS_DIM, GeoWAM, GeoWAMConfig  # noqa: E402
+from evalkit.agents.geowam.losses import distillation_loss, normal_loss, point_loss, pose_loss, rgb_loss, trajectory_loss  # noqa: E402
+from evalkit.agents.geowam.model import EGO_STATUS_DIM, GeoWAM, GeoWAMConfig  # noqa: E402
 
 
 def _status(b=1):
@@ -12,7 +12,7 @@ def _status(b=1):
 
 @pytest.fixture(autouse=True)
 def _fast_cpu():
-    from agents.geowam.model import flush_denormals
+    from evalkit.agents.geowam.model import flush_denormals
 
     with flush_denormals():
         yield
@@ -147,7 +147,7 @@ def test_too_few_valid_pixels_skip_the_point_loss():
 
 
 def test_an_untrained_forecast_is_the_ego_motion_warp_of_its_current_prediction(model):
-    from agents.geowam.model import FutureResidualHead
+    from evalkit.agents.geowam.model import FutureResidualHead
 
     images, status = torch.rand(1, 3, 4, 3, 32, 64), _status()
     poses = torch.tensor([[[0.1 * (k + 1), 0.0, 0.0] for k in range(8)]])  # 1 m per step straight on, x0.1
@@ -157,7 +157,7 @@ def test_an_untrained_forecast_is_the_ego_motion_warp_of_its_current_prediction(
     gate = torch.sigmoid(torch.tensor(FutureResidualHead.GATE_BIAS))
     assert float(gate) > 0.999
     # zero-initialised residual: the forecast is the warp, blended with the static copy by 1 - sigmoid(8) only
-    from agents.geowam.model import inv_log, log_compress
+    from evalkit.agents.geowam.model import inv_log, log_compress
 
     expected = inv_log(gate * log_compress(warp) + (1 - gate) * log_compress(static))
     assert torch.allclose(out["future_points"], expected, atol=1e-6)
@@ -173,8 +173,8 @@ def test_an_untrained_forecast_is_the_ego_motion_warp_of_its_current_prediction(
     assert not torch.allclose(again["future_points"], still["future_points"])
     # by default the warp follows the model's own plan
     own = model(images, status)
-    from agents.geowam.warp import ego_warp
-    from agents.geowam.data import SCALE
+    from evalkit.agents.geowam.warp import ego_warp
+    from evalkit.agents.geowam.data import SCALE
 
     plan = own["trajectory"].detach()
     metric = torch.cat([plan[..., :2] / SCALE, plan[..., 2:]], -1)
@@ -191,7 +191,7 @@ def test_the_absolute_forecast_variant_decodes_future_points_outright():
 
 
 def test_object_pixels_weigh_more_in_the_point_loss():
-    from agents.geowam.losses import object_weights
+    from evalkit.agents.geowam.losses import object_weights
 
     target = torch.zeros(1, 3, 10, 20)
     target[:, 2, :, :5] = 0.05  # a quarter of the pixels are 0.5 m up: objects (threshold 0.3 m = 0.03 x0.1)

@@ -4,9 +4,9 @@ path, are deterministic, and only go where the scene has too few."""
 import numpy as np
 import pytest
 
-from agents.geowam.augment import AGENT_T0_INDEX, clear_of_ego, ego_path, moving_near, with_moving_objects
+from evalkit.agents.geowam.augment import AGENT_T0_INDEX, clear_of_ego, ego_path, moving_near, with_moving_objects
 from evalkit.core.scene import agent_times_s
-from scenarios.schema import load_scene
+from evalkit.scenarios.schema import load_scene
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from agents.geowam.model import EGO_STATUS_DIM  # noqa: E402
-from agents.geowam.train import DEFAULT_CHECKPOINT, load_checkpoint  # noqa: E402
+from evalkit.agents.geowam.model import EGO_STATUS_DIM  # noqa: E402
+from evalkit.agents.geowam.train import DEFAULT_CHECKPOINT, load_checkpoint  # noqa: E402
 
 
 def test_shipped_checkpoint_loads_and_plans():
@@ -20,7 +20,7 @@ def test_shipped_checkpoint_loads_and_plans():
 
 
 def _shipped_variants():
-    from agents.geowam.variants import SHIPPED_VARIANTS
+    from evalkit.agents.geowam.variants import SHIPPED_VARIANTS
 
     return sorted(p.with_suffix("") for p in SHIPPED_VARIANTS.glob("*.safetensors"))
 
@@ -30,7 +30,7 @@ def test_each_shipped_ablation_checkpoint_is_the_training_its_name_says(stem):
     import json
     from dataclasses import asdict
 
-    from agents.geowam.configs import train_config
+    from evalkit.agents.geowam.configs import train_config
 
     name, _, seed = stem.name.rpartition("-seed")
     meta = json.loads(stem.with_suffix(".json").read_text())
@@ -51,7 +51,7 @@ def test_every_cell_of_the_ablation_sweep_has_its_checkpoint_shipped():
 
     import yaml
 
-    from agents.geowam.variants import SHIPPED_VARIANTS
+    from evalkit.agents.geowam.variants import SHIPPED_VARIANTS
 
     sweep = yaml.safe_load((Path(__file__).parents[2] / "sweeps" / "geowam_ablation.yaml").read_text())
     cells = [(c["agent_params.variant"], c["agent_params.seed"]) for c in sweep["cells"] if "agent_params.seed" in c]

@@ -5,9 +5,9 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from agents.geowam.clips import build_dataset  # noqa: E402
-from scenarios.schema import load_scene  # noqa: E402
-from agents.geowam.train import CheckpointError, TrainConfig, load_checkpoint, train  # noqa: E402
+from evalkit.agents.geowam.clips import build_dataset  # noqa: E402
+from evalkit.scenarios.schema import load_scene  # noqa: E402
+from evalkit.agents.geowam.train import CheckpointError, TrainConfig, load_checkpoint, train  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +24,7 @@ def test_clips_render_the_same_in_parallel_and_with_moving_objects_only_where_as
     paths = [generated_dir / f"{r['token']}.json" for r in generated_rows if r["role"] == "single"][:3]
     parallel = build_dataset(paths, load_scene, workers=2)
     assert all(np.array_equal(parallel[k], tiny_data[k]) for k in tiny_data)
-    from agents.geowam.augment import with_moving_objects
+    from evalkit.agents.geowam.augment import with_moving_objects
 
     singles = [generated_dir / f"{r['token']}.json" for r in generated_rows if r["role"] == "single"]
     sparse = [p for p in singles if with_moving_objects(load_scene(p)).agents.num_agents > load_scene(p).agents.num_agents][:2]
@@ -78,10 +78,10 @@ def test_missing_or_incompatible_checkpoints_say_how_to_train(tmp_path):
 
 
 def test_variants_resolve_to_their_own_checkpoint_and_say_how_to_train_a_missing_one(tmp_path, monkeypatch):
-    from agents.geowam.agent import GeoWAMAgent
-    from agents.geowam.train import DEFAULT_CHECKPOINT
-    from agents.geowam import variants
-    from agents.geowam.variants import resolve_checkpoint, variant_overrides
+    from evalkit.agents.geowam.agent import GeoWAMAgent
+    from evalkit.agents.geowam.train import DEFAULT_CHECKPOINT
+    from evalkit.agents.geowam import variants
+    from evalkit.agents.geowam.variants import resolve_checkpoint, variant_overrides
 
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
     monkeypatch.setattr(variants, "SHIPPED_VARIANTS", tmp_path / "shipped")  # the package ships the ablation's
@@ -102,7 +102,7 @@ def test_variants_resolve_to_their_own_checkpoint_and_say_how_to_train_a_missing
 
 
 def test_a_variant_checkpoint_sets_what_the_agent_asks_the_environment_for(tiny_data, tmp_path):
-    from agents.geowam.agent import GeoWAMAgent
+    from evalkit.agents.geowam.agent import GeoWAMAgent
 
     train(tiny_data, TrainConfig(steps=1, batch=2, model={"views": 1, "history": 2}), tmp_path / "front")
     agent = GeoWAMAgent(checkpoint=str(tmp_path / "front"))
@@ -110,7 +110,7 @@ def test_a_variant_checkpoint_sets_what_the_agent_asks_the_environment_for(tiny_
 
 
 def test_a_shipped_variant_checkpoint_is_preferred_to_training_one(tmp_path, monkeypatch, tiny_data):
-    import agents.geowam.variants as variants
+    import evalkit.agents.geowam.variants as variants
 
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path / "cache"))
     monkeypatch.setattr(variants, "SHIPPED_VARIANTS", tmp_path / "shipped")
@@ -160,7 +160,7 @@ def test_a_killed_training_resumes_from_its_last_state_and_refuses_another_confi
 
 
 def test_a_shipped_float16_copy_loads_as_float32_and_plans_within_rounding(tiny_data, tmp_path):
-    from agents.geowam.train import ship_checkpoint
+    from evalkit.agents.geowam.train import ship_checkpoint
 
     train(tiny_data, TrainConfig(steps=1, batch=2), tmp_path / "full")
     ship_checkpoint(tmp_path / "full", tmp_path / "shipped")

@@ -5,9 +5,9 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from agents.geowam.warp import ego_warp  # noqa: E402
+from evalkit.agents.geowam.warp import ego_warp  # noqa: E402
 from evalkit.core.sensors.camera import CameraRig  # noqa: E402
-from metrics.geometry_forecast import ego_warp_baseline  # noqa: E402
+from evalkit.metrics.geometry_forecast import ego_warp_baseline  # noqa: E402
 
 
 def _rig():

@@ -4,11 +4,11 @@ waiting at the line, and a parked car in the other lane (which is not the lead).
 import numpy as np
 import pytest
 
-from agents.planning import PATH_HALF_WIDTH_M, ego_lane, lead_vehicle, light_ahead, route_ahead
+from evalkit.agents.planning import PATH_HALF_WIDTH_M, ego_lane, lead_vehicle, light_ahead, route_ahead
 from evalkit.core import constants as C
 from evalkit.core.scene import Lane, MapPolygon, PolygonKind, TrafficLight
 from evalkit.core.types import AgentType, TrafficLightState
-from metrics.api import build_scene, object_tracks
+from evalkit.metrics.api import build_scene, object_tracks
 
 
 def _scene(car_y=0.0, light_states=TrafficLightState.RED, ego_x=0.0):

@@ -6,7 +6,7 @@ import pytest
 from highway_env.road.road import Road
 
 from evalkit.core.highway.world import run_world
-from scenarios.generators.families import FAMILIES
+from evalkit.scenarios.generators.families import FAMILIES
 
 FIELDS = ("x", "y", "heading", "speed", "valid", "ego_x", "ego_y", "ego_heading", "ego_speed", "ego_accel", "ego_crashed")
 

@@ -12,8 +12,8 @@ from evalkit.core.frames import (
 from evalkit.core.highway.export import export_map, export_tracks
 from evalkit.core.highway.spec import EdgeInfo, ExpertSpec, WorldSpec
 from evalkit.core.highway.world import run_world
-from scenarios.cutting import driving_command
-from scenarios.generators.road_shapes import arc, straight
+from evalkit.scenarios.cutting import driving_command
+from evalkit.scenarios.generators.road_shapes import arc, straight
 
 
 def test_mirror_is_its_own_inverse_and_flips_heading():

@@ -46,7 +46,7 @@ def test_sat_touching_counts_and_separated_does_not():
 
 
 def test_points_in_polygon_handles_a_keyhole_annulus():
-    from scenarios.generators.road_shapes import annulus_ring
+    from evalkit.scenarios.generators.road_shapes import annulus_ring
 
     ring = annulus_ring(10.0, 20.0)
     pts = np.array([[0.0, 0.0], [15.0, 0.3], [0.0, -15.0], [25.0, 0.0]])

@@ -124,8 +124,8 @@ def test_windowed_reactive_idm_moves_every_vehicle_exactly_as_projecting_onto_ev
     import traffic as crowding
     import traffic_baseline
 
-    from metrics.api import scene_initial_state
-    from scenarios.schema import load_scene
+    from evalkit.metrics.api import scene_initial_state
+    from evalkit.scenarios.schema import load_scene
 
     checked = 0
     for row in generated_rows[::3]:

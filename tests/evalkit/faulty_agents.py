@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from agents.baselines import ConstantVelocityAgent
+from evalkit.agents.baselines import ConstantVelocityAgent
 from evalkit.core.types import Trajectory
 
 FOREVER_S = 3600.0

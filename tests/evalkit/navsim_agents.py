@@ -1,9 +1,10 @@
-"""NAVSIM's constant-velocity and ego-status-MLP agents as NAVSIM's repository writes them, with only the imports
-changed to ``evalkit.navsim_compat`` (the port a user does), and one line more: the checkpoint is read with
-``torch.load(..., weights_only=True)``, which NAVSIM leaves implicit, so loading it can never run code. The test
-writes a Lightning-style ``state_dict`` file for it."""
+"""Planners written against NAVSIM's agent interface, as a NAVSIM user writes one, importing only
+``evalkit.navsim_compat`` (the port a user does). Written here, not taken from NAVSIM: each exercises one point of
+the interface the port must honour (a one-argument ``compute_trajectory``, a ``TrajectorySampling``, a
+``SensorConfig`` per camera and history index, a feature builder feeding ``forward``, a Lightning-style checkpoint
+whose keys carry the ``agent.`` prefix)."""
 
-from typing import Any, Dict, List, Optional
+import json
 
 import numpy as np
 import torch
@@ -11,82 +12,81 @@ import torch
 from evalkit.navsim_compat import (AbstractAgent, AbstractFeatureBuilder, AgentInput, SensorConfig, Trajectory,
                                    TrajectorySampling)
 
+FOUR_SECONDS = TrajectorySampling(time_horizon=4, interval_length=0.5)
 
-class ConstantVelocityAgent(AbstractAgent):
-    """Constant velocity baseline agent."""
+
+class HoldSpeedPlanner(AbstractAgent):
+    """Keeps the current speed straight ahead: the plan constant velocity makes, reached through NAVSIM's fields
+    (``ego_statuses[-1].ego_velocity`` in the ego frame, the sampling's pose count and spacing)."""
 
     requires_scene = False
 
-    def __init__(self, trajectory_sampling: TrajectorySampling = TrajectorySampling(time_horizon=4, interval_length=0.5)):
-        self._trajectory_sampling = trajectory_sampling
+    def __init__(self, trajectory_sampling: TrajectorySampling = FOUR_SECONDS):
+        super().__init__(trajectory_sampling)
 
     def name(self) -> str:
-        return self.__class__.__name__
+        return "HoldSpeedPlanner"
 
     def initialize(self) -> None:
-        pass
+        """Nothing to load."""
 
     def get_sensor_config(self) -> SensorConfig:
         return SensorConfig.build_no_sensors()
 
     def compute_trajectory(self, agent_input: AgentInput) -> Trajectory:
-        ego_velocity_2d = agent_input.ego_statuses[-1].ego_velocity
-        ego_speed = (ego_velocity_2d**2).sum(-1) ** 0.5
-        num_poses, dt = self._trajectory_sampling.num_poses, self._trajectory_sampling.interval_length
-        poses = np.array([[(time_idx + 1) * dt * ego_speed, 0.0, 0.0] for time_idx in range(num_poses)], dtype=np.float32)
-        return Trajectory(poses, self._trajectory_sampling)
+        speed_mps = float(np.hypot(*agent_input.ego_statuses[-1].ego_velocity))
+        sampling = self._trajectory_sampling
+        times_s = sampling.interval_length * np.arange(1, sampling.num_poses + 1)
+        poses = np.zeros((sampling.num_poses, 3), dtype=np.float32)  # NAVSIM's planners return float32 poses
+        poses[:, 0] = speed_mps * times_s
+        return Trajectory(poses, sampling)
 
 
-class EgoStatusFeatureBuilder(AbstractFeatureBuilder):
-    def __init__(self):
-        pass
+class StatusFeatures(AbstractFeatureBuilder):
+    """The current ego status as one vector: velocity (2), acceleration (2), the one-hot driving command (4)."""
 
     def get_unique_name(self) -> str:
-        return "ego_status_feature"
+        return "status_vector"
 
-    def compute_features(self, agent_input: AgentInput) -> Dict[str, torch.Tensor]:
-        ego_status = agent_input.ego_statuses[-1]
-        velocity = torch.tensor(ego_status.ego_velocity)
-        acceleration = torch.tensor(ego_status.ego_acceleration)
-        driving_command = torch.tensor(ego_status.driving_command)
-        return {"ego_status": torch.cat([velocity, acceleration, driving_command], dim=-1).float()}
+    def compute_features(self, agent_input: AgentInput) -> dict[str, torch.Tensor]:
+        now = agent_input.ego_statuses[-1]
+        parts = [np.asarray(now.ego_velocity), np.asarray(now.ego_acceleration), np.asarray(now.driving_command)]
+        return {"status_vector": torch.from_numpy(np.concatenate(parts).astype(np.float32))}
 
 
-class EgoStatusMLPAgent(AbstractAgent):
-    def __init__(self, trajectory_sampling: TrajectorySampling, hidden_layer_dim: int, lr: float,
-                 checkpoint_path: Optional[str] = None):
+class StatusRegressor(AbstractAgent):
+    """A learned planner in NAVSIM's shape: a torch module whose feature builder feeds ``forward`` and whose weights
+    come from a Lightning checkpoint (``{"state_dict": {"agent.<name>": tensor}}``) read with ``weights_only``, so
+    loading a file can never run code."""
+
+    def __init__(self, trajectory_sampling: TrajectorySampling, hidden: int, checkpoint_path: str | None = None):
         super().__init__(trajectory_sampling)
-        self._trajectory_sampling = trajectory_sampling
         self._checkpoint_path = checkpoint_path
-        self._lr = lr
-        self._mlp = torch.nn.Sequential(
-            torch.nn.Linear(8, hidden_layer_dim), torch.nn.ReLU(),
-            torch.nn.Linear(hidden_layer_dim, hidden_layer_dim), torch.nn.ReLU(),
-            torch.nn.Linear(hidden_layer_dim, hidden_layer_dim), torch.nn.ReLU(),
-            torch.nn.Linear(hidden_layer_dim, self._trajectory_sampling.num_poses * 3),
-        )
+        self.encoder = torch.nn.Sequential(torch.nn.Linear(8, hidden), torch.nn.Tanh())
+        self.head = torch.nn.Linear(hidden, trajectory_sampling.num_poses * 3)
 
     def name(self) -> str:
-        return self.__class__.__name__
+        return "StatusRegressor"
 
     def initialize(self) -> None:
-        state_dict: Dict[str, Any] = torch.load(self._checkpoint_path, map_location=torch.device("cpu"), weights_only=True)["state_dict"]
-        self.load_state_dict({k.replace("agent.", ""): v for k, v in state_dict.items()})
+        checkpoint = torch.load(self._checkpoint_path, map_location="cpu", weights_only=True)
+        prefix = "agent."
+        self.load_state_dict({k[len(prefix):]: v for k, v in checkpoint["state_dict"].items() if k.startswith(prefix)})
 
     def get_sensor_config(self) -> SensorConfig:
         return SensorConfig.build_no_sensors()
 
-    def get_feature_builders(self) -> List[AbstractFeatureBuilder]:
-        return [EgoStatusFeatureBuilder()]
+    def get_feature_builders(self) -> list[AbstractFeatureBuilder]:
+        return [StatusFeatures()]
 
-    def forward(self, features: Dict[str, torch.Tensor]) -> Dict[str, torch.Tensor]:
-        poses: torch.Tensor = self._mlp(features["ego_status"])
-        return {"trajectory": poses.reshape(-1, self._trajectory_sampling.num_poses, 3)}
+    def forward(self, features: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        flat = self.head(self.encoder(features["status_vector"]))
+        return {"trajectory": flat.reshape(-1, self._trajectory_sampling.num_poses, 3)}
 
 
-class FrontCameraAgent(ConstantVelocityAgent):
-    """Asks for the front camera of the last two frames and appends, per call, which cameras it got to ``log`` (a
-    JSON-lines file: the planner runs in a process of its own)."""
+class FrontCameraLogger(HoldSpeedPlanner):
+    """Asks for the front camera at history indices 2 and 3 (the last two frames) and appends, per call, which
+    cameras it received to ``log`` (JSON lines: the planner runs in a process of its own)."""
 
     def __init__(self, log: str):
         super().__init__()
@@ -96,14 +96,14 @@ class FrontCameraAgent(ConstantVelocityAgent):
         return SensorConfig(cam_f0=[2, 3])
 
     def compute_trajectory(self, agent_input: AgentInput) -> Trajectory:
-        import json
-
-        seen = [c.cam_f0 is not None and c.cam_f0.image is not None for c in agent_input.cameras]
+        front = [frame.cam_f0 is not None and frame.cam_f0.image is not None for frame in agent_input.cameras]
         with open(self.log, "a") as fh:
-            fh.write(json.dumps(seen + [agent_input.cameras[-1].cam_l0 is None]) + "\n")
+            fh.write(json.dumps([*front, agent_input.cameras[-1].cam_l0 is None]) + "\n")
         return super().compute_trajectory(agent_input)
 
 
-class TenPoseAgent(ConstantVelocityAgent):
+class TenPosePlanner(HoldSpeedPlanner):
+    """Plans 5 s (10 poses at 0.5 s), which evalkit must refuse with the reason."""
+
     def __init__(self):
         super().__init__(TrajectorySampling(num_poses=10, interval_length=0.5))

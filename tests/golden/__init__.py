@@ -1,7 +1,7 @@
 """Pinned ("golden") scores of the baselines on the mini splits.
 
 ``python -m tests.golden.update`` reruns them and rewrites ``scores.json``. Do that only together with a bump of
-``metrics.definition.METRIC_VERSION`` (or PDMS's version) or ``scenarios.splits.GENERATOR_VERSION`` and a CHANGELOG.md entry that says why
+``evalkit.metrics.definition.METRIC_VERSION`` (or PDMS's version) or ``evalkit.scenarios.splits.GENERATOR_VERSION`` and a CHANGELOG.md entry that says why
 the numbers moved; ``tests/test_golden.py`` enforces all three.
 """
 
@@ -23,23 +23,22 @@ change of the metric or the scenes moves a mini split's mean by 1e-3 or more (on
 
 
 def versions() -> dict:
-    from metrics.definition import METRIC_VERSION, PDMS
-    from scenarios.splits import GENERATOR_VERSION
+    from evalkit.metrics.definition import METRIC_VERSION, PDMS
+    from evalkit.scenarios.splits import GENERATOR_VERSION
 
     return {"metric_version": METRIC_VERSION, "pdms_metric_version": PDMS.version, "generator_version": GENERATOR_VERSION}
 
 
-def pinned_numbers(summary: dict) -> dict:
-    """What is pinned of one run: its score (EPDMS or PDMS), and every sub-metric of each stage."""
-    metric = summary.get("metric", "epdms")
-    doc = {metric: summary[metric], "invalid_scenes": summary["invalid_scenes"], "stage_one": summary["stage_one"]}
-    if summary.get("stage_two"):
-        doc["stage_two"] = summary["stage_two"]
+def pinned_numbers(summary) -> dict:
+    """What is pinned of one run (a RunSummary): its score (EPDMS or PDMS), and every sub-metric of each stage."""
+    doc = {summary.metric: summary.score, "invalid_scenes": summary.invalid_scenes, "stage_one": summary.stage_one}
+    if summary.stage_two:
+        doc["stage_two"] = summary.stage_two
     return doc
 
 
 def run_baselines(out: Path | None = None) -> dict:
-    from evalkit.runner import RunConfig, run
+    from evalkit.run.runner import RunConfig, run
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(out or tmp)

@@ -2,12 +2,12 @@ import numpy as np
 import pytest
 
 from evalkit.core.types import AgentType, TrajectoryError
-from metrics.api import ScoringOptions, score_plan, score_rollout
-from metrics.context import map_layers
-from metrics.definition import METRIC_NAMES
-from metrics.epdms import epdms
-from metrics.pdm_closed import pdm_closed
-from scenarios.schema import load_scene
+from evalkit.metrics.api import ScoringOptions, score_plan, score_rollout
+from evalkit.metrics.context import map_layers
+from evalkit.metrics.definition import METRIC_NAMES
+from evalkit.metrics.epdms import epdms
+from evalkit.metrics.pdm_closed import pdm_closed
+from evalkit.scenarios.schema import load_scene
 from tests.helpers import agents_from, constant_speed_track, line_states, make_scene, observe
 
 
@@ -83,8 +83,8 @@ from unittest import mock  # noqa: E402
 from evalkit.core.scene import AGENT_NUM_SAMPLES, AGENT_T0_INDEX, Lane, TrafficLight  # noqa: E402
 from evalkit.core.traffic import TrafficInput, log_replay  # noqa: E402
 from evalkit.core.types import TrafficLightState  # noqa: E402
-from metrics.api import build_scene, object_frames, object_tracks  # noqa: E402
-from metrics.comfort import history_series  # noqa: E402
+from evalkit.metrics.api import build_scene, object_frames, object_tracks  # noqa: E402
+from evalkit.metrics.comfort import history_series  # noqa: E402
 from tests.helpers import corridor_map, ego_log, red_light  # noqa: E402
 
 NO_FILTER = ScoringOptions(human_filter=False)
@@ -97,7 +97,7 @@ def _replay(scene, states):
 def test_given_reference_states_normalise_ep_and_pdm_closed_is_not_planned():
     scene = make_scene()
     agent, reference = line_states(0.0, 5.0), line_states(0.0, 10.0)  # 20 m and 40 m of centre progress
-    with mock.patch("metrics.api.pdm_closed", side_effect=AssertionError("PDM-Closed must not be re-planned")):
+    with mock.patch("evalkit.metrics.api.pdm_closed", side_effect=AssertionError("PDM-Closed must not be re-planned")):
         result = score_rollout(scene, agent, _replay(scene, agent), NO_FILTER, reference_states=reference)
     assert result.reference_progress_m == pytest.approx(40.0, abs=1e-6)
     assert result.values["ep"] == pytest.approx(20.0 / 40.0, abs=1e-6)

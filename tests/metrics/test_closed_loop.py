@@ -1,11 +1,11 @@
-"""CLS from a drive's windows, by hand (``metrics.closed_loop``)."""
+"""CLS from a drive's windows, by hand (``evalkit.metrics.closed_loop``)."""
 
 import numpy as np
 import pytest
 
 from evalkit.core.types import StateIndex as S
-from metrics.closed_loop import drive_ep, drive_progress_m, drive_score, drive_values, window_starts
-from metrics.definition import CLS
+from evalkit.metrics.closed_loop import drive_ep, drive_progress_m, drive_score, drive_values, window_starts
+from evalkit.metrics.definition import CLS
 
 
 def window(**changes):

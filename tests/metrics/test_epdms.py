@@ -2,9 +2,9 @@ import math
 
 import pytest
 
-from metrics.definition import METRIC_VERSION
-from metrics.epdms import SceneScore, epdms, human_filter
-from metrics.progress import normalised_progress
+from evalkit.metrics.definition import METRIC_VERSION
+from evalkit.metrics.epdms import SceneScore, epdms, human_filter
+from evalkit.metrics.progress import normalised_progress
 
 
 def test_worked_example_from_the_spec():
@@ -60,9 +60,9 @@ def test_ep_normalisation(agent, pool, expected):
 
 
 def test_on_a_scene_the_filter_lifts_a_red_light_the_human_also_ran_and_the_score_follows():
-    from metrics.api import human_metrics
-    from metrics.epdms import assemble
-    from metrics.result import invalid
+    from evalkit.metrics.api import human_metrics
+    from evalkit.metrics.epdms import assemble
+    from evalkit.metrics.result import invalid
     from tests.helpers import corridor_map, line_states, make_scene, red_light, score
 
     scene = make_scene(scene_map=corridor_map(connector_at=(30.0, 50.0)), lights=[red_light()])

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from metrics.geometry_forecast import depth_errors, forecast_table, static_baseline
+from evalkit.metrics.geometry_forecast import depth_errors, forecast_table, static_baseline
 
 
 def test_perfect_and_known_errors():
@@ -43,7 +43,7 @@ def _cast(rig, wall_x_m=None):
 
 def test_ego_warp_reprojects_into_the_future_cameras():
     from evalkit.core.sensors.camera import CameraRig
-    from metrics.geometry_forecast import ego_warp_baseline
+    from evalkit.metrics.geometry_forecast import ego_warp_baseline
 
     rig = CameraRig()
     rots, origins = rig.extrinsics()
@@ -65,7 +65,7 @@ def test_ego_warp_reprojects_into_the_future_cameras():
 
 def test_ego_warp_keeps_a_left_turn_a_left_turn():
     from evalkit.core.sensors.camera import CameraRig
-    from metrics.geometry_forecast import ego_warp_baseline
+    from evalkit.metrics.geometry_forecast import ego_warp_baseline
 
     rig = CameraRig()
     rots, origins = rig.extrinsics()
@@ -82,7 +82,7 @@ def test_ego_warp_keeps_a_left_turn_a_left_turn():
 
 
 def test_a_paired_difference_and_its_interval_over_samples():
-    from metrics.geometry_forecast import paired_step_difference
+    from evalkit.metrics.geometry_forecast import paired_step_difference
 
     # 4 samples x 2 steps: A beats B by exactly 0.01 on step 0 in every sample; on step 1 by 0.02 in two samples,
     # loses by 0.02 in one, and the fourth has no valid pixel there (NaN: dropped)

@@ -11,11 +11,11 @@ import math
 
 import pytest
 
-from metrics.api import ScoringOptions, score_plan, score_rollout
-from metrics.comfort import history_comfort, simulated_comfort
-from metrics.definition import EPDMS, PDMS, definition
-from metrics.progress import masked_progress, normalised_progress
-from scenarios.schema import load_scene
+from evalkit.metrics.api import ScoringOptions, score_plan, score_rollout
+from evalkit.metrics.comfort import history_comfort, simulated_comfort
+from evalkit.metrics.definition import EPDMS, PDMS, definition
+from evalkit.metrics.progress import masked_progress, normalised_progress
+from evalkit.scenarios.schema import load_scene
 from tests.helpers import line_states, make_scene
 
 

@@ -12,10 +12,10 @@ from reference_scorer import reference_scores  # noqa: E402
 from evalkit.core.tracker import simulate_plan  # noqa: E402
 from evalkit.core.traffic import TrafficInput, reactive_idm  # noqa: E402
 from evalkit.core.types import Trajectory  # noqa: E402
-from metrics.api import scene_initial_state  # noqa: E402
-from metrics.context import map_layers, observation_from_traffic  # noqa: E402
-from metrics.epdms import score_proposals  # noqa: E402
-from scenarios.schema import load_scene  # noqa: E402
+from evalkit.metrics.api import scene_initial_state  # noqa: E402
+from evalkit.metrics.context import map_layers, observation_from_traffic  # noqa: E402
+from evalkit.metrics.epdms import score_proposals  # noqa: E402
+from evalkit.scenarios.schema import load_scene  # noqa: E402
 
 
 def test_vectorised_and_reference_scorers_agree(generated_dir, generated_rows):
@@ -44,7 +44,7 @@ def test_batched_pdm_closed_plans_exactly_as_one_idm_loop_per_proposal(generated
     differs, within the tracker-fidelity tolerance)."""
     import pdm_closed_baseline
 
-    from metrics.pdm_closed import pdm_closed
+    from evalkit.metrics.pdm_closed import pdm_closed
 
     checked = with_objects = 0
     for row in generated_rows:

@@ -1,15 +1,15 @@
-"""The sub-metric knobs a stability study turns (``metrics.settings``), by hand; NAVSIM's values are the default."""
+"""The sub-metric knobs a stability study turns (``evalkit.metrics.settings``), by hand; NAVSIM's values are the default."""
 
 import numpy as np
 import pytest
 
 from evalkit.core import constants as C
 from evalkit.core.types import AgentType
-from metrics.collisions import TTC_OFFSETS
-from metrics.context import map_layers
-from metrics.epdms import score_proposals
-from metrics.progress import normalised_progress
-from metrics.settings import NOMINAL, MetricSettings
+from evalkit.metrics.collisions import TTC_OFFSETS
+from evalkit.metrics.context import map_layers
+from evalkit.metrics.epdms import score_proposals
+from evalkit.metrics.progress import normalised_progress
+from evalkit.metrics.settings import NOMINAL, MetricSettings
 from tests.helpers import agents_from, constant_speed_track, line_states, make_scene, observe
 
 

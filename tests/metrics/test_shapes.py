@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import given, settings, strategies as st
 
 from evalkit.core.geometry import box_corners, point_polyline_distance, project_to_polyline
-from metrics.shapes import RingSet, boxes_intersect_ring, ego_coords, points_in_ring, segments_intersect_boxes
+from evalkit.metrics.shapes import RingSet, boxes_intersect_ring, ego_coords, points_in_ring, segments_intersect_boxes
 
 coord = st.floats(-5, 5, allow_subnormal=False)
 size = st.floats(0.3, 4, allow_subnormal=False)

@@ -6,8 +6,8 @@ import pytest
 from evalkit.core import constants as C
 from evalkit.core.scene import Lane, MapPolygon, PolygonKind, SceneMap
 from evalkit.core.types import AgentType, StateIndex as S
-from metrics.comfort import extended_comfort, history_series
-from metrics.compliance import LK_RUN_STEPS
+from evalkit.metrics.comfort import extended_comfort, history_series
+from evalkit.metrics.compliance import LK_RUN_STEPS
 from tests.helpers import (
     agents_from,
     constant_speed_track,

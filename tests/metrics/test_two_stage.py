@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from metrics.two_stage import followup_weights, group_score
+from evalkit.metrics.two_stage import followup_weights, group_score
 
 
 def test_kernel_example_from_the_spec():

@@ -6,9 +6,9 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from scenarios.curation import RECIPE, CandidateScore, constant_velocity_plan, fallback_frames, family_schedule
-from scenarios.schema import load_scene
-from scenarios.splits import ensure_split, read_manifest, scored_rows
+from evalkit.scenarios.curation import RECIPE, CandidateScore, constant_velocity_plan, fallback_frames, family_schedule
+from evalkit.scenarios.schema import load_scene
+from evalkit.scenarios.splits import ensure_split, read_manifest, scored_rows
 
 
 def test_the_family_mix_deals_each_family_its_weight_in_every_cycle():
@@ -33,8 +33,8 @@ def test_acceptance_is_strict_below_the_cv_bound_and_inclusive_at_the_human_boun
 
 
 def test_about_the_control_share_of_slots_are_controls():
-    from scenarios.generation import control_slot
-    from scenarios.splits import split_config
+    from evalkit.scenarios.generation import control_slot
+    from evalkit.scenarios.splits import split_config
 
     cfg = split_config("navhard")
     share = np.mean([control_slot(cfg, i, RECIPE) for i in range(cfg.num_logs)])
@@ -54,8 +54,8 @@ def test_fallback_takes_the_least_solved_frames_the_human_solves_then_the_rest()
 
 
 def test_the_constant_velocity_plan_is_the_baselines():
-    from agents.base import AgentInput, EgoStatus
-    from agents.baselines import ConstantVelocityAgent
+    from evalkit.agents.base import AgentInput, EgoStatus
+    from evalkit.agents.baselines import ConstantVelocityAgent
 
     status = EgoStatus(pose=np.zeros(3), velocity=np.array([7.5, 0.4]), acceleration=np.zeros(2), driving_command=np.array([0, 1, 0, 0]))
     plan = ConstantVelocityAgent().compute_trajectory(AgentInput(ego_statuses=(status,), cameras=())).poses
@@ -65,7 +65,7 @@ def test_the_constant_velocity_plan_is_the_baselines():
 def test_a_curated_split_keeps_interesting_frames_and_its_scores_can_be_audited(tiny_navhard):
     """Every kept frame records constant velocity's and the human's scores; those that are not fallbacks meet the
     rule; and the scores are reproduced from the scene file alone (curation used nothing but CV and the human)."""
-    from scenarios.curation import score_candidate
+    from evalkit.scenarios.curation import score_candidate
 
     directory = ensure_split("navhard-mini")
     manifest = read_manifest(directory)
@@ -97,8 +97,8 @@ def test_every_follow_up_starts_on_a_lane_heading_along_it(tiny_navhard):
     from evalkit.core.scene import PolygonKind
     from evalkit.core.traffic import ego_corners
     from evalkit.core.types import StateIndex as S
-    from metrics.api import scene_initial_state
-    from scenarios.followups import MAX_START_HEADING_ERROR_RAD, lane_heading_error
+    from evalkit.metrics.api import scene_initial_state
+    from evalkit.scenarios.followups import MAX_START_HEADING_ERROR_RAD, lane_heading_error
 
     directory = ensure_split("navhard-mini")
     synthetic = [r for r in read_manifest(directory)["scenes"] if r["role"].startswith("synthetic")]
@@ -116,7 +116,7 @@ def test_every_follow_up_starts_on_a_lane_heading_along_it(tiny_navhard):
 
 def test_the_start_rule_rejects_a_start_across_its_lane():
     from evalkit.core.scene import Lane, SceneMap
-    from scenarios.followups import MAX_START_HEADING_ERROR_RAD, lane_heading_error
+    from evalkit.scenarios.followups import MAX_START_HEADING_ERROR_RAD, lane_heading_error
 
     lane = Lane("l", np.array([[0.0, 0.0], [50.0, 0.0]]), 4.0, 10.0, False, "rb")
     scene_map = SceneMap((lane,), (), ("l",))

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from evalkit.core.types import AgentType, TrafficLightState
-from scenarios.generators.families import FAMILIES
-from scenarios.schema import load_scene
+from evalkit.scenarios.generators.families import FAMILIES
+from evalkit.scenarios.schema import load_scene
 
 
 def scenes_of(generated_dir, generated_rows, family, role=None):

@@ -7,7 +7,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from evalkit.core.types import AgentType
-from scenarios.schema import SceneFormatError, _npz_bytes, load_scene, save_scene
+from evalkit.scenarios.schema import SceneFormatError, _npz_bytes, load_scene, save_scene
 from tests.helpers import agents_from, constant_speed_track, corridor_map, make_scene, red_light
 
 
@@ -188,7 +188,7 @@ def test_missing_file(tmp_path):
 
 def test_scenes_from_other_data_round_trip_lane_polygons_10hz_lights_no_past_no_expert(tmp_path):
     from evalkit.core.scene import AGENT_NUM_SAMPLES, Lane, TrafficLight
-    from metrics.api import build_scene
+    from evalkit.metrics.api import build_scene
     from tests.helpers import corridor_map
 
     base = corridor_map(connector_at=(12.0, 22.0))

@@ -3,10 +3,10 @@ import json
 
 import pytest
 
-import scenarios.generation as generation
-import scenarios.splits as splits
-from scenarios.generation import generate_log
-from scenarios.splits import SPLITS, ensure_split, split_config
+import evalkit.scenarios.generation as generation
+import evalkit.scenarios.splits as splits
+from evalkit.scenarios.generation import generate_log
+from evalkit.scenarios.splits import SPLITS, ensure_split, split_config
 
 
 def _files(path):

@@ -1,0 +1,256 @@
+"""``evalkit agreement``: does the pseudo-simulation predict driving? Per planner and scene, the two-stage EPDMS of a
+pseudo-simulation run against the CLS of a closed-loop run of the same planner on the same split.
+
+For each predictor - the two-stage score S_g, the one-stage EPDMS of the stage-1 frame alone, and the plain
+open-loop ADE of the stage-1 plan to the logged expert (negated, so that higher predicts better) - against the
+closed-loop score:
+
+* over (planner, scene) points: Pearson r, R^2 = r^2 and Spearman rho, with 95 % percentile intervals from a
+  bootstrap over scenes (a resampled scene brings every planner's point with it);
+* over planners: Kendall tau-b between the ranking by the predictor's mean and the ranking by mean CLS (with the
+  same bootstrap's interval);
+* the same per scenario family, and the (planner, scene) points where S_g and CLS disagree most, with their
+  recordings when the closed-loop run wrote them.
+
+A run compared with itself agrees exactly (r = rho = tau = 1): r is cov / sqrt(var_x var_y), and
+sqrt(fl(v * v)) = v in IEEE arithmetic.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from evalkit.results.rundir import RunDir
+
+PREDICTORS = ("two_stage", "one_stage", "neg_ade")
+LABELS = {"two_stage": "two-stage EPDMS", "one_stage": "one-stage EPDMS", "neg_ade": "open-loop ADE (negated)",
+          "closed": "closed-loop CLS"}
+
+
+class AgreementError(ValueError):
+    """Runs that cannot be paired (different splits, agents or scenes); the message names them."""
+
+
+def pearson(x: np.ndarray, y: np.ndarray) -> float:
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    dx, dy = x - x.mean(), y - y.mean()
+    den = math.sqrt(float(np.dot(dx, dx)) * float(np.dot(dy, dy)))
+    return float(np.dot(dx, dy)) / den if den > 0 else math.nan
+
+
+def ranks(x: np.ndarray) -> np.ndarray:
+    """Ranks 1..n with ties at their mean rank."""
+    x = np.asarray(x, float)
+    order = np.argsort(x, kind="stable")
+    r = np.empty(len(x))
+    r[order] = np.arange(1, len(x) + 1)
+    for v in np.unique(x):
+        tie = x == v
+        if tie.sum() > 1:
+            r[tie] = r[tie].mean()
+    return r
+
+
+def spearman(x: np.ndarray, y: np.ndarray) -> float:
+    return pearson(ranks(x), ranks(y))
+
+
+def kendall_tau_b(x: np.ndarray, y: np.ndarray) -> float:
+    """Kendall's tau-b of two scorings of the same items (ties count in neither the concordant nor discordant)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    i, j = np.triu_indices(len(x), 1)
+    sx, sy = np.sign(x[i] - x[j]), np.sign(y[i] - y[j])
+    den = math.sqrt(float(np.sum(sx != 0)) * float(np.sum(sy != 0)))
+    return float(np.sum(sx * sy)) / den if den > 0 else math.nan
+
+
+@dataclass(frozen=True)
+class PlannerRuns:
+    agent: str
+    pseudo: Path
+    closed: Path
+    groups: tuple[str, ...]
+    values: dict
+    """Predictor or "closed" -> (groups,) values in ``groups`` order."""
+    families: tuple[str, ...]
+
+
+def _ade(plan, future) -> float:
+    if plan is None or future is None:
+        return math.nan
+    return float(np.mean(np.linalg.norm(np.asarray(plan)[:, :2] - np.asarray(future)[:, :2], axis=1)))
+
+
+def load_planner(pseudo: Path, closed: Path) -> PlannerRuns:
+    """One planner's pseudo-simulation and closed-loop runs, paired by group (the stage-1 scene's token). The second
+    run's group score is the target whatever it is (a pseudo-simulation run against itself must agree exactly)."""
+    from evalkit.scenarios.schema import SceneFormatError, load_scene
+    from evalkit.scenarios.splits import ensure_split
+
+    ps, cs = RunDir(pseudo).summary(), RunDir(closed).summary()
+    if ps.metric == "cls":
+        raise AgreementError(f"{pseudo}: a closed-loop run given as the pseudo-simulation run")
+    if ps.split != cs.split or ps.agent != cs.agent:
+        raise AgreementError(f"{pseudo} ({ps.agent} on {ps.split}) and {closed} ({cs.agent} on {cs.split}) "
+                             "are not one planner on one split")
+    pg = {g.id: g for g in RunDir(pseudo).groups()}
+    cg = {g.id: g for g in RunDir(closed).groups()}
+    ids = tuple(g for g in pg if g in cg)
+    if not ids:
+        raise AgreementError(f"{pseudo} and {closed} share no scene")
+    split_dir = ensure_split(ps.split)
+    values = {k: [] for k in PREDICTORS + ("closed", "closed_windowed")}
+    families = []
+    for gid in ids:
+        p, c = pg[gid], cg[gid]
+        first = p.scored()
+        values["two_stage"].append(p.score)
+        values["one_stage"].append(first.epdms)
+        try:
+            future = load_scene(split_dir / f"{gid}.json").ego.future_poses
+        except (SceneFormatError, OSError):  # an unreadable scene has no expert to compare with
+            future = None
+        values["neg_ade"].append(-_ade(first.plan, future))
+        values["closed"].append(c.score)
+        values["closed_windowed"].append(c.score_windowed if c.score_windowed is not None else 0.0)
+        families.append(first.family)
+    return PlannerRuns(ps.agent, Path(pseudo), Path(closed), ids, {k: np.array(v, float) for k, v in values.items()},
+                       tuple(families))
+
+
+def _pooled(planners: list[PlannerRuns], key: str, scenes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    x = np.concatenate([p.values[key][scenes] for p in planners])
+    y = np.concatenate([p.values["closed"][scenes] for p in planners])
+    ok = np.isfinite(x) & np.isfinite(y)
+    return x[ok], y[ok]
+
+
+def _stats(planners: list[PlannerRuns], key: str, scenes: np.ndarray) -> dict:
+    x, y = _pooled(planners, key, scenes)
+    r = pearson(x, y)
+    means_x = [float(np.nanmean(p.values[key][scenes])) for p in planners]
+    means_y = [float(np.mean(p.values["closed"][scenes])) for p in planners]
+    return {"pearson_r": r, "r2": r * r if math.isfinite(r) else math.nan, "spearman_rho": spearman(x, y),
+            "kendall_tau": kendall_tau_b(np.array(means_x), np.array(means_y)) if len(planners) > 1 else math.nan,
+            "points": int(len(x))}
+
+
+def agreement(pairs: list[tuple[Path, Path]], seed: int = 0, resamples: int = 1000, worst: int = 10) -> dict:
+    """The study over ``pairs`` of (pseudo-simulation run, closed-loop run), one pair per planner."""
+    planners = [load_planner(Path(a), Path(b)) for a, b in pairs]
+    common = set(planners[0].groups)
+    for p in planners[1:]:
+        common &= set(p.groups)
+    if not common:
+        raise AgreementError("the planners' runs share no scene")
+    order = [g for g in planners[0].groups if g in common]
+    planners = [_restrict(p, order) for p in planners]
+    n = len(order)
+    rng = np.random.default_rng(seed)
+    boots = [rng.integers(0, n, n) for _ in range(resamples)]
+    everything = np.arange(n)
+    out = {"scenes": n, "planners": [p.agent for p in planners], "seed": seed, "resamples": resamples, "predictors": {}}
+    for key in PREDICTORS:
+        nominal = _stats(planners, key, everything)
+        samples = [_stats(planners, key, b) for b in boots]
+        for stat in ("pearson_r", "r2", "spearman_rho", "kendall_tau"):
+            vals = np.array([s[stat] for s in samples], float)
+            vals = vals[np.isfinite(vals)]
+            nominal[f"{stat}_ci"] = [float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))] if len(vals) else None
+        out["predictors"][key] = nominal
+    out["means"] = {p.agent: {**{k: float(np.nanmean(p.values[k])) for k in PREDICTORS + ("closed", "closed_windowed")},
+                              "pearson_r": pearson(p.values["two_stage"], p.values["closed"]),
+                              "spearman_rho": spearman(p.values["two_stage"], p.values["closed"])}
+                    for p in planners}
+    families = np.array(planners[0].families)
+    out["families"] = {}
+    for fam in sorted(set(families)):
+        idx = np.flatnonzero(families == fam)
+        out["families"][fam] = {"scenes": int(len(idx)), **{k: _stats(planners, k, idx) for k in ("two_stage", "one_stage")}}
+    gaps = []
+    for p in planners:
+        for i, gid in enumerate(order):
+            rec = p.closed / "recordings" / f"{gid}.rrd"
+            gaps.append({"agent": p.agent, "group": gid, "family": p.families[i], "two_stage": float(p.values["two_stage"][i]),
+                         "closed": float(p.values["closed"][i]), "gap": float(p.values["two_stage"][i] - p.values["closed"][i]),
+                         "recording": str(rec) if rec.is_file() else None})
+    gaps.sort(key=lambda g: -abs(g["gap"]))
+    out["disagreements"] = gaps[:worst]
+    out["points"] = {p.agent: {"two_stage": p.values["two_stage"].tolist(), "closed": p.values["closed"].tolist()}
+                     for p in planners}
+    return out
+
+
+def record_disagreements(study: dict, pairs: list[tuple[Path, Path]], count: int) -> dict:
+    """Drive the ``count`` largest disagreements again with ``--record all`` (the same drive: every step is
+    deterministic) into their closed-loop run's ``recordings/``, and link them in ``study``."""
+    from evalkit.run.worker import record_drive_again
+
+    closed_of = {load_agent(a): Path(b) for a, b in pairs}
+    for row in study["disagreements"][:count]:
+        row["recording"] = str(record_drive_again(closed_of[row["agent"]], row["group"]))
+    return study
+
+
+def load_agent(run_dir) -> str:
+    return RunDir(run_dir).summary().agent
+
+
+def _restrict(p: PlannerRuns, order: list[str]) -> PlannerRuns:
+    idx = [p.groups.index(g) for g in order]
+    return PlannerRuns(p.agent, p.pseudo, p.closed, tuple(order), {k: v[idx] for k, v in p.values.items()},
+                       tuple(p.families[i] for i in idx))
+
+
+def _fmt(v, ci=None) -> str:
+    if v is None or not math.isfinite(v):
+        return "-"
+    text = f"{v:.2f}"
+    return text + (f" [{ci[0]:.2f}, {ci[1]:.2f}]" if ci else "")
+
+
+def to_markdown(study: dict) -> str:
+    lines = [f"Agreement with closed-loop driving: {len(study['planners'])} planners x {study['scenes']} scenes "
+             f"(95 % bootstrap intervals over scenes, {study['resamples']} resamples, seed {study['seed']})", "",
+             "| predictor of CLS | Pearson r | R^2 | Spearman rho | Kendall tau (planners) |", "|---|---|---|---|---|"]
+    for key, s in study["predictors"].items():
+        lines.append(f"| {LABELS[key]} | {_fmt(s['pearson_r'], s['pearson_r_ci'])} | {_fmt(s['r2'], s['r2_ci'])} | "
+                     f"{_fmt(s['spearman_rho'], s['spearman_rho_ci'])} | {_fmt(s['kendall_tau'], s['kendall_tau_ci'])} |")
+    lines += ["", "| planner | two-stage EPDMS | one-stage EPDMS | ADE [m] | CLS | windowed EPDMS | r / rho within the planner |",
+              "|---|---|---|---|---|---|---|"]
+    for agent, m in sorted(study["means"].items(), key=lambda kv: -kv[1]["closed"]):
+        lines.append(f"| {agent} | {100 * m['two_stage']:.1f} | {100 * m['one_stage']:.1f} | {-m['neg_ade']:.2f} | "
+                     f"{100 * m['closed']:.1f} | {100 * m['closed_windowed']:.1f} | {_fmt(m['pearson_r'])} / {_fmt(m['spearman_rho'])} |")
+    lines += ["", "| family | scenes | r (two-stage) | rho (two-stage) | r (one-stage) | rho (one-stage) |", "|---|---|---|---|---|---|"]
+    for fam, f in study["families"].items():
+        lines.append(f"| {fam} | {f['scenes']} | {_fmt(f['two_stage']['pearson_r'])} | {_fmt(f['two_stage']['spearman_rho'])} | "
+                     f"{_fmt(f['one_stage']['pearson_r'])} | {_fmt(f['one_stage']['spearman_rho'])} |")
+    lines += ["", "Largest disagreements (two-stage EPDMS - CLS):", "", "| planner | scene | family | two-stage | CLS | recording |",
+              "|---|---|---|---|---|---|"]
+    for g in study["disagreements"]:
+        lines.append(f"| {g['agent']} | {g['group']} | {g['family']} | {100 * g['two_stage']:.1f} | {100 * g['closed']:.1f} | "
+                     f"{g['recording'] or '-'} |")
+    return "\n".join(lines) + "\n"
+
+
+def scatter_svg(study: dict) -> str:
+    from evalkit.viz.svgchart import scatter
+
+    series = {agent: (100 * np.array(v["two_stage"]), 100 * np.array(v["closed"])) for agent, v in study["points"].items()}
+    r2 = study["predictors"]["two_stage"]["r2"]
+    return scatter(series, "two-stage EPDMS (pseudo-simulation)", "CLS (closed-loop drive)",
+                   f"Two-stage EPDMS vs closed-loop score per scene (R^2 {r2:.2f})")
+
+
+def write(study: dict, out: Path) -> None:
+    from evalkit.core.files import atomic_write
+
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "agreement.json", (json.dumps(study, indent=1) + "\n").encode())
+    atomic_write(out / "agreement.md", to_markdown(study).encode())
+    atomic_write(out / "agreement.svg", scatter_svg(study).encode())

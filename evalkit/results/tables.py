@@ -1,0 +1,204 @@
+"""Run results on disk: per-scene table (parquet), NAVSIM-compatible CSV, summary JSON and a leaderboard table."""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from evalkit.core.files import atomic_write, points
+from evalkit.results.records import GroupResult, SceneRecord
+from evalkit.results.rundir import RunDir
+from evalkit.results.runfiles import comparability
+from evalkit.metrics.definition import EPDMS, MetricDefinition, definition
+
+NAVSIM_COLUMNS = {
+    "nc": "no_at_fault_collisions", "dac": "drivable_area_compliance", "ddc": "driving_direction_compliance",
+    "tlc": "traffic_light_compliance", "ep": "ego_progress", "ttc": "time_to_collision_within_bound",
+    "lk": "lane_keeping", "hc": "history_comfort", "ec": "two_frame_extended_comfort", "c": "comfort",
+    "mp": "ego_is_making_progress",
+}
+
+
+def groups_definition(groups: list[GroupResult]) -> MetricDefinition:
+    """The metric the groups were scored with (every record of a run shares it)."""
+    return groups[0].records[0].definition if groups and groups[0].records else EPDMS
+
+
+def _nanmean(values) -> float:
+    arr = np.array([v for v in values], dtype=np.float64)
+    arr = arr[np.isfinite(arr)]
+    return float(arr.mean()) if len(arr) else math.nan
+
+
+def scene_rows(groups: list[GroupResult]) -> list[dict]:
+    """One flat row per scene (no plan; the human filter's metrics comma-joined), for the tables."""
+    return [dict(r.to_row(plan=False), filtered=",".join(r.filtered)) for g in groups for r in g.records]
+
+
+def write_parquet(path: Path, rows: list[dict]) -> None:
+    columns = sorted({k for r in rows for k in r})
+    table = {}
+    for c in columns:
+        values = [r.get(c) for r in rows]
+        if c in ("start_point", "endpoint"):
+            table[f"{c}_x"] = [None if v is None else v[0] for v in values]
+            table[f"{c}_y"] = [None if v is None else v[1] for v in values]
+        else:
+            table[c] = values
+    write_table(path, pa.table(table))
+
+
+def write_table(path: Path, table: pa.Table) -> None:
+    """``table`` as a parquet file at ``path``, written atomically."""
+    buf = pa.BufferOutputStream()
+    pq.write_table(table, buf)
+    atomic_write(path, buf.getvalue().to_pybytes())
+
+
+def side_average(side: list[SceneRecord], metric: str) -> float:
+    """A stage-2 side's kernel-weighted average of one metric (NaN entries count 0, as NAVSIM's weighted sums)."""
+    values = np.array([r.value(metric) for r in side])
+    if np.isnan(values).all():  # no follow-up of the side could be scored: unknown, as stage 1 shows it, not 0
+        return math.nan
+    return float(np.nansum(np.array([r.weight for r in side]) * values))
+
+
+def stage_means(groups: list[GroupResult]) -> dict:
+    """Per-stage means of every sub-metric (stage 1: original and previous frames; stage 2: each group side's
+    weighted average), the stage score means (keyed by the metric's name), and the headline score, as NAVSIM's
+    summary rows compute them."""
+    d = groups_definition(groups)
+    keys = d.names + (d.name,)
+    stage_one = [r for g in groups for r in g.stage_one()]
+    out = {"stage_one": {m: _nanmean(r.value(m) for r in stage_one) for m in keys}}
+    if groups and groups[0].two_stage:
+        sides = [{m: side_average(side, m) for m in keys} for g in groups for side in g.stage_two_sides()]
+        out["stage_two"] = {k: _nanmean(s[k] for s in sides) for k in keys} if sides else {}
+    out["score"] = _nanmean(g.score for g in groups)
+    if groups and groups[0].score_exact is not None:
+        out["score_exact"] = _nanmean(g.score_exact for g in groups)
+    return out
+
+
+def navsim_csv(groups: list[GroupResult]) -> str:
+    """The per-scene CSV of NAVSIM's ``run_pdm_score`` (two-stage) or ``run_pdm_score_one_stage`` (§5.4); a PDMS
+    run has v1.1's columns (with ``comfort``)."""
+    d = groups_definition(groups)
+    subs, score_key = d.names, d.name
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    means = stage_means(groups)
+    fmt = lambda v: "" if v is None or (isinstance(v, float) and math.isnan(v)) else repr(float(v))
+    if groups and groups[0].two_stage:
+        columns = [NAVSIM_COLUMNS[m] for m in subs]
+        writer.writerow([""] + ["token", "valid"] + [f"{n}_stage_one" for n in columns] + [f"{n}_stage_two" for n in columns] + ["score"])
+        i = 0
+        for g in groups:
+            for r in g.real_records():  # NAVSIM has no exact-mode rows
+                one = [fmt(r.value(m)) if r.stage == 1 else "" for m in subs]
+                two = [fmt(r.value(m)) if r.stage == 2 else "" for m in subs]
+                writer.writerow([i, r.token, r.valid] + one + two + [fmt(r.epdms)])
+                i += 1
+        s1, s2 = means["stage_one"], means.get("stage_two", {})
+        blank = [""] * len(subs)
+        writer.writerow([i, "extended_pdm_score_stage_one", True] + [fmt(s1[m]) for m in subs] + blank + [fmt(s1[score_key])])
+        writer.writerow([i + 1, "extended_pdm_score_stage_two", True] + blank + [fmt(s2.get(m)) for m in subs] + [fmt(s2.get(score_key))])
+        writer.writerow([i + 2, "extended_pdm_score_combined", True] + [fmt(s1[m]) for m in subs]
+                        + [fmt(s2.get(m)) for m in subs] + [fmt(means["score"])])
+    else:
+        writer.writerow([""] + ["token", "valid"] + [NAVSIM_COLUMNS[m] for m in subs] + ["score"])
+        rows = [g.scored() for g in groups]
+        for i, r in enumerate(rows):
+            writer.writerow([i, r.token, r.valid] + [fmt(r.value(m)) for m in subs] + [fmt(r.epdms)])
+        s1 = means["stage_one"]
+        writer.writerow([len(rows), "average_all_frames", True] + [fmt(s1[m]) for m in subs] + [fmt(s1[score_key])])
+    return buf.getvalue()
+
+
+def leaderboard_markdown(rows: list[tuple[str, dict]], two_stage: bool, metric: MetricDefinition = EPDMS) -> str:
+    """The GeoWAM paper's layouts: navhard (rows S1 / S2 per method) or navtest (one row per method), in percent."""
+    pct = points
+    names = metric.names
+    head = [m.upper() for m in names]
+    if two_stage:
+        lines = ["| Method | Stage | " + " | ".join(head) + f" | {metric.label} |", "|---|---|" + "---|" * (len(head) + 1)]
+        for name, means in rows:
+            s1, s2 = means["stage_one"], means.get("stage_two", {})
+            lines.append(f"| {name} | S1 | " + " | ".join(pct(s1[m]) for m in names) + f" | {pct(means['score'])} |")
+            lines.append("|  | S2 | " + " | ".join(pct(s2.get(m)) for m in names) + " |  |")
+    else:
+        lines = ["| Method | " + " | ".join(head) + f" | {metric.label} |", "|---|" + "---|" * (len(head) + 1)]
+        for name, means in rows:
+            s1 = means["stage_one"]
+            lines.append(f"| {name} | " + " | ".join(pct(s1[m]) for m in names) + f" | {pct(means['score'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def scene_coverage(run_dirs: list[Path], allow_mismatch: bool = False) -> list[str]:
+    """Whether runs scored the same groups; raises ValueError naming the runs that differ (a ranking of 3 groups
+    against 10 says nothing), or with ``allow_mismatch`` returns that as warnings. Also warns when two runs carry the
+    same agent name (the tables tell them apart by directory)."""
+    runs = [(Path(d), set(RunDir(d).group_ids())) for d in run_dirs]
+    notes = []
+    first_dir, first = runs[0]
+    for d, ids in runs[1:]:
+        if ids != first:
+            why = (f"{d} scored {len(ids)} groups and {first_dir} {len(first)} ({len(ids & first)} in common): "
+                   "they are ranked over different scenes")
+            if not allow_mismatch:
+                raise ValueError(why + "; run them on the same split and --limit, or pass --allow-mismatch")
+            notes.append(why)
+    names = [RunDir(d).summary().agent for d, _ in runs]
+    for name in sorted({n for n in names if names.count(n) > 1}):
+        notes.append(f"agent {name!r} appears {names.count(name)} times; its rows are labelled with their run directories")
+    return notes
+
+
+def merged_leaderboard(run_dirs: list[Path], fmt: str = "md") -> str:
+    """Runs ranked by EPDMS in one table (markdown in the paper's layout, LaTeX or CSV). All runs must share the
+    split kind and the metric version; the error says which run differs."""
+    runs = [(Path(d), RunDir(d).summary()) for d in run_dirs]
+    first = runs[0][1]
+    for d, s in runs[1:]:
+        hard = comparability(first, s, str(runs[0][0]), str(d)).hard + (
+            (f"metric differs: {runs[0][0]} has {first.metric!r}, {d} has {s.metric!r}",) if s.metric != first.metric else ())
+        if hard:
+            raise ValueError(f"{hard[0]}; runs must be comparable")
+    metric = first.definition
+    runs.sort(key=lambda r: -(r[1].score if r[1].score == r[1].score else -1))
+    two_stage = first.stage_two is not None
+    names = [s.agent for _, s in runs]
+    rows = [(s.agent if names.count(s.agent) == 1 else f"{s.agent} ({d.name})",
+             {"stage_one": s.stage_one, "stage_two": s.stage_two or {}, "score": s.score}) for d, s in runs]
+    if fmt == "md":
+        return leaderboard_markdown(rows, two_stage, metric)
+    names = metric.names
+    cols = [m.upper() for m in names] + [metric.label]
+    pct = lambda v: points(v, missing="")
+    lines = []
+    for name, means in rows:
+        stages = [("S1", means["stage_one"]), ("S2", means["stage_two"])] if two_stage else [("", means["stage_one"])]
+        for k, (label, vals) in enumerate(stages):
+            cells = [pct(vals.get(m)) for m in names] + [pct(means["score"]) if k == 0 else ""]
+            lines.append(([name if k == 0 else ""] + ([label] if two_stage else []), cells))
+    if fmt == "csv":
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["method"] + (["stage"] if two_stage else []) + cols)
+        for head, cells in lines:
+            w.writerow(head + cells)
+        return buf.getvalue()
+    if fmt == "latex":
+        spec = "l" + ("c" if two_stage else "") + "|" + "c" * len(names) + "|c"
+        out = [f"\\begin{{tabular}}{{{spec}}}", "\\toprule",
+               " & ".join(["Method"] + (["Stage"] if two_stage else []) + cols) + " \\\\", "\\midrule"]
+        out += [" & ".join(head + cells) + " \\\\" for head, cells in lines]
+        out += ["\\bottomrule", "\\end{tabular}"]
+        return "\n".join(out) + "\n"
+    raise ValueError(f"format: expected md, latex or csv, got {fmt!r}")

@@ -1,0 +1,254 @@
+"""One closed-loop drive: the agent re-plans every ``1 / replan_hz`` seconds from what it would see then, NAVSIM's
+tracker executes each plan until the next one, and the traffic reacts, for the whole horizon.
+
+The drive starts at a scene (a two-stage split's stage-1 original, or a one-stage frame) in that scene's world
+(:mod:`evalkit.scenarios.worlds`: its generator's world simulated again, or one extrapolated from the scene alone). The first
+plan is made on the scene itself, so a drive whose replan interval is 4 s executes exactly the one-stage rollout of
+that plan for its first 4 s. Every later plan is made on a scene cut from the drive: the ego's simulated past as its
+history, the objects the ego has met within 100 m with their simulated past and a constant-velocity future (the
+drive's future is not known), the lights as the world's programme has them, the map around the ego, the
+driving command of the route there, and the logged expert's poses 0.5 ... 4 s ahead in the current ego frame as
+the "human" future (so the ``human`` agent drives the logged path, correcting its drift).
+
+Frames and units: world frame [m, rad], 10 Hz steps from the drive's t = 0; states are the tracker's (T, 11).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from evalkit.core import constants as C
+from evalkit.core.files import atomic_write
+from evalkit.core.frames import absolute_to_relative_poses
+from evalkit.core.paths import cache_root
+from evalkit.core.scene import AGENT_NUM_SAMPLES, AGENT_T0_INDEX, AgentTracks, EgoLog, Scene, SceneIdentity, SceneRole
+from evalkit.core.tracker import simulate_plan
+from evalkit.core.traffic import ReactiveTraffic, TrafficFrames, TrafficInput, log_replay
+from evalkit.core.types import StateIndex as S
+from evalkit.core.types import TrafficPolicy, Trajectory
+from evalkit.config import DriveSettings
+from evalkit.metrics.api import ScoringOptions, scene_initial_state, score_rollout
+from evalkit.metrics.closed_loop import WINDOW_STEPS, drive_progress_m, window_starts
+from evalkit.metrics.comfort import extended_comfort
+from evalkit.metrics.context import route_centerline, starting_lane
+from evalkit.metrics.definition import CLS
+from evalkit.metrics.epdms import SceneScore
+from evalkit.scenarios.cutting import crop_map, cut_lights
+from evalkit.scenarios.followups import light_programme
+from evalkit.scenarios.worlds import DriveWorld
+
+EC_OFFSET_S = 0.5
+
+
+@dataclass(frozen=True)
+class PlanCall:
+    """One re-planning of the drive: its step, the 8 ego-frame poses the agent returned and their 4 s rollout."""
+
+    step: int
+    poses: np.ndarray
+    rollout: np.ndarray
+    """(41, 11) the plan simulated from the state at ``step`` (executed until the next call)."""
+
+
+def drive_traffic_input(world: DriveWorld, num_states: int) -> TrafficInput:
+    """Every object of the world, its log from the scene's -1.5 s on (where the scene's own tracks begin, so a
+    vehicle's path is sampled from the same first point as the scene's traffic samples it), with the lights'
+    programme at each drive step."""
+    k0 = world.k0
+    tracks = world.tracks.subset(None, slice(k0 - AGENT_T0_INDEX, None))
+    polygons, states = light_programme(world.tracks, world.full_map, k0, num_states)
+    path_samples = None if world.logged_until is None else world.logged_until - (k0 - AGENT_T0_INDEX)
+    return TrafficInput(**tracks.track_fields(), t0_index=AGENT_T0_INDEX, scene_map=world.full_map, light_polygons=polygons,
+                        light_states=states, path_samples=path_samples)
+
+
+class _Replay:
+    """Log-replay traffic with :class:`ReactiveTraffic`'s stepping interface."""
+
+    def __init__(self, inp: TrafficInput, ego_state0: np.ndarray, num_states: int):
+        self._frames = log_replay(inp, np.repeat(ego_state0[None], num_states, axis=0))
+        self.inp = inp.subset(np.isin(np.array(inp.ids, dtype=object), np.array(self._frames.ids, dtype=object)))
+        self.step = 0
+
+    def advance(self, ego: np.ndarray) -> None:
+        self.step += 1
+
+    def frames(self, stop: int | None = None) -> TrafficFrames:
+        stop = self.step + 1 if stop is None else stop
+        return self._frames.subset(None, slice(0, stop))
+
+
+class Drive:
+    """The state of one closed-loop drive from ``scene`` in ``world``: :meth:`scene_now` is what the agent plans
+    on, :meth:`execute` runs its plan until the next re-planning, :attr:`done` says when the horizon is reached."""
+
+    def __init__(self, scene: Scene, world: DriveWorld, settings: DriveSettings = DriveSettings()):
+        if world.num_steps_after_t0 < settings.num_steps + C.NUM_SIM_STEPS:
+            raise ValueError(f"scene {scene.token}: its world holds {world.num_steps_after_t0} steps after t = 0, a drive "
+                             f"of {settings.horizon_s} s needs {settings.num_steps + C.NUM_SIM_STEPS}")
+        self.scene, self.world, self.settings = scene, world, settings
+        n = settings.num_steps
+        state0 = scene_initial_state(scene)
+        self.states = np.zeros((n + 1, len(state0)))
+        self.states[0] = state0
+        self.step = 0
+        inp = drive_traffic_input(world, n + 1)
+        cls = ReactiveTraffic if settings.traffic is TrafficPolicy.REACTIVE else _Replay
+        self.traffic = cls(inp, self.states[0], n + 1)
+        self.calls: list[PlanCall] = []
+        self.failure: str | None = None
+
+    @property
+    def done(self) -> bool:
+        return self.failure is not None or self.step >= self.settings.num_steps
+
+    @property
+    def time_s(self) -> float:
+        return self.step * C.SIM_DT_S
+
+    def scene_now(self) -> Scene:
+        """The scene the agent plans on now (the drive's start scene at t = 0)."""
+        return self.scene if self.step == 0 else self.scene_at(self.step)
+
+    def fail(self, reason: str) -> None:
+        """The agent could not plan: the drive ends here, invalid, with ``reason``."""
+        self.failure = f"at {self.time_s:.1f} s of the drive: {reason}"
+
+    def execute(self, poses: np.ndarray) -> int:
+        """Track the 8 ego-frame poses from the current state until the next re-planning (or the horizon); returns
+        the number of steps driven."""
+        if self.done:
+            raise RuntimeError("the drive is over")
+        j = self.step
+        rollout = simulate_plan(self.states[j], Trajectory(poses))
+        self.calls.append(PlanCall(j, np.asarray(poses, dtype=np.float64), rollout))
+        n = min(self.settings.replan_steps, self.settings.num_steps - j)
+        for m in range(1, n + 1):
+            self.traffic.advance(self.states[j + m - 1])
+            self.states[j + m] = rollout[m]
+        self.step = j + n
+        return n
+
+    # --- scenes cut from the drive ---------------------------------------------------------------------------------
+    def frames(self) -> TrafficFrames:
+        """The objects at every step driven so far (t = 0 ... now)."""
+        return self.traffic.frames()
+
+    def scene_at(self, j: int) -> Scene:
+        """The scene at drive step ``j`` <= now (see the module); its agents' future is a constant-velocity forecast."""
+        if j > self.step:
+            raise ValueError(f"step {j} is not driven yet (now {self.step})")
+        world, scene, k0 = self.world, self.scene, self.world.k0
+        ego = self._ego_log(j)
+        xy = ego.current_pose[:2]
+        scene_map = crop_map(world.full_map, xy)
+        ident = scene.identity
+        identity = SceneIdentity(f"{ident.token}-cl{j:03d}", ident.log_id, ident.timestamp_us + j * 100_000, ident.family,
+                                 ident.difficulty, ident.split, SceneRole.SYNTHETIC_NOW, original_token=ident.token,
+                                 tags=ident.tags + ("closed_loop",))
+        return Scene(identity, scene_map, cut_lights(world.tracks, k0 + j, scene_map), self._agents_at(j, xy), ego,
+                     {"closed_loop_from": ident.token, "drive_step": j})
+
+    def _ego_log(self, j: int) -> EgoLog:
+        past = self.scene.ego
+        driven = self.states[: j + 1]
+        # the logged past before the drive's t = 0, then the drive's own states; the last 1.5 s of that
+        history = lambda logged, cols: np.vstack([logged[:-1], driven[:, cols]])[-AGENT_T0_INDEX - 1 :]
+        pose = history(past.history_pose, [S.X, S.Y, S.HEADING])
+        vel = history(past.history_velocity, [S.VELOCITY_X, S.VELOCITY_Y])
+        acc = history(past.history_acceleration, [S.ACCELERATION_X, S.ACCELERATION_Y])
+        tracks, k = self.world.tracks, self.world.k0 + j
+        future_idx = np.minimum(k + 5 * (np.arange(C.TRAJECTORY_NUM_POSES) + 1), len(tracks.times_s) - 1)
+        future = absolute_to_relative_poses(pose[-1], tracks.ego_pose[future_idx])
+        return EgoLog(np.ascontiguousarray(pose), np.ascontiguousarray(vel), np.ascontiguousarray(acc),
+                      np.ascontiguousarray(future), self.world.driving_command(pose[-1, :2]))
+
+    def _agents_at(self, j: int, ego_xy: np.ndarray) -> AgentTracks:
+        frames, inp = self.frames(), self.traffic.inp
+        t0 = inp.t0_index
+        past = lambda log, sim: np.concatenate([log[:, t0 - AGENT_T0_INDEX : t0], sim[:, : j + 1]], axis=1)[:, -AGENT_T0_INDEX - 1 :]
+        x, y = past(inp.x, frames.x), past(inp.y, frames.y)
+        heading, speed, valid = past(inp.heading, frames.heading), past(inp.speed, frames.speed), past(inp.valid, frames.valid)
+        near = np.any(valid & (np.hypot(x - ego_xy[0], y - ego_xy[1]) <= C.SCENE_RADIUS_M), axis=1) & valid[:, -1]
+        dt = np.arange(1, AGENT_NUM_SAMPLES - AGENT_T0_INDEX) * C.SIM_DT_S
+        fut = lambda a: np.repeat(a[:, -1:], len(dt), axis=1)
+        fx = x[:, -1:] + np.cos(heading[:, -1:]) * speed[:, -1:] * dt
+        fy = y[:, -1:] + np.sin(heading[:, -1:]) * speed[:, -1:] * dt
+        full = dict(x=np.hstack([x, fx]), y=np.hstack([y, fy]), heading=np.hstack([heading, fut(heading)]),
+                    speed=np.hstack([speed, fut(speed)]), valid=np.hstack([valid, fut(valid)]))
+        keep = np.flatnonzero(near)
+        return AgentTracks(tuple(inp.ids[i] for i in keep), tuple(inp.types[i] for i in keep), inp.length_m[keep].copy(),
+                           inp.width_m[keep].copy(), **{k: np.where(full["valid"], v, 0.0)[keep] if k != "valid" else v[keep]
+                                                        for k, v in full.items()})
+
+    # --- scoring ---------------------------------------------------------------------------------------------------
+    def window_scene(self, w: int) -> Scene:
+        return self.scene if w == 0 else self.scene_at(w)
+
+    def score_window(self, w: int, options: ScoringOptions) -> tuple[Scene, SceneScore, float]:
+        """The EPDMS of the 4 s window from step ``w`` (driven already) and that window's EC (NaN where the drive did
+        not re-plan both at ``w`` and 0.5 s before)."""
+        if w + WINDOW_STEPS > self.step:
+            raise ValueError(f"window {w} ... {w + WINDOW_STEPS} is not driven yet (now {self.step})")
+        scene = self.window_scene(w)
+        frames = self.traffic.frames(w + WINDOW_STEPS + 1)
+        frames = frames.subset(None, slice(w, w + WINDOW_STEPS + 1))
+        score = score_rollout(scene, self.states[w : w + WINDOW_STEPS + 1], frames, options)
+        by_step = {c.step: c for c in self.calls}
+        now, before = by_step.get(w), by_step.get(w - int(round(EC_OFFSET_S / C.SIM_DT_S)))
+        ec = extended_comfort(now.rollout, before.rollout, EC_OFFSET_S).value if now is not None and before is not None else math.nan
+        return scene, score, float(ec)
+
+    def windows(self) -> tuple[int, ...]:
+        return window_starts(self.settings.num_steps)
+
+    def progress_m(self) -> float:
+        """Metres the drive gained along the route centreline from its start lane (on the world's whole map)."""
+        return drive_progress_m(self.states[: self.step + 1], drive_centerline(self.scene, self.world))
+
+
+def drive_centerline(scene: Scene, world: DriveWorld) -> np.ndarray:
+    pose = scene.ego.current_pose
+    return route_centerline(world.full_map, starting_lane(world.full_map, pose))
+
+
+# --- the reference drive (EP's normaliser) -------------------------------------------------------------------------
+def _reference_key(scene: Scene, world: DriveWorld, settings: DriveSettings) -> str:
+    digest = hashlib.sha256()
+    for part in (CLS.version, world.source, scene.token, settings.horizon_s, settings.replan_hz, settings.traffic.value,
+                 json.dumps(scene.extras.get("generator")), json.dumps(scene.extras.get("seed"))):
+        digest.update(str(part).encode() + b"|")
+    digest.update(np.ascontiguousarray(scene.ego.history_pose).tobytes())
+    digest.update(np.ascontiguousarray(scene.agents.x).tobytes())
+    return digest.hexdigest()[:24]
+
+
+def reference_progress_m(scene: Scene, world: DriveWorld, settings: DriveSettings, cache: bool = True) -> float:
+    """How far PDM-Closed gets along the route when it drives the same start closed-loop (in its own reacting
+    world); cached under ``$EVALKIT_CACHE/closed-loop-reference`` (it does not depend on the agent)."""
+    path = cache_root() / "closed-loop-reference" / f"{_reference_key(scene, world, settings)}.json"
+    if cache and path.is_file():
+        try:
+            return float(json.loads(path.read_text())["progress_m"])
+        except (OSError, ValueError, KeyError):
+            pass
+    from evalkit.agents.base import agent_input_from_scene, call_agent
+    from evalkit.agents.baselines import PDMClosedAgent
+
+    agent, drive = PDMClosedAgent(), Drive(scene, world, settings)
+    while not drive.done:
+        now = drive.scene_now()
+        drive.execute(call_agent(agent, agent_input_from_scene(now), now).poses)
+    progress = drive.progress_m()
+    if cache:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, json.dumps({"progress_m": progress, "token": scene.token, "metric_version": CLS.version}).encode())
+    return progress
+
+
+

@@ -1,0 +1,81 @@
+"""The Ray backend against a Ray head node the test starts: the same files as the local backend."""
+
+import json
+import secrets
+import shutil
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ray = pytest.importorskip("ray")
+
+from evalkit.run.runner import RunConfig, run  # noqa: E402
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def ray_head(tmp_path_factory):
+    """``ray start --head`` on loopback, as a user would start a one-machine cluster; stopped afterwards.
+
+    Ray 2.61 refuses ``ray start`` without an authentication token (token auth became the default; Ray >= 2.52
+    honours these variables, older ones ignore them): the head and this process, the client, share one token
+    through the environment, as the nodes of a real cluster would."""
+    cli = shutil.which("ray") or str(Path(sys.executable).with_name("ray"))
+    port = _free_port()
+    temp = tmp_path_factory.mktemp("ray")
+    with pytest.MonkeyPatch.context() as env:
+        env.setenv("RAY_AUTH_MODE", "token")
+        env.setenv("RAY_AUTH_TOKEN", secrets.token_hex(32))
+        started = subprocess.run([cli, "start", "--head", "--num-cpus", "2", "--port", str(port), "--include-dashboard", "false",
+                                  "--node-ip-address", "127.0.0.1", f"--temp-dir={temp}", "--disable-usage-stats"],
+                                 capture_output=True, text=True, timeout=180)
+        if started.returncode != 0:
+            pytest.fail(f"could not start a local Ray head: {started.stdout}\n{started.stderr}")
+        yield f"127.0.0.1:{port}"
+        subprocess.run([cli, "stop", "--force"], capture_output=True, timeout=120)
+
+
+def _without_timings(group: dict) -> dict:
+    for record in group["records"]:
+        record.pop("latency_ms")
+    return group
+
+
+@pytest.mark.slow
+def test_ray_and_local_backends_give_identical_results_on_navhard_mini(ray_head, tmp_path):
+    cfg = RunConfig(agent="constant-velocity", split="navhard-mini", workers=2)
+    local = run(cfg, tmp_path / "local")
+    remote = run(cfg, tmp_path / "ray", backend="ray", address=ray_head)
+    assert not ray.is_initialized()  # the run disconnects from what it connected to
+    assert remote.score == local.score and remote.config_hash == local.config_hash
+    for name in ("scores.csv", "leaderboard.md", "trajectories.json"):
+        assert (tmp_path / "ray" / name).read_bytes() == (tmp_path / "local" / name).read_bytes(), name
+    names = sorted(p.name for p in (tmp_path / "local" / "groups").iterdir())
+    assert names == sorted(p.name for p in (tmp_path / "ray" / "groups").iterdir()) and len(names) == local.groups
+    for name in names:
+        a = json.loads((tmp_path / "local" / "groups" / name).read_text())
+        b = json.loads((tmp_path / "ray" / "groups" / name).read_text())
+        assert _without_timings(a) == _without_timings(b)
+
+
+def test_a_sweep_on_ray_equals_the_local_sweep(ray_head, tiny_navhard, tmp_path):
+    from evalkit.analysis.sweep import load_sweep, run_sweep
+
+    path = tmp_path / "two.yaml"
+    path.write_text("base: {agent: constant-velocity, split: navhard-mini}\ngrid: {traffic: [reactive, log]}\n")
+    sweep = load_sweep(path)
+    local = run_sweep(sweep, tmp_path / "local", log=lambda line: None)
+    remote = run_sweep(sweep, tmp_path / "ray", backend="ray", address=ray_head, log=lambda line: None)
+    assert [c["status"] for c in remote["cells"]] == ["done", "done"]
+    for cell in sweep.cells:
+        a = (tmp_path / "local" / "cells" / cell.name / "scores.csv").read_bytes()
+        assert a == (tmp_path / "ray" / "cells" / cell.name / "scores.csv").read_bytes()
+    assert local["marginals"] == remote["marginals"]
