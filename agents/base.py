@@ -89,7 +89,7 @@ class Agent(ABC):
     def sensor_config(self) -> SensorConfig:
         return SensorConfig.no_sensors()
 
-    def initialize(self) -> None:
+    def initialize(self) -> None:  # noqa: B027 - an optional hook: most agents load nothing
         """Called once per worker before the first scene: load weights here."""
 
     @abstractmethod

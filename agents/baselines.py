@@ -12,7 +12,6 @@ from evalkit.core.traffic import TrafficInput, log_replay
 from evalkit.core.types import StateIndex as S
 from evalkit.core.types import TrafficLightState, Trajectory, TrajectoryError
 
-
 CREEP_SPEED_MPS = 4.0
 """Below this speed, a front bumper over a red light's line is a stop that overshot (:class:`PDMClosedAgent`)."""
 RED_HOLD_ZONE_M = 4.0
@@ -90,8 +89,12 @@ class PDMClosedAgent(Agent):
 
         light = light_ahead(scene)
         speed = float(np.hypot(*agent_input.current.velocity))
-        return (light is not None and light.state == TrafficLightState.RED and speed < CREEP_SPEED_MPS
-                and 0.0 < light.distance_m <= C.EGO_REAR_AXLE_TO_FRONT_M + RED_HOLD_ZONE_M)
+        return (
+            light is not None
+            and light.state == TrafficLightState.RED
+            and speed < CREEP_SPEED_MPS
+            and 0.0 < light.distance_m <= C.EGO_REAR_AXLE_TO_FRONT_M + RED_HOLD_ZONE_M
+        )
 
     def initial_state(self, scene: Scene) -> np.ndarray:
         """NAVSIM's initial state (steering 0) with, when ``steering_from_history``, the steering angle and yaw rate
@@ -158,5 +161,7 @@ class NeverBrakesAgent(Agent):
             raise TrajectoryError("the never-brakes agent needs the scene (requires_scene = True)")
         speed = float(np.hypot(*agent_input.current.velocity))
         path = route_ahead(scene)
-        poses = np.array([path.pose_at(speed * C.TRAJECTORY_INTERVAL_S * (k + 1)) for k in range(C.TRAJECTORY_NUM_POSES)])
+        poses = np.array(
+            [path.pose_at(speed * C.TRAJECTORY_INTERVAL_S * (k + 1)) for k in range(C.TRAJECTORY_NUM_POSES)]
+        )
         return Trajectory(absolute_to_relative_poses(scene.ego.current_pose, poses))

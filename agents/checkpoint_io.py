@@ -31,7 +31,9 @@ def save_checkpoint(out: Path | str, tensors: dict, meta: dict) -> None:
     atomic_write(str(out) + ".json", (json.dumps(meta, indent=1) + "\n").encode())
 
 
-def read_checkpoint(path: Path | str, fmt: str, version: int | tuple[int, ...], what: str, how_to_train: str) -> tuple[dict, dict]:
+def read_checkpoint(
+    path: Path | str, fmt: str, version: int | tuple[int, ...], what: str, how_to_train: str
+) -> tuple[dict, dict]:
     """(tensors, metadata) of checkpoint ``path`` of format ``fmt`` and ``version`` (or one of several);
     :class:`CheckpointError` naming the file and ``how_to_train``."""
     versions = (version,) if isinstance(version, int) else tuple(version)
@@ -48,9 +50,11 @@ def read_checkpoint(path: Path | str, fmt: str, version: int | tuple[int, ...], 
     if not isinstance(meta, dict):
         raise CheckpointError(f"{meta_path}: expected a JSON object, found {type(meta).__name__}; {how_to_train}")
     if meta.get("format") != fmt or meta.get("version") not in versions:
-        raise CheckpointError(f"{meta_path}: format {meta.get('format')!r} v{meta.get('version')!r}, expected {fmt!r} "
-                              f"v{' or v'.join(map(str, versions))}; "
-                              f"{how_to_train}")
+        raise CheckpointError(
+            f"{meta_path}: format {meta.get('format')!r} v{meta.get('version')!r}, expected {fmt!r} "
+            f"v{' or v'.join(map(str, versions))}; "
+            f"{how_to_train}"
+        )
     try:
         return load_file(str(weights)), meta
     except Exception as exc:  # safetensors raises its own error types for truncated or foreign files

@@ -1,4 +1,4 @@
-"""NAVSIM's EgoStatusMLPAgent (``shared/specs/epdms.md`` §5.2): the current velocity, acceleration and driving
+"""NAVSIM's EgoStatusMLPAgent (``docs/spec.md`` §5.2): the current velocity, acceleration and driving
 command -> MLP 8 -> 512 -> 512 -> 512 -> 24 (ReLU) -> 8 poses x (x, y, heading); L1 to the logged future, Adam 1e-4.
 
 It sees no sensors and nothing privileged: only the ego status of the current frame. A blind planner that still
@@ -35,15 +35,24 @@ def ego_features(velocity: np.ndarray, acceleration: np.ndarray, command_one_hot
 def scene_features(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """(features (8,), target poses (8, 3) in the ego rear-axle frame [m, m, rad]) of one training scene."""
     ego = scene.ego
-    return (ego_features(ego.history_velocity[-1], ego.history_acceleration[-1], ego.driving_command.one_hot),
-            ego.future_poses.astype(np.float32))
+    return (
+        ego_features(ego.history_velocity[-1], ego.history_acceleration[-1], ego.driving_command.one_hot),
+        ego.future_poses.astype(np.float32),
+    )
 
 
 def build_mlp():
     from torch import nn
 
-    return nn.Sequential(nn.Linear(8, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, HIDDEN), nn.ReLU(),
-                         nn.Linear(HIDDEN, HIDDEN), nn.ReLU(), nn.Linear(HIDDEN, 24))
+    return nn.Sequential(
+        nn.Linear(8, HIDDEN),
+        nn.ReLU(),
+        nn.Linear(HIDDEN, HIDDEN),
+        nn.ReLU(),
+        nn.Linear(HIDDEN, HIDDEN),
+        nn.ReLU(),
+        nn.Linear(HIDDEN, 24),
+    )
 
 
 @dataclass(frozen=True)
@@ -60,7 +69,9 @@ class EgoMLPTrainConfig:
         require_int("seed", self.seed)
 
 
-def train_ego_mlp(features: np.ndarray, targets: np.ndarray, cfg: EgoMLPTrainConfig, out: Path | str, progress=None) -> dict:
+def train_ego_mlp(
+    features: np.ndarray, targets: np.ndarray, cfg: EgoMLPTrainConfig, out: Path | str, progress=None
+) -> dict:
     """Fit the MLP to ``features`` (N, 8) -> ``targets`` (N, 8, 3) and write checkpoint ``out``."""
     import torch
 
@@ -81,9 +92,19 @@ def train_ego_mlp(features: np.ndarray, targets: np.ndarray, cfg: EgoMLPTrainCon
             progress(step + 1, cfg.steps, losses[-1])
     with torch.no_grad():
         full = float((model(x_all) - y_all).abs().mean())
-    metrics = {"train_seconds": time.perf_counter() - start, "samples": len(x_all), "l1_last_100": float(np.mean(losses[-100:])),
-               "l1_train_set": full}
-    meta = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "hidden": HIDDEN, "train": asdict(cfg), "metrics": metrics}
+    metrics = {
+        "train_seconds": time.perf_counter() - start,
+        "samples": len(x_all),
+        "l1_last_100": float(np.mean(losses[-100:])),
+        "l1_train_set": full,
+    }
+    meta = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "hidden": HIDDEN,
+        "train": asdict(cfg),
+        "metrics": metrics,
+    }
     save_checkpoint(out, model.state_dict(), meta)
     return metrics
 
@@ -94,7 +115,9 @@ def load_ego_mlp(path: Path | str = DEFAULT_CHECKPOINT):
     try:
         model.load_state_dict(weights)
     except RuntimeError as exc:
-        raise CheckpointError(f"{checkpoint_stem(path)}: incompatible with this ego-mlp ({exc}); {HOW_TO_TRAIN}") from None
+        raise CheckpointError(
+            f"{checkpoint_stem(path)}: incompatible with this ego-mlp ({exc}); {HOW_TO_TRAIN}"
+        ) from None
     return model.eval()
 
 

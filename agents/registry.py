@@ -6,11 +6,17 @@ import importlib
 import importlib.util
 from typing import Any
 
-BUILT_IN = {"geowam": "evalkit.agents.geowam.agent:GeoWAMAgent", "ego-mlp": "evalkit.agents.ego_mlp:EgoMLPAgent",
-            "constant-velocity": "evalkit.agents.baselines:ConstantVelocityAgent", "human": "evalkit.agents.baselines:HumanAgent",
-            "stop": "evalkit.agents.baselines:StopAgent", "pdm-closed": "evalkit.agents.baselines:PDMClosedAgent",
-            "submission": "evalkit.agents.submission:SubmissionAgent", "ignore-lights": "evalkit.agents.baselines:IgnoreLightsAgent",
-            "never-brakes": "evalkit.agents.baselines:NeverBrakesAgent"}
+BUILT_IN = {
+    "geowam": "evalkit.agents.geowam.agent:GeoWAMAgent",
+    "ego-mlp": "evalkit.agents.ego_mlp:EgoMLPAgent",
+    "constant-velocity": "evalkit.agents.baselines:ConstantVelocityAgent",
+    "human": "evalkit.agents.baselines:HumanAgent",
+    "stop": "evalkit.agents.baselines:StopAgent",
+    "pdm-closed": "evalkit.agents.baselines:PDMClosedAgent",
+    "submission": "evalkit.agents.submission:SubmissionAgent",
+    "ignore-lights": "evalkit.agents.baselines:IgnoreLightsAgent",
+    "never-brakes": "evalkit.agents.baselines:NeverBrakesAgent",
+}
 """Built-in agents by name, imported on first use: listing the names (``evalkit --help``) imports none of them, and
 only the learned ones pull in torch."""
 ENTRY_POINT_GROUP = "evalkit.agents"
@@ -74,8 +80,10 @@ def moved_spec(path: str) -> str | None:
 def _refuse_old_form(spec: str, path: str) -> None:
     new = moved_spec(path)
     if new is not None:
-        raise AgentSpecError(f"agent {spec!r}: {path!r} is the old form; evalkit's packages are installed as "
-                             f"evalkit.{path.split('.')[0]} since 0.2: use {new!r}")
+        raise AgentSpecError(
+            f"agent {spec!r}: {path!r} is the old form; evalkit's packages are installed as "
+            f"evalkit.{path.split('.')[0]} since 0.2: use {new!r}"
+        )
 
 
 def resolve_agent(spec: str, params: dict[str, Any] | None = None):
@@ -87,7 +95,9 @@ def resolve_agent(spec: str, params: dict[str, Any] | None = None):
         try:
             cls = plugins[spec].load()
         except Exception as exc:  # a broken third-party package: name it, don't crash the CLI with its traceback
-            raise AgentSpecError(f"agent {spec!r} (entry point {plugins[spec].value!r}): cannot load it ({exc})") from None
+            raise AgentSpecError(
+                f"agent {spec!r} (entry point {plugins[spec].value!r}): cannot load it ({exc})"
+            ) from None
     elif spec in BUILT_IN or ":" in spec:
         _refuse_old_form(spec, BUILT_IN.get(spec, spec))
         module_name, _, attr = BUILT_IN.get(spec, spec).partition(":")
@@ -96,7 +106,9 @@ def resolve_agent(spec: str, params: dict[str, Any] | None = None):
         except (ImportError, AttributeError) as exc:
             raise AgentSpecError(f"agent {spec!r}: cannot import {attr!r} from {module_name!r} ({exc})") from None
     else:
-        raise AgentSpecError(f"agent {spec!r}: expected one of {', '.join([*BUILT_IN, *plugins])} or package.module:Class")
+        raise AgentSpecError(
+            f"agent {spec!r}: expected one of {', '.join([*BUILT_IN, *plugins])} or package.module:Class"
+        )
     try:
         agent = cls(**params)
     except TypeError as exc:

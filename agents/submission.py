@@ -64,7 +64,9 @@ def _no_duplicate_keys(path: Path):
         seen = set()
         for key, _ in pairs:
             if key in seen:
-                raise SubmissionError(f"{path}: key {key!r} appears more than once in one object (a token planned twice?)")
+                raise SubmissionError(
+                    f"{path}: key {key!r} appears more than once in one object (a token planned twice?)"
+                )
             seen.add(key)
         return dict(pairs)
 
@@ -80,12 +82,16 @@ def read_submission(path: Path | str, trust_pickle: bool = False) -> Submission:
     split = agent = None
     if path.suffix == ".pkl":
         if not trust_pickle:
-            raise SubmissionError(f"{path}: a pickle can run arbitrary code when loaded; pass --trust-pickle if you trust its source")
+            raise SubmissionError(
+                f"{path}: a pickle can run arbitrary code when loaded; pass --trust-pickle if you trust its source"
+            )
         try:
             with path.open("rb") as fh:
                 doc = _NavsimUnpickler(fh).load()
         except Exception as exc:  # a damaged pickle raises anything
-            raise SubmissionError(f"{path}: not a readable NAVSIM submission pickle ({type(exc).__name__}: {exc})") from None
+            raise SubmissionError(
+                f"{path}: not a readable NAVSIM submission pickle ({type(exc).__name__}: {exc})"
+            ) from None
         if not isinstance(doc, dict):
             raise SubmissionError(f"{path}: expected NAVSIM's submission dict, found {type(doc).__name__}")
         pairs = []
@@ -114,7 +120,9 @@ def read_submission(path: Path | str, trust_pickle: bool = False) -> Submission:
         except RecursionError:
             raise SubmissionError(f"{path}: JSON nested too deeply to be a submission") from None
         if not isinstance(doc, dict) or doc.get("format") != FORMAT:
-            raise SubmissionError(f"{path}: field 'format': expected {FORMAT!r}, found {doc.get('format') if isinstance(doc, dict) else type(doc).__name__!r}")
+            raise SubmissionError(
+                f"{path}: field 'format': expected {FORMAT!r}, found {doc.get('format') if isinstance(doc, dict) else type(doc).__name__!r}"
+            )
         if doc.get("version") != VERSION:
             raise SubmissionError(f"{path}: field 'version': expected {VERSION}, found {doc.get('version')!r}")
         raw = doc.get("trajectories")
@@ -149,13 +157,25 @@ def coverage(submission: Submission, planned: list[str]) -> dict:
     planned_set, given = set(planned), set(submission.trajectories)
     missing = [t for t in planned if t not in given]
     unknown = sorted(given - planned_set)
-    return {"file": submission.path, "trajectories": len(given), "matched": len(planned_set & given),
-            "missing": len(missing), "unknown": len(unknown), "missing_examples": missing[:5], "unknown_examples": unknown[:5]}
+    return {
+        "file": submission.path,
+        "trajectories": len(given),
+        "matched": len(planned_set & given),
+        "missing": len(missing),
+        "unknown": len(unknown),
+        "missing_examples": missing[:5],
+        "unknown_examples": unknown[:5],
+    }
 
 
 def write_submission(path: Path | str, trajectories: dict[str, np.ndarray], agent: str, split: str) -> None:
-    doc = {"format": FORMAT, "version": VERSION, "agent": agent, "split": split,
-           "trajectories": {t: np.asarray(p, dtype=float).tolist() for t, p in trajectories.items()}}
+    doc = {
+        "format": FORMAT,
+        "version": VERSION,
+        "agent": agent,
+        "split": split,
+        "trajectories": {t: np.asarray(p, dtype=float).tolist() for t, p in trajectories.items()},
+    }
     atomic_write(Path(path), (json.dumps(doc) + "\n").encode())
 
 

@@ -37,16 +37,18 @@ def main() -> None:
     parser.add_argument("--groups", type=int, default=10)
     parser.add_argument("--agents", nargs="+", default=["constant-velocity", "pdm-closed"])
     args = parser.parse_args()
+    from evalkit.scenarios.splits import ensure_split
     from evalkit.sim.closed_loop_env import ClosedLoopEnv
     from evalkit.sim.env import PseudoSimEnv
-    from evalkit.scenarios.splits import ensure_split
 
     split_dir = ensure_split(args.split)
     pseudo = PseudoSimEnv(args.split, 2, split_dir=str(split_dir))
     ids = pseudo.group_ids()[: args.groups]
     print(f"{args.split}, {len(ids)} groups, one core, in-process")
-    print(f"{'agent':<20}{'two-stage [s/group]':>22}{'calls':>7}{'drive warm [s]':>16}{'cold [s]':>10}{'calls':>7}"
-          f"{'warm / two-stage':>18}{'cold / two-stage':>18}")
+    print(
+        f"{'agent':<20}{'two-stage [s/group]':>22}{'calls':>7}{'drive warm [s]':>16}{'cold [s]':>10}{'calls':>7}"
+        f"{'warm / two-stage':>18}{'cold / two-stage':>18}"
+    )
     for name in args.agents:
         agent = resolve_agent(name)
         if hasattr(agent, "initialize"):
@@ -64,8 +66,10 @@ def main() -> None:
             t = time.perf_counter()
             closed_calls = sum(play(closed, agent, g) for g in ids)
             t_warm = (time.perf_counter() - t) / len(ids)
-        print(f"{name:<20}{t_pseudo:>22.2f}{pseudo_calls / len(ids):>7.1f}{t_warm:>16.2f}{t_cold:>10.2f}"
-              f"{closed_calls / len(ids):>7.1f}{t_warm / t_pseudo:>18.2f}{t_cold / t_pseudo:>18.2f}")
+        print(
+            f"{name:<20}{t_pseudo:>22.2f}{pseudo_calls / len(ids):>7.1f}{t_warm:>16.2f}{t_cold:>10.2f}"
+            f"{closed_calls / len(ids):>7.1f}{t_warm / t_pseudo:>18.2f}{t_cold / t_pseudo:>18.2f}"
+        )
 
 
 if __name__ == "__main__":

@@ -25,21 +25,29 @@ def main() -> None:
         cfg = RunConfig(agent="geowam", split=args.split, limit=args.limit)
         run(RunConfig(agent="geowam", split=args.split, limit=1), root / "warmup")  # split, imports, torch start-up
         timings = {}
-        for label, config in (("no cache (peer)", cfg),
-                              ("cold cache", RunConfig(**{**cfg.__dict__, "frame_cache": str(root / "frames")})),
-                              ("cache filled by another cell", RunConfig(**{**cfg.__dict__, "frame_cache": str(root / "frames"),
-                                                                            "kernel_sigma_squared_m2": 0.5}))):
+        for label, config in (
+            ("no cache (peer)", cfg),
+            ("cold cache", RunConfig(**{**cfg.__dict__, "frame_cache": str(root / "frames")})),
+            (
+                "cache filled by another cell",
+                RunConfig(**{**cfg.__dict__, "frame_cache": str(root / "frames"), "kernel_sigma_squared_m2": 0.5}),
+            ),
+        ):
             start = time.perf_counter()
             summary = run(config, root / label.replace(" ", "-"))
             timings[label] = time.perf_counter() - start
             print(f"{label:30s} {timings[label]:6.1f} s  ({summary.scenes} scenes, EPDMS {100 * summary.score:.1f})")
-        same = (root / "no-cache-(peer)" / "scores.csv").read_bytes() == (root / "cold-cache" / "scores.csv").read_bytes()
+        same = (root / "no-cache-(peer)" / "scores.csv").read_bytes() == (
+            root / "cold-cache" / "scores.csv"
+        ).read_bytes()
         files = list((root / "frames").glob("*.npz"))
         size_mb = sum(f.stat().st_size for f in files) / 1e6
         print(f"cached run's scores identical to the uncached run's: {same}")
-        print(f"cache: {len(files)} frames, {size_mb:.0f} MB; a cell reading it takes "
-              f"{timings['cache filled by another cell'] / timings['no cache (peer)']:.2f}x the uncached time "
-              f"({timings['no cache (peer)'] / timings['cache filled by another cell']:.1f}x faster)")
+        print(
+            f"cache: {len(files)} frames, {size_mb:.0f} MB; a cell reading it takes "
+            f"{timings['cache filled by another cell'] / timings['no cache (peer)']:.2f}x the uncached time "
+            f"({timings['no cache (peer)'] / timings['cache filled by another cell']:.1f}x faster)"
+        )
 
 
 if __name__ == "__main__":

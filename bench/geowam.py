@@ -50,17 +50,25 @@ def main() -> None:
     for scene in scenes:
         texture = ground_texture(scene)
         frames = []
-        render_ms.append(_timed(lambda: frames.append([render_scene_frame(scene, rig, s, texture=texture) for s in (-10, -5, 0)]), 1)[0])
+        render_ms.append(
+            _timed(
+                lambda: frames.append([render_scene_frame(scene, rig, s, texture=texture) for s in (-10, -5, 0)]), 1
+            )[0]
+        )
         agent_input = agent_input_from_scene(scene, cameras=tuple(frames[-1]))
         geowam.compute_trajectory(agent_input)  # warm-up
         plan_ms.extend(_timed(lambda: geowam.compute_trajectory(agent_input), args.repeats))
         cv_ms.extend(_timed(lambda: cv.compute_trajectory(agent_input), args.repeats))
     plan, render, base = np.array(plan_ms), np.array(render_ms), np.array(cv_ms)
     print(f"{len(scenes)} scenes x {args.repeats}, torch {torch.__version__}, 1 thread")
-    print(f"geowam plan          : p50 {np.median(plan):6.1f} ms  p95 {np.percentile(plan, 95):6.1f} ms  "
-          f"({np.median(plan) / BUDGET_MS:.2f}x the {BUDGET_MS:.0f} ms target: {'met' if np.median(plan) <= BUDGET_MS else 'not met'})")
+    print(
+        f"geowam plan          : p50 {np.median(plan):6.1f} ms  p95 {np.percentile(plan, 95):6.1f} ms  "
+        f"({np.median(plan) / BUDGET_MS:.2f}x the {BUDGET_MS:.0f} ms target: {'met' if np.median(plan) <= BUDGET_MS else 'not met'})"
+    )
     print(f"rendering its input  : p50 {np.median(render):6.1f} ms  (3 frames x 4 views, excluding the ground texture)")
-    print(f"constant-velocity    : p50 {np.median(base) * 1e3:6.1f} us  (geowam is {np.median(plan) / np.median(base):.0f}x slower)")
+    print(
+        f"constant-velocity    : p50 {np.median(base) * 1e3:6.1f} us  (geowam is {np.median(plan) / np.median(base):.0f}x slower)"
+    )
 
 
 if __name__ == "__main__":

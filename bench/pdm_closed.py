@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import pdm_closed_baseline  # noqa: E402
 from common import best_ms, constant_velocity_states  # noqa: E402
+
 from evalkit.core.traffic import TrafficInput, reactive_idm  # noqa: E402
 from evalkit.metrics import pdm_closed  # noqa: E402
 from evalkit.metrics.context import map_layers, observation_from_traffic  # noqa: E402
@@ -48,12 +49,17 @@ def main() -> None:
     differ = 0
     for i in inputs:
         a, b = pdm_closed_baseline.pdm_closed(*i), pdm_closed.pdm_closed(*i)
-        differ += not (np.array_equal(a.proposals, b.proposals) and a.index == b.index
-                       and np.abs(a.states - b.states).max() <= 1e-9)
+        differ += not (
+            np.array_equal(a.proposals, b.proposals)
+            and a.index == b.index
+            and np.abs(a.states - b.states).max() <= 1e-9
+        )
     base = best_ms(pdm_closed_baseline.pdm_closed, inputs, args.repeats)
     now = best_ms(pdm_closed.pdm_closed, inputs, args.repeats)
-    print(f"{len(inputs)} scenes of {args.split}: baseline {base:.1f} ms/scene, now {now:.1f} ms/scene, "
-          f"{base / now:.1f}x; scenes whose plan differs: {differ}")
+    print(
+        f"{len(inputs)} scenes of {args.split}: baseline {base:.1f} ms/scene, now {now:.1f} ms/scene, "
+        f"{base / now:.1f}x; scenes whose plan differs: {differ}"
+    )
 
 
 if __name__ == "__main__":

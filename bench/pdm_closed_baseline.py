@@ -5,15 +5,26 @@ The scorer is today's (the same call in both). The peer of ``bench/pdm_closed.py
 from __future__ import annotations
 
 import numpy as np
-
 import tracker_baseline
+
 from evalkit.core import constants as C
 from evalkit.core.geometry import interpolate_polyline, points_in_polygon, polyline_arclength, project_to_polyline
 from evalkit.core.types import StateIndex as S
-from evalkit.metrics.pdm_closed import (IDM_ACCEL_MAX, IDM_DECEL_MAX, IDM_EXPONENT, IDM_HEADWAY_S, IDM_MIN_GAP_M, LATERAL_OFFSETS_M,
-                                PATH_MARGIN_M, SPEED_FRACTIONS, FALLBACK_SPEED_MPS, PDMClosedResult, _dense_path,
-                                constant_velocity_observation)
 from evalkit.metrics.epdms import score_proposals
+from evalkit.metrics.pdm_closed import (
+    FALLBACK_SPEED_MPS,
+    IDM_ACCEL_MAX,
+    IDM_DECEL_MAX,
+    IDM_EXPONENT,
+    IDM_HEADWAY_S,
+    IDM_MIN_GAP_M,
+    LATERAL_OFFSETS_M,
+    PATH_MARGIN_M,
+    SPEED_FRACTIONS,
+    PDMClosedResult,
+    _dense_path,
+    constant_velocity_observation,
+)
 from evalkit.metrics.progress import normalised_progress
 
 
@@ -78,7 +89,18 @@ def pdm_closed(initial_state, layers, obs) -> PDMClosedResult:
     states = tracker_baseline.simulate_reference(initial_state, proposals)
     scored = score_proposals(states, layers, forecast, history=None)
     pool = [(p.progress_m, p.multiplier_product) for p in scored]
-    scores = np.array([p.multiplier_product * (5 * normalised_progress(p.progress_m, pool).value + 5 * p.metrics["ttc"].value
-                                               + 2 * p.metrics["lk"].value + 2 * p.metrics["hc"].value) / 14.0 for p in scored])
+    scores = np.array(
+        [
+            p.multiplier_product
+            * (
+                5 * normalised_progress(p.progress_m, pool).value
+                + 5 * p.metrics["ttc"].value
+                + 2 * p.metrics["lk"].value
+                + 2 * p.metrics["hc"].value
+            )
+            / 14.0
+            for p in scored
+        ]
+    )
     best = int(np.argmax(scores))
     return PDMClosedResult(states[best], best, scores, proposals)

@@ -21,9 +21,9 @@ import ray
 from ray.util import ActorPool
 
 from evalkit.run.backends import _RayWorker
-from evalkit.sim.env import PseudoSimEnv
 from evalkit.run.runner import RunConfig
 from evalkit.scenarios.splits import ensure_split
+from evalkit.sim.env import PseudoSimEnv
 
 
 def _rss_mb() -> float:
@@ -45,8 +45,10 @@ def _report(label: str, samples: list[float], wall: float) -> None:
     n = len(samples)
     at = lambda f: samples[max(0, int(f * n) - 1)]
     slope = np.polyfit(np.arange(n), samples, 1)[0] * 100 if n > 2 else float("nan")
-    print(f"{label:34s} RSS at 10% {at(0.1):7.0f} MB, 50% {at(0.5):7.0f} MB, 100% {at(1.0):7.0f} MB; "
-          f"growth {slope:+6.1f} MB per 100 groups; {n} groups in {wall:.0f} s")
+    print(
+        f"{label:34s} RSS at 10% {at(0.1):7.0f} MB, 50% {at(0.5):7.0f} MB, 100% {at(1.0):7.0f} MB; "
+        f"growth {slope:+6.1f} MB per 100 groups; {n} groups in {wall:.0f} s"
+    )
 
 
 def main() -> None:

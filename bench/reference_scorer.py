@@ -72,8 +72,9 @@ def _orient(a, b, c):
 def _seg_touch(p0, p1, q0, q1):
     o1, o2, o3, o4 = _orient(p0, p1, q0), _orient(p0, p1, q1), _orient(q0, q1, p0), _orient(q0, q1, p1)
     if o1 == 0 and o2 == 0 and o3 == 0 and o4 == 0:
-        return (max(min(p0[0], p1[0]), min(q0[0], q1[0])) <= min(max(p0[0], p1[0]), max(q0[0], q1[0]))
-                and max(min(p0[1], p1[1]), min(q0[1], q1[1])) <= min(max(p0[1], p1[1]), max(q0[1], q1[1])))
+        return max(min(p0[0], p1[0]), min(q0[0], q1[0])) <= min(max(p0[0], p1[0]), max(q0[0], q1[0])) and max(
+            min(p0[1], p1[1]), min(q0[1], q1[1])
+        ) <= min(max(p0[1], p1[1]), max(q0[1], q1[1]))
     return o1 * o2 <= 0 and o3 * o4 <= 0
 
 
@@ -86,8 +87,9 @@ def _seg_box(p0, p1, quad):
 def _box_ring(quad, ring):
     if any(_inside_closed_convex(x, y, quad) for x, y in ring):
         return True
-    from evalkit.core.geometry import points_in_polygon
     import numpy as np
+
+    from evalkit.core.geometry import points_in_polygon
 
     if points_in_polygon(np.array(quad), np.array(ring)).any():
         return True
@@ -171,7 +173,7 @@ def reference_scores(states, layers, obs) -> dict[str, float]:
     for t in range(1, steps):
         d = math.hypot(ego[t][1][0] - ego[t - 1][1][0], ego[t][1][1] - ego[t - 1][1][1])
         disp.append(d if onc[t] and not c_inter[t] else 0.0)
-    worst = max(sum(disp[max(0, t - 10): t + 1]) for t in range(steps))
+    worst = max(sum(disp[max(0, t - 10) : t + 1]) for t in range(steps))
     ddc = 1.0 if worst < 2.0 else 0.5 if worst < 6.0 else 0.0
 
     tlc = 1.0

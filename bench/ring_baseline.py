@@ -36,7 +36,10 @@ class _PerRing:
 
 def per_ring_layers(layers: MapLayers) -> MapLayers:
     out = copy.copy(layers)
-    for rings, name in ((layers.lane_rings, "lane_set"), (layers.drivable_rings, "drivable_set"),
-                        (layers.intersection_rings, "intersection_set")):
+    for rings, name in (
+        (layers.lane_rings, "lane_set"),
+        (layers.drivable_rings, "drivable_set"),
+        (layers.intersection_rings, "intersection_set"),
+    ):
         object.__setattr__(out, name, _PerRing(rings))
     return out

@@ -30,20 +30,20 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from reference_scorer import reference_scores
+from ring_baseline import per_ring_layers
+
+from evalkit.core.scene import lane_ring
 from evalkit.core.tracker import simulate_plan
 from evalkit.core.traffic import TrafficInput, reactive_idm
 from evalkit.core.types import Trajectory
 from evalkit.metrics.api import human_metrics, scene_initial_state
-from evalkit.metrics.comfort import history_comfort, history_series
+from evalkit.metrics.comfort import extended_comfort, history_comfort, history_series
 from evalkit.metrics.context import map_layers, observation_from_traffic
 from evalkit.metrics.epdms import assemble, score_proposals
-from evalkit.metrics.shapes import ego_coords
 from evalkit.metrics.pdm_closed import pdm_closed
 from evalkit.metrics.progress import raw_progress
-from evalkit.metrics.comfort import extended_comfort
-from reference_scorer import reference_scores
-from ring_baseline import per_ring_layers
-from evalkit.core.scene import lane_ring
+from evalkit.metrics.shapes import ego_coords
 from evalkit.scenarios.schema import load_scene
 from evalkit.scenarios.splits import ensure_split, scene_files
 
@@ -57,7 +57,9 @@ def prepare(scene):
     obs = observation_from_traffic(reactive_idm(TrafficInput.from_scene(scene), agent), scene.traffic_lights, scene.map)
     pdm = pdm_closed(state0, layers, obs).states
     human = simulate_plan(state0, Trajectory(scene.ego.future_poses))
-    human_obs = observation_from_traffic(reactive_idm(TrafficInput.from_scene(scene), human), scene.traffic_lights, scene.map)
+    human_obs = observation_from_traffic(
+        reactive_idm(TrafficInput.from_scene(scene), human), scene.traffic_lights, scene.map
+    )
     history = history_series(scene.ego.history_pose, scene.ego.history_velocity, scene.ego.history_acceleration)
     return scene.token, layers, obs, np.stack([agent, pdm]), human, human_obs, history
 
@@ -95,7 +97,9 @@ def _timed(fn, inputs) -> tuple[list, float]:
 
 
 def score_ours(token, layers, obs, batch, human, human_obs, history):
-    agent, reference, human_score = score_proposals(np.concatenate([batch, human[None]]), layers, [obs, obs, human_obs], [history, None, None])
+    agent, reference, human_score = score_proposals(
+        np.concatenate([batch, human[None]]), layers, [obs, obs, human_obs], [history, None, None]
+    )
     return assemble(token, agent, reference, extended_comfort(batch[0], None, None), human_metrics(human_score))
 
 
@@ -117,10 +121,14 @@ def main() -> None:
     args = parser.parse_args()
     directory = ensure_split(args.split)
     paths = scene_files(directory)
-    scenes = [s for s in (load_scene(p) for p in paths) if s.identity.role.value in ("single", "original")][: args.limit]
+    scenes = [s for s in (load_scene(p) for p in paths) if s.identity.role.value in ("single", "original")][
+        : args.limit
+    ]
     t = time.perf_counter()
     inputs = [prepare(s) for s in scenes]
-    print(f"{len(scenes)} scenes of {args.split}; rollouts prepared in {time.perf_counter() - t:.1f} s (not timed below)")
+    print(
+        f"{len(scenes)} scenes of {args.split}; rollouts prepared in {time.perf_counter() - t:.1f} s (not timed below)"
+    )
 
     ours, t_ours = _timed(score_ours, inputs)
     ref, t_ref = _timed(score_reference, inputs)
@@ -136,11 +144,16 @@ def main() -> None:
     vertices = [len(r) for i in dense for r in i[1].lane_rings + i[1].drivable_rings]
     dense_ours, t_dense = _timed(score_ours, dense)
     _, t_per_ring = _timed(score_ours, [(i[0], per_ring_layers(i[1])) + i[2:] for i in dense])
-    moved = sum(not _same(a.metrics[name].value, b.metrics[name].value) for a, b in zip(dense_ours, ours) for name in a.metrics)
+    moved = sum(
+        not _same(a.metrics[name].value, b.metrics[name].value) for a, b in zip(dense_ours, ours) for name in a.metrics
+    )
     print(f"dense maps ({min(vertices)}-{max(vertices)} vertices per lane / drivable ring):")
     print(f"  evalkit scorer:      {len(dense) / t_dense:8.1f} scenes/s  ({t_dense / len(dense) * 1e3:.2f} ms/scene)")
-    print(f"  per-ring ring tests: {len(dense) / t_per_ring:8.1f} scenes/s  ({t_per_ring / len(dense) * 1e3:.2f} ms/scene)")
+    print(
+        f"  per-ring ring tests: {len(dense) / t_per_ring:8.1f} scenes/s  ({t_per_ring / len(dense) * 1e3:.2f} ms/scene)"
+    )
     print(f"  speed-up: {t_per_ring / t_dense:.1f}x; sub-metrics that differ from the coarse maps: {moved}")
+
 
 if __name__ == "__main__":
     main()

@@ -62,8 +62,10 @@ def main() -> None:
                 render_scene_frame(s, rig, texture=tex, engine=engine)
         results[engine] = (time.perf_counter() - t) / (5 * len(scenes))
     rays = len(rig.yaws_rad) * rig.width * rig.height
-    print(f"{len(scenes)} scenes, {rays} rays per frame; ground texture {t_tex * 1e3:.0f} ms once per scene, against "
-          f"{t_mask * 1e3:.0f} ms for its road mask alone point by point ({t_mask / t_tex:.1f}x)")
+    print(
+        f"{len(scenes)} scenes, {rays} rays per frame; ground texture {t_tex * 1e3:.0f} ms once per scene, against "
+        f"{t_mask * 1e3:.0f} ms for its road mask alone point by point ({t_mask / t_tex:.1f}x)"
+    )
     for engine, sec in results.items():
         print(f"{engine:6s}: {sec * 1e3:6.2f} ms per 4-view frame ({rays / sec / 1e6:.2f} M rays/s)")
     if len(results) == 2:

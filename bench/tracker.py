@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import tracker_baseline  # noqa: E402
 from common import best_ms  # noqa: E402
+
 from evalkit.core import tracker  # noqa: E402
 from tests.core import navsim_reference_tracker as plain  # noqa: E402
 
@@ -45,8 +46,10 @@ def main() -> None:
             batches.append((np.stack([c[0] for c in cases]), np.stack([c[1] for c in cases])))
         base = best_ms(tracker_baseline.simulate_reference, batches, args.repeats)
         now = best_ms(tracker.simulate_reference, batches, args.repeats)
-        diff = max(float(np.abs(tracker.simulate_reference(s, r) - tracker_baseline.simulate_reference(s, r)).max())
-                   for s, r in batches[:5])
+        diff = max(
+            float(np.abs(tracker.simulate_reference(s, r) - tracker_baseline.simulate_reference(s, r)).max())
+            for s, r in batches[:5]
+        )
         print(f"{batch:>5} {base:>9.2f} ms {now:>7.2f} ms {base / now:>6.1f}x {diff:>11.2e}")
 
 

@@ -4,6 +4,7 @@ Not imported by evalkit: it is the peer the optimised :mod:`evalkit.core.tracker
 Only what the speed issue replaced is here (the profile fit, the LQR, the bicycle step and the rollout loop); the
 interpolation and the penalty matrix are the tracker's own.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -11,7 +12,8 @@ import numpy as np
 from evalkit.core import constants as C
 from evalkit.core.frames import normalize_angle, principal_value
 from evalkit.core.tracker import navsim_penalty_matrix
-from evalkit.core.types import STATE_SIZE, StateIndex as S
+from evalkit.core.types import STATE_SIZE
+from evalkit.core.types import StateIndex as S
 
 
 # --- reference profile fit (batch_lqr_utils) -----------------------------------------------------
@@ -183,5 +185,3 @@ def simulate_reference(initial_state: np.ndarray, reference_poses: np.ndarray) -
         accel, steer_rate = _lqr_commands(states[:, k], reference, velocity_profile, curvature_profile, k)
         states[:, k + 1] = _bicycle_step(states[:, k], accel, steer_rate)
     return states[0] if squeeze else states
-
-

@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import traffic_baseline  # noqa: E402
 from common import best_ms, constant_velocity_states  # noqa: E402
+
 from evalkit.core import traffic  # noqa: E402
 from evalkit.core.types import AgentType  # noqa: E402
 from evalkit.scenarios.schema import load_scene  # noqa: E402
@@ -39,7 +40,10 @@ def crowded(inp: traffic.TrafficInput, objects: int) -> traffic.TrafficInput:
     vehicles = [i for i, t in enumerate(inp.types) if t == AgentType.VEHICLE]
     if not vehicles or inp.num_objects >= objects:
         return inp.subset(np.arange(min(objects, inp.num_objects)))
-    fields = {f: [getattr(inp, f)[i] for i in range(inp.num_objects)] for f in ("length_m", "width_m", "x", "y", "heading", "speed", "valid")}
+    fields = {
+        f: [getattr(inp, f)[i] for i in range(inp.num_objects)]
+        for f in ("length_m", "width_m", "x", "y", "heading", "speed", "valid")
+    }
     ids, types, k = list(inp.ids), list(inp.types), 1
     while len(ids) < objects:
         for i in vehicles:
@@ -67,16 +71,23 @@ def main() -> None:
     for scene in scenes:
         _, ego = constant_velocity_states(scene)
         base_inputs.append((traffic.TrafficInput.from_scene(scene), ego))
-    for label, inputs in (("scene traffic", base_inputs), ("50 objects", [(crowded(i, 50), e) for i, e in base_inputs])):
+    for label, inputs in (
+        ("scene traffic", base_inputs),
+        ("50 objects", [(crowded(i, 50), e) for i, e in base_inputs]),
+    ):
         differ = 0
         for inp, ego in inputs:
             a, b = traffic_baseline.reactive_idm(inp, ego), traffic.reactive_idm(inp, ego)
-            differ += not all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("x", "y", "heading", "speed", "valid"))
+            differ += not all(
+                np.array_equal(getattr(a, f), getattr(b, f)) for f in ("x", "y", "heading", "speed", "valid")
+            )
         objects = np.mean([i.num_objects for i, _ in inputs])
         base = best_ms(traffic_baseline.reactive_idm, inputs, args.repeats)
         now = best_ms(traffic.reactive_idm, inputs, args.repeats)
-        print(f"{label:>14} ({objects:4.1f} objects, {len(inputs)} rollouts of {args.split}): baseline {base:6.1f} ms, "
-              f"now {now:5.1f} ms per rollout, {base / now:.1f}x; rollouts that differ: {differ}")
+        print(
+            f"{label:>14} ({objects:4.1f} objects, {len(inputs)} rollouts of {args.split}): baseline {base:6.1f} ms, "
+            f"now {now:5.1f} ms per rollout, {base / now:.1f}x; rollouts that differ: {differ}"
+        )
 
 
 if __name__ == "__main__":

@@ -10,9 +10,21 @@ import numpy as np
 
 from evalkit.core import constants as C
 from evalkit.core.geometry import point_polyline_distance, points_in_polygon, polyline_arclength
-from evalkit.core.traffic import (PARKED_SPEED_MPS, PATH_POINT_SPACING_M, STOP_LINE_MARGIN_M, TrafficFrames, TrafficInput,
-                                  _extend, _lane_path, _pad_paths, _pose_on_paths, _replay, overlapping_ego_at_start)
-from evalkit.core.types import AgentType, StateIndex as S, TrafficLightState
+from evalkit.core.traffic import (
+    PARKED_SPEED_MPS,
+    PATH_POINT_SPACING_M,
+    STOP_LINE_MARGIN_M,
+    TrafficFrames,
+    TrafficInput,
+    _extend,
+    _lane_path,
+    _pad_paths,
+    _pose_on_paths,
+    _replay,
+    overlapping_ego_at_start,
+)
+from evalkit.core.types import AgentType, TrafficLightState
+from evalkit.core.types import StateIndex as S
 
 
 def _vehicle_path(inp: TrafficInput, i: int) -> np.ndarray:
@@ -61,7 +73,7 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
     """IDM traffic reacting to the simulated ego ``ego_states`` (T, 11); returns T frames from t = 0.
 
     Objects overlapping the ego at t = 0 are dropped here too, as in log replay (NAVSIM's IDM path is not traced
-    that far, ``shared/specs/epdms.md`` §1.5; dropping keeps both policies comparable).
+    that far, ``docs/spec.md`` §1.5; dropping keeps both policies comparable).
     """
     num_states = len(ego_states)
     t0 = inp.t0_index
@@ -87,7 +99,9 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
     entry = np.full((len(idm), len(inp.light_polygons)), np.inf)
     for a in range(len(idm)):
         dense_s = np.arange(0.0, min(cums[a, -1], s[a] + 150.0), 0.5)
-        dense, _ = _pose_on_paths(np.repeat(paths[a : a + 1], len(dense_s), 0), np.repeat(cums[a : a + 1], len(dense_s), 0), dense_s)
+        dense, _ = _pose_on_paths(
+            np.repeat(paths[a : a + 1], len(dense_s), 0), np.repeat(cums[a : a + 1], len(dense_s), 0), dense_s
+        )
         for j, ring in enumerate(inp.light_polygons):
             inside = points_in_polygon(dense, ring)
             first = int(np.argmax(inside)) if inside.any() else 0
@@ -104,7 +118,9 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
         if k == num_states - 1:
             break
         ego = ego_states[k]
-        ego_c = ego[[S.X, S.Y]] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego[S.HEADING]), np.sin(ego[S.HEADING])])
+        ego_c = ego[[S.X, S.Y]] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array(
+            [np.cos(ego[S.HEADING]), np.sin(ego[S.HEADING])]
+        )
         # candidates: every object (index n is the ego); invalid ones are masked out
         obj_xy = np.vstack([np.column_stack([x[:, k], y[:, k]]), ego_c[None]])
         obj_len = np.append(inp.length_m, C.EGO_LENGTH_M)
@@ -114,7 +130,13 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
         obj_ok = np.append(valid[:, k], True)
         s_obj, lat = _project_many(obj_xy, paths, cums)
         near = np.hypot(obj_xy[None, :, 0] - pos[:, None, 0], obj_xy[None, :, 1] - pos[:, None, 1]) < C.IDM_RADIUS_M
-        ahead = obj_ok[None] & ~self_mask & near & (s_obj > s[:, None]) & (lat < (widths[:, None] + obj_w[None]) / 2.0 + 0.2)
+        ahead = (
+            obj_ok[None]
+            & ~self_mask
+            & near
+            & (s_obj > s[:, None])
+            & (lat < (widths[:, None] + obj_w[None]) / 2.0 + 0.2)
+        )
         gaps = np.where(ahead, s_obj - s[:, None] - (lengths[:, None] + obj_len[None]) / 2.0, np.inf)
         lead = np.argmin(gaps, axis=1)
         rows = np.arange(len(idm))

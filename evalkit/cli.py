@@ -6,14 +6,47 @@ import argparse
 import sys
 
 from evalkit import __version__
-from evalkit.commands import (agreement, baselines, power, stability, compare, debug, geometry_eval, leaderboard, report, run, scenarios, score, sweep,
-                              train, view)
+from evalkit.commands import (
+    agreement,
+    baselines,
+    compare,
+    debug,
+    geometry_eval,
+    leaderboard,
+    power,
+    report,
+    run,
+    scenarios,
+    score,
+    stability,
+    sweep,
+    train,
+    view,
+)
 
-COMMANDS = (run, score, baselines, train, geometry_eval, report, view, debug, compare, sweep, leaderboard, scenarios, agreement, stability, power)
+COMMANDS = (
+    run,
+    score,
+    baselines,
+    train,
+    geometry_eval,
+    report,
+    view,
+    debug,
+    compare,
+    sweep,
+    leaderboard,
+    scenarios,
+    agreement,
+    stability,
+    power,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="evalkit", description="NAVSIM-style pseudo-closed-loop evaluation on highway-env worlds")
+    parser = argparse.ArgumentParser(
+        prog="evalkit", description="NAVSIM-style pseudo-closed-loop evaluation on highway-env worlds"
+    )
     parser.add_argument("--version", action="version", version=f"evalkit {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     for command in COMMANDS:

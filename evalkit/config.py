@@ -59,12 +59,18 @@ class DriveSettings:
     def __post_init__(self):
         object.__setattr__(self, "traffic", TrafficPolicy.parse(self.traffic, "traffic"))
         steps = self.horizon_s / C.SIM_DT_S
-        if not (isinstance(self.horizon_s, (int, float)) and self.horizon_s >= 4.0 and abs(steps - round(steps)) < 1e-9):
+        if not (
+            isinstance(self.horizon_s, (int, float)) and self.horizon_s >= 4.0 and abs(steps - round(steps)) < 1e-9
+        ):
             raise ValueError(f"horizon_s: expected a number of seconds >= 4 on the 0.1 s grid, got {self.horizon_s!r}")
         interval = 1.0 / self.replan_hz if isinstance(self.replan_hz, (int, float)) and self.replan_hz > 0 else math.nan
-        if not (0.1 - 1e-9 <= interval <= 4.0 + 1e-9 and abs(interval / C.SIM_DT_S - round(interval / C.SIM_DT_S)) < 1e-6):
-            raise ValueError(f"replan_hz: expected a rate whose interval is a multiple of 0.1 s between 0.1 and 4 s "
-                             f"(0.25 ... 10 Hz), got {self.replan_hz!r}")
+        if not (
+            0.1 - 1e-9 <= interval <= 4.0 + 1e-9 and abs(interval / C.SIM_DT_S - round(interval / C.SIM_DT_S)) < 1e-6
+        ):
+            raise ValueError(
+                f"replan_hz: expected a rate whose interval is a multiple of 0.1 s between 0.1 and 4 s "
+                f"(0.25 ... 10 Hz), got {self.replan_hz!r}"
+            )
 
     @property
     def num_steps(self) -> int:
@@ -75,45 +81,82 @@ class DriveSettings:
         return int(round(1.0 / (self.replan_hz * C.SIM_DT_S)))
 
 
-
 def _help(text: str, **extra) -> dict:
     return {"help": text, **extra}
 
 
 @dataclass(frozen=True)
 class RunConfig:
-    agent: str = field(default=DEFAULT_AGENT, metadata=_help(
-        "registry name (listed below) or package.module:Class"))
+    agent: str = field(default=DEFAULT_AGENT, metadata=_help("registry name (listed below) or package.module:Class"))
     agent_params: dict = field(default_factory=dict, metadata=_help("agent constructor parameters", cli=False))
     split: str = field(default=DEFAULT_SPLIT, metadata=_help("built-in split name (see `evalkit scenarios list`)"))
     stages: int = field(default=2, metadata=_help("1: stage 1 only; 2: both stages (two-stage splits)", choices=(1, 2)))
-    metric: str = field(default="epdms", metadata=_help(
-        "epdms: NAVSIM v2's extended score; pdms: NAVSIM v1.1's PDMS (no human filter, no EC; log replay unless --traffic says)",
-        choices=RUN_METRICS))
-    traffic: TrafficPolicy | None = field(default=None, metadata=_help(
-        "reactive: IDM vehicles react to the ego (navhard); log: every object replays its log "
-        "(default: reactive for epdms, log for pdms, as NAVSIM v1 replayed logs)"))
-    mode: EvalMode = field(default=EvalMode.NAVSIM, metadata=_help(
-        "exact: also score stage 2 from where the plan really went; closed-loop: drive each stage-1 scene closed-loop, "
-        "re-planning every 1/--replan-hz s for --horizon-s s, scored with CLS"))
-    horizon_s: float = field(default=15.0, metadata=_help("closed-loop: length of each drive [s] (>= 4, on the 0.1 s grid)"))
-    replan_hz: float = field(default=2.0, metadata=_help(
-        "closed-loop: re-planning rate [Hz] (interval a multiple of 0.1 s, 0.1 ... 4 s; 0.25 executes each plan for 4 s)"))
+    metric: str = field(
+        default="epdms",
+        metadata=_help(
+            "epdms: NAVSIM v2's extended score; pdms: NAVSIM v1.1's PDMS (no human filter, no EC; log replay unless --traffic says)",
+            choices=RUN_METRICS,
+        ),
+    )
+    traffic: TrafficPolicy | None = field(
+        default=None,
+        metadata=_help(
+            "reactive: IDM vehicles react to the ego (navhard); log: every object replays its log "
+            "(default: reactive for epdms, log for pdms, as NAVSIM v1 replayed logs)"
+        ),
+    )
+    mode: EvalMode = field(
+        default=EvalMode.NAVSIM,
+        metadata=_help(
+            "exact: also score stage 2 from where the plan really went; closed-loop: drive each stage-1 scene closed-loop, "
+            "re-planning every 1/--replan-hz s for --horizon-s s, scored with CLS"
+        ),
+    )
+    horizon_s: float = field(
+        default=15.0, metadata=_help("closed-loop: length of each drive [s] (>= 4, on the 0.1 s grid)")
+    )
+    replan_hz: float = field(
+        default=2.0,
+        metadata=_help(
+            "closed-loop: re-planning rate [Hz] (interval a multiple of 0.1 s, 0.1 ... 4 s; 0.25 executes each plan for 4 s)"
+        ),
+    )
     human_filter: bool | None = field(default=None, metadata=_help("auto: on real frames only, as NAVSIM"))
     workers: int = field(default=1, metadata=_help("worker processes (or Ray actors)", minimum=1))
     limit: int | None = field(default=None, metadata=_help("only the first N groups", minimum=1))
-    agent_timeout_s: float | None = field(default=30.0, metadata=_help(
-        "hard limit per planner call [s]: an overrun kills the planner's process, marks the scene invalid and restarts it; None: no limit"))
-    agent_init_timeout_s: float | None = field(default=600.0, metadata=_help(
-        "hard limit on building and initialize() of the agent [s], at the start and at every restart; None: no limit"))
-    planner_budget_ms: float | None = field(default=None, metadata=_help("mark calls slower than this [ms] in the results"))
-    record: RecordMode | None = field(default=None, metadata=_help(
-        "write a rerun recording (.rrd) per scene into OUT/recordings/ and a PNG of each multiplier failure into OUT/snapshots/"))
-    kernel_sigma_squared_m2: float = field(default=KERNEL_SIGMA_SQUARED_M2, metadata=_help(
-        "variance of the stage-2 weighting kernel [m^2] (NAVSIM: 0.1; others are a sensitivity study)"))
-    seed: int = field(default=0, metadata=_help("seeds Python's, numpy's and torch's global RNGs per group (stochastic planners)"))
-    frame_cache: str | None = field(default=None, metadata=_help(
-        "directory of rendered camera frames shared between runs (never changes a score)", cli=False))
+    agent_timeout_s: float | None = field(
+        default=30.0,
+        metadata=_help(
+            "hard limit per planner call [s]: an overrun kills the planner's process, marks the scene invalid "
+            "and restarts it; None: no limit"
+        ),
+    )
+    agent_init_timeout_s: float | None = field(
+        default=600.0,
+        metadata=_help(
+            "hard limit on building and initialize() of the agent [s], at the start and at every restart; None: no limit"
+        ),
+    )
+    planner_budget_ms: float | None = field(
+        default=None, metadata=_help("mark calls slower than this [ms] in the results")
+    )
+    record: RecordMode | None = field(
+        default=None,
+        metadata=_help(
+            "write a rerun recording (.rrd) per scene into OUT/recordings/ and a PNG of each multiplier failure into OUT/snapshots/"
+        ),
+    )
+    kernel_sigma_squared_m2: float = field(
+        default=KERNEL_SIGMA_SQUARED_M2,
+        metadata=_help("variance of the stage-2 weighting kernel [m^2] (NAVSIM: 0.1; others are a sensitivity study)"),
+    )
+    seed: int = field(
+        default=0, metadata=_help("seeds Python's, numpy's and torch's global RNGs per group (stochastic planners)")
+    )
+    frame_cache: str | None = field(
+        default=None,
+        metadata=_help("directory of rendered camera frames shared between runs (never changes a score)", cli=False),
+    )
 
     def __post_init__(self):
         if self.metric not in RUN_METRICS:
@@ -124,7 +167,9 @@ class RunConfig:
             object.__setattr__(self, name, cls.parse(getattr(self, name), name))
         if self.mode is EvalMode.CLOSED_LOOP:
             if self.metric != "epdms":
-                raise ValueError(f"metric: a closed-loop run scores its windows with EPDMS; expected epdms, got {self.metric!r}")
+                raise ValueError(
+                    f"metric: a closed-loop run scores its windows with EPDMS; expected epdms, got {self.metric!r}"
+                )
             self.drive_settings()  # ValueError naming horizon_s or replan_hz
         if self.record is not None:
             object.__setattr__(self, "record", RecordMode.parse(self.record, "record"))
@@ -146,9 +191,12 @@ class RunConfig:
                 raise ValueError(f"{name}: expected an integer >= 1, got {value!r}")
         if not is_int(self.seed):
             raise ValueError(f"seed: expected an integer, got {self.seed!r}")
-        for name, optional, what in (("agent_timeout_s", True, "number of seconds"), ("agent_init_timeout_s", True, "number of seconds"),
-                                     ("planner_budget_ms", True, "number of ms"),
-                                     ("kernel_sigma_squared_m2", False, "variance in m^2")):
+        for name, optional, what in (
+            ("agent_timeout_s", True, "number of seconds"),
+            ("agent_init_timeout_s", True, "number of seconds"),
+            ("planner_budget_ms", True, "number of ms"),
+            ("kernel_sigma_squared_m2", False, "variance in m^2"),
+        ):
             value = getattr(self, name)
             if not (value is None and optional) and not (is_number(value) and value > 0):
                 raise ValueError(f"{name}: expected a positive {what}, got {value!r}")
@@ -212,14 +260,23 @@ def add_run_options(parser: argparse.ArgumentParser, only: tuple[str, ...] | Non
         flag = "--" + f.name.replace("_", "-")
         help_text = f.metadata.get("help", "")
         if f.name == "human_filter":
-            parser.add_argument(flag, choices=tuple(HUMAN_FILTER), default=human_filter_text(default),
-                                help=f"{help_text} (default: %(default)s)")
+            parser.add_argument(
+                flag,
+                choices=tuple(HUMAN_FILTER),
+                default=human_filter_text(default),
+                help=f"{help_text} (default: %(default)s)",
+            )
             continue
         kind, allowed = _option_type(hints[f.name])
         allowed = choices.get(f.name, f.metadata.get("choices", allowed))
         shown = str(default) if default is not None else None
-        parser.add_argument(flag, type=kind, choices=allowed, default=shown if allowed and kind is str else default,
-                            help=help_text + (" (default: %(default)s)" if default is not None else ""))
+        parser.add_argument(
+            flag,
+            type=kind,
+            choices=allowed,
+            default=shown if allowed and kind is str else default,
+            help=help_text + (" (default: %(default)s)" if default is not None else ""),
+        )
 
 
 def config_from_args(args: argparse.Namespace, **values) -> RunConfig:

@@ -66,7 +66,9 @@ class Trajectory:
     """NAVSIM's trajectory: (num_poses, 3) poses x [m], y [m], heading [rad] in the ego rear-axle frame."""
 
     poses: Any
-    trajectory_sampling: TrajectorySampling = field(default_factory=lambda: TrajectorySampling(time_horizon=4, interval_length=0.5))
+    trajectory_sampling: TrajectorySampling = field(
+        default_factory=lambda: TrajectorySampling(time_horizon=4, interval_length=0.5)
+    )
 
 
 @dataclass
@@ -125,15 +127,18 @@ class SensorConfig:
     lidar_pc: bool | list[int] = False
 
     def get_sensors_at_iteration(self, iteration: int) -> list[str]:
-        return [name for name, inc in asdict(self).items()
-                if (isinstance(inc, bool) and inc) or (isinstance(inc, list) and iteration in inc)]
+        return [
+            name
+            for name, inc in asdict(self).items()
+            if (isinstance(inc, bool) and inc) or (isinstance(inc, list) and iteration in inc)
+        ]
 
     @classmethod
-    def build_all_sensors(cls, include: bool | list[int] = True) -> "SensorConfig":
+    def build_all_sensors(cls, include: bool | list[int] = True) -> SensorConfig:
         return cls(**{name: include for name in (*NAVSIM_CAMERAS, "lidar_pc")})
 
     @classmethod
-    def build_no_sensors(cls) -> "SensorConfig":
+    def build_no_sensors(cls) -> SensorConfig:
         return cls.build_all_sensors(include=False)
 
     def to_evalkit(self) -> EvalkitSensorConfig:
@@ -201,8 +206,10 @@ class AbstractAgent(torch.nn.Module, ABC):
 
 def to_navsim_input(agent_input: EvalkitAgentInput, sensors: SensorConfig | None = None) -> AgentInput:
     """evalkit's agent input in NAVSIM's shape (cameras only where ``sensors`` asks for them)."""
-    statuses = [EgoStatus(s.pose.copy(), s.velocity.copy(), s.acceleration.copy(), s.driving_command.copy())
-                for s in agent_input.ego_statuses]
+    statuses = [
+        EgoStatus(s.pose.copy(), s.velocity.copy(), s.acceleration.copy(), s.driving_command.copy())
+        for s in agent_input.ego_statuses
+    ]
     frames = list(agent_input.cameras)
     cameras = []
     for k in range(len(statuses)):
@@ -220,12 +227,18 @@ def to_evalkit_trajectory(trajectory, agent: str) -> EvalkitTrajectory:
     """A NAVSIM trajectory (or bare poses) as evalkit's; the error names the agent and the sampling it gave."""
     if isinstance(trajectory, EvalkitTrajectory):
         return trajectory
-    poses, sampling = (trajectory.poses, trajectory.trajectory_sampling) if isinstance(trajectory, Trajectory) else (trajectory, None)
-    if sampling is not None and (sampling.num_poses != C.TRAJECTORY_NUM_POSES
-                                 or not np.isclose(sampling.interval_length, C.TRAJECTORY_INTERVAL_S)):
-        raise TrajectoryError(f"{agent}: trajectory sampled as {sampling.num_poses} poses at {sampling.interval_length:g} s; "
-                              f"evalkit scores {C.TRAJECTORY_NUM_POSES} poses at {C.TRAJECTORY_INTERVAL_S:g} s "
-                              "(TrajectorySampling(time_horizon=4, interval_length=0.5))")
+    poses, sampling = (
+        (trajectory.poses, trajectory.trajectory_sampling) if isinstance(trajectory, Trajectory) else (trajectory, None)
+    )
+    if sampling is not None and (
+        sampling.num_poses != C.TRAJECTORY_NUM_POSES
+        or not np.isclose(sampling.interval_length, C.TRAJECTORY_INTERVAL_S)
+    ):
+        raise TrajectoryError(
+            f"{agent}: trajectory sampled as {sampling.num_poses} poses at {sampling.interval_length:g} s; "
+            f"evalkit scores {C.TRAJECTORY_NUM_POSES} poses at {C.TRAJECTORY_INTERVAL_S:g} s "
+            "(TrajectorySampling(time_horizon=4, interval_length=0.5))"
+        )
     if isinstance(poses, torch.Tensor):
         poses = poses.detach().cpu().numpy()
     return EvalkitTrajectory(np.asarray(poses, dtype=np.float64))
@@ -239,8 +252,10 @@ class NavsimAgentAdapter:
         self.requires_scene = False  # NAVSIM agents plan from the agent input only
         self._sensors = agent.get_sensor_config()
         if not isinstance(self._sensors, SensorConfig):
-            raise TypeError(f"{type(agent).__name__}.get_sensor_config(): expected an evalkit.navsim_compat.SensorConfig, "
-                            f"got {type(self._sensors).__name__}")
+            raise TypeError(
+                f"{type(agent).__name__}.get_sensor_config(): expected an evalkit.navsim_compat.SensorConfig, "
+                f"got {type(self._sensors).__name__}"
+            )
 
     def name(self) -> str:
         return self.agent.name()
@@ -252,13 +267,16 @@ class NavsimAgentAdapter:
         self.agent.initialize()
 
     def compute_trajectory(self, agent_input: EvalkitAgentInput, scene=None) -> EvalkitTrajectory:
-        return to_evalkit_trajectory(self.agent.compute_trajectory(to_navsim_input(agent_input, self._sensors)), self.agent.name())
+        return to_evalkit_trajectory(
+            self.agent.compute_trajectory(to_navsim_input(agent_input, self._sensors)), self.agent.name()
+        )
 
 
 def is_navsim_agent(agent) -> bool:
     """NAVSIM's shape: a ``get_sensor_config`` and no evalkit ``sensor_config``, or a subclass of :class:`AbstractAgent`."""
-    return isinstance(agent, AbstractAgent) or (callable(getattr(agent, "get_sensor_config", None))
-                                                and not callable(getattr(agent, "sensor_config", None)))
+    return isinstance(agent, AbstractAgent) or (
+        callable(getattr(agent, "get_sensor_config", None)) and not callable(getattr(agent, "sensor_config", None))
+    )
 
 
 def as_evalkit_agent(agent):

@@ -21,7 +21,7 @@ yaw rate [rad/s], yaw acceleration [rad/s^2]).
   :class:`~evalkit.core.scene.MapPolygon` (roadblock, intersection, car park) values; traffic lights are
   :class:`~evalkit.core.scene.TrafficLight` values at 2 Hz (12 samples, -1.5 ... 4.0 s) or 10 Hz (56 samples).
 
-**What each input means for the metrics** (``shared/specs/epdms.md``): lanes and connectors give MULTIPLE_LANES and
+**What each input means for the metrics** (``docs/spec.md``): lanes and connectors give MULTIPLE_LANES and
 ONCOMING (DDC); roadblock, intersection and car-park polygons give DAC (connectors alone are not drivable); the
 on-route connectors whose light is red are TLC's polygons, at every step; the centreline gives EP (arc-length
 progress of the box centre) and LK (distance of the centre); objects give NC and TTC (only an object's speed
@@ -34,8 +34,8 @@ signals; EC's four RMS values with their limits) in ``SceneScore.metrics[...].ev
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 
@@ -103,7 +103,9 @@ def scene_initial_state(scene: Scene) -> np.ndarray:
 def _check_states(states: np.ndarray, what: str) -> np.ndarray:
     states = np.asarray(states, dtype=np.float64)
     if states.shape != (C.NUM_SIM_STATES, STATE_SIZE):
-        raise TrajectoryError(f"{what}: expected shape ({C.NUM_SIM_STATES}, {STATE_SIZE}) simulated states, got {states.shape}")
+        raise TrajectoryError(
+            f"{what}: expected shape ({C.NUM_SIM_STATES}, {STATE_SIZE}) simulated states, got {states.shape}"
+        )
     if not np.all(np.isfinite(states)):
         raise TrajectoryError(f"{what}: non-finite values")
     return states
@@ -131,20 +133,29 @@ def human_rollout(scene: Scene, policy: str):
 
 def human_metrics(human: ProposalScore, settings: MetricSettings = NOMINAL) -> dict:
     """The human is scored alone, without history: its EP is normalised by itself (so 1) and its HC is 1."""
-    return dict(human.metrics, ep=normalised_progress(human.progress_m, [(human.progress_m, human.multiplier_product)],
-                                                      settings.ep_min_progress_m))
+    return dict(
+        human.metrics,
+        ep=normalised_progress(
+            human.progress_m, [(human.progress_m, human.multiplier_product)], settings.ep_min_progress_m
+        ),
+    )
 
 
 def _history(scene: Scene, history) -> np.ndarray | None:
     if isinstance(history, str) and history == FROM_SCENE:
         ego = scene.ego
-        return history_series(ego.history_pose, ego.history_velocity, ego.history_acceleration) if ego.has_history else None
+        return (
+            history_series(ego.history_pose, ego.history_velocity, ego.history_acceleration)
+            if ego.has_history
+            else None
+        )
     if history is None:
         return None
     past = np.asarray(history, dtype=np.float64)
     if past.ndim != 2 or past.shape[1] != STATE_SIZE or len(past) < 1 or not np.all(np.isfinite(past)):
-        raise TrajectoryError(f"history: expected finite past states (H >= 1, {STATE_SIZE}) at 0.1 s before t = 0, "
-                              f"got shape {past.shape}")
+        raise TrajectoryError(
+            f"history: expected finite past states (H >= 1, {STATE_SIZE}) at 0.1 s before t = 0, got shape {past.shape}"
+        )
     return past
 
 
@@ -156,11 +167,20 @@ def _use_filter(scene: Scene, options: ScoringOptions, human_states) -> bool:
     return scene.identity.role in REAL_ROLES and (human_states is not None or scene.ego.future_poses is not None)
 
 
-def score_rollout(scene: Scene, ego_states: np.ndarray, frames: TrafficFrames, options: ScoringOptions = ScoringOptions(),
-                  previous_states: np.ndarray | None = None, previous_offset_s: float | None = None, *,
-                  reference_states: np.ndarray | None = None, human_states: np.ndarray | None = None,
-                  human_frames: TrafficFrames | None = None, history=FROM_SCENE,
-                  centerline: np.ndarray | None = None) -> SceneScore:
+def score_rollout(
+    scene: Scene,
+    ego_states: np.ndarray,
+    frames: TrafficFrames,
+    options: ScoringOptions = ScoringOptions(),
+    previous_states: np.ndarray | None = None,
+    previous_offset_s: float | None = None,
+    *,
+    reference_states: np.ndarray | None = None,
+    human_states: np.ndarray | None = None,
+    human_frames: TrafficFrames | None = None,
+    history=FROM_SCENE,
+    centerline: np.ndarray | None = None,
+) -> SceneScore:
     """Score simulated ego states (41, 11) among background objects ``frames`` (41 steps) on ``scene``.
 
     - ``previous_states`` (41, 11): the simulated states of the plan made ``previous_offset_s`` (about 0.5 s,
@@ -202,7 +222,9 @@ def score_rollout(scene: Scene, ego_states: np.ndarray, frames: TrafficFrames, o
             states = _check_states(human_states, "human_states")
             if human_frames is None:
                 human_frames = simulate_traffic(TrafficInput.from_scene(scene), states, options.traffic)
-            human_obs = observation_from_traffic(_check_frames(human_frames, "human_frames"), scene.traffic_lights, scene.map)
+            human_obs = observation_from_traffic(
+                _check_frames(human_frames, "human_frames"), scene.traffic_lights, scene.map
+            )
         rows.append(states)
         observations.append(human_obs)
         histories.append(None)
@@ -215,9 +237,14 @@ def score_rollout(scene: Scene, ego_states: np.ndarray, frames: TrafficFrames, o
     return assemble(scene.token, scored[0], reference, ec, human, options.settings)
 
 
-def score_plan(scene: Scene, plan: Trajectory | np.ndarray, options: ScoringOptions = ScoringOptions(),
-               previous_states: np.ndarray | None = None, previous_offset_s: float | None = None,
-               **rollout_inputs) -> tuple[SceneScore, np.ndarray]:
+def score_plan(
+    scene: Scene,
+    plan: Trajectory | np.ndarray,
+    options: ScoringOptions = ScoringOptions(),
+    previous_states: np.ndarray | None = None,
+    previous_offset_s: float | None = None,
+    **rollout_inputs,
+) -> tuple[SceneScore, np.ndarray]:
     """Simulate and score 8 planned rear-axle poses (ego frame, 0.5 s apart). Returns the score and the simulated
     ego states (41, 11), which the caller keeps for the next frame's EC. ``rollout_inputs`` are passed on to
     :func:`score_rollout` (``reference_states``, ``human_states``, ``human_frames``, ``history``, ``centerline``)."""
@@ -257,12 +284,32 @@ def _object_arrays(ids, types, length_m, width_m, x, y, heading, speed, velocity
     types = tuple(AgentType(t) for t in types)
     length = np.asarray(length_m, dtype=np.float64).reshape(len(ids))
     width = np.asarray(width_m, dtype=np.float64).reshape(len(ids))
-    return (tuple(ids), types, length, width, x, arrays["y"], arrays["heading"],
-            _object_speed(speed, velocity_xy, shape), valid)
+    return (
+        tuple(ids),
+        types,
+        length,
+        width,
+        x,
+        arrays["y"],
+        arrays["heading"],
+        _object_speed(speed, velocity_xy, shape),
+        valid,
+    )
 
 
-def object_frames(ids: Sequence[str], types: Sequence[AgentType | str], length_m, width_m, x, y, heading, *,
-                  speed=None, velocity_xy=None, valid=None) -> TrafficFrames:
+def object_frames(
+    ids: Sequence[str],
+    types: Sequence[AgentType | str],
+    length_m,
+    width_m,
+    x,
+    y,
+    heading,
+    *,
+    speed=None,
+    velocity_xy=None,
+    valid=None,
+) -> TrafficFrames:
     """Object boxes over the 41 scored steps (t = 0 ... 4.0 s), for :func:`score_rollout`'s ``frames``.
 
     ``x``, ``y`` (N, 41) box centres [m, world], ``heading`` (N, 41) [rad, world], sizes (N,) [m]; ``speed`` (N, 41)
@@ -274,28 +321,53 @@ def object_frames(ids: Sequence[str], types: Sequence[AgentType | str], length_m
     return TrafficFrames(*arrays, reactive=np.zeros(len(ids), dtype=bool))
 
 
-def object_tracks(ids: Sequence[str], types: Sequence[AgentType | str], length_m, width_m, x, y, heading, *,
-                  speed=None, velocity_xy=None, valid=None) -> AgentTracks:
+def object_tracks(
+    ids: Sequence[str],
+    types: Sequence[AgentType | str],
+    length_m,
+    width_m,
+    x,
+    y,
+    heading,
+    *,
+    speed=None,
+    velocity_xy=None,
+    valid=None,
+) -> AgentTracks:
     """A scene's background objects from arrays over t = 0 ... 4.0 s (N, 41), or -1.5 ... 4.0 s (N, 56) at 10 Hz
     (the layout of :class:`~evalkit.core.scene.AgentTracks`); units and frames as :func:`object_frames`. 41-sample
     tracks get an unobserved past. The future is what log replay shows and the path reactive IDM vehicles follow."""
     ids_, types_, length, width, x, y, heading, speed, valid = _object_arrays(
-        ids, types, length_m, width_m, x, y, heading, speed, velocity_xy, valid)
+        ids, types, length_m, width_m, x, y, heading, speed, velocity_xy, valid
+    )
     steps = x.shape[1]
     if steps == C.NUM_SIM_STATES:
         pad = lambda a, fill: np.concatenate([np.full((len(ids_), AGENT_T0_INDEX), fill, dtype=a.dtype), a], axis=1)
         x, y, heading, speed, valid = pad(x, 0.0), pad(y, 0.0), pad(heading, 0.0), pad(speed, 0.0), pad(valid, False)
     elif steps != AGENT_NUM_SAMPLES:
-        raise ValueError(f"x: expected {C.NUM_SIM_STATES} (t = 0 ... 4 s) or {AGENT_NUM_SAMPLES} (-1.5 ... 4 s) samples "
-                         f"at 0.1 s, got {steps}")
+        raise ValueError(
+            f"x: expected {C.NUM_SIM_STATES} (t = 0 ... 4 s) or {AGENT_NUM_SAMPLES} (-1.5 ... 4 s) samples "
+            f"at 0.1 s, got {steps}"
+        )
     return AgentTracks(ids_, types_, length, width, x, y, heading, speed, valid)
 
 
-def build_scene(*, lanes: Sequence[Lane], polygons: Sequence[MapPolygon], route_lane_ids: Sequence[str],
-                ego_pose, ego_velocity=(0.0, 0.0), ego_acceleration=(0.0, 0.0), objects: AgentTracks | None = None,
-                traffic_lights: Sequence[TrafficLight] = (), human_poses=None, history: dict | None = None,
-                driving_command: DrivingCommand = DrivingCommand.UNKNOWN, token: str = "scene",
-                role: SceneRole = SceneRole.SINGLE) -> Scene:
+def build_scene(
+    *,
+    lanes: Sequence[Lane],
+    polygons: Sequence[MapPolygon],
+    route_lane_ids: Sequence[str],
+    ego_pose,
+    ego_velocity=(0.0, 0.0),
+    ego_acceleration=(0.0, 0.0),
+    objects: AgentTracks | None = None,
+    traffic_lights: Sequence[TrafficLight] = (),
+    human_poses=None,
+    history: dict | None = None,
+    driving_command: DrivingCommand = DrivingCommand.UNKNOWN,
+    token: str = "scene",
+    role: SceneRole = SceneRole.SINGLE,
+) -> Scene:
     """A scene from plain values, for :func:`score_plan` and :func:`score_rollout`.
 
     - ``ego_pose`` (3,): the current rear-axle pose (x [m], y [m], heading [rad]; world); ``ego_velocity`` and
@@ -310,19 +382,34 @@ def build_scene(*, lanes: Sequence[Lane], polygons: Sequence[MapPolygon], route_
     """
     pose = np.asarray(ego_pose, dtype=np.float64).reshape(3)
     if history is None:
-        hist_pose, hist_vel, hist_acc = pose[None], np.asarray(ego_velocity, float).reshape(1, 2), np.asarray(ego_acceleration, float).reshape(1, 2)
+        hist_pose, hist_vel, hist_acc = (
+            pose[None],
+            np.asarray(ego_velocity, float).reshape(1, 2),
+            np.asarray(ego_acceleration, float).reshape(1, 2),
+        )
     else:
-        hist_pose, hist_vel, hist_acc = (np.asarray(history[k], dtype=np.float64) for k in ("pose", "velocity", "acceleration"))
+        hist_pose, hist_vel, hist_acc = (
+            np.asarray(history[k], dtype=np.float64) for k in ("pose", "velocity", "acceleration")
+        )
         expected = {"pose": (16, 3), "velocity": (16, 2), "acceleration": (16, 2)}
         for key, arr in zip(expected, (hist_pose, hist_vel, hist_acc)):
             if arr.shape != expected[key]:
                 raise ValueError(f"history[{key!r}]: expected shape {expected[key]} at -1.5 ... 0 s, got {arr.shape}")
-    future = None if human_poses is None else np.asarray(human_poses, dtype=np.float64).reshape(C.TRAJECTORY_NUM_POSES, 3)
+    future = (
+        None if human_poses is None else np.asarray(human_poses, dtype=np.float64).reshape(C.TRAJECTORY_NUM_POSES, 3)
+    )
     scene_map = SceneMap(tuple(lanes), tuple(polygons), tuple(route_lane_ids))
     known = {lane.id for lane in lanes}
     for lane_id in route_lane_ids:
         if lane_id not in known:
             raise ValueError(f"route_lane_ids: {lane_id!r} is not the id of a lane in lanes")
-    identity = SceneIdentity(token, log_id=token, timestamp_us=0, family="user", difficulty="unknown", split="user", role=role)
-    return Scene(identity, scene_map, tuple(traffic_lights), objects if objects is not None else AgentTracks.empty(),
-                 EgoLog(hist_pose, hist_vel, hist_acc, future, driving_command))
+    identity = SceneIdentity(
+        token, log_id=token, timestamp_us=0, family="user", difficulty="unknown", split="user", role=role
+    )
+    return Scene(
+        identity,
+        scene_map,
+        tuple(traffic_lights),
+        objects if objects is not None else AgentTracks.empty(),
+        EgoLog(hist_pose, hist_vel, hist_acc, future, driving_command),
+    )

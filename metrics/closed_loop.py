@@ -23,7 +23,7 @@ start and 0.5 s before it, where the drive re-planned at both).
 from __future__ import annotations
 
 import math
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
@@ -52,7 +52,9 @@ def drive_progress_m(states: np.ndarray, centerline: np.ndarray) -> float:
     """Metres gained along ``centerline`` (P, 2) world by the ego's box centre from the first to the last of
     ``states`` (T, 11), clipped at 0."""
     heading = states[[0, -1], S.HEADING]
-    centre = states[[0, -1]][:, [S.X, S.Y]] + C.EGO_REAR_AXLE_TO_CENTER_M * np.column_stack([np.cos(heading), np.sin(heading)])
+    centre = states[[0, -1]][:, [S.X, S.Y]] + C.EGO_REAR_AXLE_TO_CENTER_M * np.column_stack(
+        [np.cos(heading), np.sin(heading)]
+    )
     s, _ = project_to_polyline(centre, centerline)
     return float(max(0.0, s[1] - s[0]))
 

@@ -6,12 +6,12 @@ import numpy as np
 
 from evalkit.core import constants as C
 from evalkit.core.frames import normalize_angle
+from evalkit.core.geometry import oriented_boxes_overlap
 from evalkit.core.types import StateIndex as S
 from evalkit.metrics.context import Observation
 from evalkit.metrics.flags import EgoAreaFlags
-from evalkit.core.geometry import oriented_boxes_overlap
-from evalkit.metrics.shapes import box_corners, segments_intersect_boxes
 from evalkit.metrics.result import MetricResult
+from evalkit.metrics.shapes import box_corners, segments_intersect_boxes
 
 STOPPED_SPEED_NC_MPS = 0.05
 """nuPlan's 'stopped' threshold for the ego and for tracks in the collision classification."""
@@ -38,8 +38,14 @@ def _contacts(ego_center, ego_heading, obj_x, obj_y, obj_h, obs):
         pick = lambda a: np.broadcast_to(a, near.shape)[idx]
         centers = np.broadcast_to(ego_center, near.shape + (2,))[idx]
         hits[idx] = oriented_boxes_overlap(
-            centers, pick(ego_heading), C.EGO_LENGTH_M, C.EGO_WIDTH_M,
-            np.column_stack([pick(obj_x), pick(obj_y)]), pick(obj_h), obs.length_m[n], obs.width_m[n],
+            centers,
+            pick(ego_heading),
+            C.EGO_LENGTH_M,
+            C.EGO_WIDTH_M,
+            np.column_stack([pick(obj_x), pick(obj_y)]),
+            pick(obj_h),
+            obs.length_m[n],
+            obs.width_m[n],
         )
     return hits
 
@@ -50,13 +56,16 @@ def _angle_to(states_t: np.ndarray, target_xy: np.ndarray) -> float:
     return float(abs(normalize_angle(np.arctan2(d[1], d[0]) - states_t[S.HEADING])))
 
 
-def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlags, obs: Observation) -> list[MetricResult]:
+def no_at_fault_collisions(
+    states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlags, obs: Observation
+) -> list[MetricResult]:
     """NC per proposal: 0 for an at-fault contact with a vehicle, pedestrian or bicycle, 0.5 with a static object."""
     num_p = states.shape[0]
     if len(obs.ids) == 0:
         return [MetricResult("nc", 1.0) for _ in range(num_p)]
-    hits = _contacts(coords[:, :, None, 4, :], states[:, :, None, S.HEADING], obs.x.T[None], obs.y.T[None],
-                     obs.heading.T[None], obs)
+    hits = _contacts(
+        coords[:, :, None, 4, :], states[:, :, None, S.HEADING], obs.x.T[None], obs.y.T[None], obs.heading.T[None], obs
+    )
     hits &= obs.valid.T[None]  # (P, T, N)
     if not hits.any():
         return [MetricResult("nc", 1.0) for _ in range(num_p)]
@@ -77,8 +86,11 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAre
                 collision, at_fault = "stopped_track", True
             elif _angle_to(states[p, t], np.array([obs.x[n, t], obs.y[n, t]])) > BEHIND_ANGLE_RAD:
                 collision, at_fault = "active_rear", False
-            elif segments_intersect_boxes(coords[p, t, 0], coords[p, t, 3],
-                                          box_corners(obs.x[n, t], obs.y[n, t], obs.heading[n, t], obs.length_m[n], obs.width_m[n])):
+            elif segments_intersect_boxes(
+                coords[p, t, 0],
+                coords[p, t, 3],
+                box_corners(obs.x[n, t], obs.y[n, t], obs.heading[n, t], obs.length_m[n], obs.width_m[n]),
+            ):
                 collision, at_fault = "active_front", True
             else:
                 collision = "active_lateral"
@@ -96,8 +108,13 @@ def no_at_fault_collisions(states: np.ndarray, coords: np.ndarray, flags: EgoAre
     return out
 
 
-def time_to_collision(states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlags, obs: Observation,
-                      offsets_steps: tuple[int, ...] = TTC_OFFSETS) -> list[MetricResult]:
+def time_to_collision(
+    states: np.ndarray,
+    coords: np.ndarray,
+    flags: EgoAreaFlags,
+    obs: Observation,
+    offsets_steps: tuple[int, ...] = TTC_OFFSETS,
+) -> list[MetricResult]:
     """TTC per proposal: 0 if the ego box, projected 0 / 0.3 / 0.6 / 0.9 s ahead (``offsets_steps``) at constant
     velocity from any step 0 ... 31 (the last that keeps the farthest projection inside the 4 s), overlaps an object
     that is ahead (or not behind while the ego straddles lanes, is off-road or has its rear axle in an
@@ -111,7 +128,9 @@ def time_to_collision(states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlag
     heading = states[:, steps, S.HEADING]
     direction = np.stack([np.cos(heading), np.sin(heading)], -1)  # (P, 32, 2)
     offsets = np.array(offsets_steps)
-    shift = speed[..., None, None] * direction[:, :, None, :] * (offsets[None, None, :, None] * C.SIM_DT_S)  # (P, 32, K, 2)
+    shift = (
+        speed[..., None, None] * direction[:, :, None, :] * (offsets[None, None, :, None] * C.SIM_DT_S)
+    )  # (P, 32, K, 2)
     future = steps[:, None] + offsets[None, :]  # (32, K)
     center = coords[:, : last_step + 1, 4, :][:, :, None, :] + shift  # (P, 32, K, 2) projected box centres
 
@@ -129,7 +148,9 @@ def time_to_collision(states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlag
             tk = int(future[t, k])
             angle = _angle_to(states[p, t], np.array([obs.x[n, tk], obs.y[n, tk]]))
             if angle < AHEAD_ANGLE_RAD or (risky[p, t] and angle <= BEHIND_ANGLE_RAD):
-                result = MetricResult("ttc", 0.0, True, int(t), obs.ids[n], f"projected {offsets[k] * C.SIM_DT_S:.1f} s ahead")
+                result = MetricResult(
+                    "ttc", 0.0, True, int(t), obs.ids[n], f"projected {offsets[k] * C.SIM_DT_S:.1f} s ahead"
+                )
                 break
             ignore.add(int(n))
         out.append(result)

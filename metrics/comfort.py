@@ -9,7 +9,8 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from evalkit.core import constants as C
-from evalkit.core.types import STATE_SIZE, StateIndex as S
+from evalkit.core.types import STATE_SIZE
+from evalkit.core.types import StateIndex as S
 from evalkit.metrics.result import MetricResult, invalid
 
 DT = C.SIM_DT_S
@@ -34,7 +35,9 @@ def _savgol_operator(n: int, window: int, poly: int, deriv: int) -> np.ndarray:
     filter applied to the identity, so a series costs one matrix product instead of scipy's edge polynomial fits.
     It agrees with calling scipy directly to within float rounding (about 1e-13, far below the 8-decimal rounding
     the comfort checks apply)."""
-    return savgol_filter(np.eye(n), polyorder=poly, window_length=min(window, n), deriv=deriv, delta=_time_step(n), axis=0).T
+    return savgol_filter(
+        np.eye(n), polyorder=poly, window_length=min(window, n), deriv=deriv, delta=_time_step(n), axis=0
+    ).T
 
 
 def _time_step(n: int) -> float:
@@ -77,9 +80,14 @@ def history_series(history_pose, history_velocity, history_acceleration) -> np.n
     return out
 
 
-HC_BOUNDS = {"lon_accel": (MIN_LON_ACCEL, MAX_LON_ACCEL), "lat_accel": (-MAX_ABS_LAT_ACCEL, MAX_ABS_LAT_ACCEL),
-             "jerk": (-MAX_ABS_MAG_JERK, MAX_ABS_MAG_JERK), "lon_jerk": (-MAX_ABS_LON_JERK, MAX_ABS_LON_JERK),
-             "yaw_accel": (-MAX_ABS_YAW_ACCEL, MAX_ABS_YAW_ACCEL), "yaw_rate": (-MAX_ABS_YAW_RATE, MAX_ABS_YAW_RATE)}
+HC_BOUNDS = {
+    "lon_accel": (MIN_LON_ACCEL, MAX_LON_ACCEL),
+    "lat_accel": (-MAX_ABS_LAT_ACCEL, MAX_ABS_LAT_ACCEL),
+    "jerk": (-MAX_ABS_MAG_JERK, MAX_ABS_MAG_JERK),
+    "lon_jerk": (-MAX_ABS_LON_JERK, MAX_ABS_LON_JERK),
+    "yaw_accel": (-MAX_ABS_YAW_ACCEL, MAX_ABS_YAW_ACCEL),
+    "yaw_rate": (-MAX_ABS_YAW_RATE, MAX_ABS_YAW_RATE),
+}
 """HC's strict (min, max) bounds [m/s^2, m/s^3, rad/s^2, rad/s] on each filtered signal."""
 
 
@@ -97,14 +105,23 @@ def _comfort_signals(states: np.ndarray) -> dict[str, np.ndarray]:
     heading = _unwrap(states[..., S.HEADING])
     yaw_rate = np.round(_deriv(heading, 1, 5, 2), DECIMALS)
     yaw_accel = np.round(_deriv(heading, 2, 5, 3), DECIMALS)
-    return {"lon_accel": lon, "lat_accel": lat, "jerk": jerk, "lon_jerk": lon_jerk, "yaw_accel": yaw_accel,
-            "yaw_rate": yaw_rate}
+    return {
+        "lon_accel": lon,
+        "lat_accel": lat,
+        "jerk": jerk,
+        "lon_jerk": lon_jerk,
+        "yaw_accel": yaw_accel,
+        "yaw_rate": yaw_rate,
+    }
 
 
 def _comfort_checks(name: str, series: np.ndarray, evidence: dict) -> list[MetricResult]:
     """Per proposal of ``series`` (P, n, 11): 1 when each of the six filtered signals stays within HC_BOUNDS."""
     signals = _comfort_signals(series)
-    checks = {signal: np.all((v > HC_BOUNDS[signal][0]) & (v < HC_BOUNDS[signal][1]), axis=-1) for signal, v in signals.items()}
+    checks = {
+        signal: np.all((v > HC_BOUNDS[signal][0]) & (v < HC_BOUNDS[signal][1]), axis=-1)
+        for signal, v in signals.items()
+    }
     out = []
     for p in range(series.shape[0]):
         failed = [signal for signal, ok in checks.items() if not ok[p]]
@@ -133,13 +150,22 @@ def _ec_features(states: np.ndarray) -> dict[str, np.ndarray]:
     to 8 decimals, the jerk taken from the *rounded* acceleration (§2.9)."""
     n = states.shape[0]
     delta = _time_step(n)
-    accel = np.round(savgol_filter(np.hypot(states[:, S.ACCELERATION_X], states[:, S.ACCELERATION_Y]),
-                                   window_length=min(8, n), polyorder=2), DECIMALS)
+    accel = np.round(
+        savgol_filter(
+            np.hypot(states[:, S.ACCELERATION_X], states[:, S.ACCELERATION_Y]), window_length=min(8, n), polyorder=2
+        ),
+        DECIMALS,
+    )
     heading = _unwrap(states[:, S.HEADING])
     deriv = lambda y, order, window: np.round(
-        savgol_filter(y, window_length=min(window, n), polyorder=2, deriv=order, delta=delta), DECIMALS)
-    return {"accel": accel, "jerk": deriv(accel, 1, 15), "yaw_rate": deriv(heading, 1, 5),
-            "yaw_accel": deriv(heading, 2, 5)}
+        savgol_filter(y, window_length=min(window, n), polyorder=2, deriv=order, delta=delta), DECIMALS
+    )
+    return {
+        "accel": accel,
+        "jerk": deriv(accel, 1, 15),
+        "yaw_rate": deriv(heading, 1, 5),
+        "yaw_accel": deriv(heading, 2, 5),
+    }
 
 
 EC_LIMITS = {"accel": EC_MAX_ACCEL, "jerk": EC_MAX_JERK, "yaw_rate": EC_MAX_YAW_RATE, "yaw_accel": EC_MAX_YAW_ACCEL}
@@ -163,5 +189,12 @@ def extended_comfort(current: np.ndarray, previous: np.ndarray | None, offset_s:
     rms = extended_comfort_rms(current, previous, offset_s)
     failed = [f"{n} rms {r:.3f} > {EC_LIMITS[n]}" for n, r in rms.items() if r > EC_LIMITS[n]]
     samples = C.NUM_SIM_STATES - int(round(offset_s / DT))
-    return MetricResult("ec", 0.0 if failed else 1.0, True, None, None, "; ".join(failed) or f"{samples} samples compared",
-                        evidence={"rms": rms, "limits": dict(EC_LIMITS), "samples": samples})
+    return MetricResult(
+        "ec",
+        0.0 if failed else 1.0,
+        True,
+        None,
+        None,
+        "; ".join(failed) or f"{samples} samples compared",
+        evidence={"rms": rms, "limits": dict(EC_LIMITS), "samples": samples},
+    )

@@ -10,8 +10,8 @@ from evalkit.core import constants as C
 from evalkit.core.geometry import point_polyline_distance
 from evalkit.metrics.context import Observation
 from evalkit.metrics.flags import EgoAreaFlags
-from evalkit.metrics.shapes import boxes_intersect_ring
 from evalkit.metrics.result import MetricResult
+from evalkit.metrics.shapes import boxes_intersect_ring
 
 DDC_HORIZON_STEPS = int(1.0 / C.SIM_DT_S)  # 10: the window holds 11 displacement terms (a NAVSIM quirk)
 DDC_COMPLIANCE_M = 2.0
@@ -27,8 +27,12 @@ def _first(mask: np.ndarray) -> int | None:
 
 def drivable_area_compliance(flags: EgoAreaFlags) -> list[MetricResult]:
     """DAC: 0 if a box corner leaves the drivable area at any step 0 ... 40."""
-    return [MetricResult("dac", 0.0, True, _first(row), None, "corner off the drivable area") if row.any()
-            else MetricResult("dac", 1.0) for row in flags.non_drivable_area]
+    return [
+        MetricResult("dac", 0.0, True, _first(row), None, "corner off the drivable area")
+        if row.any()
+        else MetricResult("dac", 1.0)
+        for row in flags.non_drivable_area
+    ]
 
 
 def driving_direction_compliance(coords: np.ndarray, flags: EgoAreaFlags) -> list[MetricResult]:
@@ -48,7 +52,11 @@ def driving_direction_compliance(coords: np.ndarray, flags: EgoAreaFlags) -> lis
             out.append(MetricResult("ddc", 1.0, detail=f"max {worst:.2f} m against traffic"))
             continue
         value = 0.5 if worst < DDC_VIOLATION_M else 0.0
-        out.append(MetricResult("ddc", value, True, _first(row >= DDC_COMPLIANCE_M), None, f"max {worst:.2f} m against traffic"))
+        out.append(
+            MetricResult(
+                "ddc", value, True, _first(row >= DDC_COMPLIANCE_M), None, f"max {worst:.2f} m against traffic"
+            )
+        )
     return out
 
 
@@ -72,8 +80,9 @@ def traffic_light_compliance(coords: np.ndarray, obs: Observation) -> list[Metri
     return out
 
 
-def lane_keeping(coords: np.ndarray, flags: EgoAreaFlags, centerline: np.ndarray,
-                 deviation_m: float = LK_DEVIATION_M) -> list[MetricResult]:
+def lane_keeping(
+    coords: np.ndarray, flags: EgoAreaFlags, centerline: np.ndarray, deviation_m: float = LK_DEVIATION_M
+) -> list[MetricResult]:
     """LK: 0 once the centre has been more than ``deviation_m`` (0.5 m) from the centreline for 20 consecutive samples;
     samples inside an intersection are skipped (neither counted nor resetting the run)."""
     num_p, num_t = coords.shape[:2]

@@ -40,13 +40,16 @@ class MapLayers:
     intersection_set: RingSet = field(init=False, repr=False)
 
     def __post_init__(self):
-        for rings, name in ((self.lane_rings, "lane_set"), (self.drivable_rings, "drivable_set"),
-                            (self.intersection_rings, "intersection_set")):
+        for rings, name in (
+            (self.lane_rings, "lane_set"),
+            (self.drivable_rings, "drivable_set"),
+            (self.intersection_rings, "intersection_set"),
+        ):
             object.__setattr__(self, name, RingSet.of(rings))
 
 
 def _starting_lane(scene_map: SceneMap, rings: dict, rear_axle: np.ndarray, heading: float, center: np.ndarray):
-    route = [scene_map.lane(l) for l in scene_map.route_lane_ids]
+    route = [scene_map.lane(lane_id) for lane_id in scene_map.route_lane_ids]
     if not route:
         route = list(scene_map.lanes)
     best, best_err = None, np.inf
@@ -70,7 +73,9 @@ def route_lanes(scene_map: SceneMap, start) -> tuple:
     route = set(scene_map.route_lane_ids)
     lanes, lane, seen = [start], start, {start.id}
     for _ in range(CENTERLINE_MAX_LANES):
-        nxt = [s for s in lane.successors if s in route and s not in seen] or [s for s in lane.successors if s not in seen]
+        nxt = [s for s in lane.successors if s in route and s not in seen] or [
+            s for s in lane.successors if s not in seen
+        ]
         if not nxt:
             break
         lane = scene_map.lane(nxt[0])
@@ -158,6 +163,8 @@ def with_red_lights(frames: TrafficFrames, rings: tuple[np.ndarray, ...], active
     return Observation(*(getattr(frames, f.name) for f in fields(TrafficFrames)), rings, active)
 
 
-def observation_from_traffic(frames: TrafficFrames, lights: tuple[TrafficLight, ...], scene_map: SceneMap) -> Observation:
+def observation_from_traffic(
+    frames: TrafficFrames, lights: tuple[TrafficLight, ...], scene_map: SceneMap
+) -> Observation:
     rings, active = red_light_polygons(lights, scene_map, frames.x.shape[1])
     return with_red_lights(frames, rings, active)

@@ -1,5 +1,5 @@
 """The metric definitions a result can name: EPDMS (NAVSIM v2, the default) and PDMS (NAVSIM v1.1), each with its
-version, sub-metrics and their roles (``shared/specs/epdms.md``; PDMS from NAVSIM v1.1's ``docs/metrics.md`` and
+version, sub-metrics and their roles (``docs/spec.md``; PDMS from NAVSIM v1.1's ``docs/metrics.md`` and
 ``pdm_scorer.py``).
 
 Light on purpose (no numpy): the command line, run configurations and result readers need these names without
@@ -9,8 +9,8 @@ importing the scorer.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 
 @dataclass(frozen=True)
@@ -37,23 +37,33 @@ class MetricDefinition:
 
     def score(self, values: Mapping[str, float]) -> float:
         product = math.prod(values[m] for m in self.multipliers)
-        terms = [(w, values[m]) for m, w in self.weights.items()
-                 if w > 0 and not (m in self.optional and math.isnan(values[m]))]
+        terms = [
+            (w, values[m])
+            for m, w in self.weights.items()
+            if w > 0 and not (m in self.optional and math.isnan(values[m]))
+        ]
         return product * sum(w * v for w, v in terms) / sum(w for w, _ in terms)
 
 
 EPDMS = MetricDefinition(
-    "epdms", "EPDMS", "epdms-navsim-v2.2-r2", ("nc", "dac", "ddc", "tlc"),
-    {"ep": 5.0, "ttc": 5.0, "lk": 2.0, "hc": 2.0, "ec": 2.0}, ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc"),
-    optional=("ec",))
+    "epdms",
+    "EPDMS",
+    "epdms-navsim-v2.2-r2",
+    ("nc", "dac", "ddc", "tlc"),
+    {"ep": 5.0, "ttc": 5.0, "lk": 2.0, "hc": 2.0, "ec": 2.0},
+    ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc"),
+    optional=("ec",),
+)
 """NAVSIM v2's extended score (spec §3); EC is never filtered (§3.2)."""
 PDMS = MetricDefinition(
-    "pdms", "PDMS", "pdms-navsim-v1.1-r1", ("nc", "dac"), {"ep": 5.0, "ttc": 5.0, "c": 2.0, "ddc": 0.0}, ())
+    "pdms", "PDMS", "pdms-navsim-v1.1-r1", ("nc", "dac"), {"ep": 5.0, "ttc": 5.0, "c": 2.0, "ddc": 0.0}, ()
+)
 """NAVSIM v1.1's score: NC x DAC x (5 EP + 5 TTC + 2 C) / 12. DDC is reported with weight 0 (v1.1 zeroed it after
 navsim #14); C is nuPlan's comfort on the 41 simulated states alone (no history); EP is masked by the agent's own
 multipliers (v1.1's quirk, navsim #56); no human filter and no EC."""
 CLS = MetricDefinition(
-    "cls", "CLS", "cls-evalkit-r2", ("nc", "dac", "ddc", "tlc", "mp"), {"ep": 5.0, "ttc": 5.0, "lk": 2.0, "hc": 2.0}, ())
+    "cls", "CLS", "cls-evalkit-r2", ("nc", "dac", "ddc", "tlc", "mp"), {"ep": 5.0, "ttc": 5.0, "lk": 2.0, "hc": 2.0}, ()
+)
 """evalkit's closed-loop score of one whole drive (``evalkit run --mode closed-loop``, :mod:`evalkit.metrics.closed_loop`):
 EPDMS's multipliers over the whole drive and nuPlan's "ego is making progress" (MP: EP of at least 0.2), EP against
 PDM-Closed driven closed-loop, TTC / LK / HC averaged over the drive's 4 s windows; no EC (a drive has one rollout,

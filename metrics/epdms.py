@@ -1,4 +1,4 @@
-"""Scoring proposals and assembling a scene's score (``shared/specs/epdms.md`` §2-3): EPDMS with NAVSIM's human
+"""Scoring proposals and assembling a scene's score (``docs/spec.md`` §2-3): EPDMS with NAVSIM's human
 filter, or NAVSIM v1.1's PDMS."""
 
 from __future__ import annotations
@@ -10,14 +10,19 @@ import numpy as np
 from evalkit.core.types import StateIndex as S
 from evalkit.metrics.collisions import no_at_fault_collisions, time_to_collision
 from evalkit.metrics.comfort import history_comfort, simulated_comfort
-from evalkit.metrics.compliance import drivable_area_compliance, driving_direction_compliance, lane_keeping, traffic_light_compliance
+from evalkit.metrics.compliance import (
+    drivable_area_compliance,
+    driving_direction_compliance,
+    lane_keeping,
+    traffic_light_compliance,
+)
 from evalkit.metrics.context import MapLayers, Observation
-from evalkit.metrics.flags import ego_area_flags
-from evalkit.metrics.shapes import ego_coords
-from evalkit.metrics.progress import masked_progress, normalised_progress, raw_progress
-from evalkit.metrics.settings import NOMINAL, MetricSettings
 from evalkit.metrics.definition import EPDMS, PDMS, MetricDefinition
+from evalkit.metrics.flags import ego_area_flags
+from evalkit.metrics.progress import masked_progress, normalised_progress, raw_progress
 from evalkit.metrics.result import MetricResult
+from evalkit.metrics.settings import NOMINAL, MetricSettings
+from evalkit.metrics.shapes import ego_coords
 
 
 @dataclass(frozen=True)
@@ -44,9 +49,14 @@ def _groups(items: list) -> list[tuple[object, np.ndarray]]:
     return [(item, np.array(idx)) for item, idx in order.values()]
 
 
-def score_proposals(states: np.ndarray, layers: MapLayers, obs: Observation | list[Observation],
-                    history: np.ndarray | None | list, definition: MetricDefinition = EPDMS,
-                    settings: MetricSettings = NOMINAL) -> list[ProposalScore]:
+def score_proposals(
+    states: np.ndarray,
+    layers: MapLayers,
+    obs: Observation | list[Observation],
+    history: np.ndarray | None | list,
+    definition: MetricDefinition = EPDMS,
+    settings: MetricSettings = NOMINAL,
+) -> list[ProposalScore]:
     """Score simulated proposals (P, 41, 11) on one map. ``obs`` is one observation for all proposals or one per
     proposal (the human is scored in the traffic that reacted to it); ``history`` likewise: the 14 HC history
     states, or None for HC = 1 (PDMS reads none: its comfort C is on the simulated states alone). Map-only checks
@@ -89,7 +99,9 @@ def epdms(values: dict[str, float]) -> float:
     return EPDMS.score(values)
 
 
-def human_filter(agent: dict[str, float], human: dict[str, float], definition: MetricDefinition = EPDMS) -> dict[str, float]:
+def human_filter(
+    agent: dict[str, float], human: dict[str, float], definition: MetricDefinition = EPDMS
+) -> dict[str, float]:
     """f_m = 1 where the human's value is exactly 0, else the agent's (§3.2); a human 0.5 does not filter."""
     return {m: (1.0 if m in definition.filtered and human.get(m) == 0.0 else v) for m, v in agent.items()}
 
@@ -128,8 +140,14 @@ class SceneScore:
         return float(np.prod([self.values[m] for m in self.definition.multipliers]))
 
 
-def assemble(token: str, agent: ProposalScore, reference: ProposalScore | None, ec: MetricResult,
-             human: dict[str, MetricResult] | None, settings: MetricSettings = NOMINAL) -> SceneScore:
+def assemble(
+    token: str,
+    agent: ProposalScore,
+    reference: ProposalScore | None,
+    ec: MetricResult,
+    human: dict[str, MetricResult] | None,
+    settings: MetricSettings = NOMINAL,
+) -> SceneScore:
     """EPDMS: EP normalisation against the reference (before any filter), EC, the human filter, and the score."""
     pool = [(agent.progress_m, agent.multiplier_product)]
     if reference is not None:
@@ -140,8 +158,16 @@ def assemble(token: str, agent: ProposalScore, reference: ProposalScore | None, 
     raw = {m: metrics[m].value for m in EPDMS.names}
     values = raw if human is None else human_filter(raw, {m: r.value for m, r in human.items()})
     changed = tuple(m for m in EPDMS.names if values[m] != raw[m] and not (np.isnan(values[m]) and np.isnan(raw[m])))
-    return SceneScore(token, metrics, values, EPDMS.score(values), human,
-                      None if reference is None else reference.progress_m, max(p * m for p, m in pool), changed)
+    return SceneScore(
+        token,
+        metrics,
+        values,
+        EPDMS.score(values),
+        human,
+        None if reference is None else reference.progress_m,
+        max(p * m for p, m in pool),
+        changed,
+    )
 
 
 def assemble_pdms(token: str, agent: ProposalScore, reference: ProposalScore | None) -> SceneScore:
@@ -153,6 +179,14 @@ def assemble_pdms(token: str, agent: ProposalScore, reference: ProposalScore | N
     metrics = dict(agent.metrics)
     metrics["ep"] = masked_progress(agent.progress_m, pool[0][1], pool)
     values = {m: metrics[m].value for m in PDMS.names}
-    return SceneScore(token, metrics, values, PDMS.score(values), None,
-                      None if reference is None else reference.progress_m, max(p * m for p, m in pool), (),
-                      definition=PDMS)
+    return SceneScore(
+        token,
+        metrics,
+        values,
+        PDMS.score(values),
+        None,
+        None if reference is None else reference.progress_m,
+        max(p * m for p, m in pool),
+        (),
+        definition=PDMS,
+    )

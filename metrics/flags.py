@@ -1,4 +1,4 @@
-"""Per-step ego-area flags shared by several metrics (``shared/specs/epdms.md`` §2.0), over proposals and steps."""
+"""Per-step ego-area flags shared by several metrics (``docs/spec.md`` §2.0), over proposals and steps."""
 
 from __future__ import annotations
 
@@ -21,8 +21,13 @@ class EgoAreaFlags:
 
     def take(self, idx: np.ndarray) -> EgoAreaFlags:
         """The flags of the proposals ``idx``."""
-        return EgoAreaFlags(self.multiple_lanes[idx], self.non_drivable_area[idx], self.oncoming_traffic[idx],
-                            self.center_in_intersection[idx], self.rear_axle_in_intersection[idx])
+        return EgoAreaFlags(
+            self.multiple_lanes[idx],
+            self.non_drivable_area[idx],
+            self.oncoming_traffic[idx],
+            self.center_in_intersection[idx],
+            self.rear_axle_in_intersection[idx],
+        )
 
 
 def ego_area_flags(coords: np.ndarray, rear_axle_xy: np.ndarray, layers: MapLayers) -> EgoAreaFlags:
@@ -34,7 +39,9 @@ def ego_area_flags(coords: np.ndarray, rear_axle_xy: np.ndarray, layers: MapLaye
     multiple_lanes = (lanes_touched > 1) & ~one_lane_holds_all
 
     in_drivable = layers.drivable_set.contains(coords[..., :4, :])
-    non_drivable = ~np.all(np.any(in_drivable, axis=0), axis=-1) if len(layers.drivable_rings) else np.ones(coords.shape[:2], bool)
+    non_drivable = (
+        ~np.all(np.any(in_drivable, axis=0), axis=-1) if len(layers.drivable_rings) else np.ones(coords.shape[:2], bool)
+    )
 
     center_on_route = np.any(in_lane[layers.lane_on_route, ..., 4], axis=0)
     inter = layers.intersection_set.contains(np.concatenate([coords[..., 4:5, :], rear_axle_xy[..., None, :]], axis=-2))

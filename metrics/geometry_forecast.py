@@ -1,4 +1,4 @@
-"""Geometry-forecasting metrics of the GeoWAM paper's Table 1 (``shared/specs/geowam.md`` §5, §7.7).
+"""Geometry-forecasting metrics in the manner of the GeoWAM paper's Table 1 (``docs/geowam.md``; not its numbers).
 
 Per sample and future step k: ray depth d = ||p|| [m] of every valid pixel in the ego frame of t + k, predicted
 depth clamped at 1e-3 m, no median scaling (metric); Abs Rel = mean |d_hat - d| / d and delta1 = share of pixels
@@ -35,12 +35,17 @@ def step_errors(pred: np.ndarray, true: np.ndarray, valid: np.ndarray) -> tuple[
 def summarize(abs_rel: np.ndarray, delta1: np.ndarray) -> dict:
     """Per-step means over samples of (N, F) per-sample errors (NaN samples skipped) and the mean over steps."""
     per_step_abs, per_step_delta = np.nanmean(abs_rel, axis=0), np.nanmean(delta1, axis=0)
-    return {"abs_rel": per_step_abs, "delta1": per_step_delta,
-            "abs_rel_mean": float(np.nanmean(per_step_abs)), "delta1_mean": float(np.nanmean(per_step_delta))}
+    return {
+        "abs_rel": per_step_abs,
+        "delta1": per_step_delta,
+        "abs_rel_mean": float(np.nanmean(per_step_abs)),
+        "delta1_mean": float(np.nanmean(per_step_delta)),
+    }
 
 
-def paired_step_difference(a: np.ndarray, b: np.ndarray, seed: int = 0, resamples: int = 2000,
-                           confidence: float = 0.95) -> dict:
+def paired_step_difference(
+    a: np.ndarray, b: np.ndarray, seed: int = 0, resamples: int = 2000, confidence: float = 0.95
+) -> dict:
     """Forecast A against forecast B on the same samples: per step the mean of the per-sample difference A - B of
     (N, F) errors (samples where either is NaN dropped, per step) and its percentile bootstrap interval over samples
     (the same ``seed``, the same interval), plus the same for the mean over steps. An interval wholly below 0 on
@@ -56,9 +61,14 @@ def paired_step_difference(a: np.ndarray, b: np.ndarray, seed: int = 0, resample
         boot = np.nanmean(d[idx], axis=1)  # (R, F)
         mean_over_steps = np.nanmean(d, axis=1)  # (N,)
         boot_mean = np.nanmean(mean_over_steps[idx], axis=1)
-        return {"delta": np.nanmean(d, axis=0), "low": np.nanquantile(boot, alpha, axis=0),
-                "high": np.nanquantile(boot, 1.0 - alpha, axis=0), "delta_mean": float(np.nanmean(mean_over_steps)),
-                "low_mean": float(np.nanquantile(boot_mean, alpha)), "high_mean": float(np.nanquantile(boot_mean, 1.0 - alpha))}
+        return {
+            "delta": np.nanmean(d, axis=0),
+            "low": np.nanquantile(boot, alpha, axis=0),
+            "high": np.nanquantile(boot, 1.0 - alpha, axis=0),
+            "delta_mean": float(np.nanmean(mean_over_steps)),
+            "low_mean": float(np.nanquantile(boot_mean, alpha)),
+            "high_mean": float(np.nanquantile(boot_mean, 1.0 - alpha)),
+        }
 
 
 def forecast_table(pred: np.ndarray, true: np.ndarray, valid: np.ndarray) -> dict[str, np.ndarray]:
@@ -72,8 +82,14 @@ def static_baseline(current: np.ndarray, steps: int) -> np.ndarray:
     return np.repeat(current[:, None], steps, axis=1)
 
 
-def ego_warp_baseline(current: np.ndarray, future_poses: np.ndarray, cam_rotations: np.ndarray, cam_origins: np.ndarray,
-                      focal_px: float, source_valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def ego_warp_baseline(
+    current: np.ndarray,
+    future_poses: np.ndarray,
+    cam_rotations: np.ndarray,
+    cam_origins: np.ndarray,
+    focal_px: float,
+    source_valid: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """The world held still, the ego moved by its true future motion: the current points re-projected into the
     future cameras.
 
@@ -92,7 +108,9 @@ def ego_warp_baseline(current: np.ndarray, future_poses: np.ndarray, cam_rotatio
     for k, (x, y, yaw) in enumerate(future_poses):
         c, s = np.cos(yaw), np.sin(yaw)
         shifted = pts - np.array([x, y, 0.0])
-        moved = np.stack([c * shifted[:, 0] + s * shifted[:, 1], -s * shifted[:, 0] + c * shifted[:, 1], shifted[:, 2]], -1)
+        moved = np.stack(
+            [c * shifted[:, 0] + s * shifted[:, 1], -s * shifted[:, 0] + c * shifted[:, 1], shifted[:, 2]], -1
+        )
         for view in range(v):
             cam = (moved - cam_origins[view]) @ cam_rotations[view]  # R^T (p - o), row vectors
             ahead = cam[:, 0] > 1e-3

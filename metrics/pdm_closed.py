@@ -1,4 +1,4 @@
-"""PDM-Closed, the privileged reference planner that supplies EP's normaliser (``shared/specs/epdms.md`` §5.2, §8.5).
+"""PDM-Closed, the privileged reference planner that supplies EP's normaliser (``docs/spec.md`` §5.2, §8.5).
 
 15 proposals: the centreline shifted by -1, 0, +1 m, each driven by IDM at 0.2 ... 1.0 x the lane's speed limit
 (15 m/s without one) against constant-velocity forecasts of the objects and red lights on the path; every proposal
@@ -21,8 +21,8 @@ from evalkit.core.geometry import (
     project_to_polyline_near,
 )
 from evalkit.core.tracker import simulate_reference
-from evalkit.core.types import StateIndex as S
 from evalkit.core.traffic import TrafficFrames
+from evalkit.core.types import StateIndex as S
 from evalkit.metrics.context import MapLayers, Observation, with_red_lights
 from evalkit.metrics.definition import MULTIPLIERS
 from evalkit.metrics.epdms import score_proposals
@@ -57,8 +57,13 @@ def constant_velocity_observation(obs: Observation) -> Observation:
     t = np.arange(obs.x.shape[1]) * C.SIM_DT_S
     alive = obs.valid[:, :1]
     x0, y0, h0, v0 = obs.x[:, :1], obs.y[:, :1], obs.heading[:, :1], obs.speed[:, :1]
-    moved = dict(x=x0 + v0 * np.cos(h0) * t, y=y0 + v0 * np.sin(h0) * t, heading=np.repeat(h0, len(t), axis=1),
-                 speed=np.repeat(v0, len(t), axis=1), valid=np.repeat(alive, len(t), axis=1))
+    moved = dict(
+        x=x0 + v0 * np.cos(h0) * t,
+        y=y0 + v0 * np.sin(h0) * t,
+        heading=np.repeat(h0, len(t), axis=1),
+        speed=np.repeat(v0, len(t), axis=1),
+        valid=np.repeat(alive, len(t), axis=1),
+    )
     frames = TrafficFrames(**{**obs.track_fields(), **moved}, reactive=obs.reactive)
     return with_red_lights(frames, obs.red_light_rings, obs.red_light_active)
 
@@ -174,12 +179,19 @@ def pdm_closed(initial_state: np.ndarray, layers: MapLayers, obs: Observation) -
     states = simulate_reference(initial_state, proposals)
     scored = score_proposals(states, layers, forecast, history=None)
     pool = [(p.progress_m, p.multiplier_product) for p in scored]
-    scores = np.array([
-        p.multiplier_product
-        * (5 * normalised_progress(p.progress_m, pool).value + 5 * p.metrics["ttc"].value + 2 * p.metrics["lk"].value + 2 * p.metrics["hc"].value)
-        / 14.0
-        for p in scored
-    ])
+    scores = np.array(
+        [
+            p.multiplier_product
+            * (
+                5 * normalised_progress(p.progress_m, pool).value
+                + 5 * p.metrics["ttc"].value
+                + 2 * p.metrics["lk"].value
+                + 2 * p.metrics["hc"].value
+            )
+            / 14.0
+            for p in scored
+        ]
+    )
     best = int(np.argmax(scores))
     return PDMClosedResult(states[best], best, scores, proposals)
 

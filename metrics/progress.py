@@ -17,14 +17,17 @@ def raw_progress(coords: np.ndarray, centerline: np.ndarray) -> np.ndarray:
     return np.maximum(0.0, end - start)
 
 
-def normalised_progress(progress_m: float, reference: list[tuple[float, float]],
-                        threshold_m: float = PROGRESS_DISTANCE_THRESHOLD_M) -> MetricResult:
+def normalised_progress(
+    progress_m: float, reference: list[tuple[float, float]], threshold_m: float = PROGRESS_DISTANCE_THRESHOLD_M
+) -> MetricResult:
     """EP of a proposal with raw progress ``progress_m`` given (raw progress, multiplier product) of every
     proposal in the batch (the agent's own included). The normaliser is max(progress x product): a reference
     with an infraction counts at a fraction of its progress (a NAVSIM quirk), and below 5 m every EP is 1."""
     normaliser = max(p * m for p, m in reference)
     if normaliser > threshold_m:
-        return MetricResult("ep", float(np.clip(progress_m / normaliser, 0.0, 1.0)), detail=f"{progress_m:.2f} m of {normaliser:.2f} m")
+        return MetricResult(
+            "ep", float(np.clip(progress_m / normaliser, 0.0, 1.0)), detail=f"{progress_m:.2f} m of {normaliser:.2f} m"
+        )
     return MetricResult("ep", 1.0, detail=f"normaliser {normaliser:.2f} m <= {threshold_m} m")
 
 
@@ -34,6 +37,11 @@ def masked_progress(progress_m: float, product: float, pool: list[tuple[float, f
     ``pool`` (the agent and the reference), and at or below 5 m EP is 1, or 0 for a proposal whose product is 0."""
     normaliser = max(p * m for p, m in pool)
     if normaliser > PROGRESS_DISTANCE_THRESHOLD_M:
-        return MetricResult("ep", float(progress_m * product / normaliser), detail=f"{progress_m * product:.2f} m of {normaliser:.2f} m")
-    return MetricResult("ep", 0.0 if product == 0.0 else 1.0,
-                        detail=f"normaliser {normaliser:.2f} m <= {PROGRESS_DISTANCE_THRESHOLD_M} m")
+        return MetricResult(
+            "ep", float(progress_m * product / normaliser), detail=f"{progress_m * product:.2f} m of {normaliser:.2f} m"
+        )
+    return MetricResult(
+        "ep",
+        0.0 if product == 0.0 else 1.0,
+        detail=f"normaliser {normaliser:.2f} m <= {PROGRESS_DISTANCE_THRESHOLD_M} m",
+    )

@@ -1,6 +1,6 @@
 """Vectorised 2-D geometry for the scorer (no shapely). World frame, metres.
 
-Boundary semantics follow NAVSIM (``shared/specs/epdms.md`` §10.14): point-in-polygon tests treat a point *on* a
+Boundary semantics follow NAVSIM (``docs/spec.md`` §10.14): point-in-polygon tests treat a point *on* a
 boundary as outside; box-vs-box, segment-vs-box and box-vs-polygon tests use "intersects", where touching counts.
 """
 
@@ -16,8 +16,16 @@ from evalkit.core.types import StateIndex as S
 
 BOUNDARY_EPS_M = 1e-9
 
-__all__ = ["box_corners", "box_hits", "boxes_intersect", "ego_coords", "points_in_ring", "RingSet", "segments_intersect_boxes",
-           "boxes_intersect_ring"]
+__all__ = [
+    "box_corners",
+    "box_hits",
+    "boxes_intersect",
+    "ego_coords",
+    "points_in_ring",
+    "RingSet",
+    "segments_intersect_boxes",
+    "boxes_intersect_ring",
+]
 
 
 def ego_coords(states: np.ndarray) -> np.ndarray:
@@ -80,7 +88,11 @@ def _edge_tests(px, py, x0, y0, x1, y1) -> tuple[np.ndarray, np.ndarray]:
     cross = ex * (py - y0) - ey * (px - x0)
     length = np.hypot(ex, ey)
     dot = (px - x0) * ex + (py - y0) * ey
-    on_edge = (np.abs(cross) <= BOUNDARY_EPS_M * np.maximum(length, 1.0)) & (dot >= -BOUNDARY_EPS_M) & (dot <= length**2 + BOUNDARY_EPS_M)
+    on_edge = (
+        (np.abs(cross) <= BOUNDARY_EPS_M * np.maximum(length, 1.0))
+        & (dot >= -BOUNDARY_EPS_M)
+        & (dot <= length**2 + BOUNDARY_EPS_M)
+    )
     return crosses & (px < x_at), on_edge
 
 
@@ -118,7 +130,7 @@ class RingSet:
     computes them, one row each so that one gather fetches all of them."""
 
     @classmethod
-    def of(cls, rings) -> "RingSet":
+    def of(cls, rings) -> RingSet:
         rings = [np.asarray(r, dtype=np.float64) for r in rings]
         boxes = np.array([[r.min(axis=0), r.max(axis=0)] for r in rings]).reshape(len(rings), 2, 2)
         num_slabs = np.array([max(1, len(r) // EDGES_PER_SLAB) for r in rings], dtype=np.int64)
@@ -165,13 +177,21 @@ class RingSet:
         lo, hi = pts.min(axis=0), pts.max(axis=0)
         near = np.flatnonzero(np.all(self.boxes[:, 1] > lo, axis=1) & np.all(self.boxes[:, 0] < hi, axis=1))
         boxes = self.boxes[near]
-        candidate = ((pts[None, :, 0] > boxes[:, None, 0, 0]) & (pts[None, :, 0] < boxes[:, None, 1, 0])
-                     & (pts[None, :, 1] > boxes[:, None, 0, 1]) & (pts[None, :, 1] < boxes[:, None, 1, 1]))
+        candidate = (
+            (pts[None, :, 0] > boxes[:, None, 0, 0])
+            & (pts[None, :, 0] < boxes[:, None, 1, 0])
+            & (pts[None, :, 1] > boxes[:, None, 0, 1])
+            & (pts[None, :, 1] < boxes[:, None, 1, 1])
+        )
         ring, point = np.nonzero(candidate)
         ring = near[ring]
         if len(ring):
-            slab = np.clip(np.floor((pts[point, 1] - self.slab_y0[ring]) / self.slab_height[ring]), 0,
-                           self.num_slabs[ring] - 1).astype(np.int64) + self.first_slab[ring]
+            slab = (
+                np.clip(
+                    np.floor((pts[point, 1] - self.slab_y0[ring]) / self.slab_height[ring]), 0, self.num_slabs[ring] - 1
+                ).astype(np.int64)
+                + self.first_slab[ring]
+            )
             first, count = self.slab_start[slab], self.slab_start[slab + 1] - self.slab_start[slab]
             pair = np.repeat(np.arange(len(ring)), count)
             entry = np.repeat(first - (np.cumsum(count) - count), count) + np.arange(len(pair))
@@ -203,10 +223,13 @@ def _segments_touch(p0, p1, q0, q1) -> np.ndarray:
     proper = (o1 * o2 <= 0) & (o3 * o4 <= 0)
     # collinear segments need overlapping extents
     collinear = (o1 == 0) & (o2 == 0) & (o3 == 0) & (o4 == 0)  # all four: a degenerate segment is a point
-    overlap = (np.maximum(np.minimum(p0[..., 0], p1[..., 0]), np.minimum(q0[..., 0], q1[..., 0]))
-               <= np.minimum(np.maximum(p0[..., 0], p1[..., 0]), np.maximum(q0[..., 0], q1[..., 0]))) & (
+    overlap = (
+        np.maximum(np.minimum(p0[..., 0], p1[..., 0]), np.minimum(q0[..., 0], q1[..., 0]))
+        <= np.minimum(np.maximum(p0[..., 0], p1[..., 0]), np.maximum(q0[..., 0], q1[..., 0]))
+    ) & (
         np.maximum(np.minimum(p0[..., 1], p1[..., 1]), np.minimum(q0[..., 1], q1[..., 1]))
-        <= np.minimum(np.maximum(p0[..., 1], p1[..., 1]), np.maximum(q0[..., 1], q1[..., 1])))
+        <= np.minimum(np.maximum(p0[..., 1], p1[..., 1]), np.maximum(q0[..., 1], q1[..., 1]))
+    )
     return np.where(collinear, overlap, proper)
 
 
@@ -214,7 +237,8 @@ def _in_convex_closed(points: np.ndarray, corners: np.ndarray) -> np.ndarray:
     """Points (..., 2) inside or on convex quads (..., 4, 2) given counter-clockwise or clockwise."""
     nxt = np.roll(corners, -1, axis=-2)
     cross = (nxt[..., 0] - corners[..., 0]) * (points[..., None, 1] - corners[..., 1]) - (
-        nxt[..., 1] - corners[..., 1]) * (points[..., None, 0] - corners[..., 0])
+        nxt[..., 1] - corners[..., 1]
+    ) * (points[..., None, 0] - corners[..., 0])
     return np.all(cross >= 0, axis=-1) | np.all(cross <= 0, axis=-1)
 
 

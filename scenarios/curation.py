@@ -139,8 +139,11 @@ def score_candidate(scene) -> CandidateScore:
     run does."""
     from evalkit.metrics.api import ScoringOptions, score_plan
 
-    cv, _ = score_plan(scene, constant_velocity_plan(float(np.hypot(*scene.ego.history_velocity[-1]))),
-                       ScoringOptions(traffic="reactive", human_filter=True))
+    cv, _ = score_plan(
+        scene,
+        constant_velocity_plan(float(np.hypot(*scene.ego.history_velocity[-1]))),
+        ScoringOptions(traffic="reactive", human_filter=True),
+    )
     human, _ = score_plan(scene, scene.ego.future_poses, ScoringOptions(traffic="reactive", human_filter=False))
     return CandidateScore(float(cv.score), float(human.score))
 
@@ -150,8 +153,12 @@ def too_near(taken: list[tuple[int, float]], world: int, t_s: float, recipe: Cur
     return any(w == world and abs(t - t_s) < recipe.min_gap_s - 1e-9 for w, t in taken)
 
 
-def fallback_frames(candidates: list[tuple[int, float, CandidateScore]], wanted: int, recipe: CurationRecipe,
-                    taken: list[tuple[int, float]]) -> list[tuple[int, float]]:
+def fallback_frames(
+    candidates: list[tuple[int, float, CandidateScore]],
+    wanted: int,
+    recipe: CurationRecipe,
+    taken: list[tuple[int, float]],
+) -> list[tuple[int, float]]:
     """The ``wanted`` most interesting remaining frames: among those the human solves, lowest CV score first (then
     any, highest human score first), still ``min_gap_s`` apart within a world; ties keep candidate order."""
     solved = [c for c in candidates if c[2].solved_by_human(recipe)]

@@ -46,15 +46,23 @@ def crop_map(full: SceneMap, center_xy: np.ndarray, radius_m: float = SCENE_RADI
 
     lanes = tuple(
         Lane(
-            id=ln.id, centerline=ln.centerline, width_m=ln.width_m, speed_limit_mps=ln.speed_limit_mps,
-            is_connector=ln.is_connector, roadblock_id=ln.roadblock_id, successors=keep(ln.successors),
-            predecessors=keep(ln.predecessors), left_neighbor=ln.left_neighbor if ln.left_neighbor in ids else None,
-            right_neighbor=ln.right_neighbor if ln.right_neighbor in ids else None, direction=ln.direction,
+            id=ln.id,
+            centerline=ln.centerline,
+            width_m=ln.width_m,
+            speed_limit_mps=ln.speed_limit_mps,
+            is_connector=ln.is_connector,
+            roadblock_id=ln.roadblock_id,
+            successors=keep(ln.successors),
+            predecessors=keep(ln.predecessors),
+            left_neighbor=ln.left_neighbor if ln.left_neighbor in ids else None,
+            right_neighbor=ln.right_neighbor if ln.right_neighbor in ids else None,
+            direction=ln.direction,
         )
         for ln in kept
     )
     polygons = tuple(
-        pg for pg in full.polygons
+        pg
+        for pg in full.polygons
         if point_polyline_distance(center_xy[None], np.vstack([pg.ring, pg.ring[:1]]))[0] <= radius_m
     )
     return SceneMap(lanes=lanes, polygons=polygons, route_lane_ids=keep(full.route_lane_ids))
@@ -105,13 +113,15 @@ def cut_lights(tracks: WorldTracks, k0: int, scene_map: SceneMap) -> tuple[Traff
     ids = {ln.id for ln in scene_map.lanes}
     out = []
     for j, light_id in enumerate(tracks.light_ids):
-        lanes = tuple(l for l in tracks.light_lane_ids[j] if l in ids)
+        lanes = tuple(lane_id for lane_id in tracks.light_lane_ids[j] if lane_id in ids)
         if lanes:
             out.append(TrafficLight(light_id, lanes, tracks.light_states[j, idx].astype(np.int8)))
     return tuple(out)
 
 
-def cut_scene(spec: WorldSpec, tracks: WorldTracks, full_map: SceneMap, k0: int, identity: SceneIdentity, extras: dict) -> Scene:
+def cut_scene(
+    spec: WorldSpec, tracks: WorldTracks, full_map: SceneMap, k0: int, identity: SceneIdentity, extras: dict
+) -> Scene:
     """The real (logged) frame at log index ``k0``: history -1.5 s, expert future 4 s."""
     if k0 - HISTORY_NUM_STEPS < 0 or k0 + NUM_SIM_STEPS >= len(tracks.times_s):
         raise ValueError(f"log index {k0} leaves no room for 1.5 s of history and 4 s of future")
@@ -126,8 +136,14 @@ def cut_scene(spec: WorldSpec, tracks: WorldTracks, full_map: SceneMap, k0: int,
         future_poses=absolute_to_relative_poses(pose0, tracks.ego_pose[future_idx]),
         driving_command=driving_command(spec, full_map, pose0[:2]),
     )
-    return Scene(identity=identity, map=scene_map, traffic_lights=cut_lights(tracks, k0, scene_map),
-                 agents=cut_agents(tracks, k0, pose0[:2]), ego=ego, extras=extras)
+    return Scene(
+        identity=identity,
+        map=scene_map,
+        traffic_lights=cut_lights(tracks, k0, scene_map),
+        agents=cut_agents(tracks, k0, pose0[:2]),
+        ego=ego,
+        extras=extras,
+    )
 
 
 assert AGENT_NUM_SAMPLES == HISTORY_NUM_STEPS + NUM_SIM_STEPS + 1

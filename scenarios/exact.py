@@ -31,7 +31,13 @@ def _extended_input(scene: Scene) -> TrafficInput:
     need = AGENT_T0_INDEX + ROLLOUT_STATES
     x, y = np.zeros((n, need)), np.zeros((n, need))
     heading, speed, valid = np.zeros((n, need)), np.zeros((n, need)), np.zeros((n, need), bool)
-    x[:, :t_len], y[:, :t_len], heading[:, :t_len], speed[:, :t_len], valid[:, :t_len] = base.x, base.y, base.heading, base.speed, base.valid
+    x[:, :t_len], y[:, :t_len], heading[:, :t_len], speed[:, :t_len], valid[:, :t_len] = (
+        base.x,
+        base.y,
+        base.heading,
+        base.speed,
+        base.valid,
+    )
     dt = (np.arange(need - t_len) + 1) * C.SIM_DT_S
     for i in range(n):
         seen = np.flatnonzero(base.valid[i])
@@ -42,8 +48,17 @@ def _extended_input(scene: Scene) -> TrafficInput:
         y[i, t_len:] = base.y[i, last] + np.sin(base.heading[i, last]) * base.speed[i, last] * dt
         heading[i, t_len:], speed[i, t_len:], valid[i, t_len:] = base.heading[i, last], base.speed[i, last], True
     lights = np.concatenate([base.light_states, np.repeat(base.light_states[:, -1:], EXTRA_STEPS, axis=1)], axis=1)
-    return dataclasses.replace(base, x=x, y=y, heading=heading, speed=speed, valid=valid, t0_index=AGENT_T0_INDEX, scene_map=scene.map,
-                               light_states=lights)
+    return dataclasses.replace(
+        base,
+        x=x,
+        y=y,
+        heading=heading,
+        speed=speed,
+        valid=valid,
+        t0_index=AGENT_T0_INDEX,
+        scene_map=scene.map,
+        light_states=lights,
+    )
 
 
 def _hold_speed(states: np.ndarray) -> np.ndarray:
@@ -61,7 +76,7 @@ def _hold_speed(states: np.ndarray) -> np.ndarray:
 
 def _shifted_lights(scene: Scene, step: int) -> tuple[TrafficLight, ...]:
     idx = np.minimum(np.arange(LIGHT_NUM_SAMPLES) + step // 5, LIGHT_NUM_SAMPLES - 1)
-    return tuple(dataclasses.replace(l, states=l.states[idx]) for l in scene.traffic_lights)
+    return tuple(dataclasses.replace(light, states=light.states[idx]) for light in scene.traffic_lights)
 
 
 def exact_followups(scene: Scene, agent_states: np.ndarray) -> tuple[Scene, Scene]:
@@ -72,12 +87,24 @@ def exact_followups(scene: Scene, agent_states: np.ndarray) -> tuple[Scene, Scen
     cv_future = np.column_stack([v_end * 0.5 * np.arange(1, 9), np.zeros(8), np.zeros(8)])
     out = []
     ident = scene.identity
-    for step, role, suffix in ((NOW_STEP, SceneRole.SYNTHETIC_NOW, "exact-now"), (PREV_STEP, SceneRole.SYNTHETIC_PREV, "exact-prev")):
+    for step, role, suffix in (
+        (NOW_STEP, SceneRole.SYNTHETIC_NOW, "exact-now"),
+        (PREV_STEP, SceneRole.SYNTHETIC_PREV, "exact-prev"),
+    ):
         ego, agents, _ = synthetic_parts(ego81, frames, step, cv_future)
         ego = dataclasses.replace(ego, driving_command=scene.ego.driving_command)
         token = f"{ident.token}-{suffix}"
-        new_ident = SceneIdentity(token, ident.log_id, ident.timestamp_us + step * 100_000, ident.family, ident.difficulty,
-                                  ident.split, role, original_token=ident.token,
-                                  previous_token=f"{ident.token}-exact-prev" if step == NOW_STEP else None, tags=ident.tags + ("exact",))
+        new_ident = SceneIdentity(
+            token,
+            ident.log_id,
+            ident.timestamp_us + step * 100_000,
+            ident.family,
+            ident.difficulty,
+            ident.split,
+            role,
+            original_token=ident.token,
+            previous_token=f"{ident.token}-exact-prev" if step == NOW_STEP else None,
+            tags=ident.tags + ("exact",),
+        )
         out.append(Scene(new_ident, scene.map, _shifted_lights(scene, step), agents, ego, {"exact_from": ident.token}))
     return out[0], out[1]

@@ -1,4 +1,4 @@
-"""Stage-2 follow-up scenes of a two-stage group, made as ``shared/specs/epdms.md`` §4.2 suggests.
+"""Stage-2 follow-up scenes of a two-stage group, made as ``docs/spec.md`` §4.2 suggests.
 
 From the original frame, K diverse 4 s plans around the expert's (lateral offsets x speed factors) are tracked with
 the NAVSIM tracker while reactive IDM traffic responds; the ego then continues with the expert's own relative motion
@@ -61,7 +61,11 @@ def usable_start(full_map, ego81: np.ndarray) -> bool:
     from evalkit.core.scene import PolygonKind
     from evalkit.core.traffic import ego_corners
 
-    drivable = [p.ring for p in full_map.polygons if p.kind in (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK)]
+    drivable = [
+        p.ring
+        for p in full_map.polygons
+        if p.kind in (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK)
+    ]
     for step in (PREV_STEP, NOW_STEP):
         corners = ego_corners(ego81[step : step + 1])[0]
         inside = np.zeros(4, dtype=bool)
@@ -109,7 +113,9 @@ RELEVANT_RADIUS_M = 150.0
 """Only objects that come this close to the expert during the 8 s rollout window take part in it."""
 
 
-def light_programme(tracks: WorldTracks, full_map, k0: int, num_states: int) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+def light_programme(
+    tracks: WorldTracks, full_map, k0: int, num_states: int
+) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
     """The governed connectors' polygons and their logged light state (polygons, num_states) at each rollout step
     from log index ``k0`` (the last logged state held past the log's end)."""
     lanes = {ln.id: ln for ln in full_map.lanes}
@@ -128,11 +134,18 @@ def traffic_input_from_log(tracks: WorldTracks, full_map, k0: int) -> TrafficInp
     near = np.hypot(tracks.x[:, win] - ego_xy[None, :, 0], tracks.y[:, win] - ego_xy[None, :, 1]) < RELEVANT_RADIUS_M
     idx = np.where(np.any(near & tracks.valid[:, win], axis=1))[0]
     polygons, states = light_programme(tracks, full_map, k0, ROLLOUT_STATES)
-    return TrafficInput(**tracks.subset(idx).track_fields(), t0_index=k0, scene_map=full_map, light_polygons=polygons,
-                        light_states=states)
+    return TrafficInput(
+        **tracks.subset(idx).track_fields(),
+        t0_index=k0,
+        scene_map=full_map,
+        light_polygons=polygons,
+        light_states=states,
+    )
 
 
-def rollout_followup(tracks: WorldTracks, full_map, k0: int, plan_local: np.ndarray) -> tuple[np.ndarray, TrafficFrames]:
+def rollout_followup(
+    tracks: WorldTracks, full_map, k0: int, plan_local: np.ndarray
+) -> tuple[np.ndarray, TrafficFrames]:
     """Ego states (81, 11) and reactive traffic over t0 ... t0 + 8 s for one perturbed plan."""
     state0 = initial_ego_state(tracks.ego_pose[k0], tracks.ego_velocity[k0], tracks.ego_acceleration[k0])
     states = simulate_plan(state0, plan_local)
@@ -147,7 +160,9 @@ def expert_future(tracks: WorldTracks, k0: int, step: int) -> np.ndarray:
     return absolute_to_relative_poses(tracks.ego_pose[k0 + step], tracks.ego_pose[future_idx])
 
 
-def synthetic_parts(ego81: np.ndarray, frames: TrafficFrames, step: int, future_poses: np.ndarray) -> tuple[EgoLog, AgentTracks, np.ndarray]:
+def synthetic_parts(
+    ego81: np.ndarray, frames: TrafficFrames, step: int, future_poses: np.ndarray
+) -> tuple[EgoLog, AgentTracks, np.ndarray]:
     """The ego log and agent tracks of the synthetic frame ``step`` steps into an 81-state rollout (40: now,
     35: prev); ``future_poses`` (8, 3) becomes its logged "human" future."""
     hist = slice(step - C.HISTORY_NUM_STEPS, step + 1)

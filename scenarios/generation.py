@@ -24,9 +24,26 @@ from evalkit.core.highway.export import WorldTracks, export_map, export_tracks
 from evalkit.core.highway.spec import WorldSpec
 from evalkit.core.highway.world import run_world
 from evalkit.core.scene import Scene, SceneIdentity, SceneMap, SceneRole
-from evalkit.scenarios.curation import RECIPE, CandidateScore, CurationRecipe, family_schedule, fallback_frames, score_candidate, too_near
+from evalkit.scenarios.curation import (
+    RECIPE,
+    CandidateScore,
+    CurationRecipe,
+    fallback_frames,
+    family_schedule,
+    score_candidate,
+    too_near,
+)
 from evalkit.scenarios.cutting import crop_map, cut_lights, cut_scene, driving_command, make_token
-from evalkit.scenarios.followups import NOW_STEP, PREV_STEP, expert_future, perturb_plan, plan_grid, rollout_followup, synthetic_parts, usable_start
+from evalkit.scenarios.followups import (
+    NOW_STEP,
+    PREV_STEP,
+    expert_future,
+    perturb_plan,
+    plan_grid,
+    rollout_followup,
+    synthetic_parts,
+    usable_start,
+)
 from evalkit.scenarios.generators.families import DIFFICULTIES, FAMILIES
 from evalkit.scenarios.schema import FORMAT_VERSION, save_scene
 from evalkit.scenarios.splits import GENERATOR_VERSION, MANIFEST, SplitConfig
@@ -84,18 +101,40 @@ def _simulate(cfg: SplitConfig, slot: int, world: int, family: str, difficulty: 
     log = run_world(spec, last + FUTURE_S[cfg.kind] + 0.05, seed)
     tracks = export_tracks(log)
     tags = tuple(spec.tags) + (("human_crashed",) if tracks.ego_crashed.any() else ())
-    return _World(seed, spec, tracks, export_map(spec), f"{cfg.name}-{slot:05d}-{world}-{family}", tags,
-                  {"generator": GENERATOR_VERSION, "seed": seed, "log_index": slot, "world": world})
+    return _World(
+        seed,
+        spec,
+        tracks,
+        export_map(spec),
+        f"{cfg.name}-{slot:05d}-{world}-{family}",
+        tags,
+        {"generator": GENERATOR_VERSION, "seed": seed, "log_index": slot, "world": world},
+    )
 
 
 def _identity(cfg, w: _World, role, t_s, token, **links) -> SceneIdentity:
-    return SceneIdentity(token=token, log_id=w.log_id, timestamp_us=int(round(t_s * 1e6)), family=w.spec.family,
-                         difficulty=w.spec.difficulty, split=cfg.name, role=role, tags=w.tags, **links)
+    return SceneIdentity(
+        token=token,
+        log_id=w.log_id,
+        timestamp_us=int(round(t_s * 1e6)),
+        family=w.spec.family,
+        difficulty=w.spec.difficulty,
+        split=cfg.name,
+        role=role,
+        tags=w.tags,
+        **links,
+    )
 
 
 def _real(cfg, w: _World, slot: int, t_s: float, role, extras=None, **links) -> Scene:
-    return cut_scene(w.spec, w.tracks, w.full_map, int(round(t_s / SIM_DT_S)), _identity(cfg, w, role, t_s, _token(cfg, w, slot, t_s), **links),
-                     dict(w.extras, **(extras or {})))
+    return cut_scene(
+        w.spec,
+        w.tracks,
+        w.full_map,
+        int(round(t_s / SIM_DT_S)),
+        _identity(cfg, w, role, t_s, _token(cfg, w, slot, t_s), **links),
+        dict(w.extras, **(extras or {})),
+    )
 
 
 def _token(cfg, w: _World, slot: int, t_s: float) -> str:
@@ -108,13 +147,19 @@ def control_slot(cfg: SplitConfig, slot: int, recipe: CurationRecipe) -> bool:
     return draw / 2**32 < recipe.control_fraction
 
 
-def curate_slot(cfg: SplitConfig, slot: int, recipe: CurationRecipe = RECIPE) -> tuple[dict[int, _World], list[tuple[int, float]], dict]:
+def curate_slot(
+    cfg: SplitConfig, slot: int, recipe: CurationRecipe = RECIPE
+) -> tuple[dict[int, _World], list[tuple[int, float]], dict]:
     """The worlds of slot ``slot`` and the frames ``(world, time_s)`` the recipe keeps, in order, with the score of
     every candidate (``{(world, time_s): CandidateScore}``)."""
     family, difficulty = slot_family(cfg, slot)
     wanted = frames_per_slot(cfg)
     if not recipe.enabled:
-        return {0: _simulate(cfg, slot, 0, family, difficulty, recipe)}, [(0, t) for t in _uncurated_times(cfg, recipe)], {}
+        return (
+            {0: _simulate(cfg, slot, 0, family, difficulty, recipe)},
+            [(0, t) for t in _uncurated_times(cfg, recipe)],
+            {},
+        )
     control = control_slot(cfg, slot, recipe)
     worlds: dict[int, _World] = {}
     taken: list[tuple[int, float]] = []
@@ -147,10 +192,19 @@ def generate_log(cfg: SplitConfig, index: int, out_dir: Path, recipe: CurationRe
     for j, t_s in taken:
         w = worlds[j]
         score = scores.get((j, t_s))
-        curation = {"recipe": recipe.version, "control": control, "fallback": False, "worlds": len(worlds), "substitute_for": None}
+        curation = {
+            "recipe": recipe.version,
+            "control": control,
+            "fallback": False,
+            "worlds": len(worlds),
+            "substitute_for": None,
+        }
         if score is not None:
-            curation.update(score.to_dict(), fallback=not score.accepted(recipe, control),
-                            substitute_for=slot_fam if w.spec.family != slot_fam else None)
+            curation.update(
+                score.to_dict(),
+                fallback=not score.accepted(recipe, control),
+                substitute_for=slot_fam if w.spec.family != slot_fam else None,
+            )
         extras = {"curation": curation}
         if cfg.kind == "train":
             scenes.append((_real(cfg, w, index, t_s, SceneRole.SINGLE, extras), curation))
@@ -164,14 +218,23 @@ def generate_log(cfg: SplitConfig, index: int, out_dir: Path, recipe: CurationRe
     for scene, curation in scenes:
         save_scene(scene, out_dir)
         ident = scene.identity
-        rows.append({
-            "token": ident.token, "role": ident.role.value, "family": ident.family, "difficulty": ident.difficulty,
-            "log_id": ident.log_id, "timestamp_us": ident.timestamp_us, "original_token": ident.original_token,
-            "previous_token": ident.previous_token, "followups": [list(p) for p in ident.followup_tokens],
-            "command": scene.ego.driving_command.value, "num_agents": scene.agents.num_agents,
-            "tags": list(ident.tags) + (["curation_fallback"] if curation["fallback"] else []),
-            "curation": curation,
-        })
+        rows.append(
+            {
+                "token": ident.token,
+                "role": ident.role.value,
+                "family": ident.family,
+                "difficulty": ident.difficulty,
+                "log_id": ident.log_id,
+                "timestamp_us": ident.timestamp_us,
+                "original_token": ident.original_token,
+                "previous_token": ident.previous_token,
+                "followups": [list(p) for p in ident.followup_tokens],
+                "command": scene.ego.driving_command.value,
+                "num_agents": scene.agents.num_agents,
+                "tags": list(ident.tags) + (["curation_fallback"] if curation["fallback"] else []),
+                "curation": curation,
+            }
+        )
     return rows
 
 
@@ -194,14 +257,29 @@ def _two_stage_group(cfg, w: _World, index: int, t_s: float, extras: dict) -> li
         now_tok = make_token(cfg.name, w.seed, index, "syn", k0, j, "now", synthetic=True)
         prev_tok = make_token(cfg.name, w.seed, index, "syn", k0, j, "prev", synthetic=True)
         pairs.append((now_tok, prev_tok))
-        for step, token, role, link in ((NOW_STEP, now_tok, SceneRole.SYNTHETIC_NOW, prev_tok), (PREV_STEP, prev_tok, SceneRole.SYNTHETIC_PREV, None)):
+        for step, token, role, link in (
+            (NOW_STEP, now_tok, SceneRole.SYNTHETIC_NOW, prev_tok),
+            (PREV_STEP, prev_tok, SceneRole.SYNTHETIC_PREV, None),
+        ):
             ego, agents, xy = synthetic_parts(ego81, frames, step, expert_future(w.tracks, k0, step))
             ego = dataclasses.replace(ego, driving_command=driving_command(w.spec, w.full_map, xy))
             scene_map = crop_map(w.full_map, xy)
-            ident = _identity(cfg, w, role, t_s + step * SIM_DT_S, token, original_token=orig_token, previous_token=link)
-            synthetic.append(Scene(ident, scene_map, cut_lights(w.tracks, k0 + step, scene_map), agents, ego,
-                                   dict(w.extras, **extras, plan_lateral_offset_m=lateral, plan_speed_factor=factor)))
-    original = dataclasses.replace(base, identity=dataclasses.replace(base.identity, previous_token=prev_token, followup_tokens=tuple(pairs)))
+            ident = _identity(
+                cfg, w, role, t_s + step * SIM_DT_S, token, original_token=orig_token, previous_token=link
+            )
+            synthetic.append(
+                Scene(
+                    ident,
+                    scene_map,
+                    cut_lights(w.tracks, k0 + step, scene_map),
+                    agents,
+                    ego,
+                    dict(w.extras, **extras, plan_lateral_offset_m=lateral, plan_speed_factor=factor),
+                )
+            )
+    original = dataclasses.replace(
+        base, identity=dataclasses.replace(base.identity, previous_token=prev_token, followup_tokens=tuple(pairs))
+    )
     previous = _real(cfg, w, index, t_s - 0.5, SceneRole.PREVIOUS, extras, original_token=orig_token)
     return [original, previous] + synthetic
 
@@ -220,8 +298,10 @@ def _generate_one(args):
         rows = generate_log(cfg, index, out, cfg.recipe())
     except Exception as exc:
         family, difficulty = slot_family(cfg, index)
-        raise GenerationError(f"split {cfg.name}: slot {index} ({family}, {difficulty}, world seeds from "
-                              f"{_world_seed(cfg, index, 0)}) failed: {exc!r}") from exc
+        raise GenerationError(
+            f"split {cfg.name}: slot {index} ({family}, {difficulty}, world seeds from "
+            f"{_world_seed(cfg, index, 0)}) failed: {exc!r}"
+        ) from exc
     done.parent.mkdir(exist_ok=True)
     atomic_write(done, json.dumps(rows).encode())
     return index, rows
@@ -246,10 +326,12 @@ def generate_split(cfg: SplitConfig, out: Path, workers: int | None = None, prog
             if progress:
                 progress(len(results), cfg.num_logs)
     doc = {
-        "split": cfg.name, "config": dataclasses.asdict(cfg), "config_hash": cfg.config_hash(),
-        "generator_version": GENERATOR_VERSION, "format_version": FORMAT_VERSION, "curation": cfg.recipe().to_dict(),
+        "split": cfg.name,
+        "config": dataclasses.asdict(cfg),
+        "config_hash": cfg.config_hash(),
+        "generator_version": GENERATOR_VERSION,
+        "format_version": FORMAT_VERSION,
+        "curation": cfg.recipe().to_dict(),
         "scenes": [row for i in sorted(results) for row in results[i]],
     }
     atomic_write(out / MANIFEST, (json.dumps(doc, indent=1) + "\n").encode())
-
-

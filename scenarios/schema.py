@@ -58,7 +58,6 @@ from evalkit.core.scene import (
     EgoLog,
     Lane,
     LaneDirection,
-    read_only,
     MapPolygon,
     PolygonKind,
     Scene,
@@ -66,6 +65,7 @@ from evalkit.core.scene import (
     SceneMap,
     SceneRole,
     TrafficLight,
+    read_only,
 )
 from evalkit.core.types import PLAN_MAX_ABS_HEADING_RAD, PLAN_MAX_ABS_M, AgentType, DrivingCommand, TrafficLightState
 
@@ -157,17 +157,19 @@ def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray
         },
         "traffic_lights": [{"id": tl.id, "lane_ids": list(tl.lane_ids)} for tl in scene.traffic_lights],
         "agents": {"ids": list(scene.agents.ids), "types": [t.value for t in scene.agents.types]},
-        "ego": {"driving_command": scene.ego.driving_command.value,
-                **({"expert_future": False} if scene.ego.future_poses is None else {})},
+        "ego": {
+            "driving_command": scene.ego.driving_command.value,
+            **({"expert_future": False} if scene.ego.future_poses is None else {}),
+        },
         "extras": scene.extras,
     }
     ag = scene.agents
     arrays = {
         "map.lane_points": _concat([ln.centerline for ln in scene.map.lanes]),
         "map.polygon_points": _concat([pg.ring for pg in scene.map.polygons]),
-        "traffic_lights.states": np.array(
-            [tl.states for tl in scene.traffic_lights], dtype=np.int8
-        ).reshape(len(scene.traffic_lights), _light_samples(scene.traffic_lights)),
+        "traffic_lights.states": np.array([tl.states for tl in scene.traffic_lights], dtype=np.int8).reshape(
+            len(scene.traffic_lights), _light_samples(scene.traffic_lights)
+        ),
         "agents.length_m": np.asarray(ag.length_m, dtype=np.float64),
         "agents.width_m": np.asarray(ag.width_m, dtype=np.float64),
         "agents.x": np.asarray(ag.x, dtype=np.float64),
@@ -240,8 +242,16 @@ class _Validator:
             raise self.fail(name, value, "a non-empty string" + (" or null" if optional else ""))
         return value
 
-    def number(self, obj: Any, key: str, where: str, unit: str, minimum: float | None = None, strict: bool = False,
-               maximum: float | None = None) -> float:
+    def number(
+        self,
+        obj: Any,
+        key: str,
+        where: str,
+        unit: str,
+        minimum: float | None = None,
+        strict: bool = False,
+        maximum: float | None = None,
+    ) -> float:
         value = self.get(obj, key, where)
         name = f"{where}.{key}"
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
@@ -278,8 +288,15 @@ class _Validator:
             allowed = ", ".join(repr(m.value) for m in enum_cls)
             raise self.fail(f"{where}.{key}", value, f"one of {allowed}") from None
 
-    def array(self, name: str, shape: tuple, dtype_kind: str, unit: str, finite: bool = True,
-              max_abs: float | tuple[float, ...] | None = None) -> np.ndarray:
+    def array(
+        self,
+        name: str,
+        shape: tuple,
+        dtype_kind: str,
+        unit: str,
+        finite: bool = True,
+        max_abs: float | tuple[float, ...] | None = None,
+    ) -> np.ndarray:
         """``shape`` uses None for a free dimension; ``dtype_kind`` is a numpy kind ('f', 'b', 'i'); ``max_abs`` the
         physical range |value| <= max_abs (per column where a tuple)."""
         field = f"arrays[{name}]"
@@ -299,8 +316,11 @@ class _Validator:
             outside = np.abs(arr) > bound
             if np.any(outside):
                 where = tuple(int(i) for i in np.argwhere(outside)[0])
-                raise self.fail(field, f"{float(arr[where]):g} at index {where}",
-                                f"|value| <= {float(bound[where]):g} [{unit}] (a physical range: larger is a damaged file)")
+                raise self.fail(
+                    field,
+                    f"{float(arr[where]):g} at index {where}",
+                    f"|value| <= {float(bound[where]):g} [{unit}] (a physical range: larger is a damaged file)",
+                )
         return arr
 
 
@@ -326,14 +346,19 @@ def _npz_arrays(npz_path: Path) -> dict[str, np.ndarray]:
         for member in members:
             with archive.open(member) as fh:
                 version = np.lib.format.read_magic(fh)
-                shape, fortran, dtype = (np.lib.format.read_array_header_1_0(fh) if version == (1, 0)
-                                         else np.lib.format.read_array_header_2_0(fh))
+                shape, fortran, dtype = (
+                    np.lib.format.read_array_header_1_0(fh)
+                    if version == (1, 0)
+                    else np.lib.format.read_array_header_2_0(fh)
+                )
                 if dtype.hasobject:
                     raise ValueError(f"member {member.filename!r} holds objects (dtype {dtype}): not a plain array")
                 count = int(np.prod(shape, dtype=object))
                 if count * dtype.itemsize > member.file_size:
-                    raise ValueError(f"member {member.filename!r} declares shape {shape} ({count * dtype.itemsize} bytes) "
-                                     f"but holds {member.file_size} bytes")
+                    raise ValueError(
+                        f"member {member.filename!r} declares shape {shape} ({count * dtype.itemsize} bytes) "
+                        f"but holds {member.file_size} bytes"
+                    )
                 data = fh.read(count * dtype.itemsize)
             array = np.frombuffer(data, dtype=dtype, count=count).reshape(shape, order="F" if fortran else "C")
             arrays[member.filename.removesuffix(".npy")] = array
@@ -346,8 +371,9 @@ def _read_npz(v: _Validator, npz_path: Path) -> dict[str, np.ndarray]:
     try:
         return _npz_arrays(npz_path)
     except Exception as exc:  # numpy and zipfile raise many types for a damaged archive: one error names the file
-        raise SceneFormatError(npz_path, "arrays", f"{type(exc).__name__}: {exc}",
-                               "an NPZ archive of plain (non-object) arrays") from None
+        raise SceneFormatError(
+            npz_path, "arrays", f"{type(exc).__name__}: {exc}", "an NPZ archive of plain (non-object) arrays"
+        ) from None
 
 
 def load_scene(path: Path | str) -> Scene:
@@ -363,7 +389,9 @@ def load_scene(path: Path | str) -> Scene:
     except RecursionError:
         raise SceneFormatError(path, "<file>", "JSON nested too deeply", "a scene JSON document") from None
     except OSError as exc:  # a directory, no permission
-        raise SceneFormatError(path, "<file>", f"{type(exc).__name__}: {exc.strerror or exc}", "a readable scene JSON file") from None
+        raise SceneFormatError(
+            path, "<file>", f"{type(exc).__name__}: {exc.strerror or exc}", "a readable scene JSON file"
+        ) from None
     if not isinstance(doc, dict):
         raise v.fail("<root>", type(doc).__name__, "a JSON object")
     if doc.get("format") != FORMAT_NAME:
@@ -414,14 +442,30 @@ def _scene_from_records(v: _Validator, doc: dict[str, Any]) -> Scene:
     history = v.arrays.get("ego.history_pose")
     samples = 1 if history is not None and history.ndim == 2 and len(history) == 1 else EGO_HISTORY_NUM_SAMPLES
     ego = EgoLog(
-        history_pose=v.array("ego.history_pose", (samples, 3), "f", "m, m, rad; world; rear axle; 16 samples, or 1 for no past",
-                             max_abs=WORLD_POSE_MAX_ABS),
-        history_velocity=v.array("ego.history_velocity", (samples, 2), "f", "m/s; ego body frame", max_abs=SPEED_MAX_MPS),
-        history_acceleration=v.array("ego.history_acceleration", (samples, 2), "f", "m/s^2; ego body frame",
-                                     max_abs=ACCELERATION_MAX_MPS2),
-        future_poses=(v.array("ego.future_poses", (TRAJECTORY_NUM_POSES, 3), "f", "m, m, rad; ego rear-axle frame",
-                              max_abs=(PLAN_MAX_ABS_M, PLAN_MAX_ABS_M, PLAN_MAX_ABS_HEADING_RAD))
-                      if v.get(ego_doc, "expert_future", "ego", optional=True, default=True) is not False else None),
+        history_pose=v.array(
+            "ego.history_pose",
+            (samples, 3),
+            "f",
+            "m, m, rad; world; rear axle; 16 samples, or 1 for no past",
+            max_abs=WORLD_POSE_MAX_ABS,
+        ),
+        history_velocity=v.array(
+            "ego.history_velocity", (samples, 2), "f", "m/s; ego body frame", max_abs=SPEED_MAX_MPS
+        ),
+        history_acceleration=v.array(
+            "ego.history_acceleration", (samples, 2), "f", "m/s^2; ego body frame", max_abs=ACCELERATION_MAX_MPS2
+        ),
+        future_poses=(
+            v.array(
+                "ego.future_poses",
+                (TRAJECTORY_NUM_POSES, 3),
+                "f",
+                "m, m, rad; ego rear-axle frame",
+                max_abs=(PLAN_MAX_ABS_M, PLAN_MAX_ABS_M, PLAN_MAX_ABS_HEADING_RAD),
+            )
+            if v.get(ego_doc, "expert_future", "ego", optional=True, default=True) is not False
+            else None
+        ),
         driving_command=v.enum(ego_doc, "driving_command", "ego", DrivingCommand),
     )
     extras = v.get(doc, "extras", "", optional=True, default={})
@@ -463,7 +507,9 @@ def _read_map(v: _Validator, map_doc: Any) -> SceneMap:
                 id=v.string(ld, "id", w),
                 centerline=line,
                 width_m=v.number(ld, "width_m", w, "m", minimum=0.0, strict=True, maximum=SIZE_MAX_M),
-                speed_limit_mps=v.number(ld, "speed_limit_mps", w, "m/s", minimum=0.0, strict=True, maximum=SPEED_MAX_MPS),
+                speed_limit_mps=v.number(
+                    ld, "speed_limit_mps", w, "m/s", minimum=0.0, strict=True, maximum=SPEED_MAX_MPS
+                ),
                 is_connector=v.boolean(ld, "is_connector", w),
                 roadblock_id=v.string(ld, "roadblock_id", w),
                 successors=v.string_list(ld, "successors", w),
@@ -510,14 +556,24 @@ def _read_lights(v: _Validator, lights_doc: Any, scene_map: SceneMap) -> tuple[T
     if not isinstance(lights_doc, list):
         raise v.fail("traffic_lights", lights_doc, "a list of traffic-light objects")
     found = v.arrays.get("traffic_lights.states")
-    per_light = AGENT_NUM_SAMPLES if found is not None and found.ndim == 2 and found.shape[1] == AGENT_NUM_SAMPLES else LIGHT_NUM_SAMPLES
-    states = v.array("traffic_lights.states", (len(lights_doc), per_light), "i",
-                     "TrafficLightState code; 12 per light at 2 Hz or 56 at 10 Hz")
+    per_light = (
+        AGENT_NUM_SAMPLES
+        if found is not None and found.ndim == 2 and found.shape[1] == AGENT_NUM_SAMPLES
+        else LIGHT_NUM_SAMPLES
+    )
+    states = v.array(
+        "traffic_lights.states",
+        (len(lights_doc), per_light),
+        "i",
+        "TrafficLightState code; 12 per light at 2 Hz or 56 at 10 Hz",
+    )
     allowed = {int(s) for s in TrafficLightState}
     bad = ~np.isin(states, list(allowed))
     if np.any(bad):
         idx = tuple(int(i) for i in np.argwhere(bad)[0])
-        raise v.fail("arrays[traffic_lights.states]", f"{int(states[idx])} at index {idx}", f"codes in {sorted(allowed)}")
+        raise v.fail(
+            "arrays[traffic_lights.states]", f"{int(states[idx])} at index {idx}", f"codes in {sorted(allowed)}"
+        )
     connectors = {ln.id for ln in scene_map.lanes if ln.is_connector}
     out = []
     for i, ld in enumerate(lights_doc):

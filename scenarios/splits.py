@@ -40,7 +40,9 @@ class SplitConfig:
         return RECIPE if self.curated else UNCURATED
 
     def config_hash(self) -> str:
-        blob = json.dumps([dataclasses.asdict(self), GENERATOR_VERSION, FORMAT_VERSION, self.recipe().to_dict()], sort_keys=True)
+        blob = json.dumps(
+            [dataclasses.asdict(self), GENERATOR_VERSION, FORMAT_VERSION, self.recipe().to_dict()], sort_keys=True
+        )
         return hashlib.sha256(blob.encode()).hexdigest()[:10]
 
 
@@ -48,7 +50,7 @@ SPLITS: dict[str, SplitConfig] = {
     "navtrain": SplitConfig("navtrain", "train", num_logs=200, base_seed=1000, scenes_per_log=3),
     "navtest": SplitConfig("navtest", "one_stage", num_logs=500, base_seed=2000, scenes_per_log=2),
     # NAVSIM's navhard_two_stage: 225 groups, i.e. 450 stage-1 scenes (an original and its previous frame each)
-    # and 5,462 stage-2 scenes (5 to 20 follow-up pairs per group); shared/specs/epdms.md 4.1
+    # and 5,462 stage-2 scenes (5 to 20 follow-up pairs per group); docs/spec.md 4.1
     "navhard": SplitConfig("navhard", "two_stage", num_logs=225, base_seed=3000),
     "navhard-mid": SplitConfig("navhard-mid", "two_stage", num_logs=100, base_seed=6000),
     "navtest-mini": SplitConfig("navtest-mini", "one_stage", num_logs=20, base_seed=4000),
@@ -76,8 +78,9 @@ def split_dir(cfg: SplitConfig) -> Path:
     return cache_root() / "scenarios" / f"{cfg.name}{'' if cfg.curated else '-uncurated'}-{cfg.config_hash()}"
 
 
-def ensure_split(name: str, num_logs: int | None = None, workers: int | None = None, progress=None,
-                 curated: bool = True) -> Path:
+def ensure_split(
+    name: str, num_logs: int | None = None, workers: int | None = None, progress=None, curated: bool = True
+) -> Path:
     """The directory of a built-in split, generating it first if it is not cached; returns its path.
 
     Each finished log leaves a marker in ``.logs/``, so an interrupted generation resumes where it stopped."""
@@ -116,8 +119,12 @@ def seed_from_smaller(cfg: SplitConfig, out: Path) -> int:
             continue
         theirs = doc.get("config", {})
         n = theirs.get("num_logs")
-        same = (_without_size(theirs) == _without_size(mine) and doc.get("generator_version") == GENERATOR_VERSION
-                and doc.get("format_version") == FORMAT_VERSION and doc.get("curation") == json.loads(json.dumps(cfg.recipe().to_dict())))
+        same = (
+            _without_size(theirs) == _without_size(mine)
+            and doc.get("generator_version") == GENERATOR_VERSION
+            and doc.get("format_version") == FORMAT_VERSION
+            and doc.get("curation") == json.loads(json.dumps(cfg.recipe().to_dict()))
+        )
         if same and isinstance(n, int) and n < cfg.num_logs and (best is None or n > best[0]):
             best = (n, other)
     if best is None:

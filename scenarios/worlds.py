@@ -130,15 +130,34 @@ def _cached_tracks(spec, seed: int, duration_s: float, ident, cache: bool) -> Wo
     return tracks
 
 
-ARRAYS = ("times_s", "length_m", "width_m", "x", "y", "heading", "speed", "valid", "ego_pose", "ego_velocity",
-          "ego_acceleration", "ego_crashed", "light_states")
+ARRAYS = (
+    "times_s",
+    "length_m",
+    "width_m",
+    "x",
+    "y",
+    "heading",
+    "speed",
+    "valid",
+    "ego_pose",
+    "ego_velocity",
+    "ego_acceleration",
+    "ego_crashed",
+    "light_states",
+)
 
 
 def _tracks_bytes(tracks: WorldTracks) -> bytes:
-    meta = {"ids": list(tracks.ids), "types": [t.value for t in tracks.types], "light_ids": list(tracks.light_ids),
-            "light_lane_ids": [list(l) for l in tracks.light_lane_ids]}
+    meta = {
+        "ids": list(tracks.ids),
+        "types": [t.value for t in tracks.types],
+        "light_ids": list(tracks.light_ids),
+        "light_lane_ids": [list(lanes) for lanes in tracks.light_lane_ids],
+    }
     buf = io.BytesIO()
-    np.savez(buf, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8), **{k: getattr(tracks, k) for k in ARRAYS})
+    np.savez(
+        buf, meta=np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8), **{k: getattr(tracks, k) for k in ARRAYS}
+    )
     return buf.getvalue()
 
 
@@ -146,9 +165,13 @@ def _read_tracks(path) -> WorldTracks:
     with np.load(path) as data:
         meta = json.loads(data["meta"].tobytes().decode())
         arrays = {k: data[k] for k in ARRAYS}
-    return WorldTracks(ids=tuple(meta["ids"]), types=tuple(AgentType(t) for t in meta["types"]),
-                       light_ids=tuple(meta["light_ids"]), light_lane_ids=tuple(tuple(l) for l in meta["light_lane_ids"]),
-                       **arrays)
+    return WorldTracks(
+        ids=tuple(meta["ids"]),
+        types=tuple(AgentType(t) for t in meta["types"]),
+        light_ids=tuple(meta["light_ids"]),
+        light_lane_ids=tuple(tuple(lanes) for lanes in meta["light_lane_ids"]),
+        **arrays,
+    )
 
 
 def _check_holds(world: DriveWorld, scene: Scene) -> None:
@@ -158,13 +181,17 @@ def _check_holds(world: DriveWorld, scene: Scene) -> None:
     if k0 - hist + 1 < 0 or world.num_steps_after_t0 < C.NUM_SIM_STEPS:
         raise WorldError(f"scene {scene.token}: its world's log does not reach around log index {k0}")
     if not np.array_equal(tracks.ego_pose[k0 - hist + 1 : k0 + 1], scene.ego.history_pose):
-        raise WorldError(f"scene {scene.token}: the regenerated world's expert is not the scene's ego (another generator?)")
+        raise WorldError(
+            f"scene {scene.token}: the regenerated world's expert is not the scene's ego (another generator?)"
+        )
     index = {oid: i for i, oid in enumerate(tracks.ids)}
     window = slice(k0 - AGENT_T0_INDEX, k0 - AGENT_T0_INDEX + scene.agents.x.shape[1])
     for j, oid in enumerate(scene.agents.ids):
         i = index.get(oid)
         if i is None or not np.array_equal(tracks.x[i, window], scene.agents.x[j]):
-            raise WorldError(f"scene {scene.token}: object {oid!r} of the scene is not in its regenerated world as logged")
+            raise WorldError(
+                f"scene {scene.token}: object {oid!r} of the scene is not in its regenerated world as logged"
+            )
 
 
 # --- a world from the scene alone ---------------------------------------------------------------------------------
@@ -207,18 +234,34 @@ def extrapolated_world(scene: Scene, horizon_s: float) -> DriveWorld:
     steps = world_steps(horizon_s)
     agents = scene.agents
     extra = AGENT_T0_INDEX + steps + 1 - agents.x.shape[1]
-    x, y, heading, speed, valid = _continue_tracks(agents.x, agents.y, agents.heading, agents.speed, agents.valid, extra)
+    x, y, heading, speed, valid = _continue_tracks(
+        agents.x, agents.y, agents.heading, agents.speed, agents.valid, extra
+    )
     ego_pose = _expert_poses(scene, steps)
     ego_speed = np.linalg.norm(np.gradient(ego_pose[:, :2], C.SIM_DT_S, axis=0), axis=1)
     lights = scene.traffic_lights
-    light_states = np.array([l.states_at_steps(np.arange(-AGENT_T0_INDEX, steps + 1)) for l in lights],
-                            dtype=np.int8).reshape(len(lights), AGENT_T0_INDEX + steps + 1)
+    light_states = np.array(
+        [light.states_at_steps(np.arange(-AGENT_T0_INDEX, steps + 1)) for light in lights], dtype=np.int8
+    ).reshape(len(lights), AGENT_T0_INDEX + steps + 1)
     tracks = WorldTracks(
-        ids=agents.ids, types=agents.types, length_m=agents.length_m, width_m=agents.width_m, x=x, y=y,
-        heading=heading, speed=speed, valid=valid,
+        ids=agents.ids,
+        types=agents.types,
+        length_m=agents.length_m,
+        width_m=agents.width_m,
+        x=x,
+        y=y,
+        heading=heading,
+        speed=speed,
+        valid=valid,
         times_s=(np.arange(AGENT_T0_INDEX + steps + 1) - AGENT_T0_INDEX) * C.SIM_DT_S,
-        ego_pose=ego_pose, ego_velocity=np.column_stack([ego_speed, np.zeros_like(ego_speed)]),
-        ego_acceleration=np.zeros((len(ego_pose), 2)), ego_crashed=np.zeros(len(ego_pose), bool),
-        light_ids=tuple(l.id for l in lights), light_lane_ids=tuple(l.lane_ids for l in lights), light_states=light_states)
-    return DriveWorld(EXTRAPOLATED, tracks, AGENT_T0_INDEX, scene.map, None, scene.ego.driving_command,
-                      logged_until=agents.x.shape[1])
+        ego_pose=ego_pose,
+        ego_velocity=np.column_stack([ego_speed, np.zeros_like(ego_speed)]),
+        ego_acceleration=np.zeros((len(ego_pose), 2)),
+        ego_crashed=np.zeros(len(ego_pose), bool),
+        light_ids=tuple(light.id for light in lights),
+        light_lane_ids=tuple(light.lane_ids for light in lights),
+        light_states=light_states,
+    )
+    return DriveWorld(
+        EXTRAPOLATED, tracks, AGENT_T0_INDEX, scene.map, None, scene.ego.driving_command, logged_until=agents.x.shape[1]
+    )

@@ -15,7 +15,9 @@ def generated_dir(tmp_path_factory):
     out.mkdir()
     cfg = split_config("navtest-mini")
     rows = [row for family in FAMILY_ORDER for row in generate_log(cfg, first_slot(family), out, UNCURATED)]
-    rows += generate_log(split_config("navhard-mini"), first_slot("signalized_intersection"), out, UNCURATED)  # an intersection group
+    rows += generate_log(
+        split_config("navhard-mini"), first_slot("signalized_intersection"), out, UNCURATED
+    )  # an intersection group
     (out.parent / "rows.json").write_text(__import__("json").dumps(rows))
     return out
 
@@ -25,6 +27,7 @@ def generated_rows(generated_dir):
     import json
 
     return json.loads((generated_dir.parent / "rows.json").read_text())
+
 
 TINY = {
     "navhard-mini": splits.SplitConfig("navhard-mini", "two_stage", num_logs=3, base_seed=5000, followups=(2, 2)),

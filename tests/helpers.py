@@ -28,7 +28,11 @@ def corridor_map(connector_at=None) -> SceneMap:
     split into lane 'a' [-100, x0], connector 'c' [x0, x1] inside an intersection, lane 'b' [x1, 300]."""
     if connector_at is None:
         lanes = (Lane("a", np.array([[-100.0, 0.0], [300.0, 0.0]]), 4.0, 15.0, False, "rb_a"),)
-        polys = (MapPolygon("rb_a", PolygonKind.ROADBLOCK, np.array([[-100.0, -2.0], [300.0, -2.0], [300.0, 2.0], [-100.0, 2.0]])),)
+        polys = (
+            MapPolygon(
+                "rb_a", PolygonKind.ROADBLOCK, np.array([[-100.0, -2.0], [300.0, -2.0], [300.0, 2.0], [-100.0, 2.0]])
+            ),
+        )
         return SceneMap(lanes, polys, ("a",))
     x0, x1 = connector_at
     lanes = (
@@ -57,9 +61,14 @@ def agents_from(tracks: list[tuple[str, AgentType, float, float, tuple]]) -> Age
         return AgentTracks.empty()
     arr = np.array([t[4] for t in tracks], dtype=np.float64)
     return AgentTracks(
-        ids=tuple(t[0] for t in tracks), types=tuple(t[1] for t in tracks),
-        length_m=np.array([t[2] for t in tracks], float), width_m=np.array([t[3] for t in tracks], float),
-        x=arr[:, 0].copy(), y=arr[:, 1].copy(), heading=arr[:, 2].copy(), speed=arr[:, 3].copy(),
+        ids=tuple(t[0] for t in tracks),
+        types=tuple(t[1] for t in tracks),
+        length_m=np.array([t[2] for t in tracks], float),
+        width_m=np.array([t[3] for t in tracks], float),
+        x=arr[:, 0].copy(),
+        y=arr[:, 1].copy(),
+        heading=arr[:, 2].copy(),
+        speed=arr[:, 3].copy(),
         valid=np.ones((len(tracks), AGENT_NUM_SAMPLES), bool),
     )
 
@@ -68,12 +77,23 @@ def ego_log(speed: float = 10.0, x0: float = 0.0) -> EgoLog:
     t = np.arange(-15, 1) * 0.1
     hist = np.column_stack([x0 + speed * t, np.zeros(16), np.zeros(16)])
     fut = np.column_stack([speed * 0.5 * np.arange(1, 9), np.zeros(8), np.zeros(8)])
-    return EgoLog(hist, np.column_stack([np.full(16, speed), np.zeros(16)]), np.zeros((16, 2)), fut, DrivingCommand.STRAIGHT)
+    return EgoLog(
+        hist, np.column_stack([np.full(16, speed), np.zeros(16)]), np.zeros((16, 2)), fut, DrivingCommand.STRAIGHT
+    )
 
 
-def make_scene(token="0123456789abcdef", scene_map=None, agents=None, lights=(), ego=None, role=SceneRole.SINGLE) -> Scene:
+def make_scene(
+    token="0123456789abcdef", scene_map=None, agents=None, lights=(), ego=None, role=SceneRole.SINGLE
+) -> Scene:
     ident = SceneIdentity(token, "test-log", 4_000_000, "test", "easy", "test", role, previous_token=None)
-    return Scene(ident, scene_map or corridor_map(), tuple(lights), agents or AgentTracks.empty(), ego or ego_log(), {"note": "hand-built"})
+    return Scene(
+        ident,
+        scene_map or corridor_map(),
+        tuple(lights),
+        agents or AgentTracks.empty(),
+        ego or ego_log(),
+        {"note": "hand-built"},
+    )
 
 
 def red_light(lane_ids=("c",), state=TrafficLightState.RED) -> TrafficLight:
@@ -126,7 +146,9 @@ def two_lane_map() -> SceneMap:
         Lane("r", np.array([[-100.0, 0.0], [300.0, 0.0]]), 4.0, 15.0, False, "rb", left_neighbor="l"),
         Lane("l", np.array([[-100.0, 4.0], [300.0, 4.0]]), 4.0, 15.0, False, "rb", right_neighbor="r"),
     )
-    polys = (MapPolygon("rb", PolygonKind.ROADBLOCK, np.array([[-100.0, -2.0], [300.0, -2.0], [300.0, 6.0], [-100.0, 6.0]])),)
+    polys = (
+        MapPolygon("rb", PolygonKind.ROADBLOCK, np.array([[-100.0, -2.0], [300.0, -2.0], [300.0, 6.0], [-100.0, 6.0]])),
+    )
     return SceneMap(lanes, polys, ("r",))
 
 

@@ -10,12 +10,18 @@ from evalkit.cli import main
 @pytest.fixture()
 def tiny_splits(tmp_path, monkeypatch):
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(splits, "SPLITS", {
-        # uncurated (one world per slot, nothing scored): these tests are of the commands, and 20 curated slots
-        # cost minutes of CI; tests/scenarios/test_curation.py lists a curated split
-        "navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=10, base_seed=4000, curated=False),
-        "navhard-mini": splits.SplitConfig("navhard-mini", "two_stage", num_logs=10, base_seed=5000, followups=(1, 1), curated=False),
-    })
+    monkeypatch.setattr(
+        splits,
+        "SPLITS",
+        {
+            # uncurated (one world per slot, nothing scored): these tests are of the commands, and 20 curated slots
+            # cost minutes of CI; tests/scenarios/test_curation.py lists a curated split
+            "navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=10, base_seed=4000, curated=False),
+            "navhard-mini": splits.SplitConfig(
+                "navhard-mini", "two_stage", num_logs=10, base_seed=5000, followups=(1, 1), curated=False
+            ),
+        },
+    )
     return tmp_path
 
 
@@ -67,7 +73,18 @@ def test_train_rejects_an_unknown_variant_and_a_bad_model_field(tmp_path, capsys
 
 def test_baselines_runs_each_agent_resumably_and_ranks_them(tiny_splits, capsys):
     out = tiny_splits / "bl"
-    args = ["baselines", "--split", "navhard-mini", "--agents", "stop", "constant-velocity", "--limit", "2", "--out", str(out)]
+    args = [
+        "baselines",
+        "--split",
+        "navhard-mini",
+        "--agents",
+        "stop",
+        "constant-velocity",
+        "--limit",
+        "2",
+        "--out",
+        str(out),
+    ]
     assert main(args) == 0
     text = capsys.readouterr().out
     assert (out / "stop" / "summary.json").is_file() and (out / "leaderboard.md").is_file()
@@ -145,12 +162,20 @@ def test_help_and_the_result_readers_import_no_simulator_renderer_or_learner(tin
     run(RunConfig(agent="constant-velocity", split="navhard-mini", limit=1, record="failures"), out)
     root = Path(__file__).resolve().parents[1]
     for argv in (["--help"], ["leaderboard", str(out)], ["compare", str(out), str(out)], ["report", str(out)]):
-        code = ("import sys\nimport evalkit.scenarios.splits\nfrom tests.conftest import TINY\n"
-                "evalkit.scenarios.splits.SPLITS.update(TINY)  # the test's small splits, found in its cache\n"
-                "from evalkit.cli import main\ntry:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
-                f"print('LOADED', sorted(m for m in {HEAVY!r} if m in sys.modules))")
-        done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, cwd=root,
-                              env={**os.environ, "PYTHONPATH": str(root)}, timeout=300)
+        code = (
+            "import sys\nimport evalkit.scenarios.splits\nfrom tests.conftest import TINY\n"
+            "evalkit.scenarios.splits.SPLITS.update(TINY)  # the test's small splits, found in its cache\n"
+            "from evalkit.cli import main\ntry:\n    main(sys.argv[1:])\nexcept SystemExit:\n    pass\n"
+            f"print('LOADED', sorted(m for m in {HEAVY!r} if m in sys.modules))"
+        )
+        done = subprocess.run(
+            [sys.executable, "-c", code, *argv],
+            capture_output=True,
+            text=True,
+            cwd=root,
+            env={**os.environ, "PYTHONPATH": str(root)},
+            timeout=300,
+        )
         loaded = [line for line in done.stdout.splitlines() if line.startswith("LOADED")]
         assert loaded == ["LOADED []"], (argv, loaded, done.stderr[-2000:])
 
@@ -162,11 +187,31 @@ def test_a_sweep_setup_train_of_a_shipped_variant_returns_without_importing_torc
     import sys
 
     root = Path(__file__).resolve().parents[1]
-    argv = ["train", "geowam", "--variant", "full", "--seed", "0", "--config", "ablation", "--num-logs", "1000", "--if-missing"]
-    code = ("import sys\nfrom evalkit.cli import main\ncode = main(sys.argv[1:])\n"
-            "print('EXIT', code, 'torch' in sys.modules)")
-    done = subprocess.run([sys.executable, "-c", code, *argv], capture_output=True, text=True, cwd=root,
-                          env={**os.environ, "PYTHONPATH": str(root)}, timeout=300)
+    argv = [
+        "train",
+        "geowam",
+        "--variant",
+        "full",
+        "--seed",
+        "0",
+        "--config",
+        "ablation",
+        "--num-logs",
+        "1000",
+        "--if-missing",
+    ]
+    code = (
+        "import sys\nfrom evalkit.cli import main\ncode = main(sys.argv[1:])\n"
+        "print('EXIT', code, 'torch' in sys.modules)"
+    )
+    done = subprocess.run(
+        [sys.executable, "-c", code, *argv],
+        capture_output=True,
+        text=True,
+        cwd=root,
+        env={**os.environ, "PYTHONPATH": str(root)},
+        timeout=300,
+    )
     assert "not training again" in " ".join(done.stdout.split()), done.stderr[-2000:]
     assert done.stdout.splitlines()[-1] == "EXIT 0 False"
 
@@ -176,8 +221,20 @@ def test_train_a_seeded_variant_ship_it_and_skip_it_when_present(tiny_navhard, t
     from evalkit.cli import main
 
     monkeypatch.setattr(variants, "SHIPPED_VARIANTS", tmp_path / "shipped")
-    args = ["train", "geowam", "--variant", "no-future", "--seed", "1", "--steps", "1", "--split", "navtest-mini",
-            "--if-missing", "--ship"]
+    args = [
+        "train",
+        "geowam",
+        "--variant",
+        "no-future",
+        "--seed",
+        "1",
+        "--steps",
+        "1",
+        "--split",
+        "navtest-mini",
+        "--if-missing",
+        "--ship",
+    ]
     assert main(args) == 0
     cached = tiny_navhard / "geowam" / "no-future-seed1"
     shipped = tmp_path / "shipped" / "no-future-seed1"
@@ -187,7 +244,19 @@ def test_train_a_seeded_variant_ship_it_and_skip_it_when_present(tiny_navhard, t
     assert main(args) == 0  # the shipped copy is the variant now: nothing to train
     assert "exists; not training again" in capsys.readouterr().out
     # a checkpoint of another training in the variant's place is refused, not silently taken for this one
-    other = ["train", "geowam", "--variant", "no-future", "--seed", "1", "--steps", "2", "--split", "navtest-mini", "--if-missing"]
+    other = [
+        "train",
+        "geowam",
+        "--variant",
+        "no-future",
+        "--seed",
+        "1",
+        "--steps",
+        "2",
+        "--split",
+        "navtest-mini",
+        "--if-missing",
+    ]
     assert main(other) == 2
     assert "another training is in the way (trained with other steps)" in capsys.readouterr().out
     assert main(["train", "geowam", "--steps", "1", "--ship"]) == 2

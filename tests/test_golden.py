@@ -25,8 +25,10 @@ def test_the_pins_belong_to_the_current_definitions_and_the_changelog_explains_t
     golden = json.loads(GOLDEN_FILE.read_text())
     now = versions()
     for key, value in now.items():
-        assert golden[key] == value, (f"{GOLDEN_FILE.name} was pinned under {key} {golden[key]!r}, the code is {value!r}: "
-                                      "rerun `python -m tests.golden.update` and explain the change in CHANGELOG.md")
+        assert golden[key] == value, (
+            f"{GOLDEN_FILE.name} was pinned under {key} {golden[key]!r}, the code is {value!r}: "
+            "rerun `python -m tests.golden.update` and explain the change in CHANGELOG.md"
+        )
         assert value in CHANGELOG.read_text(), f"CHANGELOG.md has no entry for {key} {value!r}"
     assert set(golden["scores"]) == set(SPLITS) and all(set(v) == set(AGENTS) for v in golden["scores"].values())
 
@@ -40,8 +42,14 @@ def test_the_baselines_still_score_exactly_what_is_pinned(tmp_path):
         for agent in AGENTS:
             for key, pinned in _flat(golden[split][agent]):
                 value = dict(_flat(fresh[split][agent]))[key]
-                same = (math.isnan(pinned) and math.isnan(value)) if isinstance(pinned, float) and math.isnan(pinned) else abs(value - pinned) <= TOLERANCE
+                same = (
+                    (math.isnan(pinned) and math.isnan(value))
+                    if isinstance(pinned, float) and math.isnan(pinned)
+                    else abs(value - pinned) <= TOLERANCE
+                )
                 if not same:
                     moved.append(f"{split} {agent} {key}: pinned {pinned}, now {value}")
-    assert not moved, "scores moved (bump the metric/generator version, explain it in CHANGELOG.md, rerun " \
-                      "`python -m tests.golden.update`):\n" + "\n".join(moved)
+    assert not moved, (
+        "scores moved (bump the metric/generator version, explain it in CHANGELOG.md, rerun "
+        "`python -m tests.golden.update`):\n" + "\n".join(moved)
+    )

@@ -16,7 +16,12 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SOURCE = {"evalkit": "evalkit", "metrics": "evalkit.metrics", "scenarios": "evalkit.scenarios", "agents": "evalkit.agents"}
+SOURCE = {
+    "evalkit": "evalkit",
+    "metrics": "evalkit.metrics",
+    "scenarios": "evalkit.scenarios",
+    "agents": "evalkit.agents",
+}
 """Source folder -> the package it is installed as."""
 FLOORS = [
     ("evalkit", "evalkit.core"),
@@ -84,7 +89,9 @@ def upward_imports(path: Path) -> list[str]:
         target = unit_of(name)
         if target == unit or UNITS[target] < UNITS[unit] or any(_under(name, a) for a in allowed):
             continue
-        bad.append(f"{path.relative_to(ROOT)} ({unit}, floor {UNITS[unit]}) imports {name} ({target}, floor {UNITS[target]})")
+        bad.append(
+            f"{path.relative_to(ROOT)} ({unit}, floor {UNITS[unit]}) imports {name} ({target}, floor {UNITS[target]})"
+        )
     return bad
 
 
@@ -98,7 +105,9 @@ def test_every_module_sits_in_a_unit():
     """A module directly in evalkit/ is the package, config, the CLI or a public entry point; the rest of the app
     lives in the stage subpackages."""
     loose = [p.name for p in (ROOT / "evalkit").glob("*.py")]
-    assert sorted(loose) == sorted(["__init__.py", "cli.py", "config.py", "env.py", "closed_loop_env.py", "navsim_compat.py"])
+    assert sorted(loose) == sorted(
+        ["__init__.py", "cli.py", "config.py", "env.py", "closed_loop_env.py", "navsim_compat.py"]
+    )
     for path in _sources():
         unit_of(module_name(path))  # ValueError (max of nothing) names no unit
 
@@ -109,12 +118,16 @@ def test_the_check_catches_an_upward_import(tmp_path, monkeypatch):
     (fake_root / "evalkit" / "core").mkdir(parents=True)
     (fake_root / "metrics").mkdir()
     (fake_root / "evalkit" / "core" / "bad.py").write_text("def f():\n    from evalkit.run.runner import run\n")
-    (fake_root / "metrics" / "bad.py").write_text("import evalkit.scenarios.splits\nfrom evalkit.core import constants\n")
+    (fake_root / "metrics" / "bad.py").write_text(
+        "import evalkit.scenarios.splits\nfrom evalkit.core import constants\n"
+    )
     monkeypatch.setattr(sys.modules[__name__], "ROOT", fake_root)
     assert upward_imports(fake_root / "evalkit" / "core" / "bad.py") == [
-        "evalkit/core/bad.py (evalkit.core, floor 0) imports evalkit.run.runner (evalkit.run, floor 7)"]
+        "evalkit/core/bad.py (evalkit.core, floor 0) imports evalkit.run.runner (evalkit.run, floor 7)"
+    ]
     assert upward_imports(fake_root / "metrics" / "bad.py") == [
-        "metrics/bad.py (evalkit.metrics, floor 1) imports evalkit.scenarios.splits (evalkit.scenarios, floor 1)"]
+        "metrics/bad.py (evalkit.metrics, floor 1) imports evalkit.scenarios.splits (evalkit.scenarios, floor 1)"
+    ]
 
 
 def _bare_references(path: Path) -> list[str]:
@@ -127,7 +140,12 @@ def _bare_references(path: Path) -> list[str]:
             names = [a.name for a in node.names]
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             names = [node.module]
-        elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str):
+        elif (
+            isinstance(node, ast.Call)
+            and node.args
+            and isinstance(node.args[0], ast.Constant)
+            and isinstance(node.args[0].value, str)
+        ):
             func = node.func
             called = func.attr if isinstance(func, ast.Attribute) else getattr(func, "id", "")
             if called in ("import_module", "__import__", "patch", "find_spec"):
@@ -137,22 +155,35 @@ def _bare_references(path: Path) -> list[str]:
 
 
 def test_no_bare_top_level_imports():
-    files = [p for p in ROOT.rglob("*.py") if not any(part.startswith(".") or part in ("build", "dist") for part in p.relative_to(ROOT).parts)]
+    files = [
+        p
+        for p in ROOT.rglob("*.py")
+        if not any(part.startswith(".") or part in ("build", "dist") for part in p.relative_to(ROOT).parts)
+    ]
     bad = [b for path in sorted(files) for b in _bare_references(path)]
     assert not bad, "import these as evalkit.metrics / evalkit.scenarios / evalkit.agents:\n" + "\n".join(bad)
 
 
 def test_the_bare_import_check_catches_one(tmp_path, monkeypatch):
     monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
-    (tmp_path / "x.py").write_text("import metrics.api\nfrom agents import base\nimport evalkit.scenarios\n"
-                                   "mock.patch('scenarios.splits.SPLITS')\n")
-    assert _bare_references(tmp_path / "x.py") == ["x.py:1 metrics.api", "x.py:2 agents", "x.py:4 scenarios.splits.SPLITS"]
+    (tmp_path / "x.py").write_text(
+        "import metrics.api\nfrom agents import base\nimport evalkit.scenarios\nmock.patch('scenarios.splits.SPLITS')\n"
+    )
+    assert _bare_references(tmp_path / "x.py") == [
+        "x.py:1 metrics.api",
+        "x.py:2 agents",
+        "x.py:4 scenarios.splits.SPLITS",
+    ]
 
 
 def test_importing_the_core_imports_nothing_of_the_app():
-    code = ("import sys, evalkit.core.constants, evalkit.core.scene, evalkit.core.tracker, evalkit.core.sensors.camera; "
-            "ours = sorted(m for m in sys.modules if m.split('.')[0] in ('evalkit', 'scenarios', 'metrics', 'agents') "
-            "and not (m == 'evalkit' or m.startswith('evalkit.core'))); "
-            "print(ours, 'gymnasium' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout.strip()
+    code = (
+        "import sys, evalkit.core.constants, evalkit.core.scene, evalkit.core.tracker, evalkit.core.sensors.camera; "
+        "ours = sorted(m for m in sys.modules if m.split('.')[0] in ('evalkit', 'scenarios', 'metrics', 'agents') "
+        "and not (m == 'evalkit' or m.startswith('evalkit.core'))); "
+        "print(ours, 'gymnasium' in sys.modules)"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True
+    ).stdout.strip()
     assert out == "[] False", out

@@ -11,7 +11,12 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
-SOURCE = {"evalkit": "evalkit", "metrics": "evalkit.metrics", "scenarios": "evalkit.scenarios", "agents": "evalkit.agents"}
+SOURCE = {
+    "evalkit": "evalkit",
+    "metrics": "evalkit.metrics",
+    "scenarios": "evalkit.scenarios",
+    "agents": "evalkit.agents",
+}
 
 
 def test_the_installed_distribution_has_one_top_level_name():
@@ -35,27 +40,68 @@ def test_every_source_package_is_listed():
 
 
 def test_importing_evalkit_packages_never_loads_a_bare_top_level_one():
-    code = ("import sys, evalkit.metrics.api, evalkit.scenarios.splits, evalkit.agents.registry, evalkit.cli; "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('metrics', 'scenarios', 'agents')))")
+    code = (
+        "import sys, evalkit.metrics.api, evalkit.scenarios.splits, evalkit.agents.registry, evalkit.cli; "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('metrics', 'scenarios', 'agents')))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True).stdout
     assert out.strip() == "[]"
 
 
 def test_a_wheel_holds_only_evalkit_and_imports_from_elsewhere(tmp_path):
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation", "--no-index",
-                    "-w", str(tmp_path / "wheel"), str(ROOT)], check=True, cwd=tmp_path)
+    import shutil
+
+    source = tmp_path / "source"  # setuptools builds in the source tree's build/: never in the repository's
+    source.mkdir()
+    for name in ("pyproject.toml", "README.md", *SOURCE):
+        copy = shutil.copytree if (ROOT / name).is_dir() else shutil.copy2
+        copy(
+            ROOT / name,
+            source / name,
+            **({"ignore": shutil.ignore_patterns("__pycache__")} if (ROOT / name).is_dir() else {}),
+        )
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "-w",
+            str(tmp_path / "wheel"),
+            str(source),
+        ],
+        check=True,
+        cwd=tmp_path,
+    )
     (wheel,) = (tmp_path / "wheel").glob("evalkit-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     assert {n.split("/")[0] for n in names} == {"evalkit", next(n.split("/")[0] for n in names if ".dist-info/" in n)}
-    for member in ("evalkit/metrics/api.py", "evalkit/scenarios/generators/families.py", "evalkit/sim/protocol.py",
-                   "evalkit/agents/checkpoints/ego-mlp.safetensors", "evalkit/agents/geowam/configs/m64.yaml",
-                   "evalkit/agents/geowam/checkpoints/geowam-m64.safetensors"):
+    for member in (
+        "evalkit/metrics/api.py",
+        "evalkit/scenarios/generators/families.py",
+        "evalkit/sim/protocol.py",
+        "evalkit/agents/checkpoints/ego-mlp.safetensors",
+        "evalkit/agents/geowam/configs/m64.yaml",
+        "evalkit/agents/geowam/checkpoints/geowam-m64.safetensors",
+    ):
         assert member in names, member
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
-    code = ("import sys; sys.path.insert(0, sys.argv[1]); import evalkit.metrics.api as api, evalkit.agents.registry as r; "
-            "print(api.__file__.startswith(sys.argv[1]), r.resolve_agent('stop').name())")
+    code = (
+        "import sys; sys.path.insert(0, sys.argv[1]); import evalkit.metrics.api as api, evalkit.agents.registry as r; "
+        "print(api.__file__.startswith(sys.argv[1]), r.resolve_agent('stop').name())"
+    )
     # -P and an empty directory: the repository's folders are not on the path
-    out = subprocess.run([sys.executable, "-P", "-c", code, str(site)], capture_output=True, text=True,
-                         cwd=tmp_path, check=True, env={"PATH": "", "PYTHONNOUSERSITE": "1"}).stdout
+    out = subprocess.run(
+        [sys.executable, "-P", "-c", code, str(site)],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        check=True,
+        env={"PATH": "", "PYTHONNOUSERSITE": "1"},
+    ).stdout
     assert out.split() == ["True", "stop"]

@@ -1,1 +1,1 @@
-"""GeoWAM in miniature: a visual-geometry world action model (``shared/specs/geowam.md`` §7)."""
+"""GeoWAM in miniature: a visual-geometry world action model (``docs/geowam.md``)."""

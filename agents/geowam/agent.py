@@ -22,7 +22,9 @@ class GeoWAMAgent(Agent):
     (shipped, or trained with ``evalkit train geowam --variant NAME``) and ``seed`` which of its retrained
     checkpoints; neither: the shipped checkpoint."""
 
-    def __init__(self, checkpoint: str | None = None, variant: str | None = None, threads: int = 1, seed: int | None = None):
+    def __init__(
+        self, checkpoint: str | None = None, variant: str | None = None, threads: int = 1, seed: int | None = None
+    ):
         from evalkit.agents.geowam.variants import resolve_checkpoint
 
         self.seed = None if seed is None else int(seed)
@@ -33,19 +35,24 @@ class GeoWAMAgent(Agent):
         self._model_cfg = self._read_config()
 
     def _read_config(self) -> dict:
-        from evalkit.agents.geowam.train import CheckpointError, HOW_TO_TRAIN
+        from evalkit.agents.geowam.train import HOW_TO_TRAIN, CheckpointError
         from evalkit.agents.geowam.variants import VARIANTS
 
         meta = Path(str(self.checkpoint).removesuffix(".safetensors").removesuffix(".json") + ".json")
         if not meta.is_file():
             seed = "" if self.seed is None else f" --seed {self.seed}"
-            how = (f"train it with `evalkit train geowam --variant {self.variant}{seed}`"
-                   if self.variant in VARIANTS and (self.variant != "geowam" or seed) else HOW_TO_TRAIN)
+            how = (
+                f"train it with `evalkit train geowam --variant {self.variant}{seed}`"
+                if self.variant in VARIANTS and (self.variant != "geowam" or seed)
+                else HOW_TO_TRAIN
+            )
             raise CheckpointError(f"no GeoWAM checkpoint at {self.checkpoint}(.safetensors/.json); {how}")
         try:
             doc = json.loads(meta.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
-            raise CheckpointError(f"{meta}: not a GeoWAM checkpoint's JSON ({type(exc).__name__}: {exc}); {HOW_TO_TRAIN}") from None
+            raise CheckpointError(
+                f"{meta}: not a GeoWAM checkpoint's JSON ({type(exc).__name__}: {exc}); {HOW_TO_TRAIN}"
+            ) from None
         model = doc.get("model", {}) if isinstance(doc, dict) else None
         if not isinstance(model, dict):
             raise CheckpointError(f"{meta}: field 'model': expected a mapping of GeoWAMConfig fields; {HOW_TO_TRAIN}")
@@ -103,6 +110,8 @@ class GeoWAMAgent(Agent):
         if self.model is None:
             self.initialize()
         with torch.no_grad(), flush_denormals():
-            traj = self.model(*self._inputs(agent_input), decode_points=False)["trajectory"][0].numpy().astype(np.float64)
+            traj = (
+                self.model(*self._inputs(agent_input), decode_points=False)["trajectory"][0].numpy().astype(np.float64)
+            )
         traj[:, :2] /= SCALE
         return Trajectory(traj)

@@ -117,14 +117,26 @@ def with_moving_objects(scene: Scene, wanted: int = 4, radius_m: float = 25.0) -
             continue
         track = np.where(on[:, None], pts, np.nan)
         others.append(track)
-        added.append({"x": np.where(on, pts[:, 0], 0.0), "y": np.where(on, pts[:, 1], 0.0), "heading": np.where(on, heading, 0.0),
-                      "speed": np.where(on, speed, 0.0), "valid": on})
+        added.append(
+            {
+                "x": np.where(on, pts[:, 0], 0.0),
+                "y": np.where(on, pts[:, 1], 0.0),
+                "heading": np.where(on, heading, 0.0),
+                "speed": np.where(on, speed, 0.0),
+                "valid": on,
+            }
+        )
     if not added:
         return scene
     n = len(added)
-    stack = {f: np.vstack([getattr(ag, f)] + [a[f][None] for a in added]) for f in ("x", "y", "heading", "speed", "valid")}
-    agents = AgentTracks(ids=tuple(ag.ids) + tuple(f"moving-{i}" for i in range(n)),
-                         types=tuple(ag.types) + (AgentType.VEHICLE,) * n,
-                         length_m=np.concatenate([ag.length_m, np.full(n, LENGTH_M)]),
-                         width_m=np.concatenate([ag.width_m, np.full(n, WIDTH_M)]), **stack)
+    stack = {
+        f: np.vstack([getattr(ag, f)] + [a[f][None] for a in added]) for f in ("x", "y", "heading", "speed", "valid")
+    }
+    agents = AgentTracks(
+        ids=tuple(ag.ids) + tuple(f"moving-{i}" for i in range(n)),
+        types=tuple(ag.types) + (AgentType.VEHICLE,) * n,
+        length_m=np.concatenate([ag.length_m, np.full(n, LENGTH_M)]),
+        width_m=np.concatenate([ag.width_m, np.full(n, WIDTH_M)]),
+        **stack,
+    )
     return dataclasses.replace(scene, agents=agents)

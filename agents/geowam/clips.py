@@ -5,8 +5,8 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -25,9 +25,16 @@ def scene_clip(scene: Scene, rig: CameraRig | None = None) -> Clip:
     current = ego.current_pose
     history_poses = [ego.history_pose[len(ego.history_pose) - 1 + s] for s in HISTORY_STEPS]
     future_world = relative_to_absolute_poses(current, ego.future_poses)
-    frames = [render_scene_frame(scene, rig, s, texture=texture, ego_pose=p) for s, p in zip(HISTORY_STEPS, history_poses)]
-    frames += [render_scene_frame(scene, rig, s, texture=texture, ego_pose=p) for s, p in zip(FUTURE_STEPS, future_world)]
-    rel = [absolute_to_relative_poses(history_poses[j - 1], history_poses[j][None])[0] for j in range(1, len(history_poses))]
+    frames = [
+        render_scene_frame(scene, rig, s, texture=texture, ego_pose=p) for s, p in zip(HISTORY_STEPS, history_poses)
+    ]
+    frames += [
+        render_scene_frame(scene, rig, s, texture=texture, ego_pose=p) for s, p in zip(FUTURE_STEPS, future_world)
+    ]
+    rel = [
+        absolute_to_relative_poses(history_poses[j - 1], history_poses[j][None])[0]
+        for j in range(1, len(history_poses))
+    ]
     traj = ego.future_poses.astype(np.float32).copy()
     traj[:, :2] *= SCALE
     rel = np.array(rel, dtype=np.float32)
@@ -38,7 +45,9 @@ def scene_clip(scene: Scene, rig: CameraRig | None = None) -> Clip:
         valid=np.stack([f.valid for f in frames]),
         trajectory=traj,
         relative_pose=rel,
-        ego_status=ego_status_vector(ego.history_velocity[-1], ego.history_acceleration[-1], ego.driving_command.one_hot),
+        ego_status=ego_status_vector(
+            ego.history_velocity[-1], ego.history_acceleration[-1], ego.driving_command.one_hot
+        ),
     )
 
 
@@ -48,9 +57,15 @@ def _clip_job(job) -> Clip:
     return scene_clip(with_moving_objects(scene) if moving_objects else scene, rig)
 
 
-def build_dataset(scene_paths: list[Path], load_scene: Callable[[Path], Scene], cache: Path | None = None,
-                  rig: CameraRig | None = None, progress=None, moving_objects: bool = False,
-                  workers: int = 1) -> dict[str, np.ndarray]:
+def build_dataset(
+    scene_paths: list[Path],
+    load_scene: Callable[[Path], Scene],
+    cache: Path | None = None,
+    rig: CameraRig | None = None,
+    progress=None,
+    moving_objects: bool = False,
+    workers: int = 1,
+) -> dict[str, np.ndarray]:
     """Stacked clips of every scene (arrays with a leading N), cached as one NPZ (no pickle) when ``cache`` is set.
     ``load_scene`` reads a scene file (``evalkit.scenarios.schema.load_scene``; the agents layer does not import it);
     ``moving_objects`` adds moving vehicles to scenes with few (:mod:`evalkit.agents.geowam.augment`; training clips);

@@ -24,8 +24,9 @@ def config_path(config: str) -> Path:
     raise ValueError(f"--config {config}: no such file (shipped configs: {names})")
 
 
-def train_config(config: str | None = None, steps: int | None = None, variant: str | None = None,
-                 seed: int | None = None) -> TrainConfig:
+def train_config(
+    config: str | None = None, steps: int | None = None, variant: str | None = None, seed: int | None = None
+) -> TrainConfig:
     """The TrainConfig of a YAML file of its fields (``config``), with ``steps``, ``seed`` and a variant's model
     overrides on top; every error names the file and the key."""
     overrides: dict = {}

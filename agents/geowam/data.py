@@ -36,16 +36,21 @@ forecasting has work to do (the geometry table's object rows, the training's obj
 
 @dataclass(frozen=True)
 class Clip:
-    images: np.ndarray        # (K + F, V, H, W, 3) uint8
-    points: np.ndarray        # (K + F, V, H, W, 3) float16, x0.1, each frame's own ego frame
-    valid: np.ndarray         # (K + F, V, H, W) bool
-    trajectory: np.ndarray    # (F, 3) float32: x, y [x0.1 m], yaw [rad] in the ego frame at t
+    images: np.ndarray  # (K + F, V, H, W, 3) uint8
+    points: np.ndarray  # (K + F, V, H, W, 3) float16, x0.1, each frame's own ego frame
+    valid: np.ndarray  # (K + F, V, H, W) bool
+    trajectory: np.ndarray  # (F, 3) float32: x, y [x0.1 m], yaw [rad] in the ego frame at t
     relative_pose: np.ndarray  # (K - 1, 3) float32: ego_{j-1} -> ego_j, x0.1 for x, y
-    ego_status: np.ndarray     # (8,) float32: see ego_status_vector
+    ego_status: np.ndarray  # (8,) float32: see ego_status_vector
 
 
 def ego_status_vector(velocity: np.ndarray, acceleration: np.ndarray, command_one_hot: np.ndarray) -> np.ndarray:
     """GeoWAM's ego-status input (8,): velocity and acceleration at t in the ego body frame (longitudinal, lateral)
     [m/s, m/s^2] scaled by 0.1, then the one-hot driving command (left, straight, right, unknown)."""
-    return np.concatenate([np.asarray(velocity, float) * SCALE, np.asarray(acceleration, float) * SCALE,
-                           np.asarray(command_one_hot, float)]).astype(np.float32)
+    return np.concatenate(
+        [
+            np.asarray(velocity, float) * SCALE,
+            np.asarray(acceleration, float) * SCALE,
+            np.asarray(command_one_hot, float),
+        ]
+    ).astype(np.float32)

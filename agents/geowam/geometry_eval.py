@@ -19,7 +19,13 @@ import numpy as np
 
 from evalkit.agents.geowam.data import HISTORY_STEPS, OBJECT_MIN_HEIGHT_M, SCALE
 from evalkit.core.sensors.camera import CameraRig
-from evalkit.metrics.geometry_forecast import depth_errors, ego_warp_baseline, paired_step_difference, step_errors, summarize
+from evalkit.metrics.geometry_forecast import (
+    depth_errors,
+    ego_warp_baseline,
+    paired_step_difference,
+    step_errors,
+    summarize,
+)
 
 L2_STEPS = {"1s": 1, "2s": 3, "3s": 5, "4s": 7}
 """Future indices of the L2 errors at 1 .. 4 s (0.5 s steps), as DVGT reports them."""
@@ -52,7 +58,12 @@ def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) ->
     n = len(data["images"])
     for start in range(0, n, batch):
         idx = np.arange(start, min(n, start + batch))
-        images = torch.from_numpy(data["images"][idx][:, h - cfg.history : h, : cfg.views]).float().div_(255.0).permute(0, 1, 2, 5, 3, 4)
+        images = (
+            torch.from_numpy(data["images"][idx][:, h - cfg.history : h, : cfg.views])
+            .float()
+            .div_(255.0)
+            .permute(0, 1, 2, 5, 3, 4)
+        )
         status = torch.from_numpy(data["ego_status"][idx])
         status = status if cfg.use_ego_status else None
         with torch.no_grad(), flush_denormals():
@@ -87,10 +98,19 @@ def evaluate(model, data: dict, rig: CameraRig = CameraRig(), batch: int = 4) ->
     paired = _paired(errors, object_errors)
     cur = np.array(current, dtype=float)
     l2 = np.array(plan_err)
-    planning = {"ade_m": float(l2.mean()), "fde_m": float(l2[:, -1].mean()),
-                **{f"l2_{k}_m": float(l2[:, i].mean()) for k, i in L2_STEPS.items()}}
-    return {"samples": n, "rows": rows, "object_rows": object_rows, "paired": paired, "current": {"abs_rel": float(np.nanmean(cur[:, 0])), "delta1": float(np.nanmean(cur[:, 1]))},
-            "planning": planning}
+    planning = {
+        "ade_m": float(l2.mean()),
+        "fde_m": float(l2[:, -1].mean()),
+        **{f"l2_{k}_m": float(l2[:, i].mean()) for k, i in L2_STEPS.items()},
+    }
+    return {
+        "samples": n,
+        "rows": rows,
+        "object_rows": object_rows,
+        "paired": paired,
+        "current": {"abs_rel": float(np.nanmean(cur[:, 0])), "delta1": float(np.nanmean(cur[:, 1]))},
+        "planning": planning,
+    }
 
 
 def _tables(errors: dict) -> dict:
@@ -119,7 +139,9 @@ def _paired(errors: dict, object_errors: dict) -> dict:
                     a = np.array([pair[m] for pair in table[name]])
                     b = np.array([pair[m] for pair in table[base]])
                     diff = paired_step_difference(a, b, seed=100 * k + 10 * j + 2 * (pixels == "objects") + m)
-                    entry[pixels][metric] = {key: (v.tolist() if isinstance(v, np.ndarray) else v) for key, v in diff.items()}
+                    entry[pixels][metric] = {
+                        key: (v.tolist() if isinstance(v, np.ndarray) else v) for key, v in diff.items()
+                    }
             out[f"{name} - {base}"] = entry
     return out
 
@@ -133,28 +155,51 @@ def format_geometry_table(result: dict, split: str) -> str:
     """The table as Markdown: one row per method and metric, one column per horizon [s], then the mean."""
     steps = len(next(iter(result["rows"].values()))["abs_rel"])
     cur = result["current"]
-    lines = [f"Future ray depth on {split}, {result['samples']} held-out clips (current frame: Abs Rel "
-             f"{cur['abs_rel']:.3f}, delta1 {cur['delta1']:.3f})", "",
-             "| method | metric | " + " | ".join(f"{0.5 * (k + 1):.1f} s" for k in range(steps)) + " | mean |",
-             "|---|---|" + "---:|" * (steps + 1)]
-    for table, suffix in ((result["rows"], ""), (result.get("object_rows", {}), f" (objects, z > {OBJECT_MIN_HEIGHT_M} m)")):
+    lines = [
+        f"Future ray depth on {split}, {result['samples']} held-out clips (current frame: Abs Rel "
+        f"{cur['abs_rel']:.3f}, delta1 {cur['delta1']:.3f})",
+        "",
+        "| method | metric | " + " | ".join(f"{0.5 * (k + 1):.1f} s" for k in range(steps)) + " | mean |",
+        "|---|---|" + "---:|" * (steps + 1),
+    ]
+    for table, suffix in (
+        (result["rows"], ""),
+        (result.get("object_rows", {}), f" (objects, z > {OBJECT_MIN_HEIGHT_M} m)"),
+    ):
         for name, row in table.items():
             for key, label in METRIC_LABELS:
-                lines.append(f"| {name}{suffix} | {label} | " + " | ".join(f"{x:.3f}" for x in row[key]) + f" | {row[key + '_mean']:.3f} |")
+                lines.append(
+                    f"| {name}{suffix} | {label} | "
+                    + " | ".join(f"{x:.3f}" for x in row[key])
+                    + f" | {row[key + '_mean']:.3f} |"
+                )
     if result.get("paired"):
-        lines += ["", "Paired per clip against the baselines: mean difference (model - baseline) and 95% bootstrap "
-                  "interval over clips; 'every step' says whether the interval excludes 0 in the model's favour at "
-                  "every horizon", "",
-                  "| comparison | pixels | metric | " + " | ".join(f"{0.5 * (k + 1):.1f} s" for k in range(steps)) +
-                  " | mean | every step |", "|---|---|---|" + "---:|" * (steps + 1) + "---|"]
+        lines += [
+            "",
+            "Paired per clip against the baselines: mean difference (model - baseline) and 95% bootstrap "
+            "interval over clips; 'every step' says whether the interval excludes 0 in the model's favour at "
+            "every horizon",
+            "",
+            "| comparison | pixels | metric | "
+            + " | ".join(f"{0.5 * (k + 1):.1f} s" for k in range(steps))
+            + " | mean | every step |",
+            "|---|---|---|" + "---:|" * (steps + 1) + "---|",
+        ]
         for comparison, entry in result["paired"].items():
             for pixels, metrics in entry.items():
                 for key, label in METRIC_LABELS:
                     d = metrics[key]
                     cells = [f"{x:+.4f} ({lo:+.4f}..{hi:+.4f})" for x, lo, hi in zip(d["delta"], d["low"], d["high"])]
-                    lines.append(f"| {comparison} | {pixels} | {label} | " + " | ".join(cells) +
-                                 f" | {d['delta_mean']:+.4f} ({d['low_mean']:+.4f}..{d['high_mean']:+.4f}) | "
-                                 f"{'yes' if beats_at_every_step(d, key) else 'no'} |")
+                    lines.append(
+                        f"| {comparison} | {pixels} | {label} | "
+                        + " | ".join(cells)
+                        + f" | {d['delta_mean']:+.4f} ({d['low_mean']:+.4f}..{d['high_mean']:+.4f}) | "
+                        f"{'yes' if beats_at_every_step(d, key) else 'no'} |"
+                    )
     p = result["planning"]
-    lines += ["", "Planning vs the logged expert: " + ", ".join(f"{k.removesuffix('_m').replace('_', ' ')} {v:.2f} m" for k, v in p.items())]
+    lines += [
+        "",
+        "Planning vs the logged expert: "
+        + ", ".join(f"{k.removesuffix('_m').replace('_', ' ')} {v:.2f} m" for k, v in p.items()),
+    ]
     return "\n".join(lines) + "\n"

@@ -1,4 +1,4 @@
-"""GeoWAM's losses (``shared/specs/geowam.md`` §2.5 and §7.3).
+"""GeoWAM's losses (the paper's point, normal, distillation and planning losses; ``docs/geowam.md``).
 
 L = L_pt(current) + L_pt(future) + lambda_d L_distill + 5 L_traj + 5 L_pose, where the point loss is DVGT's
 ``PointInEgoNLoss``: Euclidean regression + confidence-aware term (gamma 1, alpha 0.2, c = 1 + exp) + multi-scale
@@ -37,8 +37,14 @@ def _filtered_mean(values: torch.Tensor, weights: torch.Tensor | None = None) ->
 
 def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     """Cross product over dim 1 of (N, 3, H, W) tensors, written out (several times faster than torch.cross here)."""
-    return torch.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1], a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                        a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], dim=1)
+    return torch.stack(
+        [
+            a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+            a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+            a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0],
+        ],
+        dim=1,
+    )
 
 
 def _normals(points: torch.Tensor) -> torch.Tensor:
@@ -81,15 +87,21 @@ def normal_loss(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor) ->
 
 def object_weights(target: torch.Tensor, mask: torch.Tensor, object_weight: float) -> torch.Tensor | None:
     """Per-pixel weights (N, H, W): ``object_weight`` where the true point (N, 3, H, W) [x0.1 m, ego frame] is more
-    than :data:`~evalkit.agents.geowam.data.OBJECT_MIN_HEIGHT_M` above the ground (vehicles, pedestrians, static objects, light heads), 1 elsewhere;
+    than :data:`~evalkit.agents.geowam.data.OBJECT_MIN_HEIGHT_M` above the ground (vehicles, pedestrians, static
+    objects, light heads), 1 elsewhere;
     None for weight 1. A few percent of the pixels are objects, and the plain mean lets the flat ground drown them."""
     if object_weight == 1.0:
         return None
     return torch.where((target[:, 2] > OBJECT_MIN_HEIGHT_M * SCALE) & mask, object_weight, 1.0).to(target.dtype)
 
 
-def point_loss(pred: torch.Tensor, conf: torch.Tensor, target: torch.Tensor, mask: torch.Tensor,
-               weights: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+def point_loss(
+    pred: torch.Tensor,
+    conf: torch.Tensor,
+    target: torch.Tensor,
+    mask: torch.Tensor,
+    weights: torch.Tensor | None = None,
+) -> dict[str, torch.Tensor]:
     """Point-map loss on (N, 3, H, W) predictions, confidence (N, H, W), targets and masks, the regression and
     confidence terms weighted per pixel by ``weights`` (N, H, W) when given; zero when fewer than 100 pixels are
     valid. Returns the three terms and their sum."""
@@ -122,7 +134,9 @@ def wrapped(diff: torch.Tensor) -> torch.Tensor:
 
 def trajectory_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """L1 over F x (x, y [x0.1 m], yaw [rad, wrapped difference])."""
-    return torch.cat([(pred[..., :2] - target[..., :2]).abs(), wrapped(pred[..., 2:] - target[..., 2:]).abs()], -1).mean()
+    return torch.cat(
+        [(pred[..., :2] - target[..., :2]).abs(), wrapped(pred[..., 2:] - target[..., 2:]).abs()], -1
+    ).mean()
 
 
 def pose_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -130,8 +144,13 @@ def pose_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     return trajectory_loss(pred, target)
 
 
-def total_loss(out: dict, batch: dict, distill_targets: list[torch.Tensor] | None, lambda_distill: float = 1.0,
-               object_weight: float = 1.0) -> dict[str, torch.Tensor]:
+def total_loss(
+    out: dict,
+    batch: dict,
+    distill_targets: list[torch.Tensor] | None,
+    lambda_distill: float = 1.0,
+    object_weight: float = 1.0,
+) -> dict[str, torch.Tensor]:
     """All terms. ``batch``: points (B, K, V, 3, H, W), valid (B, K, V, H, W), future_points / future_valid
     (B, F, V, 3, H, W), future_images (same, RGB in [0, 1], image-space variant), trajectory (B, F, 3),
     relative_pose (B, K-1, 3). The dense future terms cover the steps the model decoded (``out["future_decoded"]``,
@@ -139,15 +158,22 @@ def total_loss(out: dict, batch: dict, distill_targets: list[torch.Tensor] | Non
     b, k, v = batch["points"].shape[:3]
     h, w = batch["points"].shape[-2:]
     target, mask = batch["points"].reshape(-1, 3, h, w), batch["valid"].reshape(-1, h, w)
-    cur = point_loss(out["points"].reshape(-1, 3, h, w), out["conf"].reshape(-1, h, w), target, mask,
-                     object_weights(target, mask, object_weight))
+    cur = point_loss(
+        out["points"].reshape(-1, 3, h, w),
+        out["conf"].reshape(-1, h, w),
+        target,
+        mask,
+        object_weights(target, mask, object_weight),
+    )
     terms = {"pt_current": cur["total"]}
     if "future_points" in out:
         steps = out["future_decoded"]
         fp, fc = out["future_points"], out["future_conf"]
         target = batch["future_points"][:, steps].reshape(-1, 3, h, w)
         mask = batch["future_valid"][:, steps].reshape(-1, h, w)
-        fut = point_loss(fp.reshape(-1, 3, h, w), fc.reshape(-1, h, w), target, mask, object_weights(target, mask, object_weight))
+        fut = point_loss(
+            fp.reshape(-1, 3, h, w), fc.reshape(-1, h, w), target, mask, object_weights(target, mask, object_weight)
+        )
         terms["pt_future"] = fut["total"]
         if distill_targets is not None:
             terms["distill"] = lambda_distill * distillation_loss(out["future_tokens"], distill_targets)

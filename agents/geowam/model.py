@@ -37,8 +37,12 @@ def sinusoidal_2d(h: int, w: int, dim: int) -> torch.Tensor:
     quarter = dim // 4
     freq = torch.exp(-math.log(10000.0) * torch.arange(quarter) / quarter)
     ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32), torch.arange(w, dtype=torch.float32), indexing="ij")
-    parts = [torch.sin(ys.reshape(-1, 1) * freq), torch.cos(ys.reshape(-1, 1) * freq),
-             torch.sin(xs.reshape(-1, 1) * freq), torch.cos(xs.reshape(-1, 1) * freq)]
+    parts = [
+        torch.sin(ys.reshape(-1, 1) * freq),
+        torch.cos(ys.reshape(-1, 1) * freq),
+        torch.sin(xs.reshape(-1, 1) * freq),
+        torch.cos(xs.reshape(-1, 1) * freq),
+    ]
     return torch.cat(parts, dim=1)
 
 
@@ -57,7 +61,9 @@ class Block(nn.Module):
         self.norm2 = nn.LayerNorm(dim)
         self.mlp = nn.Sequential(nn.Linear(dim, 4 * dim), nn.GELU(), nn.Linear(4 * dim, dim))
 
-    def forward(self, x: torch.Tensor, mask: torch.Tensor | None = None, memory: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(
+        self, x: torch.Tensor, mask: torch.Tensor | None = None, memory: torch.Tensor | None = None
+    ) -> torch.Tensor:
         h = self.norm1(x)
         x = x + self.attn(h, h, h, attn_mask=mask, need_weights=False)[0]
         if self.cross:
@@ -92,7 +98,9 @@ class PatchEmbed(nn.Module):
 
     def __init__(self, dim: int):
         super().__init__()
-        self.net = nn.Sequential(nn.Conv2d(3, 32, 3, 2, 1), nn.GELU(), nn.Conv2d(32, 64, 3, 2, 1), nn.GELU(), nn.Conv2d(64, dim, 2, 2))
+        self.net = nn.Sequential(
+            nn.Conv2d(3, 32, 3, 2, 1), nn.GELU(), nn.Conv2d(32, 64, 3, 2, 1), nn.GELU(), nn.Conv2d(64, dim, 2, 2)
+        )
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:  # (N, 3, H, W) -> (N, P, D)
         return self.net(images).flatten(2).transpose(1, 2)
@@ -110,8 +118,10 @@ class GeometryEncoder(nn.Module):
         self.view_emb = nn.Parameter(torch.randn(cfg.views, d) * 0.02)
         self.time_emb = nn.Parameter(torch.randn(cfg.history, d) * 0.02)
         self.register_buffer("pos", sinusoidal_2d(*cfg.grid, d), persistent=False)
-        self.groups = nn.ModuleList(nn.ModuleList([Block(d, cfg.heads), Block(d, cfg.heads), Block(d, cfg.heads)])
-                                    for _ in range(cfg.encoder_groups))
+        self.groups = nn.ModuleList(
+            nn.ModuleList([Block(d, cfg.heads), Block(d, cfg.heads), Block(d, cfg.heads)])
+            for _ in range(cfg.encoder_groups)
+        )
 
     def forward(self, images: torch.Tensor) -> list[torch.Tensor]:
         """images (B, K, V, 3, H, W) float in [0, 1] -> L levels of tokens (B, K, V, N_e + P, D)."""
@@ -225,7 +235,9 @@ class FutureResidualHead(nn.Module):
         with torch.no_grad():
             self.out.bias[4] = self.GATE_BIAS
 
-    def forward(self, features: torch.Tensor, warp: torch.Tensor, static: torch.Tensor, covered: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def forward(
+        self, features: torch.Tensor, warp: torch.Tensor, static: torch.Tensor, covered: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """features (N, C, H, W); warp, static (N, 3, H, W) points [x0.1 m]; covered (N, H, W) -> xyz, conf."""
         lw, ls = log_compress(warp), log_compress(static)
         raw = self.out(self.net(torch.cat([features, lw, ls, covered[:, None].to(features.dtype)], dim=1)))
@@ -278,7 +290,9 @@ class TrajectoryHead(nn.Module):
         self.readout = Block(d, cfg.heads, cross=True)
         self.mlp = nn.Sequential(nn.LayerNorm(d), nn.Linear(d, 4 * d), nn.GELU(), nn.Linear(4 * d, cfg.future * 3))
 
-    def forward(self, history_ego: torch.Tensor, future_ego: torch.Tensor | None, status: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(
+        self, history_ego: torch.Tensor, future_ego: torch.Tensor | None, status: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """history_ego (B, K, V, E, D), future_ego (B, F, V, E, D) or None, status token (B, 1, D) or None -> (B, F, 3)."""
         b, k, v, e, d = history_ego.shape
         frames = [history_ego + self.time_emb[None, :k, None, None]]
@@ -306,20 +320,34 @@ class GeoWAM(nn.Module):
         self.decoder = FutureGeometryDecoder(cfg) if cfg.use_future_geometry else None
         self.point_head = PointHead(cfg)
         self.rgb_head = RGBHead(cfg) if cfg.use_future_geometry and cfg.future_target == "rgb" else None
-        self.future_head = (FutureResidualHead(cfg) if cfg.use_future_geometry and cfg.future_target == "geometry"
-                            and cfg.future_residual else None)
+        self.future_head = (
+            FutureResidualHead(cfg)
+            if cfg.use_future_geometry and cfg.future_target == "geometry" and cfg.future_residual
+            else None
+        )
         rots, origins = CameraRig().extrinsics()  # the core rig's first `views` cameras render GeoWAM's inputs
         self.register_buffer("cam_rotations", torch.from_numpy(rots[: cfg.views]).float(), persistent=False)
         self.register_buffer("cam_origins", torch.from_numpy(origins[: cfg.views]).float(), persistent=False)
         self.focal_px = CameraRig(width=cfg.width, height=cfg.height).focal_px()
-        self.status = (nn.Sequential(nn.Linear(EGO_STATUS_DIM, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, cfg.dim))
-                       if cfg.use_ego_status else None)
+        self.status = (
+            nn.Sequential(nn.Linear(EGO_STATUS_DIM, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, cfg.dim))
+            if cfg.use_ego_status
+            else None
+        )
         self.action = ActionBranch(cfg)
         self.trajectory = TrajectoryHead(cfg)
-        self.pose_head = nn.Sequential(nn.LayerNorm(cfg.dim), nn.Linear(cfg.dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, 3))
+        self.pose_head = nn.Sequential(
+            nn.LayerNorm(cfg.dim), nn.Linear(cfg.dim, cfg.dim), nn.GELU(), nn.Linear(cfg.dim, 3)
+        )
 
-    def forward(self, images: torch.Tensor, ego_status: torch.Tensor | None = None, decode_points: bool = True,
-                future_steps: list[int] | None = None, future_poses: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    def forward(
+        self,
+        images: torch.Tensor,
+        ego_status: torch.Tensor | None = None,
+        decode_points: bool = True,
+        future_steps: list[int] | None = None,
+        future_poses: torch.Tensor | None = None,
+    ) -> dict[str, torch.Tensor]:
         """images (B, K, V, 3, H, W) in [0, 1]; ego_status (B, 8) (see ``EGO_STATUS_DIM``), required when
         ``cfg.use_ego_status``. Returns trajectory (B, F, 3) [x0.1 m, rad], relative poses (B, K-1, 3), current
         point maps (B, K, V, 3, H, W) + confidence, future tokens per level (B, F, V, P, D) and future point maps
@@ -331,8 +359,10 @@ class GeoWAM(nn.Module):
         cfg = self.cfg
         b, k, v = images.shape[:3]
         if (k, v) != (cfg.history, cfg.views) or images.shape[-2:] != (cfg.height, cfg.width):
-            raise ValueError(f"GeoWAM: images of shape {tuple(images.shape)}, expected (B, {cfg.history}, {cfg.views}, 3, "
-                             f"{cfg.height}, {cfg.width}) for this checkpoint")
+            raise ValueError(
+                f"GeoWAM: images of shape {tuple(images.shape)}, expected (B, {cfg.history}, {cfg.views}, 3, "
+                f"{cfg.height}, {cfg.width}) for this checkpoint"
+            )
         status = None
         if self.status is not None:
             if ego_status is None or ego_status.shape != (b, EGO_STATUS_DIM):
@@ -347,7 +377,10 @@ class GeoWAM(nn.Module):
         if decode_points:
             cur = [lvl[:, :, :, e:].reshape(b * k * v, cfg.patches, cfg.dim) for lvl in levels]
             xyz, conf = self.point_head(cur)
-            out["points"], out["conf"] = xyz.reshape(b, k, v, 3, cfg.height, cfg.width), conf.reshape(b, k, v, cfg.height, cfg.width)
+            out["points"], out["conf"] = (
+                xyz.reshape(b, k, v, 3, cfg.height, cfg.width),
+                conf.reshape(b, k, v, cfg.height, cfg.width),
+            )
         action_memory = memory
         if self.decoder is not None:
             future = self.decoder(memory, b, v)
@@ -366,7 +399,9 @@ class GeoWAM(nn.Module):
             self.decode_future(out, future_steps, future_poses)
         return out
 
-    def decode_future(self, out: dict, future_steps: list[int] | None = None, future_poses: torch.Tensor | None = None) -> None:
+    def decode_future(
+        self, out: dict, future_steps: list[int] | None = None, future_poses: torch.Tensor | None = None
+    ) -> None:
         """Adds the future maps of ``future_steps`` to ``out`` (a forward's result, points decoded), warped by
         ``future_poses`` where the checkpoint forecasts a warp correction: decoding again by other poses costs the
         decoder, not the encoder and action branch."""
@@ -390,7 +425,9 @@ class GeoWAM(nn.Module):
             warp = (warp * SCALE).permute(0, 1, 2, 5, 3, 4).reshape(-1, 3, cfg.height, cfg.width)
             static = out["points"][:, -1].detach()[:, None].expand(shape).reshape(-1, 3, cfg.height, cfg.width)
             out["future_warp"] = warp.reshape(shape)
-            xyz, conf = self.future_head(self.point_head.features(fl), warp, static, covered.reshape(-1, cfg.height, cfg.width))
+            xyz, conf = self.future_head(
+                self.point_head.features(fl), warp, static, covered.reshape(-1, cfg.height, cfg.width)
+            )
         out["future_points"] = xyz.reshape(shape)
         out["future_conf"] = conf.reshape(b, len(steps), v, cfg.height, cfg.width)
 

@@ -1,4 +1,4 @@
-"""Training GeoWAM on navtrain (``shared/specs/geowam.md`` §7.3-7.4) and writing a safetensors checkpoint.
+"""Training GeoWAM on navtrain (``docs/geowam.md``) and writing a safetensors checkpoint.
 
 The checkpoint is ``NAME.safetensors`` beside ``NAME.json`` (:mod:`evalkit.agents.checkpoint_io`); :func:`load_checkpoint`
 rebuilds the model from both and refuses mismatched files with a message that says how to train one.
@@ -19,7 +19,13 @@ from evalkit.agents.checkpoint_io import CheckpointError, checkpoint_stem, read_
 from evalkit.agents.geowam.data import HISTORY_STEPS
 from evalkit.agents.geowam.losses import total_loss
 from evalkit.agents.geowam.model import GeoWAM, flush_denormals
-from evalkit.agents.geowam.settings import CHECKPOINT_VERSION, DEFAULT_CHECKPOINT, GeoWAMConfig, TrainConfig, changed_fields
+from evalkit.agents.geowam.settings import (
+    CHECKPOINT_VERSION,
+    DEFAULT_CHECKPOINT,
+    GeoWAMConfig,
+    TrainConfig,
+    changed_fields,
+)
 
 CHECKPOINT_FORMAT = "evalkit.geowam-checkpoint"
 STATE_FORMAT = "evalkit.geowam-training-state"
@@ -28,13 +34,22 @@ STATE_FORMAT = "evalkit.geowam-training-state"
 def _batch(data: dict, idx: np.ndarray, cfg: GeoWAMConfig) -> dict[str, torch.Tensor]:
     """The last ``cfg.history`` of the clips' history frames and their first ``cfg.views`` cameras."""
     k, v, h = cfg.history, cfg.views, len(HISTORY_STEPS)
-    img = torch.from_numpy(data["images"][idx][:, :, :v]).float().div_(255.0).permute(0, 1, 2, 5, 3, 4)  # (B, T, V, 3, H, W)
+    img = (
+        torch.from_numpy(data["images"][idx][:, :, :v]).float().div_(255.0).permute(0, 1, 2, 5, 3, 4)
+    )  # (B, T, V, 3, H, W)
     pts = torch.from_numpy(data["points"][idx][:, :, :v].astype(np.float32)).permute(0, 1, 2, 5, 3, 4)
     valid = torch.from_numpy(data["valid"][idx][:, :, :v])
-    windows = torch.stack([img[:, h + j - k + 1 : h + j + 1] for j in range(img.shape[1] - h)], dim=1)  # ends at t+1 .. t+F
+    windows = torch.stack(
+        [img[:, h + j - k + 1 : h + j + 1] for j in range(img.shape[1] - h)], dim=1
+    )  # ends at t+1 .. t+F
     return {
-        "images": img[:, h - k : h], "windows": windows, "points": pts[:, h - k : h], "valid": valid[:, h - k : h],
-        "future_points": pts[:, h:], "future_valid": valid[:, h:], "future_images": img[:, h:],
+        "images": img[:, h - k : h],
+        "windows": windows,
+        "points": pts[:, h - k : h],
+        "valid": valid[:, h - k : h],
+        "future_points": pts[:, h:],
+        "future_valid": valid[:, h:],
+        "future_images": img[:, h:],
         "trajectory": torch.from_numpy(data["trajectory"][idx]),
         "relative_pose": torch.from_numpy(data["relative_pose"][idx][:, h - k :]),
         "ego_status": torch.from_numpy(data["ego_status"][idx]),
@@ -82,8 +97,12 @@ def _train(data: dict, cfg: TrainConfig, out: Path, progress=None) -> dict:
         except KeyboardInterrupt:  # Ctrl-C: keep every finished step
             save_state(out, cfg, fingerprint, model, opt, rng, len(log), log, time.perf_counter() - start)
             raise
-    metrics = {"train_seconds": time.perf_counter() - start, "resumed_at": first or None, "final": log[-1] if log else {},
-               "mean_last_50": {k: float(np.mean([r[k] for r in log[-50:] if k in r])) for k in (log[-1] if log else {})}}
+    metrics = {
+        "train_seconds": time.perf_counter() - start,
+        "resumed_at": first or None,
+        "final": log[-1] if log else {},
+        "mean_last_50": {k: float(np.mean([r[k] for r in log[-50:] if k in r])) for k in (log[-1] if log else {})},
+    }
     save_geowam(model, cfg, metrics, out)
     for path in state_paths(out):
         path.unlink(missing_ok=True)
@@ -118,7 +137,7 @@ def data_fingerprint(data: dict) -> str:
     for key in sorted(data):
         arr = data[key]
         h.update(f"{key}{arr.shape}{arr.dtype}".encode())
-        h.update(np.ascontiguousarray(arr[:: max(1, len(arr) // 16)]).tobytes()[:1 << 20])
+        h.update(np.ascontiguousarray(arr[:: max(1, len(arr) // 16)]).tobytes()[: 1 << 20])
     return h.hexdigest()[:16]
 
 
@@ -126,22 +145,33 @@ def state_paths(out: Path) -> tuple[Path, Path]:
     return Path(f"{out}.state.safetensors"), Path(f"{out}.state.json")
 
 
-def save_state(out: Path, cfg: TrainConfig, fingerprint: str, model: GeoWAM, opt, rng, step: int, log: list[dict],
-               seconds: float) -> None:
+def save_state(
+    out: Path, cfg: TrainConfig, fingerprint: str, model: GeoWAM, opt, rng, step: int, log: list[dict], seconds: float
+) -> None:
     """The resumable state after ``step`` steps: weights, optimiser moments, both random generators, the loss log."""
     tensors = {f"model.{k}": v for k, v in model.state_dict().items()}
     opt_state = opt.state_dict()
     for i, slot in opt_state["state"].items():
         tensors.update({f"opt.{i}.{k}": torch.as_tensor(v) for k, v in slot.items()})
     tensors["torch_rng"] = torch.get_rng_state()
-    meta = {"format": STATE_FORMAT, "version": CHECKPOINT_VERSION, "train": asdict(cfg), "data": fingerprint,
-            "step": step, "seconds": seconds, "numpy_rng": rng.bit_generator.state, "log": log,
-            "param_groups": opt_state["param_groups"]}
+    meta = {
+        "format": STATE_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "train": asdict(cfg),
+        "data": fingerprint,
+        "step": step,
+        "seconds": seconds,
+        "numpy_rng": rng.bit_generator.state,
+        "log": log,
+        "param_groups": opt_state["param_groups"],
+    }
     tensor_path, meta_path = state_paths(out)
     save_checkpoint(tensor_path.with_name(tensor_path.name.removesuffix(".safetensors")), tensors, meta)
 
 
-def resume_state(out: Path, cfg: TrainConfig, fingerprint: str, model: GeoWAM, opt, rng) -> tuple[int, list[dict], float]:
+def resume_state(
+    out: Path, cfg: TrainConfig, fingerprint: str, model: GeoWAM, opt, rng
+) -> tuple[int, list[dict], float]:
     """Load ``OUT.state.*`` into the model, optimiser and generator when it is there: (first step, log so far,
     seconds so far); (0, [], 0.0) without one. A state of another configuration or other clips is refused."""
     tensor_path, meta_path = state_paths(out)
@@ -152,8 +182,10 @@ def resume_state(out: Path, cfg: TrainConfig, fingerprint: str, model: GeoWAM, o
     tensors, meta = read_checkpoint(stem, STATE_FORMAT, CHECKPOINT_VERSION, "GeoWAM training state", how)
     changed = changed_fields(meta["train"], cfg)
     if changed:
-        raise CheckpointError(f"{meta_path}: a training of another configuration (differs in {', '.join(changed)}) stopped "
-                              f"at step {meta['step']}; resume it with the same config or {how}")
+        raise CheckpointError(
+            f"{meta_path}: a training of another configuration (differs in {', '.join(changed)}) stopped "
+            f"at step {meta['step']}; resume it with the same config or {how}"
+        )
     if meta["data"] != fingerprint:
         raise CheckpointError(f"{meta_path}: a training on other clips stopped at step {meta['step']}; {how}")
     model.load_state_dict({k.removeprefix("model."): v for k, v in tensors.items() if k.startswith("model.")})
@@ -169,8 +201,13 @@ def resume_state(out: Path, cfg: TrainConfig, fingerprint: str, model: GeoWAM, o
 
 
 def save_geowam(model: GeoWAM, cfg: TrainConfig, metrics: dict, out: Path) -> None:
-    meta = {"format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "model": model.cfg.to_dict(),
-            "train": asdict(cfg), "metrics": metrics}
+    meta = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "model": model.cfg.to_dict(),
+        "train": asdict(cfg),
+        "metrics": metrics,
+    }
     save_checkpoint(out, model.state_dict(), meta)
 
 
@@ -196,5 +233,7 @@ def load_checkpoint(path: Path | str = DEFAULT_CHECKPOINT) -> GeoWAM:
         model = GeoWAM(GeoWAMConfig(**model_cfg))
         model.load_state_dict(weights)
     except (KeyError, TypeError, ValueError, RuntimeError) as exc:
-        raise CheckpointError(f"{checkpoint_stem(path)}: incompatible with this GeoWAM ({exc}); {HOW_TO_TRAIN}") from None
+        raise CheckpointError(
+            f"{checkpoint_stem(path)}: incompatible with this GeoWAM ({exc}); {HOW_TO_TRAIN}"
+        ) from None
     return model.eval()

@@ -57,7 +57,9 @@ def shipped_variant(name: str, seed: int = 0) -> Path:
     return SHIPPED_VARIANTS / f"{name}-seed{int(seed)}"
 
 
-def resolve_checkpoint(checkpoint: str | Path | None = None, variant: str | None = None, seed: int | None = None) -> Path:
+def resolve_checkpoint(
+    checkpoint: str | Path | None = None, variant: str | None = None, seed: int | None = None
+) -> Path:
     """The checkpoint a user means: an explicit path, else a variant's (its shipped checkpoint of that seed when
     the package has one, else the one trained into the cache), else the shipped GeoWAM."""
     from evalkit.agents.geowam.settings import DEFAULT_CHECKPOINT

@@ -14,8 +14,9 @@ MIN_CAMERA_DEPTH_M = 1e-3
 
 
 @torch.no_grad()
-def ego_warp(points: torch.Tensor, poses: torch.Tensor, cam_rotations: torch.Tensor, cam_origins: torch.Tensor,
-             focal_px: float) -> tuple[torch.Tensor, torch.Tensor]:
+def ego_warp(
+    points: torch.Tensor, poses: torch.Tensor, cam_rotations: torch.Tensor, cam_origins: torch.Tensor, focal_px: float
+) -> tuple[torch.Tensor, torch.Tensor]:
     """``points`` (N, V, H, W, 3) [m] in the ego rear-axle frame at t (x forward, y left, z up); ``poses``
     (N, F, 3) the ego poses (x [m], y [m], heading [rad]) at t + k in that frame; ``cam_rotations`` (V, 3, 3)
     camera-to-ego and ``cam_origins`` (V, 3) [m] (camera frame: x optical axis, y image-left, z image-up).
@@ -36,7 +37,9 @@ def ego_warp(points: torch.Tensor, poses: torch.Tensor, cam_rotations: torch.Ten
     row = torch.floor(-cam[..., 2] / safe * focal_px + h / 2)
     hit = ahead & (col >= 0) & (col < w) & (row >= 0) & (row < h)
     plane = (torch.arange(n * f * v, device=points.device).reshape(n, f, v, 1)) * (h * w)
-    target = torch.where(hit, plane + row.long().clamp(0, h - 1) * w + col.long().clamp(0, w - 1), torch.zeros_like(plane))
+    target = torch.where(
+        hit, plane + row.long().clamp(0, h - 1) * w + col.long().clamp(0, w - 1), torch.zeros_like(plane)
+    )
     size = n * f * v * h * w
     best = torch.full((size,), float("inf"), dtype=points.dtype, device=points.device)
     best.scatter_reduce_(0, target[hit], depth[hit], reduce="amin")

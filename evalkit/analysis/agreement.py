@@ -28,8 +28,12 @@ import numpy as np
 from evalkit.results.rundir import RunDir
 
 PREDICTORS = ("two_stage", "one_stage", "neg_ade")
-LABELS = {"two_stage": "two-stage EPDMS", "one_stage": "one-stage EPDMS", "neg_ade": "open-loop ADE (negated)",
-          "closed": "closed-loop CLS"}
+LABELS = {
+    "two_stage": "two-stage EPDMS",
+    "one_stage": "one-stage EPDMS",
+    "neg_ade": "open-loop ADE (negated)",
+    "closed": "closed-loop CLS",
+}
 
 
 class AgreementError(ValueError):
@@ -96,8 +100,10 @@ def load_planner(pseudo: Path, closed: Path) -> PlannerRuns:
     if ps.metric == "cls":
         raise AgreementError(f"{pseudo}: a closed-loop run given as the pseudo-simulation run")
     if ps.split != cs.split or ps.agent != cs.agent:
-        raise AgreementError(f"{pseudo} ({ps.agent} on {ps.split}) and {closed} ({cs.agent} on {cs.split}) "
-                             "are not one planner on one split")
+        raise AgreementError(
+            f"{pseudo} ({ps.agent} on {ps.split}) and {closed} ({cs.agent} on {cs.split}) "
+            "are not one planner on one split"
+        )
     pg = {g.id: g for g in RunDir(pseudo).groups()}
     cg = {g.id: g for g in RunDir(closed).groups()}
     ids = tuple(g for g in pg if g in cg)
@@ -119,8 +125,9 @@ def load_planner(pseudo: Path, closed: Path) -> PlannerRuns:
         values["closed"].append(c.score)
         values["closed_windowed"].append(c.score_windowed if c.score_windowed is not None else 0.0)
         families.append(first.family)
-    return PlannerRuns(ps.agent, Path(pseudo), Path(closed), ids, {k: np.array(v, float) for k, v in values.items()},
-                       tuple(families))
+    return PlannerRuns(
+        ps.agent, Path(pseudo), Path(closed), ids, {k: np.array(v, float) for k, v in values.items()}, tuple(families)
+    )
 
 
 def _pooled(planners: list[PlannerRuns], key: str, scenes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -135,9 +142,13 @@ def _stats(planners: list[PlannerRuns], key: str, scenes: np.ndarray) -> dict:
     r = pearson(x, y)
     means_x = [float(np.nanmean(p.values[key][scenes])) for p in planners]
     means_y = [float(np.mean(p.values["closed"][scenes])) for p in planners]
-    return {"pearson_r": r, "r2": r * r if math.isfinite(r) else math.nan, "spearman_rho": spearman(x, y),
-            "kendall_tau": kendall_tau_b(np.array(means_x), np.array(means_y)) if len(planners) > 1 else math.nan,
-            "points": int(len(x))}
+    return {
+        "pearson_r": r,
+        "r2": r * r if math.isfinite(r) else math.nan,
+        "spearman_rho": spearman(x, y),
+        "kendall_tau": kendall_tau_b(np.array(means_x), np.array(means_y)) if len(planners) > 1 else math.nan,
+        "points": int(len(x)),
+    }
 
 
 def agreement(pairs: list[tuple[Path, Path]], seed: int = 0, resamples: int = 1000, worst: int = 10) -> dict:
@@ -161,28 +172,46 @@ def agreement(pairs: list[tuple[Path, Path]], seed: int = 0, resamples: int = 10
         for stat in ("pearson_r", "r2", "spearman_rho", "kendall_tau"):
             vals = np.array([s[stat] for s in samples], float)
             vals = vals[np.isfinite(vals)]
-            nominal[f"{stat}_ci"] = [float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))] if len(vals) else None
+            nominal[f"{stat}_ci"] = (
+                [float(np.percentile(vals, 2.5)), float(np.percentile(vals, 97.5))] if len(vals) else None
+            )
         out["predictors"][key] = nominal
-    out["means"] = {p.agent: {**{k: float(np.nanmean(p.values[k])) for k in PREDICTORS + ("closed", "closed_windowed")},
-                              "pearson_r": pearson(p.values["two_stage"], p.values["closed"]),
-                              "spearman_rho": spearman(p.values["two_stage"], p.values["closed"])}
-                    for p in planners}
+    out["means"] = {
+        p.agent: {
+            **{k: float(np.nanmean(p.values[k])) for k in PREDICTORS + ("closed", "closed_windowed")},
+            "pearson_r": pearson(p.values["two_stage"], p.values["closed"]),
+            "spearman_rho": spearman(p.values["two_stage"], p.values["closed"]),
+        }
+        for p in planners
+    }
     families = np.array(planners[0].families)
     out["families"] = {}
     for fam in sorted(set(families)):
         idx = np.flatnonzero(families == fam)
-        out["families"][fam] = {"scenes": int(len(idx)), **{k: _stats(planners, k, idx) for k in ("two_stage", "one_stage")}}
+        out["families"][fam] = {
+            "scenes": int(len(idx)),
+            **{k: _stats(planners, k, idx) for k in ("two_stage", "one_stage")},
+        }
     gaps = []
     for p in planners:
         for i, gid in enumerate(order):
             rec = p.closed / "recordings" / f"{gid}.rrd"
-            gaps.append({"agent": p.agent, "group": gid, "family": p.families[i], "two_stage": float(p.values["two_stage"][i]),
-                         "closed": float(p.values["closed"][i]), "gap": float(p.values["two_stage"][i] - p.values["closed"][i]),
-                         "recording": str(rec) if rec.is_file() else None})
+            gaps.append(
+                {
+                    "agent": p.agent,
+                    "group": gid,
+                    "family": p.families[i],
+                    "two_stage": float(p.values["two_stage"][i]),
+                    "closed": float(p.values["closed"][i]),
+                    "gap": float(p.values["two_stage"][i] - p.values["closed"][i]),
+                    "recording": str(rec) if rec.is_file() else None,
+                }
+            )
     gaps.sort(key=lambda g: -abs(g["gap"]))
     out["disagreements"] = gaps[:worst]
-    out["points"] = {p.agent: {"two_stage": p.values["two_stage"].tolist(), "closed": p.values["closed"].tolist()}
-                     for p in planners}
+    out["points"] = {
+        p.agent: {"two_stage": p.values["two_stage"].tolist(), "closed": p.values["closed"].tolist()} for p in planners
+    }
     return out
 
 
@@ -203,8 +232,14 @@ def load_agent(run_dir) -> str:
 
 def _restrict(p: PlannerRuns, order: list[str]) -> PlannerRuns:
     idx = [p.groups.index(g) for g in order]
-    return PlannerRuns(p.agent, p.pseudo, p.closed, tuple(order), {k: v[idx] for k, v in p.values.items()},
-                       tuple(p.families[i] for i in idx))
+    return PlannerRuns(
+        p.agent,
+        p.pseudo,
+        p.closed,
+        tuple(order),
+        {k: v[idx] for k, v in p.values.items()},
+        tuple(p.families[i] for i in idx),
+    )
 
 
 def _fmt(v, ci=None) -> str:
@@ -215,36 +250,66 @@ def _fmt(v, ci=None) -> str:
 
 
 def to_markdown(study: dict) -> str:
-    lines = [f"Agreement with closed-loop driving: {len(study['planners'])} planners x {study['scenes']} scenes "
-             f"(95 % bootstrap intervals over scenes, {study['resamples']} resamples, seed {study['seed']})", "",
-             "| predictor of CLS | Pearson r | R^2 | Spearman rho | Kendall tau (planners) |", "|---|---|---|---|---|"]
+    lines = [
+        f"Agreement with closed-loop driving: {len(study['planners'])} planners x {study['scenes']} scenes "
+        f"(95 % bootstrap intervals over scenes, {study['resamples']} resamples, seed {study['seed']})",
+        "",
+        "| predictor of CLS | Pearson r | R^2 | Spearman rho | Kendall tau (planners) |",
+        "|---|---|---|---|---|",
+    ]
     for key, s in study["predictors"].items():
-        lines.append(f"| {LABELS[key]} | {_fmt(s['pearson_r'], s['pearson_r_ci'])} | {_fmt(s['r2'], s['r2_ci'])} | "
-                     f"{_fmt(s['spearman_rho'], s['spearman_rho_ci'])} | {_fmt(s['kendall_tau'], s['kendall_tau_ci'])} |")
-    lines += ["", "| planner | two-stage EPDMS | one-stage EPDMS | ADE [m] | CLS | windowed EPDMS | r / rho within the planner |",
-              "|---|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {LABELS[key]} | {_fmt(s['pearson_r'], s['pearson_r_ci'])} | {_fmt(s['r2'], s['r2_ci'])} | "
+            f"{_fmt(s['spearman_rho'], s['spearman_rho_ci'])} | {_fmt(s['kendall_tau'], s['kendall_tau_ci'])} |"
+        )
+    lines += [
+        "",
+        "| planner | two-stage EPDMS | one-stage EPDMS | ADE [m] | CLS | windowed EPDMS | r / rho within the planner |",
+        "|---|---|---|---|---|---|---|",
+    ]
     for agent, m in sorted(study["means"].items(), key=lambda kv: -kv[1]["closed"]):
-        lines.append(f"| {agent} | {100 * m['two_stage']:.1f} | {100 * m['one_stage']:.1f} | {-m['neg_ade']:.2f} | "
-                     f"{100 * m['closed']:.1f} | {100 * m['closed_windowed']:.1f} | {_fmt(m['pearson_r'])} / {_fmt(m['spearman_rho'])} |")
-    lines += ["", "| family | scenes | r (two-stage) | rho (two-stage) | r (one-stage) | rho (one-stage) |", "|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {agent} | {100 * m['two_stage']:.1f} | {100 * m['one_stage']:.1f} | {-m['neg_ade']:.2f} | "
+            f"{100 * m['closed']:.1f} | {100 * m['closed_windowed']:.1f} | {_fmt(m['pearson_r'])} / {_fmt(m['spearman_rho'])} |"
+        )
+    lines += [
+        "",
+        "| family | scenes | r (two-stage) | rho (two-stage) | r (one-stage) | rho (one-stage) |",
+        "|---|---|---|---|---|---|",
+    ]
     for fam, f in study["families"].items():
-        lines.append(f"| {fam} | {f['scenes']} | {_fmt(f['two_stage']['pearson_r'])} | {_fmt(f['two_stage']['spearman_rho'])} | "
-                     f"{_fmt(f['one_stage']['pearson_r'])} | {_fmt(f['one_stage']['spearman_rho'])} |")
-    lines += ["", "Largest disagreements (two-stage EPDMS - CLS):", "", "| planner | scene | family | two-stage | CLS | recording |",
-              "|---|---|---|---|---|---|"]
+        lines.append(
+            f"| {fam} | {f['scenes']} | {_fmt(f['two_stage']['pearson_r'])} | {_fmt(f['two_stage']['spearman_rho'])} | "
+            f"{_fmt(f['one_stage']['pearson_r'])} | {_fmt(f['one_stage']['spearman_rho'])} |"
+        )
+    lines += [
+        "",
+        "Largest disagreements (two-stage EPDMS - CLS):",
+        "",
+        "| planner | scene | family | two-stage | CLS | recording |",
+        "|---|---|---|---|---|---|",
+    ]
     for g in study["disagreements"]:
-        lines.append(f"| {g['agent']} | {g['group']} | {g['family']} | {100 * g['two_stage']:.1f} | {100 * g['closed']:.1f} | "
-                     f"{g['recording'] or '-'} |")
+        lines.append(
+            f"| {g['agent']} | {g['group']} | {g['family']} | {100 * g['two_stage']:.1f} | {100 * g['closed']:.1f} | "
+            f"{g['recording'] or '-'} |"
+        )
     return "\n".join(lines) + "\n"
 
 
 def scatter_svg(study: dict) -> str:
     from evalkit.viz.svgchart import scatter
 
-    series = {agent: (100 * np.array(v["two_stage"]), 100 * np.array(v["closed"])) for agent, v in study["points"].items()}
+    series = {
+        agent: (100 * np.array(v["two_stage"]), 100 * np.array(v["closed"])) for agent, v in study["points"].items()
+    }
     r2 = study["predictors"]["two_stage"]["r2"]
-    return scatter(series, "two-stage EPDMS (pseudo-simulation)", "CLS (closed-loop drive)",
-                   f"Two-stage EPDMS vs closed-loop score per scene (R^2 {r2:.2f})")
+    return scatter(
+        series,
+        "two-stage EPDMS (pseudo-simulation)",
+        "CLS (closed-loop drive)",
+        f"Two-stage EPDMS vs closed-loop score per scene (R^2 {r2:.2f})",
+    )
 
 
 def write(study: dict, out: Path) -> None:

@@ -14,16 +14,17 @@ from pathlib import Path
 
 import numpy as np
 
-from evalkit.results.tables import merged_leaderboard
 from evalkit.results.rundir import RunDir
+from evalkit.results.tables import merged_leaderboard
 from evalkit.viz.svgchart import grouped_bars, step_histograms
-from evalkit.metrics.definition import definition
 
 WORST_SCENES = 6
-FORMULAS = {"epdms": "EPDMS = NC x DAC x DDC x TLC x (5 EP + 5 TTC + 2 LK + 2 HC + 2 EC) / 16",
-            "pdms": "PDMS (NAVSIM v1.1) = NC x DAC x (5 EP + 5 TTC + 2 C) / 12 (DDC reported, weight 0)",
-            "cls": "CLS (closed loop, one drive) = NC x DAC x DDC x TLC (worst 4 s window) x MP (EP >= 0.2) x (5 EP + 5 TTC + 2 LK "
-                   "+ 2 HC) / 14, EP against PDM-Closed driven closed-loop, TTC / LK / HC averaged over the windows"}
+FORMULAS = {
+    "epdms": "EPDMS = NC x DAC x DDC x TLC x (5 EP + 5 TTC + 2 LK + 2 HC + 2 EC) / 16",
+    "pdms": "PDMS (NAVSIM v1.1) = NC x DAC x (5 EP + 5 TTC + 2 C) / 12 (DDC reported, weight 0)",
+    "cls": "CLS (closed loop, one drive) = NC x DAC x DDC x TLC (worst 4 s window) x MP (EP >= 0.2) x (5 EP + 5 TTC + 2 LK "
+    "+ 2 HC) / 14, EP against PDM-Closed driven closed-loop, TTC / LK / HC averaged over the windows",
+}
 STYLE = """body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;color:#222}
 table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #ccc;padding:4px 8px;text-align:right}
 th{background:#f0f0f4}td:first-child,th:first-child{text-align:left}img,svg{max-width:100%;height:auto}
@@ -47,22 +48,34 @@ def _figures(runs: list[dict]) -> dict[str, str]:
     names = [r["summary"].agent for r in runs]
     metric = runs[0]["metric"]
     key, label = metric.name, metric.label
-    stages = [("stage_one", "stage 1")] + ([("stage_two", "stage 2")] if any(r["summary"].stage_two for r in runs) else [])
+    stages = [("stage_one", "stage 1")] + (
+        [("stage_two", "stage 2")] if any(r["summary"].stage_two for r in runs) else []
+    )
     submetrics = []
     for stage, stage_label in stages:
         series = {}
         for name, r in zip(names, runs):
             means = getattr(r["summary"], stage) or {}
             series[name] = [100 * means[m] if means.get(m) is not None else np.nan for m in metric.names]
-        submetrics.append(grouped_bars([m.upper() for m in metric.names], series, f"{stage_label} mean [%]",
-                                       f"{stage_label} sub-metric means"))
+        submetrics.append(
+            grouped_bars(
+                [m.upper() for m in metric.names], series, f"{stage_label} mean [%]", f"{stage_label} sub-metric means"
+            )
+        )
     scores = {name: np.array([row[key] for row in r["rows"] if row["valid"]], float) for name, r in zip(names, runs)}
     distribution = step_histograms(scores, np.linspace(0, 1, 21), f"per-scene {label}", "scenes", f"per-scene {label}")
     families = sorted({row["family"] for r in runs for row in r["rows"]})
-    by_family = {name: [100 * np.mean([row[key] for row in r["rows"] if row["family"] == f] or [np.nan]) for f in families]
-                 for name, r in zip(names, runs)}
-    family_chart = grouped_bars([f.replace("_", "\n") for f in families], by_family, f"mean scene {label} [%]",
-                                f"mean scene {label} by family", height=290)
+    by_family = {
+        name: [100 * np.mean([row[key] for row in r["rows"] if row["family"] == f] or [np.nan]) for f in families]
+        for name, r in zip(names, runs)
+    }
+    family_chart = grouped_bars(
+        [f.replace("_", "\n") for f in families],
+        by_family,
+        f"mean scene {label} [%]",
+        f"mean scene {label} by family",
+        height=290,
+    )
     return {"submetrics": "<br>".join(submetrics), "distribution": distribution, "families": family_chart}
 
 
@@ -70,13 +83,17 @@ def _snapshot_uri(run: dict, row: dict) -> str | None:
     """The scene's failure snapshot (made now from the run's results if missing), as a data URI."""
     path = run["dir"] / "snapshots" / f"{row['token']}.png"
     if not path.is_file():
-        from evalkit.viz.snapshots import snapshot
         from evalkit.scenarios.schema import load_scene
         from evalkit.scenarios.splits import ensure_split
+        from evalkit.viz.snapshots import snapshot
 
         record = RunDir(run["dir"]).record(row["token"])
         scene_file = ensure_split(run["summary"].split) / f"{row['token']}.json"
-        if record is None or not scene_file.is_file() or snapshot(path, load_scene(scene_file), record, run["summary"].traffic) is None:
+        if (
+            record is None
+            or not scene_file.is_file()
+            or snapshot(path, load_scene(scene_file), record, run["summary"].traffic) is None
+        ):
             return None
     return "data:image/png;base64," + base64.b64encode(path.read_bytes()).decode()
 
@@ -87,8 +104,13 @@ def _markdown_table(md: str) -> str:
         return f"<pre>{html.escape(md)}</pre>"
     cells = [[c.strip() for c in ln.strip("|").split("|")] for ln in lines if not set(ln) <= set("|-: ")]
     head, body = cells[0], cells[1:]
-    return ("<table><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in head) + "</tr>"
-            + "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in body) + "</table>")
+    return (
+        "<table><tr>"
+        + "".join(f"<th>{html.escape(c)}</th>" for c in head)
+        + "</tr>"
+        + "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in row) + "</tr>" for row in body)
+        + "</table>"
+    )
 
 
 def _worst(run: dict) -> str:
@@ -98,11 +120,17 @@ def _worst(run: dict) -> str:
     for row in rows:
         fails = [m.upper() for m in metric.multipliers if row.get(m) is not None and np.isfinite(row[m]) and row[m] < 1]
         uri = _snapshot_uri(run, row) if fails else None
-        what = html.escape(row["reason"]) if not row["valid"] else ("fails " + ", ".join(fails) if fails else "no multiplier failure")
+        what = (
+            html.escape(row["reason"])
+            if not row["valid"]
+            else ("fails " + ", ".join(fails) if fails else "no multiplier failure")
+        )
         img = f'<img alt="snapshot of {row["token"]}" src="{uri}">' if uri else ""
-        cards.append(f'<div class="card"><b>{html.escape(row["token"])}</b> ({html.escape(row["family"])}, {html.escape(row["role"])}): '
-                     f'{metric.label} {100 * row[metric.name]:.1f}, {what}<br>{img}<br><code>evalkit view {html.escape(str(run["dir"]))} '
-                     f'{html.escape(row["token"])}</code></div>')
+        cards.append(
+            f'<div class="card"><b>{html.escape(row["token"])}</b> ({html.escape(row["family"])}, {html.escape(row["role"])}): '
+            f"{metric.label} {100 * row[metric.name]:.1f}, {what}<br>{img}<br><code>evalkit view {html.escape(str(run['dir']))} "
+            f"{html.escape(row['token'])}</code></div>"
+        )
     return '<div class="grid">' + "".join(cards) + "</div>"
 
 
@@ -110,17 +138,33 @@ def _provenance(run: dict) -> str:
     s = run["summary"]
     env = s.environment
     packages = ", ".join(f"{k} {v}" for k, v in sorted(env.get("packages", {}).items()))
-    items = {"run": str(run["dir"]), "agent": s.agent, "split": s.split, "stages": s.stages, "traffic": s.traffic,
-             "metric version": s.metric_version, "config hash": s.config_hash, "code commit": env.get("commit", "?"),
-             "python": env.get("python", "?"), "packages": packages, "scenes": f"{s.scenes} ({s.invalid_scenes} invalid)",
-             "planner latency": ", ".join(f"{k} {v:.1f} ms" for k, v in s.planner_latency_ms.items())}
-    return "<table>" + "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in items.items()) + "</table>"
+    items = {
+        "run": str(run["dir"]),
+        "agent": s.agent,
+        "split": s.split,
+        "stages": s.stages,
+        "traffic": s.traffic,
+        "metric version": s.metric_version,
+        "config hash": s.config_hash,
+        "code commit": env.get("commit", "?"),
+        "python": env.get("python", "?"),
+        "packages": packages,
+        "scenes": f"{s.scenes} ({s.invalid_scenes} invalid)",
+        "planner latency": ", ".join(f"{k} {v:.1f} ms" for k, v in s.planner_latency_ms.items()),
+    }
+    return (
+        "<table>"
+        + "".join(f"<tr><th>{html.escape(k)}</th><td>{html.escape(str(v))}</td></tr>" for k, v in items.items())
+        + "</table>"
+    )
 
 
 def _markdown_blocks(md: str) -> str:
     """Markdown of tables and paragraphs (blank-line separated) as HTML."""
-    return "\n".join(_markdown_table(block) if block.lstrip().startswith("|") else f"<p>{html.escape(block.strip())}</p>"
-                     for block in md.strip().split("\n\n"))
+    return "\n".join(
+        _markdown_table(block) if block.lstrip().startswith("|") else f"<p>{html.escape(block.strip())}</p>"
+        for block in md.strip().split("\n\n")
+    )
 
 
 def build_report(run_dirs: list[Path], warnings: list[str] = (), stability: dict | None = None) -> str:
@@ -132,14 +176,27 @@ def build_report(run_dirs: list[Path], warnings: list[str] = (), stability: dict
     board = merged_leaderboard([r["dir"] for r in runs], "md")
     figures = _figures(runs)
     title = "evalkit report: " + ", ".join(r["summary"].agent for r in runs) + f" on {runs[0]['summary'].split}"
-    parts = [f"<!doctype html><html lang='en'><head><meta charset='utf-8'><title>{html.escape(title)}</title><style>{STYLE}</style></head><body>",
-             f"<h1>{html.escape(title)}</h1>"] + [f"<p><b>Warning:</b> {html.escape(w)}</p>" for w in warnings] + [
-             "<h2>Leaderboard</h2>", _markdown_table(board),
-             f"<p>{FORMULAS[metric.name]}, per scene; two-stage splits average stage 1 with the weighted stage 2 of each "
-             "group.</p>",
-             "<h2>Sub-metrics per stage</h2>", figures["submetrics"],
-             f"<h2>Per-scene {metric.label}</h2>", figures["distribution"],
-             "<h2>By scene family</h2>", figures["families"], "<h2>Worst scenes</h2>"]
+    parts = (
+        [
+            "<!doctype html><html lang='en'><head><meta charset='utf-8'>"
+            f"<title>{html.escape(title)}</title><style>{STYLE}</style></head><body>",
+            f"<h1>{html.escape(title)}</h1>",
+        ]
+        + [f"<p><b>Warning:</b> {html.escape(w)}</p>" for w in warnings]
+        + [
+            "<h2>Leaderboard</h2>",
+            _markdown_table(board),
+            f"<p>{FORMULAS[metric.name]}, per scene; two-stage splits average stage 1 with the weighted stage 2 of each "
+            "group.</p>",
+            "<h2>Sub-metrics per stage</h2>",
+            figures["submetrics"],
+            f"<h2>Per-scene {metric.label}</h2>",
+            figures["distribution"],
+            "<h2>By scene family</h2>",
+            figures["families"],
+            "<h2>Worst scenes</h2>",
+        ]
+    )
     for run in runs:
         parts += [f"<h3>{html.escape(run['summary'].agent)}</h3>", _worst(run)]
     if stability is not None:

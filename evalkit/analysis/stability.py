@@ -28,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 from evalkit.analysis.agreement import kendall_tau_b
-from evalkit.results.rundir import RunDir
 from evalkit.metrics.settings import NOMINAL, MetricSettings
+from evalkit.results.rundir import RunDir
 
 STABILITY_VERSION = "stability-r1"
 
@@ -69,15 +69,15 @@ class StabilityError(ValueError):
 def _rescore_group(args) -> dict:
     """{label: group score} for every perturbation that re-scores, plus "nominal"."""
     from evalkit.config import RunConfig
-    from evalkit.core.traffic import TrafficInput, simulate_traffic
     from evalkit.core.tracker import simulate_plan
+    from evalkit.core.traffic import TrafficInput, simulate_traffic
     from evalkit.core.types import Trajectory
-    from evalkit.sim.protocol import two_stage_score
-    from evalkit.results.records import GroupResult, scored_record
     from evalkit.metrics.api import REAL_ROLES, ScoringOptions, human_simulation, scene_initial_state, score_rollout
     from evalkit.metrics.context import map_layers, observation_from_traffic
     from evalkit.metrics.pdm_closed import pdm_closed
+    from evalkit.results.records import GroupResult, scored_record
     from evalkit.scenarios.schema import load_scene
+    from evalkit.sim.protocol import two_stage_score
 
     doc, group, split_dir, config, labels = args
     cfg = RunConfig(**config)
@@ -99,8 +99,11 @@ def _rescore_group(args) -> dict:
         prepared[rec.token] = (scene, plan, states, frames, reference, human)
     out = {}
     for label, settings, human_filter in labels:
-        options = ScoringOptions(traffic=cfg.traffic, human_filter=cfg.human_filter if human_filter is None else human_filter,
-                                 settings=MetricSettings(**settings))
+        options = ScoringOptions(
+            traffic=cfg.traffic,
+            human_filter=cfg.human_filter if human_filter is None else human_filter,
+            settings=MetricSettings(**settings),
+        )
         records = {}
         for rec in result.records:
             if rec.token not in prepared:
@@ -124,10 +127,9 @@ def _cache_path(run_dir: Path) -> Path:
 
 def group_scores(run_dir: Path, workers: int = 1, limit: int | None = None) -> dict:
     """{label: {group: score}} of one run under every perturbation (and "nominal"), re-scored or from its cache."""
-    from evalkit.config import RunConfig
     from evalkit.core.files import atomic_write
-    from evalkit.sim.protocol import load_groups, reweighted
     from evalkit.scenarios.splits import ensure_split
+    from evalkit.sim.protocol import load_groups, reweighted
 
     run = RunDir(run_dir)
     summary = run.summary()
@@ -144,7 +146,9 @@ def group_scores(run_dir: Path, workers: int = 1, limit: int | None = None) -> d
         return cached["scores"]
     split_dir = ensure_split(cfg.split)
     protocol = {g.id: g for g in load_groups(split_dir, cfg.stages)}
-    labels = [("nominal", NOMINAL.__dict__, None)] + [(p.label, p.settings.__dict__, p.human_filter) for p in PERTURBATIONS if p.rescore]
+    labels = [("nominal", NOMINAL.__dict__, None)] + [
+        (p.label, p.settings.__dict__, p.human_filter) for p in PERTURBATIONS if p.rescore
+    ]
     jobs = [(g.to_json(), protocol[g.id], str(split_dir), summary.config, labels) for g in groups]
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -154,19 +158,24 @@ def group_scores(run_dir: Path, workers: int = 1, limit: int | None = None) -> d
     scores = {label: {g.id: r[label] for g, r in zip(groups, results)} for label, _, _ in labels}
     for g in groups:
         if abs(scores["nominal"][g.id] - g.score) > 1e-12:
-            raise StabilityError(f"{run_dir}: group {g.id} scores {g.score!r} in the run but {scores['nominal'][g.id]!r} "
-                                 "re-scored here (a run from another evalkit?); run it again before a stability study")
+            raise StabilityError(
+                f"{run_dir}: group {g.id} scores {g.score!r} in the run but {scores['nominal'][g.id]!r} "
+                "re-scored here (a run from another evalkit?); run it again before a stability study"
+            )
     for p in PERTURBATIONS:
         if p.sigma_squared_m2 is not None:
-            scores[p.label] = {g.id: (reweighted(g, protocol[g.id], p.sigma_squared_m2).score if g.two_stage else g.score)
-                               for g in groups}
+            scores[p.label] = {
+                g.id: (reweighted(g, protocol[g.id], p.sigma_squared_m2).score if g.two_stage else g.score)
+                for g in groups
+            }
     atomic_write(cache_file, json.dumps({"key": key, "scores": scores}).encode())
     return scores
 
 
 # --- the study ------------------------------------------------------------------------------------------------------
-def stability(run_dirs: list[Path], workers: int | None = None, seed: int = 0, resamples: int = 1000,
-              limit: int | None = None) -> dict:
+def stability(
+    run_dirs: list[Path], workers: int | None = None, seed: int = 0, resamples: int = 1000, limit: int | None = None
+) -> dict:
     workers = workers or min(2, os.cpu_count() or 1)
     names = [RunDir(d).summary().agent for d in run_dirs]
     names = [n if names.count(n) == 1 else f"{n} ({Path(d).name})" for n, d in zip(names, run_dirs)]
@@ -178,15 +187,25 @@ def stability(run_dirs: list[Path], workers: int | None = None, seed: int = 0, r
     nominal = matrix["nominal"].mean(axis=1)
     pairs = [(i, j) for i in range(len(names)) for j in range(i + 1, len(names))]
     sign = lambda m: np.sign(m[:, None] - m[None, :])
-    out = {"version": STABILITY_VERSION, "runs": names, "groups": len(common), "seed": seed, "resamples": resamples,
-           "nominal": dict(zip(names, nominal.tolist())), "perturbations": {}}
+    out = {
+        "version": STABILITY_VERSION,
+        "runs": names,
+        "groups": len(common),
+        "seed": seed,
+        "resamples": resamples,
+        "nominal": dict(zip(names, nominal.tolist())),
+        "perturbations": {},
+    }
     flips = np.zeros((len(names), len(names)))
     for p in PERTURBATIONS:
         means = matrix[p.label].mean(axis=1)
         flipped = sign(means) != sign(nominal)
         flips += flipped
-        out["perturbations"][p.label] = {"means": dict(zip(names, means.tolist())), "kendall_tau": kendall_tau_b(nominal, means),
-                                         "flipped_pairs": [[names[i], names[j]] for i, j in pairs if flipped[i, j]]}
+        out["perturbations"][p.label] = {
+            "means": dict(zip(names, means.tolist())),
+            "kendall_tau": kendall_tau_b(nominal, means),
+            "flipped_pairs": [[names[i], names[j]] for i, j in pairs if flipped[i, j]],
+        }
     rng = np.random.default_rng(seed)
     n = len(common)
     boot_flips, taus = np.zeros((len(names), len(names))), []
@@ -195,27 +214,51 @@ def stability(run_dirs: list[Path], workers: int | None = None, seed: int = 0, r
         boot_flips += sign(means) != sign(nominal)
         taus.append(kendall_tau_b(nominal, means))
     taus = np.array(taus)
-    out["bootstrap"] = {"kendall_tau_mean": float(np.nanmean(taus)), "kendall_tau_p5": float(np.nanpercentile(taus, 5)),
-                        "rankings_unchanged": float(np.mean(taus == 1.0))}
-    out["pairs"] = [{"a": names[i], "b": names[j], "delta": float(nominal[i] - nominal[j]),
-                     "p_flip_metric": float(flips[i, j] / len(PERTURBATIONS)), "p_flip_bootstrap": float(boot_flips[i, j] / resamples)}
-                    for i, j in pairs]
+    out["bootstrap"] = {
+        "kendall_tau_mean": float(np.nanmean(taus)),
+        "kendall_tau_p5": float(np.nanpercentile(taus, 5)),
+        "rankings_unchanged": float(np.mean(taus == 1.0)),
+    }
+    out["pairs"] = [
+        {
+            "a": names[i],
+            "b": names[j],
+            "delta": float(nominal[i] - nominal[j]),
+            "p_flip_metric": float(flips[i, j] / len(PERTURBATIONS)),
+            "p_flip_bootstrap": float(boot_flips[i, j] / resamples),
+        }
+        for i, j in pairs
+    ]
     return out
 
 
 def to_markdown(study: dict) -> str:
     order = sorted(study["nominal"], key=lambda n: -study["nominal"][n])
-    lines = [f"Ranking stability of {len(order)} runs over {study['groups']} groups ({study['resamples']} bootstrap resamples)", "",
-             "| perturbation | " + " | ".join(order) + " | Kendall tau | flipped pairs |", "|---|" + "---|" * (len(order) + 2),
-             "| nominal | " + " | ".join(f"{100 * study['nominal'][n]:.1f}" for n in order) + " | 1.00 | - |"]
+    lines = [
+        f"Ranking stability of {len(order)} runs over {study['groups']} groups ({study['resamples']} bootstrap resamples)",
+        "",
+        "| perturbation | " + " | ".join(order) + " | Kendall tau | flipped pairs |",
+        "|---|" + "---|" * (len(order) + 2),
+        "| nominal | " + " | ".join(f"{100 * study['nominal'][n]:.1f}" for n in order) + " | 1.00 | - |",
+    ]
     for label, p in study["perturbations"].items():
         flipped = ", ".join(f"{a} / {b}" for a, b in p["flipped_pairs"]) or "-"
-        lines.append(f"| {label} | " + " | ".join(f"{100 * p['means'][n]:.1f}" for n in order)
-                     + f" | {p['kendall_tau']:.2f} | {flipped} |")
+        lines.append(
+            f"| {label} | "
+            + " | ".join(f"{100 * p['means'][n]:.1f}" for n in order)
+            + f" | {p['kendall_tau']:.2f} | {flipped} |"
+        )
     b = study["bootstrap"]
-    lines += ["", f"Bootstrap over groups: Kendall tau to the nominal ranking mean {b['kendall_tau_mean']:.2f}, 5th percentile "
-              f"{b['kendall_tau_p5']:.2f}; the ranking is unchanged in {100 * b['rankings_unchanged']:.0f} % of resamples.", "",
-              "| pair | delta [points] | P(flip), metric settings | P(flip), scene resampling |", "|---|---|---|---|"]
+    lines += [
+        "",
+        f"Bootstrap over groups: Kendall tau to the nominal ranking mean {b['kendall_tau_mean']:.2f}, 5th percentile "
+        f"{b['kendall_tau_p5']:.2f}; the ranking is unchanged in {100 * b['rankings_unchanged']:.0f} % of resamples.",
+        "",
+        "| pair | delta [points] | P(flip), metric settings | P(flip), scene resampling |",
+        "|---|---|---|---|",
+    ]
     for pr in sorted(study["pairs"], key=lambda p: -p["p_flip_bootstrap"]):
-        lines.append(f"| {pr['a']} / {pr['b']} | {100 * pr['delta']:+.1f} | {pr['p_flip_metric']:.2f} | {pr['p_flip_bootstrap']:.2f} |")
+        lines.append(
+            f"| {pr['a']} / {pr['b']} | {100 * pr['delta']:+.1f} | {pr['p_flip_metric']:.2f} | {pr['p_flip_bootstrap']:.2f} |"
+        )
     return "\n".join(lines) + "\n"

@@ -58,7 +58,9 @@ def _bca_levels(values: np.ndarray, boot_means: np.ndarray, alpha: float) -> tup
     """The bias-corrected and accelerated quantile levels (Efron & Tibshirani 14.3, 15.4 eq. 15.36) of the mean."""
     n = len(values)
     theta = values.mean()
-    z0 = _ndtri(float((np.count_nonzero(boot_means < theta) + np.count_nonzero(boot_means <= theta)) / (2 * len(boot_means))))
+    z0 = _ndtri(
+        float((np.count_nonzero(boot_means < theta) + np.count_nonzero(boot_means <= theta)) / (2 * len(boot_means)))
+    )
     leave_one_out = np.broadcast_to(np.arange(n), (n, n))[~np.eye(n, dtype=bool)].reshape(n, n - 1)
     jack = values[leave_one_out].mean(axis=-1)
     u = (n - 1) * (jack.mean() - jack)
@@ -67,12 +69,15 @@ def _bca_levels(values: np.ndarray, boot_means: np.ndarray, alpha: float) -> tup
     for z in (_ndtri(alpha), -_ndtri(alpha)):
         num = z0 + z
         level = z0 + num / (1 - accel * num)
-        levels.append(_NORMAL.cdf(level) if math.isfinite(level) else (math.nan if math.isnan(level) else float(level > 0)))
+        levels.append(
+            _NORMAL.cdf(level) if math.isfinite(level) else (math.nan if math.isnan(level) else float(level > 0))
+        )
     return levels[0], levels[1]
 
 
-def bootstrap_ci(values: np.ndarray, seed: int, n_resamples: int = DEFAULT_RESAMPLES,
-                 confidence: float = CONFIDENCE) -> tuple[float, float]:
+def bootstrap_ci(
+    values: np.ndarray, seed: int, n_resamples: int = DEFAULT_RESAMPLES, confidence: float = CONFIDENCE
+) -> tuple[float, float]:
     """BCa bootstrap interval of the mean of ``values`` (NaN dropped); the same seed gives the same interval. A
     constant sample has the zero-width interval at its value (BCa is undefined there); an empty one is NaN; where
     BCa's levels are undefined (a degenerate jackknife) the percentile interval of the same resamples."""
@@ -84,7 +89,9 @@ def bootstrap_ci(values: np.ndarray, seed: int, n_resamples: int = DEFAULT_RESAM
         return float(values[0]), float(values[0])
     alpha = (1 - confidence) / 2
     with np.errstate(divide="ignore", invalid="ignore"):
-        boot_means = values[np.random.default_rng(seed).integers(0, len(values), (n_resamples, len(values)))].mean(axis=-1)
+        boot_means = values[np.random.default_rng(seed).integers(0, len(values), (n_resamples, len(values)))].mean(
+            axis=-1
+        )
         low, high = _bca_levels(values, boot_means, alpha)
     if not (0.0 <= low <= 1.0 and 0.0 <= high <= 1.0):
         # scipy redraws with the same seed for its percentile fallback: the same resamples
@@ -136,13 +143,22 @@ def paired_test(base: np.ndarray, new: np.ndarray, seed: int, n_resamples: int =
     """NEW - BASE per unit: mean, bootstrap interval, sign and permutation tests, counts of better / worse units."""
     base, new = np.asarray(base, dtype=np.float64), np.asarray(new, dtype=np.float64)
     if base.shape != new.shape:
-        raise ValueError(f"paired_test: base and new must pair up unit by unit, got shapes {base.shape} and {new.shape}")
+        raise ValueError(
+            f"paired_test: base and new must pair up unit by unit, got shapes {base.shape} and {new.shape}"
+        )
     deltas = new - base
     deltas = deltas[np.isfinite(deltas)]
     low, high = bootstrap_ci(deltas, seed, n_resamples)
-    return PairedTest(n=len(deltas), mean_delta=float(deltas.mean()) if len(deltas) else math.nan, ci_low=low,
-                      ci_high=high, sign_p=sign_test(deltas), permutation_p=permutation_p(deltas, seed, n_resamples),
-                      improved=int((deltas > 0).sum()), worsened=int((deltas < 0).sum()))
+    return PairedTest(
+        n=len(deltas),
+        mean_delta=float(deltas.mean()) if len(deltas) else math.nan,
+        ci_low=low,
+        ci_high=high,
+        sign_p=sign_test(deltas),
+        permutation_p=permutation_p(deltas, seed, n_resamples),
+        improved=int((deltas > 0).sum()),
+        worsened=int((deltas < 0).sum()),
+    )
 
 
 def welch_ci(new: np.ndarray, base: np.ndarray, confidence: float = CONFIDENCE) -> tuple[float, float]:
@@ -157,7 +173,7 @@ def welch_ci(new: np.ndarray, base: np.ndarray, confidence: float = CONFIDENCE) 
     va, vb = new.var(ddof=1) / len(new), base.var(ddof=1) / len(base)
     if va + vb == 0.0:
         return delta, delta
-    df = (va + vb) ** 2 / (va ** 2 / (len(new) - 1) + vb ** 2 / (len(base) - 1))
+    df = (va + vb) ** 2 / (va**2 / (len(new) - 1) + vb**2 / (len(base) - 1))
     from scipy.special import stdtrit  # lazily: only sweep outputs need it (see the module docstring)
 
     half = float(stdtrit(df, 1 - (1 - confidence) / 2)) * math.sqrt(va + vb)

@@ -8,16 +8,28 @@ from evalkit.commands.common import error
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("agreement", help="per planner and scene, two-stage EPDMS (and one-stage EPDMS, open-loop ADE) "
-                                         "against the closed-loop score: r, R^2, rho, Kendall tau, by family")
-    p.add_argument("runs", nargs="+", metavar="RUN",
-                   help="pairs: a pseudo-simulation run directory, then the same planner's --mode closed-loop run")
+    p = sub.add_parser(
+        "agreement",
+        help="per planner and scene, two-stage EPDMS (and one-stage EPDMS, open-loop ADE) "
+        "against the closed-loop score: r, R^2, rho, Kendall tau, by family",
+    )
+    p.add_argument(
+        "runs",
+        nargs="+",
+        metavar="RUN",
+        help="pairs: a pseudo-simulation run directory, then the same planner's --mode closed-loop run",
+    )
     p.add_argument("--out", metavar="DIR", help="write agreement.md, agreement.json and the scatter plot agreement.svg")
     p.add_argument("--seed", type=int, default=0, help="bootstrap seed (same seed, same intervals)")
     p.add_argument("--resamples", type=int, default=1000)
     p.add_argument("--format", choices=("md", "json"), default="md")
-    p.add_argument("--record-worst", type=int, default=0, metavar="N",
-                   help="drive the N largest disagreements again with recordings (into each closed-loop run) and link them")
+    p.add_argument(
+        "--record-worst",
+        type=int,
+        default=0,
+        metavar="N",
+        help="drive the N largest disagreements again with recordings (into each closed-loop run) and link them",
+    )
     p.set_defaults(func=main)
 
 
@@ -25,11 +37,13 @@ def main(args) -> int:
     import json
 
     from evalkit.analysis.agreement import AgreementError, agreement, to_markdown, write
-    from evalkit.run.planner_process import AgentError
     from evalkit.results.rundir import RunDirError
+    from evalkit.run.planner_process import AgentError
 
     if len(args.runs) % 2:
-        return error(f"agreement: expected pairs of runs (pseudo-simulation, closed-loop), got {len(args.runs)} directories")
+        return error(
+            f"agreement: expected pairs of runs (pseudo-simulation, closed-loop), got {len(args.runs)} directories"
+        )
     pairs = [(Path(a), Path(b)) for a, b in zip(args.runs[::2], args.runs[1::2])]
     try:
         study = agreement(pairs, seed=args.seed, resamples=args.resamples)

@@ -66,8 +66,14 @@ def progress(label: str, unit: str = "groups"):
         return
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    columns = [TextColumn(label), BarColumn(), TextColumn("{task.completed}/{task.total} " + unit), TimeElapsedColumn(),
-               TextColumn("ETA"), TimeRemainingColumn()]
+    columns = [
+        TextColumn(label),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} " + unit),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    ]
     with Progress(*columns, console=console, transient=True) as bar:
         task = bar.add_task(label, total=None)
 
@@ -79,7 +85,8 @@ def progress(label: str, unit: str = "groups"):
 
 def ensure_split(name: str, num_logs: int | None = None, workers: int | None = None) -> Path:
     """A built-in split's directory, generated (with progress) if it is not cached yet."""
-    from evalkit.scenarios.splits import MANIFEST, ensure_split as generate, split_config, split_dir
+    from evalkit.scenarios.splits import MANIFEST, split_config, split_dir
+    from evalkit.scenarios.splits import ensure_split as generate
 
     cfg = split_config(name, num_logs)
     if (split_dir(cfg) / MANIFEST).is_file():

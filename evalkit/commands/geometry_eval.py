@@ -9,7 +9,9 @@ from evalkit.commands.common import console, ensure_split, error, progress
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("geometry-eval", help="GeoWAM's future-geometry table (ray depth Abs Rel, delta1) on held-out scenes")
+    p = sub.add_parser(
+        "geometry-eval", help="GeoWAM's future-geometry table (ray depth Abs Rel, delta1) on held-out scenes"
+    )
     p.add_argument("--checkpoint", help="checkpoint path without extension (default: the shipped one)")
     p.add_argument("--variant", help="a trained variant (agents/geowam/variants.py)")
     p.add_argument("--seed", type=int, help="which retrained checkpoint of the variant")

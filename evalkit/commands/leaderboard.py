@@ -13,7 +13,9 @@ def add_parser(sub) -> None:
     p.add_argument("dirs", nargs="+")
     p.add_argument("--format", choices=("md", "latex", "csv"), default="md")
     p.add_argument("--out", help="also write the table to this file")
-    p.add_argument("--allow-mismatch", action="store_true", help="rank runs over different scenes anyway (with a warning)")
+    p.add_argument(
+        "--allow-mismatch", action="store_true", help="rank runs over different scenes anyway (with a warning)"
+    )
     p.set_defaults(func=main)
 
 

@@ -28,18 +28,47 @@ def _delta(text: str):
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("power", help="the smallest difference an ablation of G groups x S retrained seeds resolves, "
-                                     "from the spread of existing runs")
-    p.add_argument("--pair", nargs=2, action="append", default=[], metavar=("A", "B"),
-                   help="two runs of any two checkpoints on the same groups (the per-group paired spread)")
-    p.add_argument("--retrain", nargs=2, action="append", default=[], metavar=("A", "B"),
-                   help="two runs of one variant trained twice (both spreads)")
-    p.add_argument("--sweep", action="append", default=[], metavar="DIR",
-                   help="a finished sweep: every two of its cells that differ only in agent_params.seed count as --retrain")
-    p.add_argument("--retrain-delta", action="append", default=[], metavar="DELTA@GROUPS",
-                   help="a recorded mean difference [points] between two trainings of one variant over GROUPS groups")
-    p.add_argument("--sigma-seed", type=float, help="assume this retraining SD [points] instead of the estimate "
-                   "(a sensitivity check: a handful of retrain differences pins it down poorly)")
+    p = sub.add_parser(
+        "power",
+        help="the smallest difference an ablation of G groups x S retrained seeds resolves, "
+        "from the spread of existing runs",
+    )
+    p.add_argument(
+        "--pair",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("A", "B"),
+        help="two runs of any two checkpoints on the same groups (the per-group paired spread)",
+    )
+    p.add_argument(
+        "--retrain",
+        nargs=2,
+        action="append",
+        default=[],
+        metavar=("A", "B"),
+        help="two runs of one variant trained twice (both spreads)",
+    )
+    p.add_argument(
+        "--sweep",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="a finished sweep: every two of its cells that differ only in agent_params.seed count as --retrain",
+    )
+    p.add_argument(
+        "--retrain-delta",
+        action="append",
+        default=[],
+        metavar="DELTA@GROUPS",
+        help="a recorded mean difference [points] between two trainings of one variant over GROUPS groups",
+    )
+    p.add_argument(
+        "--sigma-seed",
+        type=float,
+        help="assume this retraining SD [points] instead of the estimate "
+        "(a sensitivity check: a handful of retrain differences pins it down poorly)",
+    )
     p.add_argument("--effect", type=float, default=3.0, help="the difference to resolve [EPDMS points] (default 3)")
     p.add_argument("--groups", default="20,100,225")
     p.add_argument("--seeds", default="1,2,3,5")
@@ -52,8 +81,8 @@ def add_parser(sub) -> None:
 def main(args) -> int:
     import json
 
-    from evalkit.core.files import atomic_write
     from evalkit.analysis.power import PowerError, estimate, power_table, retrain_pairs_from_sweep, to_markdown
+    from evalkit.core.files import atomic_write
     from evalkit.results.rundir import RunDirError
 
     try:
@@ -66,8 +95,7 @@ def main(args) -> int:
         retrains = [tuple(map(Path, p)) for p in args.retrain]
         for sweep_dir in args.sweep:
             retrains += retrain_pairs_from_sweep(Path(sweep_dir))
-        est = estimate([tuple(map(Path, p)) for p in args.pair], retrains, deltas,
-                       sigma_seed=args.sigma_seed)
+        est = estimate([tuple(map(Path, p)) for p in args.pair], retrains, deltas, sigma_seed=args.sigma_seed)
     except (PowerError, RunDirError, ValueError) as exc:
         return error(f"power: {exc}")
     table = power_table(est, groups, seeds, args.effect, args.alpha, args.power)

@@ -11,16 +11,21 @@ def add_parser(sub) -> None:
     p = sub.add_parser("report", help="a self-contained HTML report of one or more runs")
     p.add_argument("dirs", nargs="+", help="run directories (comparable: same split kind and metric version)")
     p.add_argument("--out", help="HTML file (default DIR/report.html of the first run)")
-    p.add_argument("--allow-mismatch", action="store_true", help="report runs over different scenes anyway (with a warning)")
-    p.add_argument("--stability", action="store_true",
-                   help="add the ranking-stability study (`evalkit stability`; re-scores each run once, then reads RUN/stability.json)")
+    p.add_argument(
+        "--allow-mismatch", action="store_true", help="report runs over different scenes anyway (with a warning)"
+    )
+    p.add_argument(
+        "--stability",
+        action="store_true",
+        help="add the ranking-stability study (`evalkit stability`; re-scores each run once, then reads RUN/stability.json)",
+    )
     p.add_argument("--workers", type=int, default=None, help="processes for --stability's re-scoring")
     p.set_defaults(func=main)
 
 
 def main(args) -> int:
-    from evalkit.core.files import atomic_write
     from evalkit.analysis.report import build_report
+    from evalkit.core.files import atomic_write
     from evalkit.results.tables import scene_coverage
 
     dirs = [Path(d) for d in args.dirs]

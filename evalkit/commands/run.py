@@ -6,7 +6,6 @@ from pathlib import Path
 
 from evalkit.commands.common import console, error, progress
 from evalkit.config import RunConfig, add_run_options, config_from_args
-from evalkit.metrics.definition import definition
 
 
 def add_parser(sub) -> None:
@@ -14,7 +13,9 @@ def add_parser(sub) -> None:
 
     p = sub.add_parser("run", help=f"evaluate an agent on a split (default: {DEFAULT_AGENT} on navhard-mini)")
     add_run_options(p)
-    p.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="agent constructor parameter (repeatable)")
+    p.add_argument(
+        "--param", action="append", default=[], metavar="KEY=VALUE", help="agent constructor parameter (repeatable)"
+    )
     p.add_argument("--out", help="output directory (default: runs/AGENT-SPLIT-sSTAGES-CONFIGHASH)")
     p.add_argument("--resume", action="store_true", help="continue an interrupted run in --out")
     add_backend_options(p)
@@ -23,17 +24,24 @@ def add_parser(sub) -> None:
 
 
 def add_backend_options(p) -> None:
-    p.add_argument("--backend", choices=("local", "ray"), default="local",
-                   help="local worker processes, or actors on a Ray cluster (same result files)")
+    p.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local worker processes, or actors on a Ray cluster (same result files)",
+    )
     p.add_argument("--address", help="Ray cluster address (default: start a local Ray with --workers cores)")
 
 
 def default_out(cfg: RunConfig) -> Path:
-    return Path("runs") / f"{cfg.agent.replace(':', '_').replace('/', '_')}-{cfg.split}-s{cfg.stages}-{cfg.config_hash()}"
+    return (
+        Path("runs") / f"{cfg.agent.replace(':', '_').replace('/', '_')}-{cfg.split}-s{cfg.stages}-{cfg.config_hash()}"
+    )
 
 
-def run_with_progress(cfg: RunConfig, out: Path, resume: bool, backend: str, address: str | None,
-                      summary_extra: dict | None = None) -> dict | int:
+def run_with_progress(
+    cfg: RunConfig, out: Path, resume: bool, backend: str, address: str | None, summary_extra: dict | None = None
+) -> dict | int:
     """The summary of running ``cfg`` into ``out`` with progress, or the exit status after printing why it failed
     (one line: the agent could not start, the directory holds another run, the disk is full, ...)."""
     from evalkit.agents.checkpoint_io import CheckpointError
@@ -44,15 +52,29 @@ def run_with_progress(cfg: RunConfig, out: Path, resume: bool, backend: str, add
 
     try:
         with progress(f"{cfg.agent} on {cfg.split}") as update:
-            return run(cfg, out, resume=resume, progress=update, backend=backend, address=address, summary_extra=summary_extra)
-    except (AllInvalid, AgentError, RunFailed, AgentSpecError, CheckpointError, RunDirError, RayUnavailable, ValueError) as exc:
+            return run(
+                cfg, out, resume=resume, progress=update, backend=backend, address=address, summary_extra=summary_extra
+            )
+    except (
+        AllInvalid,
+        AgentError,
+        RunFailed,
+        AgentSpecError,
+        CheckpointError,
+        RunDirError,
+        RayUnavailable,
+        ValueError,
+    ) as exc:
         return error(str(exc))
     except OSError as exc:  # a full disk, a read-only directory: the run stops; what finished is kept
-        return error(f"{out}: cannot write the run ({exc.strerror or exc}); free space or choose another --out, then rerun with --resume")
+        return error(
+            f"{out}: cannot write the run ({exc.strerror or exc}); free space or choose another --out, then rerun with --resume"
+        )
 
 
-def execute(cfg: RunConfig, out: Path | None, resume: bool, backend: str, address: str | None,
-            summary_extra: dict | None = None) -> int:
+def execute(
+    cfg: RunConfig, out: Path | None, resume: bool, backend: str, address: str | None, summary_extra: dict | None = None
+) -> int:
     """Run ``cfg`` with progress and print the outcome; the exit status."""
     out = out or default_out(cfg)
     summary = run_with_progress(cfg, out, resume, backend, address, summary_extra)
@@ -60,10 +82,17 @@ def execute(cfg: RunConfig, out: Path | None, resume: bool, backend: str, addres
         return summary
     console.print((out / "leaderboard.md").read_text(), soft_wrap=True)
     lat = summary.planner_latency_ms
-    console.print(f"{summary.definition.label} {100 * summary.score:.1f} over {summary.groups} groups; {summary.invalid_scenes} invalid scenes; "
-                  f"planner latency p50 {lat.get('p50', 0):.1f} ms, p95 {lat.get('p95', 0):.1f} ms, max {lat.get('max', 0):.1f} ms"
-                  + (f" ({summary.over_budget_calls} calls over the {cfg.planner_budget_ms:g} ms budget)" if cfg.planner_budget_ms else "")
-                  + f"; wall {summary.wall_time_s:.0f} s", soft_wrap=True)
+    console.print(
+        f"{summary.definition.label} {100 * summary.score:.1f} over {summary.groups} groups; {summary.invalid_scenes} invalid scenes; "
+        f"planner latency p50 {lat.get('p50', 0):.1f} ms, p95 {lat.get('p95', 0):.1f} ms, max {lat.get('max', 0):.1f} ms"
+        + (
+            f" ({summary.over_budget_calls} calls over the {cfg.planner_budget_ms:g} ms budget)"
+            if cfg.planner_budget_ms
+            else ""
+        )
+        + f"; wall {summary.wall_time_s:.0f} s",
+        soft_wrap=True,
+    )
     console.print(f"results in {out}/ (scores.parquet, scores.csv, summary.json, leaderboard.md)")
     return 0
 

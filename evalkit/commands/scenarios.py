@@ -43,7 +43,9 @@ def list_splits(args) -> int:
         scored = scored_rows(doc)
         roles = Counter(r["role"] for r in rows)
         kind = doc["config"]["kind"]
-        title = f"{name}  ({kind}; {len(rows)} scene files: " + ", ".join(f"{roles[k]} {k}" for k in sorted(roles)) + ")"
+        title = (
+            f"{name}  ({kind}; {len(rows)} scene files: " + ", ".join(f"{roles[k]} {k}" for k in sorted(roles)) + ")"
+        )
         console.print(title, soft_wrap=True)
         table = Table()
         table.add_column("family", no_wrap=True, min_width=max(len(f) for f in FAMILY_ORDER))
@@ -70,8 +72,11 @@ def list_splits(args) -> int:
             fallbacks = sum(c["fallback"] for c in curation)
             cv = 100 * sum(c["cv_epdms"] for c in curation) / len(curation)
             human = 100 * sum(c["human_epdms"] for c in curation) / len(curation)
-            console.print(f"  curation {recipe}: {len(curation)} scored frames kept, {substituted} from a substitute family, "
-                          f"{fallbacks} fallbacks; one-stage EPDMS of constant velocity {cv:.1f}, of the human {human:.1f}", soft_wrap=True)
+            console.print(
+                f"  curation {recipe}: {len(curation)} scored frames kept, {substituted} from a substitute family, "
+                f"{fallbacks} fallbacks; one-stage EPDMS of constant velocity {cv:.1f}, of the human {human:.1f}",
+                soft_wrap=True,
+            )
         console.print(f"  cached in {ensure_split(name)}\n")
     return 0
 
@@ -95,28 +100,41 @@ def show(args) -> int:
 
     path = find_scene_file(args.token)
     if path is None:
-        return error(f"no cached scene with token {args.token!r}; generate its split first "
-                     "(evalkit scenarios generate SPLIT) or pass the path of a scene JSON file")
+        return error(
+            f"no cached scene with token {args.token!r}; generate its split first "
+            "(evalkit scenarios generate SPLIT) or pass the path of a scene JSON file"
+        )
     scene = load_scene(path)
     ident = scene.identity
     console.print(f"[bold]{ident.token}[/bold]  {path}")
-    console.print(f"  split {ident.split}, family {ident.family}, difficulty {ident.difficulty}, role {ident.role.value}")
+    console.print(
+        f"  split {ident.split}, family {ident.family}, difficulty {ident.difficulty}, role {ident.role.value}"
+    )
     console.print(f"  log {ident.log_id} at t = {ident.timestamp_us / 1e6:.1f} s; tags: {', '.join(ident.tags) or '-'}")
     for label, value in (("original", ident.original_token), ("previous", ident.previous_token)):
         if value:
             console.print(f"  {label} scene: {value}")
     if ident.followup_tokens:
-        console.print(f"  stage-2 follow-ups: {len(ident.followup_tokens)} pairs, e.g. {ident.followup_tokens[0][0]} / {ident.followup_tokens[0][1]}")
+        console.print(
+            f"  stage-2 follow-ups: {len(ident.followup_tokens)} pairs, e.g. {ident.followup_tokens[0][0]} / {ident.followup_tokens[0][1]}"
+        )
     ego = scene.ego
     pose = ego.current_pose
-    console.print(f"  ego (rear axle, world): x {pose[0]:.1f} m, y {pose[1]:.1f} m, heading {np.degrees(pose[2]):.0f} deg, "
-                  f"speed {ego.history_velocity[-1, 0]:.1f} m/s, accel {ego.history_acceleration[-1, 0]:+.2f} m/s^2, command {ego.driving_command.value}")
+    console.print(
+        f"  ego (rear axle, world): x {pose[0]:.1f} m, y {pose[1]:.1f} m, heading {np.degrees(pose[2]):.0f} deg, "
+        f"speed {ego.history_velocity[-1, 0]:.1f} m/s, accel {ego.history_acceleration[-1, 0]:+.2f} m/s^2, "
+        f"command {ego.driving_command.value}"
+    )
     end = ego.future_poses[-1]
-    console.print(f"  expert endpoint at 4 s (ego frame): {end[0]:.1f} m ahead, {end[1]:+.1f} m left, heading {np.degrees(end[2]):+.0f} deg")
+    console.print(
+        f"  expert endpoint at 4 s (ego frame): {end[0]:.1f} m ahead, {end[1]:+.1f} m left, heading {np.degrees(end[2]):+.0f} deg"
+    )
     m = scene.map
     kinds = Counter(p.kind.value for p in m.polygons)
-    console.print(f"  map: {sum(not l.is_connector for l in m.lanes)} lanes, {sum(l.is_connector for l in m.lanes)} connectors, "
-                  f"{len(m.route_lane_ids)} on route; polygons: " + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items())))
+    console.print(
+        f"  map: {sum(not lane.is_connector for lane in m.lanes)} lanes, {sum(lane.is_connector for lane in m.lanes)} connectors, "
+        f"{len(m.route_lane_ids)} on route; polygons: " + ", ".join(f"{v} {k}" for k, v in sorted(kinds.items()))
+    )
     names = {s.value: s.name.lower() for s in TrafficLightState}
     for light in scene.traffic_lights:
         times = agent_times_s() if light.is_10hz else light_times_s()
@@ -131,7 +149,9 @@ def show(args) -> int:
         d[~valid0] = np.inf
         for i in np.argsort(d)[:5]:
             if np.isfinite(d[i]):
-                console.print(f"    {ag.ids[i]:>8} {ag.types[i].value:<14} {d[i]:6.1f} m away, {ag.speed[i, AGENT_T0_INDEX]:4.1f} m/s")
+                console.print(
+                    f"    {ag.ids[i]:>8} {ag.types[i].value:<14} {d[i]:6.1f} m away, {ag.speed[i, AGENT_T0_INDEX]:4.1f} m/s"
+                )
     return 0
 
 

@@ -8,11 +8,23 @@ from evalkit.commands.common import console, error
 from evalkit.commands.run import add_backend_options, execute
 from evalkit.config import add_run_options, config_from_args
 
-OPTIONS = ("split", "stages", "traffic", "mode", "human_filter", "workers", "limit", "record", "kernel_sigma_squared_m2")
+OPTIONS = (
+    "split",
+    "stages",
+    "traffic",
+    "mode",
+    "human_filter",
+    "workers",
+    "limit",
+    "record",
+    "kernel_sigma_squared_m2",
+)
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("score", help="score precomputed trajectories (evalkit submission JSON/parquet, or NAVSIM's pickle)")
+    p = sub.add_parser(
+        "score", help="score precomputed trajectories (evalkit submission JSON/parquet, or NAVSIM's pickle)"
+    )
     p.add_argument("--trajectories", required=True, help="submission file (see agents/submission.py)")
     p.add_argument("--trust-pickle", action="store_true", help="allow reading a NAVSIM submission.pkl (runs code)")
     p.add_argument("--label", help="method name in the leaderboard")
@@ -44,17 +56,33 @@ def main(args) -> int:
     except (SubmissionError, ValueError) as exc:
         return error(str(exc))
     if submission.split is not None and submission.split != cfg.split:
-        return error(f"{args.trajectories}: made for split {submission.split!r}, not {cfg.split!r} "
-                     f"(score it with --split {submission.split})")
+        return error(
+            f"{args.trajectories}: made for split {submission.split!r}, not {cfg.split!r} "
+            f"(score it with --split {submission.split})"
+        )
     matched = coverage(submission, planned_tokens(cfg))
     if not matched["matched"]:
-        return error(f"{args.trajectories}: none of its {matched['trajectories']} trajectories is for a scene this run "
-                     f"plans on {cfg.split} (e.g. {', '.join(matched['unknown_examples']) or 'none'}); wrong split?")
+        return error(
+            f"{args.trajectories}: none of its {matched['trajectories']} trajectories is for a scene this run "
+            f"plans on {cfg.split} (e.g. {', '.join(matched['unknown_examples']) or 'none'}); wrong split?"
+        )
     if matched["unknown"]:
-        console.print(f"[yellow]warning:[/yellow] {matched['unknown']} trajectories are for no scene this run plans "
-                      f"(ignored; e.g. {', '.join(matched['unknown_examples'])})", soft_wrap=True)
+        console.print(
+            f"[yellow]warning:[/yellow] {matched['unknown']} trajectories are for no scene this run plans "
+            f"(ignored; e.g. {', '.join(matched['unknown_examples'])})",
+            soft_wrap=True,
+        )
     if matched["missing"]:
-        console.print(f"[yellow]warning:[/yellow] {matched['missing']} planned scenes have no trajectory (scored as invalid; "
-                      f"e.g. {', '.join(matched['missing_examples'])})", soft_wrap=True)
-    return execute(cfg, Path(args.out) if args.out else None, args.resume, args.backend, args.address,
-                   summary_extra={"submission": matched})
+        console.print(
+            f"[yellow]warning:[/yellow] {matched['missing']} planned scenes have no trajectory (scored as invalid; "
+            f"e.g. {', '.join(matched['missing_examples'])})",
+            soft_wrap=True,
+        )
+    return execute(
+        cfg,
+        Path(args.out) if args.out else None,
+        args.resume,
+        args.backend,
+        args.address,
+        summary_extra={"submission": matched},
+    )

@@ -8,8 +8,11 @@ from evalkit.commands.common import error
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("stability", help="re-score runs under perturbed metric settings (TTC horizon, LK threshold, EP rule, "
-                                         "human filter, kernel) and resampled scenes: P(order flips) per pair, Kendall tau")
+    p = sub.add_parser(
+        "stability",
+        help="re-score runs under perturbed metric settings (TTC horizon, LK threshold, EP rule, "
+        "human filter, kernel) and resampled scenes: P(order flips) per pair, Kendall tau",
+    )
     p.add_argument("dirs", nargs="+", help="run directories of one split (NAVSIM mode, EPDMS)")
     p.add_argument("--workers", type=int, default=None, help="processes for the re-scoring (default: up to 2)")
     p.add_argument("--limit", type=int, default=None, help="only the first N groups of each run")
@@ -22,9 +25,9 @@ def add_parser(sub) -> None:
 def main(args) -> int:
     import json
 
+    from evalkit.analysis.stability import StabilityError, stability, to_markdown
     from evalkit.core.files import atomic_write
     from evalkit.results.rundir import RunDirError
-    from evalkit.analysis.stability import StabilityError, stability, to_markdown
 
     if len(args.dirs) < 2:
         return error("stability: expected at least two runs to rank")

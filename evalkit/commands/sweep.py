@@ -13,11 +13,19 @@ def add_parser(sub) -> None:
     p.add_argument("file", help="sweep file (see sweeps/ and evalkit/sweep.py)")
     p.add_argument("--out", help="sweep directory (default runs/sweeps/NAME)")
     p.add_argument("--workers", type=int, help="override every cell's worker count")
-    p.add_argument("--limit", type=int, help="override every cell's group limit (a quick look; other cells than the full sweep)")
-    p.add_argument("--pack", action="store_true",
-                   help="write every finished cell into the sweep file's results folder (CELL.tar.xz), as each finishes")
-    p.add_argument("--no-shipped", action="store_true",
-                   help="play every cell, taking none from the sweep file's shipped results (to check they reproduce)")
+    p.add_argument(
+        "--limit", type=int, help="override every cell's group limit (a quick look; other cells than the full sweep)"
+    )
+    p.add_argument(
+        "--pack",
+        action="store_true",
+        help="write every finished cell into the sweep file's results folder (CELL.tar.xz), as each finishes",
+    )
+    p.add_argument(
+        "--no-shipped",
+        action="store_true",
+        help="play every cell, taking none from the sweep file's shipped results (to check they reproduce)",
+    )
     add_backend_options(p)
     p.add_argument("--dry-run", action="store_true", help="print the setup commands and cells, run nothing")
     p.set_defaults(func=main)
@@ -25,9 +33,9 @@ def add_parser(sub) -> None:
 
 def main(args) -> int:
     """A grid of runs from a YAML file, resumable, joined into one table with per-axis intervals."""
-    from evalkit.run.backends import RayUnavailable
-    from evalkit.results.archive import SUFFIX
     from evalkit.analysis.sweep import SweepError, load_sweep, run_sweep
+    from evalkit.results.archive import SUFFIX
+    from evalkit.run.backends import RayUnavailable
 
     overrides = {k: v for k, v in (("limit", args.limit), ("workers", args.workers)) if v is not None}
     try:
@@ -41,20 +49,36 @@ def main(args) -> int:
         for cell in sweep.cells:
             archive = Path(sweep.results or ".") / f"{cell.name}{SUFFIX}"
             shipped = f"; shipped: {archive}" if sweep.results and archive.is_file() and not args.no_shipped else ""
-            console.print(f"{out / 'cells' / cell.name}: " + ", ".join(f"{k}={v!r}" for k, v in cell.params.items())
-                          + f"  (config {cell.config.config_hash()}{shipped})", soft_wrap=True)
+            console.print(
+                f"{out / 'cells' / cell.name}: "
+                + ", ".join(f"{k}={v!r}" for k, v in cell.params.items())
+                + f"  (config {cell.config.config_hash()}{shipped})",
+                soft_wrap=True,
+            )
         console.print(f"{len(sweep.cells)} cells; axes: {', '.join(sweep.axes)}")
         return 0
     try:
-        record = run_sweep(sweep, out, backend=args.backend, address=args.address,
-                           log=lambda line: console.print(line, soft_wrap=True), shipped=not args.no_shipped, pack=args.pack)
+        record = run_sweep(
+            sweep,
+            out,
+            backend=args.backend,
+            address=args.address,
+            log=lambda line: console.print(line, soft_wrap=True),
+            shipped=not args.no_shipped,
+            pack=args.pack,
+        )
     except (SweepError, RayUnavailable) as exc:
         return error(str(exc))
     print((out / "summary.md").read_text(), end="")
     failed = [c["name"] for c in record["cells"] if c["status"] != "done"]
-    console.print(f"sweep {sweep.name}: {len(record['cells']) - len(failed)}/{len(record['cells'])} cells done; "
-                  f"{out}/ (cells.parquet, cells.csv, scenes.parquet, summary.md, sweep.png, sweep.json)", soft_wrap=True)
+    console.print(
+        f"sweep {sweep.name}: {len(record['cells']) - len(failed)}/{len(record['cells'])} cells done; "
+        f"{out}/ (cells.parquet, cells.csv, scenes.parquet, summary.md, sweep.png, sweep.json)",
+        soft_wrap=True,
+    )
     if failed:
-        console.print(f"[red]not done:[/red] {', '.join(failed)} (rerun the same command to retry them)", soft_wrap=True)
+        console.print(
+            f"[red]not done:[/red] {', '.join(failed)} (rerun the same command to retry them)", soft_wrap=True
+        )
         return 1
     return 0

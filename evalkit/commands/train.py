@@ -11,19 +11,34 @@ from evalkit.commands.common import console, ensure_split, error, progress
 def add_parser(sub) -> None:
     p = sub.add_parser("train", help="train a learned agent on a split (geowam, ego-mlp)")
     p.add_argument("model", choices=("geowam", "ego-mlp"))
-    p.add_argument("--config", help="YAML file of TrainConfig fields (agents/geowam/train.py), or a shipped one: m64, ablation")
+    p.add_argument(
+        "--config", help="YAML file of TrainConfig fields (agents/geowam/train.py), or a shipped one: m64, ablation"
+    )
     p.add_argument("--steps", type=int)
     p.add_argument("--split", default="navtrain")
     p.add_argument("--num-logs", type=int, help="a bigger or smaller navtrain")
-    p.add_argument("--variant", help="an ablation variant (agents/geowam/variants.py): no-future, no-stop-grad, rgb-forecast, "
-                   "history-1, history-2, front-view, no-ego-status; written where `--param variant=NAME` finds it")
-    p.add_argument("--seed", type=int, help="training seed (default the config's, 0); with --variant, written as NAME-seedK")
+    p.add_argument(
+        "--variant",
+        help="an ablation variant (agents/geowam/variants.py): no-future, no-stop-grad, rgb-forecast, "
+        "history-1, history-2, front-view, no-ego-status; written where `--param variant=NAME` finds it",
+    )
+    p.add_argument(
+        "--seed", type=int, help="training seed (default the config's, 0); with --variant, written as NAME-seedK"
+    )
     p.add_argument("--out", help="checkpoint path without extension (default runs/geowam-m64, or the variant's place)")
-    p.add_argument("--threads", type=int, help="torch CPU threads (two 1-thread runs side by side beat one 2-thread run)")
+    p.add_argument(
+        "--threads", type=int, help="torch CPU threads (two 1-thread runs side by side beat one 2-thread run)"
+    )
     p.add_argument("--workers", type=int, default=1, help="processes rendering the clips the first time (default 1)")
-    p.add_argument("--ship", action="store_true", help="also write the variant's checkpoint into the package "
-                   "(agents/geowam/checkpoints/ablation/NAME-seedK, float16 weights), where the agent prefers it")
-    p.add_argument("--if-missing", action="store_true", help="do nothing when the checkpoint already exists (sweep setup)")
+    p.add_argument(
+        "--ship",
+        action="store_true",
+        help="also write the variant's checkpoint into the package "
+        "(agents/geowam/checkpoints/ablation/NAME-seedK, float16 weights), where the agent prefers it",
+    )
+    p.add_argument(
+        "--if-missing", action="store_true", help="do nothing when the checkpoint already exists (sweep setup)"
+    )
     p.set_defaults(func=main)
 
 
@@ -44,8 +59,10 @@ def _ego_mlp(args) -> int:
     features, targets = np.stack([f for f, _ in pairs]), np.stack([t for _, t in pairs])
     out = Path(args.out or "runs/ego-mlp")
     metrics = train_ego_mlp(features, targets, cfg, out)
-    console.print(f"checkpoint {out}.safetensors (+ .json): {metrics['samples']} scenes, L1 {metrics['l1_train_set']:.3f} m/rad "
-                  f"on the training set, {metrics['train_seconds']:.0f} s")
+    console.print(
+        f"checkpoint {out}.safetensors (+ .json): {metrics['samples']} scenes, L1 {metrics['l1_train_set']:.3f} m/rad "
+        f"on the training set, {metrics['train_seconds']:.0f} s"
+    )
     return 0
 
 
@@ -66,11 +83,15 @@ def main(args) -> int:
     if args.if_missing and Path(f"{present}.safetensors").is_file():
         why = _other_training(present, cfg)
         if why:
-            return error(f"{present}: a checkpoint of another training is in the way ({why}); delete it, or drop --if-missing "
-                         "to train over it")
+            return error(
+                f"{present}: a checkpoint of another training is in the way ({why}); delete it, or drop --if-missing "
+                "to train over it"
+            )
         console.print(f"{present}.safetensors exists; not training again (--if-missing)")
         return _ship(present, args) if args.ship else 0
-    from evalkit.agents.geowam.clips import build_dataset  # only now: the check above must stay cheap for a sweep's setup
+    from evalkit.agents.geowam.clips import (
+        build_dataset,
+    )  # only now: the check above must stay cheap for a sweep's setup
     from evalkit.agents.geowam.data import clips_cache_name
     from evalkit.agents.geowam.train import CheckpointError, train
     from evalkit.scenarios.schema import load_scene
@@ -79,8 +100,14 @@ def main(args) -> int:
     directory = ensure_split(args.split, args.num_logs)
     paths = scene_files(directory)
     with progress("rendering clips", "scenes") as update:
-        data = build_dataset(paths, load_scene, directory / clips_cache_name(cfg.moving_objects), progress=update,
-                             moving_objects=cfg.moving_objects, workers=args.workers)
+        data = build_dataset(
+            paths,
+            load_scene,
+            directory / clips_cache_name(cfg.moving_objects),
+            progress=update,
+            moving_objects=cfg.moving_objects,
+            workers=args.workers,
+        )
     if args.threads:
         import torch
 
@@ -90,7 +117,9 @@ def main(args) -> int:
             metrics = train(data, cfg, out, progress=lambda i, n, row: update(i, n, loss=row["loss"]))
         except CheckpointError as exc:  # a stopped training of another config or other clips is in the way
             return error(str(exc))
-    console.print(f"checkpoint {out}.safetensors (+ .json, .loss.jsonl); last-50 mean losses {json.dumps(metrics['mean_last_50'])}")
+    console.print(
+        f"checkpoint {out}.safetensors (+ .json, .loss.jsonl); last-50 mean losses {json.dumps(metrics['mean_last_50'])}"
+    )
     return _ship(out, args) if args.ship else 0
 
 
@@ -116,5 +145,7 @@ def _ship(checkpoint: Path, args) -> int:
     target = shipped_variant(args.variant, args.seed or 0)
     if Path(checkpoint) != target:
         ship_checkpoint(checkpoint, target)
-    console.print(f"shipped {target}.safetensors (float16 weights, {Path(f'{target}.safetensors').stat().st_size / 1e6:.1f} MB)")
+    console.print(
+        f"shipped {target}.safetensors (float16 weights, {Path(f'{target}.safetensors').stat().st_size / 1e6:.1f} MB)"
+    )
     return 0

@@ -30,8 +30,8 @@ def main(args) -> int:
         record = RunDir(run_dir).record(args.token)
         if record is None:
             return error(f"{run_dir}: no scene {args.token!r} in this run (see {run_dir / 'scores.csv'})")
-        from evalkit.viz.recording import record_scene
         from evalkit.scenarios.schema import load_scene
+        from evalkit.viz.recording import record_scene
 
         cfg = RunDir(run_dir).config()
         if cfg.get("mode") == "closed-loop":  # a drive is driven again, not replayed from one plan
@@ -41,7 +41,9 @@ def main(args) -> int:
         else:
             scene_file = ensure_split(cfg["split"]) / f"{args.token}.json"
             if not scene_file.is_file():
-                return error(f"{scene_file}: scene not found (exact-mode follow-ups are recorded only during the run: --record)")
+                return error(
+                    f"{scene_file}: scene not found (exact-mode follow-ups are recorded only during the run: --record)"
+                )
             record_scene(path, load_scene(scene_file), record, cfg.get("traffic", "reactive"))
     display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     viewer = shutil.which("rerun")

@@ -1,6 +1,6 @@
 """Every numeric constant of the world simulation, in one place.
 
-Units: metres, seconds, radians. Values follow NAVSIM v2 (``shared/specs/epdms.md`` §1) and nuPlan's
+Units: metres, seconds, radians. Values follow NAVSIM v2 (``docs/spec.md`` §1) and nuPlan's
 ``get_pacifica_parameters``; change one only together with the metric-definition version.
 """
 

@@ -7,7 +7,6 @@ import os
 import threading
 from pathlib import Path
 
-
 TMP_MARK = ".tmp"
 
 

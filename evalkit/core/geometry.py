@@ -9,13 +9,17 @@ import numpy as np
 
 def box_corners(x, y, heading, length, width) -> np.ndarray:
     """Corners (..., 4, 2) of oriented boxes centred at (x, y): front-left, rear-left, rear-right, front-right."""
-    x, y, heading, length, width = np.broadcast_arrays(*(np.asarray(a, dtype=np.float64) for a in (x, y, heading, length, width)))
+    x, y, heading, length, width = np.broadcast_arrays(
+        *(np.asarray(a, dtype=np.float64) for a in (x, y, heading, length, width))
+    )
     c, s = np.cos(heading), np.sin(heading)
     hl, hw = length / 2.0, width / 2.0
     signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64)
     dx = signs[:, 0] * hl[..., None]
     dy = signs[:, 1] * hw[..., None]
-    return np.stack([x[..., None] + c[..., None] * dx - s[..., None] * dy, y[..., None] + s[..., None] * dx + c[..., None] * dy], -1)
+    return np.stack(
+        [x[..., None] + c[..., None] * dx - s[..., None] * dy, y[..., None] + s[..., None] * dx + c[..., None] * dy], -1
+    )
 
 
 def boxes_intersect(corners_a: np.ndarray, corners_b: np.ndarray) -> np.ndarray:
@@ -131,7 +135,11 @@ def points_in_polygon_grid(xs: np.ndarray, ys: np.ndarray, ring: np.ndarray) -> 
         x_at = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
     x_at = np.sort(np.where(crosses, x_at, -np.inf), axis=1)  # an edge the row does not cross is never right of x
     edges = x_at.shape[1]
-    right_of = edges - np.stack([np.searchsorted(row, xs, side="right") for row in x_at]) if len(ys) else np.zeros((0, len(xs)), int)
+    right_of = (
+        edges - np.stack([np.searchsorted(row, xs, side="right") for row in x_at])
+        if len(ys)
+        else np.zeros((0, len(xs)), int)
+    )
     return right_of % 2 == 1
 
 
@@ -162,18 +170,22 @@ class SegmentBlocks:
     """(A, P - 1) segment lengths [m] (``np.linalg.norm`` of each segment)."""
 
     @classmethod
-    def of(cls, polylines: np.ndarray) -> "SegmentBlocks":
+    def of(cls, polylines: np.ndarray) -> SegmentBlocks:
         num_vertices = polylines.shape[1]
         num_blocks = -(-(num_vertices - 1) // SEGMENT_BLOCK)
         vertex = np.minimum(np.arange(num_blocks * SEGMENT_BLOCK + 1), num_vertices - 1)
         ends = polylines[:, vertex]  # a block's 9 endpoints are ends[:, 8 b : 8 b + 9]
-        block_pts = np.stack([ends[:, i : i + num_blocks * SEGMENT_BLOCK : SEGMENT_BLOCK] for i in range(SEGMENT_BLOCK + 1)], axis=2)
+        block_pts = np.stack(
+            [ends[:, i : i + num_blocks * SEGMENT_BLOCK : SEGMENT_BLOCK] for i in range(SEGMENT_BLOCK + 1)], axis=2
+        )
         centres = 0.5 * (block_pts.min(axis=2) + block_pts.max(axis=2))
         radii = np.sqrt(np.max(np.sum((block_pts - centres[:, :, None]) ** 2, axis=-1), axis=2)) * (1 + 1e-12) + 1e-9
         return cls(polylines, centres, radii, np.linalg.norm(np.diff(polylines, axis=1), axis=-1))
 
 
-def near_segments(points: np.ndarray, blocks: "SegmentBlocks | np.ndarray", bound_m: np.ndarray) -> tuple[np.ndarray, ...]:
+def near_segments(
+    points: np.ndarray, blocks: SegmentBlocks | np.ndarray, bound_m: np.ndarray
+) -> tuple[np.ndarray, ...]:
     """Which segments of which polyline may lie within ``bound_m`` of which point: a superset, never missing one.
 
     ``points`` (M, 2), ``blocks`` the :class:`SegmentBlocks` of polylines (A, P, 2) (or the polylines themselves),
@@ -184,7 +196,10 @@ def near_segments(points: np.ndarray, blocks: "SegmentBlocks | np.ndarray", boun
     if not isinstance(blocks, SegmentBlocks):
         blocks = SegmentBlocks.of(blocks)
     num_segments = blocks.polylines.shape[1] - 1
-    gap = np.hypot(points[None, :, None, 0] - blocks.centres[:, None, :, 0], points[None, :, None, 1] - blocks.centres[:, None, :, 1])
+    gap = np.hypot(
+        points[None, :, None, 0] - blocks.centres[:, None, :, 0],
+        points[None, :, None, 1] - blocks.centres[:, None, :, 1],
+    )
     path, point, block = np.nonzero(gap - blocks.radii[:, None, :] <= bound_m[:, :, None])  # (A, M, blocks) row-major
     first_seg = block * SEGMENT_BLOCK
     count = np.minimum(first_seg + SEGMENT_BLOCK, num_segments) - first_seg

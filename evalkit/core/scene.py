@@ -57,7 +57,7 @@ class LaneDirection(str, Enum):
 
 
 class SceneRole(str, Enum):
-    """Where a scene sits in its split (``shared/specs/epdms.md`` §4.1)."""
+    """Where a scene sits in its split (``docs/spec.md`` §4.1)."""
 
     SINGLE = "single"
     """A navtest / navtrain frame; EC pairs it with ``previous_token`` when set."""
@@ -133,8 +133,10 @@ class TrafficLight:
 
     def __post_init__(self):
         if len(self.states) not in (LIGHT_NUM_SAMPLES, AGENT_NUM_SAMPLES):
-            raise ValueError(f"traffic light {self.id!r}: expected {LIGHT_NUM_SAMPLES} states at 2 Hz or "
-                             f"{AGENT_NUM_SAMPLES} at 10 Hz, got {len(self.states)}")
+            raise ValueError(
+                f"traffic light {self.id!r}: expected {LIGHT_NUM_SAMPLES} states at 2 Hz or "
+                f"{AGENT_NUM_SAMPLES} at 10 Hz, got {len(self.states)}"
+            )
 
     @property
     def is_10hz(self) -> bool:

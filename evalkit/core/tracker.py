@@ -1,7 +1,7 @@
 """NAVSIM's ego simulation: LQR tracker + kinematic bicycle at 10 Hz, batched over proposals in numpy.
 
 A re-implementation of ``PDMSimulator.simulate_proposals`` (``BatchLQRTracker`` + ``BatchKinematicBicycleModel``)
-as ``shared/specs/epdms.md`` §1.1-1.4 describes it, and as NAVSIM's code computes it where the two differ
+as ``docs/spec.md`` §1.1-1.4 describes it, and as NAVSIM's code computes it where the two differ
 (the velocity fit's penalty matrix, §1.3; the bicycle's float step). Frames: every pose is a **rear-axle** pose in the **world**
 frame; velocities and accelerations are in the ego body frame. Constants live in :mod:`evalkit.core.constants`.
 
@@ -22,7 +22,8 @@ import numpy as np
 
 from evalkit.core import constants as C
 from evalkit.core.frames import normalize_angle, relative_to_absolute_poses
-from evalkit.core.types import STATE_SIZE, StateIndex as S, Trajectory
+from evalkit.core.types import STATE_SIZE, Trajectory
+from evalkit.core.types import StateIndex as S
 
 
 def initial_ego_state(
@@ -80,7 +81,7 @@ def navsim_penalty_matrix(rows: int) -> np.ndarray:
 
     Its docstring promises a difference matrix, but the code writes the +1 band and then overwrites it with the -1
     band: the result is -I with a single +1 at (rows - 1, rows). So the fit penalises the accelerations themselves
-    (a_0 ... a_{n-1}, and a_{n-1} - a_n in the last row), not their differences. ``shared/specs/epdms.md`` §1.3.
+    (a_0 ... a_{n-1}, and a_{n-1} - a_n in the last row), not their differences. ``docs/spec.md`` §1.3.
     """
     band = np.zeros((rows, rows + 1), dtype=np.float64)
     eye = np.eye(rows, dtype=np.float64)
@@ -219,9 +220,15 @@ def _horizon_sums(horizon: int) -> dict[str, np.ndarray | float]:
     j = np.arange(horizon, dtype=np.float64)
     after_v = horizon - 1 - j  # a_after_j = dt (after_v_j v + after_alpha_j alpha): sum_{i > j} (v + i alpha)
     after_alpha = np.array([float(np.arange(k + 1, horizon).sum()) for k in range(horizon)])
-    return {"j": j, "after_v": after_v, "after_alpha": after_alpha,
-            "cross": after_v * j + after_alpha,  # coefficient of v alpha in (after_v v + after_alpha alpha)(v + j alpha)
-            "alpha2": after_alpha * j, "sum_j": float(j.sum()), "sum_j2": float((j * j).sum())}
+    return {
+        "j": j,
+        "after_v": after_v,
+        "after_alpha": after_alpha,
+        "cross": after_v * j + after_alpha,  # coefficient of v alpha in (after_v v + after_alpha alpha)(v + j alpha)
+        "alpha2": after_alpha * j,
+        "sum_j": float(j.sum()),
+        "sum_j2": float((j * j).sum()),
+    }
 
 
 _SUMS = _horizon_sums(C.LQR_TRACKING_HORIZON)
@@ -232,8 +239,19 @@ class _Schedule:
     reference pose and its sin and cos, the velocity target and the curvature sums of the 10-step window
     (``kappa_j = curvature[min(k + j, M - 1)]``, as NAVSIM pads the window with the last profile value)."""
 
-    FIELDS = ("ref_x", "ref_y", "ref_heading", "ref_sin", "ref_cos", "v_ref", "kappa_v2", "kappa_cross",
-              "kappa_alpha2", "kappa_sum", "kappa_j")
+    FIELDS = (
+        "ref_x",
+        "ref_y",
+        "ref_heading",
+        "ref_sin",
+        "ref_cos",
+        "v_ref",
+        "kappa_v2",
+        "kappa_cross",
+        "kappa_alpha2",
+        "kappa_sum",
+        "kappa_j",
+    )
 
     def __init__(self, reference: np.ndarray, velocity_profile: np.ndarray, curvature_profile: np.ndarray):
         horizon, num_profile = C.LQR_TRACKING_HORIZON, velocity_profile.shape[1]
@@ -248,7 +266,7 @@ class _Schedule:
         self.kappa_sum = window.sum(axis=-1).T.copy()
         self.kappa_j = (window @ _SUMS["j"]).T.copy()
 
-    def row(self, b: int) -> "_Schedule":
+    def row(self, b: int) -> _Schedule:
         """Proposal b's schedule with every field as a list of Python floats (for :class:`_Floats`)."""
         one = object.__new__(_Schedule)
         for name in self.FIELDS:
@@ -259,7 +277,14 @@ class _Schedule:
 class _Columns:
     """The operations of one step on state columns (B,) numpy arrays."""
 
-    sin, cos, tan, atan2, where, clip = np.sin, np.cos, np.tan, np.arctan2, staticmethod(np.where), staticmethod(np.clip)
+    sin, cos, tan, atan2, where, clip = (
+        np.sin,
+        np.cos,
+        np.tan,
+        np.arctan2,
+        staticmethod(np.where),
+        staticmethod(np.clip),
+    )
 
 
 class _Floats:
@@ -285,11 +310,28 @@ def _wrap(xp, angle):
 
 _DT, _L, _H = C.SIM_DT_S, C.EGO_WHEELBASE_M, C.LQR_TRACKING_HORIZON
 _Q0, _Q1, _Q2 = C.LQR_Q_LATERAL
-_LON_GAIN = -1.0 / (_H * _DT * C.LQR_Q_LONGITUDINAL * _H * _DT + C.LQR_R_LONGITUDINAL) * (_H * _DT) * C.LQR_Q_LONGITUDINAL
+_LON_GAIN = (
+    -1.0 / (_H * _DT * C.LQR_Q_LONGITUDINAL * _H * _DT + C.LQR_R_LONGITUDINAL) * (_H * _DT) * C.LQR_Q_LONGITUDINAL
+)
 # the coefficients of (v^2, v alpha, alpha^2) in A02 and B0, and of (v, alpha) in A01 and B1, as Python floats
-_A02 = tuple((np.array([_SUMS["after_v"].sum(), _SUMS["cross"].sum(), _SUMS["alpha2"].sum()]) * _DT * _DT / _L).tolist())
-_B0 = tuple((np.array([(_SUMS["j"] * _SUMS["after_v"]).sum(), (_SUMS["j"] * _SUMS["cross"]).sum(),
-                       (_SUMS["j"] * _SUMS["alpha2"]).sum()]) * _DT * _DT * _DT / _L).tolist())
+_A02 = tuple(
+    (np.array([_SUMS["after_v"].sum(), _SUMS["cross"].sum(), _SUMS["alpha2"].sum()]) * _DT * _DT / _L).tolist()
+)
+_B0 = tuple(
+    (
+        np.array(
+            [
+                (_SUMS["j"] * _SUMS["after_v"]).sum(),
+                (_SUMS["j"] * _SUMS["cross"]).sum(),
+                (_SUMS["j"] * _SUMS["alpha2"]).sum(),
+            ]
+        )
+        * _DT
+        * _DT
+        * _DT
+        / _L
+    ).tolist()
+)
 _A01 = (_H * _DT, _SUMS["sum_j"] * _DT)
 _B1 = (_SUMS["sum_j"] * _DT * _DT / _L, _SUMS["sum_j2"] * _DT * _DT / _L)
 _B2 = _DT * _H
@@ -316,7 +358,9 @@ def _lqr_commands(xp, x, y, heading, v_now, steering, plan: _Schedule, k: int):
     z0 = lateral_error + a01 * heading_error + a02 * steering + g0
     z1 = _wrap(xp, heading_error + a01 / _L * steering + g1)
     z2 = _wrap(xp, steering)
-    steer_rate = -(_Q0 * b0 * z0 + _Q1 * b1 * z1 + _Q2 * _B2 * z2) / (_Q0 * b0 * b0 + _Q1 * b1 * b1 + _STEER_DENOM_CONST)
+    steer_rate = -(_Q0 * b0 * z0 + _Q1 * b1 * z1 + _Q2 * _B2 * z2) / (
+        _Q0 * b0 * b0 + _Q1 * b1 * b1 + _STEER_DENOM_CONST
+    )
     return accel, xp.where(stop, 0.0, steer_rate)
 
 
@@ -341,11 +385,30 @@ def _bicycle_step(xp, x, y, heading, v, accel_prev, steer_prev, yaw_rate_prev, a
     v_next = v + accel * dt
     steer_next = xp.clip(steer_prev + steer_rate * dt, -C.BICYCLE_MAX_STEERING_RAD, C.BICYCLE_MAX_STEERING_RAD)
     yaw_rate = v_next * xp.tan(steer_next) / wheelbase
-    return x_next, y_next, heading_next, v_next, accel, steer_next, yaw_rate, (yaw_rate - yaw_rate_prev) / dt, steer_rate
+    return (
+        x_next,
+        y_next,
+        heading_next,
+        v_next,
+        accel,
+        steer_next,
+        yaw_rate,
+        (yaw_rate - yaw_rate_prev) / dt,
+        steer_rate,
+    )
 
 
-_COLUMNS = (S.X, S.Y, S.HEADING, S.VELOCITY_X, S.ACCELERATION_X, S.STEERING_ANGLE, S.ANGULAR_VELOCITY,
-            S.ANGULAR_ACCELERATION, S.STEERING_RATE)
+_COLUMNS = (
+    S.X,
+    S.Y,
+    S.HEADING,
+    S.VELOCITY_X,
+    S.ACCELERATION_X,
+    S.STEERING_ANGLE,
+    S.ANGULAR_VELOCITY,
+    S.ANGULAR_ACCELERATION,
+    S.STEERING_RATE,
+)
 """The state columns the bicycle writes, in :func:`_bicycle_step`'s order (lateral velocity and acceleration are 0)."""
 
 
@@ -388,7 +451,9 @@ def simulate_reference(initial_state: np.ndarray, reference_poses: np.ndarray) -
     return states[0] if squeeze else states
 
 
-def simulate_plan(initial_state: np.ndarray, plan: Trajectory | np.ndarray, interval_s: float | None = None) -> np.ndarray:
+def simulate_plan(
+    initial_state: np.ndarray, plan: Trajectory | np.ndarray, interval_s: float | None = None
+) -> np.ndarray:
     """Simulate one plan (a :class:`Trajectory`) or a batch of ego-frame poses (B, N, 3) from ``initial_state``.
 
     Returns (41, 11) for a single plan and (B, 41, 11) for a batch.

@@ -1,4 +1,4 @@
-"""Background traffic during a 4 s rollout: log replay (non-reactive) or reactive IDM (``shared/specs/epdms.md`` §1.5).
+"""Background traffic during a 4 s rollout: log replay (non-reactive) or reactive IDM (``docs/spec.md`` §1.5).
 
 Both policies return :class:`TrafficFrames`, the object boxes at every simulation step t = 0, 0.1, ... [s], in the
 world frame. Reactive IDM moves only vehicles; pedestrians, bicycles, static objects and parked vehicles are replayed
@@ -30,7 +30,8 @@ from evalkit.core.geometry import (
 )
 from evalkit.core.scene import AGENT_T0_INDEX, Scene, SceneMap, lane_ring
 from evalkit.core.tracks import Tracks
-from evalkit.core.types import AgentType, StateIndex as S, TrafficLightState, TrafficPolicy
+from evalkit.core.types import AgentType, TrafficLightState, TrafficPolicy
+from evalkit.core.types import StateIndex as S
 
 PARKED_SPEED_MPS = 0.05
 PATH_EXTENSION_M = 300.0
@@ -71,9 +72,13 @@ class TrafficInput(Tracks):
             for lane_id in light.lane_ids:
                 polygons.append(lane_ring(scene.map.lane(lane_id)))
                 states.append(light.states_at_steps(np.arange(C.NUM_SIM_STATES)))
-        return TrafficInput(**scene.agents.track_fields(), t0_index=AGENT_T0_INDEX, scene_map=scene.map,
-                            light_polygons=tuple(polygons),
-                            light_states=np.array(states, dtype=np.int8).reshape(len(polygons), C.NUM_SIM_STATES))
+        return TrafficInput(
+            **scene.agents.track_fields(),
+            t0_index=AGENT_T0_INDEX,
+            scene_map=scene.map,
+            light_polygons=tuple(polygons),
+            light_states=np.array(states, dtype=np.int8).reshape(len(polygons), C.NUM_SIM_STATES),
+        )
 
 
 def ego_corners(ego_states: np.ndarray) -> np.ndarray:
@@ -102,7 +107,6 @@ def overlapping_ego_at_start(inp: TrafficInput, ego_state0: np.ndarray) -> np.nd
 def log_replay(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
     """Non-reactive traffic: the log as recorded, without the objects that overlap the ego at t = 0."""
     return _replay(inp, len(ego_states), ~overlapping_ego_at_start(inp, ego_states[0]))
-
 
 
 # --- reactive IDM -------------------------------------------------------------------------------
@@ -161,8 +165,11 @@ def _desired_speeds(inp: TrafficInput, xy: np.ndarray) -> np.ndarray:
     lanes = inp.scene_map.lanes
     if not lanes or not len(xy):
         return np.full(len(xy), float(C.IDM_TARGET_VELOCITY_MPS))
-    dist = segment_distances(xy, np.vstack([lane.centerline[:-1] for lane in lanes]),
-                             np.vstack([np.diff(lane.centerline, axis=0) for lane in lanes]))
+    dist = segment_distances(
+        xy,
+        np.vstack([lane.centerline[:-1] for lane in lanes]),
+        np.vstack([np.diff(lane.centerline, axis=0) for lane in lanes]),
+    )
     first_segment = np.cumsum([0] + [len(lane.centerline) - 1 for lane in lanes])[:-1]
     per_lane = np.minimum.reduceat(dist, first_segment, axis=1)  # (A, lanes)
     best = np.argmin(per_lane, axis=1)
@@ -177,8 +184,12 @@ def _light_entries(inp: TrafficInput, paths: np.ndarray, cums: np.ndarray, s: np
     if not len(inp.light_polygons):
         return entry
     samples = [np.arange(0.0, min(cums[a, -1], s[a] + 150.0), 0.5) for a in range(len(paths))]
-    dense = np.vstack([_pose_on_paths(np.repeat(paths[a : a + 1], len(d), 0), np.repeat(cums[a : a + 1], len(d), 0), d)[0]
-                       for a, d in enumerate(samples)])
+    dense = np.vstack(
+        [
+            _pose_on_paths(np.repeat(paths[a : a + 1], len(d), 0), np.repeat(cums[a : a + 1], len(d), 0), d)[0]
+            for a, d in enumerate(samples)
+        ]
+    )
     starts = np.cumsum([0] + [len(d) for d in samples])
     for j, ring in enumerate(inp.light_polygons):
         # every path's samples at once; outside the ring's bounding box the even-odd count is 0 or even anyway
@@ -201,7 +212,9 @@ def _pad_paths(paths: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return stacked, np.concatenate([np.zeros((len(paths), 1)), np.cumsum(seg, axis=1)], axis=1)
 
 
-def _project_many(points: np.ndarray, blocks: SegmentBlocks, cums: np.ndarray, bound_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _project_many(
+    points: np.ndarray, blocks: SegmentBlocks, cums: np.ndarray, bound_m: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Arc length and distance (A, M) of points (M, 2) projected onto each of the paths (A, P, 2) of ``blocks``, for the
     (path, point) pairs whose distance is within ``bound_m`` (A, M) [m]; the others get (NaN, inf).
 
@@ -296,7 +309,9 @@ class ReactiveTraffic:
         s, v, pos, hdg = self.s, self.v, self.pos, self.hdg
         lengths, widths = inp.length_m[self.idm], inp.width_m[self.idm]
         sqrt_ab = 2.0 * np.sqrt(C.IDM_ACCEL_MAX_MPS2 * C.IDM_DECEL_MAX_MPS2)
-        ego_c = ego[[S.X, S.Y]] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego[S.HEADING]), np.sin(ego[S.HEADING])])
+        ego_c = ego[[S.X, S.Y]] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array(
+            [np.cos(ego[S.HEADING]), np.sin(ego[S.HEADING])]
+        )
         # candidates: every object (index n is the ego); invalid ones are masked out
         obj_xy = np.vstack([np.column_stack([x[:, k], y[:, k]]), ego_c[None]])
         obj_len = np.append(inp.length_m, C.EGO_LENGTH_M)
@@ -307,7 +322,9 @@ class ReactiveTraffic:
         near = np.hypot(obj_xy[None, :, 0] - pos[:, None, 0], obj_xy[None, :, 1] - pos[:, None, 1]) < C.IDM_RADIUS_M
         corridor = (widths[:, None] + obj_w[None]) / 2.0 + 0.2
         candidate = obj_ok[None] & ~self.self_mask & near
-        s_obj, lat = _project_many(obj_xy, self.blocks, self.cums, np.where(candidate, corridor, np.nan))  # only these can lead
+        s_obj, lat = _project_many(
+            obj_xy, self.blocks, self.cums, np.where(candidate, corridor, np.nan)
+        )  # only these can lead
         ahead = candidate & (s_obj > s[:, None]) & (lat < corridor)
         gaps = np.where(ahead, s_obj - s[:, None] - (lengths[:, None] + obj_len[None]) / 2.0, np.inf)
         lead = np.argmin(gaps, axis=1)
@@ -317,7 +334,9 @@ class ReactiveTraffic:
         if len(inp.light_polygons):
             red = (inp.light_states[:, k] == TrafficLightState.RED)[None]
             front = (s + lengths / 2.0)[:, None]
-            stop_gap = np.where(red & (front <= self.entry + 0.5), self.entry - front - STOP_LINE_MARGIN_M, np.inf).min(axis=1)
+            stop_gap = np.where(red & (front <= self.entry + 0.5), self.entry - front - STOP_LINE_MARGIN_M, np.inf).min(
+                axis=1
+            )
             use_stop = stop_gap < gap
             gap = np.where(use_stop, stop_gap, gap)
             v_lead = np.where(use_stop, 0.0, v_lead)
@@ -343,7 +362,7 @@ def reactive_idm(inp: TrafficInput, ego_states: np.ndarray) -> TrafficFrames:
     """IDM traffic reacting to the simulated ego ``ego_states`` (T, 11); returns T frames from t = 0.
 
     Objects overlapping the ego at t = 0 are dropped here too, as in log replay (NAVSIM's IDM path is not traced
-    that far, ``shared/specs/epdms.md`` §1.5; dropping keeps both policies comparable).
+    that far, ``docs/spec.md`` §1.5; dropping keeps both policies comparable).
     """
     traffic = ReactiveTraffic(inp, ego_states[0], len(ego_states))
     for k in range(len(ego_states) - 1):

@@ -119,7 +119,9 @@ class Trajectory:
         try:
             poses = np.asarray(self.poses, dtype=np.float64)
         except (TypeError, ValueError) as exc:
-            raise TrajectoryError(f"trajectory poses: expected a numeric (N, 3) array, got {type(self.poses)!r}") from exc
+            raise TrajectoryError(
+                f"trajectory poses: expected a numeric (N, 3) array, got {type(self.poses)!r}"
+            ) from exc
         if poses.ndim != 2 or poses.shape[1] != 3:
             raise TrajectoryError(f"trajectory poses: expected shape (N, 3) = (x, y, heading), got {poses.shape}")
         if self.expected_num_poses is not None and poses.shape[0] != self.expected_num_poses:
@@ -130,7 +132,9 @@ class Trajectory:
             bad = np.argwhere(~np.isfinite(poses))[0]
             raise TrajectoryError(f"trajectory poses: non-finite value at pose {bad[0]}, column {'xyh'[bad[1]]}")
         if not (np.isfinite(self.interval_s) and self.interval_s > 0):
-            raise TrajectoryError(f"trajectory interval_s: expected a positive number of seconds, got {self.interval_s}")
+            raise TrajectoryError(
+                f"trajectory interval_s: expected a positive number of seconds, got {self.interval_s}"
+            )
         poses.setflags(write=False)
         object.__setattr__(self, "poses", poses)
 
@@ -181,7 +185,9 @@ def plan_poses(plan) -> np.ndarray:
     try:
         poses = np.asarray(plan)
     except Exception as exc:  # ragged lists, tensors on a GPU or with grad: say what came back
-        raise TrajectoryError(f"expected {expected} as an array, got {type(plan).__name__} ({type(exc).__name__}: {exc})") from None
+        raise TrajectoryError(
+            f"expected {expected} as an array, got {type(plan).__name__} ({type(exc).__name__}: {exc})"
+        ) from None
     if poses.dtype.kind not in "iuf":
         raise TrajectoryError(f"expected {expected} of real numbers, got dtype {poses.dtype}")
     if poses.shape != (TRAJECTORY_NUM_POSES, 3):

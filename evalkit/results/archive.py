@@ -30,8 +30,14 @@ class ArchiveError(ValueError):
 
 def _members(run_dir: Path) -> list[Path]:
     files = [p for p in run_dir.rglob("*") if p.is_file()]
-    return sorted(p for p in files if p.name != LOCK and TMP_MARK not in p.name and p.name not in LEFT_OUT
-                  and not any(part.startswith(".") for part in p.relative_to(run_dir).parts))
+    return sorted(
+        p
+        for p in files
+        if p.name != LOCK
+        and TMP_MARK not in p.name
+        and p.name not in LEFT_OUT
+        and not any(part.startswith(".") for part in p.relative_to(run_dir).parts)
+    )
 
 
 def pack(run_dir: Path | str, archive: Path | str) -> bool:

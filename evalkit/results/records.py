@@ -9,8 +9,9 @@ names live here only. Which stage a scene belongs to is decided by its role, nev
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Iterable, Mapping
+from typing import TYPE_CHECKING
 
 from evalkit.core.frames import relative_to_absolute_poses
 from evalkit.metrics.definition import ALL_NAMES, SCORE_KEYS, MetricDefinition, definition
@@ -91,26 +92,42 @@ class SceneRecord:
 
     def first_failure(self) -> tuple[str, int] | None:
         """(metric, step) of the earliest failing multiplier with a known step, or None."""
-        fails = [(self.evidence[m].step, m) for m in self.failing_multipliers() if m in self.evidence and self.evidence[m].step >= 0]
+        fails = [
+            (self.evidence[m].step, m)
+            for m in self.failing_multipliers()
+            if m in self.evidence and self.evidence[m].step >= 0
+        ]
         if not fails:
             return None
         step, metric = min(fails)
         return metric, step
 
-    def with_ec(self, ec: float) -> "SceneRecord":
+    def with_ec(self, ec: float) -> SceneRecord:
         """This record with EC set (before and after the filter, which never touches EC) and EPDMS recomputed."""
         if not self.valid:
             return self
         values = {**self.values, "ec": float(ec)}
-        return replace(self, values=values, raw={**self.raw, "ec": float(ec)}, epdms=float(self.definition.score(values)))
+        return replace(
+            self, values=values, raw={**self.raw, "ec": float(ec)}, epdms=float(self.definition.score(values))
+        )
 
     # --- on disk ---------------------------------------------------------------------------------------------------
     def to_row(self, plan: bool = True) -> dict:
         """The flat JSON / table row (the keys every results file has used since format 1)."""
-        row = {"token": self.token, "group": self.group, "role": self.role, "exact": self.exact, "stage": self.stage,
-               "family": self.family, "difficulty": self.difficulty, "log_id": self.log_id, "valid": self.valid,
-               "reason": self.reason, "start_point": list(self.start_point),
-               "endpoint": None if self.endpoint is None else list(self.endpoint)}
+        row = {
+            "token": self.token,
+            "group": self.group,
+            "role": self.role,
+            "exact": self.exact,
+            "stage": self.stage,
+            "family": self.family,
+            "difficulty": self.difficulty,
+            "log_id": self.log_id,
+            "valid": self.valid,
+            "reason": self.reason,
+            "start_point": list(self.start_point),
+            "endpoint": None if self.endpoint is None else list(self.endpoint),
+        }
         names = self.definition.names
         if not self.valid:
             row.update({self.metric: float(self.epdms)}, **{m: self.value(m) for m in names})
@@ -122,7 +139,9 @@ class SceneRecord:
             for m in names:
                 ev = self.evidence.get(m, Evidence())
                 row.update({f"{m}_step": ev.step, f"{m}_object": ev.object_id, f"{m}_detail": ev.detail})
-            row.update({"filtered": list(self.filtered), "human_filter": self.human_filter, self.metric: float(self.epdms)})
+            row.update(
+                {"filtered": list(self.filtered), "human_filter": self.human_filter, self.metric: float(self.epdms)}
+            )
         if self.weight is not None:
             row["weight"] = self.weight
         if self.latency_ms is not None:
@@ -132,7 +151,7 @@ class SceneRecord:
         return row
 
     @classmethod
-    def from_json(cls, row: Mapping) -> "SceneRecord":
+    def from_json(cls, row: Mapping) -> SceneRecord:
         """A record from its row (a group file's or a table's); missing optional keys take their defaults. The score's
         key names the metric (``epdms`` in every row written before PDMS existed)."""
         num = lambda v: math.nan if v is None else float(v)
@@ -141,49 +160,89 @@ class SceneRecord:
         point = lambda v: None if v is None else (float(v[0]), float(v[1]))
         values = {m: num(row.get(m)) for m in ALL_NAMES if m in row}
         raw = {m: num(row[f"raw_{m}"]) for m in ALL_NAMES if f"raw_{m}" in row}
-        evidence = {m: Evidence(int(row[f"{m}_step"]), row.get(f"{m}_object") or "", row.get(f"{m}_detail") or "")
-                    for m in ALL_NAMES if f"{m}_step" in row}
+        evidence = {
+            m: Evidence(int(row[f"{m}_step"]), row.get(f"{m}_object") or "", row.get(f"{m}_detail") or "")
+            for m in ALL_NAMES
+            if f"{m}_step" in row
+        }
         filtered = row.get("filtered") or ()
         if isinstance(filtered, str):  # the table form joins them with commas
             filtered = tuple(f for f in filtered.split(",") if f)
         plan = row.get("plan")
-        return cls(token=row["token"], group=row.get("group", ""), role=row["role"], stage=int(row.get("stage", 1)),
-                   family=row.get("family", "?"), difficulty=row.get("difficulty", "?"), log_id=row.get("log_id", ""),
-                   start_point=point(row.get("start_point") or (math.nan, math.nan)), exact=bool(row.get("exact", False)),
-                   valid=valid, reason=row.get("reason") or "", endpoint=point(row.get("endpoint")),
-                   plan=None if plan is None else tuple(tuple(float(v) for v in p) for p in plan),
-                   values=values, raw=raw, evidence=evidence, filtered=tuple(filtered),
-                   human_filter=bool(row.get("human_filter", False)), epdms=num(row.get(metric, 0.0)), metric=metric,
-                   weight=None if row.get("weight") is None else float(row["weight"]),
-                   latency_ms=None if row.get("latency_ms") is None else float(row["latency_ms"]),
-                   over_budget=None if row.get("over_budget") is None else bool(row["over_budget"]))
+        return cls(
+            token=row["token"],
+            group=row.get("group", ""),
+            role=row["role"],
+            stage=int(row.get("stage", 1)),
+            family=row.get("family", "?"),
+            difficulty=row.get("difficulty", "?"),
+            log_id=row.get("log_id", ""),
+            start_point=point(row.get("start_point") or (math.nan, math.nan)),
+            exact=bool(row.get("exact", False)),
+            valid=valid,
+            reason=row.get("reason") or "",
+            endpoint=point(row.get("endpoint")),
+            plan=None if plan is None else tuple(tuple(float(v) for v in p) for p in plan),
+            values=values,
+            raw=raw,
+            evidence=evidence,
+            filtered=tuple(filtered),
+            human_filter=bool(row.get("human_filter", False)),
+            epdms=num(row.get(metric, 0.0)),
+            metric=metric,
+            weight=None if row.get("weight") is None else float(row["weight"]),
+            latency_ms=None if row.get("latency_ms") is None else float(row["latency_ms"]),
+            over_budget=None if row.get("over_budget") is None else bool(row["over_budget"]),
+        )
 
 
 def _identity(scene: Scene, group: str, exact: bool) -> dict:
     ident = scene.identity
-    return dict(token=scene.token, group=group, role=ident.role.value, stage=2 if ident.role.value.startswith("synthetic") else 1,
-                family=ident.family, difficulty=ident.difficulty, log_id=ident.log_id,
-                start_point=(float(scene.ego.current_pose[0]), float(scene.ego.current_pose[1])), exact=exact)
+    return dict(
+        token=scene.token,
+        group=group,
+        role=ident.role.value,
+        stage=2 if ident.role.value.startswith("synthetic") else 1,
+        family=ident.family,
+        difficulty=ident.difficulty,
+        log_id=ident.log_id,
+        start_point=(float(scene.ego.current_pose[0]), float(scene.ego.current_pose[1])),
+        exact=exact,
+    )
 
 
 def scored_record(scene: Scene, group: str, plan_poses, score: SceneScore, exact: bool = False) -> SceneRecord:
     """The record of a valid plan (``plan_poses``: (8, 3) in the ego frame of the scene's t = 0) and its score
     (EC still NaN: the group completes it)."""
     end = relative_to_absolute_poses(scene.ego.current_pose, plan_poses[-1:])[0]
-    evidence = {m: Evidence(-1 if r.first_step is None else int(r.first_step), r.object_id or "", r.detail)
-                for m, r in score.metrics.items()}
-    return SceneRecord(**_identity(scene, group, exact), endpoint=(float(end[0]), float(end[1])),
-                       plan=tuple(tuple(float(v) for v in p) for p in plan_poses),
-                       values={m: float(score.values[m]) for m in score.definition.names},
-                       raw={m: float(score.metrics[m].value) for m in score.definition.names}, evidence=evidence,
-                       filtered=tuple(score.filtered), human_filter=score.human is not None, epdms=float(score.score),
-                       metric=score.definition.name)
+    evidence = {
+        m: Evidence(-1 if r.first_step is None else int(r.first_step), r.object_id or "", r.detail)
+        for m, r in score.metrics.items()
+    }
+    return SceneRecord(
+        **_identity(scene, group, exact),
+        endpoint=(float(end[0]), float(end[1])),
+        plan=tuple(tuple(float(v) for v in p) for p in plan_poses),
+        values={m: float(score.values[m]) for m in score.definition.names},
+        raw={m: float(score.metrics[m].value) for m in score.definition.names},
+        evidence=evidence,
+        filtered=tuple(score.filtered),
+        human_filter=score.human is not None,
+        epdms=float(score.score),
+        metric=score.definition.name,
+    )
 
 
 def invalid_record(scene: Scene, group: str, reason: str, exact: bool = False, metric: str = "epdms") -> SceneRecord:
     """The record of a scene whose plan was invalid: score 0, every sub-metric NaN."""
-    return SceneRecord(**_identity(scene, group, exact), valid=False, reason=reason,
-                       values={m: math.nan for m in definition(metric).names}, epdms=0.0, metric=metric)
+    return SceneRecord(
+        **_identity(scene, group, exact),
+        valid=False,
+        reason=reason,
+        values={m: math.nan for m in definition(metric).names},
+        epdms=0.0,
+        metric=metric,
+    )
 
 
 UNREADABLE = "scene file unreadable"
@@ -196,10 +255,21 @@ def unreadable_record(token: str, group: str, row: dict, error: str, metric: str
     stage-2 weight)."""
     reason = f"{UNREADABLE}: {error}"
     role = str(row.get("role", "single"))
-    return SceneRecord(token=token, group=group, role=role, stage=2 if role.startswith("synthetic") else 1,
-                       family=str(row.get("family", "")), difficulty=str(row.get("difficulty", "")),
-                       log_id=str(row.get("log_id", "")), start_point=(math.nan, math.nan), valid=False, reason=reason,
-                       values={m: math.nan for m in definition(metric).names}, epdms=0.0, metric=metric)
+    return SceneRecord(
+        token=token,
+        group=group,
+        role=role,
+        stage=2 if role.startswith("synthetic") else 1,
+        family=str(row.get("family", "")),
+        difficulty=str(row.get("difficulty", "")),
+        log_id=str(row.get("log_id", "")),
+        start_point=(math.nan, math.nan),
+        valid=False,
+        reason=reason,
+        values={m: math.nan for m in definition(metric).names},
+        epdms=0.0,
+        metric=metric,
+    )
 
 
 @dataclass(frozen=True)
@@ -258,19 +328,33 @@ class GroupResult:
         sides = [[r for r in self.real_records() if r.role == role] for role in STAGE_TWO_SIDES]
         return [side for side in sides if side]
 
-    def with_records(self, records: Iterable[SceneRecord]) -> "GroupResult":
+    def with_records(self, records: Iterable[SceneRecord]) -> GroupResult:
         return replace(self, records=tuple(records))
 
     def to_json(self) -> dict:
-        doc = {"id": self.id, "kind": self.kind, "records": [r.to_row() for r in self.records], "group": self.id,
-               "score": self.score}
+        doc = {
+            "id": self.id,
+            "kind": self.kind,
+            "records": [r.to_row() for r in self.records],
+            "group": self.id,
+            "score": self.score,
+        }
         for key in ("stage_two_now", "stage_two_prev", "score_exact", "score_windowed", "drive"):
             if getattr(self, key) is not None:
                 doc[key] = getattr(self, key)
         return doc
 
     @classmethod
-    def from_json(cls, doc: Mapping) -> "GroupResult":
+    def from_json(cls, doc: Mapping) -> GroupResult:
         opt = lambda k: None if doc.get(k) is None else float(doc[k])
-        return cls(doc["id"], doc["kind"], tuple(SceneRecord.from_json(r) for r in doc["records"]), float(doc["score"]),
-                   opt("stage_two_now"), opt("stage_two_prev"), opt("score_exact"), opt("score_windowed"), doc.get("drive"))
+        return cls(
+            doc["id"],
+            doc["kind"],
+            tuple(SceneRecord.from_json(r) for r in doc["records"]),
+            float(doc["score"]),
+            opt("stage_two_now"),
+            opt("stage_two_prev"),
+            opt("score_exact"),
+            opt("score_windowed"),
+            doc.get("drive"),
+        )

@@ -19,7 +19,6 @@ from evalkit.core.files import atomic_write, remove_temporaries
 from evalkit.results.records import GroupResult, SceneRecord
 from evalkit.results.runfiles import RunFileError, RunMeta, RunSummary
 
-
 LOCK = ".lock"
 
 
@@ -59,8 +58,10 @@ class RunDir:
             try:
                 fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
-                raise RunDirError(f"{self.path}: another evalkit process is writing this run directory; "
-                                  "wait for it to finish (or stop it) before resuming") from None
+                raise RunDirError(
+                    f"{self.path}: another evalkit process is writing this run directory; "
+                    "wait for it to finish (or stop it) before resuming"
+                ) from None
             remove_temporaries(self.path)
             fh.seek(0), fh.truncate(), fh.write(f"{os.getpid()}\n"), fh.flush()
             try:

@@ -57,15 +57,20 @@ class RunMeta:
     def of(cls, cfg: RunConfig, reweighted_from: str | None = None) -> RunMeta:
         from evalkit.scenarios.splits import split_version
 
-        return cls(cfg.to_json(), cfg.config_hash(), cfg.score_definition.version, split_version(cfg.split),
-                   reweighted_from)
+        return cls(
+            cfg.to_json(), cfg.config_hash(), cfg.score_definition.version, split_version(cfg.split), reweighted_from
+        )
 
     def run_config(self) -> RunConfig:
         return RunConfig(**self.config)
 
     def to_json(self) -> dict:
-        doc = {"config": self.config, "config_hash": self.config_hash, "metric_version": self.metric_version,
-               "split_version": self.split_version}
+        doc = {
+            "config": self.config,
+            "config_hash": self.config_hash,
+            "metric_version": self.metric_version,
+            "split_version": self.split_version,
+        }
         if self.reweighted_from is not None:
             doc["reweighted_from"] = self.reweighted_from
         return doc
@@ -74,11 +79,13 @@ class RunMeta:
     def from_json(cls, doc: Any, source: str = "run.json") -> RunMeta:
         if not isinstance(doc, dict):
             raise RunFileError(f"{source}: expected a JSON object, got {type(doc).__name__}")
-        return cls(_field(doc, "config", (dict,), source, "the run's configuration, an object"),
-                   _field(doc, "config_hash", (str,), source, "the configuration hash, a string"),
-                   _field(doc, "metric_version", (str,), source, "the metric version, a string"),
-                   _field(doc, "split_version", (str, type(None)), source, "the split version, a string", None),
-                   _field(doc, "reweighted_from", (str, type(None)), source, "a run directory, a string", None))
+        return cls(
+            _field(doc, "config", (dict,), source, "the run's configuration, an object"),
+            _field(doc, "config_hash", (str,), source, "the configuration hash, a string"),
+            _field(doc, "metric_version", (str,), source, "the metric version, a string"),
+            _field(doc, "split_version", (str, type(None)), source, "the split version, a string", None),
+            _field(doc, "reweighted_from", (str, type(None)), source, "a run directory, a string", None),
+        )
 
 
 @dataclass(frozen=True)
@@ -127,15 +134,31 @@ class RunSummary:
         return RunConfig(**self.config)
 
     def to_json(self) -> dict:
-        return {"agent": self.agent, "split": self.split, "stages": self.stages, "traffic": self.traffic,
-                "metric": self.metric, self.metric: self.score, f"{self.metric}_exact": self.score_exact,
-                "stage_one": self.stage_one, "stage_two": self.stage_two, "groups": self.groups, "scenes": self.scenes,
-                "valid_scenes": self.valid_scenes, "invalid_scenes": self.invalid_scenes,
-                "invalid_reasons": list(self.invalid_reasons), "metric_version": self.metric_version,
-                "split_version": self.split_version, "config": self.config, "config_hash": self.config_hash,
-                "environment": self.environment, "wall_time_s": self.wall_time_s,
-                "planner_latency_ms": self.planner_latency_ms, "over_budget_calls": self.over_budget_calls,
-                **self.extra}
+        return {
+            "agent": self.agent,
+            "split": self.split,
+            "stages": self.stages,
+            "traffic": self.traffic,
+            "metric": self.metric,
+            self.metric: self.score,
+            f"{self.metric}_exact": self.score_exact,
+            "stage_one": self.stage_one,
+            "stage_two": self.stage_two,
+            "groups": self.groups,
+            "scenes": self.scenes,
+            "valid_scenes": self.valid_scenes,
+            "invalid_scenes": self.invalid_scenes,
+            "invalid_reasons": list(self.invalid_reasons),
+            "metric_version": self.metric_version,
+            "split_version": self.split_version,
+            "config": self.config,
+            "config_hash": self.config_hash,
+            "environment": self.environment,
+            "wall_time_s": self.wall_time_s,
+            "planner_latency_ms": self.planner_latency_ms,
+            "over_budget_calls": self.over_budget_calls,
+            **self.extra,
+        }
 
     @classmethod
     def from_json(cls, doc: Any, source: str = "summary.json") -> RunSummary:
@@ -143,10 +166,30 @@ class RunSummary:
             raise RunFileError(f"{source}: expected a JSON object, got {type(doc).__name__}")
         metric = _field(doc, "metric", (str,), source, "the headline metric's name", LEGACY_METRIC)
         number = (int, float)
-        known = {"agent", "split", "stages", "traffic", "metric", metric, f"{metric}_exact", "stage_one", "stage_two",
-                 "groups", "scenes", "valid_scenes", "invalid_scenes", "invalid_reasons", "metric_version",
-                 "split_version", "config", "config_hash", "environment", "wall_time_s", "planner_latency_ms",
-                 "over_budget_calls"}
+        known = {
+            "agent",
+            "split",
+            "stages",
+            "traffic",
+            "metric",
+            metric,
+            f"{metric}_exact",
+            "stage_one",
+            "stage_two",
+            "groups",
+            "scenes",
+            "valid_scenes",
+            "invalid_scenes",
+            "invalid_reasons",
+            "metric_version",
+            "split_version",
+            "config",
+            "config_hash",
+            "environment",
+            "wall_time_s",
+            "planner_latency_ms",
+            "over_budget_calls",
+        }
         return cls(
             agent=_field(doc, "agent", (str,), source, "the agent's name"),
             split=_field(doc, "split", (str,), source, "the split's name"),
@@ -156,7 +199,9 @@ class RunSummary:
             score=float(_field(doc, metric, number, source, f"the run's {metric}, a number")),
             score_exact=_field(doc, f"{metric}_exact", (*number, type(None)), source, "a number or null", None),
             stage_one=_field(doc, "stage_one", (dict,), source, "the stage-1 means, an object"),
-            stage_two=_field(doc, "stage_two", (dict, type(None)), source, "the stage-2 means, an object or null", None),
+            stage_two=_field(
+                doc, "stage_two", (dict, type(None)), source, "the stage-2 means, an object or null", None
+            ),
             groups=_field(doc, "groups", (int,), source, "a count"),
             scenes=_field(doc, "scenes", (int,), source, "a count"),
             valid_scenes=_field(doc, "valid_scenes", (int,), source, "a count"),
@@ -189,12 +234,16 @@ def comparability(base: RunSummary, new: RunSummary, base_name: str = "BASE", ne
     headline metric is no mismatch to override: the caller refuses it outright.)"""
     hard = []
     if base.split == new.split and base.split_version and new.split_version and base.split_version != new.split_version:
-        hard.append(f"split_version differs: {base_name} was scored on {base.split_version}, {new_name} on "
-                    f"{new.split_version}")
+        hard.append(
+            f"split_version differs: {base_name} was scored on {base.split_version}, {new_name} on {new.split_version}"
+        )
     for key in MUST_MATCH:
         b, n = getattr(base, key), getattr(new, key)
         if b != n:
             hard.append(f"{key} differs: {base_name} has {b!r}, {new_name} has {n!r}")
-    noted = [f"{key} differs: {base.config.get(key)!r} in {base_name}, {new.config.get(key)!r} in {new_name}"
-             for key in NOTED if base.config.get(key) != new.config.get(key)]
+    noted = [
+        f"{key} differs: {base.config.get(key)!r} in {base_name}, {new.config.get(key)!r} in {new_name}"
+        for key in NOTED
+        if base.config.get(key) != new.config.get(key)
+    ]
     return Mismatch(tuple(hard), tuple(noted))

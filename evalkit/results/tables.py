@@ -12,15 +12,22 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from evalkit.core.files import atomic_write, points
+from evalkit.metrics.definition import EPDMS, MetricDefinition
 from evalkit.results.records import GroupResult, SceneRecord
 from evalkit.results.rundir import RunDir
 from evalkit.results.runfiles import comparability
-from evalkit.metrics.definition import EPDMS, MetricDefinition, definition
 
 NAVSIM_COLUMNS = {
-    "nc": "no_at_fault_collisions", "dac": "drivable_area_compliance", "ddc": "driving_direction_compliance",
-    "tlc": "traffic_light_compliance", "ep": "ego_progress", "ttc": "time_to_collision_within_bound",
-    "lk": "lane_keeping", "hc": "history_comfort", "ec": "two_frame_extended_comfort", "c": "comfort",
+    "nc": "no_at_fault_collisions",
+    "dac": "drivable_area_compliance",
+    "ddc": "driving_direction_compliance",
+    "tlc": "traffic_light_compliance",
+    "ep": "ego_progress",
+    "ttc": "time_to_collision_within_bound",
+    "lk": "lane_keeping",
+    "hc": "history_comfort",
+    "ec": "two_frame_extended_comfort",
+    "c": "comfort",
     "mp": "ego_is_making_progress",
 }
 
@@ -97,7 +104,13 @@ def navsim_csv(groups: list[GroupResult]) -> str:
     fmt = lambda v: "" if v is None or (isinstance(v, float) and math.isnan(v)) else repr(float(v))
     if groups and groups[0].two_stage:
         columns = [NAVSIM_COLUMNS[m] for m in subs]
-        writer.writerow([""] + ["token", "valid"] + [f"{n}_stage_one" for n in columns] + [f"{n}_stage_two" for n in columns] + ["score"])
+        writer.writerow(
+            [""]
+            + ["token", "valid"]
+            + [f"{n}_stage_one" for n in columns]
+            + [f"{n}_stage_two" for n in columns]
+            + ["score"]
+        )
         i = 0
         for g in groups:
             for r in g.real_records():  # NAVSIM has no exact-mode rows
@@ -107,10 +120,21 @@ def navsim_csv(groups: list[GroupResult]) -> str:
                 i += 1
         s1, s2 = means["stage_one"], means.get("stage_two", {})
         blank = [""] * len(subs)
-        writer.writerow([i, "extended_pdm_score_stage_one", True] + [fmt(s1[m]) for m in subs] + blank + [fmt(s1[score_key])])
-        writer.writerow([i + 1, "extended_pdm_score_stage_two", True] + blank + [fmt(s2.get(m)) for m in subs] + [fmt(s2.get(score_key))])
-        writer.writerow([i + 2, "extended_pdm_score_combined", True] + [fmt(s1[m]) for m in subs]
-                        + [fmt(s2.get(m)) for m in subs] + [fmt(means["score"])])
+        writer.writerow(
+            [i, "extended_pdm_score_stage_one", True] + [fmt(s1[m]) for m in subs] + blank + [fmt(s1[score_key])]
+        )
+        writer.writerow(
+            [i + 1, "extended_pdm_score_stage_two", True]
+            + blank
+            + [fmt(s2.get(m)) for m in subs]
+            + [fmt(s2.get(score_key))]
+        )
+        writer.writerow(
+            [i + 2, "extended_pdm_score_combined", True]
+            + [fmt(s1[m]) for m in subs]
+            + [fmt(s2.get(m)) for m in subs]
+            + [fmt(means["score"])]
+        )
     else:
         writer.writerow([""] + ["token", "valid"] + [NAVSIM_COLUMNS[m] for m in subs] + ["score"])
         rows = [g.scored() for g in groups]
@@ -127,7 +151,10 @@ def leaderboard_markdown(rows: list[tuple[str, dict]], two_stage: bool, metric: 
     names = metric.names
     head = [m.upper() for m in names]
     if two_stage:
-        lines = ["| Method | Stage | " + " | ".join(head) + f" | {metric.label} |", "|---|---|" + "---|" * (len(head) + 1)]
+        lines = [
+            "| Method | Stage | " + " | ".join(head) + f" | {metric.label} |",
+            "|---|---|" + "---|" * (len(head) + 1),
+        ]
         for name, means in rows:
             s1, s2 = means["stage_one"], means.get("stage_two", {})
             lines.append(f"| {name} | S1 | " + " | ".join(pct(s1[m]) for m in names) + f" | {pct(means['score'])} |")
@@ -149,14 +176,18 @@ def scene_coverage(run_dirs: list[Path], allow_mismatch: bool = False) -> list[s
     first_dir, first = runs[0]
     for d, ids in runs[1:]:
         if ids != first:
-            why = (f"{d} scored {len(ids)} groups and {first_dir} {len(first)} ({len(ids & first)} in common): "
-                   "they are ranked over different scenes")
+            why = (
+                f"{d} scored {len(ids)} groups and {first_dir} {len(first)} ({len(ids & first)} in common): "
+                "they are ranked over different scenes"
+            )
             if not allow_mismatch:
                 raise ValueError(why + "; run them on the same split and --limit, or pass --allow-mismatch")
             notes.append(why)
     names = [RunDir(d).summary().agent for d, _ in runs]
     for name in sorted({n for n in names if names.count(n) > 1}):
-        notes.append(f"agent {name!r} appears {names.count(name)} times; its rows are labelled with their run directories")
+        notes.append(
+            f"agent {name!r} appears {names.count(name)} times; its rows are labelled with their run directories"
+        )
     return notes
 
 
@@ -167,15 +198,23 @@ def merged_leaderboard(run_dirs: list[Path], fmt: str = "md") -> str:
     first = runs[0][1]
     for d, s in runs[1:]:
         hard = comparability(first, s, str(runs[0][0]), str(d)).hard + (
-            (f"metric differs: {runs[0][0]} has {first.metric!r}, {d} has {s.metric!r}",) if s.metric != first.metric else ())
+            (f"metric differs: {runs[0][0]} has {first.metric!r}, {d} has {s.metric!r}",)
+            if s.metric != first.metric
+            else ()
+        )
         if hard:
             raise ValueError(f"{hard[0]}; runs must be comparable")
     metric = first.definition
     runs.sort(key=lambda r: -(r[1].score if r[1].score == r[1].score else -1))
     two_stage = first.stage_two is not None
     names = [s.agent for _, s in runs]
-    rows = [(s.agent if names.count(s.agent) == 1 else f"{s.agent} ({d.name})",
-             {"stage_one": s.stage_one, "stage_two": s.stage_two or {}, "score": s.score}) for d, s in runs]
+    rows = [
+        (
+            s.agent if names.count(s.agent) == 1 else f"{s.agent} ({d.name})",
+            {"stage_one": s.stage_one, "stage_two": s.stage_two or {}, "score": s.score},
+        )
+        for d, s in runs
+    ]
     if fmt == "md":
         return leaderboard_markdown(rows, two_stage, metric)
     names = metric.names
@@ -196,8 +235,12 @@ def merged_leaderboard(run_dirs: list[Path], fmt: str = "md") -> str:
         return buf.getvalue()
     if fmt == "latex":
         spec = "l" + ("c" if two_stage else "") + "|" + "c" * len(names) + "|c"
-        out = [f"\\begin{{tabular}}{{{spec}}}", "\\toprule",
-               " & ".join(["Method"] + (["Stage"] if two_stage else []) + cols) + " \\\\", "\\midrule"]
+        out = [
+            f"\\begin{{tabular}}{{{spec}}}",
+            "\\toprule",
+            " & ".join(["Method"] + (["Stage"] if two_stage else []) + cols) + " \\\\",
+            "\\midrule",
+        ]
         out += [" & ".join(head + cells) + " \\\\" for head, cells in lines]
         out += ["\\bottomrule", "\\end{tabular}"]
         return "\n".join(out) + "\n"

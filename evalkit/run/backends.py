@@ -75,8 +75,13 @@ def ray_session(address: str | None, num_cpus: int | None):
 
     kwargs = {"address": address} if address else {"num_cpus": num_cpus}
     # Workers find the scenario cache and the trained checkpoints where the driver does.
-    ray.init(**kwargs, include_dashboard=False, log_to_driver=False, configure_logging=False,
-             runtime_env={"env_vars": {"EVALKIT_CACHE": str(cache_root())}})
+    ray.init(
+        **kwargs,
+        include_dashboard=False,
+        log_to_driver=False,
+        configure_logging=False,
+        runtime_env={"env_vars": {"EVALKIT_CACHE": str(cache_root())}},
+    )
     return ray.shutdown
 
 
@@ -118,8 +123,9 @@ class _RayWorker:
         self.worker.close()
 
 
-def map_groups(cfg, split_dir: str, out: str, pending: list[str], backend: str = "local",
-               address: str | None = None, planner=None) -> Iterator[GroupResult]:
+def map_groups(
+    cfg, split_dir: str, out: str, pending: list[str], backend: str = "local", address: str | None = None, planner=None
+) -> Iterator[GroupResult]:
     """``planner``: a started planner process for the one local worker to use (it stays the caller's to close)."""
     if backend == "ray":
         return ray_groups(cfg, split_dir, out, pending, address)

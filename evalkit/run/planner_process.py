@@ -2,7 +2,8 @@
 
 The agent is built, initialised and called in a child process (a fresh interpreter, started with the parent's
 ``sys.path`` and environment: nothing of the parent's threads or state is inherited, and unlike multiprocessing's
-``spawn`` the caller's ``__main__`` is never re-run, so a script or notebook without a main guard works); the worker sends it one request at a time over a pipe and waits at most the limit for the
+``spawn`` the caller's ``__main__`` is never re-run, so a script or notebook without a main guard works); the worker
+sends it one request at a time over a pipe and waits at most the limit for the
 answer. A planner that overruns (``except Exception:`` swallowing a signal, a C-level deadlock, its own timers),
 calls ``sys.exit`` or ``os._exit``, or crashes the interpreter costs only its scene: the child is killed, the scene
 is marked invalid with the reason, and a fresh child is started (built and initialised again, under the
@@ -25,8 +26,8 @@ import subprocess
 import sys
 import time
 import zlib
-from multiprocessing.connection import Connection
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
 
 import numpy as np
 
@@ -87,12 +88,19 @@ def _describe(agent) -> AgentInfo:
     sensors = agent.sensor_config() if callable(getattr(agent, "sensor_config", None)) else None
     cameras = tuple(str(c) for c in sensors.cameras) if sensors is not None else ()
     frames = int(sensors.history_frames) if sensors is not None and cameras else 0
-    return AgentInfo(str(agent.name()), cameras, frames, bool(getattr(agent, "requires_scene", False)),
-                     callable(getattr(agent, "forecast", None)))
+    return AgentInfo(
+        str(agent.name()),
+        cameras,
+        frames,
+        bool(getattr(agent, "requires_scene", False)),
+        callable(getattr(agent, "forecast", None)),
+    )
 
 
-_BOOT = ("import sys, json; sys.path[:] = json.loads(sys.argv[2]); "
-         "from evalkit.run.planner_process import _child_main; _child_main(int(sys.argv[1]))")
+_BOOT = (
+    "import sys, json; sys.path[:] = json.loads(sys.argv[2]); "
+    "from evalkit.run.planner_process import _child_main; _child_main(int(sys.argv[1]))"
+)
 
 
 def _child_main(fd: int) -> None:
@@ -177,8 +185,11 @@ class PlannerProcess:
         self.close()
         ours, theirs = socket.socketpair()
         with theirs:
-            self._process = subprocess.Popen([sys.executable, "-c", _BOOT, str(theirs.fileno()), json.dumps(sys.path)],
-                                             pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
+            self._process = subprocess.Popen(
+                [sys.executable, "-c", _BOOT, str(theirs.fileno()), json.dumps(sys.path)],
+                pass_fds=(theirs.fileno(),),
+                stdin=subprocess.DEVNULL,
+            )
         self._conn = Connection(ours.detach())
         try:
             self._conn.send((self.spec, self.params))
@@ -253,7 +264,9 @@ class PlannerProcess:
                 return reason, 0.0
         start = time.perf_counter()
         try:
-            value = self._request(("plan", (agent_input, scene, seed, key)), self.call_timeout_s, "compute_trajectory()")
+            value = self._request(
+                ("plan", (agent_input, scene, seed, key)), self.call_timeout_s, "compute_trajectory()"
+            )
         except AgentError as exc:
             elapsed_ms = (time.perf_counter() - start) * 1e3
             self.close()  # whatever state the child is in (hung, dead, confused), the next scene gets a fresh one
@@ -283,4 +296,3 @@ class PlannerProcess:
         self._failed_starts = 0
         self.restarts += 1
         return None
-

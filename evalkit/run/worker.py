@@ -11,10 +11,10 @@ from dataclasses import replace
 from pathlib import Path
 
 from evalkit.agents.base import agent_input_from_scene
-from evalkit.config import EvalMode
-from evalkit.sim.env import PlanFailure, PseudoSimEnv
-from evalkit.run.planner_process import PlannerProcess
 from evalkit.results.records import UNREADABLE, GroupResult
+from evalkit.run.planner_process import PlannerProcess
+from evalkit.sim.env import PlanFailure
+from evalkit.sim.make import make_env
 
 
 def planner_process(cfg) -> PlannerProcess:
@@ -32,17 +32,7 @@ class Worker:
         self.planner = planner or planner_process(cfg)
         if self.planner.info is None:
             self.planner.start()
-        info = self.planner.info
-        if cfg.mode is EvalMode.CLOSED_LOOP:
-            from evalkit.sim.closed_loop_env import ClosedLoopEnv
-
-            self.env = ClosedLoopEnv(cfg.split, cfg.traffic, cfg.human_filter, split_dir=split_dir, cameras=info.history_frames,
-                                     frame_cache=cfg.frame_cache, horizon_s=cfg.horizon_s, replan_hz=cfg.replan_hz)
-            return
-        self.env = PseudoSimEnv(cfg.split, cfg.stages, cfg.traffic, cfg.human_filter, split_dir=split_dir, mode=cfg.mode,
-                                cameras=info.history_frames,
-                                kernel_sigma_squared_m2=cfg.kernel_sigma_squared_m2, frame_cache=cfg.frame_cache,
-                                metric=cfg.metric)
+        self.env = make_env(cfg, split_dir, cameras=self.planner.info.history_frames)
 
     def close(self) -> None:
         self.planner.close()
@@ -50,7 +40,9 @@ class Worker:
     def _plan(self):
         """The agent's plan (poses) or a PlanFailure naming what went wrong; and the call's latency [ms]."""
         scene = self.env.current_scene() if self.planner.info.requires_scene else None
-        poses, latency_ms = self.planner.plan(self.env.agent_input(), scene, self.cfg.seed, self.env.current_scene().token)
+        poses, latency_ms = self.planner.plan(
+            self.env.agent_input(), scene, self.cfg.seed, self.env.current_scene().token
+        )
         return (PlanFailure(poses) if isinstance(poses, str) else poses), latency_ms
 
     def run_group(self, group_id: str) -> GroupResult:
@@ -86,14 +78,25 @@ class Worker:
             if wants_recording(self.cfg.record, rec) and not rec.reason.startswith(UNREADABLE):
                 scene = self.env.scene(rec.token)
                 cameras = self.env.camera_frames(scene)
-                followups = [(r.start_point, r.weight or 0.0) for r in group.records if r.role == stage_two.get(rec.role)]
-                forecast = (self.planner.forecast(agent_input_from_scene(scene, cameras=cameras))
-                            if self.planner.info.forecasts and cameras else None)
-                record_scene(Path(self.out) / "recordings" / f"{rec.token}.rrd", scene, rec, self.cfg.traffic, cameras,
-                             followups, forecast)
+                followups = [
+                    (r.start_point, r.weight or 0.0) for r in group.records if r.role == stage_two.get(rec.role)
+                ]
+                forecast = (
+                    self.planner.forecast(agent_input_from_scene(scene, cameras=cameras))
+                    if self.planner.info.forecasts and cameras
+                    else None
+                )
+                record_scene(
+                    Path(self.out) / "recordings" / f"{rec.token}.rrd",
+                    scene,
+                    rec,
+                    self.cfg.traffic,
+                    cameras,
+                    followups,
+                    forecast,
+                )
                 if rec.first_failure() is not None:
                     snapshot(Path(self.out) / "snapshots" / f"{rec.token}.png", scene, rec, self.cfg.traffic)
-
 
 
 def record_drive_again(run_dir, group_id: str) -> Path:

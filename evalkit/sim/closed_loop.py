@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from evalkit.config import DriveSettings
 from evalkit.core import constants as C
 from evalkit.core.files import atomic_write
 from evalkit.core.frames import absolute_to_relative_poses
@@ -31,7 +32,6 @@ from evalkit.core.tracker import simulate_plan
 from evalkit.core.traffic import ReactiveTraffic, TrafficFrames, TrafficInput, log_replay
 from evalkit.core.types import StateIndex as S
 from evalkit.core.types import TrafficPolicy, Trajectory
-from evalkit.config import DriveSettings
 from evalkit.metrics.api import ScoringOptions, scene_initial_state, score_rollout
 from evalkit.metrics.closed_loop import WINDOW_STEPS, drive_progress_m, window_starts
 from evalkit.metrics.comfort import extended_comfort
@@ -63,8 +63,14 @@ def drive_traffic_input(world: DriveWorld, num_states: int) -> TrafficInput:
     tracks = world.tracks.subset(None, slice(k0 - AGENT_T0_INDEX, None))
     polygons, states = light_programme(world.tracks, world.full_map, k0, num_states)
     path_samples = None if world.logged_until is None else world.logged_until - (k0 - AGENT_T0_INDEX)
-    return TrafficInput(**tracks.track_fields(), t0_index=AGENT_T0_INDEX, scene_map=world.full_map, light_polygons=polygons,
-                        light_states=states, path_samples=path_samples)
+    return TrafficInput(
+        **tracks.track_fields(),
+        t0_index=AGENT_T0_INDEX,
+        scene_map=world.full_map,
+        light_polygons=polygons,
+        light_states=states,
+        path_samples=path_samples,
+    )
 
 
 class _Replay:
@@ -89,8 +95,10 @@ class Drive:
 
     def __init__(self, scene: Scene, world: DriveWorld, settings: DriveSettings = DriveSettings()):
         if world.num_steps_after_t0 < settings.num_steps + C.NUM_SIM_STEPS:
-            raise ValueError(f"scene {scene.token}: its world holds {world.num_steps_after_t0} steps after t = 0, a drive "
-                             f"of {settings.horizon_s} s needs {settings.num_steps + C.NUM_SIM_STEPS}")
+            raise ValueError(
+                f"scene {scene.token}: its world holds {world.num_steps_after_t0} steps after t = 0, a drive "
+                f"of {settings.horizon_s} s needs {settings.num_steps + C.NUM_SIM_STEPS}"
+            )
         self.scene, self.world, self.settings = scene, world, settings
         n = settings.num_steps
         state0 = scene_initial_state(scene)
@@ -148,11 +156,25 @@ class Drive:
         xy = ego.current_pose[:2]
         scene_map = crop_map(world.full_map, xy)
         ident = scene.identity
-        identity = SceneIdentity(f"{ident.token}-cl{j:03d}", ident.log_id, ident.timestamp_us + j * 100_000, ident.family,
-                                 ident.difficulty, ident.split, SceneRole.SYNTHETIC_NOW, original_token=ident.token,
-                                 tags=ident.tags + ("closed_loop",))
-        return Scene(identity, scene_map, cut_lights(world.tracks, k0 + j, scene_map), self._agents_at(j, xy), ego,
-                     {"closed_loop_from": ident.token, "drive_step": j})
+        identity = SceneIdentity(
+            f"{ident.token}-cl{j:03d}",
+            ident.log_id,
+            ident.timestamp_us + j * 100_000,
+            ident.family,
+            ident.difficulty,
+            ident.split,
+            SceneRole.SYNTHETIC_NOW,
+            original_token=ident.token,
+            tags=ident.tags + ("closed_loop",),
+        )
+        return Scene(
+            identity,
+            scene_map,
+            cut_lights(world.tracks, k0 + j, scene_map),
+            self._agents_at(j, xy),
+            ego,
+            {"closed_loop_from": ident.token, "drive_step": j},
+        )
 
     def _ego_log(self, j: int) -> EgoLog:
         past = self.scene.ego
@@ -165,26 +187,46 @@ class Drive:
         tracks, k = self.world.tracks, self.world.k0 + j
         future_idx = np.minimum(k + 5 * (np.arange(C.TRAJECTORY_NUM_POSES) + 1), len(tracks.times_s) - 1)
         future = absolute_to_relative_poses(pose[-1], tracks.ego_pose[future_idx])
-        return EgoLog(np.ascontiguousarray(pose), np.ascontiguousarray(vel), np.ascontiguousarray(acc),
-                      np.ascontiguousarray(future), self.world.driving_command(pose[-1, :2]))
+        return EgoLog(
+            np.ascontiguousarray(pose),
+            np.ascontiguousarray(vel),
+            np.ascontiguousarray(acc),
+            np.ascontiguousarray(future),
+            self.world.driving_command(pose[-1, :2]),
+        )
 
     def _agents_at(self, j: int, ego_xy: np.ndarray) -> AgentTracks:
         frames, inp = self.frames(), self.traffic.inp
         t0 = inp.t0_index
-        past = lambda log, sim: np.concatenate([log[:, t0 - AGENT_T0_INDEX : t0], sim[:, : j + 1]], axis=1)[:, -AGENT_T0_INDEX - 1 :]
+        past = lambda log, sim: np.concatenate([log[:, t0 - AGENT_T0_INDEX : t0], sim[:, : j + 1]], axis=1)[
+            :, -AGENT_T0_INDEX - 1 :
+        ]
         x, y = past(inp.x, frames.x), past(inp.y, frames.y)
-        heading, speed, valid = past(inp.heading, frames.heading), past(inp.speed, frames.speed), past(inp.valid, frames.valid)
+        heading, speed, valid = (
+            past(inp.heading, frames.heading),
+            past(inp.speed, frames.speed),
+            past(inp.valid, frames.valid),
+        )
         near = np.any(valid & (np.hypot(x - ego_xy[0], y - ego_xy[1]) <= C.SCENE_RADIUS_M), axis=1) & valid[:, -1]
         dt = np.arange(1, AGENT_NUM_SAMPLES - AGENT_T0_INDEX) * C.SIM_DT_S
         fut = lambda a: np.repeat(a[:, -1:], len(dt), axis=1)
         fx = x[:, -1:] + np.cos(heading[:, -1:]) * speed[:, -1:] * dt
         fy = y[:, -1:] + np.sin(heading[:, -1:]) * speed[:, -1:] * dt
-        full = dict(x=np.hstack([x, fx]), y=np.hstack([y, fy]), heading=np.hstack([heading, fut(heading)]),
-                    speed=np.hstack([speed, fut(speed)]), valid=np.hstack([valid, fut(valid)]))
+        full = dict(
+            x=np.hstack([x, fx]),
+            y=np.hstack([y, fy]),
+            heading=np.hstack([heading, fut(heading)]),
+            speed=np.hstack([speed, fut(speed)]),
+            valid=np.hstack([valid, fut(valid)]),
+        )
         keep = np.flatnonzero(near)
-        return AgentTracks(tuple(inp.ids[i] for i in keep), tuple(inp.types[i] for i in keep), inp.length_m[keep].copy(),
-                           inp.width_m[keep].copy(), **{k: np.where(full["valid"], v, 0.0)[keep] if k != "valid" else v[keep]
-                                                        for k, v in full.items()})
+        return AgentTracks(
+            tuple(inp.ids[i] for i in keep),
+            tuple(inp.types[i] for i in keep),
+            inp.length_m[keep].copy(),
+            inp.width_m[keep].copy(),
+            **{k: np.where(full["valid"], v, 0.0)[keep] if k != "valid" else v[keep] for k, v in full.items()},
+        )
 
     # --- scoring ---------------------------------------------------------------------------------------------------
     def window_scene(self, w: int) -> Scene:
@@ -201,7 +243,11 @@ class Drive:
         score = score_rollout(scene, self.states[w : w + WINDOW_STEPS + 1], frames, options)
         by_step = {c.step: c for c in self.calls}
         now, before = by_step.get(w), by_step.get(w - int(round(EC_OFFSET_S / C.SIM_DT_S)))
-        ec = extended_comfort(now.rollout, before.rollout, EC_OFFSET_S).value if now is not None and before is not None else math.nan
+        ec = (
+            extended_comfort(now.rollout, before.rollout, EC_OFFSET_S).value
+            if now is not None and before is not None
+            else math.nan
+        )
         return scene, score, float(ec)
 
     def windows(self) -> tuple[int, ...]:
@@ -220,8 +266,16 @@ def drive_centerline(scene: Scene, world: DriveWorld) -> np.ndarray:
 # --- the reference drive (EP's normaliser) -------------------------------------------------------------------------
 def _reference_key(scene: Scene, world: DriveWorld, settings: DriveSettings) -> str:
     digest = hashlib.sha256()
-    for part in (CLS.version, world.source, scene.token, settings.horizon_s, settings.replan_hz, settings.traffic.value,
-                 json.dumps(scene.extras.get("generator")), json.dumps(scene.extras.get("seed"))):
+    for part in (
+        CLS.version,
+        world.source,
+        scene.token,
+        settings.horizon_s,
+        settings.replan_hz,
+        settings.traffic.value,
+        json.dumps(scene.extras.get("generator")),
+        json.dumps(scene.extras.get("seed")),
+    ):
         digest.update(str(part).encode() + b"|")
     digest.update(np.ascontiguousarray(scene.ego.history_pose).tobytes())
     digest.update(np.ascontiguousarray(scene.agents.x).tobytes())
@@ -247,8 +301,7 @@ def reference_progress_m(scene: Scene, world: DriveWorld, settings: DriveSetting
     progress = drive.progress_m()
     if cache:
         path.parent.mkdir(parents=True, exist_ok=True)
-        atomic_write(path, json.dumps({"progress_m": progress, "token": scene.token, "metric_version": CLS.version}).encode())
+        atomic_write(
+            path, json.dumps({"progress_m": progress, "token": scene.token, "metric_version": CLS.version}).encode()
+        )
     return progress
-
-
-

@@ -24,18 +24,18 @@ import gymnasium as gym
 import numpy as np
 
 from evalkit.config import DriveSettings
-from evalkit.sim.closed_loop import Drive, reference_progress_m
 from evalkit.core import constants as C
 from evalkit.core.files import plain
 from evalkit.core.frames import absolute_to_relative_poses
 from evalkit.core.types import StateIndex as S
 from evalkit.core.types import Trajectory, TrajectoryError, plan_poses
-from evalkit.sim.env import PlanFailure, PseudoSimEnv
-from evalkit.results.records import Evidence, GroupResult, SceneRecord, invalid_record, scored_record, unreadable_record
 from evalkit.metrics.closed_loop import drive_score, drive_values
 from evalkit.metrics.definition import CLS
+from evalkit.results.records import Evidence, GroupResult, SceneRecord, invalid_record, scored_record, unreadable_record
 from evalkit.scenarios.schema import SceneFormatError
 from evalkit.scenarios.worlds import WorldError, scene_world
+from evalkit.sim.closed_loop import Drive, reference_progress_m
+from evalkit.sim.env import PlanFailure, PseudoSimEnv
 
 
 def _with_ec(score, ec: float) -> float:
@@ -44,9 +44,19 @@ def _with_ec(score, ec: float) -> float:
 
 
 class ClosedLoopEnv(PseudoSimEnv):
-    def __init__(self, split: str = "navhard-mini", traffic: str = "reactive", human_filter: bool | None = None,
-                 split_dir: str | None = None, cameras: int = 0, rig=None, frame_cache=None, horizon_s: float = 15.0,
-                 replan_hz: float = 2.0, reference_cache: bool = True):
+    def __init__(
+        self,
+        split: str = "navhard-mini",
+        traffic: str = "reactive",
+        human_filter: bool | None = None,
+        split_dir: str | None = None,
+        cameras: int = 0,
+        rig=None,
+        frame_cache=None,
+        horizon_s: float = 15.0,
+        replan_hz: float = 2.0,
+        reference_cache: bool = True,
+    ):
         """``horizon_s``: the drive's length [s]; ``replan_hz``: how often the agent re-plans [Hz];
         ``reference_cache``: keep PDM-Closed's closed-loop progress (EP's normaliser) in ``$EVALKIT_CACHE``. The
         other parameters are :class:`~evalkit.sim.env.PseudoSimEnv`'s (one-stage groups: a drive starts at one scene)."""
@@ -66,7 +76,9 @@ class ClosedLoopEnv(PseudoSimEnv):
 
     def _set_scene(self, scene) -> None:
         self._scene = scene
-        self._extra = {} if scene.token == self._start.token else {scene.token: scene}  # not a split file: no frame cache
+        self._extra = (
+            {} if scene.token == self._start.token else {scene.token: scene}
+        )  # not a split file: no frame cache
 
     # --- gymnasium API ---------------------------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -82,14 +94,22 @@ class ClosedLoopEnv(PseudoSimEnv):
         except SceneFormatError as exc:
             return self._ended_at_reset(unreadable_record(token, token, self._rows.get(token, {}), str(exc), CLS.name))
         except (WorldError, ValueError) as exc:
-            return self._ended_at_reset(invalid_record(self._start, token, f"no world for the drive: {exc}", metric=CLS.name))
+            return self._ended_at_reset(
+                invalid_record(self._start, token, f"no world for the drive: {exc}", metric=CLS.name)
+            )
         self._set_scene(self._start)
         return self._observe(self._scene), self._info()
 
     def _ended_at_reset(self, record: SceneRecord):
         self._finished = GroupResult(record.group, "closed_loop", (replace(record, role="drive"),), 0.0)
         empty = {k: np.zeros(space.shape, space.dtype) for k, space in self.observation_space.spaces.items()}
-        return empty, {"token": None, "role": None, "group": plain(self._finished.to_json()), "index": 0, "terminated": True}
+        return empty, {
+            "token": None,
+            "role": None,
+            "group": plain(self._finished.to_json()),
+            "index": 0,
+            "terminated": True,
+        }
 
     def step(self, action):
         if self._drive is None:
@@ -109,8 +129,13 @@ class ClosedLoopEnv(PseudoSimEnv):
         self._index += 1
         completed = self._score_completed_windows() if drive.failure is None else []
         reward = sum(_with_ec(score, ec) for _, _, score, ec in completed) / len(drive.windows())
-        info = {"token": self._scene.token, "time_s": drive.time_s,
-                "window_score": [{"start_s": w * C.SIM_DT_S, "epdms": _with_ec(score, ec)} for w, _, score, ec in completed]}
+        info = {
+            "token": self._scene.token,
+            "time_s": drive.time_s,
+            "window_score": [
+                {"start_s": w * C.SIM_DT_S, "epdms": _with_ec(score, ec)} for w, _, score, ec in completed
+            ],
+        }
         if drive.done:
             self._finished = self._complete()
             info["group"] = plain(self._finished.to_json())
@@ -148,33 +173,53 @@ class ClosedLoopEnv(PseudoSimEnv):
         values = drive_values([r.values for r in windows], progress, reference)
         evidence = {}
         for m in CLS.names:
-            hits = [(w + r.evidence[m].step, r.evidence[m]) for (w, *_), r in zip(scored, windows)
-                    if m in r.evidence and r.evidence[m].step >= 0 and r.value(m) < 1.0]
+            hits = [
+                (w + r.evidence[m].step, r.evidence[m])
+                for (w, *_), r in zip(scored, windows)
+                if m in r.evidence and r.evidence[m].step >= 0 and r.value(m) < 1.0
+            ]
             if hits:
                 step, ev = min(hits, key=lambda h: h[0])
                 evidence[m] = Evidence(step, ev.object_id, ev.detail)
         end = drive.states[-1]
-        record = SceneRecord(token=gid, group=gid, role="drive", stage=1, family=start.identity.family,
-                             difficulty=start.identity.difficulty, log_id=start.identity.log_id,
-                             start_point=(float(start.ego.current_pose[0]), float(start.ego.current_pose[1])),
-                             endpoint=(float(end[S.X]), float(end[S.Y])), values=values, raw=dict(values),
-                             evidence=evidence, filtered=windows[0].filtered, human_filter=windows[0].human_filter,
-                             epdms=drive_score(values), metric=CLS.name)
+        record = SceneRecord(
+            token=gid,
+            group=gid,
+            role="drive",
+            stage=1,
+            family=start.identity.family,
+            difficulty=start.identity.difficulty,
+            log_id=start.identity.log_id,
+            start_point=(float(start.ego.current_pose[0]), float(start.ego.current_pose[1])),
+            endpoint=(float(end[S.X]), float(end[S.Y])),
+            values=values,
+            raw=dict(values),
+            evidence=evidence,
+            filtered=windows[0].filtered,
+            human_filter=windows[0].human_filter,
+            epdms=drive_score(values),
+            metric=CLS.name,
+        )
         windowed = float(np.mean([r.epdms for r in windows]))
         data = dict(base, progress_m=progress, reference_progress_m=reference)
-        return GroupResult(gid, "closed_loop", (record,) + tuple(windows), record.epdms, score_windowed=windowed, drive=data)
+        return GroupResult(
+            gid, "closed_loop", (record,) + tuple(windows), record.epdms, score_windowed=windowed, drive=data
+        )
 
     def _drive_data(self) -> dict:
         drive = self._drive
         poses = drive.states[: drive.step + 1][:, [S.X, S.Y, S.HEADING]]
-        return {"horizon_s": self.settings.horizon_s, "replan_hz": self.settings.replan_hz,
-                "steps": int(drive.step), "planner_calls": len(drive.calls),
-                "poses": np.round(poses, 4).tolist(),
-                "plans": [{"step": c.step, "poses": np.round(c.poses, 4).tolist()} for c in drive.calls],
-                "window_starts_s": [w * C.SIM_DT_S for w in drive.windows()]}
+        return {
+            "horizon_s": self.settings.horizon_s,
+            "replan_hz": self.settings.replan_hz,
+            "steps": int(drive.step),
+            "planner_calls": len(drive.calls),
+            "poses": np.round(poses, 4).tolist(),
+            "plans": [{"step": c.step, "poses": np.round(c.poses, 4).tolist()} for c in drive.calls],
+            "window_starts_s": [w * C.SIM_DT_S for w in drive.windows()],
+        }
 
 
 ENV_ID = "evalkit/ClosedLoop-v0"
 if ENV_ID not in gym.registry:
     gym.register(id=ENV_ID, entry_point="evalkit.sim.closed_loop_env:ClosedLoopEnv")
-

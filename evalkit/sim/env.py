@@ -8,7 +8,8 @@ scene to plan; each ``step(trajectory)`` simulates and scores that scene and ret
 Agents read ``env.agent_input()`` (the ego statuses the observation encodes) and, when privileged,
 ``env.current_scene()``.
 
-The reward is the scene's score (EPDMS without EC, which needs the pair's other member; or PDMS with ``metric="pdms"``); ``info["scene_score"]`` carries every
+The reward is the scene's score (EPDMS without EC, which needs the pair's other member; or PDMS with
+``metric="pdms"``); ``info["scene_score"]`` carries every
 sub-metric (None where not computable: invalid) with its evidence (``nc_step``: first failing step or -1,
 ``nc_object``: the object responsible, ``nc_detail``; ``raw_*`` before the human filter), and
 ``env.last_score()`` the full :class:`~evalkit.metrics.epdms.SceneScore`. When the group is done, ``terminated`` is True,
@@ -33,14 +34,14 @@ from evalkit.config import DEFAULT_SPLIT, EvalMode
 from evalkit.core.files import plain
 from evalkit.core.scene import Scene, read_only
 from evalkit.core.types import Trajectory, TrajectoryError, plan_poses
-from evalkit.sim.protocol import Group, complete_group, load_groups
-from evalkit.results.records import GroupResult, SceneRecord, invalid_record, scored_record, unreadable_record
 from evalkit.metrics.api import ScoringOptions, score_plan
 from evalkit.metrics.definition import ALL_NAMES
 from evalkit.metrics.epdms import SceneScore
 from evalkit.metrics.two_stage import KERNEL_SIGMA_SQUARED_M2
+from evalkit.results.records import GroupResult, SceneRecord, invalid_record, scored_record, unreadable_record
 from evalkit.scenarios.schema import SceneFormatError, load_scene
 from evalkit.scenarios.splits import read_manifest
+from evalkit.sim.protocol import Group, complete_group, load_groups
 
 STATUS_SIZE = 11  # pose 3, velocity 2, acceleration 2, command 4
 
@@ -54,23 +55,38 @@ class PlanFailure:
 
 def _observation(scene: Scene) -> dict:
     inp = agent_input_from_scene(scene)
-    status = np.array([np.concatenate([s.pose, s.velocity, s.acceleration, s.driving_command]) for s in inp.ego_statuses])
+    status = np.array(
+        [np.concatenate([s.pose, s.velocity, s.acceleration, s.driving_command]) for s in inp.ego_statuses]
+    )
     return {"ego_status": status.astype(np.float64)}
 
 
 class PseudoSimEnv(gym.Env):
     metadata = {"render_modes": []}
 
-    def __init__(self, split: str = DEFAULT_SPLIT, stages: int = 2, traffic: str = "reactive",
-                 human_filter: bool | None = None, split_dir: str | None = None, mode: str = "navsim",
-                 cameras: int = 0, rig=None, kernel_sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2,
-                 frame_cache: str | Path | None = None, metric: str = "epdms"):
-        """``metric``: "epdms" or "pdms" (NAVSIM v1.1); ``cameras``: how many 2 Hz history frames of multiview camera images to render per scene (0: none);
+    def __init__(
+        self,
+        split: str = DEFAULT_SPLIT,
+        stages: int = 2,
+        traffic: str = "reactive",
+        human_filter: bool | None = None,
+        split_dir: str | None = None,
+        mode: str = "navsim",
+        cameras: int = 0,
+        rig=None,
+        kernel_sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2,
+        frame_cache: str | Path | None = None,
+        metric: str = "epdms",
+    ):
+        """``metric``: "epdms" or "pdms" (NAVSIM v1.1); ``cameras``: how many 2 Hz history frames of multiview
+        camera images to render per scene (0: none);
         ``rig``: the :class:`~evalkit.core.sensors.camera.CameraRig` (default 4 views of 32 x 64);
         ``kernel_sigma_squared_m2``: the stage-2 weighting kernel's variance [m^2] (NAVSIM: 0.1);
         ``frame_cache``: a directory of rendered frames shared with other runs (:mod:`evalkit.core.sensors.cache`)."""
         if not (isinstance(kernel_sigma_squared_m2, (int, float)) and kernel_sigma_squared_m2 > 0):
-            raise ValueError(f"kernel_sigma_squared_m2: expected a positive variance in m^2, got {kernel_sigma_squared_m2!r}")
+            raise ValueError(
+                f"kernel_sigma_squared_m2: expected a positive variance in m^2, got {kernel_sigma_squared_m2!r}"
+            )
         self.kernel_sigma_squared_m2 = float(kernel_sigma_squared_m2)
         if stages not in (1, 2):
             raise ValueError(f"stages: expected 1 or 2, got {stages!r}")
@@ -103,7 +119,9 @@ class PseudoSimEnv(gym.Env):
             obs_space["points"] = spaces.Box(-np.inf, np.inf, (self.cameras, v, h, w, 3), np.float32)
             obs_space["valid"] = spaces.MultiBinary((self.cameras, v, h, w))
         self.observation_space = spaces.Dict(obs_space)
-        self.action_space = spaces.Box(low=np.array([[-100.0, -100.0, -np.pi]] * 8), high=np.array([[100.0, 100.0, np.pi]] * 8), dtype=np.float64)
+        self.action_space = spaces.Box(
+            low=np.array([[-100.0, -100.0, -np.pi]] * 8), high=np.array([[100.0, 100.0, np.pi]] * 8), dtype=np.float64
+        )
         self._group: Group | None = None
 
     # --- scenes ---------------------------------------------------------------------------------
@@ -191,8 +209,13 @@ class PseudoSimEnv(gym.Env):
         if self._scene is None:  # not one scene of the group could be read: it is over before it began
             self._finished = self._complete()
             empty = {k: np.zeros(space.shape, space.dtype) for k, space in self.observation_space.spaces.items()}
-            return empty, {"token": None, "role": None, "group": plain(self._finished.to_json()), "index": self._index,
-                           "terminated": True}
+            return empty, {
+                "token": None,
+                "role": None,
+                "group": plain(self._finished.to_json()),
+                "index": self._index,
+                "terminated": True,
+            }
         return self._observe(self._scene), self._info()
 
     def _next_scene(self) -> Scene | None:
@@ -204,20 +227,24 @@ class PseudoSimEnv(gym.Env):
             try:
                 return self.scene(token)
             except SceneFormatError as exc:
-                self._records[token] = unreadable_record(token, self._group.id, self._rows.get(token, {}), str(exc),
-                                                        self.options.metric)
+                self._records[token] = unreadable_record(
+                    token, self._group.id, self._rows.get(token, {}), str(exc), self.options.metric
+                )
                 self._index += 1
         return None
 
     def _complete(self) -> GroupResult:
-        return complete_group(self._group, self._records, self._states, self._order, self.kernel_sigma_squared_m2,
-                              exact=self._exact)
+        return complete_group(
+            self._group, self._records, self._states, self._order, self.kernel_sigma_squared_m2, exact=self._exact
+        )
 
     def step(self, action):
         if self._group is None:
             raise RuntimeError("call reset() before step()")
         if self._scene is None or self._index >= len(self._order):
-            raise RuntimeError(f"group {self._group.id!r} is finished (terminated was True): call reset() before step()")
+            raise RuntimeError(
+                f"group {self._group.id!r} is finished (terminated was True): call reset() before step()"
+            )
         scene = self._scene
         record, states, score = self._score(scene, action)
         self._records[scene.token] = record
@@ -231,11 +258,23 @@ class PseudoSimEnv(gym.Env):
         done = following is None
         self._last_score = score
         row = record.to_row()
-        summary = plain({k: v for k, v in row.items()
-                          if k.split("_")[0] in ALL_NAMES or k.startswith("raw_") or k in (record.metric, "valid", "reason", "token")})
+        summary = plain(
+            {
+                k: v
+                for k, v in row.items()
+                if k.split("_")[0] in ALL_NAMES
+                or k.startswith("raw_")
+                or k in (record.metric, "valid", "reason", "token")
+            }
+        )
         if done:
             self._finished = self._complete()
-            info = {"token": scene.token, "role": record.role, "scene_score": summary, "group": plain(self._finished.to_json())}
+            info = {
+                "token": scene.token,
+                "role": record.role,
+                "scene_score": summary,
+                "group": plain(self._finished.to_json()),
+            }
             return self._observe(scene), reward, True, False, info
         self._scene = following
         info = self._info()

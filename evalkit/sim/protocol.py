@@ -1,5 +1,5 @@
 """The evaluation protocol: which scenes form a group, in which order they are scored, and how a group's scores
-combine (``shared/specs/epdms.md`` §2.9 and §4).
+combine (``docs/spec.md`` §2.9 and §4).
 
 * two-stage (navhard): a group is (original, previous, [(now_i, prev_i)...]); S_g = 1/2 [E(o) sum w_i E(now_i) +
   E(p) sum w'_i E(prev_i)] with Gaussian weights on the stage-1 planned endpoint (sigma^2 = 0.1 m^2).
@@ -9,15 +9,15 @@ combine (``shared/specs/epdms.md`` §2.9 and §4).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Mapping, Sequence
 
 import numpy as np
 
-from evalkit.results.records import GroupResult, SceneRecord
 from evalkit.metrics.comfort import extended_comfort
 from evalkit.metrics.two_stage import KERNEL_SIGMA_SQUARED_M2, followup_weights, group_score
+from evalkit.results.records import GroupResult, SceneRecord
 from evalkit.scenarios.splits import read_manifest
 
 EC_OFFSET_S = 0.5
@@ -54,14 +54,18 @@ def load_groups(split_dir: Path, stages: int) -> list[Group]:
     return groups
 
 
-def stage_two_weights(group: Group, records: Mapping[str, SceneRecord],
-                      sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2) -> dict[str, float]:
+def stage_two_weights(
+    group: Group, records: Mapping[str, SceneRecord], sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2
+) -> dict[str, float]:
     """Kernel weight of every follow-up from its side's stage-1 planned endpoint (uniform when that plan was invalid:
     there is no endpoint to weigh by), each side normalised to sum 1 (spec §4.4). A follow-up whose scene file
     could not be read has no start point: it gets weight 0 and the others share the side (all of them uniform
     when none has one)."""
     weights = {}
-    for stage1, members in ((group.id, [now for now, _ in group.followups]), (group.previous, [p for _, p in group.followups])):
+    for stage1, members in (
+        (group.id, [now for now, _ in group.followups]),
+        (group.previous, [p for _, p in group.followups]),
+    ):
         starts = np.array([records[t].start_point for t in members], dtype=np.float64).reshape(len(members), 2)
         known = np.all(np.isfinite(starts), axis=1)
         if not np.any(known):
@@ -76,8 +80,9 @@ def stage_two_weights(group: Group, records: Mapping[str, SceneRecord],
     return weights
 
 
-def two_stage_score(group: Group, records: Mapping[str, SceneRecord],
-                    sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2) -> tuple[dict[str, SceneRecord], dict]:
+def two_stage_score(
+    group: Group, records: Mapping[str, SceneRecord], sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2
+) -> tuple[dict[str, SceneRecord], dict]:
     """The records with their stage-2 weights, and S_g with the weighted stage-2 averages of one group (EPDMS with
     EC); the kernel's variance ``sigma_squared_m2`` [m^2] is NAVSIM's 0.1 unless a sensitivity study sets another."""
     orig, prev = records[group.id], records[group.previous]
@@ -90,8 +95,11 @@ def two_stage_score(group: Group, records: Mapping[str, SceneRecord],
     now_scores = np.array([records[t].epdms for t in now_members])
     prev_scores = np.array([records[t].epdms for t in prev_members])
     score = group_score(orig.epdms, prev.epdms, now_scores, w_now, prev_scores, w_prev)
-    return records, {"score": score, "stage_two_now": float(np.dot(w_now, now_scores)),
-                     "stage_two_prev": float(np.dot(w_prev, prev_scores))}
+    return records, {
+        "score": score,
+        "stage_two_now": float(np.dot(w_now, now_scores)),
+        "stage_two_prev": float(np.dot(w_prev, prev_scores)),
+    }
 
 
 def exact_tokens(group: Group) -> tuple[str, str]:
@@ -99,9 +107,14 @@ def exact_tokens(group: Group) -> tuple[str, str]:
     return f"{group.id}-exact-now", f"{group.id}-exact-prev"
 
 
-def complete_group(group: Group, records: Mapping[str, SceneRecord], states: Mapping[str, np.ndarray],
-                   order: Sequence[str], sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2,
-                   exact: bool = False) -> GroupResult:
+def complete_group(
+    group: Group,
+    records: Mapping[str, SceneRecord],
+    states: Mapping[str, np.ndarray],
+    order: Sequence[str],
+    sigma_squared_m2: float = KERNEL_SIGMA_SQUARED_M2,
+    exact: bool = False,
+) -> GroupResult:
     """The group's result from its scored scenes: EC (EPDMS only) of every pair from the two rollouts (``states``: token ->
     (41, StateIndex) ego states, missing for an invalid plan, whose partner then gets no EC either), EPDMS
     recomputed with EC, stage-2 weights and S_g (two-stage) or the frame's EPDMS (one-stage); with ``exact``, also
@@ -123,8 +136,14 @@ def complete_group(group: Group, records: Mapping[str, SceneRecord], states: Map
     if exact:
         now_e = records[exact_now].epdms if exact_now in records else 0.0
         prev_e = records[exact_prev].epdms if exact_prev in records else 0.0
-        summary["score_exact"] = group_score(records[group.id].epdms, records[group.previous].epdms,
-                                             np.array([now_e]), np.ones(1), np.array([prev_e]), np.ones(1))
+        summary["score_exact"] = group_score(
+            records[group.id].epdms,
+            records[group.previous].epdms,
+            np.array([now_e]),
+            np.ones(1),
+            np.array([prev_e]),
+            np.ones(1),
+        )
     return GroupResult(group.id, group.kind, tuple(records[t] for t in order), **summary)
 
 

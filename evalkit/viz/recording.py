@@ -32,16 +32,24 @@ from evalkit.core.scene import PolygonKind, Scene
 from evalkit.core.traffic import TrafficInput, simulate_traffic
 from evalkit.core.types import AgentType, TrafficLightState, Trajectory
 from evalkit.core.types import StateIndex as S
-from evalkit.results.records import SceneRecord
 from evalkit.metrics.api import human_rollout, scene_initial_state
 from evalkit.metrics.context import map_layers, observation_from_traffic
 from evalkit.metrics.pdm_closed import pdm_closed
+from evalkit.results.records import SceneRecord
 
 APPLICATION_ID = "evalkit"
-LIGHT_COLOURS = {TrafficLightState.GREEN: (40, 200, 60), TrafficLightState.YELLOW: (240, 200, 30),
-                 TrafficLightState.RED: (230, 40, 40), TrafficLightState.UNKNOWN: (150, 150, 150)}
-POLYGON_COLOURS = {PolygonKind.ROADBLOCK: (120, 120, 130), PolygonKind.INTERSECTION: (170, 140, 90),
-                   PolygonKind.CARPARK: (90, 130, 170), PolygonKind.CROSSWALK: (230, 230, 230)}
+LIGHT_COLOURS = {
+    TrafficLightState.GREEN: (40, 200, 60),
+    TrafficLightState.YELLOW: (240, 200, 30),
+    TrafficLightState.RED: (230, 40, 40),
+    TrafficLightState.UNKNOWN: (150, 150, 150),
+}
+POLYGON_COLOURS = {
+    PolygonKind.ROADBLOCK: (120, 120, 130),
+    PolygonKind.INTERSECTION: (170, 140, 90),
+    PolygonKind.CARPARK: (90, 130, 170),
+    PolygonKind.CROSSWALK: (230, 230, 230),
+}
 AGENT_CLASS_IDS = {t: i + 1 for i, t in enumerate(AgentType)}
 BOX_HEIGHT_M = 1.6
 
@@ -103,10 +111,18 @@ def replay(scene: Scene, plan: Trajectory | np.ndarray, traffic: str = "reactive
     return states, frames, relative_to_absolute_poses(scene.ego.current_pose, trajectory.poses)
 
 
-def record_scene(path: Path | str, scene: Scene, record: SceneRecord, traffic: str = "reactive",
-                 cameras: tuple = (), followups: list[tuple[np.ndarray, float]] = (), forecast: dict | None = None) -> Path:
+def record_scene(
+    path: Path | str,
+    scene: Scene,
+    record: SceneRecord,
+    traffic: str = "reactive",
+    cameras: tuple = (),
+    followups: list[tuple[np.ndarray, float]] = (),
+    forecast: dict | None = None,
+) -> Path:
     """Write the recording of one scored scene to ``path`` (.rrd) and return it. ``record`` holds the plan (None
-    for an invalid plan: the map, the log and the reason are still recorded), the sub-metrics and their evidence. ``followups``: for a stage-1 scene, its stage-2 start points (world x, y [m]) and
+    for an invalid plan: the map, the log and the reason are still recorded), the sub-metrics and their evidence.
+    ``followups``: for a stage-1 scene, its stage-2 start points (world x, y [m]) and
     kernel weights. ``forecast``: an agent's predicted future point maps, ``{"points": (F, V, H, W, 3)}`` in the ego
     frame of each future 0.5 s step, logged beside the true ones rendered from the simulated rollout."""
     import rerun as rr
@@ -123,25 +139,53 @@ def record_scene(path: Path | str, scene: Scene, record: SceneRecord, traffic: s
         states, frames = None, None
         if record.plan is not None:
             states, frames, planned = replay(scene, record.plan, traffic)
-            rec.log("world/plan", rr.LineStrips3D([_xyz(np.vstack([state0[None, :2], planned[:, :2]]), 0.3)], colors=[[0, 200, 255]],
-                                                  radii=0.12, labels=["plan"]), static=True)
-            rec.log("world/plan/poses", rr.Points3D(_xyz(planned[:, :2], 0.3), colors=[[0, 200, 255]], radii=0.3), static=True)
-            rec.log("world/rollout", rr.LineStrips3D([_xyz(states[:, :2], 0.25)], colors=[[255, 140, 0]], radii=0.1,
-                                                     labels=["rollout"]), static=True)
+            rec.log(
+                "world/plan",
+                rr.LineStrips3D(
+                    [_xyz(np.vstack([state0[None, :2], planned[:, :2]]), 0.3)],
+                    colors=[[0, 200, 255]],
+                    radii=0.12,
+                    labels=["plan"],
+                ),
+                static=True,
+            )
+            rec.log(
+                "world/plan/poses",
+                rr.Points3D(_xyz(planned[:, :2], 0.3), colors=[[0, 200, 255]], radii=0.3),
+                static=True,
+            )
+            rec.log(
+                "world/rollout",
+                rr.LineStrips3D([_xyz(states[:, :2], 0.25)], colors=[[255, 140, 0]], radii=0.1, labels=["rollout"]),
+                static=True,
+            )
             obs = observation_from_traffic(frames, scene.traffic_lights, scene.map)
             reference = pdm_closed(state0, map_layers(scene.map, scene.ego.current_pose), obs).states
-            rec.log("world/pdm_closed", rr.LineStrips3D([_xyz(reference[:, :2], 0.2)], colors=[[180, 80, 255]], radii=0.08,
-                                                        labels=["pdm-closed"]), static=True)
+            rec.log(
+                "world/pdm_closed",
+                rr.LineStrips3D(
+                    [_xyz(reference[:, :2], 0.2)], colors=[[180, 80, 255]], radii=0.08, labels=["pdm-closed"]
+                ),
+                static=True,
+            )
         if len(followups):
             xy = np.array([p for p, _ in followups], dtype=np.float64).reshape(-1, 2)
             w = np.array([wt for _, wt in followups], dtype=np.float64)
-            rec.log("world/followups", rr.Points3D(_xyz(xy, 0.4), radii=0.3 + 1.2 * w, colors=[[255, 60, 200]],
-                                                   labels=[f"w {v:.2f}" for v in w]), static=True)
+            rec.log(
+                "world/followups",
+                rr.Points3D(
+                    _xyz(xy, 0.4), radii=0.3 + 1.2 * w, colors=[[255, 60, 200]], labels=[f"w {v:.2f}" for v in w]
+                ),
+                static=True,
+            )
         if forecast is not None and states is not None:
             _log_forecast(rec, scene, states, forecast)
         human, _ = human_rollout(scene, traffic)
-        rec.log("world/human", rr.LineStrips3D([_xyz(human[:, :2], 0.15)], colors=[[60, 220, 60]], radii=0.08, labels=["human"]),
-                static=True)
+        rec.log(
+            "world/human",
+            rr.LineStrips3D([_xyz(human[:, :2], 0.15)], colors=[[60, 220, 60]], radii=0.08, labels=["human"]),
+            static=True,
+        )
         for name in record.definition.names:
             rec.log(f"metrics/{name}", rr.SeriesLines(names=[name]), static=True)
         owners, light_xy = _light_points(scene)
@@ -154,13 +198,25 @@ def record_scene(path: Path | str, scene: Scene, record: SceneRecord, traffic: s
             if frames is not None:
                 alive = frames.valid[:, step]
                 if alive.any():
-                    centers, half, rotations = _boxes(frames.x[alive, step], frames.y[alive, step], frames.heading[alive, step],
-                                                      frames.length_m[alive], frames.width_m[alive])
+                    centers, half, rotations = _boxes(
+                        frames.x[alive, step],
+                        frames.y[alive, step],
+                        frames.heading[alive, step],
+                        frames.length_m[alive],
+                        frames.width_m[alive],
+                    )
                     ids = [i for i, a in zip(frames.ids, alive) if a]
                     types = [t for t, a in zip(frames.types, alive) if a]
-                    rec.log("world/agents", rr.Boxes3D(centers=centers, half_sizes=half, rotation_axis_angles=rotations,
-                                                       labels=[f"{i} {t.value}" for i, t in zip(ids, types)],
-                                                       class_ids=[AGENT_CLASS_IDS[t] for t in types]))
+                    rec.log(
+                        "world/agents",
+                        rr.Boxes3D(
+                            centers=centers,
+                            half_sizes=half,
+                            rotation_axis_angles=rotations,
+                            labels=[f"{i} {t.value}" for i, t in zip(ids, types)],
+                            class_ids=[AGENT_CLASS_IDS[t] for t in types],
+                        ),
+                    )
                 else:
                     rec.log("world/agents", rr.Clear(recursive=False))
             if states is not None:
@@ -180,8 +236,12 @@ def _log_ego(rec, state: np.ndarray) -> None:
 
     cx, cy = _ego_centres(state[None])
     centers, half, rotations = _boxes(cx, cy, state[None, S.HEADING], [C.EGO_LENGTH_M], [C.EGO_WIDTH_M])
-    rec.log("world/ego", rr.Boxes3D(centers=centers, half_sizes=half, rotation_axis_angles=rotations, colors=[[0, 200, 255]],
-                                    labels=["ego"]))
+    rec.log(
+        "world/ego",
+        rr.Boxes3D(
+            centers=centers, half_sizes=half, rotation_axis_angles=rotations, colors=[[0, 200, 255]], labels=["ego"]
+        ),
+    )
 
 
 def _log_record(rec, record: SceneRecord, step: int, what: str, when: str) -> None:
@@ -198,14 +258,26 @@ def _log_record(rec, record: SceneRecord, step: int, what: str, when: str) -> No
     for name, ev in record.evidence.items():
         if ev.step == step:
             level = "ERROR" if name in record.definition.multipliers else "WARN"
-            rec.log("events", rr.TextLog(f"{name} first fails at {when}" + (f" ({ev.object_id})" if ev.object_id else "")
-                                         + (f": {ev.detail}" if ev.detail else ""), level=level))
+            rec.log(
+                "events",
+                rr.TextLog(
+                    f"{name} first fails at {when}"
+                    + (f" ({ev.object_id})" if ev.object_id else "")
+                    + (f": {ev.detail}" if ev.detail else ""),
+                    level=level,
+                ),
+            )
 
 
 def _to_world(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
     x, y, h = pose
-    return np.column_stack([x + np.cos(h) * points[:, 0] - np.sin(h) * points[:, 1],
-                            y + np.sin(h) * points[:, 0] + np.cos(h) * points[:, 1], points[:, 2]])
+    return np.column_stack(
+        [
+            x + np.cos(h) * points[:, 0] - np.sin(h) * points[:, 1],
+            y + np.sin(h) * points[:, 0] + np.cos(h) * points[:, 1],
+            points[:, 2],
+        ]
+    )
 
 
 def _log_forecast(rec, scene: Scene, states: np.ndarray, forecast: dict) -> None:
@@ -225,8 +297,14 @@ def _log_forecast(rec, scene: Scene, states: np.ndarray, forecast: dict) -> None
         rec.set_time("step", sequence=step)
         rec.set_time("sim_time", duration=step * C.SIM_DT_S)
         seen = true.valid[:views]
-        rec.log("world/forecast/predicted", rr.Points3D(_to_world(predicted[k][seen], pose), colors=[[255, 80, 80]], radii=0.08))
-        rec.log("world/forecast/true", rr.Points3D(_to_world(true.points[:views][seen], pose), colors=[[80, 200, 80]], radii=0.08))
+        rec.log(
+            "world/forecast/predicted",
+            rr.Points3D(_to_world(predicted[k][seen], pose), colors=[[255, 80, 80]], radii=0.08),
+        )
+        rec.log(
+            "world/forecast/true",
+            rr.Points3D(_to_world(true.points[:views][seen], pose), colors=[[80, 200, 80]], radii=0.08),
+        )
 
 
 def _log_cameras(rec, cameras: tuple, pose: np.ndarray) -> None:
@@ -239,7 +317,10 @@ def _log_cameras(rec, cameras: tuple, pose: np.ndarray) -> None:
     frame = cameras[-1]
     for v in range(frame.rgb.shape[0]):
         rec.log(f"cameras/cam{v}/rgb", rr.Image(frame.rgb[v]))
-    rec.log("world/points", rr.Points3D(_to_world(frame.points[frame.valid], pose), colors=frame.rgb[frame.valid], radii=0.08))
+    rec.log(
+        "world/points",
+        rr.Points3D(_to_world(frame.points[frame.valid], pose), colors=frame.rgb[frame.valid], radii=0.08),
+    )
 
 
 def wants_recording(mode: str, record: SceneRecord) -> bool:
@@ -265,39 +346,82 @@ def record_drive(path: Path | str, drive, group) -> Path:
         _log_map(rec, Scene(drive.scene.identity, world.full_map, (), drive.scene.agents, drive.scene.ego))
         k0, n = world.k0, drive.step
         expert = world.tracks.ego_pose[k0 : k0 + n + 1]
-        rec.log("world/human", rr.LineStrips3D([_xyz(expert[:, :2], 0.15)], colors=[[60, 220, 60]], radii=0.08,
-                                               labels=["logged expert"]), static=True)
-        rec.log("world/rollout", rr.LineStrips3D([_xyz(drive.states[: n + 1, :2], 0.25)], colors=[[255, 140, 0]],
-                                                 radii=0.1, labels=["drive"]), static=True)
+        rec.log(
+            "world/human",
+            rr.LineStrips3D([_xyz(expert[:, :2], 0.15)], colors=[[60, 220, 60]], radii=0.08, labels=["logged expert"]),
+            static=True,
+        )
+        rec.log(
+            "world/rollout",
+            rr.LineStrips3D(
+                [_xyz(drive.states[: n + 1, :2], 0.25)], colors=[[255, 140, 0]], radii=0.1, labels=["drive"]
+            ),
+            static=True,
+        )
         lanes = {lane.id: lane for lane in world.full_map.lanes}
-        light_rows = [(j, lanes[lid].centerline[0]) for j, ids in enumerate(world.tracks.light_lane_ids) for lid in ids if lid in lanes]
+        light_rows = [
+            (j, lanes[lid].centerline[0])
+            for j, ids in enumerate(world.tracks.light_lane_ids)
+            for lid in ids
+            if lid in lanes
+        ]
         frames, calls = drive.frames(), {c.step: c for c in drive.calls}
-        windows = {int(round(w / C.SIM_DT_S)): r for w, r in zip((group.drive or {}).get("window_starts_s", []), group.windows())}
+        windows = {
+            int(round(w / C.SIM_DT_S)): r
+            for w, r in zip((group.drive or {}).get("window_starts_s", []), group.windows())
+        }
         for name in record.definition.names:
             rec.log(f"metrics/{name}", rr.SeriesLines(names=[name]), static=True)
         for step in range(n + 1):
             rec.set_time("step", sequence=step)
             rec.set_time("sim_time", duration=step * C.SIM_DT_S)
             if light_rows:
-                states = world.tracks.light_states[[j for j, _ in light_rows], min(k0 + step, world.tracks.light_states.shape[1] - 1)]
-                rec.log("world/lights", rr.Points3D(_xyz(np.array([p for _, p in light_rows]), 3.0),
-                                                    colors=[LIGHT_COLOURS[TrafficLightState(int(s))] for s in states], radii=0.6))
+                states = world.tracks.light_states[
+                    [j for j, _ in light_rows], min(k0 + step, world.tracks.light_states.shape[1] - 1)
+                ]
+                rec.log(
+                    "world/lights",
+                    rr.Points3D(
+                        _xyz(np.array([p for _, p in light_rows]), 3.0),
+                        colors=[LIGHT_COLOURS[TrafficLightState(int(s))] for s in states],
+                        radii=0.6,
+                    ),
+                )
             alive = frames.valid[:, step]
             if alive.any():
-                centers, half, rotations = _boxes(frames.x[alive, step], frames.y[alive, step], frames.heading[alive, step],
-                                                  frames.length_m[alive], frames.width_m[alive])
+                centers, half, rotations = _boxes(
+                    frames.x[alive, step],
+                    frames.y[alive, step],
+                    frames.heading[alive, step],
+                    frames.length_m[alive],
+                    frames.width_m[alive],
+                )
                 types = [t for t, a in zip(frames.types, alive) if a]
-                rec.log("world/agents", rr.Boxes3D(centers=centers, half_sizes=half, rotation_axis_angles=rotations,
-                                                   labels=[f"{i} {t.value}" for i, t in zip([i for i, a in zip(frames.ids, alive) if a], types)],
-                                                   class_ids=[AGENT_CLASS_IDS[t] for t in types]))
+                rec.log(
+                    "world/agents",
+                    rr.Boxes3D(
+                        centers=centers,
+                        half_sizes=half,
+                        rotation_axis_angles=rotations,
+                        labels=[f"{i} {t.value}" for i, t in zip([i for i, a in zip(frames.ids, alive) if a], types)],
+                        class_ids=[AGENT_CLASS_IDS[t] for t in types],
+                    ),
+                )
             else:
                 rec.log("world/agents", rr.Clear(recursive=False))
             _log_ego(rec, drive.states[step])
             if step in calls:
                 pose = drive.states[step, [S.X, S.Y, S.HEADING]]
                 planned = relative_to_absolute_poses(pose, calls[step].poses)
-                rec.log("world/plan", rr.LineStrips3D([_xyz(np.vstack([pose[None, :2], planned[:, :2]]), 0.3)],
-                                                      colors=[[0, 200, 255]], radii=0.12, labels=[f"plan at {step * C.SIM_DT_S:.1f} s"]))
+                rec.log(
+                    "world/plan",
+                    rr.LineStrips3D(
+                        [_xyz(np.vstack([pose[None, :2], planned[:, :2]]), 0.3)],
+                        colors=[[0, 200, 255]],
+                        radii=0.12,
+                        labels=[f"plan at {step * C.SIM_DT_S:.1f} s"],
+                    ),
+                )
             if step in windows:
                 rec.log("metrics/window_epdms", rr.Scalars(windows[step].epdms))
             _log_record(rec, record, step, "drive", f"{step * C.SIM_DT_S:.1f} s of the drive")

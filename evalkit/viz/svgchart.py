@@ -38,8 +38,10 @@ class _Frame:
 
 
 def _text(x: float, y: float, s: str, size: int = 11, anchor: str = "middle", extra: str = "") -> str:
-    return (f"<text x='{x:.1f}' y='{y:.1f}' font-size='{size}' text-anchor='{anchor}' {_FONT} {extra}>"
-            f"{html.escape(s)}</text>")
+    return (
+        f"<text x='{x:.1f}' y='{y:.1f}' font-size='{size}' text-anchor='{anchor}' {_FONT} {extra}>"
+        f"{html.escape(s)}</text>"
+    )
 
 
 def _nice_ticks(low: float, high: float, count: int = 5) -> list[float]:
@@ -54,7 +56,9 @@ def _nice_ticks(low: float, high: float, count: int = 5) -> list[float]:
 
 
 def _axes(f: _Frame, ylabel: str, xlabel: str = "") -> list[str]:
-    out = [f"<rect x='{f.left:.1f}' y='{f.top:.1f}' width='{f.width:.1f}' height='{f.height:.1f}' fill='none' stroke='#444'/>"]
+    out = [
+        f"<rect x='{f.left:.1f}' y='{f.top:.1f}' width='{f.width:.1f}' height='{f.height:.1f}' fill='none' stroke='#444'/>"
+    ]
     for t in _nice_ticks(f.y0, f.y1):
         y = f.y(t)
         out.append(f"<line x1='{f.left:.1f}' x2='{f.left + f.width:.1f}' y1='{y:.1f}' y2='{y:.1f}' stroke='#ddd'/>")
@@ -76,12 +80,21 @@ def _legend(names: list[str], left: float, top: float) -> list[str]:
 
 
 def _svg(width: float, height: float, body: list[str], title: str) -> str:
-    return (f"<svg xmlns='http://www.w3.org/2000/svg' role='img' viewBox='0 0 {width:.0f} {height:.0f}' "
-            f"width='{width:.0f}' height='{height:.0f}'><title>{html.escape(title)}</title>" + "".join(body) + "</svg>")
+    return (
+        f"<svg xmlns='http://www.w3.org/2000/svg' role='img' viewBox='0 0 {width:.0f} {height:.0f}' "
+        f"width='{width:.0f}' height='{height:.0f}'><title>{html.escape(title)}</title>" + "".join(body) + "</svg>"
+    )
 
 
-def grouped_bars(categories: list[str], series: dict[str, list[float]], ylabel: str, title: str,
-                 y_max: float = 105.0, width: float = 900.0, height: float = 260.0) -> str:
+def grouped_bars(
+    categories: list[str],
+    series: dict[str, list[float]],
+    ylabel: str,
+    title: str,
+    y_max: float = 105.0,
+    width: float = 900.0,
+    height: float = 260.0,
+) -> str:
     """One group of bars per category, one bar per series (legend in series order); NaN values draw no bar;
     a category's label may hold newlines (one text line each)."""
     f = _Frame(60, 28, width - 75, height - 78, 0.0, float(len(categories)), 0.0, y_max)
@@ -93,16 +106,25 @@ def grouped_bars(categories: list[str], series: dict[str, list[float]], ylabel: 
             if value is None or not np.isfinite(value):
                 continue
             x, top = f.x(c + 0.1 + s * slot), f.y(min(float(value), y_max))
-            body.append(f"<rect x='{x:.1f}' y='{top:.1f}' width='{f.x(slot) - f.x(0):.1f}' "
-                        f"height='{f.y(0) - top:.1f}' fill='{colour}'><title>{html.escape(f'{value:.1f}')}</title></rect>")
+            body.append(
+                f"<rect x='{x:.1f}' y='{top:.1f}' width='{f.x(slot) - f.x(0):.1f}' "
+                f"height='{f.y(0) - top:.1f}' fill='{colour}'><title>{html.escape(f'{value:.1f}')}</title></rect>"
+            )
     for c, name in enumerate(categories):  # a label's lines are split at newlines
         for line, part in enumerate(name.split("\n")):
             body.append(_text(f.x(c + 0.5), f.top + f.height + 15 + 11 * line, part, 10))
     return _svg(width, height, body, title)
 
 
-def step_histograms(series: dict[str, np.ndarray], bins: np.ndarray, xlabel: str, ylabel: str, title: str,
-                    width: float = 900.0, height: float = 260.0) -> str:
+def step_histograms(
+    series: dict[str, np.ndarray],
+    bins: np.ndarray,
+    xlabel: str,
+    ylabel: str,
+    title: str,
+    width: float = 900.0,
+    height: float = 260.0,
+) -> str:
     """The histogram of each series over ``bins`` as an unfilled step outline (they overlap legibly)."""
     counts = {name: np.histogram(np.asarray(v, float)[np.isfinite(v)], bins=bins)[0] for name, v in series.items()}
     top = max([int(c.max()) for c in counts.values() if len(c)] + [1])
@@ -120,8 +142,15 @@ def step_histograms(series: dict[str, np.ndarray], bins: np.ndarray, xlabel: str
     return _svg(width, height, body, title)
 
 
-def scatter(series: dict[str, tuple[np.ndarray, np.ndarray]], xlabel: str, ylabel: str, title: str,
-            lim: tuple[float, float] = (0.0, 100.0), width: float = 560.0, height: float = 520.0) -> str:
+def scatter(
+    series: dict[str, tuple[np.ndarray, np.ndarray]],
+    xlabel: str,
+    ylabel: str,
+    title: str,
+    lim: tuple[float, float] = (0.0, 100.0),
+    width: float = 560.0,
+    height: float = 520.0,
+) -> str:
     """One point per (x, y) of every series (legend in series order) on square axes ``lim``, with the diagonal."""
     f = _Frame(60, 46, width - 80, height - 100, lim[0], lim[1], lim[0], lim[1])
     body = _axes(f, ylabel, xlabel)
@@ -130,11 +159,15 @@ def scatter(series: dict[str, tuple[np.ndarray, np.ndarray]], xlabel: str, ylabe
         body += _legend(names[row : row + 4], f.left + 4, 6 + 13 * (row // 4))
     for t in _nice_ticks(f.x0, f.x1):
         body.append(_text(f.x(t), f.top + f.height + 15, f"{t:g}", 10))
-    body.append(f"<line x1='{f.x(lim[0]):.1f}' y1='{f.y(lim[0]):.1f}' x2='{f.x(lim[1]):.1f}' y2='{f.y(lim[1]):.1f}' "
-                "stroke='#999' stroke-dasharray='4 3'/>")
+    body.append(
+        f"<line x1='{f.x(lim[0]):.1f}' y1='{f.y(lim[0]):.1f}' x2='{f.x(lim[1]):.1f}' y2='{f.y(lim[1]):.1f}' "
+        "stroke='#999' stroke-dasharray='4 3'/>"
+    )
     for s, (xs, ys) in enumerate(series.values()):
         colour = PALETTE[s % len(PALETTE)]
         for x, y in zip(np.asarray(xs, float), np.asarray(ys, float)):
             if math.isfinite(x) and math.isfinite(y):
-                body.append(f"<circle cx='{f.x(x):.1f}' cy='{f.y(y):.1f}' r='2.6' fill='{colour}' fill-opacity='0.55'/>")
+                body.append(
+                    f"<circle cx='{f.x(x):.1f}' cy='{f.y(y):.1f}' r='2.6' fill='{colour}' fill-opacity='0.55'/>"
+                )
     return _svg(width, height, body, title)

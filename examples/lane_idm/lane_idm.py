@@ -24,7 +24,9 @@ class LaneIDMPlanner:
 
     requires_scene = True
 
-    def __init__(self, headway_s: float = 1.5, min_gap_m: float = 2.0, accel_mps2: float = 1.5, decel_mps2: float = 3.0):
+    def __init__(
+        self, headway_s: float = 1.5, min_gap_m: float = 2.0, accel_mps2: float = 1.5, decel_mps2: float = 3.0
+    ):
         self.headway_s, self.min_gap_m = float(headway_s), float(min_gap_m)
         self.accel_mps2, self.decel_mps2 = float(accel_mps2), float(decel_mps2)
 
@@ -44,7 +46,9 @@ class LaneIDMPlanner:
         for _ in range(int(HORIZON_S / DT_S)):
             for _ in range(5):  # integrate at 0.1 s
                 dv = v - lead_speed
-                desired = self.min_gap_m + max(0.0, v * self.headway_s + v * dv / (2 * np.sqrt(self.accel_mps2 * self.decel_mps2)))
+                desired = self.min_gap_m + max(
+                    0.0, v * self.headway_s + v * dv / (2 * np.sqrt(self.accel_mps2 * self.decel_mps2))
+                )
                 acc = self.accel_mps2 * (1 - (v / max(limit, 0.1)) ** 4 - (desired / max(gap, 0.1)) ** 2)
                 acc = float(np.clip(acc, -self.decel_mps2 * 2, self.accel_mps2))
                 v = max(0.0, v + acc * 0.1)
@@ -80,12 +84,17 @@ class LaneIDMPlanner:
             options = [lanes[s] for s in lane.successors if s in lanes]
             if not options:
                 break
-            lane = max(options, key=lambda ln: turn * _turning(ln.centerline) - 0.1 * abs(_turning(ln.centerline)) * (turn == 0))
+            lane = max(
+                options,
+                key=lambda ln: turn * _turning(ln.centerline) - 0.1 * abs(_turning(ln.centerline)) * (turn == 0),
+            )
             points.append(lane.centerline[1:])
             length += float(np.sum(np.linalg.norm(np.diff(lane.centerline, axis=0), axis=1)))
         path = np.concatenate([p for p in points if len(p)])
         keep = np.concatenate([[True], np.linalg.norm(np.diff(path, axis=0), axis=1) > 1e-3])
-        return path[keep] if keep.sum() >= 2 else np.vstack([xy, xy + 1e-3 * np.array([np.cos(heading), np.sin(heading)])])
+        return (
+            path[keep] if keep.sum() >= 2 else np.vstack([xy, xy + 1e-3 * np.array([np.cos(heading), np.sin(heading)])])
+        )
 
     @staticmethod
     def _speed_limit(scene: Scene, xy: np.ndarray) -> float:

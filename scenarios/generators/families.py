@@ -5,14 +5,32 @@ a light change) are placed around it. Builders draw every random choice from ``r
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 from highway_env.road.road import RoadNetwork
 
-from evalkit.core.highway.spec import EdgeInfo, ExpertSpec, LightSpec, PedestrianSpec, StaticSpec, VehicleSpec, WorldSpec
+from evalkit.core.highway.spec import (
+    EdgeInfo,
+    ExpertSpec,
+    LightSpec,
+    PedestrianSpec,
+    StaticSpec,
+    VehicleSpec,
+    WorldSpec,
+)
 from evalkit.core.types import AgentType
-from evalkit.scenarios.generators.road_shapes import DASHED, NO_LINE, SOLID, annulus_ring, arc, rectangle, right_of, straight, unit
+from evalkit.scenarios.generators.road_shapes import (
+    DASHED,
+    NO_LINE,
+    SOLID,
+    annulus_ring,
+    arc,
+    rectangle,
+    right_of,
+    straight,
+    unit,
+)
 
 DIFFICULTIES = ("easy", "medium", "hard")
 _DENSITY = {"easy": 0.6, "medium": 1.0, "hard": 1.5}
@@ -25,52 +43,134 @@ _QUEUE_HEADWAY_S = {"easy": (2.5, 3.5), "medium": (2.0, 3.0), "hard": (1.5, 2.5)
 LANE_W = 4.0
 
 
-def _multilane(net: RoadNetwork, a: str, b: str, x0: float, x1: float, n: int, limit: float, y0: float = 0.0) -> None:
-    for k in range(n):
-        lines = (SOLID if k == 0 else DASHED, SOLID if k == n - 1 else NO_LINE)
-        net.add_lane(a, b, straight([x0, y0 + LANE_W * k], [x1, y0 + LANE_W * k], LANE_W, limit, lines))
+def _multilane(
+    net: RoadNetwork, a: str, b: str, *, x0_m: float, x1_m: float, lanes: int, speed_limit_mps: float, y0_m: float = 0.0
+) -> None:
+    """``lanes`` parallel straight lanes from node ``a`` to ``b`` along x (highway-env's frame), lane 0 at
+    ``y0_m``, each :data:`LANE_W` wide, solid outer lines and dashed ones between."""
+    for k in range(lanes):
+        lines = (SOLID if k == 0 else DASHED, SOLID if k == lanes - 1 else NO_LINE)
+        net.add_lane(
+            a, b, straight([x0_m, y0_m + LANE_W * k], [x1_m, y0_m + LANE_W * k], LANE_W, speed_limit_mps, lines)
+        )
 
 
-def _stream(rng, lanes, s_range, gap_range, speed_range, density, destination=None, lane_change=True, avoid=None, net=None):
-    """IDM vehicles along each lane with random gaps [m]; ``avoid`` = (lane, s) keeps 15 m clear around the ego;
-    with ``net`` given, positions stay within each lane's length."""
+def _stream(
+    rng,
+    lanes,
+    *,
+    s_range_m,
+    gap_range_m,
+    speed_range_mps,
+    density,
+    destination=None,
+    lane_change=True,
+    avoid=None,
+    net=None,
+) -> list[VehicleSpec]:
+    """IDM vehicles along each of ``lanes`` between the arc lengths ``s_range_m`` [m], spaced by gaps drawn from
+    ``gap_range_m`` [m] divided by ``density``, each at a speed drawn from ``speed_range_mps`` (its target up to 15 %
+    faster), heading for ``destination``; ``avoid`` = (lane, s) keeps 15 m clear around the ego; with ``net``
+    given, positions stay within each lane's length."""
     out = []
     for lane in lanes:
-        s = s_range[0] + rng.uniform(0, gap_range[1])
-        s_max = s_range[1] if net is None else min(s_range[1], net.get_lane(lane).length - 2.0)
+        s = s_range_m[0] + rng.uniform(0, gap_range_m[1])
+        s_max = s_range_m[1] if net is None else min(s_range_m[1], net.get_lane(lane).length - 2.0)
         while s < s_max:
             if avoid is None or lane != avoid[0] or abs(s - avoid[1]) > 15.0:
-                speed = rng.uniform(*speed_range)
-                out.append(VehicleSpec(lane, float(s), float(speed), float(speed * rng.uniform(1.0, 1.15)), destination, lane_change,
-                                       length_m=float(rng.uniform(4.2, 5.2)), width_m=float(rng.uniform(1.8, 2.1))))
-            s += rng.uniform(*gap_range) / density
+                speed = rng.uniform(*speed_range_mps)
+                out.append(
+                    VehicleSpec(
+                        lane,
+                        s_m=float(s),
+                        speed_mps=float(speed),
+                        target_speed_mps=float(speed * rng.uniform(1.0, 1.15)),
+                        destination=destination,
+                        lane_change=lane_change,
+                        length_m=float(rng.uniform(4.2, 5.2)),
+                        width_m=float(rng.uniform(1.8, 2.1)),
+                    )
+                )
+            s += rng.uniform(*gap_range_m) / density
     return out
 
 
 def highway_cruise(rng, difficulty, t0_s):
+    """A 3-4 lane highway at 22-28 m/s with the tail of a slow queue ahead in the ego's lane, reached within a
+    few seconds of the scored frame: the expert brakes or changes lanes."""
     n = int(rng.integers(3, 5))
     net = RoadNetwork()
-    _multilane(net, "a", "b", 0.0, 1500.0, n, 30.0)
+    _multilane(net, "a", "b", x0_m=0.0, x1_m=1500.0, lanes=n, speed_limit_mps=30.0)
     ego_lane = ("a", "b", int(rng.integers(0, n)))
     ego_s = 250.0
     speed = float(rng.uniform(22, 28))
-    traffic = _stream(rng, [("a", "b", k) for k in range(n)], (60.0, 620.0), (30.0, 60.0), (20.0, 29.0), _DENSITY[difficulty], "b", True, (ego_lane, ego_s))
+    traffic = _stream(
+        rng,
+        [("a", "b", k) for k in range(n)],
+        s_range_m=(60.0, 620.0),
+        gap_range_m=(30.0, 60.0),
+        speed_range_mps=(20.0, 29.0),
+        density=_DENSITY[difficulty],
+        destination="b",
+        lane_change=True,
+        avoid=(ego_lane, ego_s),
+    )
     # gen-6: the tail of a slow queue in the ego's lane, reached within a few seconds of the scored frame at the
     # ego's speed, so the expert must brake or change lanes (the situations NAVSIM's curation keeps on highways)
     slow = float(rng.uniform(*_QUEUE_SPEED[difficulty]))
     tail_s = ego_s + speed * t0_s + speed * float(rng.uniform(*_QUEUE_HEADWAY_S[difficulty])) - slow * t0_s
-    queue = [VehicleSpec(ego_lane, tail_s + 9.0 * i, slow, slow, "b", False, length_m=4.8, width_m=1.9) for i in range(3)]
+    queue = [
+        VehicleSpec(
+            ego_lane,
+            s_m=tail_s + 9.0 * i,
+            speed_mps=slow,
+            target_speed_mps=slow,
+            destination="b",
+            lane_change=False,
+            length_m=4.8,
+            width_m=1.9,
+        )
+        for i in range(3)
+    ]
     traffic = [v for v in traffic if not (v.lane == ego_lane and v.s_m > ego_s)]
-    expert = ExpertSpec(ego_lane, ego_s, speed, float(rng.uniform(25, 30)), "b", lane_change=True)
-    return WorldSpec("highway_cruise", difficulty, net, {}, expert, queue + traffic, route_edges=[("a", "b")], tags=("queue_ahead",))
+    expert = ExpertSpec(
+        ego_lane,
+        s_m=ego_s,
+        speed_mps=speed,
+        target_speed_mps=float(rng.uniform(25, 30)),
+        destination="b",
+        lane_change=True,
+    )
+    return WorldSpec(
+        "highway_cruise",
+        difficulty=difficulty,
+        network=net,
+        edges={},
+        expert=expert,
+        vehicles=queue + traffic,
+        route_edges=[("a", "b")],
+        tags=("queue_ahead",),
+    )
 
 
 def stop_and_go(rng, difficulty, t0_s):
+    """A 3-lane road whose vehicles ahead of the ego alternate between a crawl and ~10 m/s in waves of 3-5 s:
+    the expert follows the queue's stop-and-go."""
     net = RoadNetwork()
-    _multilane(net, "a", "b", 0.0, 1000.0, 3, 20.0)
+    _multilane(net, "a", "b", x0_m=0.0, x1_m=1000.0, lanes=3, speed_limit_mps=20.0)
     ego_lane = ("a", "b", int(rng.integers(0, 3)))
     ego_s = 200.0
-    traffic = _stream(rng, [("a", "b", k) for k in range(3)], (150.0, 330.0), (11.0, 18.0), (4.0, 9.0), _DENSITY[difficulty], "b", False, (ego_lane, ego_s))
+    traffic = _stream(
+        rng,
+        [("a", "b", k) for k in range(3)],
+        s_range_m=(150.0, 330.0),
+        gap_range_m=(11.0, 18.0),
+        speed_range_mps=(4.0, 9.0),
+        density=_DENSITY[difficulty],
+        destination="b",
+        lane_change=False,
+        avoid=(ego_lane, ego_s),
+    )
     period = float(rng.uniform(3.0, 5.0))
     low, high = float(rng.uniform(0.0, 2.0)), float(rng.uniform(8.0, 12.0))
     waved = []
@@ -78,17 +178,45 @@ def stop_and_go(rng, difficulty, t0_s):
         if v.s_m > ego_s:
             phase = float(rng.uniform(0, period))
             sched = tuple((phase + i * period, low if i % 2 == 0 else high) for i in range(12))
-            waved.append(VehicleSpec(v.lane, v.s_m, v.speed_mps, high, v.destination, False, speed_schedule=sched,
-                                     length_m=v.length_m, width_m=v.width_m))
+            waved.append(
+                VehicleSpec(
+                    v.lane,
+                    s_m=v.s_m,
+                    speed_mps=v.speed_mps,
+                    target_speed_mps=high,
+                    destination=v.destination,
+                    lane_change=False,
+                    speed_schedule=sched,
+                    length_m=v.length_m,
+                    width_m=v.width_m,
+                )
+            )
         else:
             waved.append(v)
-    expert = ExpertSpec(ego_lane, ego_s, float(rng.uniform(4, 8)), 12.0, "b", lane_change=False)
-    return WorldSpec("stop_and_go", difficulty, net, {}, expert, waved, route_edges=[("a", "b")])
+    expert = ExpertSpec(
+        ego_lane,
+        s_m=ego_s,
+        speed_mps=float(rng.uniform(4, 8)),
+        target_speed_mps=12.0,
+        destination="b",
+        lane_change=False,
+    )
+    return WorldSpec(
+        "stop_and_go",
+        difficulty=difficulty,
+        network=net,
+        edges={},
+        expert=expert,
+        vehicles=waved,
+        route_edges=[("a", "b")],
+    )
 
 
 def cut_in(rng, difficulty, t0_s):
+    """A 3-lane road where a vehicle beside and ahead of the ego changes into its lane around the scored frame,
+    then brakes (harder at higher difficulty), so the ego must brake as well."""
     net = RoadNetwork()
-    _multilane(net, "a", "b", 0.0, 1200.0, 3, 25.0)
+    _multilane(net, "a", "b", x0_m=0.0, x1_m=1200.0, lanes=3, speed_limit_mps=25.0)
     ego_lane = ("a", "b", 1)
     ego_speed = float(rng.uniform(15, 22))
     ego_s = 200.0
@@ -99,17 +227,50 @@ def cut_in(rng, difficulty, t0_s):
     cut_time = float(t0_s + rng.uniform(-0.5, 1.5))
     # gen-6: once in the ego's lane the cutter brakes, so the ego has to as well
     brake = ((cut_time + float(rng.uniform(0.5, 1.5)), ego_speed * float(rng.uniform(*_BRAKE_TO[difficulty]))),)
-    cutter = VehicleSpec(("a", "b", side), cutter_s, ego_speed * 0.98, ego_speed * 0.98, "b", False,
-                         forced_lane_change=(cut_time, ego_lane), speed_schedule=brake, length_m=4.8, width_m=1.9)
-    traffic = _stream(rng, [("a", "b", k) for k in range(3)], (80.0, 520.0), (35.0, 70.0), (15.0, 22.0), _DENSITY[difficulty], "b", True, (ego_lane, ego_s))
+    cutter = VehicleSpec(
+        ("a", "b", side),
+        s_m=cutter_s,
+        speed_mps=ego_speed * 0.98,
+        target_speed_mps=ego_speed * 0.98,
+        destination="b",
+        lane_change=False,
+        forced_lane_change=(cut_time, ego_lane),
+        speed_schedule=brake,
+        length_m=4.8,
+        width_m=1.9,
+    )
+    traffic = _stream(
+        rng,
+        [("a", "b", k) for k in range(3)],
+        s_range_m=(80.0, 520.0),
+        gap_range_m=(35.0, 70.0),
+        speed_range_mps=(15.0, 22.0),
+        density=_DENSITY[difficulty],
+        destination="b",
+        lane_change=True,
+        avoid=(ego_lane, ego_s),
+    )
     traffic = [v for v in traffic if not (v.lane[2] == side and abs(v.s_m - cutter_s) < 20.0)]
-    expert = ExpertSpec(ego_lane, ego_s, ego_speed, ego_speed * 1.05, "b", lane_change=False)
-    return WorldSpec("cut_in", difficulty, net, {}, expert, [cutter] + traffic, route_edges=[("a", "b")], tags=(f"cut_from_lane_{side}",))
+    expert = ExpertSpec(
+        ego_lane, s_m=ego_s, speed_mps=ego_speed, target_speed_mps=ego_speed * 1.05, destination="b", lane_change=False
+    )
+    return WorldSpec(
+        "cut_in",
+        difficulty=difficulty,
+        network=net,
+        edges={},
+        expert=expert,
+        vehicles=[cutter] + traffic,
+        route_edges=[("a", "b")],
+        tags=(f"cut_from_lane_{side}",),
+    )
 
 
 def blocked_lane(rng, difficulty, t0_s):
+    """A 2-lane road whose ego lane is blocked 25-55 m ahead at the scored frame (a stopped vehicle, cones, a
+    barrier or debris): the expert changes lanes around it."""
     net = RoadNetwork()
-    _multilane(net, "a", "b", 0.0, 800.0, 2, 15.0)
+    _multilane(net, "a", "b", x0_m=0.0, x1_m=800.0, lanes=2, speed_limit_mps=15.0)
     ego_lane = ("a", "b", int(rng.integers(0, 2)))
     ego_s = 150.0
     speed = float(rng.uniform(9, 13))
@@ -118,32 +279,98 @@ def blocked_lane(rng, difficulty, t0_s):
     kind = str(rng.choice(["stopped_vehicle", "cones", "barrier", "debris"]))
     statics, vehicles = [], []
     if kind == "stopped_vehicle":
-        vehicles.append(VehicleSpec(ego_lane, block_s, 0.0, 0.0, None, False, stopped=True, length_m=4.8, width_m=2.0))
+        vehicles.append(
+            VehicleSpec(
+                ego_lane,
+                s_m=block_s,
+                speed_mps=0.0,
+                target_speed_mps=0.0,
+                destination=None,
+                lane_change=False,
+                stopped=True,
+                length_m=4.8,
+                width_m=2.0,
+            )
+        )
     elif kind == "cones":
         for i in range(4):
             p = lane.position(block_s + 3.0 * i, -1.2 + 0.8 * i)
-            statics.append(StaticSpec(AgentType.TRAFFIC_CONE, (float(p[0]), float(p[1])), 0.0, 0.5, 0.5))
+            statics.append(
+                StaticSpec(
+                    AgentType.TRAFFIC_CONE, position=(float(p[0]), float(p[1])), heading=0.0, length_m=0.5, width_m=0.5
+                )
+            )
     elif kind == "barrier":
         p = lane.position(block_s, 0.0)
-        statics.append(StaticSpec(AgentType.BARRIER, (float(p[0]), float(p[1])), float(np.pi / 2), 3.0, 0.6))
+        statics.append(
+            StaticSpec(
+                AgentType.BARRIER,
+                position=(float(p[0]), float(p[1])),
+                heading=float(np.pi / 2),
+                length_m=3.0,
+                width_m=0.6,
+            )
+        )
     else:
         p = lane.position(block_s, float(rng.uniform(-0.8, 0.8)))
-        statics.append(StaticSpec(AgentType.GENERIC_OBJECT, (float(p[0]), float(p[1])), float(rng.uniform(0, np.pi)), 1.2, 0.8))
+        statics.append(
+            StaticSpec(
+                AgentType.GENERIC_OBJECT,
+                position=(float(p[0]), float(p[1])),
+                heading=float(rng.uniform(0, np.pi)),
+                length_m=1.2,
+                width_m=0.8,
+            )
+        )
     other = ("a", "b", 1 - ego_lane[2])
-    vehicles += _stream(rng, [other], (40.0, 600.0), (30.0, 60.0), (9.0, 14.0), _DENSITY[difficulty], "b", False)
-    vehicles += [v for v in _stream(rng, [ego_lane], (40.0, block_s - 20.0), (30.0, 60.0), (9.0, 13.0), _DENSITY[difficulty], "b", True, (ego_lane, ego_s))]
-    expert = ExpertSpec(ego_lane, ego_s, speed, speed, "b", lane_change=True)
-    return WorldSpec("blocked_lane", difficulty, net, {}, expert, vehicles, statics=statics, route_edges=[("a", "b")], tags=(kind,))
+    vehicles += _stream(
+        rng,
+        [other],
+        s_range_m=(40.0, 600.0),
+        gap_range_m=(30.0, 60.0),
+        speed_range_mps=(9.0, 14.0),
+        density=_DENSITY[difficulty],
+        destination="b",
+        lane_change=False,
+    )
+    vehicles += [
+        v
+        for v in _stream(
+            rng,
+            [ego_lane],
+            s_range_m=(40.0, block_s - 20.0),
+            gap_range_m=(30.0, 60.0),
+            speed_range_mps=(9.0, 13.0),
+            density=_DENSITY[difficulty],
+            destination="b",
+            lane_change=True,
+            avoid=(ego_lane, ego_s),
+        )
+    ]
+    expert = ExpertSpec(ego_lane, s_m=ego_s, speed_mps=speed, target_speed_mps=speed, destination="b", lane_change=True)
+    return WorldSpec(
+        "blocked_lane",
+        difficulty=difficulty,
+        network=net,
+        edges={},
+        expert=expert,
+        vehicles=vehicles,
+        statics=statics,
+        route_edges=[("a", "b")],
+        tags=(kind,),
+    )
 
 
 def on_ramp_merge(rng, difficulty, t0_s):
+    """A 2-lane highway with an on-ramp and an acceleration lane that ends: the ego starts on the ramp (merging)
+    or on the main line (letting merging traffic in)."""
     net = RoadNetwork()
     limit = 22.0
-    _multilane(net, "a", "b", 0.0, 300.0, 2, limit)
+    _multilane(net, "a", "b", x0_m=0.0, x1_m=300.0, lanes=2, speed_limit_mps=limit)
     net.add_lane("b", "c", straight([300, 0], [420, 0], LANE_W, limit, (SOLID, DASHED)))
     net.add_lane("b", "c", straight([300, 4], [420, 4], LANE_W, limit, (NO_LINE, DASHED)))
     net.add_lane("b", "c", straight([300, 8], [420, 8], LANE_W, limit, (NO_LINE, SOLID)))
-    _multilane(net, "c", "d", 420.0, 1200.0, 2, limit)
+    _multilane(net, "c", "d", x0_m=420.0, x1_m=1200.0, lanes=2, speed_limit_mps=limit)
     net.add_lane("j", "b", straight([100, 8 + 20], [300, 8], LANE_W, 18.0, (SOLID, SOLID)))
     on_ramp = bool(rng.random() < 0.5)
     speed = float(rng.uniform(14, 19))
@@ -155,14 +382,54 @@ def on_ramp_merge(rng, difficulty, t0_s):
         lane, route = ("a", "b", 1), [("a", "b"), ("b", "c"), ("c", "d")]
         s = float(rng.uniform(120, 220))
     d = _DENSITY[difficulty]
-    traffic = _stream(rng, [("a", "b", 0), ("a", "b", 1)], (20.0, 290.0), (30.0, 55.0), (16.0, 21.0), d, "d", True, (lane, s) if not on_ramp else None)
-    traffic += _stream(rng, [("j", "b", 0)], (0.0, 190.0), (35.0, 70.0), (13.0, 17.0), d, "d", True, (lane, s) if on_ramp else None)
-    traffic += _stream(rng, [("c", "d", 0), ("c", "d", 1)], (0.0, 400.0), (30.0, 55.0), (16.0, 21.0), d, "d", True)
-    expert = ExpertSpec(lane, s, speed, 20.0, "d", lane_change=True)
-    return WorldSpec("on_ramp_merge", difficulty, net, {}, expert, traffic, route_edges=route, tags=("on_ramp" if on_ramp else "mainline",))
+    traffic = _stream(
+        rng,
+        [("a", "b", 0), ("a", "b", 1)],
+        s_range_m=(20.0, 290.0),
+        gap_range_m=(30.0, 55.0),
+        speed_range_mps=(16.0, 21.0),
+        density=d,
+        destination="d",
+        lane_change=True,
+        avoid=(lane, s) if not on_ramp else None,
+    )
+    traffic += _stream(
+        rng,
+        [("j", "b", 0)],
+        s_range_m=(0.0, 190.0),
+        gap_range_m=(35.0, 70.0),
+        speed_range_mps=(13.0, 17.0),
+        density=d,
+        destination="d",
+        lane_change=True,
+        avoid=(lane, s) if on_ramp else None,
+    )
+    traffic += _stream(
+        rng,
+        [("c", "d", 0), ("c", "d", 1)],
+        s_range_m=(0.0, 400.0),
+        gap_range_m=(30.0, 55.0),
+        speed_range_mps=(16.0, 21.0),
+        density=d,
+        destination="d",
+        lane_change=True,
+    )
+    expert = ExpertSpec(lane, s_m=s, speed_mps=speed, target_speed_mps=20.0, destination="d", lane_change=True)
+    return WorldSpec(
+        "on_ramp_merge",
+        difficulty=difficulty,
+        network=net,
+        edges={},
+        expert=expert,
+        vehicles=traffic,
+        route_edges=route,
+        tags=("on_ramp" if on_ramp else "mainline",),
+    )
 
 
 def curved_road(rng, difficulty, t0_s):
+    """A 2-lane road: a straight, a 60-90 degree curve of radius 45-110 m (left or right) at a speed limit the
+    radius allows, and a straight; hard experts sometimes cut the corner."""
     net = RoadNetwork()
     radius = float(rng.uniform(45, 110))
     sweep = float(rng.uniform(np.pi / 3, np.pi / 2))
@@ -175,21 +442,61 @@ def curved_road(rng, difficulty, t0_s):
         net.add_lane("a", "b", straight([0, y], [x_b, y], LANE_W, limit, lines))
         if right:  # centre below the road on screen; lane k is nearer the centre
             center, r, phi0 = np.array([x_b, radius]), radius - y, -np.pi / 2
-            lane = arc(center, r, center + r * np.array([np.cos(phi0), np.sin(phi0)]), center + r * np.array([np.cos(phi0 + sweep), np.sin(phi0 + sweep)]), True, LANE_W, limit, lines)
+            lane = arc(
+                center,
+                r,
+                center + r * np.array([np.cos(phi0), np.sin(phi0)]),
+                center + r * np.array([np.cos(phi0 + sweep), np.sin(phi0 + sweep)]),
+                True,
+                LANE_W,
+                limit,
+                lines,
+            )
         else:
             center, r, phi0 = np.array([x_b, -radius]), radius + y, np.pi / 2
-            lane = arc(center, r, center + r * np.array([np.cos(phi0), np.sin(phi0)]), center + r * np.array([np.cos(phi0 - sweep), np.sin(phi0 - sweep)]), False, LANE_W, limit, lines)
+            lane = arc(
+                center,
+                r,
+                center + r * np.array([np.cos(phi0), np.sin(phi0)]),
+                center + r * np.array([np.cos(phi0 - sweep), np.sin(phi0 - sweep)]),
+                False,
+                LANE_W,
+                limit,
+                lines,
+            )
         net.add_lane("b", "c", lane)
         end, heading = lane.position(lane.length, 0.0), lane.heading_at(lane.length)
         net.add_lane("c", "d", straight(end, end + 300.0 * unit(heading), LANE_W, limit, lines))
     ego_lane = ("a", "b", int(rng.integers(0, 2)))
     speed = float(limit * rng.uniform(0.8, 0.95))
     s = max(5.0, x_b - speed * (t0_s + rng.uniform(-1.0, 2.5)))
-    traffic = _stream(rng, [("a", "b", k) for k in range(2)] + [("b", "c", k) for k in range(2)], (0.0, 110.0), (30.0, 60.0), (speed * 0.8, speed), _DENSITY[difficulty], "d", False, (ego_lane, s), net)
+    traffic = _stream(
+        rng,
+        [("a", "b", k) for k in range(2)] + [("b", "c", k) for k in range(2)],
+        s_range_m=(0.0, 110.0),
+        gap_range_m=(30.0, 60.0),
+        speed_range_mps=(speed * 0.8, speed),
+        density=_DENSITY[difficulty],
+        destination="d",
+        lane_change=False,
+        avoid=(ego_lane, s),
+        net=net,
+    )
     cut = float(rng.uniform(0.8, 1.6)) if (difficulty == "hard" or rng.random() < 0.2) else 0.0
-    expert = ExpertSpec(ego_lane, s, speed, limit, "d", lane_change=False, corner_cut_m=cut)
+    expert = ExpertSpec(
+        ego_lane, s_m=s, speed_mps=speed, target_speed_mps=limit, destination="d", lane_change=False, corner_cut_m=cut
+    )
     tags = ("right_curve" if right else "left_curve",) + (("corner_cut",) if cut else ())
-    return WorldSpec("curved_road", difficulty, net, {}, expert, traffic, route_edges=[("a", "b"), ("b", "c"), ("c", "d")], tags=tags)
+    return WorldSpec(
+        "curved_road",
+        difficulty=difficulty,
+        network=net,
+        edges={},
+        expert=expert,
+        vehicles=traffic,
+        route_edges=[("a", "b"), ("b", "c"), ("c", "d")],
+        tags=tags,
+    )
 
 
 def _two_way(net: RoadNetwork, length: float, limit: float) -> None:
@@ -198,28 +505,65 @@ def _two_way(net: RoadNetwork, length: float, limit: float) -> None:
 
 
 def two_way_road(rng, difficulty, t0_s):
+    """One lane each way; sometimes a car park beside the road (drivable, off the route, so driving into it
+    costs DDC, not DAC)."""
     net = RoadNetwork()
     limit = float(rng.uniform(11, 15))
     _two_way(net, 900.0, limit)
     s = 150.0
     speed = float(limit * rng.uniform(0.8, 1.0))
     d = _DENSITY[difficulty]
-    traffic = _stream(rng, [("a", "b", 0)], (20.0, 700.0), (35.0, 70.0), (speed * 0.9, limit), d, "b", False, (("a", "b", 0), s))
-    traffic += _stream(rng, [("b", "a", 0)], (100.0, 880.0), (25.0, 50.0), (limit * 0.8, limit), d * 1.3, "a", False)
-    expert = ExpertSpec(("a", "b", 0), s, speed, limit, "b")
+    traffic = _stream(
+        rng,
+        [("a", "b", 0)],
+        s_range_m=(20.0, 700.0),
+        gap_range_m=(35.0, 70.0),
+        speed_range_mps=(speed * 0.9, limit),
+        density=d,
+        destination="b",
+        lane_change=False,
+        avoid=(("a", "b", 0), s),
+    )
+    traffic += _stream(
+        rng,
+        [("b", "a", 0)],
+        s_range_m=(100.0, 880.0),
+        gap_range_m=(25.0, 50.0),
+        speed_range_mps=(limit * 0.8, limit),
+        density=d * 1.3,
+        destination="a",
+        lane_change=False,
+    )
+    expert = ExpertSpec(("a", "b", 0), s_m=s, speed_mps=speed, target_speed_mps=limit, destination="b")
     carparks, statics, tags = [], [], ()
     if rng.random() < 0.5:  # a car park beside the road: drivable (DAC 1) but off the route (DDC counts)
         x0 = s + speed * t0_s + float(rng.uniform(5.0, 30.0))
         carparks.append(rectangle(x0 + 25.0, LANE_W + 9.0, 25.0, 9.0))
         for j in range(int(rng.integers(2, 6))):
             px = x0 + 4.0 + 9.0 * j
-            statics.append(StaticSpec(AgentType.VEHICLE, (px, LANE_W + 12.0), float(np.pi / 2), 4.6, 1.9))
+            statics.append(
+                StaticSpec(
+                    AgentType.VEHICLE, position=(px, LANE_W + 12.0), heading=float(np.pi / 2), length_m=4.6, width_m=1.9
+                )
+            )
         tags = ("car_park",)
-    return WorldSpec("two_way_road", difficulty, net, {}, expert, traffic, statics=statics, carparks=carparks,
-                     route_edges=[("a", "b")], tags=tags)
+    return WorldSpec(
+        "two_way_road",
+        difficulty=difficulty,
+        network=net,
+        edges={},
+        expert=expert,
+        vehicles=traffic,
+        statics=statics,
+        carparks=carparks,
+        route_edges=[("a", "b")],
+        tags=tags,
+    )
 
 
 def pedestrian_crossing(rng, difficulty, t0_s):
+    """A two-way road with a crosswalk that 1-3 pedestrians (sometimes a parked bicycle) cross around
+    the scored frame: the expert yields."""
     net = RoadNetwork()
     limit = 12.0
     _two_way(net, 600.0, limit)
@@ -232,15 +576,57 @@ def pedestrian_crossing(rng, difficulty, t0_s):
         sign = 1.0 if rng.random() < 0.5 else -1.0
         start = (x_cw + float(rng.uniform(-1.5, 1.5)), -sign * 7.0)
         t_start = float(t0_s + rng.uniform(-3.0, 1.0) + 0.8 * i)
-        walkers.append(PedestrianSpec(start, (0.0, sign * v), t_start, t_start + 14.0 / v))
+        walkers.append(
+            PedestrianSpec(
+                start=start, velocity_mps=(0.0, sign * v), start_time_s=t_start, end_time_s=t_start + 14.0 / v
+            )
+        )
     if rng.random() < 0.3:
-        walkers.append(PedestrianSpec((x_cw - 3.0, -7.5), (0.0, 0.0), 0.0, 0.0, AgentType.BICYCLE, (1.8, 0.6)))
+        walkers.append(
+            PedestrianSpec(
+                start=(x_cw - 3.0, -7.5),
+                velocity_mps=(0.0, 0.0),
+                start_time_s=0.0,
+                end_time_s=0.0,
+                kind=AgentType.BICYCLE,
+                size_m=(1.8, 0.6),
+            )
+        )
     d = _DENSITY[difficulty]
-    traffic = _stream(rng, [("a", "b", 0)], (20.0, 500.0), (40.0, 80.0), (8.0, 11.0), d, "b", False, (("a", "b", 0), s))
-    traffic += _stream(rng, [("b", "a", 0)], (50.0, 580.0), (35.0, 70.0), (8.0, 11.0), d, "a", False)
-    expert = ExpertSpec(("a", "b", 0), s, speed, limit, "b")
+    traffic = _stream(
+        rng,
+        [("a", "b", 0)],
+        s_range_m=(20.0, 500.0),
+        gap_range_m=(40.0, 80.0),
+        speed_range_mps=(8.0, 11.0),
+        density=d,
+        destination="b",
+        lane_change=False,
+        avoid=(("a", "b", 0), s),
+    )
+    traffic += _stream(
+        rng,
+        [("b", "a", 0)],
+        s_range_m=(50.0, 580.0),
+        gap_range_m=(35.0, 70.0),
+        speed_range_mps=(8.0, 11.0),
+        density=d,
+        destination="a",
+        lane_change=False,
+    )
+    expert = ExpertSpec(("a", "b", 0), s_m=s, speed_mps=speed, target_speed_mps=limit, destination="b")
     crosswalk = rectangle(x_cw, 0.0, 2.0, LANE_W + 1.0)
-    return WorldSpec("pedestrian_crossing", difficulty, net, {}, expert, traffic, pedestrians=walkers, crosswalks=[crosswalk], route_edges=[("a", "b")])
+    return WorldSpec(
+        "pedestrian_crossing",
+        difficulty=difficulty,
+        network=net,
+        edges={},
+        expert=expert,
+        vehicles=traffic,
+        pedestrians=walkers,
+        crosswalks=[crosswalk],
+        route_edges=[("a", "b")],
+    )
 
 
 def signalized_intersection(rng, difficulty, t0_s):
@@ -257,7 +643,11 @@ def signalized_intersection(rng, difficulty, t0_s):
         p_far, p_in = arm * u + (w / 2) * lat_in, h * u + (w / 2) * lat_in
         net.add_lane(f"o{i}", f"i{i}", straight(p_far, p_in, w, limit, (DASHED, SOLID)))
         lat_out = right_of(u)
-        net.add_lane(f"x{i}", f"e{i}", straight(h * u + (w / 2) * lat_out, arm * u + (w / 2) * lat_out, w, limit, (DASHED, SOLID)))
+        net.add_lane(
+            f"x{i}",
+            f"e{i}",
+            straight(h * u + (w / 2) * lat_out, arm * u + (w / 2) * lat_out, w, limit, (DASHED, SOLID)),
+        )
     for i in range(4):
         u_i = unit(i * np.pi / 2)
         start = h * u_i + (w / 2) * right_of(-u_i)
@@ -271,14 +661,34 @@ def signalized_intersection(rng, difficulty, t0_s):
                 lane = straight(start, end, w, limit, (NO_LINE, NO_LINE))
             else:
                 d_in = -u_i
-                right_turn = d_in[0] * u_j[1] - d_in[1] * u_j[0] > 0  # y-down: heading angle grows = clockwise on screen = right
+                right_turn = (
+                    d_in[0] * u_j[1] - d_in[1] * u_j[0] > 0
+                )  # y-down: heading angle grows = clockwise on screen = right
                 side = right_of(d_in) if right_turn else -right_of(d_in)
                 radius = float(abs(np.dot(end - start, d_in)))
-                lane = arc(start + radius * side, radius, start, end, right_turn, w, 8.0 if right_turn else 9.0, (NO_LINE, NO_LINE))
+                lane = arc(
+                    start + radius * side,
+                    radius,
+                    start,
+                    end,
+                    right_turn,
+                    w,
+                    8.0 if right_turn else 9.0,
+                    (NO_LINE, NO_LINE),
+                )
             net.add_lane(f"i{i}", f"x{j}", lane)
             edges[(f"i{i}", f"x{j}")] = EdgeInfo(connector=True, drivable=False)
             light_edges.append((f"i{i}", f"x{j}"))
-        lights.append(LightSpec(f"light{i}", tuple(light_edges), 4 * slot, base + i * slot, green, yellow))
+        lights.append(
+            LightSpec(
+                f"light{i}",
+                edges=tuple(light_edges),
+                cycle_s=4 * slot,
+                offset_s=base + i * slot,
+                green_s=green,
+                yellow_s=yellow,
+            )
+        )
     ego_arm = int(rng.integers(0, 4))
     movement = str(rng.choice(["left", "straight", "right"]))
     exits = {}
@@ -299,17 +709,65 @@ def signalized_intersection(rng, difficulty, t0_s):
     traffic = []
     for i in range(4):
         lanes = [(f"o{i}", f"i{i}", 0)]
-        for v in _stream(rng, lanes, (5.0, arm - h - 8.0), (14.0, 30.0), (3.0, 10.0), d, None, False, ((f"o{ego_arm}", f"i{ego_arm}", 0), s)):
+        for v in _stream(
+            rng,
+            lanes,
+            s_range_m=(5.0, arm - h - 8.0),
+            gap_range_m=(14.0, 30.0),
+            speed_range_mps=(3.0, 10.0),
+            density=d,
+            destination=None,
+            lane_change=False,
+            avoid=((f"o{ego_arm}", f"i{ego_arm}", 0), s),
+        ):
             dest_j = int(rng.choice([j for j in range(4) if j != i]))
-            traffic.append(VehicleSpec(v.lane, v.s_m, v.speed_mps, limit, f"e{dest_j}", False, length_m=v.length_m, width_m=v.width_m))
+            traffic.append(
+                VehicleSpec(
+                    v.lane,
+                    s_m=v.s_m,
+                    speed_mps=v.speed_mps,
+                    target_speed_mps=limit,
+                    destination=f"e{dest_j}",
+                    lane_change=False,
+                    length_m=v.length_m,
+                    width_m=v.width_m,
+                )
+            )
         for k in range(6):
             dest_j = int(rng.choice([j for j in range(4) if j != i]))
-            traffic.append(VehicleSpec(lanes[0], 2.0, 9.0, limit, f"e{dest_j}", False, spawn_time_s=float(3.0 + k * rng.uniform(3.0, 6.0) / d)))
-    expert = ExpertSpec((f"o{ego_arm}", f"i{ego_arm}", 0), s, speed, limit, f"e{dest}", runs_late_amber=bool(rng.random() < 0.35))
+            traffic.append(
+                VehicleSpec(
+                    lanes[0],
+                    s_m=2.0,
+                    speed_mps=9.0,
+                    target_speed_mps=limit,
+                    destination=f"e{dest_j}",
+                    lane_change=False,
+                    spawn_time_s=float(3.0 + k * rng.uniform(3.0, 6.0) / d),
+                )
+            )
+    expert = ExpertSpec(
+        (f"o{ego_arm}", f"i{ego_arm}", 0),
+        s_m=s,
+        speed_mps=speed,
+        target_speed_mps=limit,
+        destination=f"e{dest}",
+        runs_late_amber=bool(rng.random() < 0.35),
+    )
     route = [(f"o{ego_arm}", f"i{ego_arm}"), (f"i{ego_arm}", f"x{dest}"), (f"x{dest}", f"e{dest}")]
     tags = (movement,) + (("late_amber_driver",) if expert.runs_late_amber else ())
-    return WorldSpec("signalized_intersection", difficulty, net, edges, expert, traffic, lights=lights,
-                     intersections=[rectangle(0.0, 0.0, h, h)], route_edges=route, tags=tags)
+    return WorldSpec(
+        "signalized_intersection",
+        difficulty=difficulty,
+        network=net,
+        edges=edges,
+        expert=expert,
+        vehicles=traffic,
+        lights=lights,
+        intersections=[rectangle(0.0, 0.0, h, h)],
+        route_edges=route,
+        tags=tags,
+    )
 
 
 def roundabout(rng, difficulty, t0_s):
@@ -336,7 +794,9 @@ def roundabout(rng, difficulty, t0_s):
     for k in range(4):
         prev = (k - 1) % 4  # counter-clockwise on screen = decreasing phase: next arm is k - 1
         net.add_lane(f"in{k}", f"out{prev}", arc([0, 0], radius, ring_phase_in[k], ring_phase_out[prev], False, w, 9.0))
-        net.add_lane(f"out{prev}", f"in{prev}", arc([0, 0], radius, ring_phase_out[prev], ring_phase_in[prev], False, w, 9.0))
+        net.add_lane(
+            f"out{prev}", f"in{prev}", arc([0, 0], radius, ring_phase_out[prev], ring_phase_in[prev], False, w, 9.0)
+        )
         edges[(f"in{k}", f"out{prev}")] = EdgeInfo(connector=True, drivable=False)
         edges[(f"out{prev}", f"in{prev}")] = EdgeInfo(connector=True, drivable=False)
     ego_arm = int(rng.integers(0, 4))
@@ -357,13 +817,44 @@ def roundabout(rng, difficulty, t0_s):
     d = _DENSITY[difficulty]
     traffic = []
     for k in range(4):
-        for v in _stream(rng, [(f"o{k}", f"a{k}", 0)], (5.0, approach.length - 5.0), (25.0, 50.0), (6.0, 9.0), d * 0.8, None, False, ((f"o{ego_arm}", f"a{ego_arm}", 0), s)):
-            traffic.append(VehicleSpec(v.lane, v.s_m, v.speed_mps, 9.0, f"e{(k - int(rng.integers(1, 4))) % 4}", False,
-                                       length_m=v.length_m, width_m=v.width_m))
+        for v in _stream(
+            rng,
+            [(f"o{k}", f"a{k}", 0)],
+            s_range_m=(5.0, approach.length - 5.0),
+            gap_range_m=(25.0, 50.0),
+            speed_range_mps=(6.0, 9.0),
+            density=d * 0.8,
+            destination=None,
+            lane_change=False,
+            avoid=((f"o{ego_arm}", f"a{ego_arm}", 0), s),
+        ):
+            traffic.append(
+                VehicleSpec(
+                    v.lane,
+                    s_m=v.s_m,
+                    speed_mps=v.speed_mps,
+                    target_speed_mps=9.0,
+                    destination=f"e{(k - int(rng.integers(1, 4))) % 4}",
+                    lane_change=False,
+                    length_m=v.length_m,
+                    width_m=v.width_m,
+                )
+            )
     names = {1: "first_exit", 2: "second_exit", 3: "third_exit"}
-    expert = ExpertSpec((f"o{ego_arm}", f"a{ego_arm}", 0), s, speed, limit, f"e{dest}")
-    return WorldSpec("roundabout", difficulty, net, edges, expert, traffic,
-                     intersections=[annulus_ring(radius - w / 2 - 0.5, t_c + 1.0)], route_edges=route, tags=(names[exit_rank],))
+    expert = ExpertSpec(
+        (f"o{ego_arm}", f"a{ego_arm}", 0), s_m=s, speed_mps=speed, target_speed_mps=limit, destination=f"e{dest}"
+    )
+    return WorldSpec(
+        "roundabout",
+        difficulty=difficulty,
+        network=net,
+        edges=edges,
+        expert=expert,
+        vehicles=traffic,
+        intersections=[annulus_ring(radius - w / 2 - 0.5, t_c + 1.0)],
+        route_edges=route,
+        tags=(names[exit_rank],),
+    )
 
 
 FAMILIES: dict[str, Callable] = {

@@ -19,16 +19,22 @@ def right_of(direction: np.ndarray) -> np.ndarray:
 
 
 def straight(start, end, width=4.0, speed_limit=20.0, lines=(DASHED, DASHED)) -> StraightLane:
-    return StraightLane(np.asarray(start, float), np.asarray(end, float), width=width, line_types=lines, speed_limit=speed_limit)
+    return StraightLane(
+        np.asarray(start, float), np.asarray(end, float), width=width, line_types=lines, speed_limit=speed_limit
+    )
 
 
-def arc(center, radius, p_start, p_end, right_turn: bool, width=4.0, speed_limit=10.0, lines=(NO_LINE, NO_LINE)) -> CircularLane:
+def arc(
+    center, radius, p_start, p_end, right_turn: bool, width=4.0, speed_limit=10.0, lines=(NO_LINE, NO_LINE)
+) -> CircularLane:
     """A circular lane from ``p_start`` to ``p_end`` around ``center``; a right turn (on screen) increases the phase."""
     center = np.asarray(center, float)
     phi0 = float(np.arctan2(*(np.asarray(p_start) - center)[::-1]))
     phi1 = float(np.arctan2(*(np.asarray(p_end) - center)[::-1]))
     sweep = (phi1 - phi0) % (2 * np.pi) if right_turn else -((phi0 - phi1) % (2 * np.pi))
-    return CircularLane(center, radius, phi0, phi0 + sweep, clockwise=right_turn, width=width, line_types=lines, speed_limit=speed_limit)
+    return CircularLane(
+        center, radius, phi0, phi0 + sweep, clockwise=right_turn, width=width, line_types=lines, speed_limit=speed_limit
+    )
 
 
 def annulus_ring(inner: float, outer: float, num: int = 64) -> np.ndarray:
@@ -40,4 +46,6 @@ def annulus_ring(inner: float, outer: float, num: int = 64) -> np.ndarray:
 
 
 def rectangle(cx: float, cy: float, half_x: float, half_y: float) -> np.ndarray:
-    return np.array([[cx - half_x, cy - half_y], [cx + half_x, cy - half_y], [cx + half_x, cy + half_y], [cx - half_x, cy + half_y]])
+    return np.array(
+        [[cx - half_x, cy - half_y], [cx + half_x, cy - half_y], [cx + half_x, cy + half_y], [cx - half_x, cy + half_y]]
+    )

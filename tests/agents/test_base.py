@@ -43,12 +43,15 @@ class PrivilegedOneArgument(NavsimStyle):
     requires_scene = True
 
 
-@pytest.mark.parametrize("cls, expected", [
-    (NavsimStyle, (INPUT,)),
-    (WithDefault, (INPUT, None)),  # called with one argument: its default fills the scene
-    (SceneRequired, (INPUT, None)),
-    (Privileged, (INPUT, SCENE)),
-])
+@pytest.mark.parametrize(
+    "cls, expected",
+    [
+        (NavsimStyle, (INPUT,)),
+        (WithDefault, (INPUT, None)),  # called with one argument: its default fills the scene
+        (SceneRequired, (INPUT, None)),
+        (Privileged, (INPUT, SCENE)),
+    ],
+)
 def test_each_form_gets_what_navsim_would_give_it(cls, expected):
     agent = cls()
     assert call_agent(agent, INPUT, SCENE) is PLAN

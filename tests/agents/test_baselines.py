@@ -10,7 +10,9 @@ from evalkit.scenarios.schema import load_scene
 
 @pytest.fixture(scope="module")
 def scenes(generated_dir, generated_rows):
-    return {r["family"]: load_scene(generated_dir / f"{r['token']}.json") for r in generated_rows if r["role"] == "single"}
+    return {
+        r["family"]: load_scene(generated_dir / f"{r['token']}.json") for r in generated_rows if r["role"] == "single"
+    }
 
 
 def test_constant_velocity_goes_straight_at_the_current_speed(scenes):
@@ -23,7 +25,9 @@ def test_constant_velocity_goes_straight_at_the_current_speed(scenes):
 def test_stop_stays_and_human_replays_the_log(scenes):
     scene = scenes["cut_in"]
     assert np.all(StopAgent().compute_trajectory(agent_input_from_scene(scene)).poses == 0)
-    assert np.array_equal(HumanAgent().compute_trajectory(agent_input_from_scene(scene), scene).poses, scene.ego.future_poses)
+    assert np.array_equal(
+        HumanAgent().compute_trajectory(agent_input_from_scene(scene), scene).poses, scene.ego.future_poses
+    )
 
 
 def test_pdm_closed_plans_what_the_scorer_would_and_needs_the_scene(scenes):

@@ -5,7 +5,14 @@ torch = pytest.importorskip("torch")
 
 from evalkit.agents.base import agent_input_from_scene  # noqa: E402
 from evalkit.agents.checkpoint_io import CheckpointError  # noqa: E402
-from evalkit.agents.ego_mlp import DEFAULT_CHECKPOINT, EgoMLPAgent, EgoMLPTrainConfig, load_ego_mlp, scene_features, train_ego_mlp  # noqa: E402
+from evalkit.agents.ego_mlp import (
+    DEFAULT_CHECKPOINT,
+    EgoMLPAgent,
+    EgoMLPTrainConfig,
+    load_ego_mlp,
+    scene_features,
+    train_ego_mlp,
+)  # noqa: E402
 from evalkit.scenarios.schema import load_scene  # noqa: E402
 
 
@@ -26,7 +33,10 @@ def test_training_fits_and_the_checkpoint_plans(tmp_path):
     assert metrics["l1_train_set"] < 0.5 * np.abs(y).mean()  # learned much better than predicting zero
     model = load_ego_mlp(tmp_path / "mlp")
     with torch.no_grad():
-        slow, fast = model(torch.from_numpy(x[:1] * 0 + np.eye(8, dtype=np.float32)[5])), model(torch.from_numpy(x[np.argmax(x[:, 0])][None]))
+        slow, fast = (
+            model(torch.from_numpy(x[:1] * 0 + np.eye(8, dtype=np.float32)[5])),
+            model(torch.from_numpy(x[np.argmax(x[:, 0])][None])),
+        )
     assert float(fast[0, 21]) > float(slow[0, 21])  # the 4 s x grows with speed
 
 

@@ -6,9 +6,9 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from evalkit.agents.geowam.clips import build_dataset  # noqa: E402
-from evalkit.scenarios.schema import load_scene  # noqa: E402
-from evalkit.agents.geowam.model import GeoWAM, GeoWAMConfig  # noqa: E402
 from evalkit.agents.geowam.geometry_eval import evaluate, format_geometry_table  # noqa: E402
+from evalkit.agents.geowam.model import GeoWAM, GeoWAMConfig  # noqa: E402
+from evalkit.scenarios.schema import load_scene  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +38,9 @@ def test_the_table_has_the_model_and_both_baselines_per_horizon(clips):
     assert all(lo <= x <= hi for x, lo, hi in zip(d["delta"], d["low"], d["high"]))
     text = format_geometry_table(result, "tiny")
     assert "| geowam - static | objects | Abs Rel |" in text and "every step" in text
-    assert text.count("| ego-warp |") == 2 and text.count("| ego-warp (objects") == 2 and "4.0 s" in text and "ade" in text
+    assert (
+        text.count("| ego-warp |") == 2 and text.count("| ego-warp (objects") == 2 and "4.0 s" in text and "ade" in text
+    )
 
 
 def test_an_image_space_model_has_no_geometry_row(clips):

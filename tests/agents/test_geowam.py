@@ -2,7 +2,14 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from evalkit.agents.geowam.losses import distillation_loss, normal_loss, point_loss, pose_loss, rgb_loss, trajectory_loss  # noqa: E402
+from evalkit.agents.geowam.losses import (
+    distillation_loss,
+    normal_loss,
+    point_loss,
+    pose_loss,
+    rgb_loss,
+    trajectory_loss,
+)  # noqa: E402
 from evalkit.agents.geowam.model import EGO_STATUS_DIM, GeoWAM, GeoWAMConfig  # noqa: E402
 
 
@@ -169,16 +176,24 @@ def test_an_untrained_forecast_is_the_ego_motion_warp_of_its_current_prediction(
     again = dict(still)
     with torch.no_grad():
         model.decode_future(again, future_poses=poses)
-    assert torch.allclose(again["future_points"], out["future_points"], atol=1e-6)  # still's forward kept grad: 1e-8 apart
+    assert torch.allclose(
+        again["future_points"], out["future_points"], atol=1e-6
+    )  # still's forward kept grad: 1e-8 apart
     assert not torch.allclose(again["future_points"], still["future_points"])
     # by default the warp follows the model's own plan
     own = model(images, status)
-    from evalkit.agents.geowam.warp import ego_warp
     from evalkit.agents.geowam.data import SCALE
+    from evalkit.agents.geowam.warp import ego_warp
 
     plan = own["trajectory"].detach()
     metric = torch.cat([plan[..., :2] / SCALE, plan[..., 2:]], -1)
-    mine, _ = ego_warp(own["points"][:, -1].permute(0, 1, 3, 4, 2) / SCALE, metric, model.cam_rotations, model.cam_origins, model.focal_px)
+    mine, _ = ego_warp(
+        own["points"][:, -1].permute(0, 1, 3, 4, 2) / SCALE,
+        metric,
+        model.cam_rotations,
+        model.cam_origins,
+        model.focal_px,
+    )
     assert torch.allclose(own["future_warp"], (mine * SCALE).permute(0, 1, 2, 5, 3, 4), atol=1e-6)
 
 

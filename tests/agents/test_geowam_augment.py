@@ -52,7 +52,11 @@ def test_a_vehicle_on_the_ego_path_is_refused_and_one_a_lane_over_is_not(scenes)
     heading = ego[:, 2]
     ahead = ego[:, :2] + 6.0 * np.column_stack([np.cos(heading), np.sin(heading)])  # 4.5 m between box centres
     assert not clear_of_ego(ahead, heading, ego)
-    left = ego[:, :2] + np.column_stack([-np.sin(heading), np.cos(heading)]) * 3.5 + 1.5 * np.column_stack([np.cos(heading), np.sin(heading)])
+    left = (
+        ego[:, :2]
+        + np.column_stack([-np.sin(heading), np.cos(heading)]) * 3.5
+        + 1.5 * np.column_stack([np.cos(heading), np.sin(heading)])
+    )
     assert clear_of_ego(left, heading, ego)
     crossing = ahead + 1.0
     assert not clear_of_ego(crossing, heading + np.pi / 2, ego)

@@ -6,8 +6,8 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from evalkit.agents.geowam.clips import build_dataset  # noqa: E402
-from evalkit.scenarios.schema import load_scene  # noqa: E402
 from evalkit.agents.geowam.train import CheckpointError, TrainConfig, load_checkpoint, train  # noqa: E402
+from evalkit.scenarios.schema import load_scene  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -20,14 +20,18 @@ def tiny_data(generated_dir, generated_rows, tmp_path_factory):
     return data
 
 
-def test_clips_render_the_same_in_parallel_and_with_moving_objects_only_where_asked(generated_dir, generated_rows, tiny_data):
+def test_clips_render_the_same_in_parallel_and_with_moving_objects_only_where_asked(
+    generated_dir, generated_rows, tiny_data
+):
     paths = [generated_dir / f"{r['token']}.json" for r in generated_rows if r["role"] == "single"][:3]
     parallel = build_dataset(paths, load_scene, workers=2)
     assert all(np.array_equal(parallel[k], tiny_data[k]) for k in tiny_data)
     from evalkit.agents.geowam.augment import with_moving_objects
 
     singles = [generated_dir / f"{r['token']}.json" for r in generated_rows if r["role"] == "single"]
-    sparse = [p for p in singles if with_moving_objects(load_scene(p)).agents.num_agents > load_scene(p).agents.num_agents][:2]
+    sparse = [
+        p for p in singles if with_moving_objects(load_scene(p)).agents.num_agents > load_scene(p).agents.num_agents
+    ][:2]
     plain, moving = build_dataset(sparse, load_scene), build_dataset(sparse, load_scene, moving_objects=True, workers=2)
     assert np.array_equal(moving["trajectory"], plain["trajectory"])  # the planning targets are the log's
     objects = lambda d: float(((d["points"][..., 2] > 0.03) & d["valid"]).mean())
@@ -43,15 +47,24 @@ def test_clips_hold_every_target(tiny_data):
     assert np.all(status[:, 0] > 0)  # these scenes drive forward: positive longitudinal speed
 
 
-@pytest.mark.parametrize("model", [{"future_target": "rgb"}, {"history": 1, "views": 1, "use_ego_status": False},
-                                   {"use_future_geometry": False}, {"stop_gradient": False, "history": 2},
-                                   {"future_residual": False}])
+@pytest.mark.parametrize(
+    "model",
+    [
+        {"future_target": "rgb"},
+        {"history": 1, "views": 1, "use_ego_status": False},
+        {"use_future_geometry": False},
+        {"stop_gradient": False, "history": 2},
+        {"future_residual": False},
+    ],
+)
 def test_every_variant_trains(tiny_data, tmp_path, model):
     cfg = TrainConfig(steps=2, batch=2, geometry_warmup_steps=1, model=model)
     metrics = train(tiny_data, cfg, tmp_path / "ckpt")
     assert np.isfinite(metrics["final"]["total"])
     assert ("rgb_future" in metrics["final"]) == (model.get("future_target") == "rgb")
-    assert ("distill" in metrics["final"]) == (model.get("future_target", "geometry") == "geometry" and model.get("use_future_geometry", True))
+    assert ("distill" in metrics["final"]) == (
+        model.get("future_target", "geometry") == "geometry" and model.get("use_future_geometry", True)
+    )
     assert load_checkpoint(tmp_path / "ckpt").cfg.history == model.get("history", 3)
 
 
@@ -78,9 +91,9 @@ def test_missing_or_incompatible_checkpoints_say_how_to_train(tmp_path):
 
 
 def test_variants_resolve_to_their_own_checkpoint_and_say_how_to_train_a_missing_one(tmp_path, monkeypatch):
+    from evalkit.agents.geowam import variants
     from evalkit.agents.geowam.agent import GeoWAMAgent
     from evalkit.agents.geowam.train import DEFAULT_CHECKPOINT
-    from evalkit.agents.geowam import variants
     from evalkit.agents.geowam.variants import resolve_checkpoint, variant_overrides
 
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
@@ -152,7 +165,11 @@ def test_a_killed_training_resumes_from_its_last_state_and_refuses_another_confi
         train(tiny_data, cfg, tmp_path / "ckpt", progress=killed)
     assert json.loads((tmp_path / "ckpt.state.json").read_text())["step"] == 2
     with pytest.raises(CheckpointError, match=r"another configuration \(differs in lr\).*delete .*ckpt\.state\.\*"):
-        train(tiny_data, TrainConfig(steps=4, batch=2, geometry_warmup_steps=1, checkpoint_every=2, lr=1e-3), tmp_path / "ckpt")
+        train(
+            tiny_data,
+            TrainConfig(steps=4, batch=2, geometry_warmup_steps=1, checkpoint_every=2, lr=1e-3),
+            tmp_path / "ckpt",
+        )
     other = {k: v[:2] for k, v in tiny_data.items()}
     with pytest.raises(CheckpointError, match="on other clips"):
         train(other, cfg, tmp_path / "ckpt")

@@ -19,14 +19,22 @@ def _rig():
 def test_the_torch_warp_equals_the_numpy_baseline_pixel_for_pixel():
     rig, rots, origins = _rig()
     rng = np.random.default_rng(3)
-    points = np.stack([rng.uniform(-30, 30, (4, 32, 64)), rng.uniform(-30, 30, (4, 32, 64)), rng.uniform(-0.5, 3, (4, 32, 64))], -1)
+    points = np.stack(
+        [rng.uniform(-30, 30, (4, 32, 64)), rng.uniform(-30, 30, (4, 32, 64)), rng.uniform(-0.5, 3, (4, 32, 64))], -1
+    )
     poses = np.array([[2.0 * k, 0.3 * k, 0.05 * k] for k in range(1, 9)])  # forward, drifting left, turning left
     ref, covered = ego_warp_baseline(points, poses, rots.numpy(), origins.numpy(), rig.focal_px())
     out, cov = ego_warp(torch.from_numpy(points)[None], torch.from_numpy(poses)[None], rots, origins, rig.focal_px())
     assert np.array_equal(cov[0].numpy(), covered) and 0.1 < covered.mean() < 0.9
     assert np.array_equal(out[0].numpy(), ref)
     # batched: every sample is warped by its own poses
-    two, _ = ego_warp(torch.from_numpy(np.stack([points, points])), torch.from_numpy(np.stack([poses, 0 * poses])), rots, origins, rig.focal_px())
+    two, _ = ego_warp(
+        torch.from_numpy(np.stack([points, points])),
+        torch.from_numpy(np.stack([poses, 0 * poses])),
+        rots,
+        origins,
+        rig.focal_px(),
+    )
     assert np.array_equal(two[0].numpy(), ref)
     assert not np.array_equal(two[1].numpy(), ref)
 

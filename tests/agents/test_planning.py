@@ -13,23 +13,59 @@ from evalkit.metrics.api import build_scene, object_tracks
 
 def _scene(car_y=0.0, light_states=TrafficLightState.RED, ego_x=0.0):
     lanes = [
-        Lane("approach", np.array([[-50.0, 0.0], [20.0, 0.0]]), width_m=3.5, speed_limit_mps=13.9, is_connector=False,
-             roadblock_id="rb", successors=("through",)),
-        Lane("through", np.array([[20.0, 0.0], [45.0, 0.0]]), width_m=3.5, speed_limit_mps=13.9, is_connector=True,
-             roadblock_id="junction", predecessors=("approach",)),
-        Lane("other", np.array([[-50.0, 3.5], [20.0, 3.5]]), width_m=3.5, speed_limit_mps=13.9, is_connector=False,
-             roadblock_id="rb"),
+        Lane(
+            "approach",
+            np.array([[-50.0, 0.0], [20.0, 0.0]]),
+            width_m=3.5,
+            speed_limit_mps=13.9,
+            is_connector=False,
+            roadblock_id="rb",
+            successors=("through",),
+        ),
+        Lane(
+            "through",
+            np.array([[20.0, 0.0], [45.0, 0.0]]),
+            width_m=3.5,
+            speed_limit_mps=13.9,
+            is_connector=True,
+            roadblock_id="junction",
+            predecessors=("approach",),
+        ),
+        Lane(
+            "other",
+            np.array([[-50.0, 3.5], [20.0, 3.5]]),
+            width_m=3.5,
+            speed_limit_mps=13.9,
+            is_connector=False,
+            roadblock_id="rb",
+        ),
     ]
     polygons = [
         MapPolygon("rb", PolygonKind.ROADBLOCK, np.array([[-50.0, -1.75], [20.0, -1.75], [20.0, 5.25], [-50.0, 5.25]])),
-        MapPolygon("junction", PolygonKind.INTERSECTION, np.array([[20.0, -8.0], [45.0, -8.0], [45.0, 8.0], [20.0, 8.0]])),
+        MapPolygon(
+            "junction", PolygonKind.INTERSECTION, np.array([[20.0, -8.0], [45.0, -8.0], [45.0, 8.0], [20.0, 8.0]])
+        ),
     ]
     light = TrafficLight("light", ("through",), np.full(12, light_states, dtype=np.int8))
-    cars = object_tracks(["lead", "parked"], [AgentType.VEHICLE, AgentType.VEHICLE], [4.5, 4.0], [2.0, 2.0],
-                         x=np.array([np.full(41, 16.0), np.full(41, 8.0)]), y=np.array([np.full(41, car_y), np.full(41, 3.5)]),
-                         heading=np.zeros((2, 41)), speed=np.array([np.full(41, 1.5), np.zeros(41)]))
-    return build_scene(lanes=lanes, polygons=polygons, route_lane_ids=["approach", "through"], ego_pose=[ego_x, 0.0, 0.0],
-                       ego_velocity=[8.0, 0.0], objects=cars, traffic_lights=[light])
+    cars = object_tracks(
+        ["lead", "parked"],
+        [AgentType.VEHICLE, AgentType.VEHICLE],
+        [4.5, 4.0],
+        [2.0, 2.0],
+        x=np.array([np.full(41, 16.0), np.full(41, 8.0)]),
+        y=np.array([np.full(41, car_y), np.full(41, 3.5)]),
+        heading=np.zeros((2, 41)),
+        speed=np.array([np.full(41, 1.5), np.zeros(41)]),
+    )
+    return build_scene(
+        lanes=lanes,
+        polygons=polygons,
+        route_lane_ids=["approach", "through"],
+        ego_pose=[ego_x, 0.0, 0.0],
+        ego_velocity=[8.0, 0.0],
+        objects=cars,
+        traffic_lights=[light],
+    )
 
 
 def test_the_ego_lane_and_the_route_ahead():

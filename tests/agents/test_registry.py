@@ -36,8 +36,10 @@ def test_a_users_own_agents_package_still_resolves(tmp_path, monkeypatch):
     pkg = tmp_path / "agents"
     pkg.mkdir()
     (pkg / "__init__.py").write_text("")
-    (pkg / "mine.py").write_text("class Planner:\n    def name(self):\n        return 'mine'\n"
-                                 "    def compute_trajectory(self, agent_input):\n        return None\n")
+    (pkg / "mine.py").write_text(
+        "class Planner:\n    def name(self):\n        return 'mine'\n"
+        "    def compute_trajectory(self, agent_input):\n        return None\n"
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.delitem(sys.modules, "agents", raising=False)
     assert resolve_agent("agents.mine:Planner").name() == "mine"
@@ -48,8 +50,22 @@ def test_the_example_package_installed_is_an_agent_by_its_entry_point_name(tmp_p
 
     src, target = tmp_path / "lane_idm", tmp_path / "site"
     shutil.copytree(EXAMPLE, src)  # setuptools writes build/ and egg-info beside the sources
-    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation", "--no-index",
-                    "--target", str(target), str(src)], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "-q",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "--target",
+            str(target),
+            str(src),
+        ],
+        check=True,
+    )
     monkeypatch.syspath_prepend(str(target))
     agent = resolve_agent("lane-idm", {"headway_s": 2.0})
     assert agent.name() == "lane-idm" and agent.headway_s == 2.0

@@ -1,6 +1,6 @@
 """A deliberately plain second implementation of NAVSIM's ego simulation, the oracle for ``evalkit.core.tracker``.
 
-Written from ``shared/specs/epdms.md`` §1.3 and a reading of NAVSIM's ``batch_lqr.py``, ``batch_lqr_utils.py``,
+Written from ``docs/spec.md`` §1.3 and a reading of NAVSIM's ``batch_lqr.py``, ``batch_lqr_utils.py``,
 ``batch_kinematic_bicycle.py`` and ``pdm_simulator.py`` (main @ 0a380a9): one proposal at a time, explicit loops,
 matrices built entry by entry, ``np.linalg.pinv`` as NAVSIM calls it. Nothing here is vectorised or clever, so
 the production tracker can be rewritten for speed and still be checked against it to 1e-9.
@@ -99,7 +99,9 @@ def fit_profiles(poses: np.ndarray, penalty=penalty_matrix) -> tuple[np.ndarray,
     return velocity, curvature
 
 
-def lqr(state: np.ndarray, reference: np.ndarray, velocity: np.ndarray, curvature: np.ndarray, k: int) -> tuple[float, float]:
+def lqr(
+    state: np.ndarray, reference: np.ndarray, velocity: np.ndarray, curvature: np.ndarray, k: int
+) -> tuple[float, float]:
     """(acceleration, steering rate) at step k of one proposal."""
     ref_idx = min(k + HORIZON, len(velocity) - 1)
     v_ref = velocity[ref_idx]
@@ -156,9 +158,24 @@ def simulate(initial_state: np.ndarray, reference: np.ndarray) -> np.ndarray:
 
 
 # --- references of every kind the issue lists --------------------------------------------------------------
-KINDS = ("straight", "accelerating", "braking_to_stop", "stop_and_go", "turn_left", "turn_right", "clothoid",
-         "s_curve", "stationary", "crossing_pi", "noisy", "zig_zag", "speed_oscillation", "inconsistent_heading",
-         "offset_start", "steering_initial_state")
+KINDS = (
+    "straight",
+    "accelerating",
+    "braking_to_stop",
+    "stop_and_go",
+    "turn_left",
+    "turn_right",
+    "clothoid",
+    "s_curve",
+    "stationary",
+    "crossing_pi",
+    "noisy",
+    "zig_zag",
+    "speed_oscillation",
+    "inconsistent_heading",
+    "offset_start",
+    "steering_initial_state",
+)
 
 
 def _drive(speed: np.ndarray, curvature: np.ndarray, start: np.ndarray) -> np.ndarray:
@@ -181,8 +198,13 @@ def random_case(rng: np.random.Generator, kind: str) -> tuple[np.ndarray, np.nda
     """(initial state (11,), reference poses (41, 3)) of one kind; a third of the cases at UTM-sized coordinates."""
     t = np.arange(41) * DT
     utm = rng.random() < 1 / 3
-    start = np.array([rng.uniform(6.5e5, 6.7e5) if utm else rng.uniform(-200, 200),
-                      rng.uniform(3.9e6, 4.1e6) if utm else rng.uniform(-200, 200), rng.uniform(-math.pi, math.pi)])
+    start = np.array(
+        [
+            rng.uniform(6.5e5, 6.7e5) if utm else rng.uniform(-200, 200),
+            rng.uniform(3.9e6, 4.1e6) if utm else rng.uniform(-200, 200),
+            rng.uniform(-math.pi, math.pi),
+        ]
+    )
     v0 = rng.uniform(2.0, 25.0)
     speed, curv = np.full(41, v0), np.zeros(41)
     if kind == "accelerating":

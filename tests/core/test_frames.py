@@ -41,8 +41,14 @@ def _turning_world(right_on_screen: bool) -> WorldSpec:
     net.add_lane("b", "c", arc(center, r, [60.0, 0.0], end, right_on_screen, speed_limit=8.0))
     net.add_lane("c", "d", straight(end, end + np.array([0.0, sign * 100.0]), speed_limit=10.0))
     expert = ExpertSpec(("a", "b", 0), 30.0, 8.0, 8.0, "d")
-    return WorldSpec("test", "easy", net, {("b", "c"): EdgeInfo(connector=True, drivable=False)}, expert,
-                     route_edges=[("a", "b"), ("b", "c"), ("c", "d")])
+    return WorldSpec(
+        "test",
+        "easy",
+        net,
+        {("b", "c"): EdgeInfo(connector=True, drivable=False)},
+        expert,
+        route_edges=[("a", "b"), ("b", "c"), ("c", "d")],
+    )
 
 
 @pytest.mark.parametrize("right_on_screen", [True, False])

@@ -1,5 +1,6 @@
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from evalkit.core.geometry import (
     box_corners,
@@ -29,8 +30,12 @@ def test_sat_agrees_with_dense_sampling(x1, y1, h1, l1, w1, x2, y2, h2, l2, w2):
     hit = bool(boxes_intersect(a, b))
     u = np.linspace(-0.5, 0.5, 41)
     grid = np.stack(np.meshgrid(u, u), -1).reshape(-1, 2)
-    pts_a = np.column_stack([x1 + np.cos(h1) * grid[:, 0] * l1 - np.sin(h1) * grid[:, 1] * w1,
-                             y1 + np.sin(h1) * grid[:, 0] * l1 + np.cos(h1) * grid[:, 1] * w1])
+    pts_a = np.column_stack(
+        [
+            x1 + np.cos(h1) * grid[:, 0] * l1 - np.sin(h1) * grid[:, 1] * w1,
+            y1 + np.sin(h1) * grid[:, 0] * l1 + np.cos(h1) * grid[:, 1] * w1,
+        ]
+    )
     sampled = bool(points_in_polygon(pts_a, b).any())
     if sampled:
         assert hit  # sampling can only miss contacts, never invent them
@@ -93,7 +98,9 @@ def test_projection_near_a_polyline_is_the_full_projection_bit_for_bit():
         else:
             heading = np.cumsum(rng.normal(0, 0.1, n))
             line = np.column_stack([np.cumsum(np.cos(heading)), np.cumsum(np.sin(heading))]) * rng.uniform(0.5, 3)
-        points = np.vstack([rng.uniform(line.min(0) - 20, line.max(0) + 20, (300, 2)), line + rng.normal(0, 0.01, line.shape)])
+        points = np.vstack(
+            [rng.uniform(line.min(0) - 20, line.max(0) + 20, (300, 2)), line + rng.normal(0, 0.01, line.shape)]
+        )
         if trial % 3 == 0:
             points[:40, 1] = -2.0
         s, d = project_to_polyline(points, line)

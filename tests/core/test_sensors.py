@@ -1,16 +1,18 @@
 import numpy as np
 import pytest
 
-from evalkit.core.types import AgentType
 from evalkit.core.sensors.camera import MAX_DEPTH_M, CameraRig, default_engine, render_scene_frame
 from evalkit.core.sensors.world import ground_texture
+from evalkit.core.types import AgentType
 from tests.helpers import agents_from, constant_speed_track, make_scene, two_lane_map
 
 ENGINES = ["numpy"] + (["embree"] if default_engine() == "embree" else [])
 
 
 def scene_with(x, y, kind=AgentType.VEHICLE):
-    return make_scene(scene_map=two_lane_map(), agents=agents_from([("obj", kind, 4.5, 2.0, constant_speed_track(x, 0.0, y=y))]))
+    return make_scene(
+        scene_map=two_lane_map(), agents=agents_from([("obj", kind, 4.5, 2.0, constant_speed_track(x, 0.0, y=y))])
+    )
 
 
 @pytest.mark.parametrize("engine", ENGINES)
@@ -38,11 +40,16 @@ def test_an_object_on_the_left_is_seen_by_the_left_camera_at_its_true_position(e
 def test_engines_agree():
     if "embree" not in ENGINES:
         pytest.skip("embreex is not installed here")
-    scene = make_scene(scene_map=two_lane_map(), agents=agents_from([
-        ("a", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(12.0, 5.0, y=4.0)),
-        ("b", AgentType.PEDESTRIAN, 0.7, 0.7, constant_speed_track(-6.0, 1.0, y=-3.0, heading=1.0)),
-        ("c", AgentType.TRAFFIC_CONE, 0.5, 0.5, constant_speed_track(5.0, 0.0, y=-1.5)),
-    ]))
+    scene = make_scene(
+        scene_map=two_lane_map(),
+        agents=agents_from(
+            [
+                ("a", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(12.0, 5.0, y=4.0)),
+                ("b", AgentType.PEDESTRIAN, 0.7, 0.7, constant_speed_track(-6.0, 1.0, y=-3.0, heading=1.0)),
+                ("c", AgentType.TRAFFIC_CONE, 0.5, 0.5, constant_speed_track(5.0, 0.0, y=-1.5)),
+            ]
+        ),
+    )
     tex = ground_texture(scene)
     a = render_scene_frame(scene, texture=tex, engine="embree")
     b = render_scene_frame(scene, texture=tex, engine="numpy")

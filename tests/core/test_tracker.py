@@ -2,14 +2,15 @@ import numpy as np
 import pytest
 
 from evalkit.core import constants as C
+from evalkit.core.frames import normalize_angle
 from evalkit.core.tracker import (
+    _SCALAR_MAX_BATCH,
     CURVATURE_FIT_MAX_CONDITION,
     _bicycle_step,
     _Columns,
     _fit_curvature,
     _fit_curvature_pinv,
     _lqr_commands,
-    _SCALAR_MAX_BATCH,
     _Schedule,
     fit_velocity_and_curvature_profiles,
     initial_ego_state,
@@ -17,8 +18,8 @@ from evalkit.core.tracker import (
     simulate_plan,
     simulate_reference,
 )
-from evalkit.core.frames import normalize_angle
-from evalkit.core.types import StateIndex as S, Trajectory
+from evalkit.core.types import StateIndex as S
+from evalkit.core.types import Trajectory
 
 
 def straight_plan(speed, heading=0.0):
@@ -55,17 +56,23 @@ def test_longitudinal_gain_is_ten_elevenths_and_stopping_controller_is_half():
     velocity = np.full((1, 40), 7.0)
     curvature = np.zeros((1, 40))
     zero = _one(0.0)
-    accel, steer = _lqr_commands(_Columns, zero, zero, zero, _one(5.0), zero, _Schedule(reference, velocity, curvature), 0)
+    accel, steer = _lqr_commands(
+        _Columns, zero, zero, zero, _one(5.0), zero, _Schedule(reference, velocity, curvature), 0
+    )
     assert accel[0] == pytest.approx(10.0 / 11.0 * 2.0)
     assert steer[0] == pytest.approx(0.0)
     velocity[:] = 0.1
-    accel, steer = _lqr_commands(_Columns, zero, zero, zero, _one(0.15), zero, _Schedule(reference, velocity, curvature), 0)
+    accel, steer = _lqr_commands(
+        _Columns, zero, zero, zero, _one(0.15), zero, _Schedule(reference, velocity, curvature), 0
+    )
     assert accel[0] == pytest.approx(-0.5 * (0.15 - 0.1)) and steer[0] == 0.0
 
 
 def _bicycle(v=0.0, steer=0.0, accel_cmd=0.0, steer_rate_cmd=0.0) -> dict:
     zero = _one(0.0)
-    out = _bicycle_step(_Columns, zero, zero, zero, _one(v), zero, _one(steer), zero, _one(accel_cmd), _one(steer_rate_cmd))
+    out = _bicycle_step(
+        _Columns, zero, zero, zero, _one(v), zero, _one(steer), zero, _one(accel_cmd), _one(steer_rate_cmd)
+    )
     names = ("x", "y", "heading", "v", "accel", "steer", "yaw_rate", "yaw_accel", "steer_rate")
     return {n: float(o[0]) for n, o in zip(names, out)}
 
@@ -81,8 +88,9 @@ def test_bicycle_lags_are_the_specs():
     assert out["heading"] == pytest.approx(0.0)
     assert out["v"] == pytest.approx(10.0 + 0.1 * 1.0)
     assert out["yaw_rate"] == pytest.approx(out["v"] * np.tan(out["steer"]) / C.EGO_WHEELBASE_M)
-    states = simulate_reference(initial_ego_state(np.zeros(3), np.array([10.0, 0.3]), np.array([0.0, 0.2])),
-                                np.zeros((41, 3)))
+    states = simulate_reference(
+        initial_ego_state(np.zeros(3), np.array([10.0, 0.3]), np.array([0.0, 0.2])), np.zeros((41, 3))
+    )
     assert np.all(states[1:, [S.VELOCITY_Y, S.ACCELERATION_Y]] == 0.0)  # the bicycle has no lateral slip
 
 
@@ -99,7 +107,9 @@ def test_initial_state_keeps_logged_lateral_values_and_zero_steering():
 
 
 def test_left_plan_turns_left_and_right_plan_turns_right():
-    arc = lambda sign: Trajectory(np.array([[8 * np.sin(0.1 * k) * 5, sign * 40 * (1 - np.cos(0.1 * k)), sign * 0.1 * k] for k in range(1, 9)]))
+    arc = lambda sign: Trajectory(
+        np.array([[8 * np.sin(0.1 * k) * 5, sign * 40 * (1 - np.cos(0.1 * k)), sign * 0.1 * k] for k in range(1, 9)])
+    )
     state0 = initial_ego_state([0.0, 0.0, 0.0], [8.0, 0.0], [0.0, 0.0])
     left, right = simulate_plan(state0, arc(1.0)), simulate_plan(state0, arc(-1.0))
     assert left[-1, S.HEADING] > 0.3 and left[-1, S.Y] > 1.0
@@ -152,8 +162,9 @@ def _cases(seed: int, per_kind: int):
 def _deviation(sim: np.ndarray, ref: np.ndarray) -> np.ndarray:
     """Per-column largest |difference|, headings compared on the circle."""
     diff = np.abs(sim - ref)
-    diff[..., S.HEADING] = np.abs(np.arctan2(np.sin(sim[..., S.HEADING] - ref[..., S.HEADING]),
-                                             np.cos(sim[..., S.HEADING] - ref[..., S.HEADING])))
+    diff[..., S.HEADING] = np.abs(
+        np.arctan2(np.sin(sim[..., S.HEADING] - ref[..., S.HEADING]), np.cos(sim[..., S.HEADING] - ref[..., S.HEADING]))
+    )
     return diff.reshape(-1, diff.shape[-1]).max(axis=0)
 
 

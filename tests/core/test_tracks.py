@@ -1,17 +1,25 @@
 import numpy as np
 import pytest
 
-from evalkit.core.traffic import TrafficFrames
 from evalkit.core.tracks import Tracks
+from evalkit.core.traffic import TrafficFrames
 from evalkit.core.types import AgentType
 
 
 def _frames():
     t = np.arange(5, dtype=float)
-    return TrafficFrames(ids=("a", "b", "c"), types=(AgentType.VEHICLE, AgentType.PEDESTRIAN, AgentType.VEHICLE),
-                         length_m=np.array([4.0, 0.5, 5.0]), width_m=np.array([2.0, 0.5, 2.2]),
-                         x=np.stack([t, t + 10, t + 20]), y=np.zeros((3, 5)), heading=np.zeros((3, 5)),
-                         speed=np.ones((3, 5)), valid=np.ones((3, 5), bool), reactive=np.array([True, False, True]))
+    return TrafficFrames(
+        ids=("a", "b", "c"),
+        types=(AgentType.VEHICLE, AgentType.PEDESTRIAN, AgentType.VEHICLE),
+        length_m=np.array([4.0, 0.5, 5.0]),
+        width_m=np.array([2.0, 0.5, 2.2]),
+        x=np.stack([t, t + 10, t + 20]),
+        y=np.zeros((3, 5)),
+        heading=np.zeros((3, 5)),
+        speed=np.ones((3, 5)),
+        valid=np.ones((3, 5), bool),
+        reactive=np.array([True, False, True]),
+    )
 
 
 def test_a_subset_cuts_objects_and_samples_and_keeps_the_holders_own_fields():

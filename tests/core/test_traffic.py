@@ -4,7 +4,8 @@ import pytest
 from evalkit.core import constants as C
 from evalkit.core.tracker import initial_ego_state, simulate_plan
 from evalkit.core.traffic import TrafficInput, log_replay, reactive_idm, simulate_traffic
-from evalkit.core.types import AgentType, StateIndex as S, Trajectory
+from evalkit.core.types import AgentType, Trajectory
+from evalkit.core.types import StateIndex as S
 from tests.helpers import T0, agents_from, constant_speed_track, corridor_map, make_scene, red_light
 
 
@@ -21,10 +22,12 @@ def front_gap(frames, i, ego):
 
 
 def test_log_replay_reproduces_the_log_exactly_from_t0():
-    agents = agents_from([
-        ("v1", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(30.0, 8.0)),
-        ("p1", AgentType.PEDESTRIAN, 0.7, 0.7, constant_speed_track(50.0, 1.2, y=-6.0, heading=np.pi / 2)),
-    ])
+    agents = agents_from(
+        [
+            ("v1", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(30.0, 8.0)),
+            ("p1", AgentType.PEDESTRIAN, 0.7, 0.7, constant_speed_track(50.0, 1.2, y=-6.0, heading=np.pi / 2)),
+        ]
+    )
     scene = make_scene(agents=agents)
     frames = log_replay(TrafficInput.from_scene(scene), ego_states(10.0))
     assert frames.ids == ("v1", "p1")
@@ -36,11 +39,19 @@ def test_log_replay_reproduces_the_log_exactly_from_t0():
 
 @pytest.mark.parametrize("policy", ["log", "reactive"])
 def test_objects_overlapping_the_ego_at_t0_are_dropped(policy):
-    agents = agents_from([
-        ("overlap", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(3.0, 10.0, y=0.5)),
-        ("touching", AgentType.GENERIC_OBJECT, 1.0, 1.0, constant_speed_track(C.EGO_REAR_AXLE_TO_FRONT_M + 0.5, 0.0)),
-        ("clear", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(40.0, 10.0)),
-    ])
+    agents = agents_from(
+        [
+            ("overlap", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(3.0, 10.0, y=0.5)),
+            (
+                "touching",
+                AgentType.GENERIC_OBJECT,
+                1.0,
+                1.0,
+                constant_speed_track(C.EGO_REAR_AXLE_TO_FRONT_M + 0.5, 0.0),
+            ),
+            ("clear", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(40.0, 10.0)),
+        ]
+    )
     frames = simulate_traffic(TrafficInput.from_scene(make_scene(agents=agents)), ego_states(10.0), policy)
     assert frames.ids == ("clear",)
 
@@ -62,13 +73,26 @@ def long_input(scene, steps: int) -> TrafficInput:
     """The scene's traffic input with every agent's constant-speed log extended to ``steps`` states after t0."""
     base = TrafficInput.from_scene(scene)
     t = (np.arange(T0 + steps) - T0) * C.SIM_DT_S
-    x = base.x[:, T0:T0 + 1] + base.speed[:, T0:T0 + 1] * np.cos(base.heading[:, T0:T0 + 1]) * t
-    y = base.y[:, T0:T0 + 1] + base.speed[:, T0:T0 + 1] * np.sin(base.heading[:, T0:T0 + 1]) * t
+    x = base.x[:, T0 : T0 + 1] + base.speed[:, T0 : T0 + 1] * np.cos(base.heading[:, T0 : T0 + 1]) * t
+    y = base.y[:, T0 : T0 + 1] + base.speed[:, T0 : T0 + 1] * np.sin(base.heading[:, T0 : T0 + 1]) * t
     n = len(base.ids)
-    full = lambda a: np.repeat(a[:, T0:T0 + 1], T0 + steps, axis=1)
+    full = lambda a: np.repeat(a[:, T0 : T0 + 1], T0 + steps, axis=1)
     lights = np.repeat(base.light_states[:, :1], steps, axis=1)
-    return TrafficInput(base.ids, base.types, base.length_m, base.width_m, x, y, full(base.heading), full(base.speed),
-                        np.ones((n, T0 + steps), bool), T0, base.scene_map, base.light_polygons, lights)
+    return TrafficInput(
+        base.ids,
+        base.types,
+        base.length_m,
+        base.width_m,
+        x,
+        y,
+        full(base.heading),
+        full(base.speed),
+        np.ones((n, T0 + steps), bool),
+        T0,
+        base.scene_map,
+        base.light_polygons,
+        lights,
+    )
 
 
 def test_idm_brakes_for_a_stopped_ego_and_comes_to_rest_behind_it():
@@ -94,15 +118,19 @@ def test_idm_stops_at_red_and_goes_on_green():
     front = red.x[0] + 4.5 / 2
     assert front.max() <= 60.0
     assert red.speed[0, -1] < 0.1 and front[-1] > 57.0
-    green = reactive_idm(TrafficInput.from_scene(make_scene(scene_map=scene_map, agents=agents, lights=[red_light(state=0)])), ego[:41])
+    green = reactive_idm(
+        TrafficInput.from_scene(make_scene(scene_map=scene_map, agents=agents, lights=[red_light(state=0)])), ego[:41]
+    )
     assert (green.x[0] + 4.5 / 2).max() > 60.0
 
 
 def test_replayed_kinds_stay_on_their_log_in_reactive_mode():
-    agents = agents_from([
-        ("ped", AgentType.PEDESTRIAN, 0.7, 0.7, constant_speed_track(30.0, 1.3, y=-5.0, heading=np.pi / 2)),
-        ("cone", AgentType.TRAFFIC_CONE, 0.5, 0.5, constant_speed_track(70.0, 0.0, y=1.0)),
-    ])
+    agents = agents_from(
+        [
+            ("ped", AgentType.PEDESTRIAN, 0.7, 0.7, constant_speed_track(30.0, 1.3, y=-5.0, heading=np.pi / 2)),
+            ("cone", AgentType.TRAFFIC_CONE, 0.5, 0.5, constant_speed_track(70.0, 0.0, y=1.0)),
+        ]
+    )
     frames = reactive_idm(TrafficInput.from_scene(make_scene(agents=agents)), ego_states(8.0))
     assert not frames.reactive.any()
     assert np.array_equal(frames.y, agents.y[:, T0:])
@@ -113,7 +141,9 @@ def test_unknown_policy_is_named():
         simulate_traffic(TrafficInput.from_scene(make_scene()), ego_states(5.0), "idm")
 
 
-def test_windowed_reactive_idm_moves_every_vehicle_exactly_as_projecting_onto_every_segment(generated_dir, generated_rows):
+def test_windowed_reactive_idm_moves_every_vehicle_exactly_as_projecting_onto_every_segment(
+    generated_dir, generated_rows
+):
     """``bench/traffic_baseline.py`` is reactive IDM as it was: every object projected onto every segment of every
     path at every step. The windowed one must give the same frames to the last bit, at the scenes' own traffic and
     with three times as many vehicles (copies shifted along their lanes, as ``bench/traffic.py`` crowds a scene)."""

@@ -87,7 +87,7 @@ RETURNS = {
     "strings": lambda poses: [[str(v) for v in row] for row in poses],
     "bools": lambda poses: [[True, False, True]] * 8,
     "object-array": lambda poses: np.array([[object()] * 3] * 8, dtype=object),
-    "unpicklable": lambda poses: (lambda: poses),
+    "unpicklable": lambda poses: lambda: poses,
     "any-length": lambda poses: Trajectory(np.vstack([poses, poses[-1:], poses[-1:]]), expected_num_poses=None),
     "other-interval": lambda poses: Trajectory(poses, interval_s=0.25),
 }
@@ -127,8 +127,16 @@ class Faulty(ConstantVelocityAgent):
         return {**RETURNS, **GOOD_RETURNS}[self.fault](np.array(plan.poses))
 
 
-STARTS = ("init-raise", "init-sys-exit", "init-os-exit", "init-hang", "initialize-raise", "initialize-hang",
-          "name-raise", "sensor-config-raise")
+STARTS = (
+    "init-raise",
+    "init-sys-exit",
+    "init-os-exit",
+    "init-hang",
+    "initialize-raise",
+    "initialize-hang",
+    "name-raise",
+    "sensor-config-raise",
+)
 
 
 class FaultyStart(ConstantVelocityAgent):

@@ -9,8 +9,14 @@ import json
 import numpy as np
 import torch
 
-from evalkit.navsim_compat import (AbstractAgent, AbstractFeatureBuilder, AgentInput, SensorConfig, Trajectory,
-                                   TrajectorySampling)
+from evalkit.navsim_compat import (
+    AbstractAgent,
+    AbstractFeatureBuilder,
+    AgentInput,
+    SensorConfig,
+    Trajectory,
+    TrajectorySampling,
+)
 
 FOUR_SECONDS = TrajectorySampling(time_horizon=4, interval_length=0.5)
 
@@ -71,7 +77,7 @@ class StatusRegressor(AbstractAgent):
     def initialize(self) -> None:
         checkpoint = torch.load(self._checkpoint_path, map_location="cpu", weights_only=True)
         prefix = "agent."
-        self.load_state_dict({k[len(prefix):]: v for k, v in checkpoint["state_dict"].items() if k.startswith(prefix)})
+        self.load_state_dict({k[len(prefix) :]: v for k, v in checkpoint["state_dict"].items() if k.startswith(prefix)})
 
     def get_sensor_config(self) -> SensorConfig:
         return SensorConfig.build_no_sensors()

@@ -1,7 +1,8 @@
 """Pinned ("golden") scores of the baselines on the mini splits.
 
 ``python -m tests.golden.update`` reruns them and rewrites ``scores.json``. Do that only together with a bump of
-``evalkit.metrics.definition.METRIC_VERSION`` (or PDMS's version) or ``evalkit.scenarios.splits.GENERATOR_VERSION`` and a CHANGELOG.md entry that says why
+``evalkit.metrics.definition.METRIC_VERSION`` (or PDMS's version) or ``evalkit.scenarios.splits.GENERATOR_VERSION``
+and a CHANGELOG.md entry that says why
 the numbers moved; ``tests/test_golden.py`` enforces all three.
 """
 
@@ -12,8 +13,11 @@ from pathlib import Path
 
 GOLDEN_FILE = Path(__file__).resolve().parent / "scores.json"
 AGENTS = ("constant-velocity", "human", "pdm-closed", "ego-mlp", "stop")
-SPLITS = {"navtest-mini": ("navtest-mini", 1, "epdms"), "navhard-mini": ("navhard-mini", 2, "epdms"),
-          "navtest-mini-pdms": ("navtest-mini", 1, "pdms")}
+SPLITS = {
+    "navtest-mini": ("navtest-mini", 1, "epdms"),
+    "navhard-mini": ("navhard-mini", 2, "epdms"),
+    "navtest-mini-pdms": ("navtest-mini", 1, "pdms"),
+}
 """Pinned entry -> (split, stages, metric); PDMS is pinned where NAVSIM v1 reported it, one stage."""
 TOLERANCE = 1e-5
 """Scores are in [0, 1]. This absorbs float drift across machines and numeric libraries: last-bit BLAS differences
@@ -26,7 +30,11 @@ def versions() -> dict:
     from evalkit.metrics.definition import METRIC_VERSION, PDMS
     from evalkit.scenarios.splits import GENERATOR_VERSION
 
-    return {"metric_version": METRIC_VERSION, "pdms_metric_version": PDMS.version, "generator_version": GENERATOR_VERSION}
+    return {
+        "metric_version": METRIC_VERSION,
+        "pdms_metric_version": PDMS.version,
+        "generator_version": GENERATOR_VERSION,
+    }
 
 
 def pinned_numbers(summary) -> dict:
@@ -42,7 +50,12 @@ def run_baselines(out: Path | None = None) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(out or tmp)
-        return {key: {agent: pinned_numbers(run(RunConfig(agent=agent, split=split, stages=stages, metric=metric),
-                                                root / f"{key}-{agent}"))
-                      for agent in AGENTS}
-                for key, (split, stages, metric) in SPLITS.items()}
+        return {
+            key: {
+                agent: pinned_numbers(
+                    run(RunConfig(agent=agent, split=split, stages=stages, metric=metric), root / f"{key}-{agent}")
+                )
+                for agent in AGENTS
+            }
+            for key, (split, stages, metric) in SPLITS.items()
+        }

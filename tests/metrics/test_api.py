@@ -111,11 +111,18 @@ def test_given_human_states_drive_the_false_positive_filter():
     scene = make_scene()
     agent = line_states(0.0, 8.0, y=6.0)  # off the road: DAC 0
     frames = _replay(scene, agent)
-    kept = score_rollout(scene, agent, frames, ScoringOptions(human_filter=True),
-                         human_states=line_states(0.0, 8.0), human_frames=frames)
+    kept = score_rollout(
+        scene, agent, frames, ScoringOptions(human_filter=True), human_states=line_states(0.0, 8.0), human_frames=frames
+    )
     assert kept.values["dac"] == 0.0 and kept.human["dac"].value == 1.0
-    forgiven = score_rollout(scene, agent, frames, ScoringOptions(human_filter=True),
-                             human_states=line_states(0.0, 8.0, y=6.0), human_frames=frames)
+    forgiven = score_rollout(
+        scene,
+        agent,
+        frames,
+        ScoringOptions(human_filter=True),
+        human_states=line_states(0.0, 8.0, y=6.0),
+        human_frames=frames,
+    )
     assert forgiven.human["dac"].value == 0.0 and forgiven.values["dac"] == 1.0 and "dac" in forgiven.filtered
     with pytest.raises(TrajectoryError, match="human_states"):
         score_rollout(scene, agent, frames, ScoringOptions(human_filter=True), human_states=agent[:8])
@@ -132,8 +139,13 @@ def test_no_past_trajectory_gives_hc_one_as_navsim():
     past = history_series(ego.history_pose, ego.history_velocity, ego.history_acceleration)
     assert score_rollout(scene, braking, frames, NO_FILTER, history=past).metrics["hc"].value == 0.0
     # a scene built without a past scores HC 1 by default
-    bare = build_scene(lanes=scene.map.lanes, polygons=scene.map.polygons, route_lane_ids=scene.map.route_lane_ids,
-                       ego_pose=[0.0, 0.0, 0.0], ego_velocity=[10.0, 0.0])
+    bare = build_scene(
+        lanes=scene.map.lanes,
+        polygons=scene.map.polygons,
+        route_lane_ids=scene.map.route_lane_ids,
+        ego_pose=[0.0, 0.0, 0.0],
+        ego_velocity=[10.0, 0.0],
+    )
     assert not bare.ego.has_history
     assert score_rollout(bare, braking, frames, NO_FILTER).metrics["hc"].value == 1.0
     with pytest.raises(TrajectoryError, match="history"):
@@ -169,7 +181,7 @@ def test_traffic_lights_at_10hz_are_read_step_by_step():
     # (..., 1.0, 1.5, ...) the same light is never red.
     scene_map = corridor_map(connector_at=(-10.0, 10.0))
     states_10hz = np.full(AGENT_NUM_SAMPLES, int(TrafficLightState.GREEN), dtype=np.int8)
-    states_10hz[AGENT_T0_INDEX + 12: AGENT_T0_INDEX + 15] = int(TrafficLightState.RED)
+    states_10hz[AGENT_T0_INDEX + 12 : AGENT_T0_INDEX + 15] = int(TrafficLightState.RED)
     light_10hz = TrafficLight("L0", ("c",), states_10hz)
     light_2hz = TrafficLight("L0", ("c",), states_10hz[::5][:12])
     standing = line_states(0.0, 0.0)
@@ -177,9 +189,12 @@ def test_traffic_lights_at_10hz_are_read_step_by_step():
         scene = make_scene(scene_map=scene_map, lights=(light,))
         result = score_rollout(scene, standing, _replay(scene, standing), NO_FILTER)
         assert result.values["tlc"] == expected
-    assert list(light_10hz.states_at_steps(np.array([11, 12, 14, 15]))) == [int(TrafficLightState.GREEN)] + \
-        [int(TrafficLightState.RED)] * 2 + [int(TrafficLightState.GREEN)]
-    assert list(light_2hz.states_at_steps(np.array([-15, -1, 0, 4, 5, 40, 99]))) == list(light_2hz.states[[0, 2, 3, 3, 4, 11, 11]])
+    assert list(light_10hz.states_at_steps(np.array([11, 12, 14, 15]))) == [int(TrafficLightState.GREEN)] + [
+        int(TrafficLightState.RED)
+    ] * 2 + [int(TrafficLightState.GREEN)]
+    assert list(light_2hz.states_at_steps(np.array([-15, -1, 0, 4, 5, 40, 99]))) == list(
+        light_2hz.states[[0, 2, 3, 3, 4, 11, 11]]
+    )
     with pytest.raises(ValueError, match="12 states at 2 Hz or 56 at 10 Hz"):
         TrafficLight("bad", ("c",), np.zeros(41, dtype=np.int8))
 
@@ -207,8 +222,9 @@ def test_object_velocity_as_a_vector_not_along_the_heading():
 def test_hc_and_ec_evidence_reach_the_scene_score():
     scene = make_scene()
     states = line_states(0.0, 10.0)
-    result = score_rollout(scene, states, _replay(scene, states), NO_FILTER, previous_states=line_states(-5.0, 10.0),
-                           previous_offset_s=0.5)
+    result = score_rollout(
+        scene, states, _replay(scene, states), NO_FILTER, previous_states=line_states(-5.0, 10.0), previous_offset_s=0.5
+    )
     assert set(result.metrics["ec"].evidence["rms"]) == {"accel", "jerk", "yaw_rate", "yaw_accel"}
     assert result.metrics["ec"].evidence["rms"]["accel"] == pytest.approx(0.0, abs=1e-8)
     assert result.metrics["hc"].evidence["signals"]["yaw_rate"].shape == (14 + 41,)
@@ -219,8 +235,13 @@ def test_build_scene_names_bad_input():
     with pytest.raises(ValueError, match="route_lane_ids: 'nope'"):
         build_scene(lanes=scene.map.lanes, polygons=(), route_lane_ids=["nope"], ego_pose=[0, 0, 0])
     with pytest.raises(ValueError, match=r"history\['pose'\]"):
-        build_scene(lanes=scene.map.lanes, polygons=(), route_lane_ids=["a"], ego_pose=[0, 0, 0],
-                    history={"pose": np.zeros((4, 3)), "velocity": np.zeros((16, 2)), "acceleration": np.zeros((16, 2))})
+        build_scene(
+            lanes=scene.map.lanes,
+            polygons=(),
+            route_lane_ids=["a"],
+            ego_pose=[0, 0, 0],
+            history={"pose": np.zeros((4, 3)), "velocity": np.zeros((16, 2)), "acceleration": np.zeros((16, 2))},
+        )
     bare = build_scene(lanes=scene.map.lanes, polygons=scene.map.polygons, route_lane_ids=["a"], ego_pose=[0, 0, 0])
     with pytest.raises(ValueError, match="no expert future"):
         score_plan(bare, np.zeros((8, 3)), ScoringOptions(human_filter=True))

@@ -25,7 +25,17 @@ def test_cls_by_hand_multipliers_take_the_worst_window_and_the_rest_average():
     windows = [window(), window(ttc=0.0, lk=0.0), window(nc=0.5), window(hc=0.0)]
     values = drive_values(windows, progress_m=80.0, reference_progress_m=100.0)
     # NC: min(1, 1, 0.5, 1); EP: 80 / 100; TTC: (1 + 0 + 1 + 1) / 4; LK: 3 / 4; HC: 3 / 4
-    assert values == {"nc": 0.5, "dac": 1.0, "ddc": 1.0, "tlc": 1.0, "mp": 1.0, "ep": 0.8, "ttc": 0.75, "lk": 0.75, "hc": 0.75}
+    assert values == {
+        "nc": 0.5,
+        "dac": 1.0,
+        "ddc": 1.0,
+        "tlc": 1.0,
+        "mp": 1.0,
+        "ep": 0.8,
+        "ttc": 0.75,
+        "lk": 0.75,
+        "hc": 0.75,
+    }
     # 0.5 x (5 x 0.8 + 5 x 0.75 + 2 x 0.75 + 2 x 0.75) / 14 = 0.5 x 10.75 / 14
     assert drive_score(values) == pytest.approx(0.5 * 10.75 / 14)
     assert CLS.names == ("nc", "dac", "ddc", "tlc", "mp", "ep", "ttc", "lk", "hc")

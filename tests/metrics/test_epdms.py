@@ -46,13 +46,13 @@ def test_a_score_that_disagrees_with_its_sub_scores_cannot_be_built():
 @pytest.mark.parametrize(
     "agent, pool, expected",
     [
-        (10.0, [(10.0, 1.0), (20.0, 1.0)], 0.5),       # normalised by PDM-Closed's 20 m
-        (10.0, [(10.0, 1.0), (20.0, 0.0)], 1.0),       # PDM-Closed collided: it drops out, the agent's own 10 m
-        (8.0, [(8.0, 1.0), (20.0, 0.5)], 0.8),         # quirk: a multiplier of 0.5 halves the reference
-        (3.0, [(3.0, 1.0), (4.0, 1.0)], 1.0),          # normaliser under 5 m: EP = 1
-        (30.0, [(30.0, 1.0), (20.0, 1.0)], 1.0),       # further than PDM-Closed without infractions
-        (10.0, [(10.0, 0.0), (20.0, 1.0)], 0.5),       # v2: the agent's own infraction does not mask its EP
-        (0.0, [(0.0, 1.0), (20.0, 1.0)], 0.0),         # stopped in place
+        (10.0, [(10.0, 1.0), (20.0, 1.0)], 0.5),  # normalised by PDM-Closed's 20 m
+        (10.0, [(10.0, 1.0), (20.0, 0.0)], 1.0),  # PDM-Closed collided: it drops out, the agent's own 10 m
+        (8.0, [(8.0, 1.0), (20.0, 0.5)], 0.8),  # quirk: a multiplier of 0.5 halves the reference
+        (3.0, [(3.0, 1.0), (4.0, 1.0)], 1.0),  # normaliser under 5 m: EP = 1
+        (30.0, [(30.0, 1.0), (20.0, 1.0)], 1.0),  # further than PDM-Closed without infractions
+        (10.0, [(10.0, 0.0), (20.0, 1.0)], 0.5),  # v2: the agent's own infraction does not mask its EP
+        (0.0, [(0.0, 1.0), (20.0, 1.0)], 0.0),  # stopped in place
     ],
 )
 def test_ep_normalisation(agent, pool, expected):

@@ -35,14 +35,17 @@ def test_definitions_are_named_and_an_unknown_one_is_refused():
         definition("pdm")
 
 
-@pytest.mark.parametrize("progress, product, pool, expected", [
-    (10.0, 1.0, [(10.0, 1.0), (20.0, 1.0)], 0.5),
-    (10.0, 0.0, [(10.0, 0.0), (20.0, 1.0)], 0.0),  # v1.1: the agent's own infraction masks its progress
-    (10.0, 0.5, [(10.0, 0.5), (20.0, 0.5)], 0.5),  # 5 m of 10 m
-    (20.0, 1.0, [(20.0, 1.0), (30.0, 0.5)], 1.0),  # the reference's infraction shrinks the normaliser to 15 m
-    (3.0, 1.0, [(3.0, 1.0), (4.0, 1.0)], 1.0),  # at or below 5 m: 1 ...
-    (3.0, 0.0, [(3.0, 0.0), (4.0, 1.0)], 0.0),  # ... or 0 with a product of 0
-])
+@pytest.mark.parametrize(
+    "progress, product, pool, expected",
+    [
+        (10.0, 1.0, [(10.0, 1.0), (20.0, 1.0)], 0.5),
+        (10.0, 0.0, [(10.0, 0.0), (20.0, 1.0)], 0.0),  # v1.1: the agent's own infraction masks its progress
+        (10.0, 0.5, [(10.0, 0.5), (20.0, 0.5)], 0.5),  # 5 m of 10 m
+        (20.0, 1.0, [(20.0, 1.0), (30.0, 0.5)], 1.0),  # the reference's infraction shrinks the normaliser to 15 m
+        (3.0, 1.0, [(3.0, 1.0), (4.0, 1.0)], 1.0),  # at or below 5 m: 1 ...
+        (3.0, 0.0, [(3.0, 0.0), (4.0, 1.0)], 0.0),  # ... or 0 with a product of 0
+    ],
+)
 def test_masked_progress(progress, product, pool, expected):
     assert masked_progress(progress, product, pool).value == pytest.approx(expected)
 
@@ -72,13 +75,22 @@ def test_scoring_a_rollout_off_the_road_gives_ep_0_under_pdms_but_not_under_epdm
     drifting = line_states(0.0, 10.0, heading=0.3)  # leaves the road within a second
     reference = line_states(0.0, 10.0)
     frames = log_replay(TrafficInput.from_scene(scene), drifting)
-    pdms = score_rollout(scene, drifting, frames, ScoringOptions(metric="pdms", traffic="log"), reference_states=reference)
-    epdms = score_rollout(scene, drifting, frames, ScoringOptions(traffic="log", human_filter=False), reference_states=reference)
+    pdms = score_rollout(
+        scene, drifting, frames, ScoringOptions(metric="pdms", traffic="log"), reference_states=reference
+    )
+    epdms = score_rollout(
+        scene, drifting, frames, ScoringOptions(traffic="log", human_filter=False), reference_states=reference
+    )
     assert pdms.values["dac"] == 0.0 and pdms.values["ep"] == 0.0 and pdms.score == 0.0
     assert epdms.values["ep"] > 0.9  # v2: raw progress / the reference's 40 m
     assert set(pdms.values) == set(PDMS.names) and pdms.metric_version == PDMS.version
-    straight = score_rollout(scene, reference, log_replay(TrafficInput.from_scene(scene), reference),
-                             ScoringOptions(metric="pdms", traffic="log"), reference_states=reference)
+    straight = score_rollout(
+        scene,
+        reference,
+        log_replay(TrafficInput.from_scene(scene), reference),
+        ScoringOptions(metric="pdms", traffic="log"),
+        reference_states=reference,
+    )
     assert straight.values == dict(nc=1.0, dac=1.0, ep=1.0, ttc=1.0, c=1.0, ddc=1.0) and straight.score == 1.0
 
 
@@ -87,8 +99,9 @@ def test_pdms_has_no_human_filter_and_no_ec(generated_dir, generated_rows):
     scene = load_scene(generated_dir / f"{row['token']}.json")
     prev = load_scene(generated_dir / f"{row['previous_token']}.json")
     _, prev_states = score_plan(prev, prev.ego.future_poses)
-    result, _ = score_plan(scene, scene.ego.future_poses, ScoringOptions(metric="pdms"), previous_states=prev_states,
-                           previous_offset_s=0.5)
+    result, _ = score_plan(
+        scene, scene.ego.future_poses, ScoringOptions(metric="pdms"), previous_states=prev_states, previous_offset_s=0.5
+    )
     assert result.human is None and result.filtered == () and "ec" not in result.values and "hc" not in result.values
     assert result.score == pytest.approx(PDMS.score(result.values)) and not math.isnan(result.score)
     with pytest.raises(ValueError, match="pdms has no human filter"):

@@ -25,12 +25,16 @@ def test_vectorised_and_reference_scorers_agree(generated_dir, generated_rows):
         scene = load_scene(generated_dir / f"{row['token']}.json")
         layers = map_layers(scene.map, scene.ego.current_pose)
         v = scene.ego.history_velocity[-1, 0]
-        plans = [scene.ego.future_poses,
-                 np.column_stack([v * 0.5 * np.arange(1, 9), np.zeros(8), np.zeros(8)]),
-                 np.column_stack([v * 0.5 * np.arange(1, 9), np.linspace(0.3, rng.uniform(-4, 4), 8), np.zeros(8)])]
+        plans = [
+            scene.ego.future_poses,
+            np.column_stack([v * 0.5 * np.arange(1, 9), np.zeros(8), np.zeros(8)]),
+            np.column_stack([v * 0.5 * np.arange(1, 9), np.linspace(0.3, rng.uniform(-4, 4), 8), np.zeros(8)]),
+        ]
         for plan in plans:
             states = simulate_plan(scene_initial_state(scene), Trajectory(plan))
-            obs = observation_from_traffic(reactive_idm(TrafficInput.from_scene(scene), states), scene.traffic_lights, scene.map)
+            obs = observation_from_traffic(
+                reactive_idm(TrafficInput.from_scene(scene), states), scene.traffic_lights, scene.map
+            )
             ours = score_proposals(states[None], layers, obs, None)[0].metrics
             theirs = reference_scores(states, layers, obs)
             assert {m: ours[m].value for m in theirs} == theirs, (row["token"], row["family"])
@@ -51,7 +55,9 @@ def test_batched_pdm_closed_plans_exactly_as_one_idm_loop_per_proposal(generated
         scene = load_scene(generated_dir / f"{row['token']}.json")
         state0 = scene_initial_state(scene)
         states = simulate_plan(state0, Trajectory(scene.ego.future_poses))
-        obs = observation_from_traffic(reactive_idm(TrafficInput.from_scene(scene), states), scene.traffic_lights, scene.map)
+        obs = observation_from_traffic(
+            reactive_idm(TrafficInput.from_scene(scene), states), scene.traffic_lights, scene.map
+        )
         layers = map_layers(scene.map, scene.ego.current_pose)
         old, new = pdm_closed_baseline.pdm_closed(state0, layers, obs), pdm_closed(state0, layers, obs)
         assert np.array_equal(old.proposals, new.proposals) and old.index == new.index, row["token"]

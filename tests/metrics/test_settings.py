@@ -43,7 +43,12 @@ def test_lk_threshold_and_ep_rule():
     states = line_states(0.0, 10.0, y=0.8)  # 0.8 m beside the centreline for the whole 4 s
     layers, obs = map_layers(scene.map, states[0, :3]), observe(scene, states)
     assert score_proposals(states[None], layers, obs, None)[0].metrics["lk"].value == 0.0
-    assert score_proposals(states[None], layers, obs, None, settings=MetricSettings(lk_deviation_m=1.0))[0].metrics["lk"].value == 1.0
+    assert (
+        score_proposals(states[None], layers, obs, None, settings=MetricSettings(lk_deviation_m=1.0))[0]
+        .metrics["lk"]
+        .value
+        == 1.0
+    )
     # 4 m of progress against a 7 m reference: 4 / 7 under the 5 m rule, 1 under a 10 m rule
     assert normalised_progress(4.0, [(4.0, 1.0), (7.0, 1.0)]).value == pytest.approx(4 / 7)
     assert normalised_progress(4.0, [(4.0, 1.0), (7.0, 1.0)], threshold_m=10.0).value == 1.0

@@ -1,7 +1,8 @@
 """Scorer geometry against brute-force references (dense sampling) on random inputs, with boundary cases."""
 
 import numpy as np
-from hypothesis import given, settings, strategies as st
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from evalkit.core.geometry import box_corners, point_polyline_distance, project_to_polyline
 from evalkit.metrics.shapes import RingSet, boxes_intersect_ring, ego_coords, points_in_ring, segments_intersect_boxes
@@ -14,7 +15,9 @@ angle = st.floats(-np.pi, np.pi, allow_subnormal=False)
 def _box_points(cx, cy, h, length, width, n=41):
     u = np.linspace(-0.5, 0.5, n)
     g = np.stack(np.meshgrid(u, u), -1).reshape(-1, 2) * [length, width]
-    return np.column_stack([cx + np.cos(h) * g[:, 0] - np.sin(h) * g[:, 1], cy + np.sin(h) * g[:, 0] + np.cos(h) * g[:, 1]])
+    return np.column_stack(
+        [cx + np.cos(h) * g[:, 0] - np.sin(h) * g[:, 1], cy + np.sin(h) * g[:, 0] + np.cos(h) * g[:, 1]]
+    )
 
 
 @settings(max_examples=200, deadline=None)
@@ -48,7 +51,15 @@ def test_points_on_a_boundary_are_outside():
 
 
 @settings(max_examples=100, deadline=None)
-@given(st.lists(st.tuples(st.floats(-20, 20, allow_subnormal=False), st.floats(-20, 20, allow_subnormal=False)), min_size=2, max_size=6), coord, coord)
+@given(
+    st.lists(
+        st.tuples(st.floats(-20, 20, allow_subnormal=False), st.floats(-20, 20, allow_subnormal=False)),
+        min_size=2,
+        max_size=6,
+    ),
+    coord,
+    coord,
+)
 def test_polyline_distance_and_projection_against_dense_sampling(vertices, px, py):
     line = np.array(vertices)
     seg = np.linalg.norm(np.diff(line, axis=0), axis=1)
@@ -99,9 +110,11 @@ def test_the_slab_index_answers_exactly_as_the_ring_by_ring_test():
     for k, ring in enumerate(rings):
         assert np.array_equal(got[k].reshape(-1), points_in_ring(points, ring)), k
     assert got[1].sum() > 500 and got[0].sum() > 500 and not got[4].any()
-    vertices_and_midpoints = got[1].reshape(-1)[3000 + 2 * sum(map(len, rings[:1])):][: 2 * 700]
+    vertices_and_midpoints = got[1].reshape(-1)[3000 + 2 * sum(map(len, rings[:1])) :][: 2 * 700]
     assert not vertices_and_midpoints.any()  # on the boundary: outside
-    assert RingSet.of([square]).contains(np.array([[2.0, 2.0], [4.0, 2.0], [5.0, 2.0]])).tolist() == [[True, False, False]]
+    assert RingSet.of([square]).contains(np.array([[2.0, 2.0], [4.0, 2.0], [5.0, 2.0]])).tolist() == [
+        [True, False, False]
+    ]
 
 
 def test_an_empty_ring_set_and_no_points():

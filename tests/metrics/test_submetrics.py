@@ -5,7 +5,8 @@ import pytest
 
 from evalkit.core import constants as C
 from evalkit.core.scene import Lane, MapPolygon, PolygonKind, SceneMap
-from evalkit.core.types import AgentType, StateIndex as S
+from evalkit.core.types import AgentType
+from evalkit.core.types import StateIndex as S
 from evalkit.metrics.comfort import extended_comfort, history_series
 from evalkit.metrics.compliance import LK_RUN_STEPS
 from tests.helpers import (
@@ -54,6 +55,7 @@ def test_nc_stopped_track_reads_the_first_frame_of_the_object():
     x, y, h, v = constant_speed_track(-8.0, 12.0)
     v = v.copy()
     from tests.helpers import T0
+
     v[T0] = 0.0  # reported standing still at t = 0, then rams the ego from behind (spec §10.1)
     rammer = ("r", AgentType.VEHICLE, 4.5, 2.0, (x, y, h, v))
     assert score(make_scene(agents=agents_from([rammer])), line_states(0.0, 5.0)).metrics["nc"].value == 0.0
@@ -62,10 +64,20 @@ def test_nc_stopped_track_reads_the_first_frame_of_the_object():
 def test_nc_lateral_contact_is_at_fault_only_when_straddling_lanes():
     # a vehicle in the neighbouring lane drifts into the ego's side
     t = np.arange(56) * 0.1 - 1.5
-    side = ("s", AgentType.VEHICLE, 4.5, 2.0, (0.5 + 8.0 * t, 3.6 - 0.4 * np.maximum(t, 0), np.zeros(56), np.full(56, 8.0)))
-    in_lane = score(make_scene(scene_map=two_lane_map(), agents=agents_from([side])), line_states(0.0, 8.0)).metrics["nc"]
+    side = (
+        "s",
+        AgentType.VEHICLE,
+        4.5,
+        2.0,
+        (0.5 + 8.0 * t, 3.6 - 0.4 * np.maximum(t, 0), np.zeros(56), np.full(56, 8.0)),
+    )
+    in_lane = score(make_scene(scene_map=two_lane_map(), agents=agents_from([side])), line_states(0.0, 8.0)).metrics[
+        "nc"
+    ]
     assert in_lane.value == 1.0
-    straddling = score(make_scene(scene_map=two_lane_map(), agents=agents_from([side])), line_states(0.0, 8.0, y=1.2)).metrics["nc"]
+    straddling = score(
+        make_scene(scene_map=two_lane_map(), agents=agents_from([side])), line_states(0.0, 8.0, y=1.2)
+    ).metrics["nc"]
     assert straddling.value == 0.0 and straddling.detail == "active_lateral"
 
 
@@ -78,9 +90,13 @@ def test_dac_on_road_and_off_road():
 
 
 def test_dac_lane_connector_alone_is_not_drivable():
-    lanes = (Lane("a", np.array([[-100.0, 0.0], [50.0, 0.0]]), 4.0, 15.0, False, "rb", successors=("c",)),
-             Lane("c", np.array([[50.0, 0.0], [90.0, 0.0]]), 4.0, 15.0, True, "rbc", predecessors=("a",)))
-    polys = (MapPolygon("rb", PolygonKind.ROADBLOCK, np.array([[-100.0, -2.0], [50.0, -2.0], [50.0, 2.0], [-100.0, 2.0]])),)
+    lanes = (
+        Lane("a", np.array([[-100.0, 0.0], [50.0, 0.0]]), 4.0, 15.0, False, "rb", successors=("c",)),
+        Lane("c", np.array([[50.0, 0.0], [90.0, 0.0]]), 4.0, 15.0, True, "rbc", predecessors=("a",)),
+    )
+    polys = (
+        MapPolygon("rb", PolygonKind.ROADBLOCK, np.array([[-100.0, -2.0], [50.0, -2.0], [50.0, 2.0], [-100.0, 2.0]])),
+    )
     scene = make_scene(scene_map=SceneMap(lanes, polys, ("a", "c")))
     result = score(scene, line_states(0.0, 15.0)).metrics["dac"]
     assert result.value == 0.0  # the front corners pass x = 50 at step 31 (45.95 m travelled by the rear axle)
@@ -115,7 +131,9 @@ def test_tlc_red_connector_on_route():
 def test_tlc_ignores_a_red_connector_off_the_route():
     m = corridor_map(connector_at=(30.0, 50.0))
     off_route = SceneMap(m.lanes, m.polygons, ("a", "b"))
-    assert score(make_scene(scene_map=off_route, lights=[red_light()]), line_states(0.0, 10.0)).metrics["tlc"].value == 1.0
+    assert (
+        score(make_scene(scene_map=off_route, lights=[red_light()]), line_states(0.0, 10.0)).metrics["tlc"].value == 1.0
+    )
 
 
 # --- TTC ---------------------------------------------------------------------------------------------
@@ -134,7 +152,12 @@ def test_ttc_projection_offsets_and_evaluated_steps():
 
 def test_ttc_ignores_an_object_passing_beside():
     beside = ("b", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(0.0, 10.0, y=4.0))
-    assert score(make_scene(scene_map=two_lane_map(), agents=agents_from([beside])), line_states(0.0, 10.0)).metrics["ttc"].value == 1.0
+    assert (
+        score(make_scene(scene_map=two_lane_map(), agents=agents_from([beside])), line_states(0.0, 10.0))
+        .metrics["ttc"]
+        .value
+        == 1.0
+    )
 
 
 # --- LK ----------------------------------------------------------------------------------------------

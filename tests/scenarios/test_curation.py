@@ -45,8 +45,13 @@ def test_about_the_control_share_of_slots_are_controls():
 
 
 def test_fallback_takes_the_least_solved_frames_the_human_solves_then_the_rest():
-    cands = [(0, 3.0, CandidateScore(0.95, 0.9)), (0, 4.0, CandidateScore(0.85, 0.9)), (0, 5.0, CandidateScore(0.82, 0.7)),
-             (1, 3.0, CandidateScore(0.90, 0.95)), (1, 6.0, CandidateScore(0.2, 0.1))]
+    cands = [
+        (0, 3.0, CandidateScore(0.95, 0.9)),
+        (0, 4.0, CandidateScore(0.85, 0.9)),
+        (0, 5.0, CandidateScore(0.82, 0.7)),
+        (1, 3.0, CandidateScore(0.90, 0.95)),
+        (1, 6.0, CandidateScore(0.2, 0.1)),
+    ]
     # human-solved by CV score: (0, 4) 0.85, (1, 3) 0.90, (0, 3) 0.95 (too near (0, 4): min gap 2 s); then the rest by
     # human score: (0, 5) 0.7 is near (0, 4), so (1, 6)
     assert fallback_frames(cands, 3, RECIPE, []) == [(0, 4.0), (1, 3.0), (1, 6.0)]
@@ -57,7 +62,12 @@ def test_the_constant_velocity_plan_is_the_baselines():
     from evalkit.agents.base import AgentInput, EgoStatus
     from evalkit.agents.baselines import ConstantVelocityAgent
 
-    status = EgoStatus(pose=np.zeros(3), velocity=np.array([7.5, 0.4]), acceleration=np.zeros(2), driving_command=np.array([0, 1, 0, 0]))
+    status = EgoStatus(
+        pose=np.zeros(3),
+        velocity=np.array([7.5, 0.4]),
+        acceleration=np.zeros(2),
+        driving_command=np.array([0, 1, 0, 0]),
+    )
     plan = ConstantVelocityAgent().compute_trajectory(AgentInput(ego_statuses=(status,), cameras=())).poses
     np.testing.assert_array_equal(constant_velocity_plan(float(np.hypot(7.5, 0.4))), plan)
 
@@ -109,7 +119,11 @@ def test_every_follow_up_starts_on_a_lane_heading_along_it(tiny_navhard):
         assert lane_heading_error(scene.map, pose) <= MAX_START_HEADING_ERROR_RAD, row["token"]
         state = scene_initial_state(scene)
         corners = ego_corners(state[None])[0]
-        drivable = [p.ring for p in scene.map.polygons if p.kind in (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK)]
+        drivable = [
+            p.ring
+            for p in scene.map.polygons
+            if p.kind in (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK)
+        ]
         assert np.any([points_in_polygon(corners, ring) for ring in drivable], axis=0).all(), row["token"]
         assert state[S.X] == pose[0]
 

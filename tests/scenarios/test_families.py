@@ -9,8 +9,11 @@ from evalkit.scenarios.schema import load_scene
 
 
 def scenes_of(generated_dir, generated_rows, family, role=None):
-    return [load_scene(generated_dir / f"{r['token']}.json") for r in generated_rows
-            if r["family"] == family and (role is None or r["role"] == role)]
+    return [
+        load_scene(generated_dir / f"{r['token']}.json")
+        for r in generated_rows
+        if r["family"] == family and (role is None or r["role"] == role)
+    ]
 
 
 def test_every_family_generates_loadable_scenes(generated_dir, generated_rows):
@@ -33,18 +36,18 @@ def test_one_stage_scenes_link_their_predecessor(generated_dir, generated_rows):
 def test_intersection_has_connectors_lights_and_a_turn_command(generated_dir, generated_rows):
     scenes = scenes_of(generated_dir, generated_rows, "signalized_intersection")
     for scene in scenes:
-        assert any(l.is_connector for l in scene.map.lanes)
+        assert any(lane.is_connector for lane in scene.map.lanes)
         assert scene.traffic_lights
         assert any(p.kind.value == "intersection" for p in scene.map.polygons)
         route = set(scene.map.route_lane_ids)
-        assert any(scene.map.lane(l).is_connector for l in route)
+        assert any(scene.map.lane(lane_id).is_connector for lane_id in route)
     states = {int(s) for sc in scenes for tl in sc.traffic_lights for s in tl.states}
     assert TrafficLightState.RED in states and TrafficLightState.GREEN in states
 
 
 def test_two_way_road_has_an_oncoming_lane_off_route(generated_dir, generated_rows):
     for scene in scenes_of(generated_dir, generated_rows, "two_way_road"):
-        off_route = [l for l in scene.map.lanes if l.id not in scene.map.route_lane_ids]
+        off_route = [lane for lane in scene.map.lanes if lane.id not in scene.map.route_lane_ids]
         assert off_route
         d_route = np.diff(scene.map.lane(scene.map.route_lane_ids[0]).centerline, axis=0)[0]
         d_other = np.diff(off_route[0].centerline, axis=0)[0]
@@ -52,18 +55,24 @@ def test_two_way_road_has_an_oncoming_lane_off_route(generated_dir, generated_ro
 
 
 def test_static_objects_and_pedestrians_appear(generated_dir, generated_rows):
-    kinds = {t for fam in ("blocked_lane", "pedestrian_crossing") for sc in scenes_of(generated_dir, generated_rows, fam) for t in sc.agents.types}
+    kinds = {
+        t
+        for fam in ("blocked_lane", "pedestrian_crossing")
+        for sc in scenes_of(generated_dir, generated_rows, fam)
+        for t in sc.agents.types
+    }
     assert AgentType.PEDESTRIAN in kinds
     blocked = scenes_of(generated_dir, generated_rows, "blocked_lane")
     assert any(
         t.is_static_kind or (t == AgentType.VEHICLE and np.all(sc.agents.speed[i] == 0))
-        for sc in blocked for i, t in enumerate(sc.agents.types)
+        for sc in blocked
+        for i, t in enumerate(sc.agents.types)
     )
 
 
 def test_roundabout_ring_is_a_connector_inside_an_intersection(generated_dir, generated_rows):
     for scene in scenes_of(generated_dir, generated_rows, "roundabout"):
-        assert sum(l.is_connector for l in scene.map.lanes) >= 8
+        assert sum(lane.is_connector for lane in scene.map.lanes) >= 8
         assert any(p.kind.value == "intersection" for p in scene.map.polygons)
 
 
@@ -78,7 +87,11 @@ def test_two_stage_group_is_linked_and_followups_start_near_the_expert(generated
     expert_end = relative_to_absolute_poses(orig.ego.current_pose, orig.ego.future_poses[-1:])[0]
     for now_tok, prev_tok in orig.identity.followup_tokens:
         now, prev = load_scene(generated_dir / f"{now_tok}.json"), load_scene(generated_dir / f"{prev_tok}.json")
-        assert len(now_tok) == 17 and now.identity.role.value == "synthetic_now" and now.identity.previous_token == prev_tok
+        assert (
+            len(now_tok) == 17
+            and now.identity.role.value == "synthetic_now"
+            and now.identity.previous_token == prev_tok
+        )
         assert now.identity.original_token == orig.token == prev.identity.original_token
         start = now.ego.current_pose
         assert np.linalg.norm(start[:2] - expert_end[:2]) < 15.0
@@ -130,6 +143,7 @@ def test_corner_cutting_expert_leaves_its_lane_centre():
     lane_index = spec.expert.lane[2]
     arc = export_map(spec).lane(f"b>c:{lane_index}")
     from evalkit.core.frames import rear_axle_to_center
+
     centers = rear_axle_to_center(tracks.ego_pose)[:, :2]
     on_arc = point_polyline_distance(centers, arc.centerline) < 3.0
     assert point_polyline_distance(centers[on_arc], arc.centerline).max() > 0.5  # LK's deviation limit
@@ -170,13 +184,15 @@ def test_the_expert_yields_to_pedestrians_on_the_crosswalk():
 
 def test_follow_up_starts_lie_in_the_drivable_area(generated_dir, generated_rows):
     from evalkit.core.geometry import points_in_polygon
-    from evalkit.core.traffic import ego_corners
     from evalkit.core.tracker import initial_ego_state
+    from evalkit.core.traffic import ego_corners
 
     for row in (r for r in generated_rows if r["role"].startswith("synthetic")):
         scene = load_scene(generated_dir / f"{row['token']}.json")
         ego = scene.ego
-        corners = ego_corners(initial_ego_state(ego.current_pose, ego.history_velocity[-1], ego.history_acceleration[-1])[None])[0]
+        corners = ego_corners(
+            initial_ego_state(ego.current_pose, ego.history_velocity[-1], ego.history_acceleration[-1])[None]
+        )[0]
         rings = [p.ring for p in scene.map.polygons if p.kind.value in ("roadblock", "intersection", "carpark")]
         inside = np.zeros(4, bool)
         for ring in rings:

@@ -4,7 +4,8 @@ import zipfile
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from evalkit.core.types import AgentType
 from evalkit.scenarios.schema import SceneFormatError, _npz_bytes, load_scene, save_scene
@@ -12,11 +13,13 @@ from tests.helpers import agents_from, constant_speed_track, corridor_map, make_
 
 
 def rich_scene():
-    agents = agents_from([
-        ("v1", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(30.0, 8.0)),
-        ("p1", AgentType.PEDESTRIAN, 0.7, 0.7, constant_speed_track(50.0, 1.2, y=-6.0, heading=np.pi / 2)),
-        ("c1", AgentType.TRAFFIC_CONE, 0.5, 0.5, constant_speed_track(80.0, 0.0, y=1.0)),
-    ])
+    agents = agents_from(
+        [
+            ("v1", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(30.0, 8.0)),
+            ("p1", AgentType.PEDESTRIAN, 0.7, 0.7, constant_speed_track(50.0, 1.2, y=-6.0, heading=np.pi / 2)),
+            ("c1", AgentType.TRAFFIC_CONE, 0.5, 0.5, constant_speed_track(80.0, 0.0, y=1.0)),
+        ]
+    )
     agents.valid[1, :5] = False
     return make_scene(scene_map=corridor_map(connector_at=(60.0, 80.0)), agents=agents, lights=[red_light()])
 
@@ -33,7 +36,13 @@ def assert_scenes_equal(a, b):
     assert a.map.route_lane_ids == b.map.route_lane_ids
     for la, lb in zip(a.map.lanes, b.map.lanes, strict=True):
         assert np.array_equal(la.centerline, lb.centerline)
-        assert (la.id, la.width_m, la.successors, la.is_connector, la.direction) == (lb.id, lb.width_m, lb.successors, lb.is_connector, lb.direction)
+        assert (la.id, la.width_m, la.successors, la.is_connector, la.direction) == (
+            lb.id,
+            lb.width_m,
+            lb.successors,
+            lb.is_connector,
+            lb.direction,
+        )
     for pa, pb in zip(a.map.polygons, b.map.polygons, strict=True):
         assert pa.id == pb.id and pa.kind == pb.kind and np.array_equal(pa.ring, pb.ring)
     for ta, tb in zip(a.traffic_lights, b.traffic_lights, strict=True):
@@ -135,6 +144,7 @@ def test_wrong_dtype(saved):
 def test_non_finite_value(saved):
     def poison(a):
         a["agents.x"][1, 7] = np.nan
+
     edit_npz(saved, poison)
     expect_error(saved, "arrays[agents.x]", "index (1, 7)")
 
@@ -142,6 +152,7 @@ def test_non_finite_value(saved):
 def test_bad_light_code(saved):
     def poison(a):
         a["traffic_lights.states"][0, 2] = 9
+
     edit_npz(saved, poison)
     expect_error(saved, "arrays[traffic_lights.states]", "codes in")
 
@@ -175,6 +186,7 @@ def test_pickled_arrays_are_refused(saved):
     npz = saved.with_suffix(".npz")
     with zipfile.ZipFile(npz, "a") as zf:
         import io
+
         buf = io.BytesIO()
         np.lib.format.write_array(buf, np.array([{"evil": 1}], dtype=object), allow_pickle=True)
         zf.writestr("extra.npy", buf.getvalue())
@@ -195,8 +207,14 @@ def test_scenes_from_other_data_round_trip_lane_polygons_10hz_lights_no_past_no_
     polygon = np.array([[2.0, -2.0], [22.0, -2.0], [22.0, 2.0], [2.0, 2.0]])
     lanes = tuple(Lane(**{**ln.__dict__, "polygon": polygon}) if ln.id == "c" else ln for ln in base.lanes)
     light = TrafficLight("L0", ("c",), (np.arange(AGENT_NUM_SAMPLES) % 3).astype(np.int8))
-    scene = build_scene(lanes=lanes, polygons=base.polygons, route_lane_ids=base.route_lane_ids, ego_pose=[0, 0, 0.1],
-                        ego_velocity=[3.0, 0.0], traffic_lights=[light])
+    scene = build_scene(
+        lanes=lanes,
+        polygons=base.polygons,
+        route_lane_ids=base.route_lane_ids,
+        ego_pose=[0, 0, 0.1],
+        ego_velocity=[3.0, 0.0],
+        traffic_lights=[light],
+    )
     back = load_scene(save_scene(scene, tmp_path))
     assert np.array_equal(back.map.lane("c").polygon, polygon) and back.map.lane("a").polygon is None
     assert back.traffic_lights[0].is_10hz and np.array_equal(back.traffic_lights[0].states, light.states)
@@ -219,13 +237,16 @@ def test_a_finite_but_absurd_ego_speed_is_refused_with_its_range(saved):
     expect_error(saved, "arrays[ego.history_velocity]", "|value| <= 100 [m/s; ego body frame]")
 
 
-@pytest.mark.parametrize("name, index, value, fragment", [
-    ("agents.speed", (0, 3), -250.0, "|value| <= 100 [m/s]"),
-    ("agents.length_m", (1,), 400.0, "|value| <= 50 [m]"),
-    ("agents.x", (0, 0), 3.0e7, "|value| <= 1e+07 [m; world; box centre]"),
-    ("ego.history_acceleration", (2, 1), 80.0, "|value| <= 50 [m/s^2; ego body frame]"),
-    ("ego.future_poses", (7, 0), 5.0e3, "|value| <= 1000 [m, m, rad; ego rear-axle frame]"),
-])
+@pytest.mark.parametrize(
+    "name, index, value, fragment",
+    [
+        ("agents.speed", (0, 3), -250.0, "|value| <= 100 [m/s]"),
+        ("agents.length_m", (1,), 400.0, "|value| <= 50 [m]"),
+        ("agents.x", (0, 0), 3.0e7, "|value| <= 1e+07 [m; world; box centre]"),
+        ("ego.history_acceleration", (2, 1), 80.0, "|value| <= 50 [m/s^2; ego body frame]"),
+        ("ego.future_poses", (7, 0), 5.0e3, "|value| <= 1000 [m, m, rad; ego rear-axle frame]"),
+    ],
+)
 def test_values_outside_their_physical_range_are_refused(saved, name, index, value, fragment):
     def poison(a):
         a[name][index] = value
@@ -248,8 +269,12 @@ def _shifted(scene, dx, dy):
     polys = tuple(replace(p, ring=p.ring + shift) for p in scene.map.polygons)
     agents = replace(scene.agents, x=scene.agents.x + dx, y=scene.agents.y + dy)
     pose = scene.ego.history_pose + np.array([dx, dy, 0.0])
-    return replace(scene, map=replace(scene.map, lanes=lanes, polygons=polys), agents=agents,
-                   ego=replace(scene.ego, history_pose=pose))
+    return replace(
+        scene,
+        map=replace(scene.map, lanes=lanes, polygons=polys),
+        agents=agents,
+        ego=replace(scene.ego, history_pose=pose),
+    )
 
 
 def test_a_zero_byte_npz_is_a_scene_format_error(saved):
@@ -272,7 +297,7 @@ def test_an_npz_header_declaring_a_huge_shape_is_refused_before_allocating(saved
                 header["shape"] = (10**7, 10**7)
                 fake = io.BytesIO()
                 np.lib.format.write_array_header_1_0(fake, header)
-                raw = fake.getvalue() + raw[len(raw) - arr.nbytes:]
+                raw = fake.getvalue() + raw[len(raw) - arr.nbytes :]
             zf.writestr(f"{key}.npy", raw)
     npz.write_bytes(buf.getvalue())
     expect_error(saved, "arrays", "declares shape (10000000, 10000000)")
@@ -304,9 +329,11 @@ def test_arbitrary_json_bytes_give_only_a_scene_format_error(saved, data):
         pass
 
 
-json_values = st.recursive(st.none() | st.booleans() | st.floats() | st.integers() | st.text(max_size=8),
-                           lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4),
-                           max_leaves=30)
+json_values = st.recursive(
+    st.none() | st.booleans() | st.floats() | st.integers() | st.text(max_size=8),
+    lambda children: st.lists(children, max_size=4) | st.dictionaries(st.text(max_size=8), children, max_size=4),
+    max_leaves=30,
+)
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -332,7 +359,7 @@ def pristine_npz(tmp_path_factory) -> bytes:
 def test_corrupted_npz_bytes_give_only_a_scene_format_error(saved, pristine_npz, offset, garbage):
     npz, original = saved.with_suffix(".npz"), pristine_npz
     at = offset % len(original)
-    npz.write_bytes(original[:at] + garbage + original[at + len(garbage):])
+    npz.write_bytes(original[:at] + garbage + original[at + len(garbage) :])
     try:
         load_scene(saved)
     except SceneFormatError:

@@ -48,7 +48,9 @@ def test_split_is_identical_whatever_the_worker_count_and_cached(tmp_path, monke
 
 
 def test_built_in_split_sizes_meet_the_issue():
-    assert SPLITS["navtest"].kind == "one_stage" and SPLITS["navtest"].num_logs * SPLITS["navtest"].scenes_per_log >= 1000
+    assert (
+        SPLITS["navtest"].kind == "one_stage" and SPLITS["navtest"].num_logs * SPLITS["navtest"].scenes_per_log >= 1000
+    )
     # NAVSIM's navhard_two_stage: 225 groups (450 stage-1 scenes), 5 to 20 follow-up pairs each
     assert SPLITS["navhard"].kind == "two_stage" and SPLITS["navhard"].num_logs == 225
     assert SPLITS["navhard"].followups == (5, 20)
@@ -94,10 +96,15 @@ def test_an_interrupted_generation_resumes_without_redoing_finished_logs(tmp_pat
 
 
 def test_a_failing_log_is_reported_with_split_log_family_and_seed(tmp_path, monkeypatch):
-    monkeypatch.setattr(splits, "SPLITS", {"navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=1, base_seed=4000)})
+    monkeypatch.setattr(
+        splits, "SPLITS", {"navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=1, base_seed=4000)}
+    )
     monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path))
     monkeypatch.setattr(generation, "generate_log", lambda *a: (_ for _ in ()).throw(ValueError("degenerate lane")))
-    with pytest.raises(generation.GenerationError, match=r"split navtest-mini: slot 0 \(curved_road, easy, world seeds from \d+\) failed: ValueError\('degenerate lane'\)"):
+    with pytest.raises(
+        generation.GenerationError,
+        match=r"split navtest-mini: slot 0 \(curved_road, easy, world seeds from \d+\) failed: ValueError\('degenerate lane'\)",
+    ):
         ensure_split("navtest-mini", workers=1)
 
 
@@ -110,12 +117,19 @@ def test_a_bigger_split_starts_from_a_smaller_cached_one_and_equals_a_fresh_gene
     ensure_split("navtest-mini", workers=1)  # the 2-log split, cached
     ensure_split("navtest-mini", num_logs=1, workers=1)  # a smaller one: the biggest smaller one is the seed
     real, calls = generation.generate_log, []
-    monkeypatch.setattr(generation, "generate_log", lambda cfg, index, out, recipe: calls.append(index) or real(cfg, index, out, recipe))
+    monkeypatch.setattr(
+        generation, "generate_log", lambda cfg, index, out, recipe: calls.append(index) or real(cfg, index, out, recipe)
+    )
     grown = ensure_split("navtest-mini", num_logs=3, workers=1)
     assert calls == [2]  # slots 0 and 1 linked from the 2-log split, not simulated again
     names = _files(fresh)
     assert names == _files(grown)
     assert not filecmp.cmpfiles(fresh, grown, names, shallow=False)[1]
     # a different config (seed) is never a seed
-    monkeypatch.setattr(splits, "SPLITS", {"navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=2, base_seed=4001)})
-    assert splits.seed_from_smaller(split_config("navtest-mini", 3), tmp_path / "grown" / "scenarios" / "navtest-mini-x") == 0
+    monkeypatch.setattr(
+        splits, "SPLITS", {"navtest-mini": splits.SplitConfig("navtest-mini", "one_stage", num_logs=2, base_seed=4001)}
+    )
+    assert (
+        splits.seed_from_smaller(split_config("navtest-mini", 3), tmp_path / "grown" / "scenarios" / "navtest-mini-x")
+        == 0
+    )

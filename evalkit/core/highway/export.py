@@ -102,11 +102,13 @@ def export_map(spec: WorldSpec) -> SceneMap:
                     predecessors[other].append(idx)
 
     lanes, polygons = [], []
-    for (a, b), lanes_ab in ((edge, graph[edge[0]][edge[1]]) for edge in ((a, b) for a in graph for b in graph[a])):
+    for (a, b), lanes_ab in ((edge, graph[edge[0]][edge[1]]) for edge in ((u, v) for u in graph for v in graph[u])):
         info = spec.edges.get((a, b), EdgeInfo())
         ref = lanes_ab[0]
         s_mid = ref.length / 2.0
-        lateral = [ref.local_coordinates(ln.position(ln.local_coordinates(ref.position(s_mid, 0))[0], 0))[1] for ln in lanes_ab]
+        lateral = [
+            ref.local_coordinates(ln.position(ln.local_coordinates(ref.position(s_mid, 0))[0], 0))[1] for ln in lanes_ab
+        ]
         order = np.argsort(lateral)  # most negative lateral = leftmost
         for rank, i in enumerate(order):
             lane = lanes_ab[i]
@@ -129,7 +131,10 @@ def export_map(spec: WorldSpec) -> SceneMap:
         if info.drivable and not info.connector:
             leftmost, rightmost = lanes_ab[order[0]], lanes_ab[order[-1]]
             ring = np.vstack(
-                [_edge_line(leftmost, -leftmost.width_at(0) / 2.0), _edge_line(rightmost, rightmost.width_at(0) / 2.0)[::-1]]
+                [
+                    _edge_line(leftmost, -leftmost.width_at(0) / 2.0),
+                    _edge_line(rightmost, rightmost.width_at(0) / 2.0)[::-1],
+                ]
             )
             polygons.append(MapPolygon(f"roadblock:{a}>{b}", PolygonKind.ROADBLOCK, hwy_to_world_xy(ring)))
     for kind, rings in (

@@ -65,7 +65,11 @@ class FastRoad(Road):
             else:
                 cache[key] = None
                 return None
-            on = (np.abs(lat) <= lane.width / 2 + 1) & (-lane.VEHICLE_LENGTH <= s) & (s < lane.length + lane.VEHICLE_LENGTH)
+            on = (
+                (np.abs(lat) <= lane.width / 2 + 1)
+                & (-lane.VEHICLE_LENGTH <= s)
+                & (s < lane.length + lane.VEHICLE_LENGTH)
+            )
             cache[key] = (s, on)
         return cache[key]
 

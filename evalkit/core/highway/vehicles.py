@@ -55,7 +55,9 @@ class SignalAwareIDM(IDMVehicle):
         if crosswalk_accel is not None:
             stop_accel = crosswalk_accel if stop_accel is None else min(stop_accel, crosswalk_accel)
         if stop_accel is not None:
-            self.action["acceleration"] = float(np.clip(min(self.action["acceleration"], stop_accel), -self.ACC_MAX, self.ACC_MAX))
+            self.action["acceleration"] = float(
+                np.clip(min(self.action["acceleration"], stop_accel), -self.ACC_MAX, self.ACC_MAX)
+            )
         self._no_reverse()
 
     def _no_reverse(self) -> None:
@@ -172,7 +174,9 @@ class ExpertVehicle(SignalAwareIDM):
             lat_target = self.corner_cut_m if lane.direction > 0 else -self.corner_cut_m
         heading_ahead = lane.heading_at(s + self.speed * self.TAU_PURSUIT)
         lateral_speed = -self.KP_LATERAL * (lat - lat_target)
-        heading_ref = heading_ahead + np.clip(np.arcsin(np.clip(lateral_speed / utils.not_zero(self.speed), -1, 1)), -np.pi / 4, np.pi / 4)
+        heading_ref = heading_ahead + np.clip(
+            np.arcsin(np.clip(lateral_speed / utils.not_zero(self.speed), -1, 1)), -np.pi / 4, np.pi / 4
+        )
         heading_rate = self.KP_HEADING * utils.wrap_to_pi(heading_ref - self.heading)
         slip = np.arcsin(np.clip(self.LENGTH / 2 / utils.not_zero(self.speed) * heading_rate, -1, 1))
         return float(np.clip(np.arctan(2 * np.tan(slip)), -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE))

@@ -28,7 +28,9 @@ FIELDS = ("rgb", "points", "valid", "depth")
 class FrameCache:
     def __init__(self, root: Path, rig: CameraRig):
         self.root = Path(root)
-        self.rig_key = hashlib.sha256(json.dumps([FRAME_CACHE_VERSION, asdict(rig)], sort_keys=True).encode()).hexdigest()[:12]
+        self.rig_key = hashlib.sha256(
+            json.dumps([FRAME_CACHE_VERSION, asdict(rig)], sort_keys=True).encode()
+        ).hexdigest()[:12]
 
     def _paths(self, scene_file: Path, steps: tuple[int, ...]) -> list[Path]:
         """One entry per step; the scene's files are hashed once for all of them."""

@@ -123,15 +123,29 @@ def _cast_numpy(origins: np.ndarray, dirs: np.ndarray, boxes: Boxes):
         axis = np.argmax(np.minimum(t1, t2)[hit], axis=1)  # the slab entered last is the face hit
         local = np.zeros((int(hit.sum()), 3))
         local[np.arange(len(axis)), axis] = -np.sign(d[hit][np.arange(len(axis)), axis])
-        normal[hit] = np.column_stack([c[b] * local[:, 0] - s[b] * local[:, 1], s[b] * local[:, 0] + c[b] * local[:, 1], local[:, 2]])
+        normal[hit] = np.column_stack(
+            [c[b] * local[:, 0] - s[b] * local[:, 1], s[b] * local[:, 0] + c[b] * local[:, 1], local[:, 2]]
+        )
     return t_best, hit_id, normal
 
 
 _UNIT_CORNERS = np.array([[sx, sy, sz] for sx in (-0.5, 0.5) for sy in (-0.5, 0.5) for sz in (-0.5, 0.5)])
-_UNIT_FACES = np.array([  # two outward-facing triangles per side of the unit cube above
-    [0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-    [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3],
-])
+_UNIT_FACES = np.array(
+    [  # two outward-facing triangles per side of the unit cube above
+        [0, 1, 3],
+        [0, 3, 2],
+        [4, 6, 7],
+        [4, 7, 5],
+        [0, 4, 5],
+        [0, 5, 1],
+        [2, 3, 7],
+        [2, 7, 6],
+        [0, 2, 6],
+        [0, 6, 4],
+        [1, 5, 7],
+        [1, 7, 3],
+    ]
+)
 
 
 def _box_mesh(boxes: Boxes):
@@ -140,9 +154,14 @@ def _box_mesh(boxes: Boxes):
 
     center, c, s = _box_frames(boxes)
     local = _UNIT_CORNERS[None] * boxes.size[:, None, :]  # (B, 8, 3)
-    verts = np.stack([c[:, None] * local[..., 0] - s[:, None] * local[..., 1] + center[:, None, 0],
-                      s[:, None] * local[..., 0] + c[:, None] * local[..., 1] + center[:, None, 1],
-                      local[..., 2] + center[:, None, 2]], -1).reshape(-1, 3)
+    verts = np.stack(
+        [
+            c[:, None] * local[..., 0] - s[:, None] * local[..., 1] + center[:, None, 0],
+            s[:, None] * local[..., 0] + c[:, None] * local[..., 1] + center[:, None, 1],
+            local[..., 2] + center[:, None, 2],
+        ],
+        -1,
+    ).reshape(-1, 3)
     faces = (_UNIT_FACES[None] + 8 * np.arange(len(center))[:, None, None]).reshape(-1, 3)
     ground_v = np.array([[-1e4, -1e4, 0], [1e4, -1e4, 0], [1e4, 1e4, 0], [-1e4, 1e4, 0]], float)
     ground_f = np.array([[0, 1, 2], [0, 2, 3]]) + len(verts)
@@ -173,7 +192,9 @@ def default_engine() -> str:
         return "numpy"
 
 
-def render(rig: CameraRig, ego_pose: np.ndarray, boxes: Boxes, texture: GroundTexture, engine: str | None = None) -> MultiViewFrame:
+def render(
+    rig: CameraRig, ego_pose: np.ndarray, boxes: Boxes, texture: GroundTexture, engine: str | None = None
+) -> MultiViewFrame:
     """Render the rig mounted on the rear-axle pose ``ego_pose`` (world x, y, heading)."""
     origins_e, dirs_e = rig.rays_ego()
     shape = dirs_e.shape[:-1]
@@ -199,12 +220,22 @@ def render(rig: CameraRig, ego_pose: np.ndarray, boxes: Boxes, texture: GroundTe
     rel = world - np.array([ego_pose[0], ego_pose[1], 0.0])
     points = rel @ rot  # into the ego frame
     valid = hits & (t >= MIN_DEPTH_M) & (t <= MAX_DEPTH_M)
-    return MultiViewFrame(rgb.reshape(shape + (3,)), points.reshape(shape + (3,)).astype(np.float32),
-                          valid.reshape(shape), np.where(hits, t, np.inf).reshape(shape).astype(np.float32))
+    return MultiViewFrame(
+        rgb.reshape(shape + (3,)),
+        points.reshape(shape + (3,)).astype(np.float32),
+        valid.reshape(shape),
+        np.where(hits, t, np.inf).reshape(shape).astype(np.float32),
+    )
 
 
-def render_scene_frame(scene: Scene, rig: CameraRig = CameraRig(), step: int = 0, engine: str | None = None,
-                       texture: GroundTexture | None = None, ego_pose: np.ndarray | None = None) -> MultiViewFrame:
+def render_scene_frame(
+    scene: Scene,
+    rig: CameraRig = CameraRig(),
+    step: int = 0,
+    engine: str | None = None,
+    texture: GroundTexture | None = None,
+    ego_pose: np.ndarray | None = None,
+) -> MultiViewFrame:
     """The cameras of ``scene`` at ``step`` samples after t = 0 (negative: history, using the logged ego pose)."""
     if ego_pose is None:
         k = len(scene.ego.history_pose) - 1 + min(step, 0)

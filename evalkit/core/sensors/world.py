@@ -21,16 +21,29 @@ TEXTURE_RESOLUTION_M = 0.25
 TEXTURE_HALF_EXTENT_M = 50.0
 MARKING_HALF_WIDTH_M = 0.12
 HEIGHT_M = {
-    AgentType.VEHICLE: 1.6, AgentType.PEDESTRIAN: 1.75, AgentType.BICYCLE: 1.5, AgentType.TRAFFIC_CONE: 0.7,
-    AgentType.BARRIER: 1.0, AgentType.CZONE_SIGN: 1.2, AgentType.GENERIC_OBJECT: 0.8,
+    AgentType.VEHICLE: 1.6,
+    AgentType.PEDESTRIAN: 1.75,
+    AgentType.BICYCLE: 1.5,
+    AgentType.TRAFFIC_CONE: 0.7,
+    AgentType.BARRIER: 1.0,
+    AgentType.CZONE_SIGN: 1.2,
+    AgentType.GENERIC_OBJECT: 0.8,
 }
 BASE_COLOR = {
-    AgentType.VEHICLE: (40, 90, 200), AgentType.PEDESTRIAN: (230, 140, 40), AgentType.BICYCLE: (200, 60, 160),
-    AgentType.TRAFFIC_CONE: (255, 110, 0), AgentType.BARRIER: (235, 235, 60), AgentType.CZONE_SIGN: (250, 200, 0),
+    AgentType.VEHICLE: (40, 90, 200),
+    AgentType.PEDESTRIAN: (230, 140, 40),
+    AgentType.BICYCLE: (200, 60, 160),
+    AgentType.TRAFFIC_CONE: (255, 110, 0),
+    AgentType.BARRIER: (235, 235, 60),
+    AgentType.CZONE_SIGN: (250, 200, 0),
     AgentType.GENERIC_OBJECT: (150, 110, 80),
 }
-LIGHT_COLOR = {TrafficLightState.GREEN: (0, 230, 60), TrafficLightState.YELLOW: (255, 200, 0),
-               TrafficLightState.RED: (240, 20, 20), TrafficLightState.UNKNOWN: (120, 120, 120)}
+LIGHT_COLOR = {
+    TrafficLightState.GREEN: (0, 230, 60),
+    TrafficLightState.YELLOW: (255, 200, 0),
+    TrafficLightState.RED: (240, 20, 20),
+    TrafficLightState.UNKNOWN: (120, 120, 120),
+}
 LIGHT_HEAD_SIZE_M = (0.6, 0.6, 1.0)
 LIGHT_HEAD_BASE_M = 2.5
 
@@ -90,7 +103,11 @@ def ground_texture(scene: Scene) -> GroundTexture:
                 road[r, c] |= points_in_polygon_grid(xs[c], ys[r], pg.ring)
     road = road.ravel()
     checker = ((np.floor(pts[:, 0] / 2.0) + np.floor(pts[:, 1] / 2.0)) % 2).astype(np.uint8)
-    rgb = np.where(road[:, None], np.stack([60 + 10 * checker] * 3, -1), np.stack([70 + 12 * checker, 110 + 12 * checker, 60 + 10 * checker], -1))
+    rgb = np.where(
+        road[:, None],
+        np.stack([60 + 10 * checker] * 3, -1),
+        np.stack([70 + 12 * checker, 110 + 12 * checker, 60 + 10 * checker], -1),
+    )
     rgb = rgb.reshape(n, n, 3).astype(np.uint8)
     # lane edges: both boundaries of every non-connector lane, sampled densely and stamped in one go
     stamps = []
@@ -144,6 +161,8 @@ def scene_boxes(scene: Scene, step: int = 0) -> Boxes:
         center=np.vstack([centers] + ([np.array(heads_c)] if n_heads else [])),
         heading=np.concatenate([ag.heading[idx, k] if len(idx) else np.zeros(0), np.array(heads_h)]),
         size=np.vstack([sizes] + ([np.tile(LIGHT_HEAD_SIZE_M, (n_heads, 1))] if n_heads else [])),
-        color=np.vstack([np.array(colors).reshape(-1, 3)] + ([np.array(heads_col, float)] if n_heads else [])).astype(np.uint8),
+        color=np.vstack([np.array(colors).reshape(-1, 3)] + ([np.array(heads_col, float)] if n_heads else [])).astype(
+            np.uint8
+        ),
         bottom_z=np.concatenate([np.zeros(len(idx)), np.full(n_heads, LIGHT_HEAD_BASE_M)]),
     )

@@ -46,8 +46,22 @@ def test_a_run_against_itself_agrees_exactly_and_a_real_pairing_is_reported(runs
     assert (tmp_path / "study" / "agreement.svg").read_text().startswith("<svg")
     assert "| predictor of CLS |" in to_markdown(study)
 
-    assert main(["agreement", str(runs["human"]), str(runs["human-cl"]), str(runs["stop"]), str(runs["stop-cl"]),
-                 "--resamples", "20", "--record-worst", "1"]) == 0
+    assert (
+        main(
+            [
+                "agreement",
+                str(runs["human"]),
+                str(runs["human-cl"]),
+                str(runs["stop"]),
+                str(runs["stop-cl"]),
+                "--resamples",
+                "20",
+                "--record-worst",
+                "1",
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "two-stage EPDMS" in out
     worst = study["disagreements"][0]

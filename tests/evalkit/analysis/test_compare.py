@@ -6,8 +6,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from evalkit.cli import main
 from evalkit.analysis.compare import CompareError, compare_runs, to_junit, to_markdown
+from evalkit.cli import main
 from evalkit.metrics.definition import METRIC_NAMES, METRIC_VERSION
 from evalkit.metrics.epdms import epdms
 from evalkit.metrics.two_stage import group_score
@@ -17,8 +17,17 @@ PERFECT = {m: 1.0 for m in METRIC_NAMES}
 
 def _record(token, group, role, stage, weight=None, family="cruise", **values):
     vals = dict(PERFECT, **values)
-    rec = {"token": token, "group": group, "role": role, "stage": stage, "family": family, "valid": True, "reason": "", **vals,
-           "epdms": float(epdms(vals))}
+    rec = {
+        "token": token,
+        "group": group,
+        "role": role,
+        "stage": stage,
+        "family": family,
+        "valid": True,
+        "reason": "",
+        **vals,
+        "epdms": float(epdms(vals)),
+    }
     if weight is not None:
         rec["weight"] = weight
     return rec
@@ -26,10 +35,12 @@ def _record(token, group, role, stage, weight=None, family="cruise", **values):
 
 def _group(gid, original=None, followup_ep=1.0, family="cruise"):
     """Original + previous frame and one follow-up pair (weight 1), every metric perfect unless overridden."""
-    records = [_record(f"{gid}-o", gid, "original", 1, family=family, **(original or {})),
-               _record(f"{gid}-p", gid, "previous", 1),
-               _record(f"{gid}-a", gid, "synthetic_now", 2, 1.0, ep=followup_ep),
-               _record(f"{gid}-b", gid, "synthetic_prev", 2, 1.0, ep=followup_ep)]
+    records = [
+        _record(f"{gid}-o", gid, "original", 1, family=family, **(original or {})),
+        _record(f"{gid}-p", gid, "previous", 1),
+        _record(f"{gid}-a", gid, "synthetic_now", 2, 1.0, ep=followup_ep),
+        _record(f"{gid}-b", gid, "synthetic_prev", 2, 1.0, ep=followup_ep),
+    ]
     o, p, a, b = (r["epdms"] for r in records)
     score = group_score(o, p, np.array([a]), np.array([1.0]), np.array([b]), np.array([1.0]))
     return {"id": gid, "kind": "two_stage", "records": records, "score": score}
@@ -40,11 +51,27 @@ def _write_run(path, groups, agent="planner", split="navhard-mini", metric_versi
     for g in groups:
         (path / "groups" / f"{g['id']}.json").write_text(json.dumps(g))
     scenes = sum(len(g["records"]) for g in groups)
-    summary = {"agent": agent, "split": split, "stages": 2, "traffic": "reactive", "metric_version": metric_version,
-               metric or "epdms": float(np.mean([g["score"] for g in groups])), "stage_one": {}, "stage_two": {},
-               "groups": len(groups), "scenes": scenes, "valid_scenes": scenes, "invalid_scenes": 0, "invalid_reasons": [],
-               "config": {"traffic": "reactive", "mode": "navsim"}, "config_hash": "0123456789ab", "environment": {},
-               "wall_time_s": 1.0, "planner_latency_ms": {}, "over_budget_calls": 0}
+    summary = {
+        "agent": agent,
+        "split": split,
+        "stages": 2,
+        "traffic": "reactive",
+        "metric_version": metric_version,
+        metric or "epdms": float(np.mean([g["score"] for g in groups])),
+        "stage_one": {},
+        "stage_two": {},
+        "groups": len(groups),
+        "scenes": scenes,
+        "valid_scenes": scenes,
+        "invalid_scenes": 0,
+        "invalid_reasons": [],
+        "config": {"traffic": "reactive", "mode": "navsim"},
+        "config_hash": "0123456789ab",
+        "environment": {},
+        "wall_time_s": 1.0,
+        "planner_latency_ms": {},
+        "over_budget_calls": 0,
+    }
     if metric is not None:
         summary["metric"] = metric
     (path / "summary.json").write_text(json.dumps(summary))
@@ -61,8 +88,11 @@ def runs(tmp_path):
     base = _write_run(tmp_path / "base", [_group(f"g{i:02d}", family=family(i)) for i in range(GROUPS)])
     # The injected regression: NEW collides (NC 0) in the original frame of 12 of the 40 groups. Each such group's
     # S_g = 1/2 (0 * 1 + 1 * 1) = 0.5 instead of 1, so EPDMS drops by 12 * 0.5 / 40 = 0.15 (15 points).
-    new = _write_run(tmp_path / "new", [_group(f"g{i:02d}", {"nc": 0.0} if i < REGRESSED else None, family=family(i))
-                                        for i in range(GROUPS)], agent="candidate")
+    new = _write_run(
+        tmp_path / "new",
+        [_group(f"g{i:02d}", {"nc": 0.0} if i < REGRESSED else None, family=family(i)) for i in range(GROUPS)],
+        agent="candidate",
+    )
     return base, new
 
 
@@ -73,9 +103,11 @@ def test_injected_regression_is_detected(runs):
     assert d.base == pytest.approx(1.0) and d.new == pytest.approx(0.85)
     assert d.test.mean_delta == pytest.approx(-0.15)
     assert d.test.ci_high < 0 and d.test.worsened == REGRESSED and d.test.improved == 0
-    assert d.test.sign_p == pytest.approx(2 * 0.5 ** REGRESSED)  # 12 of 12 non-tied groups worse
+    assert d.test.sign_p == pytest.approx(2 * 0.5**REGRESSED)  # 12 of 12 non-tied groups worse
     assert d.test.permutation_p < 0.01
-    assert c.delta("s1.nc").test.mean_delta == pytest.approx(-REGRESSED * 0.5 / GROUPS)  # NC mean over the 2 real frames
+    assert c.delta("s1.nc").test.mean_delta == pytest.approx(
+        -REGRESSED * 0.5 / GROUPS
+    )  # NC mean over the 2 real frames
     assert c.delta("s2.epdms").test.mean_delta == pytest.approx(0.0)
     assert sorted(f.token for f in c.flips) == [f"g{i:02d}-o" for i in range(REGRESSED)]
     assert all(f.metric == "nc" and f.base == 1.0 and f.new == 0.0 for f in c.flips)
@@ -144,11 +176,15 @@ def test_markdown_json_and_junit(runs):
     md = to_markdown(c)
     assert "**Regression gate: FAILED**" in md and "| g00-o | g00 | original | NC 1 -> 0 |" in md
     d = c.delta("epdms").test
-    assert c.resolution_points() == pytest.approx(50 * (d.ci_high - d.ci_low)) and "Resolution: the EPDMS interval" in md
+    assert (
+        c.resolution_points() == pytest.approx(50 * (d.ci_high - d.ci_low)) and "Resolution: the EPDMS interval" in md
+    )
     assert "| EPDMS | 100.00 | 85.00 | -15.00 |" in md and "| merge | 12 | 100.00 | 50.00 | -50.00 |" in md
     doc = json.loads(c.to_json())
     assert doc["gate"]["tripped"] is True and doc["deltas"][0]["metric"] == "epdms"
-    assert doc["provenance"]["base"]["metric_version"] == METRIC_VERSION and doc["provenance"]["environment"]["packages"]
+    assert (
+        doc["provenance"]["base"]["metric_version"] == METRIC_VERSION and doc["provenance"]["environment"]["packages"]
+    )
     suite = ET.fromstring(to_junit(c))
     assert suite.get("failures") == "1"
     assert suite.find("testcase/failure").get("type") == "EPDMSRegression"
@@ -174,7 +210,12 @@ def test_regression_gate_workflow_through_the_cli(tiny_navhard, tmp_path, capsys
         assert main(["compare", str(base), str(new), "--fail-if-drop", bad]) == 2
         assert "--fail-if-drop: expected a finite number of points >= 0" in capsys.readouterr().out
     one_stage = tmp_path / "runs" / "navtest"
-    assert main(["run", "--agent", "constant-velocity", "--split", "navtest-mini", "--stages", "1", "--out", str(one_stage)]) == 0
+    assert (
+        main(
+            ["run", "--agent", "constant-velocity", "--split", "navtest-mini", "--stages", "1", "--out", str(one_stage)]
+        )
+        == 0
+    )
     capsys.readouterr()
     assert main(["compare", str(base), str(one_stage)]) == 2
     assert "split differs" in capsys.readouterr().out
@@ -221,8 +262,9 @@ def test_runs_scored_under_the_previous_metric_version_still_load_but_compare_on
 
 def test_runs_scored_with_different_metrics_are_never_compared(tmp_path):
     base = _write_run(tmp_path / "base", [_group(f"g{i}") for i in range(6)])
-    pdms = _write_run(tmp_path / "pdms", [_group(f"g{i}") for i in range(6)], metric="pdms",
-                      metric_version="pdms-navsim-v1.1-r1")
+    pdms = _write_run(
+        tmp_path / "pdms", [_group(f"g{i}") for i in range(6)], metric="pdms", metric_version="pdms-navsim-v1.1-r1"
+    )
     for allow in (False, True):  # not the same quantity: --allow-mismatch does not override it
         with pytest.raises(CompareError, match="metric differs: .* epdms, .* pdms"):
             compare_runs(base, pdms, allow_mismatch=allow)

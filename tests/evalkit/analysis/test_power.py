@@ -6,8 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from evalkit.cli import main
 from evalkit.analysis.power import PowerError, RetrainDelta, detectable, estimate, paired_group_deltas, power_table
+from evalkit.cli import main
 from tests.evalkit.analysis.test_compare import _group, _write_run
 
 Z = 1.959963984540054 + 0.8416212335729143  # z(0.975) + z(0.8)
@@ -57,8 +57,24 @@ def test_the_cli_prints_the_table_and_names_bad_input(tmp_path, capsys):
     a = _runs(tmp_path, "a", [1.0, 1.0, 0.5, 1.0])
     b = _runs(tmp_path, "b", [0.72, 1.0, 1.0, 1.0])
     out = tmp_path / "power.json"
-    assert main(["power", "--pair", str(a), str(b), "--retrain-delta=-2.3@20", "--groups", "20,225", "--seeds", "1,3",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "power",
+                "--pair",
+                str(a),
+                str(b),
+                "--retrain-delta=-2.3@20",
+                "--groups",
+                "20,225",
+                "--seeds",
+                "1,3",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "| 225 |" in text and "3 seeds" in text and "A 3-point difference needs" in text
     doc = json.loads(out.read_text())
@@ -76,17 +92,34 @@ def test_a_sweeps_seeds_are_its_retrain_pairs(tmp_path, capsys):
     from evalkit.analysis.power import retrain_pairs_from_sweep
 
     sweep = tmp_path / "sweep"
-    scores = {"full-s0": [1.0, 1.0, 1.0], "full-s1": [0.68, 1.0, 1.0], "full-s2": [1.0, 0.68, 1.0], "nf-s0": [1.0, 1.0, 0.68]}
+    scores = {
+        "full-s0": [1.0, 1.0, 1.0],
+        "full-s1": [0.68, 1.0, 1.0],
+        "full-s2": [1.0, 0.68, 1.0],
+        "nf-s0": [1.0, 1.0, 0.68],
+    }
     for name, eps in scores.items():
         _runs(sweep / "cells", name, eps)
-    cells = [{"name": n, "params": {"agent_params.variant": n.split("-")[0], "agent_params.seed": int(n[-1])}, "status": "done"}
-             for n in scores]
-    cells += [{"name": "human", "params": {"agent": "human"}, "status": "done"},
-              {"name": "full-s3", "params": {"agent_params.variant": "full", "agent_params.seed": 3}, "status": "failed"}]
+    cells = [
+        {
+            "name": n,
+            "params": {"agent_params.variant": n.split("-")[0], "agent_params.seed": int(n[-1])},
+            "status": "done",
+        }
+        for n in scores
+    ]
+    cells += [
+        {"name": "human", "params": {"agent": "human"}, "status": "done"},
+        {"name": "full-s3", "params": {"agent_params.variant": "full", "agent_params.seed": 3}, "status": "failed"},
+    ]
     (sweep / "sweep.json").write_text(json.dumps({"cells": cells}))
     pairs = retrain_pairs_from_sweep(sweep)
     # full's three finished seeds give three pairs; no-future's one seed, the baseline and the failed cell none
-    assert [(a.name, b.name) for a, b in pairs] == [("full-s0", "full-s1"), ("full-s0", "full-s2"), ("full-s1", "full-s2")]
+    assert [(a.name, b.name) for a, b in pairs] == [
+        ("full-s0", "full-s1"),
+        ("full-s0", "full-s2"),
+        ("full-s1", "full-s2"),
+    ]
     # per pair the mean differences (points, 3 groups): -5/3, -5/3, 0; each pair's per-group SD from (-5, 0, 0) etc.
     est = estimate([], pairs, [])
     assert [r["mean_delta"] for r in est["runs"]] == pytest.approx([-5 / 3, -5 / 3, 0.0])

@@ -7,8 +7,8 @@ from html.parser import HTMLParser
 
 import pytest
 
-from evalkit.cli import main
 from evalkit.analysis.report import build_report
+from evalkit.cli import main
 from evalkit.results.rundir import RunDirError
 from evalkit.run.runner import RunConfig, run
 
@@ -40,7 +40,14 @@ def test_the_report_is_self_contained_and_holds_every_section(two_runs):
     doc = _Collect()
     doc.feed(page)
     text = " ".join(doc.text)
-    for heading in ("Leaderboard", "Sub-metrics per stage", "Per-scene EPDMS", "By scene family", "Worst scenes", "Provenance"):
+    for heading in (
+        "Leaderboard",
+        "Sub-metrics per stage",
+        "Per-scene EPDMS",
+        "By scene family",
+        "Worst scenes",
+        "Provenance",
+    ):
         assert heading in text
     assert "constant-velocity" in text and "stop" in text and "epdms-navsim" in text and "config hash" in text
     assert doc.tags.count("tr") >= 4 + 2 * 12  # leaderboard (2 agents x 2 stages) and two provenance tables
@@ -63,15 +70,32 @@ def test_the_cli_writes_the_page_and_refuses_a_non_run(two_runs, tmp_path, capsy
     assert main(["report", str(tmp_path)]) == 2
 
 
-@pytest.mark.skipif(not (shutil.which("chromium") or shutil.which("chromium-browser")), reason="no chromium on this machine")
+@pytest.mark.skipif(
+    not (shutil.which("chromium") or shutil.which("chromium-browser")), reason="no chromium on this machine"
+)
 def test_a_headless_browser_renders_the_page(two_runs, tmp_path):
     out = tmp_path / "r.html"
     out.write_text(build_report(list(two_runs)))
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
-    dom = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom", out.as_uri()],
-                         capture_output=True, text=True, timeout=120)
+    dom = subprocess.run(
+        [browser, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom", out.as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert dom.returncode == 0 and "<table>" in dom.stdout and "constant-velocity" in dom.stdout
     shot = tmp_path / "shot.png"
-    subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={shot}", "--window-size=1200,2000",
-                    out.as_uri()], capture_output=True, timeout=120)
+    subprocess.run(
+        [
+            browser,
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            f"--screenshot={shot}",
+            "--window-size=1200,2000",
+            out.as_uri(),
+        ],
+        capture_output=True,
+        timeout=120,
+    )
     assert shot.is_file() and shot.stat().st_size > 10_000

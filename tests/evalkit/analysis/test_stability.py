@@ -5,11 +5,11 @@ import json
 import pytest
 
 import evalkit.analysis.stability as stability_module
+from evalkit.analysis.stability import PERTURBATIONS, StabilityError, group_scores, stability, to_markdown
 from evalkit.cli import main
 from evalkit.config import RunConfig
 from evalkit.run.runner import run
 from tests.helpers import make_runs
-from evalkit.analysis.stability import PERTURBATIONS, StabilityError, group_scores, stability, to_markdown
 
 
 @pytest.fixture()
@@ -40,7 +40,9 @@ def test_stability_of_three_baselines(runs, tmp_path, monkeypatch, capsys):
     assert group_scores(runs["stop"])["nominal"]  # from RUN/stability.json
     assert main(["stability", str(runs["human"]), str(runs["stop"]), "--resamples", "50"]) == 0
     assert "Kendall tau" in capsys.readouterr().out
-    assert main(["report", str(runs["human"]), str(runs["stop"]), "--stability", "--out", str(tmp_path / "r.html")]) == 0
+    assert (
+        main(["report", str(runs["human"]), str(runs["stop"]), "--stability", "--out", str(tmp_path / "r.html")]) == 0
+    )
     assert "Ranking stability" in (tmp_path / "r.html").read_text()
 
 

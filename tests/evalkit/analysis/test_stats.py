@@ -65,8 +65,9 @@ def _samples():
 def _scipy_bootstrap(values, seed, n_resamples, method):
     from scipy import stats
 
-    res = stats.bootstrap((values,), np.mean, n_resamples=n_resamples, method=method,
-                          rng=np.random.default_rng(seed), vectorized=True)
+    res = stats.bootstrap(
+        (values,), np.mean, n_resamples=n_resamples, method=method, rng=np.random.default_rng(seed), vectorized=True
+    )
     return res.confidence_interval.low, res.confidence_interval.high
 
 
@@ -97,7 +98,8 @@ def test_sign_test_gives_scipys_binomial_test():
         expected = stats.binomtest(int((nonzero > 0).sum()), len(nonzero), 0.5).pvalue
         assert sign_test(values) == pytest.approx(expected, rel=1e-12)
     assert sign_test(np.array([1.0] * 600 + [-1.0] * 400)) == pytest.approx(
-        stats.binomtest(600, 1000, 0.5).pvalue, rel=1e-9)
+        stats.binomtest(600, 1000, 0.5).pvalue, rel=1e-9
+    )
     assert sign_test(np.array([1.0] * 5 + [-1.0] * 5)) == 1.0
 
 
@@ -106,9 +108,14 @@ def test_permutation_test_gives_scipys_sign_flip_test(n_resamples):
     from scipy import stats
 
     for values in _samples():
-        res = stats.permutation_test((values, np.zeros_like(values)), lambda a, b, axis: np.mean(a - b, axis=axis),
-                                     permutation_type="samples", n_resamples=n_resamples, vectorized=True,
-                                     rng=np.random.default_rng(3))
+        res = stats.permutation_test(
+            (values, np.zeros_like(values)),
+            lambda a, b, axis: np.mean(a - b, axis=axis),
+            permutation_type="samples",
+            n_resamples=n_resamples,
+            vectorized=True,
+            rng=np.random.default_rng(3),
+        )
         assert permutation_p(values, seed=3, n_resamples=n_resamples) == pytest.approx(min(1.0, res.pvalue), rel=1e-12)
 
 

@@ -8,8 +8,8 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from evalkit.cli import main
 from evalkit.analysis.sweep import SweepError, load_sweep, run_sweep
+from evalkit.cli import main
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -20,25 +20,34 @@ def _write(tmp_path, text, name="s.yaml"):
     return path
 
 
-@pytest.mark.parametrize("text, message", [
-    ("grid: {traffic: reactive}", r"grid.traffic: expected a non-empty list"),
-    ("grid: {speed: [1, 2]}", r"grid: unknown parameter 'speed'"),
-    ("base: {agnet: stop}\ngrid: {seed: [0, 1]}", r"base.agnet: unknown RunConfig field"),
-    ("colour: red\ngrid: {seed: [0]}", r"unknown key\(s\) colour"),
-    ("grid: {traffic: [reactive, fast]}", r"traffic: expected one of 'reactive', 'log', got 'fast'"),
-    ("grid: {kernel_sigma_squared_m2: [0.1, -1]}", r"kernel_sigma_squared_m2: expected a positive variance"),
-    ("cells: [{agent: stop}, {agent: stop}]", r"two cells with the same parameters"),
-    ("grid: {seed: [0, 1]}\ncells: [{seed: 2}]", r"cells\[0\].seed: also a grid axis"),
-    ("grid: {seed: [0, 1]}\nreference: {traffic: log}", r"reference.traffic: not a swept parameter"),
-    ("grid: {seed: [0, 1]}\nreference: {seed: 5}", r"reference.seed: no cell has seed = 5"),
-    ("grid: {seed: [0]}\nsetup: [train geowam]", r"setup: expected a list of evalkit command lines"),
-    ("name: x", r"nothing to sweep"),
-    ("name: ../../x\ngrid: {seed: [0, 1]}", r"name: expected a folder name .*got '../../x'"),
-    ("name: /tmp/x\ngrid: {seed: [0, 1]}", r"name: expected a folder name"),
-    ("grid: {seed: " + str(list(range(40))) + ", limit: " + str(list(range(1, 41))) + ", kernel_sigma_squared_m2: [0.1, 0.2]}",
-     r"3200 cells \(1 cell\(s\) x grid 40 x 40 x 2\); at most 1000"),
-    ("[1, 2]", r"expected a mapping"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("grid: {traffic: reactive}", r"grid.traffic: expected a non-empty list"),
+        ("grid: {speed: [1, 2]}", r"grid: unknown parameter 'speed'"),
+        ("base: {agnet: stop}\ngrid: {seed: [0, 1]}", r"base.agnet: unknown RunConfig field"),
+        ("colour: red\ngrid: {seed: [0]}", r"unknown key\(s\) colour"),
+        ("grid: {traffic: [reactive, fast]}", r"traffic: expected one of 'reactive', 'log', got 'fast'"),
+        ("grid: {kernel_sigma_squared_m2: [0.1, -1]}", r"kernel_sigma_squared_m2: expected a positive variance"),
+        ("cells: [{agent: stop}, {agent: stop}]", r"two cells with the same parameters"),
+        ("grid: {seed: [0, 1]}\ncells: [{seed: 2}]", r"cells\[0\].seed: also a grid axis"),
+        ("grid: {seed: [0, 1]}\nreference: {traffic: log}", r"reference.traffic: not a swept parameter"),
+        ("grid: {seed: [0, 1]}\nreference: {seed: 5}", r"reference.seed: no cell has seed = 5"),
+        ("grid: {seed: [0]}\nsetup: [train geowam]", r"setup: expected a list of evalkit command lines"),
+        ("name: x", r"nothing to sweep"),
+        ("name: ../../x\ngrid: {seed: [0, 1]}", r"name: expected a folder name .*got '../../x'"),
+        ("name: /tmp/x\ngrid: {seed: [0, 1]}", r"name: expected a folder name"),
+        (
+            "grid: {seed: "
+            + str(list(range(40)))
+            + ", limit: "
+            + str(list(range(1, 41)))
+            + ", kernel_sigma_squared_m2: [0.1, 0.2]}",
+            r"3200 cells \(1 cell\(s\) x grid 40 x 40 x 2\); at most 1000",
+        ),
+        ("[1, 2]", r"expected a mapping"),
+    ],
+)
 def test_bad_sweep_files_name_the_file_and_key(tmp_path, text, message):
     path = _write(tmp_path, text)
     with pytest.raises(SweepError, match=message) as err:
@@ -47,11 +56,16 @@ def test_bad_sweep_files_name_the_file_and_key(tmp_path, text, message):
 
 
 def test_grid_is_a_product_crossed_with_the_explicit_cells(tmp_path):
-    sweep = load_sweep(_write(tmp_path, """
+    sweep = load_sweep(
+        _write(
+            tmp_path,
+            """
 base: {split: navhard-mini, workers: 2}
 grid: {traffic: [reactive, log], human_filter: [null, false]}
 cells: [{agent: stop}, {agent: geowam, agent_params.variant: no-future}]
-"""))
+""",
+        )
+    )
     assert len(sweep.cells) == 2 * 2 * 2
     assert sweep.axes == ("agent", "traffic", "human_filter", "agent_params.variant")
     first, last = sweep.cells[0], sweep.cells[-1]
@@ -105,8 +119,9 @@ def test_two_cell_sweep_end_to_end_interrupted_and_resumed(tiny_navhard, tmp_pat
     for cell in ("traffic-reactive", "traffic-log"):
         for column in ("epdms", "s1_epdms", "s2_epdms", "delta_vs_reference", "delta_ci_low", "config_hash"):
             assert a[cell][column] == b[cell][column]
-        assert (tmp_path / "full" / "cells" / cell / "scores.csv").read_bytes() == \
-            (tmp_path / "resumed" / "cells" / cell / "scores.csv").read_bytes()
+        assert (tmp_path / "full" / "cells" / cell / "scores.csv").read_bytes() == (
+            tmp_path / "resumed" / "cells" / cell / "scores.csv"
+        ).read_bytes()
 
     out = tmp_path / "full"
     cells = pq.read_table(out / "cells.parquet").to_pylist()
@@ -123,10 +138,13 @@ def test_two_cell_sweep_end_to_end_interrupted_and_resumed(tiny_navhard, tmp_pat
 
 
 def test_a_failing_cell_is_recorded_and_the_sweep_goes_on(tiny_navhard, tmp_path, capsys):
-    path = _write(tmp_path, """
+    path = _write(
+        tmp_path,
+        """
 base: {split: navhard-mini, limit: 1}
 cells: [{agent: constant-velocity}, {agent: "no_such_module:Planner"}]
-""")
+""",
+    )
     assert main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 1
     out = capsys.readouterr().out
     assert "no_such_module" in out and "1/2 cells done" in out
@@ -150,10 +168,15 @@ def test_cells_share_rendered_frames(tiny_navhard, tmp_path, monkeypatch):
         return original(*args, **kwargs)
 
     monkeypatch.setattr(camera, "render_scene_frame", counting)
-    sweep = load_sweep(_write(tmp_path, """
+    sweep = load_sweep(
+        _write(
+            tmp_path,
+            """
 base: {agent: geowam, split: navhard-mini, limit: 1}
 grid: {traffic: [reactive, log]}
-"""))
+""",
+        )
+    )
     lines = []
     run_sweep(sweep, tmp_path / "sw", log=lines.append)
     first = renders["n"]
@@ -172,10 +195,15 @@ def test_a_kernel_variance_cell_is_reweighted_from_its_sibling(tiny_navhard, tmp
     expert's endpoint; a plan ending > 2 m from all of them gets uniform weights under either sigma^2.)"""
     from evalkit.run.runner import RunConfig, run
 
-    sweep = load_sweep(_write(tmp_path, """
+    sweep = load_sweep(
+        _write(
+            tmp_path,
+            """
 base: {agent: human, split: navhard-mini}
 grid: {kernel_sigma_squared_m2: [0.1, 1.0]}
-"""))
+""",
+        )
+    )
     lines = []
     record = run_sweep(sweep, tmp_path / "sw", log=lines.append)
     assert "re-weighted from kernel-sigma-squared-m2-0.1" in lines[1]
@@ -185,7 +213,11 @@ grid: {kernel_sigma_squared_m2: [0.1, 1.0]}
     for name in ("scores.csv", "leaderboard.md", "trajectories.json"):
         assert (cell / name).read_bytes() == (tmp_path / "plain" / name).read_bytes(), name
     assert json.loads((cell / "summary.json").read_text())["config_hash"] == plain.config_hash
-    narrow = pq.read_table(tmp_path / "sw" / "cells" / "kernel-sigma-squared-m2-0.1" / "scores.parquet").column("weight").to_pylist()
+    narrow = (
+        pq.read_table(tmp_path / "sw" / "cells" / "kernel-sigma-squared-m2-0.1" / "scores.parquet")
+        .column("weight")
+        .to_pylist()
+    )
     wide = pq.read_table(cell / "scores.parquet").column("weight").to_pylist()
     assert narrow != wide  # sigma^2 did change the weights
 
@@ -203,7 +235,11 @@ def test_shipped_sweeps_load_and_the_ablation_reproduces_the_readme_table():
     variants = {v for v, _ in seeded}
     assert variants <= set(VARIANTS) and {"full", "no-future", "rgb-forecast", "no-stop-grad"} <= variants
     assert seeded == {(v, s) for v in variants for s in (0, 1, 2)}  # three training seeds of every variant
-    trained = {(cmd[cmd.index("--variant") + 1], int(cmd[cmd.index("--seed") + 1])) for cmd in sweep.setup if cmd[:2] == ("train", "geowam")}
+    trained = {
+        (cmd[cmd.index("--variant") + 1], int(cmd[cmd.index("--seed") + 1]))
+        for cmd in sweep.setup
+        if cmd[:2] == ("train", "geowam")
+    }
     assert trained == seeded  # setup trains (if missing) exactly the checkpoints the cells play
     assert all("--if-missing" in cmd and "ablation" in cmd and "1000" in cmd for cmd in sweep.setup)
     assert {c.config.agent for c in sweep.cells} >= {"human", "pdm-closed", "ego-mlp", "constant-velocity", "stop"}
@@ -220,12 +256,15 @@ def test_readme_sweep_workflow(tiny_navhard, tmp_path, capsys):
 
 
 def test_setup_commands_run_first_and_a_failure_stops_the_sweep(tmp_path):
-    path = _write(tmp_path, """
+    path = _write(
+        tmp_path,
+        """
 base: {agent: constant-velocity, split: navhard-mini}
 grid: {seed: [0, 1]}
 setup: [[--version], [no-such-command]]
 setup_workers: 2
-""")
+""",
+    )
     lines = []
     with pytest.raises(SweepError, match=r"`evalkit no-such-command` failed \(exit 2\)"):
         run_sweep(load_sweep(path), tmp_path / "out", log=lines.append)
@@ -234,16 +273,31 @@ setup_workers: 2
 
 
 def test_a_variant_axis_reports_the_mean_and_spread_over_its_seeds():
+    from evalkit.analysis.sweep.join import Cell, Sweep, _marginals
     from evalkit.config import RunConfig
-    from evalkit.analysis.sweep import Cell, Sweep, _marginals
 
     cfg = RunConfig()
-    cells = tuple(Cell(f"{v}-{s}", {"agent_params.variant": v, "agent_params.seed": s}, cfg) for v in ("full", "no-future") for s in (0, 1))
+    cells = tuple(
+        Cell(f"{v}-{s}", {"agent_params.variant": v, "agent_params.seed": s}, cfg)
+        for v in ("full", "no-future")
+        for s in (0, 1)
+    )
     cells += (Cell("human", {}, cfg),)  # a baseline beside the variants: on neither parameter's axis
-    sweep = Sweep("x.yaml", "x", ("agent_params.variant", "agent_params.seed"), cells,
-                  reference={"agent_params.variant": "full", "agent_params.seed": 0})
+    sweep = Sweep(
+        "x.yaml",
+        "x",
+        ("agent_params.variant", "agent_params.seed"),
+        cells,
+        reference={"agent_params.variant": "full", "agent_params.seed": 0},
+    )
     # per-group EPDMS: full seeds 0.5 / 0.7 everywhere; no-future 0.4 / 0.4 on group 0 and 0.6 / 0.8 on group 1
-    scores = {"full-0": [0.5, 0.5], "full-1": [0.7, 0.7], "no-future-0": [0.4, 0.6], "no-future-1": [0.4, 0.8], "human": [0.9, 0.9]}
+    scores = {
+        "full-0": [0.5, 0.5],
+        "full-1": [0.7, 0.7],
+        "no-future-0": [0.4, 0.6],
+        "no-future-1": [0.4, 0.8],
+        "human": [0.9, 0.9],
+    }
     per_group = {name: {f"g{i}": v for i, v in enumerate(vals)} for name, vals in scores.items()}
     m = _marginals(sweep, list(cells), per_group, ["g0", "g1"])["agent_params.variant"]
     full, other = m["levels"]  # no "-" level for the human cell
@@ -259,7 +313,9 @@ def test_a_variant_axis_reports_the_mean_and_spread_over_its_seeds():
     assert full["delta_cells_ci_low"] == full["delta_cells_ci_high"] == 0.0  # the reference against itself
 
 
-def test_shipped_results_are_read_back_without_playing_and_checked_against_the_config(tiny_navhard, tmp_path, monkeypatch):
+def test_shipped_results_are_read_back_without_playing_and_checked_against_the_config(
+    tiny_navhard, tmp_path, monkeypatch
+):
     path = _write(tmp_path, TWO_CELLS + "results: shipped\n")
     lines = []
     run_sweep(load_sweep(path), tmp_path / "first", log=lines.append, pack=True)
@@ -284,13 +340,15 @@ def test_shipped_results_are_read_back_without_playing_and_checked_against_the_c
     record = run_sweep(load_sweep(path), tmp_path / "fresh", log=lambda line: None)
     assert calls["n"] == 0 and all(c["status"] == "done" and c["shipped"].endswith(".tar.xz") for c in record["cells"])
     assert (tmp_path / "fresh" / "cells.csv").read_text() == (tmp_path / "first" / "cells.csv").read_text()
-    assert (tmp_path / "fresh" / "cells" / "traffic-log" / "scores.csv").read_bytes() == \
-        (tmp_path / "first" / "cells" / "traffic-log" / "scores.csv").read_bytes()
+    assert (tmp_path / "fresh" / "cells" / "traffic-log" / "scores.csv").read_bytes() == (
+        tmp_path / "first" / "cells" / "traffic-log" / "scores.csv"
+    ).read_bytes()
 
     run_sweep(load_sweep(path), tmp_path / "replayed", log=lambda line: None, shipped=False)
     assert calls["n"] == 2 * 3  # --no-shipped plays every group of both cells, and they reproduce the shipped scores
-    assert (tmp_path / "replayed" / "cells" / "traffic-log" / "scores.csv").read_bytes() == \
-        (tmp_path / "first" / "cells" / "traffic-log" / "scores.csv").read_bytes()
+    assert (tmp_path / "replayed" / "cells" / "traffic-log" / "scores.csv").read_bytes() == (
+        tmp_path / "first" / "cells" / "traffic-log" / "scores.csv"
+    ).read_bytes()
 
     # an archive of another configuration under a cell's name, and one that is not an archive: both ignored, played
     shipped = tmp_path / "shipped"

@@ -29,7 +29,9 @@ def _shipped():
     return [(cell, shipped_archive(sweep, cell)) for cell in sweep.cells]
 
 
-@pytest.mark.parametrize("cell,archive", [(c, a) for c, a in _shipped() if a.is_file()], ids=lambda x: getattr(x, "name", ""))
+@pytest.mark.parametrize(
+    "cell,archive", [(c, a) for c, a in _shipped() if a.is_file()], ids=lambda x: getattr(x, "name", "")
+)
 def test_each_shipped_cell_result_is_the_run_its_cell_would_play(cell, archive):
     summary = _summary(archive)
     assert summary.config_hash == cell.config.config_hash(), f"{archive.name}: stale configuration"
@@ -37,16 +39,15 @@ def test_each_shipped_cell_result_is_the_run_its_cell_would_play(cell, archive):
     assert summary.groups == 225 and summary.invalid_scenes == 0  # the full split, every scene scored
 
 
-
 def test_every_cell_of_the_ablation_sweep_has_its_results_shipped():
     missing = [cell.name for cell, archive in _shipped() if not archive.is_file()]
     assert not missing, f"not shipped (run `evalkit sweep {SWEEP.name} --pack`): {missing}"
 
 
-def test_the_readme_ablation_table_is_what_the_shipped_cells_hold():
-    """Each variant's row of the README's ablation table (EPDMS per seed, mean and SD over the seeds) and the shipped
-    model's row, against the summaries in the archives: a re-run that moves a cell must also move the README."""
-    readme = (ROOT / "README.md").read_text()
+def test_the_documented_ablation_table_is_what_the_shipped_cells_hold():
+    """Each variant's row of the ablation table in docs/geowam.md (EPDMS per seed, mean and SD over the seeds) and the
+    shipped model's row, against the summaries in the archives: a re-run that moves a cell must also move the docs."""
+    readme = (ROOT / "docs" / "geowam.md").read_text()
     per_variant = {}
     for cell, archive in _shipped():
         variant = cell.config.agent_params.get("variant")
@@ -57,7 +58,9 @@ def test_the_readme_ablation_table_is_what_the_shipped_cells_hold():
     assert shipped and shipped.group(1) == f"{per_variant.pop('geowam')[None]:.1f}"
     for variant, by_seed in per_variant.items():
         row = re.search(rf"^\| `{re.escape(variant)}`[^|]*\| ([\d. /]+) \| ([\d.]+) \(([\d.]+)\) \|", readme, re.M)
-        assert row, f"README.md: no ablation row for `{variant}`"
+        assert row, f"docs/geowam.md: no ablation row for `{variant}`"
         scores = [by_seed[k] for k in sorted(by_seed)]
         assert row.group(1) == " / ".join(f"{x:.1f}" for x in scores), variant
-        assert (row.group(2), row.group(3)) == (f"{statistics.mean(scores):.1f}", f"{statistics.stdev(scores):.1f}"), variant
+        assert (row.group(2), row.group(3)) == (f"{statistics.mean(scores):.1f}", f"{statistics.stdev(scores):.1f}"), (
+            variant
+        )

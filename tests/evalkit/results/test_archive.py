@@ -29,14 +29,18 @@ def test_pack_is_reproducible_and_leaves_out_the_submission_and_the_lock(tmp_pat
         assert tar.getnames() == ["groups/g0.json", "run.json", "summary.json"]
         assert {(m.mtime, m.uid, m.uname) for m in tar.getmembers()} == {(0, 0, "")}
     back = unpack(tmp_path / "a.tar.xz", tmp_path / "back")
-    assert json.loads((back.path / "summary.json").read_text()) == {"epdms": 0.5} and [g.name for g in (tmp_path / "back" / "groups").iterdir()] == ["g0.json"]
+    assert json.loads((back.path / "summary.json").read_text()) == {"epdms": 0.5} and [
+        g.name for g in (tmp_path / "back" / "groups").iterdir()
+    ] == ["g0.json"]
     (run / "summary.json").write_text(json.dumps({"epdms": 0.6}))
     assert pack(run, tmp_path / "a.tar.xz")  # a changed score is a changed archive
     (run / "groups" / "g1.json").write_text(json.dumps({"id": "g1"}))
     assert pack(run, tmp_path / "a.tar.xz")  # so is one more group
     (tmp_path / "a.tar.xz").write_bytes((tmp_path / "a.tar.xz").read_bytes()[:40])
     assert pack(run, tmp_path / "a.tar.xz") and not pack(run, tmp_path / "a.tar.xz")  # a damaged one is rewritten
-    assert json.loads((unpack(tmp_path / "a.tar.xz", tmp_path / "again").path / "summary.json").read_text()) == {"epdms": 0.6}
+    assert json.loads((unpack(tmp_path / "a.tar.xz", tmp_path / "again").path / "summary.json").read_text()) == {
+        "epdms": 0.6
+    }
 
 
 def test_unfinished_runs_and_bad_archives_are_refused_by_name(tmp_path):
@@ -63,7 +67,10 @@ def test_unfinished_runs_and_bad_archives_are_refused_by_name(tmp_path):
         (tmp_path / name).write_bytes(buf.getvalue())
         return tmp_path / name
 
-    for name, member in (("up.tar.xz", {"path": "../escaped.json"}), ("link.tar.xz", {"path": "x", "link": "/etc/passwd"})):
+    for name, member in (
+        ("up.tar.xz", {"path": "../escaped.json"}),
+        ("link.tar.xz", {"path": "x", "link": "/etc/passwd"}),
+    ):
         with pytest.raises(ArchiveError, match=rf"{name}: not a readable run archive"):
             unpack(archive(name, **member), tmp_path / name.split(".")[0])
     assert not (tmp_path / "escaped.json").exists()

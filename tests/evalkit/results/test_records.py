@@ -3,18 +3,46 @@ import math
 
 import pytest
 
+from evalkit.metrics.definition import METRIC_NAMES
 from evalkit.results.records import Evidence, GroupResult, SceneRecord
 from evalkit.results.rundir import RunDir, RunDirError
-from evalkit.metrics.definition import METRIC_NAMES
 
-VALID = SceneRecord(token="t1", group="t1", role="original", stage=1, family="merge", difficulty="hard", log_id="log-3",
-                    start_point=(1.5, -2.0), endpoint=(30.0, 1.0), plan=tuple((4.0 * k, 0.0, 0.0) for k in range(1, 9)),
-                    values={m: 1.0 for m in METRIC_NAMES} | {"nc": 0.0}, raw={m: 1.0 for m in METRIC_NAMES} | {"nc": 0.0, "ep": 0.4},
-                    evidence={m: Evidence() for m in METRIC_NAMES} | {"nc": Evidence(17, "veh2", "active_front")},
-                    filtered=("ep",), human_filter=True, epdms=0.0, latency_ms=3.5, over_budget=False)
-INVALID = SceneRecord(token="t0", group="t1", role="previous", stage=1, family="merge", difficulty="hard", log_id="log-3",
-                      start_point=(0.0, 0.0), valid=False, reason="agent raised RuntimeError: boom",
-                      values={m: math.nan for m in METRIC_NAMES}, epdms=0.0, latency_ms=1.0, over_budget=False)
+VALID = SceneRecord(
+    token="t1",
+    group="t1",
+    role="original",
+    stage=1,
+    family="merge",
+    difficulty="hard",
+    log_id="log-3",
+    start_point=(1.5, -2.0),
+    endpoint=(30.0, 1.0),
+    plan=tuple((4.0 * k, 0.0, 0.0) for k in range(1, 9)),
+    values={m: 1.0 for m in METRIC_NAMES} | {"nc": 0.0},
+    raw={m: 1.0 for m in METRIC_NAMES} | {"nc": 0.0, "ep": 0.4},
+    evidence={m: Evidence() for m in METRIC_NAMES} | {"nc": Evidence(17, "veh2", "active_front")},
+    filtered=("ep",),
+    human_filter=True,
+    epdms=0.0,
+    latency_ms=3.5,
+    over_budget=False,
+)
+INVALID = SceneRecord(
+    token="t0",
+    group="t1",
+    role="previous",
+    stage=1,
+    family="merge",
+    difficulty="hard",
+    log_id="log-3",
+    start_point=(0.0, 0.0),
+    valid=False,
+    reason="agent raised RuntimeError: boom",
+    values={m: math.nan for m in METRIC_NAMES},
+    epdms=0.0,
+    latency_ms=1.0,
+    over_budget=False,
+)
 
 
 def _same(a: SceneRecord, b: SceneRecord) -> bool:
@@ -26,14 +54,41 @@ def test_a_record_survives_its_json_row_and_its_table_row():
         assert _same(SceneRecord.from_json(json.loads(json.dumps(record.to_row()))), record)
     table = dict(VALID.to_row(plan=False), filtered=",".join(VALID.filtered))
     back = SceneRecord.from_json(table)
-    assert back.filtered == ("ep",) and back.plan is None and back.evidence["nc"] == Evidence(17, "veh2", "active_front")
+    assert (
+        back.filtered == ("ep",) and back.plan is None and back.evidence["nc"] == Evidence(17, "veh2", "active_front")
+    )
 
 
 def test_the_row_keys_are_those_results_files_have_always_had():
     row = VALID.to_row()
-    for key in ("token", "group", "role", "exact", "stage", "family", "difficulty", "log_id", "valid", "reason", "start_point",
-                "endpoint", "plan", "filtered", "human_filter", "epdms", "latency_ms", "over_budget", "nc", "raw_nc", "nc_step",
-                "nc_object", "nc_detail", "ec", "raw_ec", "ec_step"):
+    for key in (
+        "token",
+        "group",
+        "role",
+        "exact",
+        "stage",
+        "family",
+        "difficulty",
+        "log_id",
+        "valid",
+        "reason",
+        "start_point",
+        "endpoint",
+        "plan",
+        "filtered",
+        "human_filter",
+        "epdms",
+        "latency_ms",
+        "over_budget",
+        "nc",
+        "raw_nc",
+        "nc_step",
+        "nc_object",
+        "nc_detail",
+        "ec",
+        "raw_ec",
+        "ec_step",
+    ):
         assert key in row, key
     assert "plan" not in INVALID.to_row() and "raw_nc" not in INVALID.to_row() and math.isnan(INVALID.to_row()["nc"])
 

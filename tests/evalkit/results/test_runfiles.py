@@ -18,11 +18,25 @@ ROOT = Path(__file__).resolve().parents[3]
 SHIPPED = ROOT / "sweeps" / "results" / "geowam-ablation" / "agent-constant-velocity.tar.xz"
 
 OLD_SUMMARY = {  # as the first runner wrote it: no metric, no epdms_exact, no split_version
-    "agent": "constant-velocity", "split": "navhard-mini", "stages": 2, "traffic": "reactive", "epdms": 0.25,
-    "stage_one": {"nc": 1.0, "epdms": 0.5}, "stage_two": {"nc": 1.0, "epdms": 0.2}, "groups": 3, "scenes": 18,
-    "valid_scenes": 18, "invalid_scenes": 0, "invalid_reasons": [], "metric_version": "epdms-navsim-v2.2",
-    "config": {"agent": "constant-velocity", "split": "navhard-mini"}, "config_hash": "abcdef012345",
-    "environment": {"commit": "x"}, "wall_time_s": 3.5, "planner_latency_ms": {"p50": 0.1}, "over_budget_calls": 0,
+    "agent": "constant-velocity",
+    "split": "navhard-mini",
+    "stages": 2,
+    "traffic": "reactive",
+    "epdms": 0.25,
+    "stage_one": {"nc": 1.0, "epdms": 0.5},
+    "stage_two": {"nc": 1.0, "epdms": 0.2},
+    "groups": 3,
+    "scenes": 18,
+    "valid_scenes": 18,
+    "invalid_scenes": 0,
+    "invalid_reasons": [],
+    "metric_version": "epdms-navsim-v2.2",
+    "config": {"agent": "constant-velocity", "split": "navhard-mini"},
+    "config_hash": "abcdef012345",
+    "environment": {"commit": "x"},
+    "wall_time_s": 3.5,
+    "planner_latency_ms": {"p50": 0.1},
+    "over_budget_calls": 0,
 }
 
 
@@ -47,8 +61,15 @@ def test_a_summary_from_before_the_typed_files_loads():
 
 
 def test_entries_a_run_adds_survive_the_round_trip():
-    doc = dict(OLD_SUMMARY, metric="cls", cls=0.4, cls_exact=None, split_version="navhard-mini-1",
-               epdms_windowed=0.6, closed_loop={"planner_calls": 60})
+    doc = dict(
+        OLD_SUMMARY,
+        metric="cls",
+        cls=0.4,
+        cls_exact=None,
+        split_version="navhard-mini-1",
+        epdms_windowed=0.6,
+        closed_loop={"planner_calls": 60},
+    )
     del doc["epdms"]
     s = RunSummary.from_json(doc)
     assert s.score == 0.4 and s.extra == {"epdms_windowed": 0.6, "closed_loop": {"planner_calls": 60}}
@@ -62,12 +83,18 @@ def test_a_shipped_archive_loads_through_the_same_reader(tmp_path):
     assert summary.groups == 225 and 0.0 < summary.score < 1.0
 
 
-@pytest.mark.parametrize("edit, message", [
-    (lambda d: d.pop("agent"), "old/summary.json: no field 'agent' (expected the agent's name)"),
-    (lambda d: d.update(epdms="high"), "old/summary.json: field 'epdms' is 'high'; expected the run's epdms, a number"),
-    (lambda d: d.update(stages=True), "old/summary.json: field 'stages' is True; expected 1 or 2"),
-    (lambda d: d.update(config=[1]), "old/summary.json: field 'config' is [1]; expected the run's configuration"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda d: d.pop("agent"), "old/summary.json: no field 'agent' (expected the agent's name)"),
+        (
+            lambda d: d.update(epdms="high"),
+            "old/summary.json: field 'epdms' is 'high'; expected the run's epdms, a number",
+        ),
+        (lambda d: d.update(stages=True), "old/summary.json: field 'stages' is True; expected 1 or 2"),
+        (lambda d: d.update(config=[1]), "old/summary.json: field 'config' is [1]; expected the run's configuration"),
+    ],
+)
 def test_a_malformed_summary_names_the_file_and_the_field(edit, message):
     doc = json.loads(json.dumps(OLD_SUMMARY))
     edit(doc)
@@ -88,12 +115,19 @@ def test_comparability_is_one_rule():
     base = RunSummary.from_json(OLD_SUMMARY)
     assert comparability(base, base).hard == () and comparability(base, base).noted == ()
     other_split = replace(base, split="navtest-mini")
-    assert comparability(base, other_split, "a", "b").hard == ("split differs: a has 'navhard-mini', b has 'navtest-mini'",)
+    assert comparability(base, other_split, "a", "b").hard == (
+        "split differs: a has 'navhard-mini', b has 'navtest-mini'",
+    )
     regenerated = replace(base, split_version="navhard-mini-2"), replace(base, split_version="navhard-mini-3")
     assert comparability(*regenerated, "a", "b").hard == (
-        "split_version differs: a was scored on navhard-mini-2, b on navhard-mini-3",)
+        "split_version differs: a was scored on navhard-mini-2, b on navhard-mini-3",
+    )
     assert comparability(base, regenerated[0]).hard == ()  # one run predates split versions: nothing to compare
     log = replace(base, config=dict(base.config, traffic="log"))
     assert comparability(base, log, "a", "b") == comparability(base, log, "a", "b")
     assert comparability(base, log, "a", "b").noted == ("traffic differs: None in a, 'log' in b",)
-    assert comparability(base, replace(base, metric_version="epdms-navsim-v2.2-r2")).hard[0].startswith("metric_version differs")
+    assert (
+        comparability(base, replace(base, metric_version="epdms-navsim-v2.2-r2"))
+        .hard[0]
+        .startswith("metric_version differs")
+    )

@@ -24,8 +24,10 @@ class TwoArguments:
 
 
 def test_both_signatures_play_a_run_and_score_alike(tiny_navhard, tmp_path):
-    summaries = [run(RunConfig(agent=f"tests.evalkit.run.test_agent_call:{cls}", split="navhard-mini", limit=1), tmp_path / cls)
-                 for cls in ("OneArgument", "TwoArguments")]
+    summaries = [
+        run(RunConfig(agent=f"tests.evalkit.run.test_agent_call:{cls}", split="navhard-mini", limit=1), tmp_path / cls)
+        for cls in ("OneArgument", "TwoArguments")
+    ]
     for summary in summaries:
         assert summary.invalid_scenes == 0, summary.invalid_reasons
     assert summaries[0].score == summaries[1].score and summaries[0].stage_one == summaries[1].stage_one

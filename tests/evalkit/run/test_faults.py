@@ -43,8 +43,17 @@ def clean(tiny_navhard, tmp_path):
 def _faulty_run(tmp_path, fault: str, token: str, workers: int = 1):
     out = tmp_path / f"run-{fault}-{workers}"
     before = set(tmp_path.iterdir())
-    summary = run(RunConfig(agent=f"{AGENTS}:Faulty", agent_params={"fault": fault, "token": token}, split="navhard-mini",
-                            limit=1, workers=workers, agent_timeout_s=TIMEOUT_S), out)
+    summary = run(
+        RunConfig(
+            agent=f"{AGENTS}:Faulty",
+            agent_params={"fault": fault, "token": token},
+            split="navhard-mini",
+            limit=1,
+            workers=workers,
+            agent_timeout_s=TIMEOUT_S,
+        ),
+        out,
+    )
     assert set(tmp_path.iterdir()) - before == {out}  # nothing written outside the output directory
     assert not list(out.rglob(".*"))  # no lock or temporary left behind
     return summary, _rows(out)
@@ -86,22 +95,25 @@ FAULTS = [
     ("keyboard-interrupt", "agent raised KeyboardInterrupt"),
     ("os-exit", "its process exited with code 3 during compute_trajectory()"),
     ("segfault", "its process exited with code -11 during compute_trajectory()"),
-] + [(fault, UNUSABLE, reason) for fault, reason in [
-    ("dict", "got dict"),
-    ("none", "got NoneType"),
-    ("string", "got str"),
-    ("bool-array", "got dtype bool"),
-    ("complex", "got dtype complex128"),
-    ("huge", "beyond 1000 m"),
-    ("nan", "non-finite value at pose 1, column h"),
-    ("shape", "got shape (6, 3)"),
-    ("strings", "real numbers (not booleans or strings)"),
-    ("bools", "real numbers (not booleans or strings)"),
-    ("object-array", "got dtype object"),
-    ("unpicklable", "got function"),
-    ("any-length", "got shape (10, 3)"),
-    ("other-interval", "got a Trajectory at interval_s=0.25"),
-]]
+] + [
+    (fault, UNUSABLE, reason)
+    for fault, reason in [
+        ("dict", "got dict"),
+        ("none", "got NoneType"),
+        ("string", "got str"),
+        ("bool-array", "got dtype bool"),
+        ("complex", "got dtype complex128"),
+        ("huge", "beyond 1000 m"),
+        ("nan", "non-finite value at pose 1, column h"),
+        ("shape", "got shape (6, 3)"),
+        ("strings", "real numbers (not booleans or strings)"),
+        ("bools", "real numbers (not booleans or strings)"),
+        ("object-array", "got dtype object"),
+        ("unpicklable", "got function"),
+        ("any-length", "got shape (10, 3)"),
+        ("other-interval", "got a Trajectory at interval_s=0.25"),
+    ]
+]
 """Planners that raise, exit or crash, and return values that are no plan: each costs only its scene."""
 
 
@@ -126,21 +138,38 @@ def test_two_workers_survive_a_planner_that_hangs_or_dies(clean, tmp_path, fault
     _assert_only_target_invalid(clean_rows, rows, target)
 
 
-@pytest.mark.parametrize("fault, message", [
-    ("init-raise", "{'fault': 'init-raise'}: cannot open the weights"),
-    ("init-sys-exit", "building it called sys.exit(4)"),
-    ("init-os-exit", "its process exited with code 3 during building the agent"),
-    ("init-hang", "building the agent timed out after 2 s"),
-    ("initialize-raise", "initialize raised FileNotFoundError: weights.pt"),
-    ("initialize-hang", "initialize() timed out after 2 s"),
-    ("name-raise", "building it raised AttributeError: no name"),
-    ("sensor-config-raise", "building it raised RuntimeError: no sensors"),
-])
-def test_an_agent_that_cannot_start_gives_one_error_exit_2_and_nothing_that_blocks_a_rerun(tiny_navhard, tmp_path, capsys,
-                                                                                          fault, message):
+@pytest.mark.parametrize(
+    "fault, message",
+    [
+        ("init-raise", "{'fault': 'init-raise'}: cannot open the weights"),
+        ("init-sys-exit", "building it called sys.exit(4)"),
+        ("init-os-exit", "its process exited with code 3 during building the agent"),
+        ("init-hang", "building the agent timed out after 2 s"),
+        ("initialize-raise", "initialize raised FileNotFoundError: weights.pt"),
+        ("initialize-hang", "initialize() timed out after 2 s"),
+        ("name-raise", "building it raised AttributeError: no name"),
+        ("sensor-config-raise", "building it raised RuntimeError: no sensors"),
+    ],
+)
+def test_an_agent_that_cannot_start_gives_one_error_exit_2_and_nothing_that_blocks_a_rerun(
+    tiny_navhard, tmp_path, capsys, fault, message
+):
     out = tmp_path / "run"
-    argv = ["run", "--agent", f"{AGENTS}:FaultyStart", "--param", f"fault={fault}", "--split", "navhard-mini",
-            "--limit", "1", "--agent-init-timeout-s", "2", "--out", str(out)]
+    argv = [
+        "run",
+        "--agent",
+        f"{AGENTS}:FaultyStart",
+        "--param",
+        f"fault={fault}",
+        "--split",
+        "navhard-mini",
+        "--limit",
+        "1",
+        "--agent-init-timeout-s",
+        "2",
+        "--out",
+        str(out),
+    ]
     for _ in range(2):  # the same command again meets the same error, not "already holds a run"
         assert main(argv) == 2
         text = capsys.readouterr().out
@@ -161,8 +190,19 @@ def test_a_missing_or_corrupt_checkpoint_through_evalkit_run_is_one_clear_error(
         Path(f"{stem}.safetensors").write_bytes(b"\x00garbage" if damage == "garbage weights" else weights)
         Path(f"{stem}.json").write_bytes(b"{not json" if damage == "garbage json" else meta)
     out = tmp_path / "run"
-    argv = ["run", "--agent", "geowam", "--param", f"checkpoint={stem}", "--split", "navhard-mini", "--limit", "1",
-            "--out", str(out)]
+    argv = [
+        "run",
+        "--agent",
+        "geowam",
+        "--param",
+        f"checkpoint={stem}",
+        "--split",
+        "navhard-mini",
+        "--limit",
+        "1",
+        "--out",
+        str(out),
+    ]
     assert main(argv) == 2
     text = " ".join(capsys.readouterr().out.split())
     assert text.count("error:") == 1 and "ckpt" in text and "Traceback" not in text, text
@@ -217,12 +257,15 @@ def _speed_1e6(split_dir, token):
     npz.write_bytes(_npz_bytes(arrays))
 
 
-@pytest.mark.parametrize("damage, reason", [
-    (lambda d, t: (d / f"{t}.npz").write_bytes(b""), "NPZ archive"),
-    (lambda d, t: (d / f"{t}.json").write_text("{" * 50_000), "valid UTF-8 JSON"),
-    (lambda d, t: (d / f"{t}.json").unlink(), "an existing scene JSON file"),
-    (_speed_1e6, "|value| <= 100 [m/s; ego body frame]"),
-])
+@pytest.mark.parametrize(
+    "damage, reason",
+    [
+        (lambda d, t: (d / f"{t}.npz").write_bytes(b""), "NPZ archive"),
+        (lambda d, t: (d / f"{t}.json").write_text("{" * 50_000), "valid UTF-8 JSON"),
+        (lambda d, t: (d / f"{t}.json").unlink(), "an existing scene JSON file"),
+        (_speed_1e6, "|value| <= 100 [m/s; ego body frame]"),
+    ],
+)
 def test_a_damaged_scene_file_is_an_invalid_row_and_the_run_goes_on(damaged_copy, tmp_path, damage, reason):
     split_dir, clean_rows, target = damaged_copy
     damage(split_dir, target)
@@ -237,6 +280,10 @@ def test_a_damaged_scene_file_is_an_invalid_row_and_the_run_goes_on(damaged_copy
     # target's pair partner loses EC, and its EPDMS EC's weight)
     moved_ec = [t for t in rows if t != target and rows[t]["ec"] != clean_rows[t]["ec"]]
     assert len(moved_ec) <= 1
-    strip = lambda t, r: {k: v for k, v in r.items() if k not in ("ec", "raw_ec", "weight") + (("epdms",) if t in moved_ec else ())}
-    assert {t: strip(t, r) for t, r in rows.items() if t != target} == {t: strip(t, r) for t, r in clean_rows.items() if t != target}
+    strip = lambda t, r: {
+        k: v for k, v in r.items() if k not in ("ec", "raw_ec", "weight") + (("epdms",) if t in moved_ec else ())
+    }
+    assert {t: strip(t, r) for t, r in rows.items() if t != target} == {
+        t: strip(t, r) for t, r in clean_rows.items() if t != target
+    }
     assert rows[target]["weight"] == 0.0

@@ -11,24 +11,29 @@ import json
 import pytest
 
 from evalkit.cli import main
-from evalkit.run.runner import RunConfig, run
 from evalkit.results.rundir import RunDir, RunDirError
+from evalkit.run.runner import RunConfig, run
 
 
-@pytest.mark.parametrize("text, message", [
-    ("steps: abc\n", "steps: expected an integer >= 1, got 'abc'"),
-    ("steps: -5\n", "steps: expected an integer >= 1, got -5"),
-    ("lr: .nan\n", "lr: expected a finite number > 0, got nan"),
-    ("warmup_fraction: 2\n", "warmup_fraction: expected a finite number >= 0 and <= 1, got 2"),
-    ("batch: [1]\n", "batch: expected an integer >= 1, got [1]"),
-    ("model: 3\n", "model: expected a mapping of GeoWAMConfig fields"),
-    ("steps: [\n", "not valid YAML"),
-])
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("steps: abc\n", "steps: expected an integer >= 1, got 'abc'"),
+        ("steps: -5\n", "steps: expected an integer >= 1, got -5"),
+        ("lr: .nan\n", "lr: expected a finite number > 0, got nan"),
+        ("warmup_fraction: 2\n", "warmup_fraction: expected a finite number >= 0 and <= 1, got 2"),
+        ("batch: [1]\n", "batch: expected an integer >= 1, got [1]"),
+        ("model: 3\n", "model: expected a mapping of GeoWAMConfig fields"),
+        ("steps: [\n", "not valid YAML"),
+    ],
+)
 def test_a_bad_training_config_is_refused_before_any_work(tmp_path, capsys, text, message):
     pytest.importorskip("torch")
     path = tmp_path / "train.yaml"
     path.write_text(text)
-    assert main(["train", "geowam", "--config", str(path), "--split", "navtest-mini", "--out", str(tmp_path / "ck")]) == 2
+    assert (
+        main(["train", "geowam", "--config", str(path), "--split", "navtest-mini", "--out", str(tmp_path / "ck")]) == 2
+    )
     out = " ".join(capsys.readouterr().out.split())
     assert message in out and str(path) in out
     assert not list(tmp_path.glob("ck*"))
@@ -55,7 +60,12 @@ def _disk_full_after(monkeypatch, writes: int):
             raise OSError(errno.ENOSPC, "No space left on device", str(tmp))
         real(path, data)
 
-    for module in ("evalkit.results.rundir", "evalkit.run.runner", "evalkit.results.tables", "evalkit.agents.submission"):
+    for module in (
+        "evalkit.results.rundir",
+        "evalkit.run.runner",
+        "evalkit.results.tables",
+        "evalkit.agents.submission",
+    ):
         monkeypatch.setattr(f"{module}.atomic_write", full, raising=False)
     return count
 
@@ -113,7 +123,9 @@ def test_a_changed_planner_budget_resumes_and_re_flags_the_calls(tiny_navhard, t
     first = run(cfg, out)
     assert first.over_budget_calls == 0
     (out / "summary.json").unlink()
-    again = run(RunConfig(agent="constant-velocity", split="navhard-mini", limit=1, planner_budget_ms=1e-9), out, resume=True)
+    again = run(
+        RunConfig(agent="constant-velocity", split="navhard-mini", limit=1, planner_budget_ms=1e-9), out, resume=True
+    )
     assert again.config_hash == first.config_hash and again.over_budget_calls == again.scenes
     assert again.score == first.score
     rows = json.loads((out / "summary.json").read_text())

@@ -34,9 +34,26 @@ def ray_head(tmp_path_factory):
     with pytest.MonkeyPatch.context() as env:
         env.setenv("RAY_AUTH_MODE", "token")
         env.setenv("RAY_AUTH_TOKEN", secrets.token_hex(32))
-        started = subprocess.run([cli, "start", "--head", "--num-cpus", "2", "--port", str(port), "--include-dashboard", "false",
-                                  "--node-ip-address", "127.0.0.1", f"--temp-dir={temp}", "--disable-usage-stats"],
-                                 capture_output=True, text=True, timeout=180)
+        started = subprocess.run(
+            [
+                cli,
+                "start",
+                "--head",
+                "--num-cpus",
+                "2",
+                "--port",
+                str(port),
+                "--include-dashboard",
+                "false",
+                "--node-ip-address",
+                "127.0.0.1",
+                f"--temp-dir={temp}",
+                "--disable-usage-stats",
+            ],
+            capture_output=True,
+            text=True,
+            timeout=180,
+        )
         if started.returncode != 0:
             pytest.fail(f"could not start a local Ray head: {started.stdout}\n{started.stderr}")
         yield f"127.0.0.1:{port}"

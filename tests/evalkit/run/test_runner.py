@@ -4,9 +4,9 @@ import json
 
 import pytest
 
+from evalkit.metrics.definition import METRIC_NAMES, METRIC_VERSION
 from evalkit.results.tables import NAVSIM_COLUMNS
 from evalkit.run.runner import RunConfig, RunDirError, run
-from evalkit.metrics.definition import METRIC_NAMES, METRIC_VERSION
 
 
 def _run(tmp_path, name, **kw):
@@ -36,8 +36,14 @@ def test_navsim_csv_has_the_exact_columns_and_summary_rows(tiny_navhard, tmp_pat
     _, out = _run(tmp_path, "csv")
     rows = list(csv.reader(io.StringIO((out / "scores.csv").read_text())))
     names = [NAVSIM_COLUMNS[m] for m in METRIC_NAMES]
-    assert rows[0] == [""] + ["token", "valid"] + [f"{n}_stage_one" for n in names] + [f"{n}_stage_two" for n in names] + ["score"]
-    assert [r[1] for r in rows[-3:]] == ["extended_pdm_score_stage_one", "extended_pdm_score_stage_two", "extended_pdm_score_combined"]
+    assert rows[0] == [""] + ["token", "valid"] + [f"{n}_stage_one" for n in names] + [
+        f"{n}_stage_two" for n in names
+    ] + ["score"]
+    assert [r[1] for r in rows[-3:]] == [
+        "extended_pdm_score_stage_one",
+        "extended_pdm_score_stage_two",
+        "extended_pdm_score_combined",
+    ]
     summary = json.loads((out / "summary.json").read_text())
     assert float(rows[-1][-1]) == pytest.approx(summary["epdms"])
     stage_one_row = rows[1]
@@ -114,7 +120,9 @@ def test_a_raising_or_hanging_agent_marks_scenes_invalid_and_the_run_goes_on(tin
     summary, _ = _run(tmp_path, "boom", agent="tests.evalkit.run.test_runner:Exploding", stages=1, limit=1)
     assert summary.invalid_scenes == 2 and summary.score == 0.0
     assert any("planner crashed" in r for r in summary.invalid_reasons)
-    summary, _ = _run(tmp_path, "slow", agent="tests.evalkit.run.test_runner:Sleepy", stages=1, limit=1, agent_timeout_s=0.2)
+    summary, _ = _run(
+        tmp_path, "slow", agent="tests.evalkit.run.test_runner:Sleepy", stages=1, limit=1, agent_timeout_s=0.2
+    )
     assert summary.invalid_scenes == 2 and any("timed out" in r for r in summary.invalid_reasons)
 
 
@@ -141,9 +149,15 @@ def test_evalkit_train_geowam_writes_a_checkpoint_and_rejects_bad_config_keys(ti
     good = tmp_path / "good.yaml"
     good.write_text("batch: 2\ngeometry_warmup_steps: 1\n")
     out = tmp_path / "ckpt"
-    assert main(["train", "geowam", "--config", str(good), "--steps", "2", "--split", "navtest-mini", "--out", str(out)]) == 0
+    assert (
+        main(["train", "geowam", "--config", str(good), "--steps", "2", "--split", "navtest-mini", "--out", str(out)])
+        == 0
+    )
     assert (tmp_path / "ckpt.safetensors").is_file() and (tmp_path / "ckpt.loss.jsonl").read_text().count("\n") == 2
-    summary = run(RunConfig(agent="geowam", agent_params={"checkpoint": str(out)}, split="navhard-mini", stages=1, limit=1), tmp_path / "g")
+    summary = run(
+        RunConfig(agent="geowam", agent_params={"checkpoint": str(out)}, split="navhard-mini", stages=1, limit=1),
+        tmp_path / "g",
+    )
     assert summary.invalid_scenes == 0 and summary.agent == "geowam[ckpt]"  # named after its checkpoint
 
 
@@ -151,8 +165,12 @@ def test_a_run_whose_first_groups_all_fail_for_one_reason_stops_and_leaves_nothi
     from evalkit.run.runner import FAIL_FAST_GROUPS, AllInvalid
 
     out = tmp_path / "boom"
-    cfg = RunConfig(agent="tests.evalkit.run.test_runner:Exploding", split="navhard-mini", stages=1, limit=FAIL_FAST_GROUPS + 1)
-    with pytest.raises(AllInvalid, match=f"first {FAIL_FAST_GROUPS} groups is invalid: agent raised RuntimeError: planner crashed"):
+    cfg = RunConfig(
+        agent="tests.evalkit.run.test_runner:Exploding", split="navhard-mini", stages=1, limit=FAIL_FAST_GROUPS + 1
+    )
+    with pytest.raises(
+        AllInvalid, match=f"first {FAIL_FAST_GROUPS} groups is invalid: agent raised RuntimeError: planner crashed"
+    ):
         run(cfg, out)
     assert not out.exists()  # the same command can run again once the agent is fixed
 
@@ -173,7 +191,9 @@ def test_a_failed_start_names_the_problem_and_writes_no_run_directory(tiny_navha
 def test_an_all_invalid_two_stage_run_reports_unknown_sub_metrics_in_both_stages(tiny_navhard, tmp_path):
     import math
 
-    summary = run(RunConfig(agent="tests.evalkit.run.test_runner:Exploding", split="navhard-mini", limit=1), tmp_path / "boom")
+    summary = run(
+        RunConfig(agent="tests.evalkit.run.test_runner:Exploding", split="navhard-mini", limit=1), tmp_path / "boom"
+    )
     assert summary.score == 0.0 and summary.stage_one["epdms"] == 0.0 and summary.stage_two["epdms"] == 0.0
     assert math.isnan(summary.stage_one["nc"]) and math.isnan(summary.stage_two["nc"])  # "-" in both, not 0.0 in one
     table = (tmp_path / "boom" / "leaderboard.md").read_text().splitlines()

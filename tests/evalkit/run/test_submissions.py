@@ -3,7 +3,8 @@ import pickle
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from evalkit.agents.submission import SubmissionError, load_submission, write_submission
 from evalkit.cli import main
@@ -14,8 +15,24 @@ from evalkit.run.runner import RunConfig, run
 
 def test_rescoring_a_runs_own_trajectories_reproduces_its_scores(tiny_navhard, tmp_path):
     first = run(RunConfig(agent="human", split="navhard-mini", limit=2), tmp_path / "human")
-    assert main(["score", "--trajectories", str(tmp_path / "human" / "trajectories.json"), "--label", "replayed",
-                 "--split", "navhard-mini", "--limit", "2", "--out", str(tmp_path / "replayed")]) == 0
+    assert (
+        main(
+            [
+                "score",
+                "--trajectories",
+                str(tmp_path / "human" / "trajectories.json"),
+                "--label",
+                "replayed",
+                "--split",
+                "navhard-mini",
+                "--limit",
+                "2",
+                "--out",
+                str(tmp_path / "replayed"),
+            ]
+        )
+        == 0
+    )
     again = RunDir(tmp_path / "replayed").summary()
     assert again.agent == "replayed" and again.score == first.score
     assert again.stage_one == first.stage_one
@@ -27,7 +44,12 @@ def test_missing_tokens_are_invalid_scenes_with_the_reason(tiny_navhard, tmp_pat
     dropped = sorted(doc["trajectories"])[0]
     del doc["trajectories"][dropped]
     (tmp_path / "partial.json").write_text(json.dumps(doc))
-    summary = run(RunConfig(agent="submission", agent_params={"path": str(tmp_path / "partial.json")}, split="navhard-mini", limit=1), tmp_path / "p")
+    summary = run(
+        RunConfig(
+            agent="submission", agent_params={"path": str(tmp_path / "partial.json")}, split="navhard-mini", limit=1
+        ),
+        tmp_path / "p",
+    )
     assert summary.invalid_scenes == 1
     assert any(dropped in reason for reason in summary.invalid_reasons)
 
@@ -62,8 +84,13 @@ def test_navsim_pickles_need_explicit_trust(tmp_path):
     sys.modules.setdefault("navsim.common", types.ModuleType("navsim.common"))
     sys.modules["navsim.common.dataclasses"] = fake
     try:
-        blob = pickle.dumps({"team_name": "t", "first_stage_predictions": [{"tok": Trajectory(np.zeros((8, 3)))}],
-                             "second_stage_predictions": [{}]})
+        blob = pickle.dumps(
+            {
+                "team_name": "t",
+                "first_stage_predictions": [{"tok": Trajectory(np.zeros((8, 3)))}],
+                "second_stage_predictions": [{}],
+            }
+        )
     finally:
         for name in ("navsim.common.dataclasses", "navsim.common", "navsim"):
             sys.modules.pop(name, None)
@@ -96,7 +123,9 @@ def _score(tmp_path, doc_or_bytes, *extra):
     path = tmp_path / "sub.json"
     path.write_bytes(doc_or_bytes if isinstance(doc_or_bytes, bytes) else json.dumps(doc_or_bytes).encode())
     out = tmp_path / "scored"
-    return main(["score", "--trajectories", str(path), "--split", "navhard-mini", "--limit", "1", "--out", str(out), *extra]), out
+    return main(
+        ["score", "--trajectories", str(path), "--split", "navhard-mini", "--limit", "1", "--out", str(out), *extra]
+    ), out
 
 
 def test_a_submission_for_another_split_or_with_no_matching_token_is_refused(tiny_navhard, tmp_path, capsys):
@@ -121,13 +150,16 @@ def test_unknown_and_missing_tokens_are_counted_in_the_summary(tiny_navhard, tmp
     assert counts["missing_examples"] == [dropped] and counts["unknown_examples"] == ["stranger"]
 
 
-@pytest.mark.parametrize("poses, fragment", [
-    ([[True, False, True]] * 8, "real numbers (not booleans or strings)"),
-    ([["1.0", "0", "0"]] * 8, "real numbers (not booleans or strings)"),
-    ([[1e300, 0.0, 0.0]] * 8, "beyond 1000 m"),
-    ([[0.0, 0.0]] * 8, "shape (8, 3)"),
-    ("straight", "got str"),
-])
+@pytest.mark.parametrize(
+    "poses, fragment",
+    [
+        ([[True, False, True]] * 8, "real numbers (not booleans or strings)"),
+        ([["1.0", "0", "0"]] * 8, "real numbers (not booleans or strings)"),
+        ([[1e300, 0.0, 0.0]] * 8, "beyond 1000 m"),
+        ([[0.0, 0.0]] * 8, "shape (8, 3)"),
+        ("straight", "got str"),
+    ],
+)
 def test_poses_that_are_not_plans_are_refused_naming_file_and_token(tmp_path, poses, fragment):
     path = tmp_path / "sub.json"
     path.write_text(json.dumps({"format": "evalkit.submission", "version": 1, "trajectories": {"tok": poses}}))
@@ -139,7 +171,7 @@ def test_poses_that_are_not_plans_are_refused_naming_file_and_token(tmp_path, po
 def test_a_token_given_twice_is_refused(tmp_path):
     path = tmp_path / "dup.json"
     pose = "[" + ",".join(["[0,0,0]"] * 8) + "]"
-    path.write_text('{"format": "evalkit.submission", "version": 1, "trajectories": {"a": %s, "a": %s}}' % (pose, pose))
+    path.write_text(f'{{"format": "evalkit.submission", "version": 1, "trajectories": {{"a": {pose}, "a": {pose}}}}}')
     with pytest.raises(SubmissionError, match="dup.json: key 'a' appears more than once"):
         load_submission(path)
 

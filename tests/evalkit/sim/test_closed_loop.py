@@ -7,16 +7,23 @@ import numpy as np
 import pytest
 
 from evalkit.agents.base import agent_input_from_scene
-from evalkit.agents.baselines import ConstantVelocityAgent, HumanAgent, IgnoreLightsAgent, NeverBrakesAgent, PDMClosedAgent, StopAgent
+from evalkit.agents.baselines import (
+    ConstantVelocityAgent,
+    HumanAgent,
+    IgnoreLightsAgent,
+    NeverBrakesAgent,
+    PDMClosedAgent,
+    StopAgent,
+)
 from evalkit.config import DriveSettings
-from evalkit.sim.closed_loop import Drive
-from evalkit.sim.closed_loop_env import ClosedLoopEnv
 from evalkit.core.scene import LIGHT_NUM_SAMPLES, TrafficLight
 from evalkit.core.traffic import TrafficInput, reactive_idm
 from evalkit.core.types import AgentType, TrafficLightState
 from evalkit.metrics.api import ScoringOptions, score_plan
 from evalkit.scenarios.schema import load_scene
 from evalkit.scenarios.worlds import EXTRAPOLATED, GENERATOR, extrapolated_world, scene_world
+from evalkit.sim.closed_loop import Drive
+from evalkit.sim.closed_loop_env import ClosedLoopEnv
 from tests.helpers import agents_from, constant_speed_track, corridor_map, ego_log, make_scene
 
 
@@ -51,7 +58,9 @@ def test_a_drive_with_a_4_s_replan_interval_reproduces_the_one_stage_rollout_bit
     assert mine.ids == frames.ids and np.array_equal(mine.x, frames.x) and np.array_equal(mine.y, frames.y)
     _, window, _ = d.score_window(0, options)
     assert window.score == one_stage.score
-    assert {k: v for k, v in window.values.items() if k != "ec"} == {k: v for k, v in one_stage.values.items() if k != "ec"}
+    assert {k: v for k, v in window.values.items() if k != "ec"} == {
+        k: v for k, v in one_stage.values.items() if k != "ec"
+    }
 
 
 def test_the_regenerated_world_holds_the_scene_and_refuses_one_it_does_not(generated_dir, generated_rows):
@@ -112,7 +121,9 @@ def test_a_planner_that_ignores_red_lights_fails_tlc_closed_loop():
         values = [d.score_window(w, options)[1].values["tlc"] for w in d.windows()]
         assert min(values) == tlc, agent.name()
     # the one-stage frame alone does not see it: at 10 m/s the ego reaches the stop line only after 4 s
-    one_stage, _ = score_plan(scene, IgnoreLightsAgent().compute_trajectory(agent_input_from_scene(scene), scene), options)
+    one_stage, _ = score_plan(
+        scene, IgnoreLightsAgent().compute_trajectory(agent_input_from_scene(scene), scene), options
+    )
     assert one_stage.values["tlc"] == 1.0
 
 
@@ -136,7 +147,9 @@ def test_a_failed_plan_ends_the_drive_invalid_with_its_time(tiny_navhard):
     obs, reward, done, _, info = env.step(PlanFailure("the planner raised: boom"))
     assert done and reward == 0.0
     record = env.finished_group().scored()
-    assert not record.valid and record.reason == "at 0.5 s of the drive: the planner raised: boom" and record.epdms == 0.0
+    assert (
+        not record.valid and record.reason == "at 0.5 s of the drive: the planner raised: boom" and record.epdms == 0.0
+    )
     with pytest.raises(RuntimeError, match="finished"):
         env.step(np.zeros((8, 3)))
 
@@ -164,11 +177,17 @@ def test_a_closed_loop_run_writes_results_and_a_recording_of_the_whole_drive(tin
     from evalkit.run.runner import run
 
     out = tmp_path / "cl"
-    summary = run(RunConfig(agent="constant-velocity", split="navhard-mini", mode="closed-loop", limit=2, record="all"), out)
+    summary = run(
+        RunConfig(agent="constant-velocity", split="navhard-mini", mode="closed-loop", limit=2, record="all"), out
+    )
     assert summary.metric == "cls" and summary.metric_version == "cls-evalkit-r2"
-    assert summary.extra["closed_loop"]["planner_calls"] == 60 and summary.extra["closed_loop"]["worlds"] == {GENERATOR: 2}
+    assert summary.extra["closed_loop"]["planner_calls"] == 60 and summary.extra["closed_loop"]["worlds"] == {
+        GENERATOR: 2
+    }
     groups = RunDir(out).groups()
-    assert [g.kind for g in groups] == ["closed_loop"] * 2 and summary.score == pytest.approx(np.mean([g.score for g in groups]))
+    assert [g.kind for g in groups] == ["closed_loop"] * 2 and summary.score == pytest.approx(
+        np.mean([g.score for g in groups])
+    )
     assert summary.extra["epdms_windowed"] == pytest.approx(np.mean([g.score_windowed for g in groups]))
     for g in groups:
         assert (out / "recordings" / f"{g.id}.rrd").stat().st_size > 10_000
@@ -177,7 +196,11 @@ def test_a_closed_loop_run_writes_results_and_a_recording_of_the_whole_drive(tin
     from evalkit.results.rundir import RunDirError
 
     with pytest.raises(RunDirError, match="another configuration"):
-        run(RunConfig(agent="constant-velocity", split="navhard-mini", mode="closed-loop", limit=2, horizon_s=8.0), out, resume=True)
+        run(
+            RunConfig(agent="constant-velocity", split="navhard-mini", mode="closed-loop", limit=2, horizon_s=8.0),
+            out,
+            resume=True,
+        )
     # without --record, `evalkit view` drives it again to record it (the same drive: every step is deterministic)
     from evalkit.cli import main
 

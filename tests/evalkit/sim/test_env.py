@@ -30,18 +30,29 @@ def test_a_two_stage_episode_scores_every_scene_of_its_group(tiny_navhard):
     group, rewards = play(env, HumanAgent(), gid)
     assert len(rewards) == 2 + 2 * 2
     records = group.records
-    assert [r.role for r in records] == ["original", "previous", "synthetic_now", "synthetic_prev", "synthetic_now", "synthetic_prev"]
+    assert [r.role for r in records] == [
+        "original",
+        "previous",
+        "synthetic_now",
+        "synthetic_prev",
+        "synthetic_now",
+        "synthetic_prev",
+    ]
     assert all(r.valid for r in records)
     # EC: both members of a pair share one value
     assert records[0].value("ec") == records[1].value("ec") and records[2].value("ec") == records[3].value("ec")
     w_now = [records[2].weight, records[4].weight]
     assert sum(w_now) == pytest.approx(1.0)
-    s_g = 0.5 * (records[0].epdms * (records[2].weight * records[2].epdms + records[4].weight * records[4].epdms)
-                 + records[1].epdms * (records[3].weight * records[3].epdms + records[5].weight * records[5].epdms))
+    s_g = 0.5 * (
+        records[0].epdms * (records[2].weight * records[2].epdms + records[4].weight * records[4].epdms)
+        + records[1].epdms * (records[3].weight * records[3].epdms + records[5].weight * records[5].epdms)
+    )
     assert group.score == pytest.approx(s_g)
     assert [r.token for r in group.stage_one()] == [records[0].token, records[1].token]
-    assert [[r.token for r in side] for side in group.stage_two_sides()] == [[records[2].token, records[4].token],
-                                                                            [records[3].token, records[5].token]]
+    assert [[r.token for r in side] for side in group.stage_two_sides()] == [
+        [records[2].token, records[4].token],
+        [records[3].token, records[5].token],
+    ]
 
 
 def test_a_failed_plan_is_recorded_invalid_and_the_episode_goes_on(tiny_navhard):
@@ -140,5 +151,8 @@ class CameraAgent(ConstantVelocityAgent):
 def test_the_runner_renders_cameras_for_an_agent_that_asks(tiny_navhard, tmp_path):
     from evalkit.run.runner import RunConfig, run
 
-    summary = run(RunConfig(agent="tests.evalkit.sim.test_env:CameraAgent", split="navhard-mini", stages=1, limit=1), tmp_path / "cam")
+    summary = run(
+        RunConfig(agent="tests.evalkit.sim.test_env:CameraAgent", split="navhard-mini", stages=1, limit=1),
+        tmp_path / "cam",
+    )
     assert summary.invalid_scenes == 0

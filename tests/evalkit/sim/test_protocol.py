@@ -3,25 +3,54 @@ import math
 import numpy as np
 import pytest
 
-from evalkit.sim.protocol import Group, complete_group, reweighted, two_stage_score
 from evalkit.results.records import GroupResult, SceneRecord
+from evalkit.sim.protocol import Group, complete_group, reweighted, two_stage_score
 
-ROLES = {"o": "original", "p": "previous", "a1": "synthetic_now", "a2": "synthetic_now", "b1": "synthetic_prev", "b2": "synthetic_prev"}
-GROUP = Group("o", ("o", "p", "a1", "b1", "a2", "b2"), (("o", "p"), ("a1", "b1"), ("a2", "b2")), "two_stage",
-              (("a1", "b1"), ("a2", "b2")), "p")
+ROLES = {
+    "o": "original",
+    "p": "previous",
+    "a1": "synthetic_now",
+    "a2": "synthetic_now",
+    "b1": "synthetic_prev",
+    "b2": "synthetic_prev",
+}
+GROUP = Group(
+    "o",
+    ("o", "p", "a1", "b1", "a2", "b2"),
+    (("o", "p"), ("a1", "b1"), ("a2", "b2")),
+    "two_stage",
+    (("a1", "b1"), ("a2", "b2")),
+    "p",
+)
 
 
 def _record(token, epdms, start=(0.0, 0.0), endpoint=None, **kw):
-    return SceneRecord(token=token, group="o", role=ROLES[token], stage=1 if token in "op" else 2, family="f", difficulty="easy",
-                       log_id="l", start_point=start, endpoint=endpoint, epdms=epdms, **kw)
+    return SceneRecord(
+        token=token,
+        group="o",
+        role=ROLES[token],
+        stage=1 if token in "op" else 2,
+        family="f",
+        difficulty="easy",
+        log_id="l",
+        start_point=start,
+        endpoint=endpoint,
+        epdms=epdms,
+        **kw,
+    )
 
 
 def test_kernel_weights_and_group_score_on_a_hand_made_group():
     # Stage 1: the original scores 0.8 and plans to end at (0, 0); its previous frame scores 0.6 and ends at (10, 0).
     # Follow-up starts 0.3 m and 0.8 m from each endpoint -> weights (0.940, 0.060) on both sides (spec §4.4).
-    records = {"o": _record("o", 0.8, endpoint=(0.0, 0.0)), "p": _record("p", 0.6, endpoint=(10.0, 0.0)),
-               "a1": _record("a1", 1.0, (0.3, 0.0)), "a2": _record("a2", 0.5, (0.0, 0.8)),
-               "b1": _record("b1", 0.2, (10.3, 0.0)), "b2": _record("b2", 1.0, (10.0, -0.8))}
+    records = {
+        "o": _record("o", 0.8, endpoint=(0.0, 0.0)),
+        "p": _record("p", 0.6, endpoint=(10.0, 0.0)),
+        "a1": _record("a1", 1.0, (0.3, 0.0)),
+        "a2": _record("a2", 0.5, (0.0, 0.8)),
+        "b1": _record("b1", 0.2, (10.3, 0.0)),
+        "b2": _record("b2", 1.0, (10.0, -0.8)),
+    }
     weighted, out = two_stage_score(GROUP, records)
     assert weighted["a1"].weight == pytest.approx(0.940, abs=5e-4)
     assert weighted["b2"].weight == pytest.approx(0.060, abs=5e-4)
@@ -32,14 +61,23 @@ def test_kernel_weights_and_group_score_on_a_hand_made_group():
     # a wider kernel spreads the weights and moves S_g; the records keep their EPDMS
     group = GroupResult("o", "two_stage", tuple(weighted[t] for t in GROUP.order), **out)
     wide = reweighted(group, GROUP, 10.0)
-    assert wide.record("a1").weight == pytest.approx(math.exp(-0.09 / 20) / (math.exp(-0.09 / 20) + math.exp(-0.64 / 20)))
-    assert wide.score != pytest.approx(group.score) and [r.epdms for r in wide.records] == [r.epdms for r in group.records]
+    assert wide.record("a1").weight == pytest.approx(
+        math.exp(-0.09 / 20) / (math.exp(-0.09 / 20) + math.exp(-0.64 / 20))
+    )
+    assert wide.score != pytest.approx(group.score) and [r.epdms for r in wide.records] == [
+        r.epdms for r in group.records
+    ]
 
 
 def test_an_invalid_stage_one_plan_falls_back_to_uniform_weights():
-    records = {"o": _record("o", 0.0, endpoint=None), "p": _record("p", 1.0, endpoint=(50.0, 0.0)),
-               "a1": _record("a1", 1.0, (0.3, 0.0)), "a2": _record("a2", 0.5, (0.0, 0.8)),
-               "b1": _record("b1", 0.2, (0.3, 0.0)), "b2": _record("b2", 1.0, (0.0, 0.8))}
+    records = {
+        "o": _record("o", 0.0, endpoint=None),
+        "p": _record("p", 1.0, endpoint=(50.0, 0.0)),
+        "a1": _record("a1", 1.0, (0.3, 0.0)),
+        "a2": _record("a2", 0.5, (0.0, 0.8)),
+        "b1": _record("b1", 0.2, (0.3, 0.0)),
+        "b2": _record("b2", 1.0, (0.0, 0.8)),
+    }
     weighted, out = two_stage_score(GROUP, records)
     assert weighted["a1"].weight == weighted["a2"].weight == 0.5  # no endpoint
     assert weighted["b1"].weight == weighted["b2"].weight == 0.5  # 50 m from both: the kernel's uniform fallback
@@ -62,13 +100,20 @@ def test_completing_a_group_gives_both_members_of_a_pair_one_ec_and_recomputes_e
 
     ones = {m: 1.0 for m in METRIC_NAMES} | {"ec": math.nan}
     rec = lambda t, start, end=None: _record(t, 1.0, start, end, values=ones)
-    records = {"o": rec("o", (0.0, 0.0), (0.0, 0.0)), "p": rec("p", (0.0, 0.0), (0.0, 0.0)),
-               "a1": rec("a1", (0.0, 0.0)), "a2": rec("a2", (0.0, 0.0)), "b1": rec("b1", (0.0, 0.0)), "b2": rec("b2", (0.0, 0.0))}
+    records = {
+        "o": rec("o", (0.0, 0.0), (0.0, 0.0)),
+        "p": rec("p", (0.0, 0.0), (0.0, 0.0)),
+        "a1": rec("a1", (0.0, 0.0)),
+        "a2": rec("a2", (0.0, 0.0)),
+        "b1": rec("b1", (0.0, 0.0)),
+        "b2": rec("b2", (0.0, 0.0)),
+    }
     smooth = _states(10.0)
     # (o, p): identical rollouts -> EC 1; (a1, b1): 10 m/s vs a hard brake -> EC 0 (spec §2.9); (a2, b2): b2 invalid
     states = {"o": smooth, "p": smooth, "a1": smooth, "b1": _states(10.0, -8.0), "a2": smooth}
-    records["b2"] = SceneRecord(**{**records["b2"].__dict__, "valid": False, "values": {m: math.nan for m in METRIC_NAMES},
-                                   "epdms": 0.0})
+    records["b2"] = SceneRecord(
+        **{**records["b2"].__dict__, "valid": False, "values": {m: math.nan for m in METRIC_NAMES}, "epdms": 0.0}
+    )
     result = complete_group(GROUP, records, states, GROUP.order)
     ec = {r.token: r.value("ec") for r in result.records}
     assert ec["o"] == ec["p"] == 1.0 and ec["a1"] == ec["b1"] == 0.0

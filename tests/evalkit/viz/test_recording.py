@@ -4,12 +4,12 @@ import pytest
 pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
-from evalkit.viz.recording import record_scene, wants_recording  # noqa: E402
+from evalkit.core.sensors.camera import render_scene_frame  # noqa: E402
 from evalkit.results.records import Evidence, SceneRecord  # noqa: E402
 from evalkit.results.rundir import RunDir  # noqa: E402
 from evalkit.run.runner import RunConfig, run  # noqa: E402
-from evalkit.core.sensors.camera import render_scene_frame  # noqa: E402
 from evalkit.scenarios.schema import load_scene  # noqa: E402
+from evalkit.viz.recording import record_scene, wants_recording  # noqa: E402
 
 
 def _read(path):
@@ -19,17 +19,30 @@ def _read(path):
     for c in chunks:
         if not c.is_static and "step" in c.timeline_names:
             steps.setdefault(c.entity_path, set()).update(c.to_record_batch().column("step").to_pylist())
-    texts = [t for c in chunks if c.entity_path == "/events"
-             for t in c.to_record_batch().column("TextLog:text").to_pylist()]
+    texts = [
+        t for c in chunks if c.entity_path == "/events" for t in c.to_record_batch().column("TextLog:text").to_pylist()
+    ]
     return entities, steps, texts
 
 
 def _record(scene, plan=None, valid=True, reason="", **values):
     evidence = {k[:-5]: v for k, v in values.items() if k.endswith("_evid")}
     values = {k: v for k, v in values.items() if not k.endswith("_evid")}
-    return SceneRecord(token=scene.token, group=scene.token, role="single", stage=1, family="f", difficulty="easy", log_id="l",
-                       start_point=(0.0, 0.0), valid=valid, reason=reason, values=values, evidence=evidence,
-                       plan=None if plan is None else tuple(map(tuple, np.asarray(plan, float))))
+    return SceneRecord(
+        token=scene.token,
+        group=scene.token,
+        role="single",
+        stage=1,
+        family="f",
+        difficulty="easy",
+        log_id="l",
+        start_point=(0.0, 0.0),
+        valid=valid,
+        reason=reason,
+        values=values,
+        evidence=evidence,
+        plan=None if plan is None else tuple(map(tuple, np.asarray(plan, float))),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -43,8 +56,21 @@ def test_a_recording_holds_the_map_the_traffic_the_plans_and_the_first_infractio
     record = _record(scene, plan, nc=0.0, dac=1.0, ep=0.7, nc_evid=Evidence(12, "veh3", "active_front"))
     path = record_scene(tmp_path / "s.rrd", scene, record, cameras=(render_scene_frame(scene),))
     entities, steps, texts = _read(path)
-    for entity in ("/world/map/lanes", "/world/map/connectors", "/world/lights", "/world/agents", "/world/ego", "/world/plan",
-                   "/world/rollout", "/world/pdm_closed", "/world/human", "/world/points", "/cameras/cam0/rgb", "/metrics/nc", "/events"):
+    for entity in (
+        "/world/map/lanes",
+        "/world/map/connectors",
+        "/world/lights",
+        "/world/agents",
+        "/world/ego",
+        "/world/plan",
+        "/world/rollout",
+        "/world/pdm_closed",
+        "/world/human",
+        "/world/points",
+        "/cameras/cam0/rgb",
+        "/metrics/nc",
+        "/events",
+    ):
         assert entity in entities, entity
     assert steps["/world/ego"] == set(range(41)) and steps["/world/lights"] == set(range(41))
     assert any("nc first fails at step 12 (veh3): active_front" in t for t in texts)
@@ -59,7 +85,9 @@ def test_an_invalid_plan_is_recorded_with_its_reason(scene, tmp_path):
 
 
 def test_failures_mode_records_only_failing_scenes(tiny_navhard, scene, tmp_path):
-    assert wants_recording("failures", _record(scene, nc=1.0, dac=0.0)) and not wants_recording("failures", _record(scene, nc=1.0))
+    assert wants_recording("failures", _record(scene, nc=1.0, dac=0.0)) and not wants_recording(
+        "failures", _record(scene, nc=1.0)
+    )
     assert wants_recording("failures", _record(scene, valid=False, reason="x"))
     out = tmp_path / "run"
     run(RunConfig(agent="constant-velocity", split="navhard-mini", stages=2, limit=2, record="failures"), out)
@@ -107,8 +135,13 @@ def test_followups_and_a_geometry_forecast_are_recorded(scene, tmp_path):
     plan = np.column_stack([np.arange(1, 9) * 5.0, np.zeros(8), np.zeros(8)])
     predicted = np.zeros((8, 4, 32, 64, 3))
     predicted[..., 0] = 10.0  # a wall 10 m ahead at every step
-    path = record_scene(tmp_path / "f.rrd", scene, _record(scene, plan), followups=[(np.array([1.0, 2.0]), 0.75), (np.array([3.0, 4.0]), 0.25)],
-                        forecast={"points": predicted})
+    path = record_scene(
+        tmp_path / "f.rrd",
+        scene,
+        _record(scene, plan),
+        followups=[(np.array([1.0, 2.0]), 0.75), (np.array([3.0, 4.0]), 0.25)],
+        forecast={"points": predicted},
+    )
     entities, steps, _ = _read(path)
     assert "/world/followups" in entities
     assert steps["/world/forecast/predicted"] == steps["/world/forecast/true"] == {5, 10, 15, 20, 25, 30, 35, 40}
