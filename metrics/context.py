@@ -13,7 +13,7 @@ import numpy as np
 from evalkit.core import constants as C
 from evalkit.core.frames import normalize_angle
 from evalkit.core.geometry import point_polyline_distance
-from evalkit.core.scene import PolygonKind, SceneMap, TrafficLight, lane_ring
+from evalkit.core.scene import DRIVABLE_KINDS, PolygonKind, SceneMap, TrafficLight, lane_ring
 from evalkit.core.traffic import TrafficFrames
 from evalkit.core.types import TrafficLightState
 from evalkit.metrics.shapes import RingSet, points_in_ring
@@ -113,7 +113,7 @@ def map_layers(scene_map: SceneMap, ego_pose: np.ndarray, centerline: np.ndarray
         line = np.asarray(centerline, dtype=np.float64)
         if line.ndim != 2 or line.shape[0] < 2 or line.shape[1] != 2 or not np.all(np.isfinite(line)):
             raise ValueError(f"centerline: expected a finite (P >= 2, 2) polyline [m, world], got shape {line.shape}")
-    drivable_kinds = (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK)
+    drivable_kinds = DRIVABLE_KINDS
     return MapLayers(
         lane_ids=tuple(rings),
         lane_rings=tuple(rings.values()),

@@ -57,6 +57,7 @@ def crop_map(full: SceneMap, center_xy: np.ndarray, radius_m: float = SCENE_RADI
             left_neighbor=ln.left_neighbor if ln.left_neighbor in ids else None,
             right_neighbor=ln.right_neighbor if ln.right_neighbor in ids else None,
             direction=ln.direction,
+            polygon=ln.polygon,
         )
         for ln in kept
     )
@@ -69,9 +70,14 @@ def crop_map(full: SceneMap, center_xy: np.ndarray, radius_m: float = SCENE_RADI
 
 
 def driving_command(spec: WorldSpec, full: SceneMap, ego_xy: np.ndarray) -> DrivingCommand:
-    """LEFT / RIGHT when a chain of route connectors that turns by more than 0.35 rad starts within 60 m ahead
-    (or is under the ego); STRAIGHT otherwise. Headings are measured in the world frame (counter-clockwise = left)."""
-    chain = [full.lane(lane_id((a, b, 0))) for a, b in spec.route_edges]
+    """The command along the generated world's route (:func:`command_along`)."""
+    return command_along([full.lane(lane_id((a, b, 0))) for a, b in spec.route_edges], ego_xy)
+
+
+def command_along(chain: list[Lane], ego_xy: np.ndarray) -> DrivingCommand:
+    """LEFT / RIGHT when a run of connectors of the route ``chain`` (its lanes in driving order) that turns by more
+    than 0.35 rad starts within 60 m ahead (or is under the ego); STRAIGHT otherwise. Headings are measured in the
+    world frame (counter-clockwise = left)."""
     lengths = [float(np.sum(np.linalg.norm(np.diff(ln.centerline, axis=0), axis=1))) for ln in chain]
     starts = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
     dists = [point_polyline_distance(ego_xy[None], ln.centerline)[0] for ln in chain]

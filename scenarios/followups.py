@@ -58,14 +58,10 @@ def usable_start(full_map, ego81: np.ndarray) -> bool:
     a lane heading within :data:`MAX_START_HEADING_ERROR_RAD` of its direction of travel. (An object overlapping the
     ego there is harmless: both traffic policies drop such objects at t = 0.)"""
     from evalkit.core.geometry import points_in_polygon
-    from evalkit.core.scene import PolygonKind
+    from evalkit.core.scene import DRIVABLE_KINDS
     from evalkit.core.traffic import ego_corners
 
-    drivable = [
-        p.ring
-        for p in full_map.polygons
-        if p.kind in (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK)
-    ]
+    drivable = [p.ring for p in full_map.polygons if p.kind in DRIVABLE_KINDS]
     for step in (PREV_STEP, NOW_STEP):
         corners = ego_corners(ego81[step : step + 1])[0]
         inside = np.zeros(4, dtype=bool)

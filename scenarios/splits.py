@@ -60,7 +60,13 @@ SPLITS: dict[str, SplitConfig] = {
 
 def split_config(name: str, num_logs: int | None = None, curated: bool = True) -> SplitConfig:
     if name not in SPLITS:
-        raise ValueError(f"unknown split {name!r}; built-in splits: {', '.join(SPLITS)}")
+        from evalkit.scenarios.imported import imported_names
+
+        users = imported_names()
+        raise ValueError(
+            f"unknown split {name!r}; built-in splits: {', '.join(SPLITS)}"
+            + (f"; imported: {', '.join(users)}" if users else "")
+        )
     cfg = SPLITS[name]
     if num_logs is not None:
         cfg = dataclasses.replace(cfg, num_logs=int(num_logs))
@@ -68,10 +74,21 @@ def split_config(name: str, num_logs: int | None = None, curated: bool = True) -
 
 
 def split_version(name: str) -> str:
-    """What a built-in split's scenes are: its name and config hash (generator, recipe, format versions and sizes
-    are in it). Runs record it, so a run scored on an older generation of the split is never resumed, reused or
-    compared as if it were of the current one."""
+    """What a split's scenes are: a built-in split's name and config hash (generator, recipe, format versions and
+    sizes are in it), an imported one's name and the hash of its sources and converter. Runs record it, so a run
+    scored on an older generation of the split is never resumed, reused or compared as if it were of the current one."""
+    imported = _imported(name)
+    if imported is not None:
+        return imported["split_version"]
     return f"{name}-{split_config(name).config_hash()}"
+
+
+def _imported(name: str) -> dict | None:
+    if name in SPLITS:
+        return None
+    from evalkit.scenarios.imported import imported_split
+
+    return imported_split(name)
 
 
 def split_dir(cfg: SplitConfig) -> Path:
@@ -83,7 +100,11 @@ def ensure_split(
 ) -> Path:
     """The directory of a built-in split, generating it first if it is not cached; returns its path.
 
-    Each finished log leaves a marker in ``.logs/``, so an interrupted generation resumes where it stopped."""
+    Each finished log leaves a marker in ``.logs/``, so an interrupted generation resumes where it stopped. An
+    imported split (:mod:`evalkit.scenarios.imported`) is returned as it is."""
+    imported = _imported(name)
+    if imported is not None:
+        return imported["directory"]
     cfg = split_config(name, num_logs, curated)
     out = split_dir(cfg)
     if (out / MANIFEST).is_file():

@@ -1,4 +1,4 @@
-"""``evalkit scenarios list|show|export|generate``: the built-in splits and their scenes."""
+"""``evalkit scenarios list|show|export|generate|import``: the built-in splits, the imported ones, and their scenes."""
 
 from __future__ import annotations
 
@@ -28,16 +28,54 @@ def add_parser(sub) -> None:
     p.add_argument("--num-logs", type=int, help="override the split's number of logs (e.g. a bigger navtrain)")
     p.add_argument("--workers", type=int, help="worker processes (default: up to 2)")
     p.set_defaults(func=generate)
+    p = scen.add_parser("import", help="recorded driving (Argoverse 2, CommonRoad) as a split every command takes")
+    p.add_argument("source", choices=("av2", "commonroad"), help="the files' format")
+    p.add_argument("paths", nargs="+", help="files or folders (searched for scenario_*.parquet / *.xml)")
+    p.add_argument("--split", required=True, help="the split's name (not a built-in one's)")
+    p.add_argument("--stages", type=int, default=1, choices=(1,), help="1: every scored frame of the logs")
+    p.add_argument("--stride-s", type=float, default=1.0, help="seconds between scored frames of a log")
+    p.add_argument(
+        "--ego", default="auto", help="CommonRoad: auto (every recorded vehicle that covers a frame) or an obstacle id"
+    )
+    p.set_defaults(func=import_split)
+
+
+def import_split(args) -> int:
+    from evalkit.commands.common import progress
+    from evalkit.scenarios.imported import ImportOptions, SplitImportError
+    from evalkit.scenarios.imported import import_split as run_import
+
+    try:
+        options = ImportOptions(args.source, args.stages, args.stride_s, args.ego)
+        with progress(f"importing {args.split}", "sources") as update:
+            done = run_import(args.split, options, args.paths, progress=update)
+    except SplitImportError as exc:
+        return error(str(exc))
+    console.print(
+        f"{args.split}: {done['scenes']} scene files from {done['logs']} logs ({done['split_version']}), "
+        f"in {done['directory']}",
+        soft_wrap=True,
+    )
+    for bad in done["skipped"]:
+        console.print(
+            f"  skipped {bad['file']}{' ego ' + bad['ego'] if bad.get('ego') else ''}: {bad['reason']}", soft_wrap=True
+        )
+    return 0
 
 
 def list_splits(args) -> int:
     from evalkit.scenarios.generation import FAMILY_ORDER
+    from evalkit.scenarios.imported import imported_names
     from evalkit.scenarios.splits import SPLITS, read_manifest, scored_rows
 
-    if args.split and args.split not in SPLITS:
-        return error(f"unknown split {args.split!r}; built-in splits: {', '.join(SPLITS)}")
+    users = imported_names()
+    if args.split and args.split not in SPLITS and args.split not in users:
+        return error(
+            f"unknown split {args.split!r}; built-in splits: {', '.join(SPLITS)}"
+            + (f"; imported: {', '.join(users)}" if users else "")
+        )
     names = [args.split] if args.split else list(SPLITS)
-    for name in names:
+    for name in [n for n in names if n in SPLITS]:
         doc = read_manifest(ensure_split(name))
         rows = doc["scenes"]
         scored = scored_rows(doc)
@@ -78,7 +116,25 @@ def list_splits(args) -> int:
                 soft_wrap=True,
             )
         console.print(f"  cached in {ensure_split(name)}\n")
+    for name in [n for n in ([args.split] if args.split else users) if n in users]:
+        _list_imported(name)
     return 0
+
+
+def _list_imported(name: str) -> None:
+    from evalkit.scenarios.splits import read_manifest, scored_rows
+
+    directory = ensure_split(name)
+    doc = read_manifest(directory)
+    config = doc["config"]
+    console.print(
+        f"{name}  (imported from {config['source']}; {len(scored_rows(doc))} scored frames of {doc['logs']} "
+        f"logs, {len(doc['scenes'])} scene files; {doc['split_version']})",
+        soft_wrap=True,
+    )
+    for bad in doc["skipped"]:
+        console.print(f"  skipped {bad['file']}: {bad['reason']}", soft_wrap=True)
+    console.print(f"  cached in {directory}\n")
 
 
 def find_scene_file(token: str) -> Path | None:

@@ -48,6 +48,13 @@ class PolygonKind(str, Enum):
     INTERSECTION = "intersection"
     CARPARK = "carpark"
     CROSSWALK = "crosswalk"
+    DRIVABLE_AREA = "drivable_area"
+    """Drivable surface a map gives without roadblocks (Argoverse 2's drivable areas): drivable for DAC like a
+    roadblock, and nothing else."""
+
+
+DRIVABLE_KINDS = (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK, PolygonKind.DRIVABLE_AREA)
+"""The polygons whose union is the drivable area (lane connectors alone are not drivable, docs/spec.md §1.6)."""
 
 
 class LaneDirection(str, Enum):

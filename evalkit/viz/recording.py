@@ -49,6 +49,7 @@ POLYGON_COLOURS = {
     PolygonKind.INTERSECTION: (170, 140, 90),
     PolygonKind.CARPARK: (90, 130, 170),
     PolygonKind.CROSSWALK: (230, 230, 230),
+    PolygonKind.DRIVABLE_AREA: (120, 120, 130),
 }
 AGENT_CLASS_IDS = {t: i + 1 for i, t in enumerate(AgentType)}
 BOX_HEIGHT_M = 1.6

@@ -23,6 +23,7 @@ FILL = {
     PolygonKind.INTERSECTION: "#e6dccb",
     PolygonKind.CARPARK: "#d3e0ec",
     PolygonKind.CROSSWALK: "#ffffff",
+    PolygonKind.DRIVABLE_AREA: "#d9d9de",
 }
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evalkit.core.geometry import points_in_polygon_grid
-from evalkit.core.scene import AGENT_T0_INDEX, PolygonKind, Scene
+from evalkit.core.scene import AGENT_T0_INDEX, DRIVABLE_KINDS, Scene
 from evalkit.core.types import AgentType, TrafficLightState
 
 TEXTURE_RESOLUTION_M = 0.25
@@ -94,7 +94,7 @@ def ground_texture(scene: Scene) -> GroundTexture:
     pts = np.column_stack([gx.ravel(), gy.ravel()])
     road = np.zeros((n, n), bool)  # [row (y), column (x)]
     for pg in scene.map.polygons:
-        if pg.kind in (PolygonKind.ROADBLOCK, PolygonKind.INTERSECTION, PolygonKind.CARPARK):
+        if pg.kind in DRIVABLE_KINDS:
             lo, hi = pg.ring.min(axis=0), pg.ring.max(axis=0)
             cols = np.flatnonzero((xs >= lo[0]) & (xs <= hi[0]))
             rows = np.flatnonzero((ys >= lo[1]) & (ys <= hi[1]))

@@ -1,0 +1,143 @@
+"""Scenes cut from a :class:`~evalkit.scenarios.recorded.log.RecordedLog`. The rules:
+
+* **Frames.** A scored frame needs 1.5 s of history and 4 s of logged future with the ego observed throughout, and
+  so does its predecessor 0.5 s earlier (the EC pair): log steps k with k - 20 >= 0 and k + 40 < T. Frames are taken
+  every ``stride_s`` from the first such step.
+* **The ego's states** at the rear axle; velocity and acceleration by :mod:`~evalkit.scenarios.recorded.kinematics`.
+* **Objects** seen within 100 m of the ego during the frame's window, as logged (their boxes at their centres).
+* **The map** within 100 m; the route from the ego's logged path from the frame on
+  (:func:`~evalkit.scenarios.recorded.maps.route_chain`); the driving command by the built-in scenes' rule along that
+  route (:func:`~evalkit.scenarios.cutting.command_along`).
+* **Lights** where the source has them, held at their 10 Hz states; none where it has none (TLC is then 1).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from evalkit.core.constants import HISTORY_NUM_STEPS, NUM_SIM_STEPS, SIM_DT_S, TRAJECTORY_NUM_POSES
+from evalkit.core.frames import absolute_to_relative_poses
+from evalkit.core.highway.export import WorldTracks
+from evalkit.core.scene import (
+    AGENT_NUM_SAMPLES,
+    AGENT_T0_INDEX,
+    EgoLog,
+    Scene,
+    SceneIdentity,
+    SceneMap,
+    SceneRole,
+    TrafficLight,
+)
+from evalkit.core.types import DrivingCommand
+from evalkit.scenarios.cutting import command_along, crop_map, cut_agents, make_token
+from evalkit.scenarios.recorded.kinematics import body_frame_derivatives
+from evalkit.scenarios.recorded.log import RecordedLog
+from evalkit.scenarios.recorded.maps import extend_unambiguous, route_chain, route_lane_ids
+
+PREVIOUS_STEPS = 5
+"""The EC predecessor: 0.5 s before the scored frame."""
+FIRST_STEP = HISTORY_NUM_STEPS + PREVIOUS_STEPS
+
+
+def frame_steps(log: RecordedLog, stride_s: float = 1.0) -> list[int]:
+    """The log steps that can be scored, ``stride_s`` apart (at least one step)."""
+    stride = max(1, int(round(stride_s / SIM_DT_S)))
+    out = []
+    for k in range(FIRST_STEP, log.num_samples - NUM_SIM_STEPS, stride):
+        if log.ego_valid[k - FIRST_STEP : k + NUM_SIM_STEPS + 1].all():
+            out.append(k)
+    return out
+
+
+def world_tracks(log: RecordedLog) -> WorldTracks:
+    """The log as the cutter's track container: the objects, and the ego's rear-axle states."""
+    velocity, acceleration = body_frame_derivatives(log.ego_pose, log.ego_velocity)
+    return WorldTracks(
+        times_s=log.times_s,
+        **log.objects.track_fields(),
+        ego_pose=log.ego_pose,
+        ego_velocity=velocity,
+        ego_acceleration=acceleration,
+        ego_crashed=np.zeros(log.num_samples, dtype=bool),
+        light_ids=tuple(light.id for light in log.lights),
+        light_lane_ids=tuple(light.lane_ids for light in log.lights),
+        light_states=np.array([light.states for light in log.lights], dtype=np.int8).reshape(
+            len(log.lights), log.num_samples
+        ),
+    )
+
+
+def _lights(log: RecordedLog, k0: int, scene_map: SceneMap) -> tuple[TrafficLight, ...]:
+    idx = np.clip(k0 + np.arange(AGENT_NUM_SAMPLES) - AGENT_T0_INDEX, 0, log.num_samples - 1)
+    ids = {lane.id for lane in scene_map.lanes}
+    out = []
+    for light in log.lights:
+        lanes = tuple(lane_id for lane_id in light.lane_ids if lane_id in ids)
+        if lanes:
+            out.append(TrafficLight(light.id, lanes, np.asarray(light.states, dtype=np.int8)[idx]))
+    return tuple(out)
+
+
+def cut_frame(log: RecordedLog, tracks: WorldTracks, k0: int, identity: SceneIdentity) -> Scene:
+    """The scene at log step ``k0`` (see the module's rules)."""
+    if k0 - HISTORY_NUM_STEPS < 0 or k0 + NUM_SIM_STEPS >= log.num_samples:
+        raise ValueError(f"{log.log_id}: step {k0} leaves no room for 1.5 s of history and 4 s of future")
+    lanes = list(log.lanes)
+    chain_ids = extend_unambiguous(lanes, route_chain(lanes, log.ego_pose[k0:][log.ego_valid[k0:]]))
+    route = route_lane_ids(lanes, chain_ids)
+    full = SceneMap(tuple(lanes), tuple(log.polygons), route)
+    pose0 = log.ego_pose[k0]
+    scene_map = crop_map(full, pose0[:2])
+    by_id = {lane.id: lane for lane in lanes}
+    command = command_along([by_id[i] for i in chain_ids], pose0[:2]) if chain_ids else DrivingCommand.UNKNOWN
+    hist = slice(k0 - HISTORY_NUM_STEPS, k0 + 1)
+    future_idx = k0 + 5 * (np.arange(TRAJECTORY_NUM_POSES) + 1)
+    ego = EgoLog(
+        history_pose=np.ascontiguousarray(tracks.ego_pose[hist]),
+        history_velocity=np.ascontiguousarray(tracks.ego_velocity[hist]),
+        history_acceleration=np.ascontiguousarray(tracks.ego_acceleration[hist]),
+        future_poses=absolute_to_relative_poses(pose0, tracks.ego_pose[future_idx]),
+        driving_command=command,
+    )
+    extras = {
+        "source": log.source,
+        "log_id": log.log_id,
+        "ego_id": log.ego_id,
+        "step": int(k0),
+        "notes": list(log.notes),
+        "source_files": list(log.source_files),
+        **log.extras,
+    }
+    return Scene(identity, scene_map, _lights(log, k0, scene_map), cut_agents(tracks, k0, pose0[:2]), ego, extras)
+
+
+def one_stage_scenes(log: RecordedLog, split: str, stride_s: float = 1.0) -> list[Scene]:
+    """Every scored frame of the log (role ``single``) and its predecessor 0.5 s earlier (role ``previous``)."""
+    tracks = world_tracks(log)
+    out = []
+    for k in frame_steps(log, stride_s):
+        token = make_token(split, log.source, log.log_id, log.ego_id, k)
+        prev = make_token(split, log.source, log.log_id, log.ego_id, k - PREVIOUS_STEPS)
+        base = SceneIdentity(
+            token,
+            log.log_id,
+            int(round(k * SIM_DT_S * 1e6)),
+            family=log.source,
+            difficulty="recorded",
+            split=split,
+            role=SceneRole.SINGLE,
+            previous_token=prev,
+        )
+        out.append(cut_frame(log, tracks, k, base))
+        prev_id = dataclasses.replace(
+            base,
+            token=prev,
+            role=SceneRole.PREVIOUS,
+            previous_token=None,
+            original_token=token,
+            timestamp_us=int(round((k - PREVIOUS_STEPS) * SIM_DT_S * 1e6)),
+        )
+        out.append(cut_frame(log, tracks, k - PREVIOUS_STEPS, prev_id))
+    return out

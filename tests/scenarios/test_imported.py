@@ -1,0 +1,96 @@
+"""Imported splits: ``evalkit scenarios import`` makes a split every command takes by name, versioned by its files
+and converter, that an interrupted or partly bad import never corrupts."""
+
+import json
+import shutil
+
+import pytest
+
+from evalkit.cli import main
+from evalkit.config import RunConfig
+from evalkit.run.runner import run
+from evalkit.scenarios import imported
+from evalkit.scenarios.imported import ImportOptions, SplitImportError, import_split, imported_split
+from evalkit.scenarios.splits import ensure_split, read_manifest, split_version
+from tests.scenarios.recorded.fixtures import write_av2, write_commonroad
+
+
+@pytest.fixture()
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("EVALKIT_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "cache"
+
+
+def test_import_then_run_by_name(cache, tmp_path, capsys):
+    source = write_av2(tmp_path / "av2")
+    assert main(["scenarios", "import", "av2", str(source), "--split", "my-av2"]) == 0
+    assert "my-av2: 10 scene files from 1 logs" in capsys.readouterr().out
+    directory = ensure_split("my-av2")
+    doc = read_manifest(directory)
+    assert doc["config"]["kind"] == "one_stage" and len(doc["scenes"]) == 10 and doc["skipped"] == []
+    assert split_version("my-av2") == directory.name and directory.parent == cache / "scenarios" / "imported"
+    summary = run(RunConfig(agent="human", split="my-av2", stages=1), tmp_path / "runs" / "human")
+    assert summary.invalid_scenes == 0 and summary.groups == 5 and summary.split_version == directory.name
+    assert main(["scenarios", "list", "--split", "my-av2"]) == 0
+    assert "imported from av2; 5 scored frames of 1 logs" in capsys.readouterr().out
+
+
+def test_the_version_follows_the_files(cache, tmp_path):
+    source = write_commonroad(tmp_path / "cr" / "a.xml")
+    first = import_split("cr", ImportOptions("commonroad"), [source])
+    again = import_split("cr", ImportOptions("commonroad"), [source])
+    assert again["directory"] == first["directory"]  # nothing new: the same split
+    source.write_text(source.read_text().replace("13.89", "12.5"))
+    changed = import_split("cr", ImportOptions("commonroad"), [source])
+    assert (
+        changed["split_version"] != first["split_version"] and imported_split("cr")["directory"] == changed["directory"]
+    )
+    other = import_split("cr", ImportOptions("commonroad", stride_s=0.5), [source])
+    assert other["split_version"] != changed["split_version"] and other["scenes"] > changed["scenes"]
+
+
+def test_a_bad_file_is_recorded_and_the_import_goes_on(cache, tmp_path):
+    write_commonroad(tmp_path / "cr" / "good.xml")
+    (tmp_path / "cr" / "bad.xml").write_text("<commonRoad")
+    done = import_split("mixed", ImportOptions("commonroad"), [tmp_path / "cr"])
+    assert done["logs"] == 1 and len(done["skipped"]) == 1
+    assert done["skipped"][0]["file"].endswith("bad.xml") and "not a readable XML file" in done["skipped"][0]["reason"]
+    (tmp_path / "cr" / "good.xml").unlink()
+    with pytest.raises(SplitImportError, match="nothing imported from 1 source"):
+        import_split("only-bad", ImportOptions("commonroad"), [tmp_path / "cr"])
+    assert imported_split("only-bad") is None
+
+
+def test_an_interrupted_import_leaves_no_split_and_the_next_one_finishes(cache, tmp_path, monkeypatch):
+    source = write_av2(tmp_path / "av2")
+    real_save, calls = imported.save_scene, {"n": 0}
+
+    def dying(scene, directory):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return real_save(scene, directory)
+
+    monkeypatch.setattr(imported, "save_scene", dying)
+    with pytest.raises(KeyboardInterrupt):
+        import_split("cut", ImportOptions("av2"), [source])
+    assert imported_split("cut") is None
+    with pytest.raises(ValueError, match="unknown split 'cut'"):
+        ensure_split("cut")
+    monkeypatch.setattr(imported, "save_scene", real_save)
+    done = import_split("cut", ImportOptions("av2"), [source])
+    assert done["scenes"] == 10 and not list((cache / "scenarios" / "imported").glob(".*partial"))
+
+
+def test_bad_requests_are_refused_with_the_reason(cache, tmp_path, capsys):
+    source = write_av2(tmp_path / "av2")
+    with pytest.raises(SplitImportError, match="'navhard' is a built-in split"):
+        import_split("navhard", ImportOptions("av2"), [source])
+    with pytest.raises(SplitImportError, match="no such file or folder"):
+        import_split("x", ImportOptions("av2"), [tmp_path / "missing"])
+    with pytest.raises(SplitImportError, match="source: expected one of av2, commonroad"):
+        ImportOptions("waymo")
+    assert main(["scenarios", "import", "commonroad", str(tmp_path / "av2"), "--split", "y"]) == 2
+    assert "no CommonRoad scenario" in capsys.readouterr().out
+    shutil.rmtree(tmp_path / "av2")
+    assert json.loads(json.dumps(imported.imported_names())) == []
