@@ -46,7 +46,7 @@ from evalkit.scenarios.followups import (
 )
 from evalkit.scenarios.generators.families import DIFFICULTIES, FAMILIES
 from evalkit.scenarios.schema import FORMAT_VERSION, save_scene
-from evalkit.scenarios.splits import GENERATOR_VERSION, MANIFEST, SplitConfig
+from evalkit.scenarios.splits import GENERATOR_VERSION, MANIFEST, SplitConfig, manifest_row
 
 FAMILY_ORDER = tuple(FAMILIES)
 """The families in display order (``evalkit scenarios list``)."""
@@ -217,24 +217,9 @@ def generate_log(cfg: SplitConfig, index: int, out_dir: Path, recipe: CurationRe
     rows = []
     for scene, curation in scenes:
         save_scene(scene, out_dir)
-        ident = scene.identity
-        rows.append(
-            {
-                "token": ident.token,
-                "role": ident.role.value,
-                "family": ident.family,
-                "difficulty": ident.difficulty,
-                "log_id": ident.log_id,
-                "timestamp_us": ident.timestamp_us,
-                "original_token": ident.original_token,
-                "previous_token": ident.previous_token,
-                "followups": [list(p) for p in ident.followup_tokens],
-                "command": scene.ego.driving_command.value,
-                "num_agents": scene.agents.num_agents,
-                "tags": list(ident.tags) + (["curation_fallback"] if curation["fallback"] else []),
-                "curation": curation,
-            }
-        )
+        row = manifest_row(scene)
+        row["tags"] += ["curation_fallback"] if curation["fallback"] else []
+        rows.append({**row, "curation": curation})
     return rows
 
 

@@ -21,6 +21,7 @@ from pathlib import Path
 from evalkit.core.files import atomic_write
 from evalkit.core.paths import cache_root
 from evalkit.scenarios.schema import FORMAT_VERSION, save_scene
+from evalkit.scenarios.splits import manifest_row
 
 CONVERTER_VERSION = "real-1"
 SOURCES = ("av2", "commonroad")
@@ -128,20 +129,8 @@ def split_hash(options: ImportOptions, units: list[tuple[str, tuple[Path, ...]]]
 
 
 def _row(scene) -> dict:
-    ident = scene.identity
     return {
-        "token": ident.token,
-        "role": ident.role.value,
-        "family": ident.family,
-        "difficulty": ident.difficulty,
-        "log_id": ident.log_id,
-        "timestamp_us": ident.timestamp_us,
-        "original_token": ident.original_token,
-        "previous_token": ident.previous_token,
-        "followups": [],
-        "command": scene.ego.driving_command.value,
-        "num_agents": scene.agents.num_agents,
-        "tags": list(ident.tags),
+        **manifest_row(scene),
         "source": {
             "source": scene.extras["source"],
             "ego_id": scene.extras["ego_id"],

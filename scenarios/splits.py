@@ -185,6 +185,25 @@ SCORED_ROLES = ("single", "original")
 """Manifest roles of the scenes a split scores (a group is named after them)."""
 
 
+def manifest_row(scene) -> dict:
+    """A scene's row in its split's manifest (generated and imported splits alike; each adds its own keys)."""
+    ident = scene.identity
+    return {
+        "token": ident.token,
+        "role": ident.role.value,
+        "family": ident.family,
+        "difficulty": ident.difficulty,
+        "log_id": ident.log_id,
+        "timestamp_us": ident.timestamp_us,
+        "original_token": ident.original_token,
+        "previous_token": ident.previous_token,
+        "followups": [list(p) for p in ident.followup_tokens],
+        "command": scene.ego.driving_command.value,
+        "num_agents": scene.agents.num_agents,
+        "tags": list(ident.tags),
+    }
+
+
 def read_manifest(directory: Path | str) -> dict:
     """The manifest of a generated split directory; the error names the file and what is wrong with it."""
     path = Path(directory) / MANIFEST

@@ -86,53 +86,88 @@ def _points(items, where: str) -> np.ndarray:
         raise SourceError(f"{where}: expected a list of {{x, y, z}} points ({exc})") from None
 
 
-def read_map(path: Path) -> tuple[list, list[MapPolygon]]:
-    """(lanes, polygons) of an Argoverse 2 map archive (world frame, metres)."""
+def map_elements(path: Path) -> dict:
+    """What an Argoverse 2 map archive holds, as read (world frame [m]): ``lanes`` {id: {lane_type,
+    is_intersection, centerline, left, right (P, 2), successors, predecessors, left_neighbor, right_neighbor}},
+    ``drivable_areas`` {id: (P, 2) ring as written} and ``crossings`` {id: (edge1, edge2)}."""
     try:
         doc = json.loads(Path(path).read_text())
         segments, areas, crossings = doc["lane_segments"], doc["drivable_areas"], doc["pedestrian_crossings"]
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
         raise SourceError(f"{path}: not an Argoverse 2 map archive ({type(exc).__name__}: {exc})") from None
-    driven = {str(k): v for k, v in segments.items() if v.get("lane_type") in DRIVEN_LANE_TYPES}
+    ref = lambda i: None if i is None else str(i)
+    lanes = {}
+    for key, seg in segments.items():
+        where = f"{path}: lane_segments[{key}]"
+        try:
+            lanes[str(key)] = {
+                "lane_type": str(seg["lane_type"]),
+                "is_intersection": bool(seg["is_intersection"]),
+                "centerline": _points(seg["centerline"], where) if "centerline" in seg else None,
+                "left": _points(seg["left_lane_boundary"], where),
+                "right": _points(seg["right_lane_boundary"], where),
+                "successors": [str(i) for i in seg.get("successors") or []],
+                "predecessors": [str(i) for i in seg.get("predecessors") or []],
+                "left_neighbor": ref(seg.get("left_neighbor_id")),
+                "right_neighbor": ref(seg.get("right_neighbor_id")),
+            }
+        except KeyError as exc:
+            raise SourceError(f"{where}: field {exc} missing") from None
+    return {
+        "lanes": lanes,
+        "drivable_areas": {
+            str(k): _points(a["area_boundary"], f"{path}: drivable_areas[{k}]") for k, a in areas.items()
+        },
+        "crossings": {
+            str(k): (
+                _points(c["edge1"], f"{path}: pedestrian_crossings[{k}]"),
+                _points(c["edge2"], f"{path}: pedestrian_crossings[{k}]"),
+            )
+            for k, c in crossings.items()
+        },
+    }
+
+
+def read_map(path: Path) -> tuple[list, list[MapPolygon]]:
+    """(lanes, polygons) of an Argoverse 2 map archive (world frame, metres; see the module's rules)."""
+    elements = map_elements(path)
+    driven = {k: v for k, v in elements["lanes"].items() if v["lane_type"] in DRIVEN_LANE_TYPES}
     lanes = []
     for key, seg in driven.items():
-        where = f"{path}: lane_segments[{key}]"
-        keep = lambda ids: [str(i) for i in (ids or []) if str(i) in driven]
-        neighbour = lambda i: str(i) if i is not None and str(i) in driven else None
+        keep = lambda ids: [i for i in ids if i in driven]
+        neighbour = lambda i: i if i in driven else None
         try:
             lanes.append(
                 lane_from_boundaries(
                     key,
-                    _points(seg["left_lane_boundary"], where),
-                    _points(seg["right_lane_boundary"], where),
-                    centerline=_points(seg["centerline"], where),
-                    is_connector=bool(seg["is_intersection"]),
-                    successors=keep(seg.get("successors")),
-                    predecessors=keep(seg.get("predecessors")),
-                    left_neighbor=neighbour(seg.get("left_neighbor_id")),
-                    right_neighbor=neighbour(seg.get("right_neighbor_id")),
+                    seg["left"],
+                    seg["right"],
+                    centerline=seg["centerline"],
+                    is_connector=seg["is_intersection"],
+                    successors=keep(seg["successors"]),
+                    predecessors=keep(seg["predecessors"]),
+                    left_neighbor=neighbour(seg["left_neighbor"]),
+                    right_neighbor=neighbour(seg["right_neighbor"]),
                 )
             )
-        except KeyError as exc:
-            raise SourceError(f"{where}: field {exc} missing") from None
         except ValueError as exc:
             raise SourceError(f"{path}: {exc}") from None
     lanes = group_roadblocks(lanes)
     polygons = intersection_polygons(lanes)
-    for key, area in areas.items():
-        ring = clean_ring(_points(area["area_boundary"], f"{path}: drivable_areas[{key}]"))
+    for key, area in elements["drivable_areas"].items():
+        ring = clean_ring(area)
         if len(ring) >= 3:
             polygons.append(MapPolygon(f"drivable:{key}", PolygonKind.DRIVABLE_AREA, ring))
-    for key, crossing in crossings.items():
-        where = f"{path}: pedestrian_crossings[{key}]"
-        ring = clean_ring(np.vstack([_points(crossing["edge1"], where), _points(crossing["edge2"], where)[::-1]]))
+    for key, (edge1, edge2) in elements["crossings"].items():
+        ring = clean_ring(np.vstack([edge1, edge2[::-1]]))
         if len(ring) >= 3:
             polygons.append(MapPolygon(f"crosswalk:{key}", PolygonKind.CROSSWALK, ring))
     return lanes, polygons
 
 
-def read_scenario(parquet: Path, map_path: Path) -> RecordedLog:
-    """One motion-forecasting scenario as a :class:`RecordedLog` (see the module's rules)."""
+def track_elements(parquet: Path) -> tuple[str, int, dict[str, dict]]:
+    """(scenario id, number of 10 Hz steps, {track id: {type, step, x, y, heading, vx, vy}}) of a scenario table,
+    as read: ``type`` the source's object type, the arrays over the track's rows in table order."""
     import pyarrow.parquet as pq
 
     try:
@@ -142,42 +177,58 @@ def read_scenario(parquet: Path, map_path: Path) -> RecordedLog:
     steps = np.asarray(table["timestep"], dtype=int)
     if len(steps) == 0:
         raise SourceError(f"{parquet}: the scenario has no rows")
-    num_samples = int(steps.max()) + 1
     by_track: dict[str, list[int]] = {}
     for i, track in enumerate(table["track_id"]):
         by_track.setdefault(str(track), []).append(i)
-    if EGO_TRACK_ID not in by_track:
+    col = {
+        k: np.asarray(table[k], dtype=np.float64)
+        for k in ("position_x", "position_y", "heading", "velocity_x", "velocity_y")
+    }
+    tracks = {}
+    for track, rows in by_track.items():
+        idx = np.array(rows)
+        tracks[track] = {
+            "type": str(table["object_type"][idx[0]]),
+            "step": steps[idx],
+            "x": col["position_x"][idx],
+            "y": col["position_y"][idx],
+            "heading": col["heading"][idx],
+            "vx": col["velocity_x"][idx],
+            "vy": col["velocity_y"][idx],
+        }
+    return str(table["scenario_id"][0]), int(steps.max()) + 1, tracks
+
+
+def read_scenario(parquet: Path, map_path: Path) -> RecordedLog:
+    """One motion-forecasting scenario as a :class:`RecordedLog` (see the module's rules)."""
+    scenario_id, num_samples, tracks = track_elements(parquet)
+    if EGO_TRACK_ID not in tracks:
         raise SourceError(f"{parquet}: no track {EGO_TRACK_ID!r} (the autonomous vehicle)")
-    col = {k: np.asarray(table[k]) for k in ("position_x", "position_y", "heading", "velocity_x", "velocity_y")}
-    ego_rows = np.array(by_track[EGO_TRACK_ID])
+    ego = tracks[EGO_TRACK_ID]
     ego_pose = np.zeros((num_samples, 3))
     ego_valid = np.zeros(num_samples, dtype=bool)
-    ego_pose[steps[ego_rows]] = np.column_stack(
-        [col["position_x"][ego_rows], col["position_y"][ego_rows], col["heading"][ego_rows]]
-    )
-    ego_valid[steps[ego_rows]] = True
     ego_velocity = np.zeros((num_samples, 2))
-    ego_velocity[steps[ego_rows]] = np.column_stack([col["velocity_x"][ego_rows], col["velocity_y"][ego_rows]])
+    ego_pose[ego["step"]] = np.column_stack([ego["x"], ego["y"], ego["heading"]])
+    ego_valid[ego["step"]] = True
+    ego_velocity[ego["step"]] = np.column_stack([ego["vx"], ego["vy"]])
     rows, unknown = [], set()
-    for track, idx in by_track.items():
+    for track, tr in tracks.items():
         if track == EGO_TRACK_ID:
             continue
-        idx = np.array(idx)
-        kind = str(table["object_type"][idx[0]])
-        if kind not in TYPES:
-            unknown.add(kind)
+        if tr["type"] not in TYPES:
+            unknown.add(tr["type"])
         rows.append(
             {
                 "id": track,
-                "type": TYPES.get(kind, AgentType.GENERIC_OBJECT),
-                "bus": kind == "bus",
+                "type": TYPES.get(tr["type"], AgentType.GENERIC_OBJECT),
+                "bus": tr["type"] == "bus",
                 "length_m": None,
                 "width_m": None,
-                "step": steps[idx],
-                "x": col["position_x"][idx],
-                "y": col["position_y"][idx],
-                "heading": col["heading"][idx],
-                "speed": np.hypot(col["velocity_x"][idx], col["velocity_y"][idx]),
+                "step": tr["step"],
+                "x": tr["x"],
+                "y": tr["y"],
+                "heading": tr["heading"],
+                "speed": np.hypot(tr["vx"], tr["vy"]),
             }
         )
     lanes, polygons = read_map(map_path)
@@ -188,7 +239,6 @@ def read_scenario(parquet: Path, map_path: Path) -> RecordedLog:
     ]
     if unknown:
         notes.append(f"object types taken as generic objects: {', '.join(sorted(unknown))}")
-    scenario_id = str(table["scenario_id"][0])
     return RecordedLog(
         "av2",
         scenario_id,

@@ -81,106 +81,6 @@ def _points(bound, where: str) -> np.ndarray:
     return np.array(pts)
 
 
-def _speed_limits(root, where: str) -> dict[str, float]:
-    signs = {}
-    for sign in root.findall("trafficSign"):
-        for element in sign.findall("trafficSignElement"):
-            if (element.findtext("trafficSignID") or "").strip() in SPEED_SIGNS:
-                value = element.findtext("additionalValue")
-                if value is not None:
-                    signs[sign.get("id")] = float(value)
-    limits = {}
-    for lanelet in root.findall("lanelet"):
-        if lanelet.find("speedLimit") is not None:
-            limits[lanelet.get("id")] = _float(lanelet, "speedLimit", f"{where}: lanelet {lanelet.get('id')}")
-        for ref in lanelet.findall("trafficSignRef"):
-            if ref.get("ref") in signs:
-                limits[lanelet.get("id")] = signs[ref.get("ref")]
-    return limits
-
-
-def read_map(root, where: str):
-    """(lanes, polygons, light references {light id: governed lane ids}) of a scenario's lanelet network."""
-    intersection_ids = {
-        ref.get("ref")
-        for inter in root.findall("intersection")
-        for inc in inter.findall("incoming")
-        for tag in ("successorsRight", "successorsStraight", "successorsLeft")
-        for ref in inc.findall(tag)
-    }
-    limits = _speed_limits(root, where)
-    driven, crossings, lanes = {}, [], []
-    for lanelet in root.findall("lanelet"):
-        lid = lanelet.get("id")
-        types = {t.text for t in lanelet.findall("laneletType")}
-        here = f"{where}: lanelet {lid}"
-        if lanelet.find("leftBound") is None or lanelet.find("rightBound") is None:
-            raise SourceError(f"{here}: a lanelet needs <leftBound> and <rightBound>")
-        left, right = _points(lanelet.find("leftBound"), here), _points(lanelet.find("rightBound"), here)
-        if "crosswalk" in types:
-            crossings.append(MapPolygon(f"crosswalk:{lid}", PolygonKind.CROSSWALK, np.vstack([left, right[::-1]])))
-        elif not types & set(NOT_DRIVEN):
-            driven[lid] = (lanelet, left, right, types)
-
-    def refs(lanelet, tag):
-        return [r.get("ref") for r in lanelet.findall(tag) if r.get("ref") in driven]
-
-    def side(lanelet, tag):  # an adjacent lanelet of the same direction: a neighbour in the roadblock
-        same = (r.get("ref") for r in lanelet.findall(tag) if r.get("drivingDir") == "same" and r.get("ref") in driven)
-        return next(same, None)
-
-    for lid, (lanelet, left, right, types) in driven.items():
-        centre = (left + right) / 2.0 if len(left) == len(right) else None
-        try:
-            lanes.append(
-                lane_from_boundaries(
-                    lid,
-                    left,
-                    right,
-                    centerline=centre,
-                    speed_limit_mps=limits.get(lid),
-                    is_connector=lid in intersection_ids or "intersection" in types,
-                    successors=refs(lanelet, "successor"),
-                    predecessors=refs(lanelet, "predecessor"),
-                    left_neighbor=side(lanelet, "adjacentLeft"),
-                    right_neighbor=side(lanelet, "adjacentRight"),
-                )
-            )
-        except ValueError as exc:
-            raise SourceError(f"{where}: {exc}") from None
-    lanes = group_roadblocks(lanes)
-    polygons = intersection_polygons(lanes) + crossings
-    polygons += [
-        MapPolygon(f"roadblock:{lane.id}", PolygonKind.ROADBLOCK, lane.polygon)
-        for lane in lanes
-        if not lane.is_connector
-    ]
-    lights = {}
-    by_id = {lane.id: lane for lane in lanes}
-    for lanelet in root.findall("lanelet"):
-        for ref in lanelet.findall("trafficLightRef"):
-            governed = by_id[lanelet.get("id")].successors if lanelet.get("id") in by_id else ()
-            lights.setdefault(ref.get("ref"), set()).update(governed)
-    return lanes, polygons, {k: tuple(sorted(v)) for k, v in lights.items()}
-
-
-def _light_states(light, num_samples: int, dt_s: float, where: str) -> np.ndarray:
-    cycle = []
-    for element in light.findall("cycle/cycleElement"):
-        colour = (element.findtext("color") or "").strip()
-        if colour not in LIGHT_COLOURS:
-            raise SourceError(
-                f"{where}: traffic light {light.get('id')}: colour {colour!r}; expected one of "
-                f"{', '.join(LIGHT_COLOURS)}"
-            )
-        cycle += [LIGHT_COLOURS[colour]] * int(_float(element, "duration", where))
-    if not cycle:
-        raise SourceError(f"{where}: traffic light {light.get('id')}: no <cycle> elements")
-    offset = int(float(light.findtext("cycle/timeOffset") or 0))
-    steps = np.floor(np.arange(num_samples) * SIM_DT_S / dt_s + 1e-9).astype(int)  # a state holds until the next
-    return np.array([cycle[(s - offset) % len(cycle)] for s in steps], dtype=np.int8)
-
-
 def _shape_size(obstacle, where: str) -> tuple[float, float]:
     rect = obstacle.find("shape/rectangle")
     if rect is not None:
@@ -197,8 +97,9 @@ def _shape_size(obstacle, where: str) -> tuple[float, float]:
     raise SourceError(f"{where}: no rectangle, circle or polygon <shape>")
 
 
-def _states(obstacle, where: str) -> list[tuple[int, float, float, float, float]]:
-    """(time step, x, y, orientation, speed) of the initial state and the trajectory; speed NaN where not logged."""
+def _states(obstacle, where: str) -> np.ndarray:
+    """(M, 5) time step, x, y, orientation, speed of the initial state and the trajectory, by time; speed NaN where
+    a state has none."""
     out = []
     for state in [obstacle.find("initialState"), *obstacle.findall("trajectory/state")]:
         if state is None:
@@ -206,14 +107,16 @@ def _states(obstacle, where: str) -> list[tuple[int, float, float, float, float]
         speed = _float(state, "velocity/exact", where) if state.find("velocity/exact") is not None else float("nan")
         out.append(
             (
-                int(_float(state, "time/exact", where)),
+                _float(state, "time/exact", where),
                 _float(state, "position/point/x", where),
                 _float(state, "position/point/y", where),
                 _float(state, "orientation/exact", where),
                 speed,
             )
         )
-    return sorted(out)
+    if not out:
+        raise SourceError(f"{where}: no <initialState>")
+    return np.array(sorted(out), dtype=np.float64).reshape(-1, 5)
 
 
 def _obstacles(root):
@@ -225,15 +128,64 @@ def _obstacles(root):
         yield ob.get("id"), (ob.findtext("role") or "").strip(), (ob.findtext("type") or "unknown").strip(), ob
 
 
-def read_scenario(path: Path, ego: str = "auto") -> list[RecordedLog]:
-    """One log per ego of a CommonRoad scenario file (see the module's rules)."""
+def _adjacent(lanelet, tag: str):
+    node = lanelet.find(tag)
+    return None if node is None else (node.get("ref"), node.get("drivingDir"))
+
+
+def _lanelets(root, where: str) -> dict[str, dict]:
+    out = {}
+    for lanelet in root.findall("lanelet"):
+        lid = lanelet.get("id")
+        here = f"{where}: lanelet {lid}"
+        if lanelet.find("leftBound") is None or lanelet.find("rightBound") is None:
+            raise SourceError(f"{here}: a lanelet needs <leftBound> and <rightBound>")
+        refs = lambda tag, node=lanelet: [r.get("ref") for r in node.findall(tag)]
+        out[lid] = {
+            "left": _points(lanelet.find("leftBound"), here),
+            "right": _points(lanelet.find("rightBound"), here),
+            "types": sorted(t.text.strip() for t in lanelet.findall("laneletType") if t.text),
+            "successors": refs("successor"),
+            "predecessors": refs("predecessor"),
+            "adjacent_left": _adjacent(lanelet, "adjacentLeft"),
+            "adjacent_right": _adjacent(lanelet, "adjacentRight"),
+            "speed_limit": _float(lanelet, "speedLimit", here) if lanelet.find("speedLimit") is not None else None,
+            "sign_refs": refs("trafficSignRef"),
+            "light_refs": refs("trafficLightRef"),
+        }
+    return out
+
+
+def _lights(root, where: str) -> dict[str, dict]:
+    out = {}
+    for light in root.findall("trafficLight"):
+        cycle = []
+        for element in light.findall("cycle/cycleElement"):
+            colour = (element.findtext("color") or "").strip()
+            if colour not in LIGHT_COLOURS:
+                raise SourceError(
+                    f"{where}: traffic light {light.get('id')}: colour {colour!r}; expected one of "
+                    f"{', '.join(LIGHT_COLOURS)}"
+                )
+            cycle.append((colour, int(_float(element, "duration", where))))
+        if not cycle:
+            raise SourceError(f"{where}: traffic light {light.get('id')}: no <cycle> elements")
+        out[light.get("id")] = {"cycle": cycle, "offset": int(float(light.findtext("cycle/timeOffset") or 0))}
+    return out
+
+
+def scenario_elements(path: Path) -> dict:
+    """What a CommonRoad file holds, as read (its frame, metres, radians, time steps): ``version``, ``dt_s``,
+    ``benchmark_id``, ``lanelets`` {id: {left, right (P, 2), types, successors, predecessors, adjacent_left /
+    adjacent_right (ref, drivingDir) or None, speed_limit, sign_refs, light_refs}}, ``signs`` {id: [(sign id,
+    value)]}, ``lights`` {id: {cycle [(colour, duration in steps)], offset}}, ``intersections`` {id: [(incoming lanelet
+    ids, successor lanelet ids)]} and ``obstacles`` {id: {role, type, size (length, width), states (M, 5)}}."""
     path = Path(path)
     try:
         root = ET.parse(path).getroot()
     except (OSError, ET.ParseError) as exc:
         raise SourceError(f"{path}: not a readable XML file ({exc})") from None
-    where = str(path)
-    version = root.get("commonRoadVersion")
+    where, version = str(path), root.get("commonRoadVersion")
     if root.tag != "commonRoad" or version not in FORMATS:
         raise SourceError(
             f"{path}: a <{root.tag}> of format {version!r}; expected <commonRoad> of format {' or '.join(FORMATS)}"
@@ -241,15 +193,115 @@ def read_scenario(path: Path, ego: str = "auto") -> list[RecordedLog]:
     dt_s = float(root.get("timeStepSize") or "nan")
     if not dt_s > 0:
         raise SourceError(f"{path}: timeStepSize {root.get('timeStepSize')!r}; expected a positive number of seconds")
-    lanes, polygons, light_refs = read_map(root, where)
-    tracks, last = {}, 0
+    signs = {
+        sign.get("id"): [
+            (
+                (e.findtext("trafficSignID") or "").strip(),
+                None if e.findtext("additionalValue") is None else float(e.findtext("additionalValue")),
+            )
+            for e in sign.findall("trafficSignElement")
+        ]
+        for sign in root.findall("trafficSign")
+    }
+    intersections = {
+        inter.get("id"): [
+            (
+                [r.get("ref") for r in inc.findall("incomingLanelet")],
+                [
+                    r.get("ref")
+                    for tag in ("successorsRight", "successorsStraight", "successorsLeft")
+                    for r in inc.findall(tag)
+                ],
+            )
+            for inc in inter.findall("incoming")
+        ]
+        for inter in root.findall("intersection")
+    }
+    obstacles = {}
     for oid, role, kind, ob in _obstacles(root):
         here = f"{where}: obstacle {oid}"
-        states = _states(ob, here)
-        if not states:
-            raise SourceError(f"{here}: no <initialState>")
-        tracks[oid] = (role, kind, _shape_size(ob, here), np.array(states, dtype=np.float64).reshape(-1, 5))
-        last = max(last, int(states[-1][0]))
+        obstacles[oid] = {"role": role, "type": kind, "size": _shape_size(ob, here), "states": _states(ob, here)}
+    return {
+        "version": version,
+        "dt_s": dt_s,
+        "benchmark_id": root.get("benchmarkID") or path.stem,
+        "lanelets": _lanelets(root, where),
+        "signs": signs,
+        "lights": _lights(root, where),
+        "intersections": intersections,
+        "obstacles": obstacles,
+    }
+
+
+def read_map(elements: dict, where: str):
+    """(lanes, polygons, light references {light id: governed lane ids}) of a scenario's lanelet network."""
+    connectors = {
+        s for incomings in elements["intersections"].values() for _, successors in incomings for s in successors
+    }
+    speed_signs = {
+        sid: value
+        for sid, items in elements["signs"].items()
+        for kind, value in items
+        if kind in SPEED_SIGNS and value is not None
+    }
+    lanelets = elements["lanelets"]
+    driven = {lid: ll for lid, ll in lanelets.items() if not set(ll["types"]) & set(NOT_DRIVEN)}
+    crossings = [
+        MapPolygon(f"crosswalk:{lid}", PolygonKind.CROSSWALK, np.vstack([ll["left"], ll["right"][::-1]]))
+        for lid, ll in lanelets.items()
+        if "crosswalk" in ll["types"]
+    ]
+    same = lambda adj: adj[0] if adj is not None and adj[1] == "same" and adj[0] in driven else None
+    lanes = []
+    for lid, ll in driven.items():
+        limit = next((speed_signs[s] for s in ll["sign_refs"] if s in speed_signs), ll["speed_limit"])
+        left, right = ll["left"], ll["right"]
+        try:
+            lanes.append(
+                lane_from_boundaries(
+                    lid,
+                    left,
+                    right,
+                    centerline=(left + right) / 2.0 if len(left) == len(right) else None,
+                    speed_limit_mps=limit,
+                    is_connector=lid in connectors or "intersection" in ll["types"],
+                    successors=[s for s in ll["successors"] if s in driven],
+                    predecessors=[s for s in ll["predecessors"] if s in driven],
+                    left_neighbor=same(ll["adjacent_left"]),
+                    right_neighbor=same(ll["adjacent_right"]),
+                )
+            )
+        except ValueError as exc:
+            raise SourceError(f"{where}: {exc}") from None
+    lanes = group_roadblocks(lanes)
+    polygons = intersection_polygons(lanes) + crossings
+    polygons += [
+        MapPolygon(f"roadblock:{lane.id}", PolygonKind.ROADBLOCK, lane.polygon)
+        for lane in lanes
+        if not lane.is_connector
+    ]
+    by_id = {lane.id: lane for lane in lanes}
+    lights: dict[str, set] = {}
+    for lid, ll in lanelets.items():
+        for ref in ll["light_refs"]:
+            lights.setdefault(ref, set()).update(by_id[lid].successors if lid in by_id else ())
+    return lanes, polygons, {k: tuple(sorted(v)) for k, v in lights.items()}
+
+
+def _light_states(light: dict, num_samples: int, dt_s: float) -> np.ndarray:
+    cycle = [LIGHT_COLOURS[colour] for colour, duration in light["cycle"] for _ in range(duration)]
+    steps = np.floor(np.arange(num_samples) * SIM_DT_S / dt_s + 1e-9).astype(int)  # a state holds until the next
+    return np.array([cycle[(s - light["offset"]) % len(cycle)] for s in steps], dtype=np.int8)
+
+
+def read_scenario(path: Path, ego: str = "auto") -> list[RecordedLog]:
+    """One log per ego of a CommonRoad scenario file (see the module's rules)."""
+    path = Path(path)
+    elements = scenario_elements(path)
+    where, dt_s = str(path), elements["dt_s"]
+    lanes, polygons, light_refs = read_map(elements, where)
+    tracks = {oid: (ob["role"], ob["type"], ob["size"], ob["states"]) for oid, ob in elements["obstacles"].items()}
+    last = max((int(ob["states"][-1, 0]) for ob in elements["obstacles"].values()), default=0)
     num_samples = int(np.floor(last * dt_s / SIM_DT_S + 1e-9)) + 1
     times = np.arange(num_samples) * SIM_DT_S
 
@@ -280,13 +332,9 @@ def read_scenario(path: Path, ego: str = "auto") -> list[RecordedLog]:
     else:
         raise SourceError(f"{path}: no obstacle {ego!r} to take as the ego (obstacles: {', '.join(sorted(tracks))})")
     lights = tuple(
-        RecordedLight(
-            f"light:{light.get('id')}",
-            light_refs.get(light.get("id"), ()),
-            _light_states(light, num_samples, dt_s, where),
-        )
-        for light in root.findall("trafficLight")
-        if light_refs.get(light.get("id"))
+        RecordedLight(f"light:{lid}", light_refs[lid], _light_states(light, num_samples, dt_s))
+        for lid, light in elements["lights"].items()
+        if light_refs.get(lid)
     )
     notes = [] if lights else ["no traffic lights in the source: TLC is 1"]
     if not any(lane.speed_limit_mps != 15.0 for lane in lanes):
@@ -330,7 +378,7 @@ def read_scenario(path: Path, ego: str = "auto") -> list[RecordedLog]:
         logs.append(
             RecordedLog(
                 "commonroad",
-                root.get("benchmarkID") or path.stem,
+                elements["benchmark_id"],
                 ego_id,
                 times,
                 ego_pose,

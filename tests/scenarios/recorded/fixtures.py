@@ -201,8 +201,17 @@ def write_commonroad(path: Path, version: str = "2020a", dt_s: float = 0.1, step
         )
         body = network + obstacles
     path.parent.mkdir(parents=True, exist_ok=True)
+    meta = (
+        'author="evalkit tests" affiliation="evalkit" source="tests/scenarios/recorded/fixtures.py" date="2026-12-21"'
+    )
+    tags = (
+        "<location><geoNameId>-999</geoNameId><gpsLatitude>999</gpsLatitude><gpsLongitude>999</gpsLongitude></location>"
+    )
+    if version == "2020a":
+        tags += "<scenarioTags><urban/></scenarioTags>"
     path.write_text(
-        f'<?xml version="1.0" ?><commonRoad benchmarkID="FIX_1" commonRoadVersion="{version}" '
-        f'timeStepSize="{dt_s}">{body}</commonRoad>'
+        f'<?xml version="1.0" ?><commonRoad benchmarkID="DEU_Fixture-1_1_T-1" commonRoadVersion="{version}" '
+        f'timeStepSize="{dt_s}" {meta}{" tags=" + chr(34) + "urban" + chr(34) if version == "2018b" else ""}>'
+        f"{tags}{body}</commonRoad>"
     )
     return path
