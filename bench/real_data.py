@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SOURCES = {"av2": "av2-forecasting", "commonroad": "commonroad"}
+SOURCES = {"av2": "av2-forecasting", "av2-sensor": "av2-sensor", "commonroad": "commonroad"}
 AGENTS = "human,pdm-closed,ego-mlp,constant-velocity,stop,geowam"
 
 

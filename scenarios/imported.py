@@ -24,7 +24,7 @@ from evalkit.scenarios.schema import FORMAT_VERSION, save_scene
 from evalkit.scenarios.splits import manifest_row
 
 CONVERTER_VERSION = "real-1"
-SOURCES = ("av2", "commonroad")
+SOURCES = ("av2", "av2-sensor", "commonroad")
 MANIFEST = "manifest.json"
 
 
@@ -77,16 +77,24 @@ def imported_names() -> list[str]:
 
 
 def _source_units(options: ImportOptions, paths: list[Path]) -> list[tuple[str, tuple[Path, ...]]]:
-    """(label, files) of every log source under ``paths``: a scenario and its map (AV2), a scenario file (CommonRoad)."""
+    """(label, files) of every log source under ``paths``: a scenario and its map (AV2), a log folder's files (AV2
+    sensor), a scenario file (CommonRoad)."""
     units = []
     for path in paths:
         if not path.exists():
             raise SplitImportError(f"{path}: no such file or folder")
-        if options.source == "av2":
+        if options.source in ("av2", "av2-sensor"):
             from evalkit.scenarios.recorded.av2 import SourceError, scenario_files
+            from evalkit.scenarios.recorded.av2_sensor import log_folders
 
             try:
-                units += [(str(pq), (pq, mp)) for pq, mp in scenario_files(path)]
+                if options.source == "av2":
+                    units += [(str(pq), (pq, mp)) for pq, mp in scenario_files(path)]
+                else:
+                    units += [
+                        (str(folder), tuple(sorted(p for p in folder.rglob("*") if p.is_file())))
+                        for folder in log_folders(path)
+                    ]
             except SourceError as exc:
                 raise SplitImportError(str(exc)) from None
         else:
@@ -102,6 +110,10 @@ def _reader(options: ImportOptions) -> Callable:
         from evalkit.scenarios.recorded.av2 import read_scenario
 
         return lambda files: [read_scenario(*files)]
+    if options.source == "av2-sensor":
+        from evalkit.scenarios.recorded.av2_sensor import read_log
+
+        return lambda files: [read_log(next(f.parent for f in files if f.name == "annotations.feather"))]
     from evalkit.scenarios.recorded.commonroad import read_scenario
 
     return lambda files: read_scenario(files[0], options.ego)

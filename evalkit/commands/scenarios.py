@@ -29,8 +29,11 @@ def add_parser(sub) -> None:
     p.add_argument("--workers", type=int, help="worker processes (default: up to 2)")
     p.set_defaults(func=generate)
     p = scen.add_parser("import", help="recorded driving (Argoverse 2, CommonRoad) as a split every command takes")
-    p.add_argument("source", choices=("av2", "commonroad"), help="the files' format")
-    p.add_argument("paths", nargs="+", help="files or folders (searched for scenario_*.parquet / *.xml)")
+    # av2: Motion Forecasting scenarios; av2-sensor: Sensor Dataset logs (annotations and poses)
+    p.add_argument("source", choices=("av2", "av2-sensor", "commonroad"), help="the files' format")
+    p.add_argument(
+        "paths", nargs="+", help="files or folders (searched for scenario_*.parquet, annotations.feather, *.xml)"
+    )
     p.add_argument("--split", required=True, help="the split's name (not a built-in one's)")
     p.add_argument("--stages", type=int, default=1, choices=(1,), help="1: every scored frame of the logs")
     p.add_argument("--stride-s", type=float, default=1.0, help="seconds between scored frames of a log")

@@ -34,7 +34,7 @@ from evalkit.core.types import DrivingCommand
 from evalkit.scenarios.cutting import command_along, crop_map, cut_agents, make_token
 from evalkit.scenarios.recorded.kinematics import body_frame_derivatives
 from evalkit.scenarios.recorded.log import RecordedLog
-from evalkit.scenarios.recorded.maps import extend_unambiguous, route_chain, route_lane_ids
+from evalkit.scenarios.recorded.maps import extend_unambiguous, lanes_along, ordered_unique, route_lane_ids
 
 PREVIOUS_STEPS = 5
 """The EC predecessor: 0.5 s before the scored frame."""
@@ -80,12 +80,13 @@ def _lights(log: RecordedLog, k0: int, scene_map: SceneMap) -> tuple[TrafficLigh
     return tuple(out)
 
 
-def cut_frame(log: RecordedLog, tracks: WorldTracks, k0: int, identity: SceneIdentity) -> Scene:
-    """The scene at log step ``k0`` (see the module's rules)."""
+def cut_frame(log: RecordedLog, tracks: WorldTracks, k0: int, identity: SceneIdentity, ego_lanes: list) -> Scene:
+    """The scene at log step ``k0`` (see the module's rules); ``ego_lanes``: the lane under the ego at every step
+    (:func:`~evalkit.scenarios.recorded.maps.lanes_along`, None where it is not observed or on no lane)."""
     if k0 - HISTORY_NUM_STEPS < 0 or k0 + NUM_SIM_STEPS >= log.num_samples:
         raise ValueError(f"{log.log_id}: step {k0} leaves no room for 1.5 s of history and 4 s of future")
     lanes = list(log.lanes)
-    chain_ids = extend_unambiguous(lanes, route_chain(lanes, log.ego_pose[k0:][log.ego_valid[k0:]]))
+    chain_ids = extend_unambiguous(lanes, ordered_unique(ego_lanes[k0:]))
     route = route_lane_ids(lanes, chain_ids)
     full = SceneMap(tuple(lanes), tuple(log.polygons), route)
     pose0 = log.ego_pose[k0]
@@ -116,6 +117,9 @@ def cut_frame(log: RecordedLog, tracks: WorldTracks, k0: int, identity: SceneIde
 def one_stage_scenes(log: RecordedLog, split: str, stride_s: float = 1.0) -> list[Scene]:
     """Every scored frame of the log (role ``single``) and its predecessor 0.5 s earlier (role ``previous``)."""
     tracks = world_tracks(log)
+    ego_lanes = [
+        lane if valid else None for lane, valid in zip(lanes_along(list(log.lanes), log.ego_pose), log.ego_valid)
+    ]
     out = []
     for k in frame_steps(log, stride_s):
         token = make_token(split, log.source, log.log_id, log.ego_id, k)
@@ -130,7 +134,7 @@ def one_stage_scenes(log: RecordedLog, split: str, stride_s: float = 1.0) -> lis
             role=SceneRole.SINGLE,
             previous_token=prev,
         )
-        out.append(cut_frame(log, tracks, k, base))
+        out.append(cut_frame(log, tracks, k, base, ego_lanes))
         prev_id = dataclasses.replace(
             base,
             token=prev,
@@ -139,5 +143,5 @@ def one_stage_scenes(log: RecordedLog, split: str, stride_s: float = 1.0) -> lis
             original_token=token,
             timestamp_us=int(round((k - PREVIOUS_STEPS) * SIM_DT_S * 1e6)),
         )
-        out.append(cut_frame(log, tracks, k - PREVIOUS_STEPS, prev_id))
+        out.append(cut_frame(log, tracks, k - PREVIOUS_STEPS, prev_id, ego_lanes))
     return out

@@ -128,39 +128,37 @@ def intersection_polygons(lanes: list[Lane]) -> list[MapPolygon]:
     ]
 
 
-def lane_at(lanes: list[Lane], xy: np.ndarray, heading: float, preferred: set[str] | None = None) -> Lane | None:
-    """The lane whose polygon holds ``xy`` with the smallest heading error (``preferred`` ids first), or None."""
-    best = None
+def lanes_along(lanes: list[Lane], path_pose: np.ndarray) -> list[str | None]:
+    """For each pose of the path (P, 3) world, the id of the lane whose polygon holds its point with the smallest
+    heading error (None where no lane does)."""
+    pose = np.asarray(path_pose, dtype=np.float64).reshape(-1, 3)
+    best_err = np.full(len(pose), np.inf)
+    best: list[str | None] = [None] * len(pose)
     for lane in lanes:
-        if lane.polygon is None or not points_in_polygon(np.asarray(xy, float)[None], lane.polygon)[0]:
+        if lane.polygon is None or not len(pose):
             continue
-        s, _ = project_to_polyline(np.asarray(xy, float)[None], lane.centerline)
-        k = int(
-            np.clip(
-                np.searchsorted(
-                    np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(lane.centerline, axis=0), axis=1))]), s[0]
-                )
-                - 1,
-                0,
-                len(lane.centerline) - 2,
-            )
-        )
+        inside = np.flatnonzero(points_in_polygon(pose[:, :2], lane.polygon))
+        if not len(inside):
+            continue
+        s, _ = project_to_polyline(pose[inside, :2], lane.centerline)
+        stations = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(lane.centerline, axis=0), axis=1))])
+        k = np.clip(np.searchsorted(stations, s) - 1, 0, len(lane.centerline) - 2)
         d = lane.centerline[k + 1] - lane.centerline[k]
-        err = abs(float(normalize_angle(heading - np.arctan2(d[1], d[0]))))
-        rank = (0 if preferred is None or lane.id in preferred else 1, err)
-        if best is None or rank < best[0]:
-            best = (rank, lane)
-    return None if best is None else best[1]
+        err = np.abs(normalize_angle(pose[inside, 2] - np.arctan2(d[:, 1], d[:, 0])))
+        for i, e in zip(inside, err):
+            if e < best_err[i]:
+                best_err[i], best[i] = e, lane.id
+    return best
 
 
-def route_chain(lanes: list[Lane], path_pose: np.ndarray, preferred: set[str] | None = None) -> list[str]:
+def route_chain(lanes: list[Lane], path_pose: np.ndarray) -> list[str]:
     """The ids of the lanes the rear-axle path (P, 3) drives on, in order, each once."""
-    chain: list[str] = []
-    for x, y, h in np.asarray(path_pose, float):
-        lane = lane_at(lanes, np.array([x, y]), float(h), preferred)
-        if lane is not None and (not chain or chain[-1] != lane.id) and lane.id not in chain:
-            chain.append(lane.id)
-    return chain
+    return ordered_unique(lanes_along(lanes, path_pose))
+
+
+def ordered_unique(ids: list[str | None]) -> list[str]:
+    """The ids in first-seen order, each once, None left out."""
+    return list(dict.fromkeys(i for i in ids if i is not None))
 
 
 def route_lane_ids(lanes: list[Lane], chain: list[str]) -> tuple[str, ...]:

@@ -12,7 +12,7 @@ from evalkit.run.runner import run
 from evalkit.scenarios import imported
 from evalkit.scenarios.imported import ImportOptions, SplitImportError, import_split, imported_split
 from evalkit.scenarios.splits import ensure_split, read_manifest, split_version
-from tests.scenarios.recorded.fixtures import write_av2, write_commonroad
+from tests.scenarios.recorded.fixtures import write_av2, write_av2_sensor, write_commonroad
 
 
 @pytest.fixture()
@@ -88,9 +88,20 @@ def test_bad_requests_are_refused_with_the_reason(cache, tmp_path, capsys):
         import_split("navhard", ImportOptions("av2"), [source])
     with pytest.raises(SplitImportError, match="no such file or folder"):
         import_split("x", ImportOptions("av2"), [tmp_path / "missing"])
-    with pytest.raises(SplitImportError, match="source: expected one of av2, commonroad"):
+    with pytest.raises(SplitImportError, match="source: expected one of av2, av2-sensor, commonroad"):
         ImportOptions("waymo")
     assert main(["scenarios", "import", "commonroad", str(tmp_path / "av2"), "--split", "y"]) == 2
     assert "no CommonRoad scenario" in capsys.readouterr().out
     shutil.rmtree(tmp_path / "av2")
     assert json.loads(json.dumps(imported.imported_names())) == []
+
+
+def test_a_sensor_log_imports_from_its_folder(cache, tmp_path):
+    logs = tmp_path / "sensor"
+    write_av2_sensor(logs / "log-a")
+    write_av2_sensor(logs / "log-b", seconds=5.0)  # too short for a frame: recorded, not fatal
+    done = import_split("sensor", ImportOptions("av2-sensor"), [logs])
+    assert done["logs"] == 1 and done["scenes"] == 2 * 4  # frames at 2, 3, 4, 5 s: each needs 4 s after it in 9.9 s
+    assert (
+        done["skipped"] and done["skipped"][0]["file"].endswith("log-b") and "no frame" in done["skipped"][0]["reason"]
+    )

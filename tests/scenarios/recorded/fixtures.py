@@ -215,3 +215,106 @@ def write_commonroad(path: Path, version: str = "2020a", dt_s: float = 0.1, step
         f"{tags}{body}</commonRoad>"
     )
     return path
+
+
+def write_av2_sensor(folder: Path, seconds: float = 10.0) -> Path:
+    """An Argoverse 2 sensor log: the ego heading north (yaw 90 degrees) at 5 m/s from (100, 200), poses at 50 Hz;
+    sweeps at 10 Hz with +-0.3 ms of jitter, annotating a car 10 m ahead of the ego (in the ego frame, so it moves
+    with it), a cone standing at (98, 260) in the city, a dog; a lane along +y. Returns the log folder."""
+    import pyarrow as pa
+    import pyarrow.feather as feather
+
+    (folder / "map").mkdir(parents=True, exist_ok=True)
+    quat = lambda yaw: (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+    t0 = 315_000_000_000_000_000
+    pose_t = t0 + np.round(np.arange(0, seconds + 0.02, 0.02) * 1e9).astype(np.int64)
+    s = (pose_t - t0) * 1e-9
+    qw, qx, qy, qz = quat(np.pi / 2)
+    n = len(pose_t)
+    feather.write_feather(
+        pa.table(
+            {
+                "timestamp_ns": pose_t,
+                "qw": [qw] * n,
+                "qx": [qx] * n,
+                "qy": [qy] * n,
+                "qz": [qz] * n,
+                "tx_m": np.full(n, 100.0),
+                "ty_m": 200.0 + 5.0 * s,
+                "tz_m": np.zeros(n),
+            }
+        ),
+        folder / "city_SE3_egovehicle.feather",
+    )
+    jitter = np.tile([0, 300_000, -300_000, 0], 200)
+    sweeps = (
+        t0 + np.round(np.arange(0, seconds - 1e-9, 0.1) * 1e9).astype(np.int64) + jitter[: int(round(seconds * 10))]
+    )
+    rows = {
+        k: []
+        for k in (
+            "timestamp_ns",
+            "track_uuid",
+            "category",
+            "length_m",
+            "width_m",
+            "height_m",
+            "qw",
+            "qx",
+            "qy",
+            "qz",
+            "tx_m",
+            "ty_m",
+            "tz_m",
+            "num_interior_pts",
+        )
+    }
+    for ts in sweeps:
+        ego_y = 200.0 + 5.0 * (ts - t0) * 1e-9
+        cone_x, cone_y = 260.0 - ego_y, 100.0 - 98.0  # the city point (98, 260) in the ego frame (x north, y west)
+        for uuid, cat, size, (x, y), yaw in (
+            ("car", "REGULAR_VEHICLE", (4.6, 1.9), (10.0, 0.0), 0.0),
+            ("cone", "CONSTRUCTION_CONE", (0.4, 0.4), (cone_x, cone_y), 0.0),
+            ("dog", "DOG", (0.8, 0.3), (5.0, 6.0), 0.5),
+        ):
+            w, a, b, c = quat(yaw)
+            for key, value in (
+                ("timestamp_ns", int(ts)),
+                ("track_uuid", uuid),
+                ("category", cat),
+                ("length_m", size[0]),
+                ("width_m", size[1]),
+                ("height_m", 1.5),
+                ("qw", w),
+                ("qx", a),
+                ("qy", b),
+                ("qz", c),
+                ("tx_m", x),
+                ("ty_m", y),
+                ("tz_m", 0.0),
+                ("num_interior_pts", 10),
+            ):
+                rows[key].append(value)
+    feather.write_feather(pa.table(rows), folder / "annotations.feather")
+    lane = {
+        "id": 1,
+        "is_intersection": False,
+        "lane_type": "VEHICLE",
+        "centerline": _pts([(100, 150), (100, 400)]),
+        "left_lane_boundary": _pts([(98.25, 150), (98.25, 400)]),
+        "right_lane_boundary": _pts([(101.75, 150), (101.75, 400)]),
+        "left_lane_mark_type": "NONE",
+        "right_lane_mark_type": "NONE",
+        "left_neighbor_id": None,
+        "right_neighbor_id": None,
+        "predecessors": [],
+        "successors": [],
+    }
+    ring = [(95.0, 150.0), (105.0, 150.0), (105.0, 400.0), (95.0, 400.0)]
+    doc = {
+        "lane_segments": {"1": lane},
+        "drivable_areas": {"2": {"area_boundary": _pts(ring), "id": 2}},
+        "pedestrian_crossings": {},
+    }
+    (folder / "map" / f"log_map_archive_{folder.name}____FIX_city_1.json").write_text(json.dumps(doc))
+    return folder
