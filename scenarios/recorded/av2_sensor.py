@@ -102,14 +102,44 @@ def _table(path: Path, columns: tuple[str, ...]) -> dict:
         ) from None
 
 
-def read_log(folder: Path) -> RecordedLog:
-    """One sensor log as a :class:`RecordedLog` (see the module's rules)."""
+def log_elements(folder: Path) -> dict:
+    """What a sensor log holds, as read: ``annotations`` (per row: ``timestamp_ns``, ``track_uuid``, ``category``,
+    ``length_m``, ``width_m``, and the cuboid's ``x``, ``y`` [m] and ``yaw`` [rad] in the ego-vehicle frame of its
+    sweep), ``poses`` (per row: ``timestamp_ns`` and the ego's city ``x``, ``y``, ``yaw``) and the ``map`` file."""
     folder = Path(folder)
     ann = _table(folder / "annotations.feather", ANNOTATION_COLUMNS)
     poses = _table(folder / "city_SE3_egovehicle.feather", POSE_COLUMNS)
     maps = sorted((folder / "map").glob("log_map_archive_*.json"))
     if len(maps) != 1:
         raise SourceError(f"{folder / 'map'}: expected one log_map_archive_*.json, found {len(maps)}")
+    yaw = lambda table: yaw_of(*(table[k] for k in ("qw", "qx", "qy", "qz")))
+    as_float = lambda table, key: np.asarray(table[key], dtype=np.float64)
+    return {
+        "annotations": {
+            "timestamp_ns": np.asarray(ann["timestamp_ns"], dtype=np.int64),
+            "track_uuid": [str(u) for u in ann["track_uuid"]],
+            "category": [str(c) for c in ann["category"]],
+            "length_m": as_float(ann, "length_m"),
+            "width_m": as_float(ann, "width_m"),
+            "x": as_float(ann, "tx_m"),
+            "y": as_float(ann, "ty_m"),
+            "yaw": yaw(ann),
+        },
+        "poses": {
+            "timestamp_ns": np.asarray(poses["timestamp_ns"], dtype=np.int64),
+            "x": as_float(poses, "tx_m"),
+            "y": as_float(poses, "ty_m"),
+            "yaw": yaw(poses),
+        },
+        "map": maps[0],
+    }
+
+
+def read_log(folder: Path) -> RecordedLog:
+    """One sensor log as a :class:`RecordedLog` (see the module's rules)."""
+    folder = Path(folder)
+    elements = log_elements(folder)
+    ann, poses, maps = elements["annotations"], elements["poses"], [elements["map"]]
     sweeps = np.unique(np.asarray(ann["timestamp_ns"], dtype=np.int64))
     if len(sweeps) < 2:
         raise SourceError(f"{folder / 'annotations.feather'}: fewer than 2 annotated sweeps")
@@ -120,13 +150,7 @@ def read_log(folder: Path) -> RecordedLog:
     order = np.argsort(pose_t)
     pose_t = pose_t[order]
     keep = np.concatenate([[True], np.diff(pose_t) > 0])
-    pose_xyh = np.column_stack(
-        [
-            np.asarray(poses["tx_m"])[order],
-            np.asarray(poses["ty_m"])[order],
-            yaw_of(*(np.asarray(poses[k])[order] for k in ("qw", "qx", "qy", "qz"))),
-        ]
-    )[keep]
+    pose_xyh = np.column_stack([poses["x"][order], poses["y"][order], poses["yaw"][order]])[keep]
     t0 = pose_t[keep][0]
     pose_at = lambda ns: resample((pose_t[keep] - t0) * 1e-9, pose_xyh, (np.asarray(ns) - t0) * 1e-9)
     ego_pose = pose_at(sweeps[nearest])
@@ -136,9 +160,9 @@ def read_log(folder: Path) -> RecordedLog:
     sweep_of_row = np.searchsorted(sweeps, np.asarray(ann["timestamp_ns"], dtype=np.int64))
     steps = step_of_sweep[sweep_of_row]
     ex, ey, eh = sweep_pose[sweep_of_row].T
-    x, y = np.asarray(ann["tx_m"], dtype=np.float64), np.asarray(ann["ty_m"], dtype=np.float64)
+    x, y = ann["x"], ann["y"]
     city_x, city_y = ex + np.cos(eh) * x - np.sin(eh) * y, ey + np.sin(eh) * x + np.cos(eh) * y
-    heading = eh + yaw_of(*(ann[k] for k in ("qw", "qx", "qy", "qz")))
+    heading = eh + ann["yaw"]
     by_track: dict[str, list[int]] = {}
     for i, uuid in enumerate(ann["track_uuid"]):
         if steps[i] >= 0:

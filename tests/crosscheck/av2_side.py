@@ -1,12 +1,16 @@
-"""``python av2_side.py DIR`` in a venv with ``av2``: every Argoverse 2 input of ``DIR/inputs.json`` read with av2's
-own API, written to ``DIR/av2.json`` in the canonical form (standard library and av2 only)."""
+"""``python av2_side.py DIR`` in a venv with ``av2``: every Argoverse 2 input of ``DIR/inputs.json`` (scenarios and
+sensor logs) read with av2's own API, written to ``DIR/av2.json`` and ``DIR/av2-sensor.json`` in the canonical form
+(standard library, numpy and av2 only)."""
 
 import json
 import sys
 from pathlib import Path
 
+import numpy as np
 from av2.datasets.motion_forecasting.scenario_serialization import load_argoverse_scenario_parquet
 from av2.map.map_api import ArgoverseStaticMap
+from av2.structures.cuboid import CuboidList
+from av2.utils.io import read_city_SE3_ego
 
 
 def _xy(points) -> list:
@@ -57,7 +61,37 @@ def read(folder: Path) -> dict:
     }
 
 
+def _yaw(rotation) -> float:
+    return float(np.arctan2(rotation[1, 0], rotation[0, 0]))
+
+
+def read_sensor_log(folder: Path) -> dict:
+    """The annotations (in the sweep's ego frame, in file order) and the ego poses (city frame, by time)."""
+    cuboids = CuboidList.from_feather(folder / "annotations.feather").cuboids
+    poses = read_city_SE3_ego(folder)
+    times = sorted(poses)
+    return {
+        "annotations": {
+            "timestamp_ns": [int(c.timestamp_ns) for c in cuboids],
+            "category": [str(c.category) for c in cuboids],
+            "length_m": [float(c.length_m) for c in cuboids],
+            "width_m": [float(c.width_m) for c in cuboids],
+            "x": [float(c.xyz_center_m[0]) for c in cuboids],
+            "y": [float(c.xyz_center_m[1]) for c in cuboids],
+            "yaw": [_yaw(c.dst_SE3_object.rotation) for c in cuboids],
+        },
+        "poses": {
+            "timestamp_ns": [int(t) for t in times],
+            "x": [float(poses[t].translation[0]) for t in times],
+            "y": [float(poses[t].translation[1]) for t in times],
+            "yaw": [_yaw(poses[t].rotation) for t in times],
+        },
+    }
+
+
 if __name__ == "__main__":
     out = Path(sys.argv[1])
-    inputs = json.loads((out / "inputs.json").read_text())["av2"]
-    (out / "av2.json").write_text(json.dumps({name: read(Path(p)) for name, p in inputs.items()}))
+    inputs = json.loads((out / "inputs.json").read_text())
+    (out / "av2.json").write_text(json.dumps({name: read(Path(p)) for name, p in inputs["av2"].items()}))
+    sensor = {name: read_sensor_log(Path(p)) for name, p in inputs["av2-sensor"].items()}
+    (out / "av2-sensor.json").write_text(json.dumps(sensor))

@@ -5,7 +5,8 @@ directory the check is skipped, unless ``EVALKIT_REQUIRE_CROSSCHECK=1`` (as in C
 
 What is compared: Argoverse 2, every track's type, steps, positions, headings and velocities, every lane segment's
 type, intersection flag, boundaries, successors, predecessors and neighbours, the drivable areas and crossings (not
-the centrelines: av2 derives its own from the boundaries); CommonRoad, the time step, every lanelet's bounds, types,
+the centrelines: av2 derives its own from the boundaries); Argoverse 2 sensor logs, every annotation's time,
+category, size, centre and yaw, and every ego pose; CommonRoad, the time step, every lanelet's bounds, types,
 successors, predecessors and adjacent lanelets with their direction, every obstacle's role, type, size and states,
 the light cycles and the intersections."""
 
@@ -17,6 +18,7 @@ import numpy as np
 import pytest
 
 from evalkit.scenarios.recorded.av2 import map_elements, scenario_files, track_elements
+from evalkit.scenarios.recorded.av2_sensor import log_elements
 from evalkit.scenarios.recorded.commonroad import scenario_elements
 
 DIR = os.environ.get("EVALKIT_CROSSCHECK_DIR")
@@ -75,6 +77,28 @@ def test_argoverse_2_reads_as_av2_reads_it():
         for key, (edge1, edge2) in elements["crossings"].items():
             _close(edge1, theirs["crossings"][key][0], f"{name} crossing {key} edge1")
             _close(edge2, theirs["crossings"][key][1], f"{name} crossing {key} edge2")
+
+
+def test_argoverse_2_sensor_logs_read_as_av2_reads_them():
+    """Every annotation row (time, category, size, centre and yaw in its sweep's ego frame) and every ego pose."""
+    inputs, foreign = _foreign("av2-sensor")
+    assert set(foreign) == set(inputs) and "fixture" in inputs
+    for name, folder in inputs.items():
+        ours, theirs = log_elements(Path(folder)), foreign[name]
+        ann, other = ours["annotations"], theirs["annotations"]
+        assert list(ann["timestamp_ns"]) == other["timestamp_ns"] and ann["category"] == other["category"], name
+        for key in ("length_m", "width_m", "x", "y"):
+            _close(ann[key], other[key], f"{name} annotations {key}")
+        _close(np.cos(ann["yaw"] - np.array(other["yaw"])), np.ones(len(other["yaw"])), f"{name} annotation yaws")
+        order = np.argsort(ours["poses"]["timestamp_ns"], kind="stable")
+        assert list(ours["poses"]["timestamp_ns"][order]) == theirs["poses"]["timestamp_ns"], name
+        for key in ("x", "y"):
+            _close(ours["poses"][key][order], theirs["poses"][key], f"{name} ego {key}")
+        _close(
+            np.cos(ours["poses"]["yaw"][order] - np.array(theirs["poses"]["yaw"])),
+            np.ones(len(order)),
+            f"{name} ego yaws",
+        )
 
 
 def _open(ring) -> np.ndarray:
