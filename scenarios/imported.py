@@ -44,9 +44,9 @@ class ImportOptions:
     def __post_init__(self):
         if self.source not in SOURCES:
             raise SplitImportError(f"source: expected one of {', '.join(SOURCES)}, got {self.source!r}")
-        if self.stages != 1:
+        if self.stages not in (1, 2):
             raise SplitImportError(
-                f"stages: imported splits are one-stage for now (frames of the log); got {self.stages}"
+                f"stages: expected 1 (every frame of the logs) or 2 (groups with follow-ups), got {self.stages!r}"
             )
         if not (isinstance(self.stride_s, (int, float)) and self.stride_s >= 0.1):
             raise SplitImportError(f"stride_s: expected a number of seconds >= 0.1, got {self.stride_s!r}")
@@ -156,7 +156,7 @@ def import_split(name: str, options: ImportOptions, paths: list[Path | str], pro
     """Import ``paths`` as the user split ``name``; returns what :func:`imported_split` returns for it, plus the
     counts (``scenes``, ``logs``, ``skipped``). An import of files already imported under this name does nothing."""
     from evalkit.scenarios.recorded.av2 import SourceError
-    from evalkit.scenarios.recorded.frames import one_stage_scenes
+    from evalkit.scenarios.recorded.frames import one_stage_scenes, two_stage_scenes
     from evalkit.scenarios.splits import SPLITS
 
     if name in SPLITS:
@@ -178,15 +178,12 @@ def import_split(name: str, options: ImportOptions, paths: list[Path | str], pro
     for k, (label, files) in enumerate(units):
         try:
             for log in read(files):
-                scenes = one_stage_scenes(log, name, options.stride_s)
+                cut = one_stage_scenes if options.stages == 1 else two_stage_scenes
+                scenes = cut(log, name, options.stride_s)
                 if not scenes:
-                    skipped.append(
-                        {
-                            "file": label,
-                            "ego": log.ego_id,
-                            "reason": "no frame with 1.5 s of history, 4 s of future and its predecessor 0.5 s earlier",
-                        }
-                    )
+                    needs = "4 s" if options.stages == 1 else "8 s"
+                    reason = f"no frame with 2 s of log before it and {needs} after it"
+                    skipped.append({"file": label, "ego": log.ego_id, "reason": reason})
                     continue
                 logs += 1
                 for scene in scenes:
@@ -202,7 +199,7 @@ def import_split(name: str, options: ImportOptions, paths: list[Path | str], pro
         raise SplitImportError(f"nothing imported from {len(units)} source(s): {reasons}")
     manifest = {
         "split": name,
-        "config": {"kind": "one_stage", **options.__dict__},
+        "config": {"kind": "one_stage" if options.stages == 1 else "two_stage", **options.__dict__},
         "split_version": version,
         "converter_version": CONVERTER_VERSION,
         "format_version": FORMAT_VERSION,

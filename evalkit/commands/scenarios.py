@@ -35,7 +35,13 @@ def add_parser(sub) -> None:
         "paths", nargs="+", help="files or folders (searched for scenario_*.parquet, annotations.feather, *.xml)"
     )
     p.add_argument("--split", required=True, help="the split's name (not a built-in one's)")
-    p.add_argument("--stages", type=int, default=1, choices=(1,), help="1: every scored frame of the logs")
+    p.add_argument(
+        "--stages",
+        type=int,
+        default=1,
+        choices=(1, 2),
+        help="1: every scored frame of the logs; 2: groups with follow-ups (needs 10 s of log per group)",
+    )
     p.add_argument("--stride-s", type=float, default=1.0, help="seconds between scored frames of a log")
     p.add_argument(
         "--ego", default="auto", help="CommonRoad: auto (every recorded vehicle that covers a frame) or an obstacle id"

@@ -9,6 +9,11 @@
   (:func:`~evalkit.scenarios.recorded.maps.route_chain`); the driving command by the built-in scenes' rule along that
   route (:func:`~evalkit.scenarios.cutting.command_along`).
 * **Lights** where the source has them, held at their 10 Hz states; none where it has none (TLC is then 1).
+* **Two-stage groups** (``two_stage_scenes``) wherever 10 s of log follow the frame's -2 s (its predecessor's
+  history, 8 s of rollout and the follow-ups' own logged 4 s): follow-ups made as the built-in ones are
+  (:mod:`evalkit.scenarios.followups`): plans around the logged driver's (lateral offsets x speed factors, 5 to 20
+  usable ones), tracked among reactive traffic from the log, the world at +4.0 s and +3.5 s a follow-up pair with the
+  ego's simulated past as history and the logged driver's poses from there as its human future.
 """
 
 from __future__ import annotations
@@ -32,6 +37,16 @@ from evalkit.core.scene import (
 )
 from evalkit.core.types import DrivingCommand
 from evalkit.scenarios.cutting import command_along, crop_map, cut_agents, make_token
+from evalkit.scenarios.followups import (
+    NOW_STEP,
+    PREV_STEP,
+    expert_future,
+    perturb_plan,
+    plan_grid,
+    rollout_followup,
+    synthetic_parts,
+    usable_start,
+)
 from evalkit.scenarios.recorded.kinematics import body_frame_derivatives
 from evalkit.scenarios.recorded.log import RecordedLog
 from evalkit.scenarios.recorded.maps import extend_unambiguous, lanes_along, ordered_unique, route_lane_ids
@@ -144,4 +159,112 @@ def one_stage_scenes(log: RecordedLog, split: str, stride_s: float = 1.0) -> lis
             timestamp_us=int(round((k - PREVIOUS_STEPS) * SIM_DT_S * 1e6)),
         )
         out.append(cut_frame(log, tracks, k - PREVIOUS_STEPS, prev_id, ego_lanes))
+    return out
+
+
+FOLLOWUPS = (5, 20)
+"""Follow-up pairs per group, drawn from this closed range (NAVSIM's navhard holds 5 to 20)."""
+TWO_STAGE_AFTER = 2 * NUM_SIM_STEPS
+"""Log steps a group needs after its frame: 8 s (the follow-ups start at +4 s and have 4 s of logged future)."""
+
+
+def two_stage_steps(log: RecordedLog, stride_s: float = 1.0) -> list[int]:
+    """The log steps that can be a group's original frame, ``stride_s`` apart."""
+    return [
+        k
+        for k in frame_steps(log, stride_s)
+        if k + TWO_STAGE_AFTER < log.num_samples and log.ego_valid[k : k + TWO_STAGE_AFTER + 1].all()
+    ]
+
+
+def _followup_scene(
+    log, tracks, full: SceneMap, ego_lanes, k0: int, j: int, ego81, frames, step: int, identity
+) -> Scene:
+    """Follow-up ``j`` of the group at ``k0``, ``step`` steps into its rollout (40: now, 35: prev)."""
+    tracks_step = k0 + step
+    ego, agents, xy = synthetic_parts(ego81, frames, step, expert_future(tracks, k0, step))
+    chain = extend_unambiguous(list(log.lanes), ordered_unique(ego_lanes[tracks_step:]))
+    by_id = {lane.id: lane for lane in log.lanes}
+    command = command_along([by_id[i] for i in chain], xy) if chain else DrivingCommand.UNKNOWN
+    scene_map = crop_map(dataclasses.replace(full, route_lane_ids=route_lane_ids(list(log.lanes), chain)), xy)
+    extras = {
+        "source": log.source,
+        "log_id": log.log_id,
+        "ego_id": log.ego_id,
+        "step": int(tracks_step),
+        "notes": list(log.notes),
+        "source_files": list(log.source_files),
+        "followup": j,
+        **log.extras,
+    }
+    return Scene(
+        identity,
+        scene_map,
+        _lights(log, tracks_step, scene_map),
+        agents,
+        dataclasses.replace(ego, driving_command=command),
+        extras,
+    )
+
+
+def two_stage_scenes(log: RecordedLog, split: str, stride_s: float = 1.0) -> list[Scene]:
+    """Every group of the log: its original frame, the predecessor 0.5 s earlier and its follow-up pairs."""
+    tracks = world_tracks(log)
+    ego_lanes = [
+        lane if valid else None for lane, valid in zip(lanes_along(list(log.lanes), log.ego_pose), log.ego_valid)
+    ]
+    full = SceneMap(tuple(log.lanes), tuple(log.polygons), ())
+    out = []
+    for k in two_stage_steps(log, stride_s):
+        token = make_token(split, log.source, log.log_id, log.ego_id, k)
+        prev = make_token(split, log.source, log.log_id, log.ego_id, k - PREVIOUS_STEPS)
+        base = SceneIdentity(
+            token,
+            log.log_id,
+            int(round(k * SIM_DT_S * 1e6)),
+            family=log.source,
+            difficulty="recorded",
+            split=split,
+            role=SceneRole.ORIGINAL,
+            previous_token=prev,
+        )
+        original = cut_frame(log, tracks, k, base, ego_lanes)
+        seed = int.from_bytes(make_token("followups", log.source, log.log_id, log.ego_id, k).encode()[:8], "little")
+        rng = np.random.default_rng([seed, k])
+        count = int(rng.integers(FOLLOWUPS[0], FOLLOWUPS[1] + 1))
+        candidates = []
+        for lateral, factor in plan_grid(rng):
+            if len(candidates) == count:
+                break
+            ego81, frames = rollout_followup(tracks, full, k, perturb_plan(original.ego.future_poses, lateral, factor))
+            if usable_start(full, ego81):
+                candidates.append((ego81, frames))
+        pairs, synthetic = [], []
+        for j, (ego81, frames) in enumerate(candidates):
+            now_tok = make_token(split, log.source, log.log_id, log.ego_id, k, "syn", j, "now", synthetic=True)
+            prev_tok = make_token(split, log.source, log.log_id, log.ego_id, k, "syn", j, "prev", synthetic=True)
+            pairs.append((now_tok, prev_tok))
+            for step, tok, role, link in (
+                (NOW_STEP, now_tok, SceneRole.SYNTHETIC_NOW, prev_tok),
+                (PREV_STEP, prev_tok, SceneRole.SYNTHETIC_PREV, None),
+            ):
+                identity = dataclasses.replace(
+                    base,
+                    token=tok,
+                    role=role,
+                    original_token=token,
+                    previous_token=link,
+                    timestamp_us=int(round((k + step) * SIM_DT_S * 1e6)),
+                )
+                synthetic.append(_followup_scene(log, tracks, full, ego_lanes, k, j, ego81, frames, step, identity))
+        original = dataclasses.replace(original, identity=dataclasses.replace(base, followup_tokens=tuple(pairs)))
+        prev_id = dataclasses.replace(
+            base,
+            token=prev,
+            role=SceneRole.PREVIOUS,
+            previous_token=None,
+            original_token=token,
+            timestamp_us=int(round((k - PREVIOUS_STEPS) * SIM_DT_S * 1e6)),
+        )
+        out += [original, cut_frame(log, tracks, k - PREVIOUS_STEPS, prev_id, ego_lanes), *synthetic]
     return out

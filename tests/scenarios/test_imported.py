@@ -105,3 +105,18 @@ def test_a_sensor_log_imports_from_its_folder(cache, tmp_path):
     assert (
         done["skipped"] and done["skipped"][0]["file"].endswith("log-b") and "no frame" in done["skipped"][0]["reason"]
     )
+
+
+def test_two_stage_groups_from_a_log(cache, tmp_path):
+    """A group wherever 10 s of log follow the frame's -2 s: its original, its predecessor and follow-up pairs
+    rolled out from plans around the logged driver's; a two-stage run plays it."""
+    source = write_av2(tmp_path / "av2")
+    done = import_split("two", ImportOptions("av2", stages=2), [source])
+    doc = read_manifest(ensure_split("two"))
+    assert doc["config"]["kind"] == "two_stage"
+    (original,) = [row for row in doc["scenes"] if row["role"] == "original"]  # 110 steps: only the frame at 2 s
+    assert 1 <= len(original["followups"]) <= 20 and done["scenes"] == 2 + 2 * len(original["followups"])
+    roles = sorted({row["role"] for row in doc["scenes"]})
+    assert roles == ["original", "previous", "synthetic_now", "synthetic_prev"]
+    summary = run(RunConfig(agent="human", split="two", stages=2), tmp_path / "runs" / "two")
+    assert summary.invalid_scenes == 0 and summary.groups == 1 and summary.stage_two is not None
