@@ -95,6 +95,54 @@ def _lights(log: RecordedLog, k0: int, scene_map: SceneMap) -> tuple[TrafficLigh
     return tuple(out)
 
 
+def _ego_lanes(log: RecordedLog) -> list:
+    """The lane under the ego at every step (None where it is not observed or on no lane)."""
+    along = lanes_along(list(log.lanes), log.ego_pose)
+    return [lane if valid else None for lane, valid in zip(along, log.ego_valid)]
+
+
+def _identity(log: RecordedLog, split: str, k: int, role: SceneRole) -> SceneIdentity:
+    """The identity of the frame at step ``k``, linked to its predecessor 0.5 s earlier."""
+    token = make_token(split, log.source, log.log_id, log.ego_id, k)
+    prev = make_token(split, log.source, log.log_id, log.ego_id, k - PREVIOUS_STEPS)
+    return SceneIdentity(
+        token,
+        log.log_id,
+        int(round(k * SIM_DT_S * 1e6)),
+        family=log.source,
+        difficulty="recorded",
+        split=split,
+        role=role,
+        previous_token=prev,
+    )
+
+
+def _previous(log: RecordedLog, tracks: WorldTracks, base: SceneIdentity, k: int, ego_lanes: list) -> Scene:
+    """The predecessor 0.5 s before the frame ``base`` at step ``k`` (its EC pair)."""
+    identity = dataclasses.replace(
+        base,
+        token=base.previous_token,
+        role=SceneRole.PREVIOUS,
+        previous_token=None,
+        original_token=base.token,
+        timestamp_us=int(round((k - PREVIOUS_STEPS) * SIM_DT_S * 1e6)),
+    )
+    return cut_frame(log, tracks, k - PREVIOUS_STEPS, identity, ego_lanes)
+
+
+def _extras(log: RecordedLog, step: int, **more) -> dict:
+    return {
+        "source": log.source,
+        "log_id": log.log_id,
+        "ego_id": log.ego_id,
+        "step": int(step),
+        "notes": list(log.notes),
+        "source_files": list(log.source_files),
+        **more,
+        **log.extras,
+    }
+
+
 def cut_frame(log: RecordedLog, tracks: WorldTracks, k0: int, identity: SceneIdentity, ego_lanes: list) -> Scene:
     """The scene at log step ``k0`` (see the module's rules); ``ego_lanes``: the lane under the ego at every step
     (:func:`~evalkit.scenarios.recorded.maps.lanes_along`, None where it is not observed or on no lane)."""
@@ -117,48 +165,17 @@ def cut_frame(log: RecordedLog, tracks: WorldTracks, k0: int, identity: SceneIde
         future_poses=absolute_to_relative_poses(pose0, tracks.ego_pose[future_idx]),
         driving_command=command,
     )
-    extras = {
-        "source": log.source,
-        "log_id": log.log_id,
-        "ego_id": log.ego_id,
-        "step": int(k0),
-        "notes": list(log.notes),
-        "source_files": list(log.source_files),
-        **log.extras,
-    }
+    extras = _extras(log, k0)
     return Scene(identity, scene_map, _lights(log, k0, scene_map), cut_agents(tracks, k0, pose0[:2]), ego, extras)
 
 
 def one_stage_scenes(log: RecordedLog, split: str, stride_s: float = 1.0) -> list[Scene]:
     """Every scored frame of the log (role ``single``) and its predecessor 0.5 s earlier (role ``previous``)."""
-    tracks = world_tracks(log)
-    ego_lanes = [
-        lane if valid else None for lane, valid in zip(lanes_along(list(log.lanes), log.ego_pose), log.ego_valid)
-    ]
+    tracks, ego_lanes = world_tracks(log), _ego_lanes(log)
     out = []
     for k in frame_steps(log, stride_s):
-        token = make_token(split, log.source, log.log_id, log.ego_id, k)
-        prev = make_token(split, log.source, log.log_id, log.ego_id, k - PREVIOUS_STEPS)
-        base = SceneIdentity(
-            token,
-            log.log_id,
-            int(round(k * SIM_DT_S * 1e6)),
-            family=log.source,
-            difficulty="recorded",
-            split=split,
-            role=SceneRole.SINGLE,
-            previous_token=prev,
-        )
-        out.append(cut_frame(log, tracks, k, base, ego_lanes))
-        prev_id = dataclasses.replace(
-            base,
-            token=prev,
-            role=SceneRole.PREVIOUS,
-            previous_token=None,
-            original_token=token,
-            timestamp_us=int(round((k - PREVIOUS_STEPS) * SIM_DT_S * 1e6)),
-        )
-        out.append(cut_frame(log, tracks, k - PREVIOUS_STEPS, prev_id, ego_lanes))
+        base = _identity(log, split, k, SceneRole.SINGLE)
+        out += [cut_frame(log, tracks, k, base, ego_lanes), _previous(log, tracks, base, k, ego_lanes)]
     return out
 
 
@@ -187,16 +204,7 @@ def _followup_scene(
     by_id = {lane.id: lane for lane in log.lanes}
     command = command_along([by_id[i] for i in chain], xy) if chain else DrivingCommand.UNKNOWN
     scene_map = crop_map(dataclasses.replace(full, route_lane_ids=route_lane_ids(list(log.lanes), chain)), xy)
-    extras = {
-        "source": log.source,
-        "log_id": log.log_id,
-        "ego_id": log.ego_id,
-        "step": int(tracks_step),
-        "notes": list(log.notes),
-        "source_files": list(log.source_files),
-        "followup": j,
-        **log.extras,
-    }
+    extras = _extras(log, tracks_step, followup=j)
     return Scene(
         identity,
         scene_map,
@@ -209,25 +217,12 @@ def _followup_scene(
 
 def two_stage_scenes(log: RecordedLog, split: str, stride_s: float = 1.0) -> list[Scene]:
     """Every group of the log: its original frame, the predecessor 0.5 s earlier and its follow-up pairs."""
-    tracks = world_tracks(log)
-    ego_lanes = [
-        lane if valid else None for lane, valid in zip(lanes_along(list(log.lanes), log.ego_pose), log.ego_valid)
-    ]
+    tracks, ego_lanes = world_tracks(log), _ego_lanes(log)
     full = SceneMap(tuple(log.lanes), tuple(log.polygons), ())
     out = []
     for k in two_stage_steps(log, stride_s):
-        token = make_token(split, log.source, log.log_id, log.ego_id, k)
-        prev = make_token(split, log.source, log.log_id, log.ego_id, k - PREVIOUS_STEPS)
-        base = SceneIdentity(
-            token,
-            log.log_id,
-            int(round(k * SIM_DT_S * 1e6)),
-            family=log.source,
-            difficulty="recorded",
-            split=split,
-            role=SceneRole.ORIGINAL,
-            previous_token=prev,
-        )
+        base = _identity(log, split, k, SceneRole.ORIGINAL)
+        token = base.token
         original = cut_frame(log, tracks, k, base, ego_lanes)
         seed = int.from_bytes(make_token("followups", log.source, log.log_id, log.ego_id, k).encode()[:8], "little")
         rng = np.random.default_rng([seed, k])
@@ -258,13 +253,5 @@ def two_stage_scenes(log: RecordedLog, split: str, stride_s: float = 1.0) -> lis
                 )
                 synthetic.append(_followup_scene(log, tracks, full, ego_lanes, k, j, ego81, frames, step, identity))
         original = dataclasses.replace(original, identity=dataclasses.replace(base, followup_tokens=tuple(pairs)))
-        prev_id = dataclasses.replace(
-            base,
-            token=prev,
-            role=SceneRole.PREVIOUS,
-            previous_token=None,
-            original_token=token,
-            timestamp_us=int(round((k - PREVIOUS_STEPS) * SIM_DT_S * 1e6)),
-        )
-        out += [original, cut_frame(log, tracks, k - PREVIOUS_STEPS, prev_id, ego_lanes), *synthetic]
+        out += [original, _previous(log, tracks, base, k, ego_lanes), *synthetic]
     return out
