@@ -85,12 +85,11 @@ def progress(label: str, unit: str = "groups"):
 
 def ensure_split(name: str, num_logs: int | None = None, workers: int | None = None) -> Path:
     """A split's directory: an imported one's, or a built-in one's, generated (with progress) if it is not cached yet."""
-    from evalkit.scenarios.imported import imported_split
     from evalkit.scenarios.splits import MANIFEST, SPLITS, split_config, split_dir
     from evalkit.scenarios.splits import ensure_split as generate
 
-    if name not in SPLITS and imported_split(name) is not None:
-        return imported_split(name)["directory"]
+    if name not in SPLITS:  # an imported split (nothing to generate), or the error that names every known split
+        return generate(name)
     cfg = split_config(name, num_logs)
     if (split_dir(cfg) / MANIFEST).is_file():
         return split_dir(cfg)

@@ -11,7 +11,7 @@ on-disk layout is the one runs have always written, so older runs and shipped ar
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 from evalkit.config import RunConfig
@@ -166,30 +166,8 @@ class RunSummary:
             raise RunFileError(f"{source}: expected a JSON object, got {type(doc).__name__}")
         metric = _field(doc, "metric", (str,), source, "the headline metric's name", LEGACY_METRIC)
         number = (int, float)
-        known = {
-            "agent",
-            "split",
-            "stages",
-            "traffic",
-            "metric",
-            metric,
-            f"{metric}_exact",
-            "stage_one",
-            "stage_two",
-            "groups",
-            "scenes",
-            "valid_scenes",
-            "invalid_scenes",
-            "invalid_reasons",
-            "metric_version",
-            "split_version",
-            "config",
-            "config_hash",
-            "environment",
-            "wall_time_s",
-            "planner_latency_ms",
-            "over_budget_calls",
-        }
+        # the file's keys: the fields by name, but the headline score stored under its metric's name
+        known = {f.name for f in fields(cls)} - {"score", "score_exact", "extra"} | {metric, f"{metric}_exact"}
         return cls(
             agent=_field(doc, "agent", (str,), source, "the agent's name"),
             split=_field(doc, "split", (str,), source, "the split's name"),

@@ -17,6 +17,8 @@ from the lanes its logged path drives on. The rules:
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from evalkit.core.frames import normalize_angle
@@ -114,8 +116,6 @@ def group_roadblocks(lanes: list[Lane]) -> list[Lane]:
         for other in (lane.left_neighbor, lane.right_neighbor):
             if other in by_id and float(_direction(lane) @ _direction(by_id[other])) > 0.0:
                 parent[root(lane.id)] = root(other)
-    from dataclasses import replace
-
     return [replace(lane, roadblock_id=f"rb:{root(lane.id)}") for lane in lanes]
 
 
