@@ -105,6 +105,7 @@ def exact_followups(scene: Scene, agent_states: np.ndarray) -> tuple[Scene, Scen
             original_token=ident.token,
             previous_token=f"{ident.token}-exact-prev" if step == NOW_STEP else None,
             tags=ident.tags + ("exact",),
+            recorded=ident.recorded,
         )
         out.append(Scene(new_ident, scene.map, _shifted_lights(scene, step), agents, ego, {"exact_from": ident.token}))
     return out[0], out[1]

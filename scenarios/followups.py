@@ -124,7 +124,9 @@ def light_programme(
     return tuple(polygons), np.array(states, dtype=np.int8).reshape(len(polygons), num_states)
 
 
-def traffic_input_from_log(tracks: WorldTracks, full_map, k0: int) -> TrafficInput:
+def traffic_input_from_log(tracks: WorldTracks, full_map, k0: int, recorded: bool = False) -> TrafficInput:
+    """The objects near the expert over the 8 s rollout from log index ``k0``; ``recorded``: the log is a measured
+    one (:attr:`TrafficInput.recorded`)."""
     win = slice(k0, k0 + ROLLOUT_STATES)
     ego_xy = tracks.ego_pose[win, :2]
     near = np.hypot(tracks.x[:, win] - ego_xy[None, :, 0], tracks.y[:, win] - ego_xy[None, :, 1]) < RELEVANT_RADIUS_M
@@ -136,17 +138,19 @@ def traffic_input_from_log(tracks: WorldTracks, full_map, k0: int) -> TrafficInp
         scene_map=full_map,
         light_polygons=polygons,
         light_states=states,
+        recorded=recorded,
     )
 
 
 def rollout_followup(
-    tracks: WorldTracks, full_map, k0: int, plan_local: np.ndarray
+    tracks: WorldTracks, full_map, k0: int, plan_local: np.ndarray, recorded: bool = False
 ) -> tuple[np.ndarray, TrafficFrames]:
-    """Ego states (81, 11) and reactive traffic over t0 ... t0 + 8 s for one perturbed plan."""
+    """Ego states (81, 11) and reactive traffic over t0 ... t0 + 8 s for one perturbed plan (``recorded``: see
+    :func:`traffic_input_from_log`)."""
     state0 = initial_ego_state(tracks.ego_pose[k0], tracks.ego_velocity[k0], tracks.ego_acceleration[k0])
     states = simulate_plan(state0, plan_local)
     ego81 = _continue_like_expert(states, tracks.ego_pose, k0 + NOW_STEP)
-    frames = reactive_idm(traffic_input_from_log(tracks, full_map, k0), ego81)
+    frames = reactive_idm(traffic_input_from_log(tracks, full_map, k0, recorded), ego81)
     return ego81, frames
 
 

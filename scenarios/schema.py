@@ -8,7 +8,8 @@ JSON layout (every key required unless marked optional)::
 
     {"format": "evalkit.scene", "format_version": 1, "arrays": "TOKEN.npz",
      "identity": {"token", "log_id", "timestamp_us", "family", "difficulty", "split", "role",
-                  "original_token"?, "previous_token"?, "followup_tokens"?: [[now, prev], ...], "tags"?: [...]},
+                  "original_token"?, "previous_token"?, "followup_tokens"?: [[now, prev], ...], "tags"?: [...],
+                  "recorded"?: true (written only when true)},
      "map": {"lanes": [{"id", "num_points", "width_m", "speed_limit_mps", "is_connector", "roadblock_id",
                         "successors", "predecessors", "left_neighbor", "right_neighbor", "direction",
                         "num_polygon_points"?}],
@@ -131,6 +132,7 @@ def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray
             "previous_token": ident.previous_token,
             "followup_tokens": [list(p) for p in ident.followup_tokens],
             "tags": list(ident.tags),
+            **({"recorded": True} if ident.recorded else {}),
         },
         "map": {
             "lanes": [
@@ -430,6 +432,7 @@ def _scene_from_records(v: _Validator, doc: dict[str, Any]) -> Scene:
         previous_token=v.string(ident_doc, "previous_token", w, optional=True),
         followup_tokens=tuple((a, b) for a, b in pairs),
         tags=v.string_list(ident_doc, "tags", w, optional=True),
+        recorded="recorded" in ident_doc and v.boolean(ident_doc, "recorded", w),
     )
     expected_npz = f"{identity.token}.npz"
     if doc["arrays"] != expected_npz:

@@ -223,6 +223,9 @@ class SceneIdentity:
     followup_tokens: tuple[tuple[str, str], ...] = ()
     """Original scenes only: the (synthetic_now, synthetic_prev) token pairs of stage 2."""
     tags: tuple[str, ...] = ()
+    recorded: bool = False
+    """The objects' tracks are a measured log (imported recorded driving), not a simulated world's: their positions
+    and speeds jitter, and reactive traffic treats them by the recorded-log rules (:mod:`evalkit.core.traffic`)."""
 
 
 @dataclass(frozen=True)

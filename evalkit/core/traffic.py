@@ -34,6 +34,9 @@ from evalkit.core.types import AgentType, TrafficLightState, TrafficPolicy
 from evalkit.core.types import StateIndex as S
 
 PARKED_SPEED_MPS = 0.05
+RECORDED_MOVING_SPAN_M = 2.0
+"""A recorded vehicle is moving when some logged position lies this far from its first: measured speeds and
+positions jitter around a parked car (one Argoverse 2 car logged 0.2 m/s standing still), so its speed says nothing."""
 PATH_EXTENSION_M = 300.0
 LANE_PATH_LENGTH_M = 200.0
 STOP_LINE_MARGIN_M = 0.5
@@ -64,6 +67,10 @@ class TrafficInput(Tracks):
     path_samples: int | None = None
     """IDM vehicles' paths are made from the samples before this index only (None: all); the samples after it are a
     forecast that replayed objects follow but that is no path (a world extrapolated from one scene)."""
+    recorded: bool = False
+    """The tracks are a measured log (:attr:`~evalkit.core.scene.SceneIdentity.recorded`): a vehicle moves when its
+    logged positions do (:data:`RECORDED_MOVING_SPAN_M`), and its path is its logged one, never a lane it is snapped
+    onto. Generated worlds keep the speed test and the snapping their scores were made with."""
 
     @staticmethod
     def from_scene(scene: Scene) -> TrafficInput:
@@ -78,6 +85,7 @@ class TrafficInput(Tracks):
             scene_map=scene.map,
             light_polygons=tuple(polygons),
             light_states=np.array(states, dtype=np.int8).reshape(len(polygons), C.NUM_SIM_STATES),
+            recorded=scene.identity.recorded,
         )
 
 
@@ -150,11 +158,23 @@ def _vehicle_path(inp: TrafficInput, i: int) -> np.ndarray:
     heading = float(inp.heading[i, t0])
     xy0 = np.array([inp.x[i, t0], inp.y[i, t0]])
     if len(pts) < 2 or polyline_arclength(pts)[-1] < 2.0:
-        lane_path = _lane_path(inp.scene_map, xy0, heading)
+        lane_path = None if inp.recorded else _lane_path(inp.scene_map, xy0, heading)
         if lane_path is not None:
             return _extend(lane_path, heading)
         pts = np.vstack([xy0, xy0 + np.array([np.cos(heading), np.sin(heading)])])
     return _extend(pts, heading)
+
+
+def moving_vehicles(inp: TrafficInput) -> np.ndarray:
+    """(N,) the objects that move in their log: a logged speed above :data:`PARKED_SPEED_MPS`, or for recorded
+    tracks a logged position :data:`RECORDED_MOVING_SPAN_M` from the first one (see :class:`TrafficInput`)."""
+    valid = inp.valid
+    if not inp.recorded:
+        return np.any(valid & (inp.speed > PARKED_SPEED_MPS), axis=1)
+    first = np.argmax(valid, axis=1)
+    rows = np.arange(len(valid))
+    span = np.hypot(inp.x - inp.x[rows, first][:, None], inp.y - inp.y[rows, first][:, None])
+    return np.any(valid & (span >= RECORDED_MOVING_SPAN_M), axis=1)
 
 
 def _desired_speeds(inp: TrafficInput, xy: np.ndarray) -> np.ndarray:
@@ -271,8 +291,7 @@ class ReactiveTraffic:
         inp = self.inp = inp.subset(kept)
         n = len(inp.ids)
         self.num_states, self.step = num_states, 0
-        moving = np.array([np.any(inp.speed[i][inp.valid[i]] > PARKED_SPEED_MPS) for i in range(n)], dtype=bool)
-        is_idm = np.array([t == AgentType.VEHICLE for t in inp.types], bool) & inp.valid[:, t0] & moving
+        is_idm = np.array([t == AgentType.VEHICLE for t in inp.types], bool) & inp.valid[:, t0] & moving_vehicles(inp)
         self._frames = _replay(inp, num_states, np.ones(n, bool))
         idm = self.idm = np.where(is_idm)[0]
         if len(idm) == 0:

@@ -166,6 +166,7 @@ class Drive:
             SceneRole.SYNTHETIC_NOW,
             original_token=ident.token,
             tags=ident.tags + ("closed_loop",),
+            recorded=ident.recorded,
         )
         return Scene(
             identity,

@@ -114,6 +114,7 @@ def _identity(log: RecordedLog, split: str, k: int, role: SceneRole) -> SceneIde
         split=split,
         role=role,
         previous_token=prev,
+        recorded=True,
     )
 
 
@@ -231,7 +232,9 @@ def two_stage_scenes(log: RecordedLog, split: str, stride_s: float = 1.0) -> lis
         for lateral, factor in plan_grid(rng):
             if len(candidates) == count:
                 break
-            ego81, frames = rollout_followup(tracks, full, k, perturb_plan(original.ego.future_poses, lateral, factor))
+            ego81, frames = rollout_followup(
+                tracks, full, k, perturb_plan(original.ego.future_poses, lateral, factor), recorded=True
+            )
             if usable_start(full, ego81):
                 candidates.append((ego81, frames))
         pairs, synthetic = [], []

@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -168,3 +170,48 @@ def test_windowed_reactive_idm_moves_every_vehicle_exactly_as_projecting_onto_ev
                 assert np.array_equal(getattr(a, f), getattr(b, f)), (row["token"], f)
             checked += int(b.reactive.any())
     assert checked >= 10
+
+
+def recorded(scene):
+    return dataclasses.replace(scene, identity=dataclasses.replace(scene.identity, recorded=True))
+
+
+def test_a_recorded_parked_car_whose_speed_jitters_stays_parked_where_a_generated_one_drives_off():
+    # what an Argoverse 2 log holds for a parked car: speeds of 0.1-0.3 m/s and positions wandering by +-0.15 m
+    rng = np.random.default_rng(3)
+    x, y, heading, _ = constant_speed_track(40.0, 0.0, y=0.0)
+    jitter = (x + rng.uniform(-0.15, 0.15, x.shape), y + rng.uniform(-0.15, 0.15, y.shape), heading)
+    track = (*jitter, rng.uniform(0.1, 0.3, x.shape))
+    scene = make_scene(agents=agents_from([("parked", AgentType.VEHICLE, 4.5, 2.0, track)]))
+    ego = ego_states(0.0, x0=-60.0)
+    as_generated = reactive_idm(TrafficInput.from_scene(scene), ego)
+    as_recorded = reactive_idm(TrafficInput.from_scene(recorded(scene)), ego)
+    assert as_generated.reactive.tolist() == [True]  # the speed test: IDM drives it away at up to 1 m/s^2
+    assert as_generated.x[0, -1] - as_generated.x[0, 0] > 5.0
+    assert as_recorded.reactive.tolist() == [False]  # its positions never leave 2 m of the first: replayed
+    assert np.array_equal(as_recorded.x[0], scene.agents.x[0, T0:])
+
+
+def test_a_recorded_car_that_moves_2_m_is_reactive():
+    x, y, heading, speed = constant_speed_track(40.0, 0.5, y=0.0)  # 2.75 m over the 5.5 s log
+    scene = make_scene(agents=agents_from([("slow", AgentType.VEHICLE, 4.5, 2.0, (x, y, heading, speed))]))
+    frames = reactive_idm(TrafficInput.from_scene(recorded(scene)), ego_states(0.0, x0=-60.0))
+    assert frames.reactive.tolist() == [True]
+
+
+def test_a_recorded_car_with_a_short_logged_path_keeps_its_own_line_instead_of_jumping_onto_the_lane():
+    # 1.2 m off lane a's centreline (within its 4 m width + 0.5 m); it moves 2.1 m in its first 0.4 s of log, so
+    # its path points (kept 1 m apart) span 1.2 m, under the 2 m below which a generated car is put on the nearest
+    # lane's centreline
+    x = np.full(T0 + 41, 42.1)
+    x[:5] = [40.0, 40.6, 41.2, 41.8, 42.1]
+    speed = np.zeros_like(x)
+    speed[:4] = [6.0, 6.0, 6.0, 3.0]
+    track = (x, np.full_like(x, 1.2), np.zeros_like(x), speed)
+    scene = make_scene(agents=agents_from([("short", AgentType.VEHICLE, 4.5, 2.0, track)]))
+    ego = ego_states(0.0, x0=-60.0)
+    as_generated = reactive_idm(TrafficInput.from_scene(scene), ego)
+    as_recorded = reactive_idm(TrafficInput.from_scene(recorded(scene)), ego)
+    assert as_generated.y[0, 0] == pytest.approx(0.0, abs=1e-9)  # snapped: a 1.2 m jump at t = 0
+    assert as_recorded.reactive.tolist() == [True]
+    assert np.allclose(as_recorded.y[0], 1.2) and as_recorded.x[0, 0] == pytest.approx(x[T0])

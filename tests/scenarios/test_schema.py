@@ -1,3 +1,4 @@
+import dataclasses
 import io
 import json
 import zipfile
@@ -57,6 +58,17 @@ def test_round_trip_is_exact_and_byte_stable(tmp_path):
     again = save_scene(loaded, tmp_path / "b")
     assert again.read_bytes() == path.read_bytes()
     assert again.with_suffix(".npz").read_bytes() == path.with_suffix(".npz").read_bytes()
+
+
+def test_a_recorded_scene_says_so_and_a_generated_one_writes_nothing_new(tmp_path):
+    scene = rich_scene()
+    assert "recorded" not in json.loads(save_scene(scene, tmp_path / "g").read_text())["identity"]
+    marked = dataclasses.replace(scene, identity=dataclasses.replace(scene.identity, recorded=True))
+    path = save_scene(marked, tmp_path / "r")
+    assert json.loads(path.read_text())["identity"]["recorded"] is True
+    assert load_scene(path).identity.recorded and not load_scene(tmp_path / "g" / path.name).identity.recorded
+    edit_json(path, lambda d: d["identity"].__setitem__("recorded", "yes"))
+    expect_error(path, "identity.recorded", "true or false")
 
 
 def test_generated_scenes_round_trip(generated_dir):
