@@ -1,8 +1,10 @@
-"""Recorded driving, measured: per source of the shared real sample, the scenes imported and the import speed,
-then one-stage EPDMS of the baselines on them, and every scene where the logged human fails a multiplier before
-the human filter (the human is the reference: a failure of its own is a real infraction or a data limit).
+"""Recorded driving, measured: per source of the shared real sample, the scenes imported and the import speed, then
+for each baseline its one-stage EPDMS, two-stage EPDMS and closed-loop CLS on them, the NC / DAC / DDC pass rates
+beside a built-in split's, and every scene where the logged human fails a multiplier before the human filter (the
+human is the reference: a failure of its own is a real infraction or a data limit).
 
     python bench/real_data.py [--data ../shared/data/real] [--agents human,pdm-closed,...] [--out runs/real-data]
+                              [--builtin navtest-mini]
 
 Runs into a private cache (``OUT/cache``) so it never touches the user's splits.
 """
@@ -18,6 +20,35 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = {"av2": "av2-forecasting", "av2-sensor": "av2-sensor", "commonroad": "commonroad"}
 AGENTS = "human,pdm-closed,ego-mlp,constant-velocity,stop,geowam"
+MODES = (("one-stage", 1, "navsim"), ("two-stage", 2, "navsim"), ("closed-loop", 1, "closed-loop"))
+MULTIPLIERS = ("nc", "dac", "ddc", "tlc")
+
+
+def _run(agent: str, split: str, stages: int, mode: str, run_dir: Path, workers: int):
+    from evalkit.config import RunConfig
+    from evalkit.results.rundir import RunDir
+    from evalkit.run.runner import run
+
+    if RunDir(run_dir).finished:
+        return RunDir(run_dir).summary()
+    return run(RunConfig(agent=agent, split=split, stages=stages, mode=mode, workers=workers), run_dir)
+
+
+def _scored_rows(run_dir: Path, mode: str) -> list[dict]:
+    """The rows that carry a frame's own multipliers: one-stage frames, two-stage originals and follow-ups, drive
+    windows."""
+    import pyarrow.parquet as pq
+
+    roles = {"window"} if mode == "closed-loop" else {"single", "original", "synthetic_now"}
+    return [row for row in pq.read_table(run_dir / "scores.parquet").to_pylist() if row["role"] in roles]
+
+
+def _pass_rates(rows: list[dict]) -> str:
+    cells = []
+    for m in ("nc", "dac", "ddc"):
+        values = [row[f"raw_{m}"] for row in rows if row.get(f"raw_{m}") is not None]
+        cells.append(f"{100 * sum(v >= 1 for v in values) / max(len(values), 1):.0f}")
+    return "/".join(cells)
 
 
 def main() -> None:
@@ -26,56 +57,65 @@ def main() -> None:
     parser.add_argument("--agents", default=AGENTS)
     parser.add_argument("--out", default="runs/real-data")
     parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--builtin", default="navtest-mini", help="built-in one-stage split for the pass-rate table")
     args = parser.parse_args()
     out = Path(args.out)
     os.environ["EVALKIT_CACHE"] = str((out / "cache").resolve())
 
-    import pyarrow.parquet as pq
-
-    from evalkit.config import RunConfig
-    from evalkit.results.rundir import RunDir
-    from evalkit.run.runner import run
     from evalkit.scenarios.imported import ImportOptions, import_split
 
-    print(f"{'source':12s} {'logs':>5s} {'scene files':>11s} {'scored':>6s} {'import s':>8s} {'scenes/s':>8s}")
+    print(f"{'source':12s} {'stages':>6s} {'logs':>5s} {'scene files':>11s} {'import s':>8s} {'scenes/s':>8s}")
     splits = {}
     for source, folder in SOURCES.items():
-        start = time.perf_counter()
-        done = import_split(f"real-{source}", ImportOptions(source), [Path(args.data) / folder])
-        wall = time.perf_counter() - start
-        splits[source] = f"real-{source}"
-        print(
-            f"{source:12s} {done['logs']:5d} {done['scenes']:11d} {done['scenes'] // 2:6d} {wall:8.1f} "
-            f"{done['scenes'] / wall:8.1f}"
-        )
-    print()
-    header = "| agent | " + " | ".join(f"{s} EPDMS" for s in splits) + " |"
-    print(header + "\n|---|" + "---:|" * len(splits))
-    failures = []
+        for stages in (1, 2):
+            name = f"real-{source}-{stages}s"
+            start = time.perf_counter()
+            done = import_split(name, ImportOptions(source, stages=stages), [Path(args.data) / folder])
+            wall = time.perf_counter() - start
+            splits[source, stages] = name
+            print(
+                f"{source:12s} {stages:6d} {done['logs']:5d} {done['scenes']:11d} {wall:8.1f} "
+                f"{done['scenes'] / wall:8.1f}"
+            )
+    print("\none-stage EPDMS / two-stage EPDMS / closed-loop CLS (x 100; closed-loop drives end where their log does)")
+    print("| agent | " + " | ".join(SOURCES) + " |\n|---|" + "---:|" * len(SOURCES))
+    rates, failures = {}, []
     for agent in args.agents.split(","):
         cells = []
-        for source, split in splits.items():
-            run_dir = out / source / agent
-            cfg = RunConfig(agent=agent, split=split, stages=1, workers=args.workers)
-            summary = RunDir(run_dir).summary() if RunDir(run_dir).finished else run(cfg, run_dir)
-            cells.append(
-                f"{100 * summary.score:.1f}"
-                + (f" ({summary.invalid_scenes} invalid)" if summary.invalid_scenes else "")
-            )
-            if agent == "human":
-                rows = pq.read_table(run_dir / "scores.parquet").to_pylist()
-                for row in rows:
-                    raw = {m: row.get(f"raw_{m}") for m in ("nc", "dac", "ddc", "tlc")}
-                    bad = {m: v for m, v in raw.items() if v is not None and v < 1}
-                    if row["role"] == "single" and bad:
-                        detail = "; ".join(
-                            f"{m} {row.get(f'{m}_detail') or ''} at step {row.get(f'{m}_step')}" for m in bad
-                        )
-                        failures.append(f"{source} {row['token']}: {detail}")
+        for source in SOURCES:
+            parts = []
+            for label, stages, mode in MODES:
+                run_dir = out / source / label / agent
+                summary = _run(agent, splits[source, stages], stages, mode, run_dir, args.workers)
+                invalid = f" ({summary.invalid_scenes} invalid)" if summary.invalid_scenes else ""
+                parts.append(f"{100 * summary.score:.1f}{invalid}")
+                rows = _scored_rows(run_dir, mode)
+                if label == "one-stage":
+                    rates[agent, source] = _pass_rates(rows)
+                if agent == "human" and label != "two-stage":
+                    failures += _human_failures(source, label, rows)
+            cells.append(" / ".join(parts))
+        builtin_dir = out / "builtin" / args.builtin / agent
+        _run(agent, args.builtin, 1, "navsim", builtin_dir, args.workers)
+        rates[agent, "builtin"] = _pass_rates(_scored_rows(builtin_dir, "one-stage"))
         print(f"| {agent} | " + " | ".join(cells) + " |")
-    print(f"\nscored frames where the logged human fails a multiplier (before the filter): {len(failures)}")
+    print(f"\none-stage NC / DAC / DDC pass rates [%] (before the human filter), beside {args.builtin}")
+    print("| agent | " + " | ".join([*SOURCES, args.builtin]) + " |\n|---|" + "---:|" * (len(SOURCES) + 1))
+    for agent in args.agents.split(","):
+        print(f"| {agent} | " + " | ".join(rates[agent, s] for s in [*SOURCES, "builtin"]) + " |")
+    print(f"\nframes where the logged human fails a multiplier (before the filter): {len(failures)}")
     for line in failures:
         print(" ", line)
+
+
+def _human_failures(source: str, label: str, rows: list[dict]) -> list[str]:
+    out = []
+    for row in rows:
+        bad = [m for m in MULTIPLIERS if row.get(f"raw_{m}") is not None and row[f"raw_{m}"] < 1]
+        if bad:
+            detail = "; ".join(f"{m} {row.get(f'{m}_detail') or ''} at step {row.get(f'{m}_step')}" for m in bad)
+            out.append(f"{source} {label} {row['token']}: {detail}")
+    return out
 
 
 if __name__ == "__main__":

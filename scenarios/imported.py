@@ -157,6 +157,7 @@ def import_split(name: str, options: ImportOptions, paths: list[Path | str], pro
     counts (``scenes``, ``logs``, ``skipped``). An import of files already imported under this name does nothing."""
     from evalkit.scenarios.recorded.av2 import SourceError
     from evalkit.scenarios.recorded.frames import one_stage_scenes, two_stage_scenes
+    from evalkit.scenarios.recorded.world import save_world
     from evalkit.scenarios.splits import SPLITS
 
     if name in SPLITS:
@@ -186,6 +187,7 @@ def import_split(name: str, options: ImportOptions, paths: list[Path | str], pro
                     skipped.append({"file": label, "ego": log.ego_id, "reason": reason})
                     continue
                 logs += 1
+                save_world(log, partial)
                 for scene in scenes:
                     save_scene(scene, partial)
                     rows.append(_row(scene))

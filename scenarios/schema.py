@@ -99,7 +99,7 @@ class SceneFormatError(ValueError):
 
 
 # --- writing --------------------------------------------------------------------------------------
-def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
+def npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
     """An NPZ with fixed member timestamps, so identical arrays give identical bytes (np.savez stamps 'now')."""
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
@@ -116,6 +116,7 @@ def _npz_bytes(arrays: dict[str, np.ndarray]) -> bytes:
 def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """The JSON document and the arrays of a scene (what :func:`save_scene` writes)."""
     ident = scene.identity
+    map_doc, map_arrays = map_to_records(scene.map)
     doc: dict[str, Any] = {
         "format": FORMAT_NAME,
         "format_version": FORMAT_VERSION,
@@ -134,29 +135,7 @@ def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray
             "tags": list(ident.tags),
             **({"recorded": True} if ident.recorded else {}),
         },
-        "map": {
-            "lanes": [
-                {
-                    "id": ln.id,
-                    "num_points": int(len(ln.centerline)),
-                    "width_m": float(ln.width_m),
-                    "speed_limit_mps": float(ln.speed_limit_mps),
-                    "is_connector": bool(ln.is_connector),
-                    "roadblock_id": ln.roadblock_id,
-                    "successors": list(ln.successors),
-                    "predecessors": list(ln.predecessors),
-                    "left_neighbor": ln.left_neighbor,
-                    "right_neighbor": ln.right_neighbor,
-                    "direction": ln.direction.value,
-                    **({} if ln.polygon is None else {"num_polygon_points": int(len(ln.polygon))}),
-                }
-                for ln in scene.map.lanes
-            ],
-            "polygons": [
-                {"id": pg.id, "kind": pg.kind.value, "num_points": int(len(pg.ring))} for pg in scene.map.polygons
-            ],
-            "route_lane_ids": list(scene.map.route_lane_ids),
-        },
+        "map": map_doc,
         "traffic_lights": [{"id": tl.id, "lane_ids": list(tl.lane_ids)} for tl in scene.traffic_lights],
         "agents": {"ids": list(scene.agents.ids), "types": [t.value for t in scene.agents.types]},
         "ego": {
@@ -167,8 +146,7 @@ def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray
     }
     ag = scene.agents
     arrays = {
-        "map.lane_points": _concat([ln.centerline for ln in scene.map.lanes]),
-        "map.polygon_points": _concat([pg.ring for pg in scene.map.polygons]),
+        **{k: v for k, v in map_arrays.items() if k != "map.lane_polygon_points"},
         "traffic_lights.states": np.array([tl.states for tl in scene.traffic_lights], dtype=np.int8).reshape(
             len(scene.traffic_lights), _light_samples(scene.traffic_lights)
         ),
@@ -185,9 +163,48 @@ def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray
     }
     if scene.ego.future_poses is not None:
         arrays["ego.future_poses"] = np.asarray(scene.ego.future_poses, dtype=np.float64)
-    if any(ln.polygon is not None for ln in scene.map.lanes):
-        arrays["map.lane_polygon_points"] = _concat([ln.polygon for ln in scene.map.lanes if ln.polygon is not None])
+    if "map.lane_polygon_points" in map_arrays:
+        arrays["map.lane_polygon_points"] = map_arrays["map.lane_polygon_points"]
     return doc, arrays
+
+
+def map_to_records(scene_map: SceneMap) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """A map's part of the JSON document (``map``) and its arrays (``map.*``)."""
+    doc = {
+        "lanes": [
+            {
+                "id": ln.id,
+                "num_points": int(len(ln.centerline)),
+                "width_m": float(ln.width_m),
+                "speed_limit_mps": float(ln.speed_limit_mps),
+                "is_connector": bool(ln.is_connector),
+                "roadblock_id": ln.roadblock_id,
+                "successors": list(ln.successors),
+                "predecessors": list(ln.predecessors),
+                "left_neighbor": ln.left_neighbor,
+                "right_neighbor": ln.right_neighbor,
+                "direction": ln.direction.value,
+                **({} if ln.polygon is None else {"num_polygon_points": int(len(ln.polygon))}),
+            }
+            for ln in scene_map.lanes
+        ],
+        "polygons": [
+            {"id": pg.id, "kind": pg.kind.value, "num_points": int(len(pg.ring))} for pg in scene_map.polygons
+        ],
+        "route_lane_ids": list(scene_map.route_lane_ids),
+    }
+    arrays = {
+        "map.lane_points": _concat([ln.centerline for ln in scene_map.lanes]),
+        "map.polygon_points": _concat([pg.ring for pg in scene_map.polygons]),
+    }
+    if any(ln.polygon is not None for ln in scene_map.lanes):
+        arrays["map.lane_polygon_points"] = _concat([ln.polygon for ln in scene_map.lanes if ln.polygon is not None])
+    return doc, arrays
+
+
+def map_from_records(path: Path, doc: Any, arrays: dict[str, np.ndarray]) -> SceneMap:
+    """The map :func:`map_to_records` wrote, validated as a scene's is; errors name ``path`` and the field."""
+    return _read_map(_Validator(path, arrays), doc)
 
 
 def _light_samples(lights) -> int:
@@ -210,7 +227,7 @@ def save_scene(scene: Scene, directory: Path | str) -> Path:
     directory.mkdir(parents=True, exist_ok=True)
     doc, arrays = scene_to_records(scene)
     json_path = directory / f"{scene.token}.json"
-    atomic_write(directory / doc["arrays"], _npz_bytes(arrays))
+    atomic_write(directory / doc["arrays"], npz_bytes(arrays))
     atomic_write(json_path, (json.dumps(doc, indent=1, allow_nan=False) + "\n").encode())
     return json_path
 
@@ -335,7 +352,7 @@ SCENE_MAX_BYTES = 1 << 30
 damaged or a zip bomb."""
 
 
-def _npz_arrays(npz_path: Path) -> dict[str, np.ndarray]:
+def npz_arrays(npz_path: Path) -> dict[str, np.ndarray]:
     """The arrays of an NPZ, each member's header checked before anything is allocated: it must declare no more data
     than the member holds, and the archive unpack to at most :data:`SCENE_MAX_BYTES` (a header declaring a huge
     shape once made the loader try to allocate it). No pickles: object dtypes are refused."""
@@ -371,7 +388,7 @@ def _read_npz(v: _Validator, npz_path: Path) -> dict[str, np.ndarray]:
     if not npz_path.is_file():
         raise SceneFormatError(v.path, "arrays", str(npz_path.name), "an existing NPZ file next to the JSON")
     try:
-        return _npz_arrays(npz_path)
+        return npz_arrays(npz_path)
     except Exception as exc:  # numpy and zipfile raise many types for a damaged archive: one error names the file
         raise SceneFormatError(
             npz_path, "arrays", f"{type(exc).__name__}: {exc}", "an NPZ archive of plain (non-object) arrays"

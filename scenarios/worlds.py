@@ -8,6 +8,13 @@ is made: the scene's ego history and objects must come out of it bit for bit, or
 object's logged path, the whole road network, the traffic lights' programme ("lights change as generated") and the
 logged expert then exist for the whole drive.
 
+A scene imported from recorded driving (:mod:`evalkit.scenarios.imported`) drives in its *recorded* world: the log
+it was cut from, kept beside its split (:mod:`evalkit.scenarios.recorded.world`), with its whole map, every object's
+logged track (replayed, or IDM along its logged path) and its lights' logged states. A log ends: the drive's horizon
+is capped at the log's last sample (:attr:`DriveWorld.max_horizon_s`; the run's summary counts the drives it
+shortened), and only the logged driver's poses go on past it, at constant velocity, for a plan made in the log's
+last 4 s that asks for them (the human agent's).
+
 Any other scene (a user's, or one from an older generator) gets an *extrapolated* world: its objects continue at
 constant velocity after its 4 s, its lights hold their last state, its map is its own 100 m crop and its expert
 continues at constant velocity after its 8 logged poses. The world's ``source`` says which one a drive had.
@@ -21,6 +28,7 @@ import hashlib
 import io
 import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -33,6 +41,7 @@ from evalkit.core.scene import AGENT_T0_INDEX, Scene, SceneMap
 from evalkit.core.types import AgentType, DrivingCommand
 
 GENERATOR = "generator"
+RECORDED = "recorded"
 EXTRAPOLATED = "extrapolated"
 WORLD_MARGIN_S = C.NUM_SIM_STEPS * C.SIM_DT_S + 0.5
 """Log time a drive's world holds after its horizon [s]: the last frames' 4 s of object future and expert poses."""
@@ -48,7 +57,8 @@ class DriveWorld:
     index ``k0``, the road network ``full_map``, and how to give the driving command anywhere."""
 
     source: str
-    """:data:`GENERATOR` (the scene's own world simulated again) or :data:`EXTRAPOLATED` (from the scene alone)."""
+    """:data:`GENERATOR` (the scene's own world simulated again), :data:`RECORDED` (the log the scene was cut from)
+    or :data:`EXTRAPOLATED` (from the scene alone)."""
     tracks: WorldTracks
     k0: int
     full_map: SceneMap
@@ -57,14 +67,31 @@ class DriveWorld:
     command: DrivingCommand = DrivingCommand.UNKNOWN
     """An extrapolated world's command (the scene's own), everywhere."""
     logged_until: int | None = None
-    """Log index where an extrapolated world's logged samples end (the constant-velocity forecast begins); None: all
-    logged."""
+    """Log index where the logged samples end (the constant-velocity forecast begins); None: all logged."""
+    route: tuple = ()
+    """A recorded world's route: the lanes (:class:`~evalkit.core.scene.Lane`) its logged driver takes from ``k0``,
+    along which the driving command is given."""
 
     @property
     def num_steps_after_t0(self) -> int:
         return len(self.tracks.times_s) - 1 - self.k0
 
+    @property
+    def recorded(self) -> bool:
+        return self.source == RECORDED
+
+    @property
+    def max_horizon_s(self) -> float | None:
+        """The longest drive the world holds [s]: a recorded world's, to its log's last sample; None: no limit."""
+        if not self.recorded:
+            return None
+        return round((self.logged_until - 1 - self.k0) * C.SIM_DT_S, 1)
+
     def driving_command(self, ego_xy: np.ndarray) -> DrivingCommand:
+        if self.route:
+            from evalkit.scenarios.cutting import command_along
+
+            return command_along(list(self.route), np.asarray(ego_xy, dtype=np.float64))
         if self.spec is None:
             return self.command
         from evalkit.scenarios.cutting import driving_command
@@ -77,14 +104,17 @@ def world_steps(horizon_s: float) -> int:
     return int(round((horizon_s + WORLD_MARGIN_S) / C.SIM_DT_S))
 
 
-def scene_world(scene: Scene, horizon_s: float, cache: bool = True) -> DriveWorld:
+def scene_world(scene: Scene, horizon_s: float, cache: bool = True, split_dir: Path | None = None) -> DriveWorld:
     """The world of ``scene`` for a drive of ``horizon_s`` seconds: regenerated when the scene says from which world
-    of the current generator it was cut, extrapolated otherwise (see the module)."""
+    of the current generator it was cut, its log when it was imported from recorded driving (its world file lies in
+    ``split_dir``), extrapolated otherwise (see the module)."""
     from evalkit.scenarios.splits import GENERATOR_VERSION
 
     extras = scene.extras or {}
     if extras.get("generator") == GENERATOR_VERSION and "seed" in extras:
         return _regenerated(scene, horizon_s, cache)
+    if scene.identity.recorded and "world" in extras:
+        return recorded_world(scene, split_dir)
     return extrapolated_world(scene, horizon_s)
 
 
@@ -175,14 +205,15 @@ def _read_tracks(path) -> WorldTracks:
 
 
 def _check_holds(world: DriveWorld, scene: Scene) -> None:
-    """The regenerated log must hold the scene bit for bit: its ego history and its objects' samples."""
+    """The world's log (regenerated, or recorded) must hold the scene bit for bit: its ego history and its objects'
+    samples."""
     k0, tracks = world.k0, world.tracks
     hist = len(scene.ego.history_pose)
     if k0 - hist + 1 < 0 or world.num_steps_after_t0 < C.NUM_SIM_STEPS:
         raise WorldError(f"scene {scene.token}: its world's log does not reach around log index {k0}")
     if not np.array_equal(tracks.ego_pose[k0 - hist + 1 : k0 + 1], scene.ego.history_pose):
         raise WorldError(
-            f"scene {scene.token}: the regenerated world's expert is not the scene's ego (another generator?)"
+            f"scene {scene.token}: the {world.source} world's expert is not the scene's ego (another generator or log?)"
         )
     index = {oid: i for i, oid in enumerate(tracks.ids)}
     window = slice(k0 - AGENT_T0_INDEX, k0 - AGENT_T0_INDEX + scene.agents.x.shape[1])
@@ -190,8 +221,78 @@ def _check_holds(world: DriveWorld, scene: Scene) -> None:
         i = index.get(oid)
         if i is None or not np.array_equal(tracks.x[i, window], scene.agents.x[j]):
             raise WorldError(
-                f"scene {scene.token}: object {oid!r} of the scene is not in its regenerated world as logged"
+                f"scene {scene.token}: object {oid!r} of the scene is not in its {world.source} world as logged"
             )
+
+
+# --- the recorded log ---------------------------------------------------------------------------------------------
+def recorded_world(scene: Scene, split_dir: Path | None) -> DriveWorld:
+    """The log ``scene`` was cut from (``extras["world"]`` in ``split_dir/worlds``), its route from the scene's log
+    step on; the tracks continue :data:`WORLD_MARGIN_S` past the log's end at constant velocity (see the module)."""
+    from evalkit.scenarios.recorded.maps import extend_unambiguous, lanes_along, ordered_unique, route_lane_ids
+    from evalkit.scenarios.recorded.world import DIRECTORY, load_world
+    from evalkit.scenarios.schema import SceneFormatError
+
+    name, k0 = str(scene.extras["world"]), scene.extras.get("step")
+    if split_dir is None:
+        raise WorldError(f"scene {scene.token}: its recorded world {name!r} lies with its split; no split directory")
+    if not isinstance(k0, int):
+        raise WorldError(f"scene {scene.token}: extras.step: expected the log step the scene was cut at, got {k0!r}")
+    try:
+        tracks, full, _ = load_world(Path(split_dir) / DIRECTORY / f"{name}.json")
+    except SceneFormatError as exc:
+        raise WorldError(f"scene {scene.token}: its recorded world: {exc}") from None
+    steps = len(tracks.times_s)
+    if not (AGENT_T0_INDEX <= k0 < steps - C.NUM_SIM_STEPS):
+        raise WorldError(f"scene {scene.token}: log step {k0} is not inside its world's {steps} samples")
+    lanes = list(full.lanes)
+    chain = extend_unambiguous(lanes, ordered_unique(lanes_along(lanes, tracks.ego_pose[k0:])))
+    by_id = {lane.id: lane for lane in lanes}
+    full = SceneMap(full.lanes, full.polygons, route_lane_ids(lanes, chain))
+    world = DriveWorld(
+        RECORDED,
+        _continued(tracks, world_steps(0.0)),
+        k0,
+        full,
+        command=scene.ego.driving_command,
+        logged_until=steps,
+        route=tuple(by_id[i] for i in chain),
+    )
+    _check_holds(world, scene)
+    return world
+
+
+def _continued(tracks: WorldTracks, extra: int) -> WorldTracks:
+    """``tracks`` with ``extra`` more samples: objects and the expert at constant velocity, lights held."""
+    x, y, heading, speed, valid = _continue_tracks(
+        tracks.x, tracks.y, tracks.heading, tracks.speed, tracks.valid, extra
+    )
+    pose = tracks.ego_pose
+    dt = (np.arange(extra) + 1) * C.SIM_DT_S
+    velocity = (pose[-1, :2] - pose[-2, :2]) / C.SIM_DT_S
+    more = np.column_stack(
+        [pose[-1, 0] + velocity[0] * dt, pose[-1, 1] + velocity[1] * dt, np.full(extra, pose[-1, 2])]
+    )
+    hold = lambda a: np.concatenate([a, np.repeat(a[..., -1:], extra, axis=-1)], axis=-1)
+    return WorldTracks(
+        ids=tracks.ids,
+        types=tracks.types,
+        length_m=tracks.length_m,
+        width_m=tracks.width_m,
+        x=x,
+        y=y,
+        heading=heading,
+        speed=speed,
+        valid=valid,
+        times_s=np.arange(len(tracks.times_s) + extra) * C.SIM_DT_S + tracks.times_s[0],
+        ego_pose=np.vstack([pose, more]),
+        ego_velocity=np.vstack([tracks.ego_velocity, np.repeat(tracks.ego_velocity[-1:], extra, axis=0)]),
+        ego_acceleration=np.vstack([tracks.ego_acceleration, np.zeros((extra, 2))]),
+        ego_crashed=np.concatenate([tracks.ego_crashed, np.zeros(extra, bool)]),
+        light_ids=tracks.light_ids,
+        light_lane_ids=tracks.light_lane_ids,
+        light_states=hold(tracks.light_states),
+    )
 
 
 # --- a world from the scene alone ---------------------------------------------------------------------------------

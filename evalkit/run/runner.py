@@ -213,6 +213,7 @@ def closed_loop_summary(cfg: RunConfig, groups: list[GroupResult]) -> dict:
     for g in groups:
         source = (g.drive or {}).get("world", "none")
         sources[source] = sources.get(source, 0) + 1
+    capped = sum(bool((g.drive or {}).get("horizon_capped_by_log")) for g in groups)
     return {
         "epdms_windowed": float(np.mean(windowed)) if windowed else None,
         "closed_loop": {
@@ -221,6 +222,7 @@ def closed_loop_summary(cfg: RunConfig, groups: list[GroupResult]) -> dict:
             "replan_hz": cfg.replan_hz,
             "window_metric_version": definition(cfg.metric).version,
             "worlds": sources,
+            **({"drives_capped_by_log": capped} if capped else {}),
             "planner_calls": int(sum((g.drive or {}).get("planner_calls", 0) for g in groups)),
         },
     }

@@ -18,7 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -70,6 +70,7 @@ def drive_traffic_input(world: DriveWorld, num_states: int) -> TrafficInput:
         light_polygons=polygons,
         light_states=states,
         path_samples=path_samples,
+        recorded=world.recorded,
     )
 
 
@@ -94,6 +95,10 @@ class Drive:
     on, :meth:`execute` runs its plan until the next re-planning, :attr:`done` says when the horizon is reached."""
 
     def __init__(self, scene: Scene, world: DriveWorld, settings: DriveSettings = DriveSettings()):
+        cap = world.max_horizon_s
+        self.capped_by_log = cap is not None and settings.horizon_s > cap
+        if self.capped_by_log:  # a recorded log ends: the drive does too (DriveSettings refuses a cap under 4 s)
+            settings = replace(settings, horizon_s=cap)
         if world.num_steps_after_t0 < settings.num_steps + C.NUM_SIM_STEPS:
             raise ValueError(
                 f"scene {scene.token}: its world holds {world.num_steps_after_t0} steps after t = 0, a drive "
@@ -280,6 +285,10 @@ def _reference_key(scene: Scene, world: DriveWorld, settings: DriveSettings) -> 
         digest.update(str(part).encode() + b"|")
     digest.update(np.ascontiguousarray(scene.ego.history_pose).tobytes())
     digest.update(np.ascontiguousarray(scene.agents.x).tobytes())
+    if world.recorded:  # a re-import with another converter may keep the tokens: the log itself decides
+        for array in (world.tracks.x, world.tracks.y, world.tracks.ego_pose):
+            digest.update(np.ascontiguousarray(array).tobytes())
+        digest.update(str(len(world.full_map.lanes)).encode())
     return digest.hexdigest()[:24]
 
 

@@ -89,7 +89,7 @@ class ClosedLoopEnv(PseudoSimEnv):
         self._start = None
         try:
             self._start = self.scene(token)
-            world = scene_world(self._start, self.settings.horizon_s)
+            world = scene_world(self._start, self.settings.horizon_s, split_dir=self.split_dir)
             self._drive = Drive(self._start, world, self.settings)
         except SceneFormatError as exc:
             return self._ended_at_reset(unreadable_record(token, token, self._rows.get(token, {}), str(exc), CLS.name))
@@ -169,7 +169,7 @@ class ClosedLoopEnv(PseudoSimEnv):
         scored = sorted(self._windows, key=lambda x: x[0])
         windows = [self._window_record(i, w, scene, score, ec) for i, (w, scene, score, ec) in enumerate(scored)]
         progress = drive.progress_m()
-        reference = reference_progress_m(start, drive.world, self.settings, cache=self.reference_cache)
+        reference = reference_progress_m(start, drive.world, drive.settings, cache=self.reference_cache)
         values = drive_values([r.values for r in windows], progress, reference)
         evidence = {}
         for m in CLS.names:
@@ -210,7 +210,8 @@ class ClosedLoopEnv(PseudoSimEnv):
         drive = self._drive
         poses = drive.states[: drive.step + 1][:, [S.X, S.Y, S.HEADING]]
         return {
-            "horizon_s": self.settings.horizon_s,
+            "horizon_s": drive.settings.horizon_s,
+            **({"horizon_capped_by_log": True} if drive.capped_by_log else {}),
             "replan_hz": self.settings.replan_hz,
             "steps": int(drive.step),
             "planner_calls": len(drive.calls),

@@ -84,6 +84,11 @@ def world_tracks(log: RecordedLog) -> WorldTracks:
     )
 
 
+def world_name(log: RecordedLog) -> str:
+    """The name of the log's world file (:mod:`~evalkit.scenarios.recorded.world`): one per (source, log, ego)."""
+    return make_token("world", log.source, log.log_id, log.ego_id)
+
+
 def _lights(log: RecordedLog, k0: int, scene_map: SceneMap) -> tuple[TrafficLight, ...]:
     idx = np.clip(k0 + np.arange(AGENT_NUM_SAMPLES) - AGENT_T0_INDEX, 0, log.num_samples - 1)
     ids = {lane.id for lane in scene_map.lanes}
@@ -139,6 +144,7 @@ def _extras(log: RecordedLog, step: int, **more) -> dict:
         "step": int(step),
         "notes": list(log.notes),
         "source_files": list(log.source_files),
+        "world": world_name(log),
         **more,
         **log.extras,
     }

@@ -4,6 +4,7 @@ and converter, that an interrupted or partly bad import never corrupts."""
 import json
 import shutil
 
+import numpy as np
 import pytest
 
 from evalkit.cli import main
@@ -11,6 +12,7 @@ from evalkit.config import RunConfig
 from evalkit.run.runner import run
 from evalkit.scenarios import imported
 from evalkit.scenarios.imported import ImportOptions, SplitImportError, import_split, imported_split
+from evalkit.scenarios.recorded.commonroad import read_scenario
 from evalkit.scenarios.splits import ensure_split, read_manifest, split_version
 from tests.scenarios.recorded.fixtures import write_av2, write_av2_sensor, write_commonroad
 
@@ -120,3 +122,20 @@ def test_two_stage_groups_from_a_log(cache, tmp_path):
     assert roles == ["original", "previous", "synthetic_now", "synthetic_prev"]
     summary = run(RunConfig(agent="human", split="two", stages=2), tmp_path / "runs" / "two")
     assert summary.invalid_scenes == 0 and summary.groups == 1 and summary.stage_two is not None
+
+
+def test_an_imported_split_drives_closed_loop_in_its_logs(cache, tmp_path):
+    source = write_commonroad(tmp_path / "cr" / "a.xml")
+    import_split("cr-cl", ImportOptions("commonroad"), [source])
+    out = tmp_path / "runs" / "cl"
+    summary = run(RunConfig(agent="human", split="cr-cl", stages=1, mode="closed-loop"), out)
+    closed = summary.extra["closed_loop"]
+    assert summary.invalid_scenes == 0 and closed["worlds"] == {"recorded": summary.groups}
+    assert closed["drives_capped_by_log"] == summary.groups  # a 10 s log: no 15 s drive fits
+    group = json.loads(next((out / "groups").glob("*.json")).read_text())
+    drive = group["drive"]
+    assert drive["horizon_capped_by_log"] and drive["horizon_s"] < 15.0 and drive["world"] == "recorded"
+    assert len(drive["poses"]) == round(drive["horizon_s"] / 0.1) + 1
+    # the human replays the logged driver: the drive ends where the log does, within the tracker's error
+    log_end = read_scenario(source)[0].ego_pose[-1]
+    assert np.hypot(*(np.array(drive["poses"][-1][:2]) - log_end[:2])) < 1.0

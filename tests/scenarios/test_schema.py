@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from evalkit.core.types import AgentType
-from evalkit.scenarios.schema import SceneFormatError, _npz_bytes, load_scene, save_scene
+from evalkit.scenarios.schema import SceneFormatError, load_scene, npz_bytes, save_scene
 from tests.helpers import agents_from, constant_speed_track, corridor_map, make_scene, red_light
 
 
@@ -96,7 +96,7 @@ def edit_npz(path, fn):
     with np.load(npz) as data:
         arrays = {k: data[k] for k in data.files}
     fn(arrays)
-    npz.write_bytes(_npz_bytes(arrays))
+    npz.write_bytes(npz_bytes(arrays))
 
 
 def expect_error(path, field, expected_fragment):
@@ -368,7 +368,7 @@ def pristine_npz(tmp_path_factory) -> bytes:
 
 @settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(st.integers(0, 10_000), st.binary(min_size=1, max_size=64))
-def test_corrupted_npz_bytes_give_only_a_scene_format_error(saved, pristine_npz, offset, garbage):
+def test_corruptednpz_bytes_give_only_a_scene_format_error(saved, pristine_npz, offset, garbage):
     npz, original = saved.with_suffix(".npz"), pristine_npz
     at = offset % len(original)
     npz.write_bytes(original[:at] + garbage + original[at + len(garbage) :])

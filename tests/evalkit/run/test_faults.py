@@ -248,13 +248,13 @@ def damaged_copy(clean, tiny_navhard, tmp_path, monkeypatch):
 
 
 def _speed_1e6(split_dir, token):
-    from evalkit.scenarios.schema import _npz_bytes
+    from evalkit.scenarios.schema import npz_bytes
 
     npz = split_dir / f"{token}.npz"
     with np.load(npz) as data:
         arrays = {k: data[k].copy() for k in data.files}
     arrays["ego.history_velocity"][-1, 0] = 1.0e6
-    npz.write_bytes(_npz_bytes(arrays))
+    npz.write_bytes(npz_bytes(arrays))
 
 
 @pytest.mark.parametrize(
