@@ -55,7 +55,16 @@ from evalkit.core.scene import (
 )
 from evalkit.core.tracker import initial_ego_state, simulate_plan
 from evalkit.core.traffic import TrafficFrames, TrafficInput, simulate_traffic
-from evalkit.core.types import STATE_SIZE, AgentType, DrivingCommand, TrafficPolicy, Trajectory, TrajectoryError
+from evalkit.core.types import (
+    STATE_SIZE,
+    AgentType,
+    DrivingCommand,
+    TrafficPolicy,
+    Trajectory,
+    TrajectoryError,
+    agent_type,
+)
+from evalkit.core.validation import check_scene
 from evalkit.metrics.comfort import extended_comfort, history_series
 from evalkit.metrics.context import map_layers, observation_from_traffic
 from evalkit.metrics.definition import EPDMS, MetricDefinition, definition
@@ -281,18 +290,21 @@ def _object_arrays(ids, types, length_m, width_m, x, y, heading, speed, velocity
     valid = np.ones(shape, dtype=bool) if valid is None else np.asarray(valid, dtype=bool)
     if valid.shape != shape:
         raise ValueError(f"valid: expected shape {shape}, got {valid.shape}")
-    types = tuple(AgentType(t) for t in types)
+    types = tuple(agent_type(t) for t in types)
     length = np.asarray(length_m, dtype=np.float64).reshape(len(ids))
     width = np.asarray(width_m, dtype=np.float64).reshape(len(ids))
+    speed = _object_speed(speed, velocity_xy, shape)
+    # what an unobserved sample holds is no value (a log's NaN there is fine); an observed NaN is refused later
+    unobserved = lambda a: np.where(valid, a, 0.0)
     return (
         tuple(ids),
         types,
         length,
         width,
-        x,
-        arrays["y"],
-        arrays["heading"],
-        _object_speed(speed, velocity_xy, shape),
+        unobserved(x),
+        unobserved(arrays["y"]),
+        unobserved(arrays["heading"]),
+        unobserved(speed),
         valid,
     )
 
@@ -367,6 +379,7 @@ def build_scene(
     driving_command: DrivingCommand = DrivingCommand.UNKNOWN,
     token: str = "scene",
     role: SceneRole = SceneRole.SINGLE,
+    recorded: bool = False,
 ) -> Scene:
     """A scene from plain values, for :func:`score_plan` and :func:`score_rollout`.
 
@@ -379,6 +392,11 @@ def build_scene(
       world poses, body-frame velocity and acceleration, the last row equal to the current state) for HC; None for
       a scene with no past (HC = 1).
     - ``role``: :class:`~evalkit.core.scene.SceneRole`; real frames (single, original) get the human filter.
+    - ``recorded``: the objects are a measured log (reactive traffic then uses the recorded-log rules,
+      :attr:`~evalkit.core.scene.SceneIdentity.recorded`).
+
+    The scene is checked by :func:`evalkit.core.validation.check_scene`, the rules a scene file is held to as well:
+    a :class:`~evalkit.core.validation.SceneError` names the field that breaks one.
     """
     pose = np.asarray(ego_pose, dtype=np.float64).reshape(3)
     if history is None:
@@ -398,18 +416,26 @@ def build_scene(
     future = (
         None if human_poses is None else np.asarray(human_poses, dtype=np.float64).reshape(C.TRAJECTORY_NUM_POSES, 3)
     )
-    scene_map = SceneMap(tuple(lanes), tuple(polygons), tuple(route_lane_ids))
-    known = {lane.id for lane in lanes}
-    for lane_id in route_lane_ids:
-        if lane_id not in known:
-            raise ValueError(f"route_lane_ids: {lane_id!r} is not the id of a lane in lanes")
+    try:
+        command = DrivingCommand(driving_command)
+    except ValueError:
+        allowed = ", ".join(repr(c.value) for c in DrivingCommand)
+        raise ValueError(f"driving_command: expected one of {allowed}, got {driving_command!r}") from None
     identity = SceneIdentity(
-        token, log_id=token, timestamp_us=0, family="user", difficulty="unknown", split="user", role=role
+        token,
+        log_id=token,
+        timestamp_us=0,
+        family="user",
+        difficulty="unknown",
+        split="user",
+        role=role,
+        recorded=bool(recorded),
     )
-    return Scene(
+    scene = Scene(
         identity,
-        scene_map,
+        SceneMap(tuple(lanes), tuple(polygons), tuple(route_lane_ids)),
         tuple(traffic_lights),
         objects if objects is not None else AgentTracks.empty(),
-        EgoLog(hist_pose, hist_vel, hist_acc, future, driving_command),
+        EgoLog(hist_pose, hist_vel, hist_acc, future, command),
     )
+    return check_scene(scene)

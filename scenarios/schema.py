@@ -69,6 +69,7 @@ from evalkit.core.scene import (
     read_only,
 )
 from evalkit.core.types import PLAN_MAX_ABS_HEADING_RAD, PLAN_MAX_ABS_M, AgentType, DrivingCommand, TrafficLightState
+from evalkit.core.validation import SceneError, check_scene
 
 FORMAT_NAME = "evalkit.scene"
 FORMAT_VERSION = 1
@@ -222,7 +223,9 @@ def _concat(parts: list[np.ndarray]) -> np.ndarray:
 
 
 def save_scene(scene: Scene, directory: Path | str) -> Path:
-    """Write ``TOKEN.json`` and ``TOKEN.npz`` into ``directory`` atomically; returns the JSON path."""
+    """Write ``TOKEN.json`` and ``TOKEN.npz`` into ``directory`` atomically; returns the JSON path. The scene must
+    pass :func:`~evalkit.core.validation.check_scene` (a :class:`~evalkit.core.validation.SceneError` otherwise)."""
+    check_scene(scene)  # a scene that breaks a rule is never written (it would not load)
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
     doc, arrays = scene_to_records(scene)
@@ -422,9 +425,11 @@ def load_scene(path: Path | str) -> Scene:
         raise v.fail("arrays", arrays_name, "a file name beside the JSON (no directories)")
     v.arrays = _read_npz(v, path.parent / arrays_name)
     try:
-        return read_only(_scene_from_records(v, doc))
+        return read_only(check_scene(_scene_from_records(v, doc)))
     except SceneFormatError:
         raise
+    except SceneError as exc:  # a well-formed file whose scene breaks a rule every scene is held to
+        raise SceneFormatError(path, exc.field, exc.found, exc.expected) from None
     except Exception as exc:  # what the field checks did not foresee is still a damaged file, named as such
         raise SceneFormatError(path, "<scene>", f"{type(exc).__name__}: {exc}", "a consistent scene") from None
 

@@ -35,8 +35,11 @@ from evalkit.core.types import StateIndex as S
 
 PARKED_SPEED_MPS = 0.05
 RECORDED_MOVING_SPAN_M = 2.0
-"""A recorded vehicle is moving when some logged position lies this far from its first: measured speeds and
-positions jitter around a parked car (one Argoverse 2 car logged 0.2 m/s standing still), so its speed says nothing."""
+RECORDED_MOVING_SPEED_MPS = 0.5
+"""A recorded vehicle is moving when some logged position lies :data:`RECORDED_MOVING_SPAN_M` from its first *and*
+its logged speed reaches this: measured speeds jitter around a parked car (Argoverse 2 logs 0.1-0.3 m/s for cars
+standing still), and a tracker's box can jump metres when it re-fits a parked car (one Argoverse 2 track moves
+3.6 m at a logged speed of at most 0.1 m/s); neither alone says it drives."""
 PATH_EXTENSION_M = 300.0
 LANE_PATH_LENGTH_M = 200.0
 STOP_LINE_MARGIN_M = 0.5
@@ -69,7 +72,7 @@ class TrafficInput(Tracks):
     forecast that replayed objects follow but that is no path (a world extrapolated from one scene)."""
     recorded: bool = False
     """The tracks are a measured log (:attr:`~evalkit.core.scene.SceneIdentity.recorded`): a vehicle moves when its
-    logged positions do (:data:`RECORDED_MOVING_SPAN_M`), and its path is its logged one, never a lane it is snapped
+    logged positions and speed both say so (:data:`RECORDED_MOVING_SPEED_MPS`), and its path is its logged one, never a lane it is snapped
     onto. Generated worlds keep the speed test and the snapping their scores were made with."""
 
     @staticmethod
@@ -167,14 +170,16 @@ def _vehicle_path(inp: TrafficInput, i: int) -> np.ndarray:
 
 def moving_vehicles(inp: TrafficInput) -> np.ndarray:
     """(N,) the objects that move in their log: a logged speed above :data:`PARKED_SPEED_MPS`, or for recorded
-    tracks a logged position :data:`RECORDED_MOVING_SPAN_M` from the first one (see :class:`TrafficInput`)."""
+    tracks a logged position :data:`RECORDED_MOVING_SPAN_M` from the first one at a logged speed reaching
+    :data:`RECORDED_MOVING_SPEED_MPS` (see :class:`TrafficInput`)."""
     valid = inp.valid
     if not inp.recorded:
         return np.any(valid & (inp.speed > PARKED_SPEED_MPS), axis=1)
     first = np.argmax(valid, axis=1)
     rows = np.arange(len(valid))
     span = np.hypot(inp.x - inp.x[rows, first][:, None], inp.y - inp.y[rows, first][:, None])
-    return np.any(valid & (span >= RECORDED_MOVING_SPAN_M), axis=1)
+    fast = np.any(valid & (inp.speed >= RECORDED_MOVING_SPEED_MPS), axis=1)
+    return np.any(valid & (span >= RECORDED_MOVING_SPAN_M), axis=1) & fast
 
 
 def _desired_speeds(inp: TrafficInput, xy: np.ndarray) -> np.ndarray:

@@ -74,6 +74,35 @@ class AgentType(str, Enum):
         return self not in (AgentType.VEHICLE, AgentType.PEDESTRIAN, AgentType.BICYCLE)
 
 
+AV2_TYPES = {
+    "vehicle": AgentType.VEHICLE,
+    "bus": AgentType.VEHICLE,
+    "pedestrian": AgentType.PEDESTRIAN,
+    "cyclist": AgentType.BICYCLE,
+    "motorcyclist": AgentType.BICYCLE,
+    "riderless_bicycle": AgentType.BICYCLE,
+    "static": AgentType.GENERIC_OBJECT,
+    "background": AgentType.GENERIC_OBJECT,
+    "construction": AgentType.GENERIC_OBJECT,
+    "unknown": AgentType.GENERIC_OBJECT,
+}
+"""Argoverse 2 Motion Forecasting's ``object_type`` values as evalkit types (a bus drives as a vehicle; riders and
+riderless bicycles are bicycles; static, background, construction and unknown objects are generic obstacles)."""
+
+
+def agent_type(value) -> AgentType:
+    """``value`` (an :class:`AgentType`, its value, or an Argoverse 2 ``object_type``) as an :class:`AgentType`."""
+    if isinstance(value, AgentType):
+        return value
+    try:
+        return AgentType(value)
+    except ValueError:
+        if value in AV2_TYPES:
+            return AV2_TYPES[value]
+    ours = ", ".join(repr(t.value) for t in AgentType)
+    raise ValueError(f"object type {value!r}: expected one of {ours}, or an Argoverse 2 type ({', '.join(AV2_TYPES)})")
+
+
 class DrivingCommand(str, Enum):
     """High-level route command given to the agent; ``one_hot`` follows NAVSIM's (left, straight, right, unknown)."""
 

@@ -28,23 +28,12 @@ import numpy as np
 
 from evalkit.core.constants import SIM_DT_S
 from evalkit.core.scene import MapPolygon, PolygonKind
-from evalkit.core.types import AgentType
+from evalkit.core.types import AV2_TYPES, AgentType
 from evalkit.scenarios.recorded.log import RecordedLog, object_tracks
 from evalkit.scenarios.recorded.maps import clean_ring, group_roadblocks, intersection_polygons, lane_from_boundaries
 
 EGO_TRACK_ID = "AV"
-TYPES = {
-    "vehicle": AgentType.VEHICLE,
-    "bus": AgentType.VEHICLE,
-    "pedestrian": AgentType.PEDESTRIAN,
-    "cyclist": AgentType.BICYCLE,
-    "motorcyclist": AgentType.BICYCLE,
-    "riderless_bicycle": AgentType.BICYCLE,
-    "static": AgentType.GENERIC_OBJECT,
-    "background": AgentType.GENERIC_OBJECT,
-    "construction": AgentType.GENERIC_OBJECT,
-    "unknown": AgentType.GENERIC_OBJECT,
-}
+TYPES = AV2_TYPES
 DRIVEN_LANE_TYPES = ("VEHICLE", "BUS")
 COLUMNS = (
     "track_id",

@@ -215,3 +215,12 @@ def test_a_recorded_car_with_a_short_logged_path_keeps_its_own_line_instead_of_j
     assert as_generated.y[0, 0] == pytest.approx(0.0, abs=1e-9)  # snapped: a 1.2 m jump at t = 0
     assert as_recorded.reactive.tolist() == [True]
     assert np.allclose(as_recorded.y[0], 1.2) and as_recorded.x[0, 0] == pytest.approx(x[T0])
+
+
+def test_a_recorded_box_that_jumps_at_no_speed_stays_parked():
+    # a tracker re-fitting a parked car: the box moves 3.6 m in one sample, the logged speed never passes 0.1 m/s
+    x = np.where(np.arange(T0 + 41) < 30, 40.0, 43.6)
+    track = (x, np.zeros_like(x), np.zeros_like(x), np.full_like(x, 0.1))
+    scene = make_scene(agents=agents_from([("refit", AgentType.VEHICLE, 4.5, 2.0, track)]))
+    frames = reactive_idm(TrafficInput.from_scene(recorded(scene)), ego_states(0.0, x0=-60.0))
+    assert frames.reactive.tolist() == [False]

@@ -232,8 +232,8 @@ def test_hc_and_ec_evidence_reach_the_scene_score():
 
 def test_build_scene_names_bad_input():
     scene = make_scene()
-    with pytest.raises(ValueError, match="route_lane_ids: 'nope'"):
-        build_scene(lanes=scene.map.lanes, polygons=(), route_lane_ids=["nope"], ego_pose=[0, 0, 0])
+    with pytest.raises(ValueError, match="map.route_lane_ids: expected ids of lanes in map.lanes, got 'nope'"):
+        build_scene(lanes=scene.map.lanes, polygons=scene.map.polygons, route_lane_ids=["nope"], ego_pose=[0, 0, 0])
     with pytest.raises(ValueError, match=r"history\['pose'\]"):
         build_scene(
             lanes=scene.map.lanes,
