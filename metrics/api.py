@@ -43,7 +43,9 @@ from evalkit.core import constants as C
 from evalkit.core.scene import (
     AGENT_NUM_SAMPLES,
     AGENT_T0_INDEX,
+    PACIFICA,
     AgentTracks,
+    EgoFootprint,
     EgoLog,
     Lane,
     MapPolygon,
@@ -211,7 +213,8 @@ def score_rollout(
     """
     ego_states = _check_states(ego_states, "ego_states")
     frames = _check_frames(frames, "frames")
-    layers = map_layers(scene.map, scene.ego.current_pose, centerline)
+    footprint = scene.ego.footprint
+    layers = map_layers(scene.map, scene.ego.current_pose, centerline, footprint)
     obs = observation_from_traffic(frames, scene.traffic_lights, scene.map)
     pdms = options.definition is not EPDMS
     rows, observations, histories = [ego_states], [obs], [None if pdms else _history(scene, history)]
@@ -237,7 +240,9 @@ def score_rollout(
         rows.append(states)
         observations.append(human_obs)
         histories.append(None)
-    scored = score_proposals(np.stack(rows), layers, observations, histories, options.definition, options.settings)
+    scored = score_proposals(
+        np.stack(rows), layers, observations, histories, options.definition, options.settings, footprint
+    )
     reference = scored[1] if has_reference else None
     if pdms:
         return assemble_pdms(scene.token, scored[0], reference)
@@ -380,6 +385,7 @@ def build_scene(
     token: str = "scene",
     role: SceneRole = SceneRole.SINGLE,
     recorded: bool = False,
+    ego_footprint: EgoFootprint = PACIFICA,
 ) -> Scene:
     """A scene from plain values, for :func:`score_plan` and :func:`score_rollout`.
 
@@ -394,6 +400,8 @@ def build_scene(
     - ``role``: :class:`~evalkit.core.scene.SceneRole`; real frames (single, original) get the human filter.
     - ``recorded``: the objects are a measured log (reactive traffic then uses the recorded-log rules,
       :attr:`~evalkit.core.scene.SceneIdentity.recorded`).
+    - ``ego_footprint``: the scored ego box (:class:`~evalkit.core.scene.EgoFootprint`, the logged vehicle's);
+      NAVSIM's Pacifica by default.
 
     The scene is checked by :func:`evalkit.core.validation.check_scene`, the rules a scene file is held to as well:
     a :class:`~evalkit.core.validation.SceneError` names the field that breaks one.
@@ -436,6 +444,6 @@ def build_scene(
         SceneMap(tuple(lanes), tuple(polygons), tuple(route_lane_ids)),
         tuple(traffic_lights),
         objects if objects is not None else AgentTracks.empty(),
-        EgoLog(hist_pose, hist_vel, hist_acc, future, command),
+        EgoLog(hist_pose, hist_vel, hist_acc, future, command, ego_footprint),
     )
     return check_scene(scene)

@@ -7,6 +7,7 @@ import numpy as np
 from evalkit.core import constants as C
 from evalkit.core.frames import normalize_angle
 from evalkit.core.geometry import oriented_boxes_overlap
+from evalkit.core.scene import PACIFICA, EgoFootprint
 from evalkit.core.types import StateIndex as S
 from evalkit.metrics.context import Observation
 from evalkit.metrics.flags import EgoAreaFlags
@@ -21,16 +22,14 @@ AHEAD_ANGLE_RAD = np.deg2rad(30.0)
 TTC_OFFSETS = tuple(range(0, int(1.0 / C.SIM_DT_S), 3))  # (0, 3, 6, 9) steps = 0, 0.3, 0.6, 0.9 s
 
 
-EGO_RADIUS_M = float(np.hypot(C.EGO_HALF_LENGTH_M, C.EGO_HALF_WIDTH_M))
-
-
-def _contacts(ego_center, ego_heading, obj_x, obj_y, obj_h, obs):
+def _contacts(ego_center, ego_heading, obj_x, obj_y, obj_h, obs, footprint: EgoFootprint):
     """Boolean contacts over broadcast (..., N) ego/object pairs: bounding circles first, then the separating-axis
-    test on the few pairs that are close. ``ego_center`` (..., 1, 2) and ``ego_heading`` (..., 1) of the ego box;
-    ``obj_*`` broadcast to (..., N), objects on the last axis."""
+    test on the few pairs that are close. ``ego_center`` (..., 1, 2) and ``ego_heading`` (..., 1) of the ego box
+    ``footprint``; ``obj_*`` broadcast to (..., N), objects on the last axis."""
     d = np.hypot(ego_center[..., 0] - obj_x, ego_center[..., 1] - obj_y)
     radius = np.hypot(obs.length_m, obs.width_m) / 2.0
-    near = d <= EGO_RADIUS_M + radius + 1e-9
+    ego_radius = float(np.hypot(footprint.half_length_m, footprint.half_width_m))
+    near = d <= ego_radius + radius + 1e-9
     hits = np.zeros(near.shape, dtype=bool)
     if near.any():
         idx = np.nonzero(near)
@@ -40,8 +39,8 @@ def _contacts(ego_center, ego_heading, obj_x, obj_y, obj_h, obs):
         hits[idx] = oriented_boxes_overlap(
             centers,
             pick(ego_heading),
-            C.EGO_LENGTH_M,
-            C.EGO_WIDTH_M,
+            footprint.length_m,
+            footprint.width_m,
             np.column_stack([pick(obj_x), pick(obj_y)]),
             pick(obj_h),
             obs.length_m[n],
@@ -57,14 +56,20 @@ def _angle_to(states_t: np.ndarray, target_xy: np.ndarray) -> float:
 
 
 def no_at_fault_collisions(
-    states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlags, obs: Observation
+    states: np.ndarray, coords: np.ndarray, flags: EgoAreaFlags, obs: Observation, footprint: EgoFootprint = PACIFICA
 ) -> list[MetricResult]:
     """NC per proposal: 0 for an at-fault contact with a vehicle, pedestrian or bicycle, 0.5 with a static object."""
     num_p = states.shape[0]
     if len(obs.ids) == 0:
         return [MetricResult("nc", 1.0) for _ in range(num_p)]
     hits = _contacts(
-        coords[:, :, None, 4, :], states[:, :, None, S.HEADING], obs.x.T[None], obs.y.T[None], obs.heading.T[None], obs
+        coords[:, :, None, 4, :],
+        states[:, :, None, S.HEADING],
+        obs.x.T[None],
+        obs.y.T[None],
+        obs.heading.T[None],
+        obs,
+        footprint,
     )
     hits &= obs.valid.T[None]  # (P, T, N)
     if not hits.any():
@@ -114,6 +119,7 @@ def time_to_collision(
     flags: EgoAreaFlags,
     obs: Observation,
     offsets_steps: tuple[int, ...] = TTC_OFFSETS,
+    footprint: EgoFootprint = PACIFICA,
 ) -> list[MetricResult]:
     """TTC per proposal: 0 if the ego box, projected 0 / 0.3 / 0.6 / 0.9 s ahead (``offsets_steps``) at constant
     velocity from any step 0 ... 31 (the last that keeps the farthest projection inside the 4 s), overlaps an object
@@ -135,7 +141,7 @@ def time_to_collision(
     center = coords[:, : last_step + 1, 4, :][:, :, None, :] + shift  # (P, 32, K, 2) projected box centres
 
     fx, fy, fh = (a[:, future].transpose(1, 2, 0)[None] for a in (obs.x, obs.y, obs.heading))  # (1, 32, K, N)
-    hits = _contacts(center[..., None, :], heading[:, :, None, None], fx, fy, fh, obs)
+    hits = _contacts(center[..., None, :], heading[:, :, None, None], fx, fy, fh, obs, footprint)
     hits &= obs.valid[:, future].transpose(1, 2, 0)[None]
     risky = flags.multiple_lanes | flags.non_drivable_area | flags.rear_axle_in_intersection
     out = []

@@ -13,7 +13,15 @@ import numpy as np
 from evalkit.core import constants as C
 from evalkit.core.frames import normalize_angle
 from evalkit.core.geometry import point_polyline_distance
-from evalkit.core.scene import DRIVABLE_KINDS, PolygonKind, SceneMap, TrafficLight, lane_ring
+from evalkit.core.scene import (
+    DRIVABLE_KINDS,
+    PACIFICA,
+    EgoFootprint,
+    PolygonKind,
+    SceneMap,
+    TrafficLight,
+    lane_ring,
+)
 from evalkit.core.traffic import TrafficFrames
 from evalkit.core.types import TrafficLightState
 from evalkit.metrics.shapes import RingSet, points_in_ring
@@ -90,22 +98,29 @@ def route_centerline(scene_map: SceneMap, start) -> np.ndarray:
     return np.vstack([lanes[0].centerline] + [lane.centerline[1:] for lane in lanes[1:]])
 
 
-def starting_lane(scene_map: SceneMap, ego_pose: np.ndarray):
-    """The lane an ego at rear-axle pose ``ego_pose`` (world x, y, heading) starts in, as the scorer picks it."""
+def starting_lane(scene_map: SceneMap, ego_pose: np.ndarray, footprint: EgoFootprint = PACIFICA):
+    """The lane an ego box ``footprint`` at rear-axle pose ``ego_pose`` (world x, y, heading) starts in, as the
+    scorer picks it."""
     rings = {ln.id: lane_ring(ln) for ln in scene_map.lanes}
-    center = ego_pose[:2] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego_pose[2]), np.sin(ego_pose[2])])
+    center = ego_pose[:2] + footprint.rear_axle_to_center_m * np.array([np.cos(ego_pose[2]), np.sin(ego_pose[2])])
     return _starting_lane(scene_map, rings, np.asarray(ego_pose[:2], float), float(ego_pose[2]), center)
 
 
-def map_layers(scene_map: SceneMap, ego_pose: np.ndarray, centerline: np.ndarray | None = None) -> MapLayers:
-    """Layers for scoring a scene whose ego starts at rear-axle pose ``ego_pose`` (world x, y, heading).
+def map_layers(
+    scene_map: SceneMap,
+    ego_pose: np.ndarray,
+    centerline: np.ndarray | None = None,
+    footprint: EgoFootprint = PACIFICA,
+) -> MapLayers:
+    """Layers for scoring a scene whose ego (box ``footprint``) starts at rear-axle pose ``ego_pose`` (world x, y,
+    heading).
 
     ``centerline`` (P, 2) world [m], when given, is PDM-Closed's centreline as the data has it (e.g. a NAVSIM
     metric cache's); otherwise it is built from the starting lane along its successors on the route (§1.6).
     """
     rings = {ln.id: lane_ring(ln) for ln in scene_map.lanes}
     route = set(scene_map.route_lane_ids)
-    center = ego_pose[:2] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array([np.cos(ego_pose[2]), np.sin(ego_pose[2])])
+    center = ego_pose[:2] + footprint.rear_axle_to_center_m * np.array([np.cos(ego_pose[2]), np.sin(ego_pose[2])])
     start = _starting_lane(scene_map, rings, np.asarray(ego_pose[:2], float), float(ego_pose[2]), center)
     if centerline is None:
         line = route_centerline(scene_map, start)

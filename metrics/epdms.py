@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from evalkit.core.scene import PACIFICA, EgoFootprint
 from evalkit.core.types import StateIndex as S
 from evalkit.metrics.collisions import no_at_fault_collisions, time_to_collision
 from evalkit.metrics.comfort import history_comfort, simulated_comfort
@@ -56,15 +57,16 @@ def score_proposals(
     history: np.ndarray | None | list,
     definition: MetricDefinition = EPDMS,
     settings: MetricSettings = NOMINAL,
+    footprint: EgoFootprint = PACIFICA,
 ) -> list[ProposalScore]:
-    """Score simulated proposals (P, 41, 11) on one map. ``obs`` is one observation for all proposals or one per
+    """Score simulated proposals (P, 41, 11) of an ego box ``footprint`` on one map. ``obs`` is one observation for all proposals or one per
     proposal (the human is scored in the traffic that reacted to it); ``history`` likewise: the 14 HC history
     states, or None for HC = 1 (PDMS reads none: its comfort C is on the simulated states alone). Map-only checks
     run once for the whole batch; only the sub-metrics ``definition`` has are computed."""
     num_p = states.shape[0]
     obs_list = list(obs) if isinstance(obs, (list, tuple)) else [obs] * num_p
     hist_list = list(history) if isinstance(history, list) else [history] * num_p
-    coords = ego_coords(states)
+    coords = ego_coords(states, footprint)
     flags = ego_area_flags(coords, states[..., [S.X, S.Y]], layers)
     per_metric = {
         "dac": drivable_area_compliance(flags),
@@ -76,9 +78,9 @@ def score_proposals(
     for group_obs, idx in _groups(obs_list):
         sub_flags = flags.take(idx)
         for name, results in (
-            ("nc", no_at_fault_collisions(states[idx], coords[idx], sub_flags, group_obs)),
+            ("nc", no_at_fault_collisions(states[idx], coords[idx], sub_flags, group_obs, footprint)),
             ("tlc", traffic_light_compliance(coords[idx], group_obs)),
-            ("ttc", time_to_collision(states[idx], coords[idx], sub_flags, group_obs, settings.ttc_offsets)),
+            ("ttc", time_to_collision(states[idx], coords[idx], sub_flags, group_obs, settings.ttc_offsets, footprint)),
         ):
             for i, r in zip(idx, results):
                 per_metric[name][i] = r

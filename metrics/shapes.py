@@ -10,8 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from evalkit.core import constants as C
 from evalkit.core.geometry import box_corners, boxes_intersect, points_in_polygon
+from evalkit.core.scene import PACIFICA, EgoFootprint
 from evalkit.core.types import StateIndex as S
 
 BOUNDARY_EPS_M = 1e-9
@@ -28,13 +28,14 @@ __all__ = [
 ]
 
 
-def ego_coords(states: np.ndarray) -> np.ndarray:
-    """(..., 5, 2): the ego box corners FL, RL, RR, FR and the centre, from rear-axle states (..., 11)."""
+def ego_coords(states: np.ndarray, footprint: EgoFootprint = PACIFICA) -> np.ndarray:
+    """(..., 5, 2): the ego box corners FL, RL, RR, FR and the centre, from rear-axle states (..., 11) and the box
+    ``footprint``."""
     heading = states[..., S.HEADING]
     c, s = np.cos(heading), np.sin(heading)
-    cx = states[..., S.X] + C.EGO_REAR_AXLE_TO_CENTER_M * c
-    cy = states[..., S.Y] + C.EGO_REAR_AXLE_TO_CENTER_M * s
-    hl, hw = C.EGO_HALF_LENGTH_M, C.EGO_HALF_WIDTH_M
+    cx = states[..., S.X] + footprint.rear_axle_to_center_m * c
+    cy = states[..., S.Y] + footprint.rear_axle_to_center_m * s
+    hl, hw = footprint.half_length_m, footprint.half_width_m
     signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1], [0, 0]], dtype=np.float64)
     dx, dy = signs[:, 0] * hl, signs[:, 1] * hw
     x = cx[..., None] + c[..., None] * dx - s[..., None] * dy

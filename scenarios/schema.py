@@ -17,7 +17,8 @@ JSON layout (every key required unless marked optional)::
              "route_lane_ids": [...]},
      "traffic_lights": [{"id", "lane_ids"}],
      "agents": {"ids": [...], "types": [...]},
-     "ego": {"driving_command", "expert_future"?: false},
+     "ego": {"driving_command", "expert_future"?: false,
+             "footprint"?: {"length_m", "width_m", "rear_axle_to_center_m"} (written only when not NAVSIM's Pacifica)},
      "extras"?: {...}}
 
 NPZ arrays (float64 unless noted; world frame, metres, radians, seconds):
@@ -55,7 +56,9 @@ from evalkit.core.scene import (
     AGENT_NUM_SAMPLES,
     EGO_HISTORY_NUM_SAMPLES,
     LIGHT_NUM_SAMPLES,
+    PACIFICA,
     AgentTracks,
+    EgoFootprint,
     EgoLog,
     Lane,
     LaneDirection,
@@ -142,6 +145,7 @@ def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray
         "ego": {
             "driving_command": scene.ego.driving_command.value,
             **({"expert_future": False} if scene.ego.future_poses is None else {}),
+            **({} if scene.ego.footprint.is_default else {"footprint": _footprint_doc(scene.ego.footprint)}),
         },
         "extras": scene.extras,
     }
@@ -167,6 +171,26 @@ def scene_to_records(scene: Scene) -> tuple[dict[str, Any], dict[str, np.ndarray
     if "map.lane_polygon_points" in map_arrays:
         arrays["map.lane_polygon_points"] = map_arrays["map.lane_polygon_points"]
     return doc, arrays
+
+
+def _footprint_doc(footprint: EgoFootprint) -> dict[str, float]:
+    return {
+        "length_m": float(footprint.length_m),
+        "width_m": float(footprint.width_m),
+        "rear_axle_to_center_m": float(footprint.rear_axle_to_center_m),
+    }
+
+
+def _read_footprint(v: _Validator, ego_doc: Any) -> EgoFootprint:
+    doc = v.get(ego_doc, "footprint", "ego", optional=True)
+    if doc is None:
+        return PACIFICA
+    w = "ego.footprint"
+    return EgoFootprint(
+        length_m=v.number(doc, "length_m", w, "m", minimum=0.0, strict=True, maximum=SIZE_MAX_M),
+        width_m=v.number(doc, "width_m", w, "m", minimum=0.0, strict=True, maximum=SIZE_MAX_M),
+        rear_axle_to_center_m=v.number(doc, "rear_axle_to_center_m", w, "m", minimum=-SIZE_MAX_M, maximum=SIZE_MAX_M),
+    )
 
 
 def map_to_records(scene_map: SceneMap) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -492,6 +516,7 @@ def _scene_from_records(v: _Validator, doc: dict[str, Any]) -> Scene:
             else None
         ),
         driving_command=v.enum(ego_doc, "driving_command", "ego", DrivingCommand),
+        footprint=_read_footprint(v, ego_doc),
     )
     extras = v.get(doc, "extras", "", optional=True, default={})
     if not isinstance(extras, dict):

@@ -21,7 +21,15 @@ from enum import Enum
 
 import numpy as np
 
-from evalkit.core.constants import HISTORY_NUM_STEPS, NUM_SIM_STEPS, SIM_DT_S, TRAFFIC_LIGHT_DT_S
+from evalkit.core.constants import (
+    EGO_LENGTH_M,
+    EGO_REAR_AXLE_TO_CENTER_M,
+    EGO_WIDTH_M,
+    HISTORY_NUM_STEPS,
+    NUM_SIM_STEPS,
+    SIM_DT_S,
+    TRAFFIC_LIGHT_DT_S,
+)
 from evalkit.core.geometry import lane_polygon
 from evalkit.core.tracks import Tracks
 from evalkit.core.types import DrivingCommand, TrafficLightState
@@ -180,6 +188,36 @@ class AgentTracks(Tracks):
 
 
 @dataclass(frozen=True)
+class EgoFootprint:
+    """The scored ego box: its length and width [m] and where its centre lies ahead of the rear axle [m] (the poses
+    are the rear axle's). The tracker's dynamics stay NAVSIM's Pacifica (wheelbase 3.089 m) whatever the box."""
+
+    length_m: float = EGO_LENGTH_M
+    width_m: float = EGO_WIDTH_M
+    rear_axle_to_center_m: float = EGO_REAR_AXLE_TO_CENTER_M
+
+    @property
+    def half_length_m(self) -> float:
+        return self.length_m / 2.0
+
+    @property
+    def half_width_m(self) -> float:
+        return self.width_m / 2.0
+
+    @property
+    def rear_axle_to_front_m(self) -> float:
+        return self.rear_axle_to_center_m + self.length_m / 2.0
+
+    @property
+    def is_default(self) -> bool:
+        return self == PACIFICA
+
+
+PACIFICA = EgoFootprint()
+"""NAVSIM's ego: the Chrysler Pacifica of nuPlan, 5.176 x 2.297 m, its centre 1.461 m ahead of the rear axle."""
+
+
+@dataclass(frozen=True)
 class EgoLog:
     """The ego's log at the rear axle: history up to t = 0 and the expert ("human") future."""
 
@@ -195,6 +233,8 @@ class EgoLog:
     scene built for scoring whose log has no expert future (the human filter then needs the human's states given,
     :func:`evalkit.metrics.api.score_rollout`)."""
     driving_command: DrivingCommand
+    footprint: EgoFootprint = PACIFICA
+    """The scored box (the logged vehicle's where the source gives it; NAVSIM's Pacifica otherwise)."""
 
     @property
     def current_pose(self) -> np.ndarray:

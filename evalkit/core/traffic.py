@@ -28,7 +28,7 @@ from evalkit.core.geometry import (
     polyline_arclength,
     segment_distances,
 )
-from evalkit.core.scene import AGENT_T0_INDEX, Scene, SceneMap, lane_ring
+from evalkit.core.scene import AGENT_T0_INDEX, PACIFICA, EgoFootprint, Scene, SceneMap, lane_ring
 from evalkit.core.tracks import Tracks
 from evalkit.core.types import AgentType, TrafficLightState, TrafficPolicy
 from evalkit.core.types import StateIndex as S
@@ -74,6 +74,8 @@ class TrafficInput(Tracks):
     """The tracks are a measured log (:attr:`~evalkit.core.scene.SceneIdentity.recorded`): a vehicle moves when its
     logged positions and speed both say so (:data:`RECORDED_MOVING_SPEED_MPS`), and its path is its logged one, never a lane it is snapped
     onto. Generated worlds keep the speed test and the snapping their scores were made with."""
+    ego_footprint: EgoFootprint = PACIFICA
+    """The simulated ego's box, what IDM vehicles keep their distance from (:attr:`EgoLog.footprint`)."""
 
     @staticmethod
     def from_scene(scene: Scene) -> TrafficInput:
@@ -89,15 +91,16 @@ class TrafficInput(Tracks):
             light_polygons=tuple(polygons),
             light_states=np.array(states, dtype=np.int8).reshape(len(polygons), C.NUM_SIM_STATES),
             recorded=scene.identity.recorded,
+            ego_footprint=scene.ego.footprint,
         )
 
 
-def ego_corners(ego_states: np.ndarray) -> np.ndarray:
-    """Ego box corners (T, 4, 2) from rear-axle states (T, 11) with the Pacifica footprint."""
+def ego_corners(ego_states: np.ndarray, footprint: EgoFootprint = PACIFICA) -> np.ndarray:
+    """Ego box corners (T, 4, 2) from rear-axle states (T, 11) with the box ``footprint``."""
     heading = ego_states[:, S.HEADING]
-    cx = ego_states[:, S.X] + C.EGO_REAR_AXLE_TO_CENTER_M * np.cos(heading)
-    cy = ego_states[:, S.Y] + C.EGO_REAR_AXLE_TO_CENTER_M * np.sin(heading)
-    return box_corners(cx, cy, heading, C.EGO_LENGTH_M, C.EGO_WIDTH_M)
+    cx = ego_states[:, S.X] + footprint.rear_axle_to_center_m * np.cos(heading)
+    cy = ego_states[:, S.Y] + footprint.rear_axle_to_center_m * np.sin(heading)
+    return box_corners(cx, cy, heading, footprint.length_m, footprint.width_m)
 
 
 def _replay(inp: TrafficInput, num_states: int, keep: np.ndarray) -> TrafficFrames:
@@ -111,7 +114,7 @@ def overlapping_ego_at_start(inp: TrafficInput, ego_state0: np.ndarray) -> np.nd
     """(N,) objects whose box intersects (touching counts) the ego box at t = 0."""
     t0 = inp.t0_index
     obj = box_corners(inp.x[:, t0], inp.y[:, t0], inp.heading[:, t0], inp.length_m, inp.width_m)
-    ego = ego_corners(ego_state0[None])[0]
+    ego = ego_corners(ego_state0[None], inp.ego_footprint)[0]
     return boxes_intersect(obj, ego[None]) & inp.valid[:, t0]
 
 
@@ -333,13 +336,12 @@ class ReactiveTraffic:
         s, v, pos, hdg = self.s, self.v, self.pos, self.hdg
         lengths, widths = inp.length_m[self.idm], inp.width_m[self.idm]
         sqrt_ab = 2.0 * np.sqrt(C.IDM_ACCEL_MAX_MPS2 * C.IDM_DECEL_MAX_MPS2)
-        ego_c = ego[[S.X, S.Y]] + C.EGO_REAR_AXLE_TO_CENTER_M * np.array(
-            [np.cos(ego[S.HEADING]), np.sin(ego[S.HEADING])]
-        )
+        box = inp.ego_footprint
+        ego_c = ego[[S.X, S.Y]] + box.rear_axle_to_center_m * np.array([np.cos(ego[S.HEADING]), np.sin(ego[S.HEADING])])
         # candidates: every object (index n is the ego); invalid ones are masked out
         obj_xy = np.vstack([np.column_stack([x[:, k], y[:, k]]), ego_c[None]])
-        obj_len = np.append(inp.length_m, C.EGO_LENGTH_M)
-        obj_w = np.append(inp.width_m, C.EGO_WIDTH_M)
+        obj_len = np.append(inp.length_m, box.length_m)
+        obj_w = np.append(inp.width_m, box.width_m)
         obj_v = np.append(speed[:, k], np.hypot(ego[S.VELOCITY_X], ego[S.VELOCITY_Y]))
         obj_h = np.append(heading[:, k], ego[S.HEADING])
         obj_ok = np.append(valid[:, k], True)

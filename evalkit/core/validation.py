@@ -159,6 +159,16 @@ def _check_ego(scene: Scene) -> None:
                 f"the 0.5 s pose {first:.1f} m from the ego{hint}",
                 f"poses in the ego rear-axle frame (x forward, y left), the first within {FIRST_EXPERT_POSE_MAX_M:g} m",
             )
+    box = ego.footprint
+    for name in ("length_m", "width_m"):
+        value = getattr(box, name)
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or not np.isfinite(value) or value <= 0:
+            raise SceneError(f"ego.footprint.{name}", repr(value), "a finite number > 0 [m]")
+    offset = box.rear_axle_to_center_m
+    if not isinstance(offset, (int, float)) or not np.isfinite(offset) or abs(offset) > box.length_m / 2:
+        raise SceneError(
+            "ego.footprint.rear_axle_to_center_m", repr(offset), "a finite offset [m] within half the box's length"
+        )
     if not isinstance(ego.driving_command, DrivingCommand):
         allowed = ", ".join(c.value for c in DrivingCommand)
         raise SceneError("ego.driving_command", repr(ego.driving_command), f"a DrivingCommand ({allowed})")

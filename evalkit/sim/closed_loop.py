@@ -110,7 +110,7 @@ class Drive:
         self.states = np.zeros((n + 1, len(state0)))
         self.states[0] = state0
         self.step = 0
-        inp = drive_traffic_input(world, n + 1)
+        inp = replace(drive_traffic_input(world, n + 1), ego_footprint=scene.ego.footprint)
         cls = ReactiveTraffic if settings.traffic is TrafficPolicy.REACTIVE else _Replay
         self.traffic = cls(inp, self.states[0], n + 1)
         self.calls: list[PlanCall] = []
@@ -199,6 +199,7 @@ class Drive:
             np.ascontiguousarray(acc),
             np.ascontiguousarray(future),
             self.world.driving_command(pose[-1, :2]),
+            past.footprint,
         )
 
     def _agents_at(self, j: int, ego_xy: np.ndarray) -> AgentTracks:

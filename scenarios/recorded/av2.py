@@ -29,7 +29,7 @@ import numpy as np
 from evalkit.core.constants import SIM_DT_S
 from evalkit.core.scene import MapPolygon, PolygonKind
 from evalkit.core.types import AV2_TYPES, AgentType
-from evalkit.scenarios.recorded.log import RecordedLog, object_tracks
+from evalkit.scenarios.recorded.log import ARGO_FUSION, RecordedLog, object_tracks
 from evalkit.scenarios.recorded.maps import clean_ring, group_roadblocks, intersection_polygons, lane_from_boundaries
 
 EGO_TRACK_ID = "AV"
@@ -225,6 +225,7 @@ def read_scenario(parquet: Path, map_path: Path) -> RecordedLog:
         "no traffic lights in the source: TLC is 1",
         "no speed limits in the source: 15 m/s",
         "object sizes: per-type defaults (the source has none)",
+        "ego size: the Argoverse 2 Ford Fusion Hybrid, 4.872 x 1.852 m (the source has none)",
     ]
     if unknown:
         notes.append(f"object types taken as generic objects: {', '.join(sorted(unknown))}")
@@ -240,6 +241,7 @@ def read_scenario(parquet: Path, map_path: Path) -> RecordedLog:
         tuple(lanes),
         tuple(polygons),
         (),
+        ARGO_FUSION,
         tuple(notes),
         (str(parquet), str(map_path)),
     )

@@ -30,7 +30,7 @@ from evalkit.core.constants import SIM_DT_S
 from evalkit.core.types import AgentType
 from evalkit.scenarios.recorded.av2 import SourceError, read_map
 from evalkit.scenarios.recorded.kinematics import resample
-from evalkit.scenarios.recorded.log import RecordedLog, object_tracks
+from evalkit.scenarios.recorded.log import ARGO_FUSION, RecordedLog, object_tracks
 
 VEHICLES = (
     "REGULAR_VEHICLE",
@@ -197,7 +197,11 @@ def read_log(folder: Path) -> RecordedLog:
             }
         )
     lanes, polygons = read_map(maps[0])
-    notes = ["no traffic lights in the source: TLC is 1", "no speed limits in the source: 15 m/s"]
+    notes = [
+        "no traffic lights in the source: TLC is 1",
+        "no speed limits in the source: 15 m/s",
+        "ego size: the Argoverse 2 Ford Fusion Hybrid, 4.872 x 1.852 m (the source has none)",
+    ]
     if unknown:
         notes.append(f"categories taken as generic objects: {', '.join(sorted(unknown))}")
     return RecordedLog(
@@ -212,6 +216,7 @@ def read_log(folder: Path) -> RecordedLog:
         tuple(lanes),
         tuple(polygons),
         (),
+        ARGO_FUSION,
         tuple(notes),
         (str(folder / "annotations.feather"), str(folder / "city_SE3_egovehicle.feather"), str(maps[0])),
     )

@@ -33,8 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from evalkit.core.constants import SIM_DT_S
-from evalkit.core.scene import MapPolygon, PolygonKind
+from evalkit.core.constants import EGO_REAR_AXLE_TO_CENTER_M, SIM_DT_S
+from evalkit.core.scene import EgoFootprint, MapPolygon, PolygonKind
 from evalkit.core.types import AgentType, TrafficLightState
 from evalkit.scenarios.recorded.av2 import SourceError
 from evalkit.scenarios.recorded.kinematics import centre_to_rear_axle, resample
@@ -388,6 +388,7 @@ def read_scenario(path: Path, ego: str = "auto") -> list[RecordedLog]:
                 tuple(lanes),
                 tuple(polygons),
                 lights,
+                EgoFootprint(*tracks[ego_id][2], EGO_REAR_AXLE_TO_CENTER_M),
                 tuple(notes),
                 (str(path),),
             )

@@ -171,6 +171,7 @@ def cut_frame(log: RecordedLog, tracks: WorldTracks, k0: int, identity: SceneIde
         history_acceleration=np.ascontiguousarray(tracks.ego_acceleration[hist]),
         future_poses=absolute_to_relative_poses(pose0, tracks.ego_pose[future_idx]),
         driving_command=command,
+        footprint=log.ego_footprint,
     )
     extras = _extras(log, k0)
     return Scene(identity, scene_map, _lights(log, k0, scene_map), cut_agents(tracks, k0, pose0[:2]), ego, extras)
@@ -217,7 +218,7 @@ def _followup_scene(
         scene_map,
         _lights(log, tracks_step, scene_map),
         agents,
-        dataclasses.replace(ego, driving_command=command),
+        dataclasses.replace(ego, driving_command=command, footprint=log.ego_footprint),
         extras,
     )
 

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from evalkit.core.constants import SIM_DT_S
-from evalkit.core.scene import Lane, MapPolygon
+from evalkit.core.scene import PACIFICA, EgoFootprint, Lane, MapPolygon
 from evalkit.core.tracks import Tracks
 from evalkit.core.types import AgentType
 
@@ -25,6 +25,10 @@ DEFAULT_SIZE_M = {
 car, a walking person, a bicycle with rider, and the built-in scenes' static objects."""
 BUS_SIZE_M = (12.0, 2.6)
 """A city bus, for sources that say "bus" and give no size."""
+ARGO_FUSION = EgoFootprint(length_m=4.872, width_m=1.852, rear_axle_to_center_m=1.425)
+"""Argoverse 2's data vehicle, a 2nd-generation Ford Fusion Hybrid (Ford's figures: 4,872 mm long, 1,852 mm wide
+without mirrors, 2,850 mm wheelbase); the data gives no size for it. The box's centre is put half a wheelbase ahead
+of the rear axle (equal front and rear overhangs: Ford gives neither)."""
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,8 @@ class RecordedLog:
     lanes: tuple[Lane, ...]
     polygons: tuple[MapPolygon, ...]
     lights: tuple[RecordedLight, ...] = ()
+    ego_footprint: EgoFootprint = PACIFICA
+    """The logged ego vehicle's box, the one its scenes are scored with (NAVSIM's Pacifica where unknown)."""
     notes: tuple[str, ...] = ()
     """What the source lacks and the rule that stood in (no lights, default sizes, no speed limits ...)."""
     source_files: tuple[str, ...] = ()

@@ -246,3 +246,42 @@ def test_build_scene_names_bad_input():
     with pytest.raises(ValueError, match="no expert future"):
         score_plan(bare, np.zeros((8, 3)), ScoringOptions(human_filter=True))
     assert score_plan(bare, np.zeros((8, 3)))[0].human is None  # auto: no future, no filter
+
+
+def test_the_scored_box_is_the_scenes_footprint():
+    """The corridor's roadblock spans y in [-2, 2] m. An ego driving straight along y = 0.9 m: NAVSIM's Pacifica
+    (half width 1.1485 m) reaches y = 2.0485 m, past the edge: DAC 0; the Argoverse 2 Fusion (half width 0.926 m)
+    reaches 1.826 m: DAC 1. The traffic sees the same box: an object a long ego box overlaps at t = 0 is dropped."""
+    from evalkit.core.scene import PACIFICA, EgoFootprint
+
+    scene = make_scene()
+    plan = np.column_stack([np.arange(1, 9) * 4.0, np.zeros(8), np.zeros(8)])
+    kwargs = dict(lanes=scene.map.lanes, polygons=scene.map.polygons, route_lane_ids=["a"], ego_velocity=(8.0, 0.0))
+    fusion = EgoFootprint(4.872, 1.852, 1.425)
+    wide = build_scene(**kwargs, ego_pose=[0.0, 0.9, 0.0])
+    narrow = build_scene(**kwargs, ego_pose=[0.0, 0.9, 0.0], ego_footprint=fusion)
+    assert wide.ego.footprint is PACIFICA
+    assert score_plan(wide, plan, NO_FILTER)[0].metrics["dac"].value == 0.0
+    assert score_plan(narrow, plan, NO_FILTER)[0].metrics["dac"].value == 1.0
+    # a 12 m long box (a bus's) at the same rear axle reaches 1.461 + 6 = 7.461 m ahead, where a parked car whose
+    # rear is 6.5 m ahead stands: NC 0 at t = 0; the Pacifica's front (4.049 m) is 2.45 m short of it
+    parked = object_tracks(
+        ["p"],
+        ["vehicle"],
+        [4.0],
+        [1.8],
+        np.full((1, 41), 8.5),
+        np.zeros((1, 41)),
+        np.zeros((1, 41)),
+        speed=np.zeros((1, 41)),
+    )
+    stop = np.zeros((8, 3))
+    bus = EgoFootprint(12.0, 2.5, 1.461)
+    short = build_scene(**{**kwargs, "ego_velocity": (0.0, 0.0)}, ego_pose=[0.0, 0.0, 0.0], objects=parked)
+    long_ = build_scene(
+        **{**kwargs, "ego_velocity": (0.0, 0.0)}, ego_pose=[0.0, 0.0, 0.0], objects=parked, ego_footprint=bus
+    )
+    assert score_plan(short, stop, NO_FILTER)[0].metrics["nc"].value == 1.0
+    # log replay drops an object the ego box overlaps at t = 0 (NAVSIM's rule), so the long box sees no car at all
+    frames = log_replay(TrafficInput.from_scene(long_), np.zeros((41, 11)))
+    assert frames.ids == () and TrafficInput.from_scene(long_).ego_footprint == bus

@@ -376,3 +376,20 @@ def test_corruptednpz_bytes_give_only_a_scene_format_error(saved, pristine_npz, 
         load_scene(saved)
     except SceneFormatError:
         pass
+
+
+def test_the_ego_footprint_round_trips_and_the_pacifica_writes_nothing(tmp_path):
+    from evalkit.core.scene import EgoFootprint
+
+    scene = rich_scene()
+    assert "footprint" not in json.loads(save_scene(scene, tmp_path / "p").read_text())["ego"]
+    fusion = EgoFootprint(4.872, 1.852, 1.425)
+    path = save_scene(dataclasses.replace(scene, ego=dataclasses.replace(scene.ego, footprint=fusion)), tmp_path / "f")
+    assert json.loads(path.read_text())["ego"]["footprint"] == {
+        "length_m": 4.872,
+        "width_m": 1.852,
+        "rear_axle_to_center_m": 1.425,
+    }
+    assert load_scene(path).ego.footprint == fusion
+    edit_json(path, lambda d: d["ego"]["footprint"].__setitem__("width_m", 0.0))
+    expect_error(path, "ego.footprint.width_m", "> 0")

@@ -9,6 +9,7 @@ from evalkit.core.types import AgentType
 from evalkit.metrics.api import ScoringOptions, score_plan
 from evalkit.scenarios.recorded.av2 import SourceError, read_scenario, scenario_files
 from evalkit.scenarios.recorded.frames import one_stage_scenes
+from evalkit.scenarios.recorded.log import ARGO_FUSION
 from tests.scenarios.recorded.fixtures import SHARED, write_av2
 
 
@@ -27,6 +28,7 @@ def test_types_sizes_and_observed_steps(fixture_log):
     assert not objects.valid[by_id["walker"], :30].any() and objects.valid[by_id["walker"], 30:].all()
     assert "AV" not in by_id and fixture_log.ego_valid.all()
     assert objects.speed[by_id["car"], 0] == pytest.approx(10.0)
+    assert fixture_log.ego_footprint == ARGO_FUSION and ARGO_FUSION.width_m == 1.852  # Ford's figure, not the data's
 
 
 def test_the_map(fixture_log):

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from evalkit.core.constants import EGO_REAR_AXLE_TO_CENTER_M
+from evalkit.core.scene import EgoFootprint
 from evalkit.core.types import AgentType, TrafficLightState
 from evalkit.metrics.api import ScoringOptions, score_plan
 from evalkit.scenarios.recorded.av2 import SourceError
@@ -28,6 +29,8 @@ def test_the_ego_objects_and_sizes(log, tmp_path):
     assert log.objects.types[walker] is AgentType.PEDESTRIAN and log.objects.length_m[walker] == pytest.approx(0.8)
     assert log.objects.types[parked] is AgentType.VEHICLE and log.objects.valid[parked].all()
     assert (log.objects.length_m[parked], log.objects.speed[parked].max()) == (4.4, 0.0)
+    # the recorded car is the scored box: its rectangle, centred where the recorded one was
+    assert log.ego_footprint == EgoFootprint(4.5, 1.8, EGO_REAR_AXLE_TO_CENTER_M)
 
 
 def test_the_map_speed_limits_and_lights(log):
