@@ -155,11 +155,7 @@ def human_metrics(human: ProposalScore, settings: MetricSettings = NOMINAL) -> d
 def _history(scene: Scene, history) -> np.ndarray | None:
     if isinstance(history, str) and history == FROM_SCENE:
         ego = scene.ego
-        return (
-            history_series(ego.history_pose, ego.history_velocity, ego.history_acceleration)
-            if ego.has_history
-            else None
-        )
+        return history_series(ego.history_pose, ego.history_velocity, ego.history_acceleration)
     if history is None:
         return None
     past = np.asarray(history, dtype=np.float64)
@@ -395,8 +391,9 @@ def build_scene(
     - ``human_poses`` (8, 3): the logged expert's poses at 0.5 ... 4.0 s in the ego frame (for the human filter and
       the ``human`` agent); None if the log has none.
     - ``history``: ``{"pose": (16, 3), "velocity": (16, 2), "acceleration": (16, 2)}`` at -1.5 ... 0 s (10 Hz,
-      world poses, body-frame velocity and acceleration, the last row equal to the current state) for HC; None for
-      a scene with no past (HC = 1).
+      world poses, body-frame velocity and acceleration, the last row equal to the current state) for HC, or P < 16
+      rows of a shorter past ending at 0 s (HC over the 2 Hz samples it holds; under 0.5 s none); None for a scene
+      with no past (HC = 1).
     - ``role``: :class:`~evalkit.core.scene.SceneRole`; real frames (single, original) get the human filter.
     - ``recorded``: the objects are a measured log (reactive traffic then uses the recorded-log rules,
       :attr:`~evalkit.core.scene.SceneIdentity.recorded`).
@@ -417,10 +414,13 @@ def build_scene(
         hist_pose, hist_vel, hist_acc = (
             np.asarray(history[k], dtype=np.float64) for k in ("pose", "velocity", "acceleration")
         )
-        expected = {"pose": (16, 3), "velocity": (16, 2), "acceleration": (16, 2)}
-        for key, arr in zip(expected, (hist_pose, hist_vel, hist_acc)):
-            if arr.shape != expected[key]:
-                raise ValueError(f"history[{key!r}]: expected shape {expected[key]} at -1.5 ... 0 s, got {arr.shape}")
+        samples = len(hist_pose) if hist_pose.ndim == 2 else 0
+        for key, arr, cols in zip(("pose", "velocity", "acceleration"), (hist_pose, hist_vel, hist_acc), (3, 2, 2)):
+            if arr.ndim != 2 or arr.shape != (samples, cols) or not 1 <= samples <= 16:
+                raise ValueError(
+                    f"history[{key!r}]: expected shape (P, {cols}) at 10 Hz ending at t = 0 (P = 16 for -1.5 ... 0 s, "
+                    f"fewer for a shorter past; P the same for pose, velocity and acceleration), got {arr.shape}"
+                )
     future = (
         None if human_poses is None else np.asarray(human_poses, dtype=np.float64).reshape(C.TRAJECTORY_NUM_POSES, 3)
     )

@@ -64,15 +64,25 @@ def _unwrap(headings):
     return headings - 2 * np.pi * adjust
 
 
-def history_series(history_pose, history_velocity, history_acceleration) -> np.ndarray:
-    """The 14 past states NAVSIM prepends (§2.8): the logged states at -1.5, -1.0, -0.5, 0 s (2 Hz), linearly
-    interpolated at 0.1 s over [-1.5, 0) with the last sample dropped; steering, yaw rate and yaw acceleration 0."""
-    idx = np.arange(0, 16, 5)  # 2 Hz samples of the 10 Hz history
-    knots_t = (idx - 15) * DT
+SHORT_HISTORY_MIN_SAMPLES = 6
+"""A past shorter than NAVSIM's 1.5 s still gives HC when it spans two 2 Hz samples (0.5 s, 6 samples at 10 Hz)."""
+
+
+def history_series(history_pose, history_velocity, history_acceleration) -> np.ndarray | None:
+    """The past states NAVSIM prepends (§2.8): the logged states at 2 Hz back from t = 0 (-1.5, -1.0, -0.5, 0 s for
+    the full 16-sample past), linearly interpolated at 0.1 s from the earliest of them to t = 0, the last sample
+    dropped (14 states for the full past); steering, yaw rate and yaw acceleration 0. A shorter past (P samples at
+    10 Hz ending at t = 0) gives the same construction over the 2 Hz samples it holds (NAVSIM has no such case);
+    under :data:`SHORT_HISTORY_MIN_SAMPLES` it gives None (no past: HC = 1)."""
+    num = len(history_pose)
+    if num < SHORT_HISTORY_MIN_SAMPLES:
+        return None
+    idx = np.arange(num - 1, -1, -5)[::-1]  # 2 Hz samples of the 10 Hz history, ending at t = 0
+    knots_t = (idx - (num - 1)) * DT
     values = np.column_stack([history_pose, history_velocity, history_acceleration])[idx]
     values[:, 2] = np.unwrap(values[:, 2])
-    t = np.arange(-15, 0) * DT  # -1.5 ... -0.1
-    t = t[:-1]  # the last sample is dropped: 14 states
+    t = np.arange(idx[0] - (num - 1), 0) * DT  # -1.5 ... -0.1 for the full past
+    t = t[:-1]  # the last sample is dropped: 14 states for the full past
     out = np.zeros((len(t), STATE_SIZE))
     cols = [S.X, S.Y, S.HEADING, S.VELOCITY_X, S.VELOCITY_Y, S.ACCELERATION_X, S.ACCELERATION_Y]
     for j, col in enumerate(cols):

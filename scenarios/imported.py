@@ -72,6 +72,15 @@ def imported_split(name: str) -> dict | None:
     return {**doc, "directory": directory}
 
 
+def split_notes(name: str) -> list[str]:
+    """What the sources of the imported split ``name`` lack and the rule that stood in ("no traffic lights in the
+    source: TLC is 1", ...), each once; [] for a built-in split or an import without any."""
+    found = imported_split(name)
+    if found is None:
+        return []
+    return list(json.loads((found["directory"] / MANIFEST).read_text()).get("notes", []))
+
+
 def imported_names() -> list[str]:
     return sorted(p.stem for p in imported_root().glob("*.json") if imported_split(p.stem) is not None)
 
@@ -175,7 +184,7 @@ def import_split(name: str, options: ImportOptions, paths: list[Path | str], pro
     shutil.rmtree(partial, ignore_errors=True)
     partial.mkdir(parents=True)
     read = _reader(options)
-    rows, skipped, logs = [], [], 0
+    rows, skipped, logs, notes = [], [], 0, {}
     for k, (label, files) in enumerate(units):
         try:
             for log in read(files):
@@ -187,6 +196,7 @@ def import_split(name: str, options: ImportOptions, paths: list[Path | str], pro
                     skipped.append({"file": label, "ego": log.ego_id, "reason": reason})
                     continue
                 logs += 1
+                notes.update(dict.fromkeys(log.notes))
                 save_world(log, partial)
                 for scene in scenes:
                     save_scene(scene, partial)
@@ -207,6 +217,7 @@ def import_split(name: str, options: ImportOptions, paths: list[Path | str], pro
         "format_version": FORMAT_VERSION,
         "logs": logs,
         "skipped": skipped,
+        "notes": list(notes),
         "scenes": rows,
     }
     atomic_write(partial / MANIFEST, (json.dumps(manifest, indent=1) + "\n").encode())

@@ -489,13 +489,17 @@ def _scene_from_records(v: _Validator, doc: dict[str, Any]) -> Scene:
     agents = _read_agents(v, v.get(doc, "agents", ""))
     ego_doc = v.get(doc, "ego", "")
     history = v.arrays.get("ego.history_pose")
-    samples = 1 if history is not None and history.ndim == 2 and len(history) == 1 else EGO_HISTORY_NUM_SAMPLES
+    samples = (
+        len(history)
+        if history is not None and history.ndim == 2 and 1 <= len(history) <= EGO_HISTORY_NUM_SAMPLES
+        else EGO_HISTORY_NUM_SAMPLES
+    )
     ego = EgoLog(
         history_pose=v.array(
             "ego.history_pose",
             (samples, 3),
             "f",
-            "m, m, rad; world; rear axle; 16 samples, or 1 for no past",
+            "m, m, rad; world; rear axle; 16 samples at 10 Hz ending at t = 0, fewer for a shorter past, 1 for none",
             max_abs=WORLD_POSE_MAX_ABS,
         ),
         history_velocity=v.array(

@@ -24,6 +24,7 @@ All positions are in the evalkit world frame [m, rad]; the log is at 10 Hz.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import json
@@ -239,12 +240,23 @@ def recorded_world(scene: Scene, split_dir: Path | None) -> DriveWorld:
     if not isinstance(k0, int):
         raise WorldError(f"scene {scene.token}: extras.step: expected the log step the scene was cut at, got {k0!r}")
     try:
-        tracks, full, _ = load_world(Path(split_dir) / DIRECTORY / f"{name}.json")
+        tracks, ego_valid, full, _ = load_world(Path(split_dir) / DIRECTORY / f"{name}.json")
     except SceneFormatError as exc:
         raise WorldError(f"scene {scene.token}: its recorded world: {exc}") from None
-    steps = len(tracks.times_s)
-    if not (AGENT_T0_INDEX <= k0 < steps - C.NUM_SIM_STEPS):
-        raise WorldError(f"scene {scene.token}: log step {k0} is not inside its world's {steps} samples")
+    if not (AGENT_T0_INDEX <= k0 < len(tracks.times_s) - C.NUM_SIM_STEPS) or not ego_valid[k0]:
+        raise WorldError(f"scene {scene.token}: log step {k0} is not inside its world's logged ego track")
+    # the log ends for the drive where its ego does (a CommonRoad recording's car leaves before the recording ends)
+    gone = np.flatnonzero(~ego_valid[k0:])
+    steps = k0 + int(gone[0]) if len(gone) else len(tracks.times_s)
+    tracks = tracks.subset(None, slice(0, steps))
+    tracks = dataclasses.replace(
+        tracks,
+        **{
+            field: np.ascontiguousarray(getattr(tracks, field)[:steps])
+            for field in ("times_s", "ego_pose", "ego_velocity", "ego_acceleration", "ego_crashed")
+        },
+        light_states=np.ascontiguousarray(tracks.light_states[:, :steps]),
+    )
     lanes = list(full.lanes)
     chain = extend_unambiguous(lanes, ordered_unique(lanes_along(lanes, tracks.ego_pose[k0:])))
     by_id = {lane.id: lane for lane in lanes}

@@ -4,8 +4,9 @@ All positions are in the evalkit **world** frame (metres, z-up, see :mod:`evalki
 radians, speeds in m/s. Time axes are fixed:
 
 * agent tracks: 10 Hz from -1.5 s to +4.0 s, 56 samples, t = 0 at index :data:`AGENT_T0_INDEX`;
-* ego history: 10 Hz from -1.5 s to 0 s, 16 samples (the last one is the current state); a scene built for
-  scoring only may hold just the current sample, and then has no past (HC = 1, as NAVSIM without a past trajectory);
+* ego history: 10 Hz from -1.5 s to 0 s, 16 samples (the last one is the current state); a log with a shorter past
+  holds fewer (1 to 15, still ending at 0 s); a scene with just the current sample has no past (HC = 1, as NAVSIM
+  without a past trajectory);
 * traffic lights: 2 Hz from -1.5 s to +4.0 s, 12 samples, t = 0 at index :data:`LIGHT_T0_INDEX` (as NAVSIM's
   metric cache holds them), or 10 Hz on the agent tracks' 56 samples for logs that have them;
 * the logged expert future: 8 rear-axle poses at 0.5 s in the ego frame of the current pose.
@@ -222,12 +223,14 @@ class EgoLog:
     """The ego's log at the rear axle: history up to t = 0 and the expert ("human") future."""
 
     history_pose: np.ndarray
-    """(16, 3) world (x [m], y [m], heading [rad]) at -1.5 ... 0 s; the last row is the current pose. A scene
-    without a past holds only that row (1, 3) (and (1, 2) velocity and acceleration): see :attr:`has_history`."""
+    """(16, 3) world (x [m], y [m], heading [rad]) at -1.5 ... 0 s; the last row is the current pose. A log with a
+    shorter past holds P < 16 rows at 10 Hz ending at 0 s (HC then reads what it holds,
+    :func:`~evalkit.metrics.comfort.history_series`); a scene without a past holds only the current row (1, 3) (and
+    (1, 2) velocity and acceleration): see :attr:`has_history`."""
     history_velocity: np.ndarray
-    """(16, 2) [m/s] in the ego body frame of each sample (longitudinal, lateral)."""
+    """(P, 2) [m/s] in the ego body frame of each sample (longitudinal, lateral)."""
     history_acceleration: np.ndarray
-    """(16, 2) [m/s^2] in the ego body frame of each sample."""
+    """(P, 2) [m/s^2] in the ego body frame of each sample."""
     future_poses: np.ndarray | None
     """(8, 3) logged expert poses at 0.5 ... 4.0 s in the ego rear-axle frame of the current pose; None only in a
     scene built for scoring whose log has no expert future (the human filter then needs the human's states given,

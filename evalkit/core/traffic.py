@@ -34,6 +34,9 @@ from evalkit.core.types import AgentType, TrafficLightState, TrafficPolicy
 from evalkit.core.types import StateIndex as S
 
 PARKED_SPEED_MPS = 0.05
+RECORDED_RULES_VERSION = "recorded-traffic-r1"
+"""Changes with the recorded-log rules below, so what was cached under older ones (closed-loop references) is not
+reused."""
 RECORDED_MOVING_SPAN_M = 2.0
 RECORDED_MOVING_SPEED_MPS = 0.5
 """A recorded vehicle is moving when some logged position lies :data:`RECORDED_MOVING_SPAN_M` from its first *and*
@@ -72,8 +75,10 @@ class TrafficInput(Tracks):
     forecast that replayed objects follow but that is no path (a world extrapolated from one scene)."""
     recorded: bool = False
     """The tracks are a measured log (:attr:`~evalkit.core.scene.SceneIdentity.recorded`): a vehicle moves when its
-    logged positions and speed both say so (:data:`RECORDED_MOVING_SPEED_MPS`), and its path is its logged one, never a lane it is snapped
-    onto. Generated worlds keep the speed test and the snapping their scores were made with."""
+    logged positions and speed both say so (:data:`RECORDED_MOVING_SPEED_MPS`), its path is its logged one (never a
+    lane it is snapped onto), and IDM's desired speed at each step is its logged speed then (a driver in a jam or
+    braking for a light it does not see in the data keeps doing so), not the lane's limit. Generated worlds keep the
+    speed test, the snapping and the limit their scores were made with."""
     ego_footprint: EgoFootprint = PACIFICA
     """The simulated ego's box, what IDM vehicles keep their distance from (:attr:`EgoLog.footprint`)."""
 
@@ -311,6 +316,11 @@ class ReactiveTraffic:
         self.s = np.diagonal(_project_many(xy0, self.blocks, self.cums, own_path)[0]).copy()
         self.v = inp.speed[idm, t0].astype(np.float64).copy()
         self.v0 = np.maximum(_desired_speeds(inp, xy0), 0.1)
+        if inp.recorded:  # a recorded driver's own speed is its wish: IDM towards it, held past its last sample
+            window = slice(t0, t0 + num_states)
+            logged = np.where(inp.valid[idm, window], inp.speed[idm, window], np.nan)
+            filled = np.maximum.accumulate(np.where(np.isfinite(logged), np.arange(num_states), 0), axis=1)
+            self.v0_steps = np.maximum(np.take_along_axis(np.nan_to_num(logged), filled, axis=1), 0.1)
         self.entry = _light_entries(inp, self.paths, self.cums, self.s)
         self._frames.valid[idm, :] = True
         self.self_mask = np.zeros((len(idm), n + 1), bool)
@@ -366,7 +376,8 @@ class ReactiveTraffic:
             use_stop = stop_gap < gap
             gap = np.where(use_stop, stop_gap, gap)
             v_lead = np.where(use_stop, 0.0, v_lead)
-        free = 1.0 - (v / self.v0) ** C.IDM_EXPONENT
+        v0 = self.v0_steps[:, k] if inp.recorded else self.v0
+        free = 1.0 - (v / v0) ** C.IDM_EXPONENT
         s_star = np.maximum(C.IDM_MIN_GAP_M + v * C.IDM_HEADWAY_S + v * (v - v_lead) / sqrt_ab, 0.0)
         interaction = np.where(np.isfinite(gap), (s_star / np.maximum(gap, 1e-3)) ** 2, 0.0)
         accel = np.clip(C.IDM_ACCEL_MAX_MPS2 * (free - interaction), -C.IDM_DECEL_MAX_MPS2, C.IDM_ACCEL_MAX_MPS2)

@@ -142,8 +142,13 @@ def _check_ego(scene: Scene) -> None:
     samples = len(np.asarray(ego.history_pose))
     for name, cols in (("history_pose", 3), ("history_velocity", 2), ("history_acceleration", 2)):
         arr = np.asarray(getattr(ego, name))
-        if arr.shape not in ((EGO_HISTORY_NUM_SAMPLES, cols), (1, cols)) or len(arr) != samples:
-            raise SceneError(f"ego.{name}", f"shape {arr.shape}", f"({EGO_HISTORY_NUM_SAMPLES}, {cols}) or (1, {cols})")
+        if arr.ndim != 2 or arr.shape[1] != cols or not 1 <= len(arr) <= EGO_HISTORY_NUM_SAMPLES or len(arr) != samples:
+            raise SceneError(
+                f"ego.{name}",
+                f"shape {arr.shape}",
+                f"(P, {cols}) with 1 <= P <= {EGO_HISTORY_NUM_SAMPLES} samples at 10 Hz ending at t = 0, P the same "
+                "for pose, velocity and acceleration",
+            )
         if not np.all(np.isfinite(arr)):
             raise SceneError(f"ego.{name}", "a non-finite value", "finite values")
     if ego.future_poses is not None:

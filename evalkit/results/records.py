@@ -102,13 +102,20 @@ class SceneRecord:
         step, metric = min(fails)
         return metric, step
 
-    def with_ec(self, ec: float) -> SceneRecord:
-        """This record with EC set (before and after the filter, which never touches EC) and EPDMS recomputed."""
+    def with_ec(self, ec: float, detail: str | None = None) -> SceneRecord:
+        """This record with EC set (before and after the filter, which never touches EC) and EPDMS recomputed;
+        ``detail``: what the pair's EC found (which features failed), replacing the frame's own "no previous
+        frame"."""
         if not self.valid:
             return self
         values = {**self.values, "ec": float(ec)}
+        evidence = self.evidence if detail is None else {**self.evidence, "ec": Evidence(detail=detail)}
         return replace(
-            self, values=values, raw={**self.raw, "ec": float(ec)}, epdms=float(self.definition.score(values))
+            self,
+            values=values,
+            raw={**self.raw, "ec": float(ec)},
+            epdms=float(self.definition.score(values)),
+            evidence=evidence,
         )
 
     # --- on disk ---------------------------------------------------------------------------------------------------

@@ -24,6 +24,7 @@ from evalkit.results.runfiles import RunMeta, RunSummary
 from evalkit.results.tables import leaderboard_markdown, navsim_csv, scene_rows, stage_means, write_parquet
 from evalkit.run.backends import BACKENDS, map_groups
 from evalkit.run.worker import planner_process
+from evalkit.scenarios.imported import split_notes
 from evalkit.scenarios.splits import ensure_split, split_version
 from evalkit.sim.make import make_env
 
@@ -254,6 +255,9 @@ def write_results(
     latency = np.array([r["latency_ms"] for r in rows if "latency_ms" in r])
     valid = [r["valid"] for r in rows]
     extra = dict(summary_extra or {})
+    notes = split_notes(cfg.split)
+    if notes:  # an imported split's sources: what they lack and the rule that stood in
+        extra["source_notes"] = notes
     if cfg.mode is EvalMode.CLOSED_LOOP:  # a drive's 30 plans are no submission of one plan per scene
         extra.update(closed_loop_summary(cfg, groups))
     summary = RunSummary(
@@ -297,6 +301,8 @@ def write_results(
         table += (
             f"\nExact stage 2 (from where the agent's own plan went): {metric.label} {100 * means['score_exact']:.1f}\n"
         )
+    if notes:
+        table += "\nThe split's sources: " + "; ".join(notes) + ".\n"
     atomic_write(out / "leaderboard.md", table.encode())
     RunDir(out).write_summary(summary)
     return summary

@@ -29,7 +29,7 @@ from evalkit.core.frames import absolute_to_relative_poses
 from evalkit.core.paths import cache_root
 from evalkit.core.scene import AGENT_NUM_SAMPLES, AGENT_T0_INDEX, AgentTracks, EgoLog, Scene, SceneIdentity, SceneRole
 from evalkit.core.tracker import simulate_plan
-from evalkit.core.traffic import ReactiveTraffic, TrafficFrames, TrafficInput, log_replay
+from evalkit.core.traffic import RECORDED_RULES_VERSION, ReactiveTraffic, TrafficFrames, TrafficInput, log_replay
 from evalkit.core.types import StateIndex as S
 from evalkit.core.types import TrafficPolicy, Trajectory
 from evalkit.metrics.api import ScoringOptions, scene_initial_state, score_rollout
@@ -287,6 +287,7 @@ def _reference_key(scene: Scene, world: DriveWorld, settings: DriveSettings) -> 
     digest.update(np.ascontiguousarray(scene.ego.history_pose).tobytes())
     digest.update(np.ascontiguousarray(scene.agents.x).tobytes())
     if world.recorded:  # a re-import with another converter may keep the tokens: the log itself decides
+        digest.update(RECORDED_RULES_VERSION.encode())
         for array in (world.tracks.x, world.tracks.y, world.tracks.ego_pose):
             digest.update(np.ascontiguousarray(array).tobytes())
         digest.update(str(len(world.full_map.lanes)).encode())

@@ -18,6 +18,7 @@ Privileged agents read ``env.current_scene()``; the observation and ``env.agent_
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import gymnasium as gym
@@ -156,7 +157,8 @@ class ClosedLoopEnv(PseudoSimEnv):
         drive = self._drive
         states = drive.states[w : w + C.NUM_SIM_STEPS + 1]
         driven = absolute_to_relative_poses(states[0, [S.X, S.Y, S.HEADING]], states[5::5][:, [S.X, S.Y, S.HEADING]])
-        record = scored_record(scene, self._group.id, driven, score).with_ec(ec)
+        detail = "no plan 0.5 s before this window" if math.isnan(ec) else "this window's plan and the one 0.5 s before"
+        record = scored_record(scene, self._group.id, driven, score).with_ec(ec, detail)
         return replace(record, token=f"{self._group.id}-w{i}", role="window", stage=1)
 
     def _complete(self) -> GroupResult:

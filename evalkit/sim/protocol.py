@@ -126,9 +126,13 @@ def complete_group(
         pairs = []  # PDMS has no EC
     for current, previous in pairs:
         a, b = states.get(current), states.get(previous)
-        ec = extended_comfort(a, b, EC_OFFSET_S).value if a is not None and b is not None else math.nan
+        if a is not None and b is not None:
+            result = extended_comfort(a, b, EC_OFFSET_S)
+            ec, detail = result.value, f"pair {current} / {previous}: {result.detail}"
+        else:
+            ec, detail = math.nan, f"pair {current} / {previous}: a plan is missing"
         for token in (current, previous) if group.kind == "two_stage" else (current,):
-            records[token] = records[token].with_ec(ec)
+            records[token] = records[token].with_ec(ec, detail)
     if group.kind == "two_stage":
         records, summary = two_stage_score(group, records, sigma_squared_m2)
     else:

@@ -65,7 +65,11 @@ def save_world(log: RecordedLog, split_dir: Path) -> Path:
         "light_ids": list(tracks.light_ids),
         "light_lane_ids": [list(lanes) for lanes in tracks.light_lane_ids],
     }
-    arrays = {**map_arrays, **{f"tracks.{k}": np.asarray(getattr(tracks, k)) for k in TRACK_ARRAYS}}
+    arrays = {
+        **map_arrays,
+        **{f"tracks.{k}": np.asarray(getattr(tracks, k)) for k in TRACK_ARRAYS},
+        "ego_valid": np.asarray(log.ego_valid, dtype=bool),
+    }
     out = Path(split_dir) / DIRECTORY
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / f"{name}.npz", npz_bytes(arrays))
@@ -73,9 +77,10 @@ def save_world(log: RecordedLog, split_dir: Path) -> Path:
     return out / f"{name}.json"
 
 
-def load_world(path: Path) -> tuple[WorldTracks, SceneMap, dict]:
-    """The tracks, the whole map (no route) and the JSON document of a world :func:`save_world` wrote; a missing or
-    damaged file is a :class:`~evalkit.scenarios.schema.SceneFormatError` naming it."""
+def load_world(path: Path) -> tuple[WorldTracks, np.ndarray, SceneMap, dict]:
+    """The tracks, where the ego is observed (T,), the whole map (no route) and the JSON document of a world
+    :func:`save_world` wrote; a missing or damaged file is a :class:`~evalkit.scenarios.schema.SceneFormatError`
+    naming it."""
     path = Path(path)
     try:
         doc = json.loads(path.read_text())
@@ -92,6 +97,7 @@ def load_world(path: Path) -> tuple[WorldTracks, SceneMap, dict]:
             light_lane_ids=tuple(tuple(lanes) for lanes in doc["light_lane_ids"]),
             **{k: arrays[f"tracks.{k}"] for k in TRACK_ARRAYS},
         )
+        ego_valid = np.asarray(arrays["ego_valid"], dtype=bool).reshape(len(tracks.times_s))
     except (KeyError, TypeError, ValueError) as exc:
         raise SceneFormatError(path, "tracks", f"{type(exc).__name__}: {exc}", "the tracks save_world wrote") from None
-    return tracks, map_from_records(path, doc.get("map"), arrays), doc
+    return tracks, ego_valid, map_from_records(path, doc.get("map"), arrays), doc

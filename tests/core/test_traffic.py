@@ -224,3 +224,19 @@ def test_a_recorded_box_that_jumps_at_no_speed_stays_parked():
     scene = make_scene(agents=agents_from([("refit", AgentType.VEHICLE, 4.5, 2.0, track)]))
     frames = reactive_idm(TrafficInput.from_scene(recorded(scene)), ego_states(0.0, x0=-60.0))
     assert frames.reactive.tolist() == [False]
+
+
+def test_a_recorded_driver_keeps_its_logged_speed_where_idm_would_speed_up_to_the_limit():
+    # braking at 1.5 m/s^2 from 6 m/s to a stop at t = 4 s (for something the data does not show), alone on lane a
+    # (15 m/s); IDM brakes at most 2 m/s^2, so it follows the logged speeds with a lag
+    t = (np.arange(T0 + 41) - T0) * C.SIM_DT_S
+    speed = np.clip(6.0 - 1.5 * np.clip(t, 0.0, None), 0.0, None)
+    x = 30.0 + np.concatenate([[0.0], np.cumsum(speed[:-1] * C.SIM_DT_S)]) - 6.0 * 1.5
+    track = (x, np.zeros_like(x), np.zeros_like(x), speed)
+    scene = make_scene(agents=agents_from([("braking", AgentType.VEHICLE, 4.5, 2.0, track)]))
+    ego = ego_states(0.0, x0=-60.0)
+    as_recorded = reactive_idm(TrafficInput.from_scene(recorded(scene)), ego)
+    as_generated = reactive_idm(TrafficInput.from_scene(scene), ego)
+    assert as_recorded.reactive.tolist() == [True]
+    assert as_recorded.speed[0, -1] < 0.5 and np.max(np.abs(as_recorded.speed[0] - speed[T0:])) < 1.2
+    assert as_generated.speed[0, -1] > 6.0  # IDM towards the lane's 15 m/s

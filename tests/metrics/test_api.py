@@ -234,14 +234,19 @@ def test_build_scene_names_bad_input():
     scene = make_scene()
     with pytest.raises(ValueError, match="map.route_lane_ids: expected ids of lanes in map.lanes, got 'nope'"):
         build_scene(lanes=scene.map.lanes, polygons=scene.map.polygons, route_lane_ids=["nope"], ego_pose=[0, 0, 0])
-    with pytest.raises(ValueError, match=r"history\['pose'\]"):
-        build_scene(
-            lanes=scene.map.lanes,
-            polygons=(),
-            route_lane_ids=["a"],
-            ego_pose=[0, 0, 0],
-            history={"pose": np.zeros((4, 3)), "velocity": np.zeros((16, 2)), "acceleration": np.zeros((16, 2))},
-        )
+    for pose_rows, named in ((17, "pose"), (4, "velocity")):  # too long a past; a past of 4 poses but 16 speeds
+        with pytest.raises(ValueError, match=rf"history\['{named}'\]: expected shape \(P, \d\)"):
+            build_scene(
+                lanes=scene.map.lanes,
+                polygons=scene.map.polygons,
+                route_lane_ids=["a"],
+                ego_pose=[0, 0, 0],
+                history={
+                    "pose": np.zeros((pose_rows, 3)),
+                    "velocity": np.zeros((16, 2)),
+                    "acceleration": np.zeros((16, 2)),
+                },
+            )
     bare = build_scene(lanes=scene.map.lanes, polygons=scene.map.polygons, route_lane_ids=["a"], ego_pose=[0, 0, 0])
     with pytest.raises(ValueError, match="no expert future"):
         score_plan(bare, np.zeros((8, 3)), ScoringOptions(human_filter=True))
@@ -285,3 +290,34 @@ def test_the_scored_box_is_the_scenes_footprint():
     # log replay drops an object the ego box overlaps at t = 0 (NAVSIM's rule), so the long box sees no car at all
     frames = log_replay(TrafficInput.from_scene(long_), np.zeros((41, 11)))
     assert frames.ids == () and TrafficInput.from_scene(long_).ego_footprint == bus
+
+
+def test_a_shorter_past_gives_hc_over_what_it_holds():
+    """A past of P samples at 10 Hz ending at t = 0: HC reads its 2 Hz samples back from 0 s, interpolated at 0.1 s,
+    the last dropped (NAVSIM's construction, over less time). P = 8: samples 2 and 7 (-0.5 s, 0 s), so 4 states
+    at -0.5 ... -0.2 s; under 6 samples (0.5 s) there is no past and HC is 1."""
+    scene = make_scene()
+    kwargs = dict(lanes=scene.map.lanes, polygons=scene.map.polygons, route_lane_ids=["a"])
+    plan = np.column_stack([np.arange(1, 9) * 5.0, np.zeros(8), np.zeros(8)])  # 10 m/s, steady
+
+    def past(samples: int, braking_mps2: float) -> dict:
+        t = (np.arange(samples) - (samples - 1)) * 0.1
+        v = 10.0 - braking_mps2 * t  # braking hard until t = 0, then the plan holds 10 m/s
+        x = 10.0 * t - 0.5 * braking_mps2 * t**2
+        zeros = np.zeros(samples)
+        return {
+            "pose": np.column_stack([x, zeros, zeros]),
+            "velocity": np.column_stack([v, zeros]),
+            "acceleration": np.column_stack([np.full(samples, -braking_mps2), zeros]),
+        }
+
+    def hc(samples: int, braking: float):
+        built = build_scene(
+            **kwargs, ego_pose=[0.0, 0.0, 0.0], ego_velocity=(10.0, 0.0), history=past(samples, braking)
+        )
+        return score_plan(built, plan, NO_FILTER)[0].metrics["hc"]
+
+    assert hc(8, 0.0).value == 1.0 and hc(8, 0.0).evidence["history_samples"] == 4
+    assert hc(16, 0.0).evidence["history_samples"] == 14
+    assert hc(8, 6.0).value == 0.0  # -6 m/s^2 then 0: past lon_accel's -4.05 bound and a jerk step
+    assert hc(5, 6.0).value == 1.0 and hc(5, 6.0).detail == "no history"

@@ -33,6 +33,9 @@ def test_import_then_run_by_name(cache, tmp_path, capsys):
     assert split_version("my-av2") == directory.name and directory.parent == cache / "scenarios" / "imported"
     summary = run(RunConfig(agent="human", split="my-av2", stages=1), tmp_path / "runs" / "human")
     assert summary.invalid_scenes == 0 and summary.groups == 5 and summary.split_version == directory.name
+    # the summary and the leaderboard say what the source lacked (no lights: TLC is 1)
+    assert "no traffic lights in the source: TLC is 1" in summary.extra["source_notes"]
+    assert "no traffic lights in the source" in (tmp_path / "runs" / "human" / "leaderboard.md").read_text()
     assert main(["scenarios", "list", "--split", "my-av2"]) == 0
     assert "imported from av2; 5 scored frames of 1 logs" in capsys.readouterr().out
 

@@ -144,8 +144,13 @@ def test_duplicate_ids(saved):
 
 
 def test_wrong_shape(saved):
+    edit_npz(saved, lambda a: a.__setitem__("ego.history_pose", np.vstack([a["ego.history_pose"]] * 2)))
+    expect_error(saved, "arrays[ego.history_pose]", "shape (16, 3)")  # 32 samples: longer than 1.5 s
+
+
+def test_a_shorter_past_must_be_shorter_in_every_array(saved):
     edit_npz(saved, lambda a: a.__setitem__("ego.history_pose", a["ego.history_pose"][1:]))
-    expect_error(saved, "arrays[ego.history_pose]", "shape (16, 3)")
+    expect_error(saved, "arrays[ego.history_velocity]", "shape (15, 2)")
 
 
 def test_wrong_dtype(saved):

@@ -60,9 +60,9 @@ def _faulty_run(tmp_path, fault: str, token: str, workers: int = 1):
 
 
 def _others(rows, target, partner=None) -> dict:
-    """Every scene but ``target``, without EC; for the target's pair ``partner`` also without its EPDMS: it has no
-    EC when the target has no plan, and EPDMS drops EC's weight with it."""
-    drop = lambda t: ("ec", "raw_ec") + (("epdms",) if t == partner else ())
+    """Every scene but ``target``, without EC (its value and what it says of its pair); for the target's pair
+    ``partner`` also without its EPDMS: it has no EC when the target has no plan, and EPDMS drops EC's weight."""
+    drop = lambda t: ("ec", "raw_ec", "ec_detail", "ec_step", "ec_object") + (("epdms",) if t == partner else ())
     return {t: {k: v for k, v in r.items() if k not in drop(t)} for t, r in rows.items() if t != target}
 
 
@@ -281,7 +281,10 @@ def test_a_damaged_scene_file_is_an_invalid_row_and_the_run_goes_on(damaged_copy
     moved_ec = [t for t in rows if t != target and rows[t]["ec"] != clean_rows[t]["ec"]]
     assert len(moved_ec) <= 1
     strip = lambda t, r: {
-        k: v for k, v in r.items() if k not in ("ec", "raw_ec", "weight") + (("epdms",) if t in moved_ec else ())
+        k: v
+        for k, v in r.items()
+        if k
+        not in ("ec", "raw_ec", "ec_detail", "ec_step", "ec_object", "weight") + (("epdms",) if t in moved_ec else ())
     }
     assert {t: strip(t, r) for t, r in rows.items() if t != target} == {
         t: strip(t, r) for t, r in clean_rows.items() if t != target

@@ -123,3 +123,8 @@ def test_completing_a_group_gives_both_members_of_a_pair_one_ec_and_recomputes_e
     # EC NaN leaves EC out of the weighted average (NaN-aware, spec §3.1): a2 keeps 1.0
     assert result.record("a2").epdms == 1.0
     assert [r.token for r in result.records] == list(GROUP.order)
+    # each record says what its pair's EC found, not the lone frame's "no previous frame"
+    detail = {r.token: r.evidence["ec"].detail for r in result.records if "ec" in r.evidence}  # b2: invalid
+    assert detail["o"] == detail["p"] == "pair o / p: 36 samples compared"
+    assert detail["a1"].startswith("pair a1 / b1: accel rms") and "> 0.7" in detail["a1"]
+    assert detail["a2"] == "pair a2 / b2: a plan is missing"

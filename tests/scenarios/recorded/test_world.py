@@ -12,7 +12,7 @@ from evalkit.scenarios.recorded.av2 import read_scenario, scenario_files
 from evalkit.scenarios.recorded.commonroad import read_scenario as read_commonroad
 from evalkit.scenarios.recorded.frames import world_name, world_tracks
 from evalkit.scenarios.recorded.world import DIRECTORY, load_world
-from evalkit.scenarios.schema import SceneFormatError, load_scene
+from evalkit.scenarios.schema import SceneFormatError, load_scene, npz_arrays, npz_bytes
 from evalkit.scenarios.splits import read_manifest
 from evalkit.scenarios.worlds import RECORDED, WorldError, scene_world
 from evalkit.sim.closed_loop import Drive
@@ -35,7 +35,8 @@ def first_frame(directory):
 
 def test_the_world_file_holds_the_log_bit_for_bit(av2_split):
     directory, log = av2_split
-    tracks, full, doc = load_world(directory / DIRECTORY / f"{world_name(log)}.json")
+    tracks, ego_valid, full, doc = load_world(directory / DIRECTORY / f"{world_name(log)}.json")
+    assert np.array_equal(ego_valid, log.ego_valid)
     expected = world_tracks(log)
     for name in ("x", "y", "heading", "speed", "valid", "length_m", "width_m", "ego_pose", "ego_velocity"):
         assert np.array_equal(getattr(tracks, name), getattr(expected, name)), name
@@ -93,3 +94,18 @@ def test_the_lights_and_route_of_a_commonroad_world(tmp_path, monkeypatch):
     assert np.all(
         world.tracks.light_states[:, log.num_samples :] == world.tracks.light_states[:, [log.num_samples - 1]]
     )
+
+
+def test_the_drive_ends_where_the_ego_leaves_the_log(av2_split):
+    # a CommonRoad recording's car can leave before the recording ends: past that, the world has no driver to follow
+    directory, log = av2_split
+    npz = directory / DIRECTORY / f"{world_name(log)}.npz"
+    arrays = npz_arrays(npz)
+    ego_valid = arrays["ego_valid"].copy()
+    ego_valid[log.num_samples - 20 :] = False
+    npz.write_bytes(npz_bytes({**arrays, "ego_valid": ego_valid}))
+    scene = first_frame(directory)
+    world = scene_world(scene, 15.0, split_dir=directory)
+    assert world.logged_until == log.num_samples - 20
+    assert world.max_horizon_s == pytest.approx((log.num_samples - 21 - scene.extras["step"]) * C.SIM_DT_S)
+    assert np.array_equal(world.tracks.ego_pose[: log.num_samples - 20], log.ego_pose[: log.num_samples - 20])
