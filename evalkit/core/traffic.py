@@ -4,7 +4,8 @@ Both policies return :class:`TrafficFrames`, the object boxes at every simulatio
 world frame. Reactive IDM moves only vehicles; pedestrians, bicycles, static objects and parked vehicles are replayed
 from the log. Each IDM vehicle keeps to its logged path (or, if it did not move in the log, its lane and the lane's
 successors) and chooses its speed with IDM against the nearest object ahead on that path - the simulated ego
-included - and against red lights on connectors its path enters.
+included - and against red lights on connectors its path enters. A measured log's vehicles drive as logged until
+the ego presses them (:attr:`TrafficInput.recorded`).
 """
 
 from __future__ import annotations
@@ -34,9 +35,14 @@ from evalkit.core.types import AgentType, TrafficLightState, TrafficPolicy
 from evalkit.core.types import StateIndex as S
 
 PARKED_SPEED_MPS = 0.05
-RECORDED_RULES_VERSION = "recorded-traffic-r1"
+RECORDED_RULES_VERSION = "recorded-traffic-r2"
 """Changes with the recorded-log rules below, so what was cached under older ones (closed-loop references) is not
 reused."""
+EGO_PRESSING = 0.1
+"""A recorded vehicle leaves its log when IDM's interaction term against the ego, (s* / gap)^2, passes this (it
+would brake for the ego by a tenth of its maximum acceleration)."""
+ON_LOG_M = 0.5
+"""A recorded vehicle within this arc length [m] of its logged position follows its log again."""
 RECORDED_MOVING_SPAN_M = 2.0
 RECORDED_MOVING_SPEED_MPS = 0.5
 """A recorded vehicle is moving when some logged position lies :data:`RECORDED_MOVING_SPAN_M` from its first *and*
@@ -76,9 +82,12 @@ class TrafficInput(Tracks):
     recorded: bool = False
     """The tracks are a measured log (:attr:`~evalkit.core.scene.SceneIdentity.recorded`): a vehicle moves when its
     logged positions and speed both say so (:data:`RECORDED_MOVING_SPEED_MPS`), its path is its logged one (never a
-    lane it is snapped onto), and IDM's desired speed at each step is its logged speed then (a driver in a jam or
-    braking for a light it does not see in the data keeps doing so), not the lane's limit. Generated worlds keep the
-    speed test, the snapping and the limit their scores were made with."""
+    lane it is snapped onto), and it drives as logged (its logged progress along that path and its logged speed)
+    until the ego presses it (:data:`EGO_PRESSING`); from then on IDM moves it, towards its logged speed at each
+    step rather than the lane's limit (a driver in a jam, or braking for what the data does not show, keeps doing
+    so), until it is back on its log (:data:`ON_LOG_M`). Real drivers accelerate and brake harder than IDM's bounds:
+    pure IDM would fall behind its log and be rear-ended by the logged human. Generated worlds keep the speed test,
+    the snapping and the pure IDM their scores were made with."""
     ego_footprint: EgoFootprint = PACIFICA
     """The simulated ego's box, what IDM vehicles keep their distance from (:attr:`EgoLog.footprint`)."""
 
@@ -316,16 +325,31 @@ class ReactiveTraffic:
         self.s = np.diagonal(_project_many(xy0, self.blocks, self.cums, own_path)[0]).copy()
         self.v = inp.speed[idm, t0].astype(np.float64).copy()
         self.v0 = np.maximum(_desired_speeds(inp, xy0), 0.1)
-        if inp.recorded:  # a recorded driver's own speed is its wish: IDM towards it, held past its last sample
-            window = slice(t0, t0 + num_states)
-            logged = np.where(inp.valid[idm, window], inp.speed[idm, window], np.nan)
-            filled = np.maximum.accumulate(np.where(np.isfinite(logged), np.arange(num_states), 0), axis=1)
-            self.v0_steps = np.maximum(np.take_along_axis(np.nan_to_num(logged), filled, axis=1), 0.1)
+        if inp.recorded:
+            self._follow_log(inp, idm, t0, num_states)
         self.entry = _light_entries(inp, self.paths, self.cums, self.s)
         self._frames.valid[idm, :] = True
         self.self_mask = np.zeros((len(idm), n + 1), bool)
         self.self_mask[np.arange(len(idm)), idm] = True
         self._place(0)
+
+    def _follow_log(self, inp: TrafficInput, idm: np.ndarray, t0: int, num_states: int) -> None:
+        """A recorded vehicle drives as logged until the ego presses it: its logged arc lengths ``s_log`` and speeds
+        ``v_log`` (A, num_states) along its own path (NaN where unobserved), and IDM's desired speed once it reacts,
+        its logged speed at each step (held past its last sample)."""
+        window = slice(t0, t0 + num_states)
+        valid = inp.valid[idm, window]
+        logged = np.where(valid, inp.speed[idm, window], np.nan)
+        filled = np.maximum.accumulate(np.where(np.isfinite(logged), np.arange(num_states), 0), axis=1)
+        self.v0_steps = np.maximum(np.take_along_axis(np.nan_to_num(logged), filled, axis=1), 0.1)
+        self.v_log = logged
+        points = np.stack([inp.x[idm, window], inp.y[idm, window]], axis=-1).reshape(-1, 2)
+        own = np.repeat(np.eye(len(idm), dtype=bool), num_states, axis=1)  # (A, A * num_states): own samples only
+        s_all, _ = _project_many(
+            points, self.blocks, self.cums, np.where(own & valid.reshape(-1)[None], np.inf, np.nan)
+        )
+        self.s_log = s_all[own].reshape(len(idm), num_states)
+        self.s_log[~valid] = np.nan
 
     def _place(self, k: int) -> None:
         pos, self.hdg = _pose_on_paths(self.paths, self.cums, self.s)
@@ -383,6 +407,15 @@ class ReactiveTraffic:
         accel = np.clip(C.IDM_ACCEL_MAX_MPS2 * (free - interaction), -C.IDM_DECEL_MAX_MPS2, C.IDM_ACCEL_MAX_MPS2)
         self.s = s + np.maximum(v * C.SIM_DT_S + 0.5 * accel * C.SIM_DT_S**2, 0.0)
         self.v = np.maximum(v + accel * C.SIM_DT_S, 0.0)
+        if inp.recorded:  # on its log and not pressed by the ego: the next logged sample, as replay would show it
+            ego_gap = gaps[:, -1]
+            v_ego = obj_v[-1] * np.cos(obj_h[-1] - hdg)
+            s_star_ego = np.maximum(C.IDM_MIN_GAP_M + v * C.IDM_HEADWAY_S + v * (v - v_ego) / sqrt_ab, 0.0)
+            pressed = np.isfinite(ego_gap) & ((s_star_ego / np.maximum(ego_gap, 1e-3)) ** 2 > EGO_PRESSING)
+            on_log = np.abs(s - self.s_log[:, k]) <= ON_LOG_M  # NaN (unobserved): not on it
+            follow = on_log & ~pressed & np.isfinite(self.s_log[:, k + 1])
+            self.s = np.where(follow, self.s_log[:, k + 1], self.s)
+            self.v = np.where(follow, np.nan_to_num(self.v_log[:, k + 1]), self.v)
         self._place(k + 1)
 
     def frames(self, stop: int | None = None) -> TrafficFrames:

@@ -240,3 +240,19 @@ def test_a_recorded_driver_keeps_its_logged_speed_where_idm_would_speed_up_to_th
     assert as_recorded.reactive.tolist() == [True]
     assert as_recorded.speed[0, -1] < 0.5 and np.max(np.abs(as_recorded.speed[0] - speed[T0:])) < 1.2
     assert as_generated.speed[0, -1] > 6.0  # IDM towards the lane's 15 m/s
+
+
+def test_a_recorded_vehicle_drives_as_logged_until_the_ego_presses_it():
+    # accelerating at 2.5 m/s^2 from 2 m/s (harder than IDM's 1 m/s^2): with the ego far away, it keeps its log
+    t = (np.arange(T0 + 41) - T0) * C.SIM_DT_S
+    speed = 2.0 + 2.5 * np.clip(t, 0.0, None)
+    x = 20.0 + np.concatenate([[0.0], np.cumsum(speed[:-1] * C.SIM_DT_S)]) - 2.0 * 1.5
+    track = (x, np.zeros_like(x), np.zeros_like(x), speed)
+    scene = recorded(make_scene(agents=agents_from([("car", AgentType.VEHICLE, 4.5, 2.0, track)])))
+    free = reactive_idm(TrafficInput.from_scene(scene), ego_states(0.0, x0=-60.0))
+    assert np.array_equal(free.speed[0], speed[T0:]) and np.allclose(free.x[0], x[T0:], atol=1e-6)
+    # the ego stopped 25 m ahead of it on its path: it leaves its log, brakes with IDM and stays behind the ego
+    ego = ego_states(0.0, x0=45.0)
+    pressed = reactive_idm(TrafficInput.from_scene(scene), ego)
+    assert front_gap(log_replay(TrafficInput.from_scene(scene), ego), 0, ego).min() < 0.0  # the log runs into it
+    assert front_gap(pressed, 0, ego).min() > 0.0 and pressed.speed[0, -1] < speed[-1] - 5.0
