@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import os
+import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -24,6 +24,7 @@ from evalkit.core.highway.export import WorldTracks, export_map, export_tracks
 from evalkit.core.highway.spec import WorldSpec
 from evalkit.core.highway.world import run_world
 from evalkit.core.scene import Scene, SceneIdentity, SceneMap, SceneRole
+from evalkit.scenarios import generation_cost
 from evalkit.scenarios.curation import (
     RECIPE,
     CandidateScore,
@@ -295,8 +296,10 @@ def _generate_one(args):
 def generate_split(cfg: SplitConfig, out: Path, workers: int | None = None, progress=None) -> None:
     """Generate every log of ``cfg`` into ``out`` (resuming from the finished logs' markers), then its manifest."""
     out.mkdir(parents=True, exist_ok=True)
-    workers = workers or min(2, os.cpu_count() or 1)
+    workers = generation_cost.generation_workers(workers)
     jobs = [(cfg, i, str(out)) for i in range(cfg.num_logs)]
+    resumed = sum((out / ".logs" / f"{i:05d}.json").is_file() for i in range(cfg.num_logs))
+    start = time.perf_counter()
     results: dict[int, list[dict]] = {}
     if workers > 1:
         with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -320,3 +323,4 @@ def generate_split(cfg: SplitConfig, out: Path, workers: int | None = None, prog
         "scenes": [row for i in sorted(results) for row in results[i]],
     }
     atomic_write(out / MANIFEST, (json.dumps(doc, indent=1) + "\n").encode())
+    generation_cost.record(cfg.name, cfg.kind, cfg.num_logs - resumed, time.perf_counter() - start, workers)

@@ -25,8 +25,33 @@ def tiny_splits(tmp_path, monkeypatch):
     return tmp_path
 
 
-def test_list_shows_every_family_with_counts(tiny_splits, capsys):
+def test_list_generates_nothing_and_says_what_a_missing_split_costs(tiny_splits, capsys, monkeypatch):
+    import evalkit.scenarios.generation as generation
+
+    monkeypatch.setattr(generation, "generate_split", lambda *a, **k: pytest.fail("scenarios list generated a split"))
     assert main(["scenarios", "list"]) == 0
+    out = capsys.readouterr().out
+    for name in ("navtest-mini", "navhard-mini"):
+        assert f"{name}  (" in out and f"evalkit scenarios generate {name}" in out
+    assert "navhard-mini  (two_stage; 10 groups from 10 logs): not generated here; about" in out
+    assert "measured on evalkit's 2-core development machine" in out
+    assert not (tiny_splits / "cache" / "scenarios").exists() or not any(
+        p.is_dir() for p in (tiny_splits / "cache" / "scenarios").iterdir()
+    )
+
+
+def test_an_estimate_comes_from_this_machine_once_it_has_generated_a_split(tiny_splits, capsys):
+    assert main(["scenarios", "generate", "navhard-mini"]) == 0
+    from evalkit.scenarios.generation_cost import estimate_s
+
+    seconds, source = estimate_s("navhard-mini", "two_stage", 10, 1)
+    assert seconds > 0 and source.startswith("measured here (navhard-mini")
+    assert estimate_s("navtest-mini", "one_stage", 10, 1)[1] == "measured on evalkit's 2-core development machine"
+    assert estimate_s("other", "two_stage", 225, 1)[1].startswith("measured here on a two-stage split")
+
+
+def test_list_shows_every_family_with_counts(tiny_splits, capsys):
+    assert main(["scenarios", "list", "--generate"]) == 0
     out = capsys.readouterr().out
     from evalkit.scenarios.generation import FAMILY_ORDER
 
@@ -37,7 +62,7 @@ def test_list_shows_every_family_with_counts(tiny_splits, capsys):
 
 
 def test_show_and_export(tiny_splits, capsys):
-    assert main(["scenarios", "list", "--split", "navtest-mini"]) == 0
+    assert main(["scenarios", "list", "--split", "navtest-mini", "--generate"]) == 0
     manifest = splits.load_manifest("navtest-mini")
     token = manifest["scenes"][0]["token"]
     capsys.readouterr()
@@ -261,3 +286,16 @@ def test_train_a_seeded_variant_ship_it_and_skip_it_when_present(tiny_navhard, t
     assert "another training is in the way (trained with other steps)" in capsys.readouterr().out
     assert main(["train", "geowam", "--steps", "1", "--ship"]) == 2
     assert "pass --variant NAME" in capsys.readouterr().out
+
+
+def test_generation_takes_every_core_unless_told(monkeypatch):
+    from evalkit.scenarios.generation_cost import generation_workers
+
+    monkeypatch.delenv("EVALKIT_WORKERS", raising=False)
+    monkeypatch.setattr("os.cpu_count", lambda: 16)
+    assert generation_workers() == 16 and generation_workers(3) == 3
+    monkeypatch.setenv("EVALKIT_WORKERS", "4")
+    assert generation_workers() == 4 and generation_workers(1) == 1
+    monkeypatch.setenv("EVALKIT_WORKERS", "many")
+    with pytest.raises(ValueError, match="EVALKIT_WORKERS: expected a whole number >= 1, got 'many'"):
+        generation_workers()

@@ -13,8 +13,12 @@ from evalkit.commands.common import console, ensure_split, error
 
 def add_parser(sub) -> None:
     scen = sub.add_parser("scenarios", help="built-in scenario splits").add_subparsers(dest="action", required=True)
-    p = scen.add_parser("list", help="splits, families and counts (generates missing splits)")
+    p = scen.add_parser("list", help="splits, families and counts; what a missing split costs to make")
     p.add_argument("--split", help="only this split")
+    p.add_argument("--generate", action="store_true", help="generate the missing built-in splits listed")
+    p.add_argument(
+        "--workers", type=int, help="with --generate: worker processes (default: EVALKIT_WORKERS or every core)"
+    )
     p.set_defaults(func=list_splits)
     p = scen.add_parser("show", help="a readable summary of one scene")
     p.add_argument("token", help="scene token (searched in cached splits) or path to a scene JSON")
@@ -26,7 +30,7 @@ def add_parser(sub) -> None:
     p = scen.add_parser("generate", help="generate (or find cached) a split")
     p.add_argument("split")
     p.add_argument("--num-logs", type=int, help="override the split's number of logs (e.g. a bigger navtrain)")
-    p.add_argument("--workers", type=int, help="worker processes (default: up to 2)")
+    p.add_argument("--workers", type=int, help="worker processes (default: EVALKIT_WORKERS or every core)")
     p.set_defaults(func=generate)
     p = scen.add_parser("import", help="recorded driving (Argoverse 2, CommonRoad) as a split every command takes")
     # av2: Motion Forecasting scenarios; av2-sensor: Sensor Dataset logs (annotations and poses)
@@ -75,7 +79,7 @@ def import_split(args) -> int:
 def list_splits(args) -> int:
     from evalkit.scenarios.generation import FAMILY_ORDER
     from evalkit.scenarios.imported import imported_names
-    from evalkit.scenarios.splits import SPLITS, read_manifest, scored_rows
+    from evalkit.scenarios.splits import MANIFEST, SPLITS, read_manifest, scored_rows, split_config, split_dir
 
     users = imported_names()
     if args.split and args.split not in SPLITS and args.split not in users:
@@ -85,7 +89,13 @@ def list_splits(args) -> int:
         )
     names = [args.split] if args.split else list(SPLITS)
     for name in [n for n in names if n in SPLITS]:
-        doc = read_manifest(ensure_split(name))
+        cfg = split_config(name)
+        if not (split_dir(cfg) / MANIFEST).is_file():
+            if not args.generate:
+                _list_missing(cfg)
+                continue
+            ensure_split(name, workers=args.workers)
+        doc = read_manifest(split_dir(cfg))
         rows = doc["scenes"]
         scored = scored_rows(doc)
         roles = Counter(r["role"] for r in rows)
@@ -124,10 +134,35 @@ def list_splits(args) -> int:
                 f"{fallbacks} fallbacks; one-stage EPDMS of constant velocity {cv:.1f}, of the human {human:.1f}",
                 soft_wrap=True,
             )
-        console.print(f"  cached in {ensure_split(name)}\n")
+        console.print(f"  cached in {split_dir(cfg)}\n")
     for name in [n for n in ([args.split] if args.split else users) if n in users]:
         _list_imported(name)
     return 0
+
+
+SIZES = {"two_stage": "groups", "one_stage": "scored frames", "train": "frames"}
+
+
+def _list_missing(cfg) -> None:
+    """A built-in split not generated here: its size, what making it would cost on this machine, the command."""
+    from evalkit.scenarios.generation_cost import estimate_s, generation_workers
+
+    try:
+        workers = generation_workers()
+    except ValueError as exc:
+        console.print(f"{cfg.name}: not generated here ({exc})", soft_wrap=True)
+        return
+    seconds, source = estimate_s(cfg.name, cfg.kind, cfg.num_logs, workers)
+    size = cfg.num_logs * cfg.scenes_per_log
+    console.print(
+        f"{cfg.name}  ({cfg.kind}; {size} {SIZES[cfg.kind]} from {cfg.num_logs} logs): not generated here; about "
+        f"{_duration(seconds)} with {workers} workers ({source}): evalkit scenarios generate {cfg.name}\n",
+        soft_wrap=True,
+    )
+
+
+def _duration(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min"
 
 
 def _list_imported(name: str) -> None:
