@@ -10,7 +10,9 @@ the vertex counts of nuPlan's arcs, where a scorer that tests every point agains
 the scorer with the ring tests as they were before the slab index (``bench/ring_baseline.py``); it also counts the
 sub-metrics on which the dense and the coarse maps disagree (0 expected: same areas).
 
-Run: ``python bench/scoring.py [--split navtest] [--limit 200]``.
+Run: ``python bench/scoring.py [--split navtest-mini] [--limit 200]``: the default (navtest-mini's 20 scored frames)
+takes about 30 s on a cold cache (2 cores); the numbers the docs quote are ``--split navtest --limit 200`` (navtest is
+generated first if it is not cached: about 24 minutes on 2 cores).
 """
 
 from __future__ import annotations
@@ -115,9 +117,13 @@ def score_reference(token, layers, obs, batch, human, human_obs, history):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--split", default="navtest")
-    parser.add_argument("--limit", type=int, default=200)
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument(
+        "--split",
+        default="navtest-mini",
+        help="default navtest-mini: about 30 s on a cold cache (the docs quote navtest)",
+    )
+    parser.add_argument("--limit", type=int, default=200, help="scored frames (default 200)")
     args = parser.parse_args()
     directory = ensure_split(args.split)
     paths = scene_files(directory)
