@@ -3,8 +3,11 @@ for each baseline its one-stage EPDMS, two-stage EPDMS and closed-loop CLS on th
 beside a built-in split's, and every scene where the logged human fails a multiplier before the human filter (the
 human is the reference: a failure of its own is a real infraction or a data limit).
 
-    python bench/real_data.py [--data ../shared/data/real] [--agents human,pdm-closed,...] [--out runs/real-data]
-                              [--builtin navtest-mini]
+    python bench/real_data.py [--full] [--data ../shared/data/real] [--agents human,pdm-closed,...]
+                              [--out runs/real-data] [--builtin navtest-mini]
+
+The default is quick (human and constant velocity, one-stage and closed loop: under 2 minutes on a cold cache, 2
+cores); ``--full`` is what the docs print (six agents, two-stage too: about 14 minutes with one worker).
 
 Runs into a private cache (``OUT/cache``) so it never touches the user's splits.
 """
@@ -20,6 +23,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = {"av2": "av2-forecasting", "av2-sensor": "av2-sensor", "commonroad": "commonroad"}
 AGENTS = "human,pdm-closed,ego-mlp,constant-velocity,stop,geowam"
+QUICK_AGENTS = "human,constant-velocity"
 MODES = (("one-stage", 1, "navsim"), ("two-stage", 2, "navsim"), ("closed-loop", 1, "closed-loop"))
 MULTIPLIERS = ("nc", "dac", "ddc", "tlc")
 
@@ -52,13 +56,16 @@ def _pass_rates(rows: list[dict]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--full", action="store_true", help="six agents and two-stage too (the docs' numbers, ~14 min)")
     parser.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "real"))
-    parser.add_argument("--agents", default=AGENTS)
+    parser.add_argument("--agents", help=f"comma-separated (default {QUICK_AGENTS}; with --full {AGENTS})")
     parser.add_argument("--out", default="runs/real-data")
-    parser.add_argument("--workers", type=int, default=1)
+    parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--builtin", default="navtest-mini", help="built-in one-stage split for the pass-rate table")
     args = parser.parse_args()
+    agents = (args.agents or (AGENTS if args.full else QUICK_AGENTS)).split(",")
+    modes = MODES if args.full else tuple(m for m in MODES if m[0] != "two-stage")
     out = Path(args.out)
     os.environ["EVALKIT_CACHE"] = str((out / "cache").resolve())
 
@@ -67,7 +74,7 @@ def main() -> None:
     print(f"{'source':12s} {'stages':>6s} {'logs':>5s} {'scene files':>11s} {'import s':>8s} {'scenes/s':>8s}")
     splits = {}
     for source, folder in SOURCES.items():
-        for stages in (1, 2):
+        for stages in sorted({s for _, s, _ in modes}):
             name = f"real-{source}-{stages}s"
             start = time.perf_counter()
             done = import_split(name, ImportOptions(source, stages=stages), [Path(args.data) / folder])
@@ -77,14 +84,16 @@ def main() -> None:
                 f"{source:12s} {stages:6d} {done['logs']:5d} {done['scenes']:11d} {wall:8.1f} "
                 f"{done['scenes'] / wall:8.1f}"
             )
-    print("\none-stage EPDMS / two-stage EPDMS / closed-loop CLS (x 100; closed-loop drives end where their log does)")
+    print(
+        f"\n{' / '.join(label for label, _, _ in modes)} (EPDMS, CLS for closed loop, x 100; drives end with their log)"
+    )
     print("| agent | " + " | ".join(SOURCES) + " |\n|---|" + "---:|" * len(SOURCES))
     rates, failures = {}, []
-    for agent in args.agents.split(","):
+    for agent in agents:
         cells = []
         for source in SOURCES:
             parts = []
-            for label, stages, mode in MODES:
+            for label, stages, mode in modes:
                 run_dir = out / source / label / agent
                 summary = _run(agent, splits[source, stages], stages, mode, run_dir, args.workers)
                 invalid = f" ({summary.invalid_scenes} invalid)" if summary.invalid_scenes else ""
@@ -101,7 +110,7 @@ def main() -> None:
         print(f"| {agent} | " + " | ".join(cells) + " |")
     print(f"\none-stage NC / DAC / DDC pass rates [%] (before the human filter), beside {args.builtin}")
     print("| agent | " + " | ".join([*SOURCES, args.builtin]) + " |\n|---|" + "---:|" * (len(SOURCES) + 1))
-    for agent in args.agents.split(","):
+    for agent in agents:
         print(f"| {agent} | " + " | ".join(rates[agent, s] for s in [*SOURCES, "builtin"]) + " |")
     print(f"\nframes where the logged human fails a multiplier (before the filter): {len(failures)}")
     for line in failures:
