@@ -13,17 +13,20 @@ stages) and navtest (one stage), and prints:
    checkpoints given with ``--geowam-pair``: two finished runs on one split), in points.
 
 The published numbers are references to compare against, not evalkit results. Run:
-``python bench/calibration.py [--workers 2] [--out runs/calibration] [--markdown runs/calibration/calibration.md]``.
+``python bench/calibration.py --scale full [--workers 2] [--out runs/calibration] [--markdown ...]`` for the report
+the docs print (hours on 2 cores: navhard and navtest are generated first if they are not cached). The default,
+``--scale mini``, runs the same report for the four ranked agents on navhard-mini and navtest-mini: a check that it
+runs, in about 2 minutes on a cold cache, whose numbers say little (10 groups, 20 frames) and are not NAVSIM's.
 """
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
+from common import bench_parser  # the script's own folder (bench/) is on sys.path
 
 from evalkit.analysis.compare import compare_runs
 from evalkit.config import RunConfig
@@ -51,10 +54,15 @@ NAVSIM_GEOWAM_NAVHARD = 36.6
 AGENTS = ("constant-velocity", "ego-mlp", "geowam", "pdm-closed", "human", "stop")
 ORDER = ("constant-velocity", "ego-mlp", "geowam", "pdm-closed")
 SPLITS = {"navhard": 2, "navtest": 1}
+SCALES = {
+    "full": {"navhard": "navhard", "navtest": "navtest"},
+    "mini": {"navhard": "navhard-mini", "navtest": "navtest-mini"},
+}
+"""Which built-in split stands in for each of the report's two splits."""
 
 
 def ensure_run(out: Path, agent: str, split: str, stages: int, workers: int) -> Path:
-    """The finished run of ``agent`` on ``split`` under ``out``: reused, resumed or made."""
+    """The finished run of ``agent`` on the built-in split ``split`` under ``out``: reused, resumed or made."""
     directory = out / split / agent
     if (directory / "summary.json").is_file():
         scored_on = RunDir(directory).stale_split(split)
@@ -128,11 +136,17 @@ def family_rows(run_dir: Path, agent: str) -> list[str]:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = bench_parser(__doc__, "1 min 51 s (--scale mini)")
     parser.add_argument("--out", default="runs/calibration", help="where the runs go (reused and resumed)")
     parser.add_argument("--workers", type=int, default=2)
-    parser.add_argument("--agents", nargs="+", default=list(AGENTS))
+    parser.add_argument("--agents", nargs="+", help=f"default: {' '.join(ORDER)} (mini), every agent (full)")
     parser.add_argument("--splits", nargs="+", default=list(SPLITS), choices=list(SPLITS))
+    parser.add_argument(
+        "--scale",
+        default="mini",
+        choices=list(SCALES),
+        help="mini (default): navhard-mini and navtest-mini, about 2 min on a cold cache; full: the docs' report",
+    )
     parser.add_argument(
         "--geowam-pair",
         nargs=2,
@@ -143,8 +157,10 @@ def main() -> int:
     args = parser.parse_args()
     out = Path(args.out)
     splits = {s: SPLITS[s] for s in args.splits}
+    actual = SCALES[args.scale]
+    args.agents = args.agents or list(ORDER if args.scale == "mini" else AGENTS)
     runs = {
-        (split, agent): ensure_run(out, agent, split, stages, args.workers)
+        (split, agent): ensure_run(out, agent, actual[split], stages, args.workers)
         for split, stages in splits.items()
         for agent in args.agents
     }
@@ -152,6 +168,14 @@ def main() -> int:
     lines = [
         "# Calibration: evalkit's curated splits beside NAVSIM's published numbers",
         "",
+        *(
+            []
+            if args.scale == "full"
+            else [
+                f"(--scale {args.scale}: " + ", ".join(f"{r} = {actual[r]}" for r in splits) + "; not NAVSIM's sizes)",
+                "",
+            ]
+        ),
         "## navhard, per stage and sub-metric: NAVSIM / evalkit (difference), points",
         "",
         "| agent | stage | " + " | ".join(m.upper() for m in METRIC_NAMES) + " |",

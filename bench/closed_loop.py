@@ -11,10 +11,11 @@ Run: ``python bench/closed_loop.py [--split navhard-mini] [--groups 10] [--agent
 
 from __future__ import annotations
 
-import argparse
 import os
 import tempfile
 import time
+
+from common import bench_parser  # the script's own folder (bench/) is on sys.path
 
 from evalkit.agents.base import call_agent
 from evalkit.agents.registry import resolve_agent
@@ -32,7 +33,7 @@ def play(env, agent, gid: str) -> int:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = bench_parser(__doc__, "about 2 min (115 s)")
     parser.add_argument("--split", default="navhard-mini")
     parser.add_argument("--groups", type=int, default=10)
     parser.add_argument("--agents", nargs="+", default=["constant-velocity", "pdm-closed"])

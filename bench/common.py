@@ -1,8 +1,9 @@
-"""What the side-by-side benchmarks share: the best-of-N timer and the constant-velocity ego rollout they feed the
-traffic and PDM-Closed with."""
+"""What the side-by-side benchmarks share: their command line (each says how long its default run takes), the
+best-of-N timer and the constant-velocity ego rollout they feed the traffic and PDM-Closed with."""
 
 from __future__ import annotations
 
+import argparse
 import time
 
 import numpy as np
@@ -10,6 +11,15 @@ import numpy as np
 from evalkit.core.tracker import simulate_plan
 from evalkit.core.types import Trajectory
 from evalkit.metrics.api import scene_initial_state
+
+
+def bench_parser(doc: str, default_run: str) -> argparse.ArgumentParser:
+    """The script's parser: its docstring's first paragraph, and how long its default run took on a cold cache
+    (``default_run``, measured on the 2-core development machine)."""
+    return argparse.ArgumentParser(
+        description=doc.split("\n\n")[0],
+        epilog=f"The default run takes {default_run} on a cold cache (2-core development machine, 2026-12-22).",
+    )
 
 
 def best_ms(fn, inputs, repeats: int) -> float:

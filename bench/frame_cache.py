@@ -7,16 +7,17 @@ Run: ``python bench/frame_cache.py [--split navhard-mini] [--limit 3]``.
 
 from __future__ import annotations
 
-import argparse
 import tempfile
 import time
 from pathlib import Path
+
+from common import bench_parser  # the script's own folder (bench/) is on sys.path
 
 from evalkit.run.runner import RunConfig, run
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
+    parser = bench_parser(__doc__, "about 40 s")
     parser.add_argument("--split", default="navhard-mini")
     parser.add_argument("--limit", type=int, default=3)
     args = parser.parse_args()

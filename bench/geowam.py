@@ -7,11 +7,11 @@ Run: ``python bench/geowam.py [--checkpoint PATH]``.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
 import torch
+from common import bench_parser  # the script's own folder (bench/) is on sys.path
 
 from evalkit.agents.base import agent_input_from_scene
 from evalkit.agents.baselines import ConstantVelocityAgent
@@ -34,7 +34,7 @@ def _timed(fn, repeats: int) -> np.ndarray:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
+    parser = bench_parser(__doc__, "about 16 s")
     parser.add_argument("--checkpoint")
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()

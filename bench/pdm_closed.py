@@ -13,7 +13,6 @@ import os
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -23,7 +22,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import pdm_closed_baseline  # noqa: E402
-from common import best_ms, constant_velocity_states  # noqa: E402
+from common import bench_parser, best_ms, constant_velocity_states  # noqa: E402
 
 from evalkit.core.traffic import TrafficInput, reactive_idm  # noqa: E402
 from evalkit.metrics import pdm_closed  # noqa: E402
@@ -40,7 +39,7 @@ def _inputs(scene):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = bench_parser(__doc__, "about 42 s")
     parser.add_argument("--split", default="navhard-mini")
     parser.add_argument("--limit", type=int, default=80)
     parser.add_argument("--repeats", type=int, default=2)

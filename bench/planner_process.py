@@ -11,10 +11,10 @@ Run: ``python bench/planner_process.py [--split navhard-mini] [--limit 60]``.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import numpy as np
+from common import bench_parser  # the script's own folder (bench/) is on sys.path
 
 from evalkit.agents.base import agent_input_from_scene, call_agent
 from evalkit.core.types import plan_poses
@@ -47,7 +47,7 @@ def _through_process(process: PlannerProcess, scenes, repeats: int) -> float:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = bench_parser(__doc__, "about 21 s")
     parser.add_argument("--split", default="navhard-mini")
     parser.add_argument("--limit", type=int, default=60)
     parser.add_argument("--repeats", type=int, default=3)

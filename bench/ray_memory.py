@@ -6,18 +6,19 @@ long in groups but short in time; results are dropped once counted, as a driver 
 Resident memory (RSS) of the driver plus every Ray process (raylet, object store, workers) is sampled after every
 finished group; the script prints it at 10 %, 50 % and 100 % of the run and the growth per 100 groups.
 
-Run: ``python bench/ray_memory.py [--repeats 20] [--workers 2]`` (needs psutil: ``pip install "ray[default]"``).
+Run: ``python bench/ray_memory.py [--repeats 5] [--workers 2]`` (the docs quote ``--repeats 10``; needs psutil:
+``pip install "ray[default]"``).
 """
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 
 import numpy as np
 import psutil
 import ray
+from common import bench_parser  # the script's own folder (bench/) is on sys.path
 from ray.util import ActorPool
 
 from evalkit.run.backends import _RayWorker
@@ -52,8 +53,8 @@ def _report(label: str, samples: list[float], wall: float) -> None:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser()
-    parser.add_argument("--repeats", type=int, default=20)
+    parser = bench_parser(__doc__, "about 86 s")
+    parser.add_argument("--repeats", type=int, default=5, help="navhard-mini played this many times (docs: 10)")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     cfg = RunConfig(agent="constant-velocity", split="navhard-mini", traffic="log", workers=args.workers)

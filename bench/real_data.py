@@ -14,11 +14,12 @@ Runs into a private cache (``OUT/cache``) so it never touches the user's splits.
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 import time
 from pathlib import Path
+
+from common import bench_parser  # the script's own folder (bench/) is on sys.path
 
 ROOT = Path(__file__).resolve().parents[1]
 SOURCES = {"av2": "av2-forecasting", "av2-sensor": "av2-sensor", "commonroad": "commonroad"}
@@ -56,7 +57,7 @@ def _pass_rates(rows: list[dict]) -> str:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = bench_parser(__doc__, "1 min 39 s")
     parser.add_argument("--full", action="store_true", help="six agents and two-stage too (the docs' numbers, ~14 min)")
     parser.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "real"))
     parser.add_argument("--agents", help=f"comma-separated (default {QUICK_AGENTS}; with --full {AGENTS})")

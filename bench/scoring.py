@@ -22,7 +22,6 @@ import os
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 
-import argparse
 import dataclasses
 import sys
 import time
@@ -32,6 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from common import bench_parser  # the script's own folder (bench/) is on sys.path
 from reference_scorer import reference_scores
 from ring_baseline import per_ring_layers
 
@@ -117,7 +117,7 @@ def score_reference(token, layers, obs, batch, human, human_obs, history):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser = bench_parser(__doc__, "about 30 s")
     parser.add_argument(
         "--split",
         default="navtest-mini",

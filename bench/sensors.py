@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from common import bench_parser  # the script's own folder (bench/) is on sys.path
 
 from evalkit.core.geometry import points_in_polygon
 from evalkit.core.scene import PolygonKind
@@ -39,6 +40,7 @@ def road_mask_point_by_point(scene) -> np.ndarray:
 
 
 def main() -> None:
+    bench_parser(__doc__, "about 17 s").parse_args()
     directory = ensure_split("navhard-mini")
     rows = read_manifest(directory)["scenes"]
     scenes = [load_scene(directory / f"{r['token']}.json") for r in rows if r["role"] == "original"]

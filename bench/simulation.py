@@ -15,6 +15,7 @@ import time
 import gymnasium as gym
 import highway_env  # noqa: F401  (registers highway-fast-v0)
 import numpy as np
+from common import bench_parser  # the script's own folder (bench/) is on sys.path
 
 from evalkit.core.highway.world import run_world
 from evalkit.core.tracker import initial_ego_state, simulate_plan
@@ -98,6 +99,7 @@ def bench_traffic(tmp):
 if __name__ == "__main__":
     import tempfile
 
+    bench_parser(__doc__, "about 26 s").parse_args()
     bench_tracker()
     bench_world()
     with tempfile.TemporaryDirectory() as tmp:

@@ -15,7 +15,6 @@ import os
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -25,14 +24,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import tracker_baseline  # noqa: E402
-from common import best_ms  # noqa: E402
+from common import bench_parser, best_ms  # noqa: E402
 
 from evalkit.core import tracker  # noqa: E402
 from tests.core import navsim_reference_tracker as plain  # noqa: E402
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = bench_parser(__doc__, "about 33 s")
     parser.add_argument("--calls", type=int, default=40, help="calls per batch size")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)

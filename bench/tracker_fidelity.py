@@ -12,7 +12,6 @@ Run: ``python bench/tracker_fidelity.py [--per-kind 20]``.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 from unittest import mock
@@ -20,6 +19,8 @@ from unittest import mock
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from common import bench_parser  # the script's own folder (bench/) is on sys.path
 
 from evalkit.core import tracker  # noqa: E402
 from evalkit.core.types import StateIndex  # noqa: E402
@@ -33,7 +34,7 @@ def deviation(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = bench_parser(__doc__, "about 3 s")
     parser.add_argument("--per-kind", type=int, default=20)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()

@@ -14,7 +14,6 @@ import os
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(var, "1")
 
-import argparse
 import dataclasses
 import sys
 from pathlib import Path
@@ -25,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import traffic_baseline  # noqa: E402
-from common import best_ms, constant_velocity_states  # noqa: E402
+from common import bench_parser, best_ms, constant_velocity_states  # noqa: E402
 
 from evalkit.core import traffic  # noqa: E402
 from evalkit.core.types import AgentType  # noqa: E402
@@ -61,7 +60,7 @@ def crowded(inp: traffic.TrafficInput, objects: int) -> traffic.TrafficInput:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = bench_parser(__doc__, "about 94 s")
     parser.add_argument("--split", default="navhard-mini")
     parser.add_argument("--limit", type=int, default=40)
     parser.add_argument("--repeats", type=int, default=2)
