@@ -27,25 +27,11 @@ from evalkit.scenarios.schema import (
     npz_arrays,
     npz_bytes,
 )
+from evalkit.scenarios.worlds import ARRAYS  # the tracks' arrays, as the world cache stores them
 
 FORMAT = "evalkit.recorded-world"
 FORMAT_VERSION = 1
 DIRECTORY = "worlds"
-TRACK_ARRAYS = (
-    "times_s",
-    "length_m",
-    "width_m",
-    "x",
-    "y",
-    "heading",
-    "speed",
-    "valid",
-    "ego_pose",
-    "ego_velocity",
-    "ego_acceleration",
-    "ego_crashed",
-    "light_states",
-)
 
 
 def save_world(log: RecordedLog, split_dir: Path) -> Path:
@@ -67,7 +53,7 @@ def save_world(log: RecordedLog, split_dir: Path) -> Path:
     }
     arrays = {
         **map_arrays,
-        **{f"tracks.{k}": np.asarray(getattr(tracks, k)) for k in TRACK_ARRAYS},
+        **{f"tracks.{k}": np.asarray(getattr(tracks, k)) for k in ARRAYS},
         "ego_valid": np.asarray(log.ego_valid, dtype=bool),
     }
     out = Path(split_dir) / DIRECTORY
@@ -95,7 +81,7 @@ def load_world(path: Path) -> tuple[WorldTracks, np.ndarray, SceneMap, dict]:
             types=tuple(AgentType(t) for t in doc["types"]),
             light_ids=tuple(doc["light_ids"]),
             light_lane_ids=tuple(tuple(lanes) for lanes in doc["light_lane_ids"]),
-            **{k: arrays[f"tracks.{k}"] for k in TRACK_ARRAYS},
+            **{k: arrays[f"tracks.{k}"] for k in ARRAYS},
         )
         ego_valid = np.asarray(arrays["ego_valid"], dtype=bool).reshape(len(tracks.times_s))
     except (KeyError, TypeError, ValueError) as exc:
