@@ -60,6 +60,8 @@ def _starting_lane(scene_map: SceneMap, rings: dict, rear_axle: np.ndarray, head
     route = [scene_map.lane(lane_id) for lane_id in scene_map.route_lane_ids]
     if not route:
         route = list(scene_map.lanes)
+    if not route:
+        raise ValueError("scene map: holds no lane, so there is no starting lane for the scorer's centreline (§1.6)")
     best, best_err = None, np.inf
     for lane in route:
         if points_in_ring(rear_axle[None], rings[lane.id])[0]:

@@ -27,6 +27,7 @@ from evalkit.config import DriveSettings
 from evalkit.core import constants as C
 from evalkit.core.files import atomic_write
 from evalkit.core.frames import absolute_to_relative_poses
+from evalkit.core.geometry import point_polyline_distance
 from evalkit.core.paths import cache_root
 from evalkit.core.scene import (
     AGENT_NUM_SAMPLES,
@@ -37,6 +38,7 @@ from evalkit.core.scene import (
     EgoLog,
     Scene,
     SceneIdentity,
+    SceneMap,
     SceneRole,
 )
 from evalkit.core.tracker import simulate_plan
@@ -109,6 +111,17 @@ class _Replay:
     def frames(self, stop: int | None = None) -> TrafficFrames:
         stop = self.step + 1 if stop is None else stop
         return self._frames.subset(None, slice(0, stop))
+
+
+def _window_map(full_map: SceneMap, xy: np.ndarray) -> SceneMap:
+    """The map of a scene at world position ``xy`` [m]: ``crop_map``'s 100 m, widened to the nearest lane when the
+    ego has driven farther than that from every road (off the road long before: the window is still scored, DAC 0,
+    instead of having no lane to start the scorer's centreline from)."""
+    scene_map = crop_map(full_map, xy)
+    if scene_map.lanes or not full_map.lanes:
+        return scene_map
+    nearest_m = min(point_polyline_distance(xy[None], lane.centerline)[0] for lane in full_map.lanes)
+    return crop_map(full_map, xy, nearest_m + C.SCENE_RADIUS_M)
 
 
 class Drive:
@@ -194,7 +207,7 @@ class Drive:
         world, scene, k0 = self.world, self.scene, self.world.k0
         ego = self._ego_log(j)
         xy = ego.current_pose[:2]
-        scene_map = crop_map(world.full_map, xy)
+        scene_map = _window_map(world.full_map, xy)
         ident = scene.identity
         identity = SceneIdentity(
             f"{ident.token}-cl{j:03d}",

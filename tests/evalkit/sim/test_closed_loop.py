@@ -274,6 +274,22 @@ def test_a_swerve_off_the_road_at_6_s_fails_dac_in_the_window_holding_6_s_only()
     assert [w.values["dac"] for w in _drive_score(straight, scene, world)[0]] == [1.0] * 4
 
 
+def test_a_drive_that_ends_far_beyond_the_map_is_scored_off_the_road_in_every_window_it_leaves():
+    """Constant velocity at 40 m/s on the corridor (x -100 .. 300 m): its rear axle is at x = 440 m when the last
+    window opens at 11 s, 140 m past the road's end, beyond the 100 m a window's map is cut to. That window is
+    scored like the others (off the road: DAC 0), not left without a map; found by the population sweep
+    (constant velocity at 1.2 of its speed on navhard)."""
+    scene = make_scene(ego=ego_log(40.0))
+    world = extrapolated_world(scene, 15.0)
+    d = drive(ConstantVelocityAgent(), scene, world)
+    assert d.windows() == (0, 40, 80, 110)
+    assert d.scene_at(110).map.lanes  # the nearest road is kept
+    windows, values, _, _ = _drive_score(d, scene, world)
+    # by hand: the box's front (about 4 m ahead of the rear axle) passes x = 300 m at 7.4 s, in the 4-8 s window
+    assert [w.values["dac"] for w in windows] == [1.0, 0.0, 0.0, 0.0]
+    assert values["dac"] == 0.0 and drive_score(values) == 0.0
+
+
 def test_the_human_on_log_replay_drives_as_its_log_does(tiny_navhard):
     """The known answer for the whole closed loop: on log-replay traffic in its regenerated world, the human agent
     (re-planning on the logged expert's next 4 s) scores what the logged expert states themselves score, driven
