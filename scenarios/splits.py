@@ -83,6 +83,23 @@ def split_version(name: str) -> str:
     return f"{name}-{split_config(name).config_hash()}"
 
 
+def traffic_rules_version(name: str) -> str | None:
+    """The rules a split's recorded traffic follows when simulated (``RECORDED_RULES_VERSION``) for an imported split
+    of recorded logs; None for a built-in split, whose traffic is NAVSIM's IDM. Runs record it beside the split
+    version: a run under older rules is not the current one, though its scenes are."""
+    if _imported(name) is None:
+        return None
+    from evalkit.core.traffic import RECORDED_RULES_VERSION
+
+    return RECORDED_RULES_VERSION
+
+
+def scored_on(name: str) -> str:
+    """What a run on split ``name`` is scored on, in words: its split version, and its traffic rules where recorded."""
+    rules = traffic_rules_version(name)
+    return split_version(name) + (f" with {rules} traffic" if rules else "")
+
+
 def _imported(name: str) -> dict | None:
     if name in SPLITS:
         return None

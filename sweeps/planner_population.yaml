@@ -3,7 +3,7 @@
 # over many planners, as NAVSIM v2 did, instead of 8.
 #   evalkit sweep sweeps/planner_population.yaml --out runs/population
 #   evalkit agreement --sweep runs/population --out runs/population/agreement
-# 39 planners x 2 modes = 78 cells: several hours on a 2-core machine (a pseudo-simulated PDM-Closed variant takes
+# 40 planners x 2 modes = 80 cells: several hours on a 2-core machine (a pseudo-simulated PDM-Closed variant takes
 # about 4 min there, a closed-loop one 2-3 min, a GeoWAM run 10 min each way); `--limit` or `base.split:
 # navhard-mid` makes a quicker study. Families (the leave-one-family-out R^2): pdm, simple, log, learned.
 # PDM-Closed variants are agent parameters only: the scorer's own reference stays NAVSIM's PDM-Closed.
@@ -50,6 +50,7 @@ cells:
   - {agent: constant-velocity, agent_params.speed_scale: 1.2}
   # log: the logged human and documented perturbations of it
   - {agent: human, agent_params.lateral_offset_m: 0.5}
+  - {agent: human, agent_params.lateral_offset_m: 1.0}
   - {agent: human, agent_params.lateral_offset_m: 1.5}
   - {agent: human, agent_params.lateral_noise_m: 0.3}
   - {agent: human, agent_params.lateral_noise_m: 1.0}

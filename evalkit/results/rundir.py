@@ -108,13 +108,18 @@ class RunDir:
         write_json(self.path / "summary.json", summary.to_json())
 
     def stale_split(self, split: str) -> str | None:
-        """The split version this run was scored on when it is not ``split``'s current one (``"an unrecorded split
-        version"`` for a run from before runs recorded it), None when it is current: such a run's groups are not the
-        current split's, so it is never resumed, reused or taken as finished."""
-        from evalkit.scenarios.splits import split_version
+        """What this run was scored on (:func:`~evalkit.scenarios.splits.scored_on`) when it is not ``split``'s
+        current version and, for recorded logs, traffic rules (``"an unrecorded split version"`` for a run from before
+        runs recorded it), None when both are current: such a run's groups are not what the split now scores, so it
+        is never resumed, reused or taken as finished."""
+        from evalkit.scenarios.splits import split_version, traffic_rules_version
 
-        old = self.meta().split_version or "an unrecorded split version"
-        return None if old == split_version(split) else old
+        meta = self.meta()
+        old = meta.split_version or "an unrecorded split version"
+        rules = meta.traffic_rules_version
+        if old == split_version(split) and rules == traffic_rules_version(split):
+            return None
+        return old + (f" with {rules} traffic" if rules else "")
 
     def config(self) -> dict:
         """The run's configuration as written (a finished run's summary has it too)."""

@@ -52,13 +52,21 @@ class RunMeta:
     """None for a run from before runs recorded it (such a run is never resumed or reused)."""
     reweighted_from: str | None = None
     """The finished run whose follow-ups this one re-weighted (``evalkit sweep``'s kernel axis), if any."""
+    traffic_rules_version: str | None = None
+    """The rules the recorded traffic followed (:func:`evalkit.scenarios.splits.traffic_rules_version`) on an
+    imported split of recorded logs; None on a built-in split."""
 
     @classmethod
     def of(cls, cfg: RunConfig, reweighted_from: str | None = None) -> RunMeta:
-        from evalkit.scenarios.splits import split_version
+        from evalkit.scenarios.splits import split_version, traffic_rules_version
 
         return cls(
-            cfg.to_json(), cfg.config_hash(), cfg.score_definition.version, split_version(cfg.split), reweighted_from
+            cfg.to_json(),
+            cfg.config_hash(),
+            cfg.score_definition.version,
+            split_version(cfg.split),
+            reweighted_from,
+            traffic_rules_version(cfg.split),
         )
 
     def run_config(self) -> RunConfig:
@@ -73,6 +81,8 @@ class RunMeta:
         }
         if self.reweighted_from is not None:
             doc["reweighted_from"] = self.reweighted_from
+        if self.traffic_rules_version is not None:
+            doc["traffic_rules_version"] = self.traffic_rules_version
         return doc
 
     @classmethod
@@ -85,6 +95,9 @@ class RunMeta:
             _field(doc, "metric_version", (str,), source, "the metric version, a string"),
             _field(doc, "split_version", (str, type(None)), source, "the split version, a string", None),
             _field(doc, "reweighted_from", (str, type(None)), source, "a run directory, a string", None),
+            _field(
+                doc, "traffic_rules_version", (str, type(None)), source, "the traffic rules' version, a string", None
+            ),
         )
 
 

@@ -9,6 +9,7 @@ import pytest
 
 from evalkit.cli import main
 from evalkit.config import RunConfig
+from evalkit.results.runfiles import RunMeta
 from evalkit.run.runner import run
 from evalkit.scenarios import imported
 from evalkit.scenarios.imported import ImportOptions, SplitImportError, import_split, imported_split
@@ -38,6 +39,29 @@ def test_import_then_run_by_name(cache, tmp_path, capsys):
     assert "no traffic lights in the source" in (tmp_path / "runs" / "human" / "leaderboard.md").read_text()
     assert main(["scenarios", "list", "--split", "my-av2"]) == 0
     assert "imported from av2; 5 scored frames of 1 logs" in capsys.readouterr().out
+
+
+def test_a_run_on_recorded_logs_records_its_traffic_rules_and_one_under_older_rules_is_not_resumed(cache, tmp_path):
+    """The recorded traffic's rules move an imported split's scores without changing its scenes (issue 34's r3 moved
+    EP in a sensor log), so a run records them beside the split version, and a run under other rules is not taken
+    for the current one."""
+    from evalkit.core.traffic import RECORDED_RULES_VERSION
+    from evalkit.results.rundir import RunDirError
+
+    import_split("cr", ImportOptions("commonroad"), [write_commonroad(tmp_path / "cr" / "a.xml")])
+    cfg = RunConfig(agent="constant-velocity", split="cr", stages=1, limit=1)
+    out = tmp_path / "runs" / "cv"
+    summary = run(cfg, out)
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["traffic_rules_version"] == summary.extra["traffic_rules_version"] == RECORDED_RULES_VERSION
+    assert run(cfg, out, resume=True).score == summary.score  # the same rules: resumed (nothing left to play)
+    (out / "run.json").write_text(json.dumps(dict(meta, traffic_rules_version="recorded-traffic-r2")))
+    with pytest.raises(
+        RunDirError, match=f"with recorded-traffic-r2 traffic, but cr is now .* {RECORDED_RULES_VERSION}"
+    ):
+        run(cfg, out, resume=True)
+    # a built-in split has no recorded traffic: nothing is written (its traffic is NAVSIM's IDM, under the metric)
+    assert "traffic_rules_version" not in RunMeta.of(RunConfig(split="navhard")).to_json()
 
 
 def test_the_version_follows_the_files(cache, tmp_path):

@@ -1,6 +1,6 @@
-"""The ablation sweep's shipped results (``sweeps/results/geowam-ablation/CELL.tar.xz``) are the runs its cells
-would play today: a change to a run's configuration hash or to navhard's generation makes an archive stale, and
-`evalkit sweep sweeps/geowam_ablation.yaml` would then silently spend hours playing it again instead of reading it."""
+"""The shipped sweeps' results (``sweeps/results/SWEEP/CELL.tar.xz``: the GeoWAM ablation and the planner population)
+are the runs their cells would play today: a change to a run's configuration hash or to navhard's generation makes an
+archive stale, and `evalkit sweep` would then silently spend hours playing it again instead of reading it."""
 
 import json
 import re
@@ -16,6 +16,9 @@ from evalkit.scenarios.splits import split_version
 
 ROOT = Path(__file__).parents[3]
 SWEEP = ROOT / "sweeps" / "geowam_ablation.yaml"
+POPULATION = ROOT / "sweeps" / "planner_population.yaml"
+SHIPPED_SWEEPS = (SWEEP, POPULATION)
+POPULATION_MAX_BYTES = 30 * 2**20
 
 
 def _summary(archive: Path) -> RunSummary:
@@ -24,13 +27,15 @@ def _summary(archive: Path) -> RunSummary:
         return RunSummary.from_json(json.load(tar.extractfile("summary.json")), f"{archive.name}/summary.json")
 
 
-def _shipped():
-    sweep = load_sweep(SWEEP)
+def _shipped(path: Path = SWEEP):
+    sweep = load_sweep(path)
     return [(cell, shipped_archive(sweep, cell)) for cell in sweep.cells]
 
 
 @pytest.mark.parametrize(
-    "cell,archive", [(c, a) for c, a in _shipped() if a.is_file()], ids=lambda x: getattr(x, "name", "")
+    "cell,archive",
+    [(c, a) for path in SHIPPED_SWEEPS for c, a in _shipped(path) if a.is_file()],
+    ids=lambda x: getattr(x, "name", ""),
 )
 def test_each_shipped_cell_result_is_the_run_its_cell_would_play(cell, archive):
     summary = _summary(archive)
@@ -39,9 +44,28 @@ def test_each_shipped_cell_result_is_the_run_its_cell_would_play(cell, archive):
     assert summary.groups == 225 and summary.invalid_scenes == 0  # the full split, every scene scored
 
 
-def test_every_cell_of_the_ablation_sweep_has_its_results_shipped():
-    missing = [cell.name for cell, archive in _shipped() if not archive.is_file()]
-    assert not missing, f"not shipped (run `evalkit sweep {SWEEP.name} --pack`): {missing}"
+@pytest.mark.parametrize("path", SHIPPED_SWEEPS, ids=lambda p: p.stem)
+def test_every_cell_of_a_shipped_sweep_has_its_results_shipped(path):
+    missing = [cell.name for cell, archive in _shipped(path) if not archive.is_file()]
+    assert not missing, f"not shipped (run `evalkit sweep {path.name} --pack`): {missing}"
+
+
+def test_the_planner_population_is_large_spans_every_family_and_ships_light():
+    """Issue 34: at least 30 planners, each pseudo-simulated and driven closed-loop on the full navhard, from every
+    family the leave-one-family-out R^2 holds out; shipped as tables only, 30 MB at most for the whole sweep."""
+    from evalkit.analysis.agreement import planner_family, planner_label
+
+    sweep = load_sweep(POPULATION)
+    modes = {}
+    for cell in sweep.cells:
+        label = planner_label(cell.config.agent, cell.config.agent_params)
+        modes.setdefault(label, set()).add(cell.config.mode.value)
+    assert len(modes) >= 30 and all(m == {"navsim", "closed-loop"} for m in modes.values())
+    families = {planner_family(label.split("(")[0]) for label in modes}
+    assert families == {"pdm", "simple", "log", "learned"}
+    assert sweep.pack == "tables"
+    size = sum(archive.stat().st_size for _, archive in _shipped(POPULATION) if archive.is_file())
+    assert size <= POPULATION_MAX_BYTES, f"{size / 2**20:.1f} MB shipped"
 
 
 def test_the_documented_ablation_table_is_what_the_shipped_cells_hold():
