@@ -14,6 +14,9 @@ from evalkit.core.traffic import TrafficInput, log_replay
 from evalkit.core.types import StateIndex as S
 from evalkit.core.types import TrafficLightState, Trajectory, TrajectoryError
 
+BASELINES_VERSION = "baselines-r2"
+"""What the built-in planners plan (pinned with their scores, ``tests/golden``): a change that moves a baseline's
+plans bumps it and gets a CHANGELOG entry. r2: PDM-Closed plans its chosen IDM proposal, not its tracked states."""
 CREEP_SPEED_MPS = 4.0
 """Below this speed, a front bumper over a red light's line is a stop that overshot (:class:`PDMClosedAgent`)."""
 RED_HOLD_ZONE_M = 4.0
@@ -154,8 +157,8 @@ class StopAgent(Agent):
 class PDMClosedAgent(Agent):
     """The scorer's PDM-Closed reference as a planner (privileged: it reads the scene's map, lights and the objects'
     states at t = 0, and forecasts them at constant velocity). 15 IDM proposals on the centreline and +-1 m,
-    simulated with the LQR tracker and scored without history; the best one is the plan. Expected band: near the
-    top of every table (it is EP's normaliser), at or above the human log on NC and DAC."""
+    simulated with the LQR tracker and scored without history; the best one's IDM poses are the plan. Expected band:
+    near the top of every table (it is EP's normaliser), at or above the human log on NC and DAC."""
 
     requires_scene = True
 
@@ -223,9 +226,12 @@ class PDMClosedAgent(Agent):
         state0 = self.initial_state(scene)
         frames = log_replay(TrafficInput.from_scene(scene), np.repeat(state0[None], C.NUM_SIM_STATES, axis=0))
         obs = observation_from_traffic(frames, scene.traffic_lights, scene.map)
-        states = pdm_closed(state0, map_layers(scene.map, scene.ego.current_pose), obs, self.params).states
+        chosen = pdm_closed(state0, map_layers(scene.map, scene.ego.current_pose), obs, self.params)
+        # the plan is the chosen IDM proposal, as NAVSIM's PDM-Closed returns it (its generator's trajectory), not
+        # the proposal's tracked states: the scorer or the drive tracks a plan once more, so a tracked plan lagged
+        # twice behind a hard stop (an IDM stop in 1.85 m, tracked once 3.21 m, into a car stopped 2.95 m ahead)
         step = int(round(C.TRAJECTORY_INTERVAL_S / C.SIM_DT_S))
-        poses = states[step::step, [S.X, S.Y, S.HEADING]][: C.TRAJECTORY_NUM_POSES]
+        poses = chosen.proposals[chosen.index][step::step][: C.TRAJECTORY_NUM_POSES]
         return Trajectory(absolute_to_relative_poses(scene.ego.current_pose, poses))
 
 

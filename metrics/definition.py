@@ -62,7 +62,7 @@ PDMS = MetricDefinition(
 navsim #14); C is nuPlan's comfort on the 41 simulated states alone (no history); EP is masked by the agent's own
 multipliers (v1.1's quirk, navsim #56); no human filter and no EC."""
 CLS = MetricDefinition(
-    "cls", "CLS", "cls-evalkit-r3", ("nc", "dac", "ddc", "tlc", "mp"), {"ep": 5.0, "ttc": 5.0, "lk": 2.0, "hc": 2.0}, ()
+    "cls", "CLS", "cls-evalkit-r4", ("nc", "dac", "ddc", "tlc", "mp"), {"ep": 5.0, "ttc": 5.0, "lk": 2.0, "hc": 2.0}, ()
 )
 """evalkit's closed-loop score of one whole drive (``evalkit run --mode closed-loop``, :mod:`evalkit.metrics.closed_loop`):
 EPDMS's multipliers over the whole drive and nuPlan's "ego is making progress" (MP: EP of at least 0.2), EP against
@@ -70,7 +70,9 @@ PDM-Closed driven closed-loop, TTC / LK / HC averaged over the drive's 4 s windo
 not two frames' plans) and no filter of its own (its first window keeps the stage-1 human filter). r1 had no MP, so
 a planner that stood still kept 9 of 14 weight points; r2's drives met pure IDM traffic and ended where the generated
 road network does (r3: the traffic follows its log until the ego presses it, the roads leaving the network go on,
-and each window is filtered by the logged expert's own drive; issue 34)."""
+and each window is filtered by the logged expert's own drive; issue 34). r4: EP's normaliser, PDM-Closed driven
+closed-loop, plans with its chosen IDM proposal as NAVSIM's PDM-Closed does, no longer with that proposal's tracked
+states (tracked again by the drive, they overshot its stops)."""
 DEFINITIONS = {d.name: d for d in (EPDMS, PDMS, CLS)}
 RUN_METRICS = ("epdms", "pdms")
 """The ``--metric`` choices: what each scored scene (and each closed-loop window) is scored with."""

@@ -1,6 +1,6 @@
 """The baselines' pinned scores on the mini splits (``tests/golden``). A change that moves any of them fails here
-unless the metric or generator version is bumped, CHANGELOG.md says why, and ``python -m tests.golden.update`` has
-rewritten the pins."""
+unless the metric, generator or baselines version is bumped, CHANGELOG.md says why, and
+``python -m tests.golden.update`` has rewritten the pins."""
 
 import json
 import math
@@ -50,6 +50,6 @@ def test_the_baselines_still_score_exactly_what_is_pinned(tmp_path):
                 if not same:
                     moved.append(f"{split} {agent} {key}: pinned {pinned}, now {value}")
     assert not moved, (
-        "scores moved (bump the metric/generator version, explain it in CHANGELOG.md, rerun "
+        "scores moved (bump the metric/generator/baselines version, explain it in CHANGELOG.md, rerun "
         "`python -m tests.golden.update`):\n" + "\n".join(moved)
     )

@@ -121,6 +121,16 @@ class RunDir:
             return None
         return old + (f" with {rules} traffic" if rules else "")
 
+    def stale_for(self, cfg) -> str | None:
+        """Why this run is not a run of ``cfg`` (a :class:`~evalkit.config.RunConfig`) as the code now scores it,
+        in words: scored on another version of the split (:meth:`stale_split`) or under another version of its
+        headline metric; None when it is current."""
+        old = self.stale_split(cfg.split)
+        if old is not None:
+            return f"scored on {old}"
+        version, now = self.meta().metric_version, cfg.score_definition.version
+        return None if version == now else f"scored under {version}, not {now}"
+
     def config(self) -> dict:
         """The run's configuration as written (a finished run's summary has it too)."""
         return self.meta().config

@@ -103,6 +103,12 @@ def run(
                 f"{out} was scored on {old}, but {cfg.split} is now {scored_on(cfg.split)} "
                 "(regenerated or re-ruled by a newer evalkit): its groups are not the current split's; choose another --out"
             )
+        version = cfg.score_definition.version
+        if previous.metric_version != version:
+            raise RunDirError(
+                f"{out} was scored under {previous.metric_version}, but {cfg.score_definition.name} is now {version}: "
+                "its groups would not be scored alike; choose another --out"
+            )
     planner = planner_process(cfg)
     try:
         if status:

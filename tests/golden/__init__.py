@@ -1,8 +1,8 @@
 """Pinned ("golden") scores of the baselines on the mini splits.
 
 ``python -m tests.golden.update`` reruns them and rewrites ``scores.json``. Do that only together with a bump of
-``evalkit.metrics.definition.METRIC_VERSION`` (or PDMS's version) or ``evalkit.scenarios.splits.GENERATOR_VERSION``
-and a CHANGELOG.md entry that says why
+``evalkit.metrics.definition.METRIC_VERSION`` (or PDMS's version), ``evalkit.scenarios.splits.GENERATOR_VERSION`` or
+``evalkit.agents.baselines.BASELINES_VERSION`` (a baseline plans differently) and a CHANGELOG.md entry that says why
 the numbers moved; ``tests/test_golden.py`` enforces all three.
 """
 
@@ -27,10 +27,12 @@ change of the metric or the scenes moves a mini split's mean by 1e-3 or more (on
 
 
 def versions() -> dict:
+    from evalkit.agents.baselines import BASELINES_VERSION
     from evalkit.metrics.definition import METRIC_VERSION, PDMS
     from evalkit.scenarios.splits import GENERATOR_VERSION
 
     return {
+        "baselines_version": BASELINES_VERSION,
         "metric_version": METRIC_VERSION,
         "pdms_metric_version": PDMS.version,
         "generator_version": GENERATOR_VERSION,

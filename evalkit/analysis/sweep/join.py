@@ -22,13 +22,10 @@ from evalkit.results.tables import write_parquet, write_table
 
 
 def cell_done(cell_dir: Path, cfg: RunConfig) -> bool:
-    """A finished run of ``cfg`` on the current generation of its split (an older one is played again)."""
+    """A finished run of ``cfg`` on the current generation of its split, under its metric's current version (an
+    older one is played again)."""
     run_dir = RunDir(cell_dir)
-    return (
-        run_dir.finished
-        and run_dir.summary().config_hash == cfg.config_hash()
-        and run_dir.stale_split(cfg.split) is None
-    )
+    return run_dir.finished and run_dir.summary().config_hash == cfg.config_hash() and run_dir.stale_for(cfg) is None
 
 
 def _cell_level(sweep: Sweep, cell: Cell, axis: str):

@@ -64,7 +64,7 @@ def _from_shipped(sweep: Sweep, cell: Cell, cell_dir: Path, cfg: RunConfig, log)
         why = (
             f"of configuration {run_dir.summary().config_hash}, not {cfg.config_hash()}"
             if run_dir.summary().config_hash != cfg.config_hash()
-            else f"scored on {run_dir.stale_split(cfg.split)}"
+            else run_dir.stale_for(cfg)
         )
         shutil.rmtree(cell_dir)
         log(f"{cell.name}: shipped result {archive} is {why}: ignored, the cell is played")
@@ -147,11 +147,11 @@ def run_sweep(
                 status[cell.name] = {"status": "not shipped", "reason": "no shipped result (--shipped-only)"}
                 log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: not shipped (--shipped-only: not played)")
                 continue
-            old = RunDir(cell_dir).stale_split(cfg.split) if RunDir.is_run(cell_dir) else None
-            if old is not None:  # scored on an older generation of the split: kept aside, played again
+            old = RunDir(cell_dir).stale_for(cfg) if RunDir.is_run(cell_dir) else None
+            if old is not None:  # an older generation of the split or of the metric: kept aside, played again
                 aside = cell_dir.with_name(f"{cell.name}.stale-{time.strftime('%Y%m%dT%H%M%S')}")
                 cell_dir.rename(aside)
-                log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: was scored on {old}; moved to cells/{aside.name}")
+                log(f"[{k + 1}/{len(sweep.cells)}] {cell.name}: was {old}; moved to cells/{aside.name}")
             start = time.perf_counter()
             source = next(
                 (

@@ -233,3 +233,14 @@ def test_a_run_of_an_older_generation_of_its_split_is_never_resumed(tiny_navhard
     (out / "run.json").write_text(json.dumps({k: v for k, v in meta.items() if k != "split_version"}))
     with pytest.raises(RunDirError, match="was scored on an unrecorded split version"):  # from before runs recorded it
         run(cfg, out, resume=True)
+    # nor one scored under another version of its metric (CLS r3 -> r4 moved every drive's EP): a sweep plays it again
+    (out / "run.json").write_text(json.dumps(dict(meta, metric_version="epdms-navsim-v2.2-r1")))
+    with pytest.raises(RunDirError, match=f"was scored under epdms-navsim-v2.2-r1, but epdms is now {METRIC_VERSION}"):
+        run(cfg, out, resume=True)
+    from evalkit.analysis.sweep.join import cell_done
+    from evalkit.results.rundir import RunDir
+
+    assert RunDir(out).stale_for(cfg) == f"scored under epdms-navsim-v2.2-r1, not {METRIC_VERSION}"
+    assert not cell_done(out, cfg)
+    (out / "run.json").write_text(json.dumps(meta))
+    assert RunDir(out).stale_for(cfg) is None and cell_done(out, cfg)

@@ -18,7 +18,7 @@ from evalkit.agents.baselines import (
 from evalkit.config import DriveSettings
 from evalkit.core.frames import absolute_to_relative_poses
 from evalkit.core.scene import LIGHT_NUM_SAMPLES, TrafficLight
-from evalkit.core.traffic import TrafficInput, reactive_idm
+from evalkit.core.traffic import TrafficInput, log_replay, reactive_idm
 from evalkit.core.types import AgentType, TrafficLightState, Trajectory
 from evalkit.metrics.api import ScoringOptions, score_plan
 from evalkit.metrics.closed_loop import drive_score, drive_values
@@ -129,6 +129,35 @@ def test_a_planner_that_ignores_red_lights_fails_tlc_closed_loop():
     assert one_stage.values["tlc"] == 1.0
 
 
+def test_pdm_closed_stops_behind_a_parked_car_closed_loop_and_plans_its_chosen_idm_proposal():
+    """PDM-Closed's plan is its chosen IDM proposal, as NAVSIM's planner returns it (the generator's trajectory),
+    not that proposal's tracked states: the drive tracks the plan again, and a plan tracked twice lagged behind its
+    own stops. Found in the population sweep (PDM-Closed hit the stopped car in 16 of navhard's 17 blocked lanes);
+    here at 10 m/s behind a car parked 40 m ahead the double-tracked plan hit it at 4-12 s (NC 0 in two windows)."""
+    from evalkit.core import constants as C
+    from evalkit.core.types import StateIndex as S
+    from evalkit.metrics.context import map_layers, observation_from_traffic
+    from evalkit.metrics.pdm_closed import pdm_closed
+
+    parked = agents_from([("parked", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(40.0, 0.0))])
+    scene = make_scene(agents=parked, ego=ego_log(10.0))
+    agent = PDMClosedAgent()
+    plan = agent.compute_trajectory(agent_input_from_scene(scene), scene)
+    state0 = agent.initial_state(scene)
+    frames = log_replay(TrafficInput.from_scene(scene), np.repeat(state0[None], C.NUM_SIM_STATES, axis=0))
+    chosen = pdm_closed(
+        state0, map_layers(scene.map, scene.ego.current_pose), observation_from_traffic(frames, (), scene.map)
+    )
+    idm_poses = chosen.proposals[chosen.index][5::5]
+    np.testing.assert_allclose(plan.poses, absolute_to_relative_poses(scene.ego.current_pose, idm_poses), atol=1e-9)
+    assert not np.allclose(idm_poses, chosen.states[5::5, [S.X, S.Y, S.HEADING]], atol=0.05)  # tracking moves it
+    world = extrapolated_world(scene, 15.0)
+    d = drive(agent, scene, world)
+    assert [d.score_window(w, ScoringOptions())[1].values["nc"] for w in d.windows()] == [1.0] * 4
+    gap_m = 40.0 - 2.25 - (d.states[-1, S.X] + C.EGO_REAR_AXLE_TO_FRONT_M)
+    assert 0.0 < gap_m < 2.0 and abs(d.states[-1, S.VELOCITY_X]) < 0.1  # stopped just behind it
+
+
 def test_the_traffic_reacts_to_the_ego_over_the_whole_drive():
     agents = agents_from([("follower", AgentType.VEHICLE, 4.5, 2.0, constant_speed_track(-30.0, 12.0))])
     scene = make_scene(agents=agents, ego=ego_log(10.0))
@@ -182,7 +211,7 @@ def test_a_closed_loop_run_writes_results_and_a_recording_of_the_whole_drive(tin
     summary = run(
         RunConfig(agent="constant-velocity", split="navhard-mini", mode="closed-loop", limit=2, record="all"), out
     )
-    assert summary.metric == "cls" and summary.metric_version == "cls-evalkit-r3"
+    assert summary.metric == "cls" and summary.metric_version == "cls-evalkit-r4"
     assert summary.extra["closed_loop"]["planner_calls"] == 60 and summary.extra["closed_loop"]["worlds"] == {
         GENERATOR: 2
     }
