@@ -18,6 +18,9 @@ ROOT = Path(__file__).parents[3]
 SWEEP = ROOT / "sweeps" / "geowam_ablation.yaml"
 POPULATION = ROOT / "sweeps" / "planner_population.yaml"
 SHIPPED_SWEEPS = (SWEEP, POPULATION)
+COMPLETE_SWEEPS = (SWEEP,)
+"""The sweeps every cell of which is shipped. The population joins when its cells are played again under
+``baselines-r2`` / ``cls-evalkit-r4`` (PDM-Closed's fix withdrew its PDM-Closed and closed-loop cells)."""
 POPULATION_MAX_BYTES = 30 * 2**20
 
 
@@ -44,7 +47,7 @@ def test_each_shipped_cell_result_is_the_run_its_cell_would_play(cell, archive):
     assert summary.groups == 225 and summary.invalid_scenes == 0  # the full split, every scene scored
 
 
-@pytest.mark.parametrize("path", SHIPPED_SWEEPS, ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", COMPLETE_SWEEPS, ids=lambda p: p.stem)
 def test_every_cell_of_a_shipped_sweep_has_its_results_shipped(path):
     missing = [cell.name for cell, archive in _shipped(path) if not archive.is_file()]
     assert not missing, f"not shipped (run `evalkit sweep {path.name} --pack`): {missing}"
