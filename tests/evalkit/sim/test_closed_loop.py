@@ -103,7 +103,11 @@ def test_human_drives_at_the_top_and_stop_never_collides_but_makes_no_progress(t
     for g in scores["stop"]:
         drive_record = g.scored()
         assert drive_record.value("nc") == 1.0  # a stopped ego is never at fault
-        assert drive_record.value("ep") < 0.2
+        # no progress where PDM-Closed's reference drive goes on; where the reference itself waits (at a red light,
+        # behind a blocked lane's stopped car) braking to a stop keeps a third of its progress (0.34 and 0.30 here)
+        held = drive_record.family in ("signalized_intersection", "blocked_lane")
+        assert drive_record.value("ep") < (0.4 if held else 0.2)
+    assert sum(g.scored().value("mp") == 0.0 for g in scores["stop"]) > len(scores["stop"]) / 2
     assert json.loads(json.dumps(scores["human"][0].to_json()))["drive"]["world"] == GENERATOR
 
 
