@@ -96,8 +96,12 @@ def traffic_rules_version(name: str) -> str | None:
 
 def scored_on(name: str) -> str:
     """What a run on split ``name`` is scored on, in words: its split version, and its traffic rules where recorded."""
-    rules = traffic_rules_version(name)
-    return split_version(name) + (f" with {rules} traffic" if rules else "")
+    return describe_scoring(split_version(name), traffic_rules_version(name))
+
+
+def describe_scoring(split_version_text: str, rules: str | None) -> str:
+    """A split version and traffic rules in the words :func:`scored_on` and a stale run's message use."""
+    return split_version_text + (f" with {rules} traffic" if rules else "")
 
 
 def _imported(name: str) -> dict | None:

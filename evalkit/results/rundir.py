@@ -112,14 +112,14 @@ class RunDir:
         current version and, for recorded logs, traffic rules (``"an unrecorded split version"`` for a run from before
         runs recorded it), None when both are current: such a run's groups are not what the split now scores, so it
         is never resumed, reused or taken as finished."""
-        from evalkit.scenarios.splits import split_version, traffic_rules_version
+        from evalkit.scenarios.splits import describe_scoring, split_version, traffic_rules_version
 
         meta = self.meta()
         old = meta.split_version or "an unrecorded split version"
         rules = meta.traffic_rules_version
         if old == split_version(split) and rules == traffic_rules_version(split):
             return None
-        return old + (f" with {rules} traffic" if rules else "")
+        return describe_scoring(old, rules)
 
     def stale_for(self, cfg) -> str | None:
         """Why this run is not a run of ``cfg`` (a :class:`~evalkit.config.RunConfig`) as the code now scores it,
